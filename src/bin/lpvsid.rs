@@ -1,0 +1,277 @@
+//! The `lpvsid` command line: a thin layer over the library. Every error is
+//! one line on stderr and exit code 2.
+
+use clap::{Args, Parser, Subcommand};
+use lpvsid::cases::ClosedLoopLti;
+use lpvsid::data::{CsvColumns, CsvLoad};
+use lpvsid::identify::{self, Method, Options, Order};
+use lpvsid::score::{eigenvalue_errors, vaf};
+use lpvsid::{Dataset, Error, LpvModel, Result};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "lpvsid", version, about = "Predictor-based subspace identification of LTI and LPV state-space models (PBSID / PBSIDopt)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Identify a model from a CSV data set and write it as JSON.
+    Identify(IdentifyArgs),
+    /// Score a model on a data set (VAF per output, simulated from the inputs).
+    Validate(ValidateArgs),
+    /// Simulate a model's outputs (noise-free) for the inputs of a data set.
+    Simulate(SimulateArgs),
+    /// Run the main job on built-in data: generate, identify, validate, print a table.
+    Demo(DemoArgs),
+}
+
+/// Column selection shared by every command that reads CSV.
+#[derive(Args, Clone, Default)]
+struct ColumnArgs {
+    /// Input columns, comma separated (default: every u<k>; "" for none).
+    #[arg(long, value_delimiter = ',')]
+    inputs: Option<Vec<String>>,
+    /// Output columns, comma separated (default: every y<k>).
+    #[arg(long, value_delimiter = ',')]
+    outputs: Option<Vec<String>>,
+    /// Scheduling columns, comma separated (default: every mu<k>; "" for none).
+    #[arg(long, value_delimiter = ',')]
+    scheduling: Option<Vec<String>>,
+}
+
+impl ColumnArgs {
+    fn to_columns(&self) -> CsvColumns {
+        let clean = |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
+        CsvColumns { inputs: clean(&self.inputs), outputs: clean(&self.outputs), scheduling: clean(&self.scheduling), outputs_optional: false }
+    }
+}
+
+#[derive(Args)]
+struct IdentifyArgs {
+    /// Identification data (CSV with a header row).
+    #[arg(long)]
+    data: PathBuf,
+    /// Method: lti-pbsid or lti-pbsid-opt.
+    #[arg(long, value_parser = parse_method)]
+    method: Method,
+    /// Past window p.
+    #[arg(long)]
+    past: usize,
+    /// Future window f (PBSIDopt needs f ≤ p).
+    #[arg(long)]
+    future: usize,
+    /// Model order n (default: the largest gap in the singular values).
+    #[arg(long)]
+    order: Option<usize>,
+    /// Do not estimate a feed-through: D = 0.
+    #[arg(long)]
+    no_feedthrough: bool,
+    #[command(flatten)]
+    columns: ColumnArgs,
+    /// Where to write the model (JSON, schema lpvsid-model-1).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ValidateArgs {
+    /// The model (JSON).
+    #[arg(long)]
+    model: PathBuf,
+    /// Validation data (CSV).
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    columns: ColumnArgs,
+    /// Print {"vaf": [...]} instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// The model (JSON).
+    #[arg(long)]
+    model: PathBuf,
+    /// Inputs (and scheduling) to simulate with (CSV).
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    columns: ColumnArgs,
+    /// Where to write the simulated outputs (CSV).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Seed of the generated data.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Samples per data set.
+    #[arg(long, default_value_t = 5000)]
+    samples: usize,
+}
+
+fn parse_method(s: &str) -> std::result::Result<Method, String> {
+    s.parse::<Method>().map_err(|e| e.to_string())
+}
+
+fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
+    let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns)?;
+    if !ignored.is_empty() {
+        eprintln!("note: {}: ignoring columns {}", path.display(), ignored.join(", "));
+    }
+    if let (Some(t), Some(dt)) = (time_column, data.sample_time()) {
+        eprintln!("note: {}: sample time {dt} s from column '{t}'", path.display());
+    }
+    Ok(data)
+}
+
+/// Columns for data a model is applied to: an LTI model (m = 1) reads no
+/// scheduling unless asked to.
+fn model_columns(model: &LpvModel, args: &ColumnArgs) -> CsvColumns {
+    let mut c = args.to_columns();
+    if model.scheduling() == 1 && c.scheduling.is_none() {
+        c.scheduling = Some(vec![]);
+    }
+    c
+}
+
+fn fmt_list(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ")
+}
+
+fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
+    let mut columns = a.columns.to_columns();
+    if columns.scheduling.is_none() {
+        columns.scheduling = Some(vec![]); // LTI methods use no scheduling
+    }
+    let data = load(&a.data, columns)?;
+    let opts = Options {
+        method: a.method,
+        past: a.past,
+        future: a.future,
+        order: a.order.map_or(Order::LargestGap, Order::Fixed),
+        feedthrough: !a.no_feedthrough,
+    };
+    let id = identify::identify(&data, &opts)?;
+    println!("singular values: {}", fmt_list(id.projection.singular_values()));
+    println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
+    println!("regression rank: {}", id.projection.regression_ranks().iter().map(|r| r.to_string()).collect::<Vec<_>>().join(" "));
+    id.model.save(&a.out)?;
+    println!("model written to {}", a.out.display());
+    Ok(())
+}
+
+fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()> {
+    if data.inputs() != model.inputs() {
+        return Err(Error::DimensionMismatch { what: "data inputs".into(), expected: format!("{} (as the model)", model.inputs()), found: data.inputs().to_string() });
+    }
+    if needs_outputs && data.outputs() != model.outputs() {
+        return Err(Error::DimensionMismatch { what: "data outputs".into(), expected: format!("{} (as the model)", model.outputs()), found: data.outputs().to_string() });
+    }
+    Ok(())
+}
+
+fn validate_cmd(a: &ValidateArgs) -> Result<()> {
+    let model = LpvModel::load(&a.model)?;
+    let data = load(&a.data, model_columns(&model, &a.columns))?;
+    check_io(&model, &data, true)?;
+    let y_hat = model.simulate(&data, None)?;
+    let scores = vaf(data.y(), y_hat.as_ref())?;
+    if a.json {
+        println!("{}", serde_json::json!({ "vaf": scores }));
+    } else {
+        println!("{:<12} {:>9}", "output", "VAF [%]");
+        for (name, v) in data.output_names().iter().zip(&scores) {
+            println!("{name:<12} {v:>9.3}");
+        }
+    }
+    Ok(())
+}
+
+fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
+    let model = LpvModel::load(&a.model)?;
+    let mut columns = model_columns(&model, &a.columns);
+    columns.outputs_optional = true; // a file with inputs only must work
+    let data = load(&a.data, columns)?;
+    check_io(&model, &data, false)?;
+    let y_hat = model.simulate(&data, None)?;
+    let names = (1..=model.outputs()).map(|i| format!("y{i}")).collect();
+    Dataset::outputs_only(y_hat, names, data.sample_time())?.write_csv(&a.out)?;
+    println!("{} samples of {} outputs written to {}", data.samples(), model.outputs(), a.out.display());
+    Ok(())
+}
+
+fn demo_cmd(a: &DemoArgs) -> Result<()> {
+    let case = ClosedLoopLti::builtin();
+    let truth_ev = case.plant.local_eigenvalues()?.remove(0);
+    println!("lpvsid demo: LTI system (n = 4, r = 2, l = 2) in closed loop, u = r - F y, N = {}, seed {}", a.samples, a.seed);
+    println!("validation: fresh open-loop white-noise input, noise-free output; VAF of the simulated model output\n");
+    println!("{:<15} {:>8} {:>6} {:>6} {:>13} {:>9} {:>9} {:>9}", "method", "SNR", "p=f", "order", "max|Δλ|/|λ|", "VAF y1", "VAF y2", "time");
+    for snr in [None, Some(20.0)] {
+        let exp = case.generate(a.samples, snr, a.seed)?;
+        for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
+            let t0 = Instant::now();
+            let opts = Options::new(method, 10, 10);
+            let id = identify::identify(&exp.train, &opts)?;
+            let secs = t0.elapsed().as_secs_f64();
+            let y_hat = id.model.simulate(&exp.validation, None)?;
+            let v = vaf(exp.validation.y(), y_hat.as_ref())?;
+            let ev = id.model.local_eigenvalues()?.remove(0);
+            let err = if ev.len() == truth_ev.len() {
+                format!("{:.2e}", eigenvalue_errors(&ev, &truth_ev)?.into_iter().fold(0.0, f64::max))
+            } else {
+                "order differs".into()
+            };
+            let snr_s = snr.map_or("∞".to_string(), |s| format!("{s} dB"));
+            println!("{:<15} {:>8} {:>6} {:>6} {:>13} {:>9.3} {:>9.3} {:>7.0}ms", method.name(), snr_s, 10, id.order, err, v[0], v[1], secs * 1e3);
+        }
+    }
+    println!("\norder chosen by the largest gap in the singular values of Γ·K·Z0; eigenvalue errors after best pairing");
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match &cli.command {
+        Command::Identify(a) => identify_cmd(a),
+        Command::Validate(a) => validate_cmd(a),
+        Command::Simulate(a) => simulate_cmd(a),
+        Command::Demo(a) => demo_cmd(a),
+    }
+}
+
+fn main() -> ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info.payload().downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| info.payload().downcast_ref::<String>().cloned()).unwrap_or_default();
+        eprintln!("lpvsid: internal error (please report): {msg}");
+    }));
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand) {
+                let _ = e.print();
+                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            }
+            let text = e.to_string();
+            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
+            eprintln!("lpvsid: {}", line.trim_start_matches("error: "));
+            return ExitCode::from(2);
+        }
+    };
+    match std::panic::catch_unwind(|| run(cli)) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
+            eprintln!("lpvsid: {e}");
+            ExitCode::from(2)
+        }
+        Err(_) => ExitCode::from(2),
+    }
+}

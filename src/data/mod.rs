@@ -1,0 +1,235 @@
+//! Measured data: the [`Dataset`] (inputs u: r×N, outputs y: l×N, scheduling
+//! mu: m×N, rows are channels and columns are samples, everywhere in the
+//! crate), its CSV reader and writer, and all validation of raw input.
+//! Nothing downstream re-checks raw values: a `Dataset` that exists is finite
+//! and consistently shaped.
+
+mod csv_io;
+
+pub use csv_io::{CsvColumns, CsvLoad};
+
+use crate::error::{Error, Result};
+use faer::{Mat, MatRef};
+
+/// Input, output and scheduling samples of one experiment.
+///
+/// Layout: one row per channel, one column per sample (u is r×N, y is l×N,
+/// mu is m×N). `m = 0` means no scheduling was given (LTI data).
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    u: Mat<f64>,
+    y: Mat<f64>,
+    mu: Mat<f64>,
+    input_names: Vec<String>,
+    output_names: Vec<String>,
+    scheduling_names: Vec<String>,
+    sample_time: Option<f64>,
+}
+
+fn default_names(prefix: &str, count: usize) -> Vec<String> {
+    (1..=count).map(|k| format!("{prefix}{k}")).collect()
+}
+
+fn check_finite(m: MatRef<'_, f64>, names: &[String]) -> Result<()> {
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            let v = m[(i, j)];
+            if !v.is_finite() {
+                return Err(Error::NonFinite { field: names[i].clone(), sample: j, line: None, value: v });
+            }
+        }
+    }
+    Ok(())
+}
+
+impl Dataset {
+    /// A data set from matrices (rows = channels, columns = samples).
+    /// `mu = None` means no scheduling. Checks that every signal has the same
+    /// number of samples (the outputs' column count, also when there are no
+    /// outputs, as for data that are only simulated), that there is at least
+    /// one sample, and that every value is finite. The matrices are taken as given
+    /// (never rescaled or reordered).
+    pub fn new(u: Mat<f64>, y: Mat<f64>, mu: Option<Mat<f64>>) -> Result<Self> {
+        let n = y.ncols();
+        let mu = mu.unwrap_or_else(|| Mat::zeros(0, n));
+        if n == 0 {
+            return Err(Error::dims("outputs", "at least one sample", "0 samples"));
+        }
+        if u.ncols() != n && !(u.nrows() == 0) {
+            return Err(Error::dims("inputs", format!("{n} samples (as the outputs)"), format!("{} samples", u.ncols())));
+        }
+        if mu.ncols() != n && mu.nrows() != 0 {
+            return Err(Error::dims("scheduling", format!("{n} samples (as the outputs)"), format!("{} samples", mu.ncols())));
+        }
+        let u = if u.nrows() == 0 { Mat::zeros(0, n) } else { u };
+        let mu = if mu.nrows() == 0 { Mat::zeros(0, n) } else { mu };
+        let input_names = default_names("u", u.nrows());
+        let output_names = default_names("y", y.nrows());
+        let scheduling_names = default_names("mu", mu.nrows());
+        check_finite(u.as_ref(), &input_names)?;
+        check_finite(y.as_ref(), &output_names)?;
+        check_finite(mu.as_ref(), &scheduling_names)?;
+        Ok(Dataset { u, y, mu, input_names, output_names, scheduling_names, sample_time: None })
+    }
+
+    /// A data set from arrays of rows (one `Vec` per channel), as
+    /// [`Dataset::new`]. Pass an empty slice for no inputs or no scheduling.
+    pub fn from_rows(u: &[Vec<f64>], y: &[Vec<f64>], mu: &[Vec<f64>]) -> Result<Self> {
+        if y.is_empty() {
+            return Err(Error::NoOutputs);
+        }
+        let n = y[0].len();
+        let to_mat = |rows: &[Vec<f64>], what: &str| -> Result<Mat<f64>> {
+            for (i, r) in rows.iter().enumerate() {
+                if r.len() != n {
+                    return Err(Error::dims(format!("{what} row {i}"), format!("{n} samples (as y1)"), format!("{} samples", r.len())));
+                }
+            }
+            Ok(Mat::from_fn(rows.len(), n, |i, j| rows[i][j]))
+        };
+        let u = to_mat(u, "inputs")?;
+        let y = to_mat(y, "outputs")?;
+        let mu = to_mat(mu, "scheduling")?;
+        Dataset::new(u, y, if mu.nrows() == 0 { None } else { Some(mu) })
+    }
+
+    /// Sets the sample time in seconds (must be positive and finite).
+    pub fn with_sample_time(mut self, dt: f64) -> Result<Self> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::option("sample time", format!("must be a positive number of seconds, got {dt}")));
+        }
+        self.sample_time = Some(dt);
+        Ok(self)
+    }
+
+    /// Renames the channels (used by the CSV reader; names appear in errors
+    /// and in written CSV files).
+    pub fn with_names(mut self, inputs: Vec<String>, outputs: Vec<String>, scheduling: Vec<String>) -> Result<Self> {
+        for (names, count, what) in [
+            (&inputs, self.u.nrows(), "input names"),
+            (&outputs, self.y.nrows(), "output names"),
+            (&scheduling, self.mu.nrows(), "scheduling names"),
+        ] {
+            if names.len() != count {
+                return Err(Error::dims(what, count, names.len()));
+            }
+        }
+        self.input_names = inputs;
+        self.output_names = outputs;
+        self.scheduling_names = scheduling;
+        Ok(self)
+    }
+
+    /// Replaces the scheduling (e.g. the bilinear scheduling [1; u] built
+    /// from the inputs). Validated as in [`Dataset::new`].
+    pub fn with_scheduling(&self, mu: Mat<f64>) -> Result<Self> {
+        let mut d = Dataset::new(self.u.clone(), self.y.clone(), Some(mu))?;
+        d.input_names = self.input_names.clone();
+        d.output_names = self.output_names.clone();
+        d.sample_time = self.sample_time;
+        Ok(d)
+    }
+
+    /// The same data without scheduling (what LTI methods use).
+    pub fn without_scheduling(&self) -> Self {
+        let mut d = self.clone();
+        d.mu = Mat::zeros(0, self.samples());
+        d.scheduling_names.clear();
+        d
+    }
+
+    /// Number of samples N.
+    pub fn samples(&self) -> usize {
+        self.y.ncols()
+    }
+    /// Number of inputs r.
+    pub fn inputs(&self) -> usize {
+        self.u.nrows()
+    }
+    /// Number of outputs l.
+    pub fn outputs(&self) -> usize {
+        self.y.nrows()
+    }
+    /// Number of scheduling signals m (0 when none was given).
+    pub fn scheduling(&self) -> usize {
+        self.mu.nrows()
+    }
+    /// Inputs u (r×N).
+    pub fn u(&self) -> MatRef<'_, f64> {
+        self.u.as_ref()
+    }
+    /// Outputs y (l×N).
+    pub fn y(&self) -> MatRef<'_, f64> {
+        self.y.as_ref()
+    }
+    /// Scheduling mu (m×N).
+    pub fn mu(&self) -> MatRef<'_, f64> {
+        self.mu.as_ref()
+    }
+    /// Sample time in seconds, if known.
+    pub fn sample_time(&self) -> Option<f64> {
+        self.sample_time
+    }
+    /// Input channel names.
+    pub fn input_names(&self) -> &[String] {
+        &self.input_names
+    }
+    /// Output channel names.
+    pub fn output_names(&self) -> &[String] {
+        &self.output_names
+    }
+    /// Scheduling channel names.
+    pub fn scheduling_names(&self) -> &[String] {
+        &self.scheduling_names
+    }
+
+    /// Checks that the data hold enough samples for past window `past`,
+    /// future window `future` and at least `min_columns` regression columns
+    /// (Ñ = N − p − f + 1 ≥ min_columns), and returns Ñ. `reason` explains
+    /// in the error what the columns are needed for.
+    pub fn check_windows(&self, past: usize, future: usize, min_columns: usize, reason: &str) -> Result<usize> {
+        if past == 0 {
+            return Err(Error::option("--past", "the past window p must be at least 1"));
+        }
+        if future == 0 {
+            return Err(Error::option("--future", "the future window f must be at least 1"));
+        }
+        let minimum = past + future + min_columns.max(1) - 1;
+        let n = self.samples();
+        if n < minimum {
+            return Err(Error::TooFewSamples { samples: n, past, future, minimum, reason: reason.to_string() });
+        }
+        Ok(n + 1 - past - future)
+    }
+
+    /// Checks affine scheduling: the first scheduling signal must be
+    /// constant one (thesis eq. 4.1, mu^(1) = 1).
+    pub fn check_affine(&self) -> Result<()> {
+        if self.scheduling() == 0 {
+            return Err(Error::option("--scheduling", "LPV methods need scheduling columns (mu1 = 1, mu2, ...)"));
+        }
+        for k in 0..self.samples() {
+            let v = self.mu[(0, k)];
+            if (v - 1.0).abs() > 1e-12 {
+                return Err(Error::SchedulingNotAffine { column: self.scheduling_names[0].clone(), sample: k, value: v });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that the scheduling signals are linearly independent over
+    /// samples `first..=last` (thesis §4.2.2): otherwise the local models
+    /// A_i, B_i, ... are not identifiable from these data.
+    pub fn check_scheduling_rank(&self, first: usize, last: usize) -> Result<()> {
+        let m = self.scheduling();
+        if m == 0 || last < first || last >= self.samples() {
+            return Err(Error::option("scheduling range", format!("samples {first}..={last} are not inside 0..{}", self.samples())));
+        }
+        let block = self.mu.as_ref().subcols(first, last - first + 1);
+        let rank = crate::linalg::rank(block)?;
+        if rank < m {
+            return Err(Error::SchedulingRankDeficient { rank, m, first, last });
+        }
+        Ok(())
+    }
+}

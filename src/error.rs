@@ -1,0 +1,206 @@
+//! The crate's one error type. Every failure names the field, row, column or
+//! option it comes from, so a user can fix the input without reading code.
+
+use thiserror::Error;
+
+/// Convenient alias used throughout the crate.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Everything that can go wrong, from reading a CSV file to a failed
+/// decomposition. Variants are specific on purpose: tests match on them.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// A file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating-system error.
+        source: std::io::Error,
+    },
+    /// The CSV reader itself failed (bad quoting, invalid UTF-8, ...).
+    #[error("{source_name}: malformed CSV{}: {message}", line.map(|l| format!(" at line {l}")).unwrap_or_default())]
+    Csv {
+        /// File name (or "<input>").
+        source_name: String,
+        /// 1-based line number where known.
+        line: Option<u64>,
+        /// What the CSV parser reported.
+        message: String,
+    },
+    /// The CSV file has no header row or no data rows.
+    #[error("{source_name}: {message}")]
+    EmptyData {
+        /// File name (or "<input>").
+        source_name: String,
+        /// What is missing.
+        message: String,
+    },
+    /// A data row has a different number of fields than the header.
+    #[error("{source_name}: line {line} has {found} fields, the header has {expected}")]
+    RaggedRow {
+        /// File name.
+        source_name: String,
+        /// 1-based line number in the file.
+        line: u64,
+        /// Number of header fields.
+        expected: usize,
+        /// Number of fields on this line.
+        found: usize,
+    },
+    /// A field could not be parsed as a number.
+    #[error("{source_name}: line {line}, column '{column}': '{value}' is not a number")]
+    NotANumber {
+        /// File name.
+        source_name: String,
+        /// 1-based line number in the file.
+        line: u64,
+        /// Column name from the header.
+        column: String,
+        /// The text found.
+        value: String,
+    },
+    /// A value is NaN or infinite.
+    #[error("{field}, sample {sample}{}: value {value} is not finite", line.map(|l| format!(" (line {l})")).unwrap_or_default())]
+    NonFinite {
+        /// Channel name, e.g. `y2` or `inputs row 0`.
+        field: String,
+        /// 0-based sample index.
+        sample: usize,
+        /// 1-based line number in the file, when read from a file.
+        line: Option<u64>,
+        /// The offending value.
+        value: f64,
+    },
+    /// A column asked for (by an option or by the model) is not in the header.
+    #[error("column '{name}' (from {option}) is not in the header; the header has: {available}")]
+    MissingColumn {
+        /// The column name asked for.
+        name: String,
+        /// Which option asked for it, e.g. `--inputs`.
+        option: String,
+        /// The header's column names, comma separated.
+        available: String,
+    },
+    /// A column name occurs more than once (in the header or in an option).
+    #[error("column '{name}' occurs more than once in {place}")]
+    DuplicateColumn {
+        /// The column name.
+        name: String,
+        /// `the header` or the option, e.g. `--inputs`.
+        place: String,
+    },
+    /// The data set has no output channel.
+    #[error("no output channels: name them with --outputs or call the columns y1, y2, ...")]
+    NoOutputs,
+    /// Two signals of one data set have different lengths, or a matrix has
+    /// the wrong shape.
+    #[error("{what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// What was being checked.
+        what: String,
+        /// The expected size.
+        expected: String,
+        /// The size found.
+        found: String,
+    },
+    /// The time column is not uniformly spaced.
+    #[error("{source_name}: time column '{column}' is not uniformly spaced at line {line} (step {step}, first step {first_step})")]
+    NonUniformTime {
+        /// File name.
+        source_name: String,
+        /// Column name.
+        column: String,
+        /// 1-based line number.
+        line: u64,
+        /// The step found there.
+        step: f64,
+        /// The first step.
+        first_step: f64,
+    },
+    /// Not enough samples for the requested past/future windows.
+    #[error("too few samples: {samples} given, but past window {past} and future window {future} need at least {minimum} ({reason})")]
+    TooFewSamples {
+        /// Samples in the data set.
+        samples: usize,
+        /// Past window p.
+        past: usize,
+        /// Future window f.
+        future: usize,
+        /// The smallest number of samples that works.
+        minimum: usize,
+        /// Why that many are needed.
+        reason: String,
+    },
+    /// Affine scheduling (mu^(1) = 1) is required, but the first scheduling
+    /// column is not constant one.
+    #[error("scheduling column 1 ('{column}') must be constant 1 (affine scheduling, thesis eq. 4.1); sample {sample} is {value}")]
+    SchedulingNotAffine {
+        /// Name of the first scheduling column.
+        column: String,
+        /// First sample where it differs from 1.
+        sample: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// The scheduling signals are linearly dependent over the samples used
+    /// (thesis §4.2.2): the local models cannot be told apart.
+    #[error("scheduling has rank {rank} < m = {m} over samples {first}..={last} (thesis §4.2.2): the local models cannot be separated; drop a dependent scheduling column")]
+    SchedulingRankDeficient {
+        /// Numerical rank found.
+        rank: usize,
+        /// Number of scheduling signals.
+        m: usize,
+        /// First sample of the range checked.
+        first: usize,
+        /// Last sample of the range checked.
+        last: usize,
+    },
+    /// An unknown identification method name.
+    #[error("unknown method '{0}'; expected one of: {names}", names = crate::identify::Method::NAMES.join(", "))]
+    UnknownMethod(String),
+    /// An option has a value that cannot be used.
+    #[error("invalid {option}: {message}")]
+    InvalidOption {
+        /// The option, e.g. `--future`.
+        option: String,
+        /// What is wrong and what would work.
+        message: String,
+    },
+    /// The requested model order is larger than the projection supports.
+    #[error("order {order} is larger than f·l = {max} (future window {future} × {outputs} outputs): raise --future or lower --order")]
+    OrderTooLarge {
+        /// The order requested.
+        order: usize,
+        /// The largest order possible.
+        max: usize,
+        /// Future window f.
+        future: usize,
+        /// Number of outputs l.
+        outputs: usize,
+    },
+    /// A model file does not follow the `lpvsid-model-1` schema.
+    #[error("model: {0}")]
+    ModelFormat(String),
+    /// A dense decomposition did not converge or hit a singular matrix.
+    #[error("numerical failure in {0}")]
+    Numerical(String),
+}
+
+impl Error {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Error::Io { path: path.display().to_string(), source }
+    }
+
+    pub(crate) fn option(option: &str, message: impl Into<String>) -> Self {
+        Error::InvalidOption { option: option.to_string(), message: message.into() }
+    }
+
+    pub(crate) fn dims(what: impl Into<String>, expected: impl ToString, found: impl ToString) -> Self {
+        Error::DimensionMismatch {
+            what: what.into(),
+            expected: expected.to_string(),
+            found: found.to_string(),
+        }
+    }
+}

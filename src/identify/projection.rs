@@ -1,0 +1,86 @@
+//! [`Projection`]: Γ·K·Z0 (f·l × Ñ), its thin SVD (eq. B.6 / 4.11), order
+//! selection and the state sequence X = Σ_n V_nᵀ (eq. B.7 / 4.12).
+
+use crate::error::{Error, Result};
+use faer::{Mat, MatRef};
+
+/// The expensive, order-independent part of an identification.
+#[derive(Clone, Debug)]
+pub struct Projection {
+    gamma_k_z0: Mat<f64>,
+    v: Mat<f64>,
+    s: Vec<f64>,
+    past: usize,
+    future: usize,
+    outputs: usize,
+    regression_ranks: Vec<usize>,
+}
+
+impl Projection {
+    /// Builds the projection from Γ·K·Z0 (f·l × Ñ) by a thin SVD.
+    /// `regression_ranks` records the numerical rank of each ARX regression.
+    pub(crate) fn new(gamma_k_z0: Mat<f64>, past: usize, future: usize, outputs: usize, regression_ranks: Vec<usize>) -> Result<Self> {
+        let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
+        let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
+        let v = svd.V().to_owned();
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, regression_ranks })
+    }
+
+    /// Γ·K·Z0, block rows i = 0..f-1 of l rows each, one column per regression
+    /// sample k = 0..Ñ-1 (time p + k).
+    pub fn gamma_k_z0(&self) -> MatRef<'_, f64> {
+        self.gamma_k_z0.as_ref()
+    }
+
+    /// Singular values of Γ·K·Z0, largest first (min(f·l, Ñ) of them).
+    pub fn singular_values(&self) -> &[f64] {
+        &self.s
+    }
+
+    /// Numerical rank of each ARX regression (one for PBSIDopt, f for PBSID).
+    /// Below the number of regressors means a minimum-norm solution was used
+    /// (noise-free data make the regressor rank deficient).
+    pub fn regression_ranks(&self) -> &[usize] {
+        &self.regression_ranks
+    }
+
+    /// The time index of the first state column (= the past window p).
+    pub fn first_sample(&self) -> usize {
+        self.past
+    }
+
+    /// The largest order this projection supports: min(f·l, Ñ).
+    pub fn max_order(&self) -> usize {
+        self.s.len()
+    }
+
+    /// The order at the largest gap between consecutive singular values,
+    /// measured as the ratio σ_n / σ_{n+1} (values below ε·σ_1 count as
+    /// ε·σ_1, so exact zeros cannot produce infinite ratios).
+    pub fn largest_gap_order(&self) -> usize {
+        let s = &self.s;
+        if s.len() < 2 || s[0] <= 0.0 {
+            return 1;
+        }
+        let floor = s[0] * f64::EPSILON;
+        (0..s.len() - 1)
+            .map(|i| (i + 1, s[i].max(floor) / s[i + 1].max(floor)))
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+            .map_or(1, |(n, _)| n)
+    }
+
+    /// The state sequence X = Σ_n V_nᵀ (n × Ñ): x_{p+k} in column k, in the
+    /// basis fixed by the SVD.
+    pub fn states(&self, n: usize) -> Result<Mat<f64>> {
+        if n == 0 {
+            return Err(Error::option("--order", "the order must be at least 1"));
+        }
+        if n > self.future * self.outputs {
+            return Err(Error::OrderTooLarge { order: n, max: self.future * self.outputs, future: self.future, outputs: self.outputs });
+        }
+        if n > self.s.len() {
+            return Err(Error::option("--order", format!("order {n} exceeds the {} regression columns", self.s.len())));
+        }
+        Ok(Mat::from_fn(n, self.v.nrows(), |i, k| self.s[i] * self.v[(k, i)]))
+    }
+}

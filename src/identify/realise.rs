@@ -1,0 +1,83 @@
+//! Realisation (thesis eq. 4.11–4.12, appendix B step 5): with the states
+//! known, two least-squares problems give C, D and the innovations, then A,
+//! B, K, each regressed with exactly the chosen [`Structure`].
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::linalg::lstsq_rows;
+use crate::model::{Dependence, LpvModel, Structure};
+use faer::{Mat, MatRef};
+
+/// Appends rows for signal `s` (rows × samples, column k ↔ time `first + k`)
+/// to `rows`: mu_t ⊗ s_t when `dep` is varying (row i·dim + a holds
+/// mu^(i)_t s^(a)_t), s_t itself otherwise.
+fn push_block(rows: &mut Vec<Vec<f64>>, s: MatRef<'_, f64>, mu: &Mat<f64>, first: usize, ncols: usize, dep: Dependence) {
+    let m = if dep == Dependence::Varying { mu.nrows() } else { 1 };
+    for i in 0..m {
+        for a in 0..s.nrows() {
+            rows.push(
+                (0..ncols)
+                    .map(|k| if dep == Dependence::Varying { mu[(i, first + k)] * s[(a, k)] } else { s[(a, k)] })
+                    .collect(),
+            );
+        }
+    }
+}
+
+/// Splits the columns of θ into `count` matrices of `cols` columns each.
+fn split(theta: MatRef<'_, f64>, start: usize, count: usize, cols: usize) -> Vec<Mat<f64>> {
+    (0..count).map(|i| theta.subcols(start + i * cols, cols).to_owned()).collect()
+}
+
+/// Regresses the system matrices from a state sequence.
+///
+/// `states` is n × Ñ with column k holding x_t for t = `first` + k. The
+/// data's scheduling is used for the varying matrices (none or a single
+/// signal: mu ≡ 1, an LTI model). Step 1: y_t = C(mu_t) x_t + D(mu_t) u_t +
+/// e_t over all state columns gives C, D and ê_t. Step 2: x_{t+1} =
+/// Σ_i mu_t^(i)(A_i x_t + B_i u_t + K_i ê_t) over the columns whose successor
+/// is known. With `feedthrough = false`, D = 0.
+pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure: Structure, feedthrough: bool) -> Result<LpvModel> {
+    let (n, nt) = (states.nrows(), states.ncols());
+    let (r, l) = (data.inputs(), data.outputs());
+    if first + nt > data.samples() {
+        return Err(Error::dims("realise: state columns", format!("at most {} after sample {first}", data.samples() - first.min(data.samples())), nt));
+    }
+    if nt < 2 {
+        return Err(Error::dims("realise: state columns", "at least 2", nt));
+    }
+    let mu = if data.scheduling() <= 1 { Mat::from_fn(1, data.samples(), |_, _| 1.0) } else { data.mu().to_owned() };
+    let m = mu.nrows();
+    let structure = if m == 1 { Structure::CONSTANT } else { structure };
+    let u = data.u().subcols(first, nt);
+    let y = data.y().subcols(first, nt);
+
+    // Step 1: C and D.
+    let mut rows = Vec::new();
+    push_block(&mut rows, states, &mu, first, nt, structure.c);
+    if feedthrough {
+        push_block(&mut rows, u, &mu, first, nt, structure.d);
+    }
+    let reg = Mat::from_fn(rows.len(), nt, |i, k| rows[i][k]);
+    let cd = lstsq_rows(reg.as_ref(), y, "output equation")?.theta;
+    let e_hat = y - &cd * &reg;
+    let mc = if structure.c == Dependence::Varying { m } else { 1 };
+    let md = if structure.d == Dependence::Varying { m } else { 1 };
+    let c = split(cd.as_ref(), 0, mc, n);
+    let d = if feedthrough { split(cd.as_ref(), mc * n, md, r) } else { vec![Mat::zeros(l, r)] };
+
+    // Step 2: A, B, K.
+    let nc = nt - 1;
+    let mut rows = Vec::new();
+    push_block(&mut rows, states.subcols(0, nc), &mu, first, nc, Dependence::Varying);
+    push_block(&mut rows, u.subcols(0, nc), &mu, first, nc, structure.b);
+    push_block(&mut rows, e_hat.as_ref().subcols(0, nc), &mu, first, nc, structure.k);
+    let reg = Mat::from_fn(rows.len(), nc, |i, k| rows[i][k]);
+    let abk = lstsq_rows(reg.as_ref(), states.subcols(1, nc), "state equation")?.theta;
+    let mb = if structure.b == Dependence::Varying { m } else { 1 };
+    let mk = if structure.k == Dependence::Varying { m } else { 1 };
+    let a = split(abk.as_ref(), 0, m, n);
+    let b = split(abk.as_ref(), m * n, mb, r);
+    let k = split(abk.as_ref(), m * n + mb * r, mk, l);
+    LpvModel::new(a, b, c, d, k)
+}

@@ -1,0 +1,42 @@
+//! # lpvsid
+//!
+//! Predictor-based subspace identification of linear parameter-varying
+//! (LPV) and LTI state-space models from measured input, output and
+//! scheduling data, after J.W. van Wingerden, *Control of wind turbines with
+//! 'smart' rotors: proof of concept & LPV subspace identification* (TU
+//! Delft, 2008).
+//!
+//! The pipeline runs in one direction:
+//!
+//! ```text
+//! Dataset ──► identify::project ──► Projection ──► states(n) ──► realise ──► LpvModel
+//!                                   (Γ·K·Z0, singular values)                simulate · predict · VAF · frozen LTI · Bode
+//! ```
+//!
+//! Layout everywhere: matrices have one row per channel and one column per
+//! sample (u is r×N, y is l×N, mu is m×N).
+//!
+//! ```
+//! use lpvsid::{cases::ClosedLoopLti, identify::{identify, Method, Options, Order}, score::vaf};
+//! let exp = ClosedLoopLti::builtin().generate(2000, Some(30.0), 7)?;
+//! let mut opts = Options::new(Method::LtiPbsidOpt, 10, 10);
+//! opts.order = Order::Fixed(4);
+//! let id = identify(&exp.train, &opts)?;
+//! let y_hat = id.model.simulate(&exp.validation, None)?;
+//! let scores = vaf(exp.validation.y(), y_hat.as_ref())?;
+//! assert!(scores.iter().all(|&v| v > 95.0));
+//! # Ok::<(), lpvsid::Error>(())
+//! ```
+#![warn(missing_docs)]
+
+pub mod cases;
+pub mod data;
+mod error;
+pub mod identify;
+pub mod linalg;
+pub mod model;
+pub mod score;
+
+pub use data::Dataset;
+pub use error::{Error, Result};
+pub use model::{LpvModel, LtiModel, Structure};

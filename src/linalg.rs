@@ -1,0 +1,98 @@
+//! Small dense linear-algebra helpers on top of faer: conversions between
+//! faer matrices and arrays of rows (the JSON and slice layout), the
+//! minimum-norm least-squares solve used by every regression, and
+//! eigenvalues. Owns no algorithm of the thesis.
+
+use crate::error::{Error, Result};
+use faer::{c64, Mat, MatRef};
+
+/// Builds a matrix from an array of rows. `what` names the matrix in the
+/// error when rows are ragged or a value is not finite.
+pub fn mat_from_rows(rows: &[Vec<f64>], cols_if_empty: usize, what: &str) -> Result<Mat<f64>> {
+    let ncols = rows.first().map_or(cols_if_empty, |r| r.len());
+    for (i, r) in rows.iter().enumerate() {
+        if r.len() != ncols {
+            return Err(Error::dims(format!("{what}, row {i}"), format!("{ncols} columns"), format!("{} columns", r.len())));
+        }
+        if let Some((j, v)) = r.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::NonFinite { field: format!("{what}, row {i}"), sample: j, line: None, value: *v });
+        }
+    }
+    Ok(Mat::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
+}
+
+/// The rows of a matrix as vectors (the inverse of [`mat_from_rows`]).
+pub fn mat_to_rows(m: MatRef<'_, f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
+}
+
+/// Solution of a least-squares problem `min ‖B − Θ·A‖_F`, with the numerical
+/// rank of the regressor.
+pub struct LeastSquares {
+    /// The minimum-norm solution Θ (rows of B × rows of A).
+    pub theta: Mat<f64>,
+    /// Numerical rank of A used (singular values above
+    /// `max(rows, cols)·ε·σ_max`).
+    pub rank: usize,
+}
+
+/// Minimum-norm least squares `min ‖B − Θ·A‖_F` for a regressor A (q×N, one
+/// column per sample) and targets B (l×N), through the thin SVD of Aᵀ.
+/// Rank-deficient regressors (noise-free data make them so) get the
+/// minimum-norm solution instead of garbage; the rank used is returned.
+pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<LeastSquares> {
+    let (q, n) = (a.nrows(), a.ncols());
+    if b.ncols() != n {
+        return Err(Error::dims(format!("{what}: targets"), format!("{n} columns"), b.ncols()));
+    }
+    if q == 0 {
+        return Ok(LeastSquares { theta: Mat::zeros(b.nrows(), 0), rank: 0 });
+    }
+    let svd = a.transpose().thin_svd().map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
+    let s = svd.S().column_vector();
+    let smax = if s.nrows() > 0 { s[0] } else { 0.0 };
+    let tol = (q.max(n) as f64) * f64::EPSILON * smax;
+    let rank = (0..s.nrows()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
+    // Θᵀ = V_r S_r⁻¹ U_rᵀ Bᵀ, so Θ = B U_r S_r⁻¹ V_rᵀ.
+    let u_r = svd.U().subcols(0, rank);
+    let v_r = svd.V().subcols(0, rank);
+    let mut bu = b * u_r; // l × rank
+    for j in 0..rank {
+        let inv = 1.0 / s[j];
+        for i in 0..bu.nrows() {
+            bu[(i, j)] *= inv;
+        }
+    }
+    let theta = &bu * v_r.transpose();
+    Ok(LeastSquares { theta, rank })
+}
+
+/// Eigenvalues of a real square matrix, sorted by real part, then imaginary part.
+pub fn eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<c64>> {
+    if a.nrows() != a.ncols() {
+        return Err(Error::dims("eigenvalues", "a square matrix", format!("{}×{}", a.nrows(), a.ncols())));
+    }
+    if a.nrows() == 0 {
+        return Ok(Vec::new());
+    }
+    let mut ev = a.eigenvalues().map_err(|_| Error::Numerical("eigenvalue decomposition".into()))?;
+    ev.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
+    Ok(ev)
+}
+
+/// Singular values of a matrix, largest first.
+pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
+    if a.nrows() == 0 || a.ncols() == 0 {
+        return Ok(Vec::new());
+    }
+    a.singular_values().map_err(|_| Error::Numerical("singular value decomposition".into()))
+}
+
+/// Numerical rank of a matrix with the usual relative tolerance
+/// `max(rows, cols)·ε·σ_max`.
+pub fn rank(a: MatRef<'_, f64>) -> Result<usize> {
+    let s = singular_values(a)?;
+    let smax = s.first().copied().unwrap_or(0.0);
+    let tol = (a.nrows().max(a.ncols()) as f64) * f64::EPSILON * smax;
+    Ok(s.iter().filter(|&&v| v > tol && v > 0.0).count())
+}

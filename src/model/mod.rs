@@ -1,0 +1,211 @@
+//! The identified model: [`LpvModel`] (m local models and a [`Structure`]
+//! saying which of B, C, D, K vary with the scheduling), its JSON schema
+//! `lpvsid-model-1`, noise-free simulation, one-step-ahead prediction, the
+//! frozen-scheduling LTI model, eigenvalues and frequency responses.
+//!
+//! Model (thesis eq. 3.1 / 4.1 in innovation form):
+//!
+//! ```text
+//! x_{k+1} = Σ_i mu_k^(i) (A_i x_k + B_i u_k + K_i e_k)
+//! y_k     = Σ_i mu_k^(i) (C_i x_k + D_i u_k) + e_k
+//! ```
+//!
+//! A matrix that does not vary is stored once and taken outside the sum.
+//! With m = 1 the model is LTI and the scheduling is taken as mu ≡ 1.
+
+mod json;
+mod lti;
+mod simulate;
+
+pub use lti::LtiModel;
+
+use crate::error::{Error, Result};
+use faer::{c64, Mat};
+use serde::{Deserialize, Serialize};
+
+/// Whether a matrix of the model depends on the scheduling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dependence {
+    /// One matrix, outside the scheduling sum.
+    Constant,
+    /// m local matrices, combined with the scheduling.
+    Varying,
+}
+
+/// Which of B, C, D, K vary with the scheduling (A always does when m > 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Structure {
+    /// Input matrix B.
+    pub b: Dependence,
+    /// Output matrix C.
+    pub c: Dependence,
+    /// Feed-through D.
+    pub d: Dependence,
+    /// Innovation gain K.
+    pub k: Dependence,
+}
+
+impl Structure {
+    /// Every matrix but A constant (what an LTI model has, m = 1).
+    pub const CONSTANT: Structure =
+        Structure { b: Dependence::Constant, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Constant };
+    /// The chapter-4 default (eq. 4.1): A, B, K parameter-varying, C, D constant.
+    pub const CHAPTER4: Structure =
+        Structure { b: Dependence::Varying, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Varying };
+}
+
+/// An LPV (or, with m = 1, LTI) state-space model in innovation form.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LpvModel {
+    a: Vec<Mat<f64>>,
+    b: Vec<Mat<f64>>,
+    c: Vec<Mat<f64>>,
+    d: Vec<Mat<f64>>,
+    k: Vec<Mat<f64>>,
+    /// Sample time in seconds, if known.
+    pub sample_time: Option<f64>,
+    /// The identification options that produced the model (free-form JSON).
+    pub method: serde_json::Value,
+    /// The singular values the order was chosen from (empty for a model
+    /// that was not identified).
+    pub singular_values: Vec<f64>,
+}
+
+fn check_list(name: &str, list: &[Mat<f64>], m: usize, rows: usize, cols: usize) -> Result<()> {
+    if list.len() != 1 && list.len() != m {
+        return Err(Error::ModelFormat(format!("{name}: a list of 1 (constant) or m = {m} (varying) matrices, found {}", list.len())));
+    }
+    for (i, x) in list.iter().enumerate() {
+        if x.nrows() != rows || x.ncols() != cols {
+            return Err(Error::ModelFormat(format!("{name}[{i}] is {}×{}, expected {rows}×{cols}", x.nrows(), x.ncols())));
+        }
+        for r in 0..rows {
+            for c in 0..cols {
+                if !x[(r, c)].is_finite() {
+                    return Err(Error::ModelFormat(format!("{name}[{i}] has a non-finite entry at ({r}, {c})")));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+impl LpvModel {
+    /// A model from its local matrices. `a` holds m matrices n×n; each of
+    /// `b` (n×r), `c` (l×n), `d` (l×r), `k` (n×l) holds 1 (constant) or m
+    /// (varying) matrices. Shapes and finiteness are checked.
+    pub fn new(a: Vec<Mat<f64>>, b: Vec<Mat<f64>>, c: Vec<Mat<f64>>, d: Vec<Mat<f64>>, k: Vec<Mat<f64>>) -> Result<Self> {
+        let m = a.len();
+        if m == 0 {
+            return Err(Error::ModelFormat("A: at least one matrix is needed".into()));
+        }
+        let n = a[0].nrows();
+        let r = b.first().map_or(0, |x| x.ncols());
+        let l = c.first().map_or(0, |x| x.nrows());
+        if l == 0 {
+            return Err(Error::ModelFormat("C: the model needs at least one output".into()));
+        }
+        if a.iter().any(|x| x.nrows() != n || x.ncols() != n) {
+            return Err(Error::ModelFormat(format!("A: every matrix must be {n}×{n}")));
+        }
+        check_list("A", &a, m, n, n)?;
+        check_list("B", &b, m, n, r)?;
+        check_list("C", &c, m, l, n)?;
+        check_list("D", &d, m, l, r)?;
+        check_list("K", &k, m, n, l)?;
+        Ok(LpvModel { a, b, c, d, k, sample_time: None, method: serde_json::Value::Null, singular_values: Vec::new() })
+    }
+
+    /// An LTI model (m = 1).
+    pub fn lti(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>, d: Mat<f64>, k: Mat<f64>) -> Result<Self> {
+        LpvModel::new(vec![a], vec![b], vec![c], vec![d], vec![k])
+    }
+
+    /// State dimension n.
+    pub fn order(&self) -> usize {
+        self.a[0].nrows()
+    }
+    /// Number of inputs r.
+    pub fn inputs(&self) -> usize {
+        self.b[0].ncols()
+    }
+    /// Number of outputs l.
+    pub fn outputs(&self) -> usize {
+        self.c[0].nrows()
+    }
+    /// Number of scheduling signals m (1: LTI).
+    pub fn scheduling(&self) -> usize {
+        self.a.len()
+    }
+    /// Local state matrices A_1..A_m.
+    pub fn a(&self) -> &[Mat<f64>] {
+        &self.a
+    }
+    /// Input matrices (1 if constant, m if varying).
+    pub fn b(&self) -> &[Mat<f64>] {
+        &self.b
+    }
+    /// Output matrices (1 if constant, m if varying).
+    pub fn c(&self) -> &[Mat<f64>] {
+        &self.c
+    }
+    /// Feed-through matrices (1 if constant, m if varying).
+    pub fn d(&self) -> &[Mat<f64>] {
+        &self.d
+    }
+    /// Innovation gains (1 if constant, m if varying).
+    pub fn k(&self) -> &[Mat<f64>] {
+        &self.k
+    }
+
+    /// Which matrices vary with the scheduling. With m = 1 every matrix is
+    /// constant.
+    pub fn structure(&self) -> Structure {
+        let dep = |list: &[Mat<f64>]| if list.len() > 1 { Dependence::Varying } else { Dependence::Constant };
+        Structure { b: dep(&self.b), c: dep(&self.c), d: dep(&self.d), k: dep(&self.k) }
+    }
+
+    /// The LTI model obtained by freezing the scheduling at `mu` (length m):
+    /// A(mu) = Σ_i mu^(i) A_i, and likewise for the varying matrices.
+    pub fn frozen(&self, mu: &[f64]) -> Result<LtiModel> {
+        let mu = self.scheduling_point(mu)?;
+        Ok(LtiModel {
+            a: combine(&self.a, &mu),
+            b: combine(&self.b, &mu),
+            c: combine(&self.c, &mu),
+            d: combine(&self.d, &mu),
+            k: combine(&self.k, &mu),
+        })
+    }
+
+    /// Eigenvalues of each local matrix A_i.
+    pub fn local_eigenvalues(&self) -> Result<Vec<Vec<c64>>> {
+        self.a.iter().map(|a| crate::linalg::eigenvalues(a.as_ref())).collect()
+    }
+
+    fn scheduling_point(&self, mu: &[f64]) -> Result<Vec<f64>> {
+        if self.scheduling() == 1 && mu.is_empty() {
+            return Ok(vec![1.0]);
+        }
+        if mu.len() != self.scheduling() {
+            return Err(Error::dims("frozen scheduling point", format!("{} values", self.scheduling()), mu.len()));
+        }
+        if let Some(v) = mu.iter().find(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { field: "frozen scheduling point".into(), sample: 0, line: None, value: *v });
+        }
+        Ok(mu.to_vec())
+    }
+}
+
+/// Σ_i mu^(i) M_i for a varying list, the matrix itself for a constant one.
+pub(crate) fn combine(list: &[Mat<f64>], mu: &[f64]) -> Mat<f64> {
+    if list.len() == 1 {
+        return list[0].clone();
+    }
+    let mut out = Mat::zeros(list[0].nrows(), list[0].ncols());
+    for (m, &w) in list.iter().zip(mu) {
+        out += faer::Scale(w) * m;
+    }
+    out
+}

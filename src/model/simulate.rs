@@ -1,0 +1,135 @@
+//! Time-domain evaluation of an [`LpvModel`]: noise-free simulation,
+//! simulation with a given innovation sequence (how data are generated), and
+//! one-step-ahead prediction through the innovation form.
+
+use super::{combine, LpvModel};
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use faer::{Mat, MatRef};
+
+/// y = M x (+ into `out`), plain loops: these are tiny matrices in a hot loop.
+#[inline]
+fn gemv_acc(m: &Mat<f64>, x: &[f64], out: &mut [f64]) {
+    for j in 0..m.ncols() {
+        let xj = x[j];
+        if xj != 0.0 {
+            for i in 0..m.nrows() {
+                out[i] += m[(i, j)] * xj;
+            }
+        }
+    }
+}
+
+impl LpvModel {
+    fn check_signals(&self, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, what: &str) -> Result<()> {
+        if u.nrows() != self.inputs() {
+            return Err(Error::dims(format!("{what}: inputs"), format!("{} (as the model)", self.inputs()), u.nrows()));
+        }
+        if self.scheduling() > 1 && mu.nrows() != self.scheduling() {
+            return Err(Error::dims(format!("{what}: scheduling signals"), format!("{} (as the model)", self.scheduling()), mu.nrows()));
+        }
+        if self.scheduling() > 1 && mu.ncols() != u.ncols() {
+            return Err(Error::dims(format!("{what}: scheduling samples"), u.ncols(), mu.ncols()));
+        }
+        Ok(())
+    }
+
+    /// The core recursion. `e` (l×N) is the innovation (None: zero);
+    /// `y_meas` switches to prediction: e_k = y_k − ŷ_k. Returns (outputs, states
+    /// x_0..x_{N-1}).
+    fn run(&self, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, e: Option<MatRef<'_, f64>>, y_meas: Option<MatRef<'_, f64>>, x0: Option<&[f64]>) -> Result<(Mat<f64>, Mat<f64>)> {
+        let (n, l, nsamp) = (self.order(), self.outputs(), u.ncols());
+        let mut x = match x0 {
+            Some(x0) if x0.len() != n => return Err(Error::dims("initial state", n, x0.len())),
+            Some(x0) => x0.to_vec(),
+            None => vec![0.0; n],
+        };
+        let lti = self.scheduling() == 1;
+        // The matrices at the current scheduling point; LTI models fill it once.
+        let mut cur = self.frozen(&vec![1.0; self.scheduling()])?;
+        let mut y = Mat::zeros(l, nsamp);
+        let mut states = Mat::zeros(n, nsamp);
+        let (mut xn, mut yk, mut ek) = (vec![0.0; n], vec![0.0; l], vec![0.0; l]);
+        let mut uk = vec![0.0; u.nrows()];
+        let mut muk = vec![1.0; self.scheduling()];
+        for k in 0..nsamp {
+            for i in 0..uk.len() {
+                uk[i] = u[(i, k)];
+            }
+            if !lti {
+                for i in 0..muk.len() {
+                    muk[i] = mu[(i, k)];
+                }
+            }
+            if !lti {
+                cur.a = combine(&self.a, &muk);
+                cur.b = combine(&self.b, &muk);
+                cur.c = combine(&self.c, &muk);
+                cur.d = combine(&self.d, &muk);
+                cur.k = combine(&self.k, &muk);
+            }
+            let (a, b, c, d, kk) = (&cur.a, &cur.b, &cur.c, &cur.d, &cur.k);
+            yk.iter_mut().for_each(|v| *v = 0.0);
+            gemv_acc(c, &x, &mut yk);
+            gemv_acc(d, &uk, &mut yk);
+            match (e, y_meas) {
+                (_, Some(ym)) => {
+                    for i in 0..l {
+                        ek[i] = ym[(i, k)] - yk[i];
+                    }
+                }
+                (Some(e), None) => {
+                    for i in 0..l {
+                        ek[i] = e[(i, k)];
+                        yk[i] += ek[i];
+                    }
+                }
+                (None, None) => ek.iter_mut().for_each(|v| *v = 0.0),
+            }
+            for i in 0..l {
+                y[(i, k)] = yk[i];
+            }
+            for i in 0..n {
+                states[(i, k)] = x[i];
+            }
+            xn.iter_mut().for_each(|v| *v = 0.0);
+            gemv_acc(a, &x, &mut xn);
+            gemv_acc(b, &uk, &mut xn);
+            gemv_acc(kk, &ek, &mut xn);
+            std::mem::swap(&mut x, &mut xn);
+            if x.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Numerical(format!("simulation diverged at sample {k}: the model is unstable on these data")));
+            }
+        }
+        Ok((y, states))
+    }
+
+    /// Noise-free simulation ŷ from the inputs and scheduling of `data`
+    /// (its outputs are not used), from x0 (zero if `None`). For m = 1 the
+    /// scheduling is ignored.
+    pub fn simulate(&self, data: &Dataset, x0: Option<&[f64]>) -> Result<Mat<f64>> {
+        self.check_signals(data.u(), data.mu(), "simulate")?;
+        Ok(self.run(data.u(), data.mu(), None, None, x0)?.0)
+    }
+
+    /// Simulation driven by a given innovation sequence `e` (l×N): the way
+    /// identification data are generated. Returns (y, x).
+    pub fn simulate_with_noise(&self, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, e: MatRef<'_, f64>, x0: Option<&[f64]>) -> Result<(Mat<f64>, Mat<f64>)> {
+        self.check_signals(u, mu, "simulate")?;
+        if e.nrows() != self.outputs() || e.ncols() != u.ncols() {
+            return Err(Error::dims("innovation sequence", format!("{}×{}", self.outputs(), u.ncols()), format!("{}×{}", e.nrows(), e.ncols())));
+        }
+        self.run(u, mu, Some(e), None, x0)
+    }
+
+    /// One-step-ahead prediction through the innovation form:
+    /// ŷ_k = C(mu_k) x̂_k + D(mu_k) u_k,
+    /// x̂_{k+1} = Σ_i mu_k^(i) (A_i x̂_k + B_i u_k + K_i (y_k − ŷ_k)).
+    pub fn predict(&self, data: &Dataset, x0: Option<&[f64]>) -> Result<Mat<f64>> {
+        self.check_signals(data.u(), data.mu(), "predict")?;
+        if data.outputs() != self.outputs() {
+            return Err(Error::dims("predict: outputs", self.outputs(), data.outputs()));
+        }
+        Ok(self.run(data.u(), data.mu(), None, Some(data.y()), x0)?.0)
+    }
+}
