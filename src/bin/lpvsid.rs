@@ -116,6 +116,10 @@ struct DemoArgs {
     /// Samples per data set.
     #[arg(long, default_value_t = 5000)]
     samples: usize,
+    /// Also write the 20 dB data set (train.csv, validation.csv) and the true
+    /// model (true-model.json) into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 fn parse_method(s: &str) -> std::result::Result<Method, String> {
@@ -217,6 +221,12 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
     println!("{:<15} {:>8} {:>6} {:>6} {:>13} {:>9} {:>9} {:>9}", "method", "SNR", "p=f", "order", "max|Δλ|/|λ|", "VAF y1", "VAF y2", "time");
     for snr in [None, Some(20.0)] {
         let exp = case.generate(a.samples, snr, a.seed)?;
+        if let (Some(dir), Some(_)) = (&a.out, snr) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
+            exp.train.write_csv(&dir.join("train.csv"))?;
+            exp.validation.write_csv(&dir.join("validation.csv"))?;
+            exp.truth.save(&dir.join("true-model.json"))?;
+        }
         for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
             let t0 = Instant::now();
             let opts = Options::new(method, 10, 10);
@@ -235,6 +245,9 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
         }
     }
     println!("\norder chosen by the largest gap in the singular values of Γ·K·Z0; eigenvalue errors after best pairing");
+    if let Some(dir) = &a.out {
+        println!("20 dB data and the true model written to {}", dir.display());
+    }
     Ok(())
 }
 
@@ -260,9 +273,16 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { ExitCode::from(2) } else { ExitCode::SUCCESS };
             }
+            // clap spreads one problem over several lines (the problem, the
+            // arguments concerned, a usage line, a hint): join the first part.
             let text = e.to_string();
-            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
-            eprintln!("lpvsid: {}", line.trim_start_matches("error: "));
+            let problem: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("lpvsid: {}", problem.join(" ").trim_start_matches("error: "));
             return ExitCode::from(2);
         }
     };

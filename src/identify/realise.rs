@@ -60,7 +60,14 @@ pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure:
     }
     let reg = Mat::from_fn(rows.len(), nt, |i, k| rows[i][k]);
     let cd = lstsq_rows(reg.as_ref(), y, "output equation")?.theta;
-    let e_hat = y - &cd * &reg;
+    let mut e_hat = y - &cd * &reg;
+    // Noise-free data leave a residual at rounding level; regressing on it
+    // would turn rounding noise into an arbitrary K. Below 1e-10 of the
+    // output (far under any measurement noise, far over f64 rounding of an
+    // exact fit) the innovation is taken as zero, and K comes out zero.
+    if e_hat.norm_l2() <= 1e-10 * y.norm_l2() {
+        e_hat.fill(0.0);
+    }
     let mc = if structure.c == Dependence::Varying { m } else { 1 };
     let md = if structure.d == Dependence::Varying { m } else { 1 };
     let c = split(cd.as_ref(), 0, mc, n);

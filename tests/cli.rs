@@ -1,0 +1,98 @@
+//! The `lpvsid` binary: the workflow identify → validate → simulate, and
+//! exit code 2 with a single stderr line for every bad input.
+
+mod common;
+
+use common::temp_file;
+use lpvsid::cases::ClosedLoopLti;
+use lpvsid::data::CsvColumns;
+use lpvsid::{Dataset, LpvModel};
+use std::process::{Command, Output};
+
+fn lpvsid(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().expect("the binary runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn identify_validate_simulate_workflow() {
+    let exp = ClosedLoopLti::builtin().generate(3000, Some(30.0), 21).unwrap();
+    let train = temp_file("cli-train.csv", "");
+    let val = temp_file("cli-val.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    exp.validation.write_csv(&val).unwrap();
+    let model = temp_file("cli-model.json", "");
+    let out = lpvsid(&["identify", "--data", train.to_str().unwrap(), "--method", "lti-pbsid-opt", "--past", "10", "--future", "10", "--out", model.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("singular values:") && stdout.contains("order: 4 (largest gap)"), "{stdout}");
+
+    let out = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", val.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
+    let vafs: Vec<f64> = v["vaf"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(vafs.len(), 2);
+    assert!(vafs.iter().all(|&x| x > 99.0), "{vafs:?}");
+
+    let sim = temp_file("cli-sim.csv", "");
+    let out = lpvsid(&["simulate", "--model", model.to_str().unwrap(), "--data", val.to_str().unwrap(), "--out", sim.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let simulated = Dataset::read_csv(&sim, &CsvColumns::default()).unwrap().data;
+    let m = LpvModel::load(&model).unwrap();
+    let direct = m.simulate(&exp.validation, None).unwrap();
+    assert_eq!(simulated.y(), direct.as_ref(), "the CLI writes exactly what the library simulates");
+
+    // A file with inputs only simulates too.
+    let inputs_only = temp_file("cli-inputs.csv", "u1,u2\n1,0\n0,1\n0.5,0.5\n");
+    let out = lpvsid(&["simulate", "--model", model.to_str().unwrap(), "--data", inputs_only.to_str().unwrap(), "--out", sim.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+}
+
+/// Each bad input: exit code 2, exactly one line on stderr naming the
+/// problem, and no panic.
+#[test]
+fn bad_input_exits_2_with_one_line() {
+    let good = ClosedLoopLti::builtin().generate(300, Some(20.0), 1).unwrap();
+    let train = temp_file("cli-good.csv", "");
+    good.train.write_csv(&train).unwrap();
+    let t = train.to_str().unwrap();
+    let ragged = temp_file("cli-ragged.csv", "u1,u2,y1,y2\n1,2,3,4\n1,2,3\n");
+    let nan = temp_file("cli-nan.csv", "u1,u2,y1,y2\n1,2,3,4\n1,2,NaN,4\n");
+    let garbage = temp_file("cli-garbage.json", "{\"format\": \"lpvsid-model-1\"}");
+    let out = temp_file("cli-out.json", "");
+    let o = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["identify", "--data", "/nonexistent.csv", "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "/nonexistent.csv"),
+        (vec!["identify", "--data", t, "--method", "moesp", "--past", "5", "--future", "5", "--out", o], "unknown method 'moesp'"),
+        (vec!["identify", "--data", ragged.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "line 3"),
+        (vec!["identify", "--data", nan.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "y1"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "100", "--future", "100", "--out", o], "too few samples"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "5", "--future", "2", "--order", "9", "--out", o], "order 9"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid-opt", "--past", "3", "--future", "5", "--out", o], "--future"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "5", "--future", "5", "--inputs", "u7", "--out", o], "u7"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--future", "5", "--out", o], "--past"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "-3", "--future", "5", "--out", o], "'-3'"),
+        (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "abc", "--future", "5", "--out", o], "--past"),
+        (vec!["validate", "--model", garbage.to_str().unwrap(), "--data", t], "model"),
+        (vec!["frobnicate"], "frobnicate"),
+    ];
+    for (args, needle) in cases {
+        let out = lpvsid(&args);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: one line expected, got {err:?}");
+        assert!(err.contains(needle), "{args:?}: '{needle}' not in {err:?}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn demo_prints_its_table() {
+    let out = lpvsid(&["demo", "--samples", "2000"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    assert!(s.contains("lti-pbsid-opt") && s.contains("lti-pbsid ") && s.contains("VAF y1"), "{s}");
+}

@@ -1,0 +1,32 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use faer::Mat;
+use lpvsid::cases::{stream, white_noise, ClosedLoopLti};
+use lpvsid::{Dataset, LpvModel};
+
+/// Open-loop data of the built-in 4-state plant: white input, no noise.
+pub fn open_loop_noise_free(samples: usize, seed: u64) -> (LpvModel, Dataset) {
+    let plant = ClosedLoopLti::builtin().plant;
+    let mut rng = stream(seed, 7);
+    let u = white_noise(&mut rng, plant.inputs(), samples);
+    let e = Mat::zeros(plant.outputs(), samples);
+    let (y, _) = plant.simulate_with_noise(u.as_ref(), Mat::zeros(0, samples).as_ref(), e.as_ref(), None).unwrap();
+    (plant, Dataset::new(u, y, None).unwrap())
+}
+
+/// The largest relative eigenvalue error of `model` against `truth`.
+pub fn max_eig_error(model: &LpvModel, truth: &LpvModel) -> f64 {
+    let est = model.local_eigenvalues().unwrap().remove(0);
+    let tru = truth.local_eigenvalues().unwrap().remove(0);
+    lpvsid::score::eigenvalue_errors(&est, &tru).unwrap().into_iter().fold(0.0, f64::max)
+}
+
+/// Writes `text` to a fresh temporary file and returns its path.
+pub fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lpvsid-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}

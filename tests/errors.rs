@@ -1,0 +1,146 @@
+//! Every bad input listed in the data specification gets its own error
+//! variant naming the row, column or option.
+
+mod common;
+
+use common::temp_file;
+use lpvsid::data::CsvColumns;
+use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::{Dataset, Error};
+
+fn parse(text: &str, cols: &CsvColumns) -> lpvsid::Result<Dataset> {
+    Dataset::parse_csv(text.as_bytes(), "train.csv", cols).map(|l| l.data)
+}
+
+#[test]
+fn non_finite_value_names_column_and_line() {
+    let err = parse("u1,y1\n1,2\n3,NaN\n", &CsvColumns::default()).unwrap_err();
+    match &err {
+        Error::NonFinite { field, sample, line, .. } => assert_eq!((field.as_str(), *sample, *line), ("y1", 1, Some(3))),
+        other => panic!("wrong error {other:?}"),
+    }
+    assert!(err.to_string().contains("y1") && err.to_string().contains("line 3"), "{err}");
+    let err = parse("u1,y1\n1,inf\n", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { .. }), "{err:?}");
+    // From slices too.
+    let err = Dataset::from_rows(&[vec![1.0, f64::INFINITY]], &[vec![0.0, 0.0]], &[]).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { sample: 1, .. }), "{err:?}");
+}
+
+#[test]
+fn not_a_number_names_the_text() {
+    let err = parse("u1,y1\n1,2\n3,abc\n", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(&err, Error::NotANumber { line: 3, column, value, .. } if column == "y1" && value == "abc"), "{err:?}");
+}
+
+#[test]
+fn ragged_row_names_the_line() {
+    let err = parse("u1,y1\n1,2\n3\n4,5\n", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(err, Error::RaggedRow { line: 3, expected: 2, found: 1, .. }), "{err:?}");
+}
+
+#[test]
+fn missing_and_duplicate_columns() {
+    let cols = CsvColumns { inputs: Some(vec!["u9".into()]), ..Default::default() };
+    let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
+    assert!(matches!(&err, Error::MissingColumn { name, option, .. } if name == "u9" && option == "--inputs"), "{err:?}");
+    assert!(err.to_string().contains("u1, y1"), "the error lists what is there: {err}");
+
+    let err = parse("u1,y1,u1\n1,2,3\n", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(&err, Error::DuplicateColumn { name, .. } if name == "u1"), "{err:?}");
+
+    let cols = CsvColumns { inputs: Some(vec!["u1".into(), "u1".into()]), ..Default::default() };
+    let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
+    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place == "--inputs"), "{err:?}");
+
+    let cols = CsvColumns { inputs: Some(vec!["y1".into()]), ..Default::default() };
+    let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
+    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place.contains("--inputs") && place.contains("--outputs")), "{err:?}");
+
+    let err = parse("u1,u2\n1,2\n", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(err, Error::NoOutputs), "{err:?}");
+}
+
+#[test]
+fn default_columns_in_numeric_order_and_others_ignored() {
+    let load = Dataset::parse_csv("y2,u10,label,u2,y1,mu1,t\n1,2,a,3,4,1,0\n5,6,b,7,8,1,0.5\n".as_bytes(), "x.csv", &CsvColumns::default()).unwrap();
+    let d = &load.data;
+    assert_eq!(d.input_names(), ["u2", "u10"]);
+    assert_eq!(d.output_names(), ["y1", "y2"]);
+    assert_eq!(d.scheduling_names(), ["mu1"]);
+    assert_eq!(load.ignored, ["label"]);
+    assert_eq!((d.u()[(0, 1)], d.u()[(1, 1)], d.y()[(0, 0)], d.y()[(1, 0)]), (7.0, 6.0, 4.0, 1.0));
+    assert_eq!(d.sample_time(), Some(0.5));
+    let err = Dataset::parse_csv("t,u1,y1\n0,1,2\n1,1,2\n3,1,2\n".as_bytes(), "x.csv", &CsvColumns::default()).unwrap_err();
+    assert!(matches!(err, Error::NonUniformTime { line: 4, .. }), "{err:?}");
+}
+
+#[test]
+fn csv_write_read_is_bit_identical() {
+    let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(200, Some(20.0), 3).unwrap();
+    let path = temp_file("round.csv", "");
+    exp.train.write_csv(&path).unwrap();
+    let back = Dataset::read_csv(&path, &CsvColumns::default()).unwrap().data;
+    assert_eq!(back.u(), exp.train.u());
+    assert_eq!(back.y(), exp.train.y());
+}
+
+#[test]
+fn too_few_samples_states_the_minimum() {
+    let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(40, None, 1).unwrap();
+    let err = identify(&exp.train, &Options::new(Method::LtiPbsidOpt, 10, 10)).unwrap_err();
+    // The ARX regression has p(r+l) + r = 42 regressors: N ≥ 42 + p + f − 1 = 61.
+    match &err {
+        Error::TooFewSamples { samples: 40, past: 10, future: 10, minimum, .. } => assert_eq!(*minimum, 61),
+        other => panic!("wrong error {other:?}"),
+    }
+    assert!(err.to_string().contains("at least 61"), "{err}");
+    // Exactly the minimum works.
+    let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(61, Some(20.0), 1).unwrap();
+    let mut o = Options::new(Method::LtiPbsidOpt, 10, 10);
+    o.order = Order::Fixed(2);
+    identify(&exp.train, &o).unwrap();
+}
+
+#[test]
+fn scheduling_not_affine_and_rank_deficient() {
+    let ones = vec![1.0; 6];
+    let d = Dataset::from_rows(&[vec![0.0; 6]], &[vec![0.0; 6]], &[vec![1.0, 1.0, 0.5, 1.0, 1.0, 1.0], vec![0.1; 6]]).unwrap();
+    assert!(matches!(d.check_affine(), Err(Error::SchedulingNotAffine { sample: 2, value, .. }) if value == 0.5));
+    let rho = vec![0.3, -0.2, 0.5, 0.1, 0.9, -0.4];
+    let twice: Vec<f64> = rho.iter().map(|v| 2.0 * v).collect();
+    let d = Dataset::from_rows(&[vec![0.0; 6]], &[vec![0.0; 6]], &[ones.clone(), rho.clone(), twice]).unwrap();
+    d.check_affine().unwrap();
+    assert!(matches!(d.check_scheduling_rank(0, 5), Err(Error::SchedulingRankDeficient { rank: 2, m: 3, .. })));
+    let d = Dataset::from_rows(&[vec![0.0; 6]], &[vec![0.0; 6]], &[ones, rho]).unwrap();
+    d.check_scheduling_rank(0, 5).unwrap();
+    // Constant over the range checked: rank 1 < 2.
+    assert!(matches!(d.check_scheduling_rank(2, 2), Err(Error::SchedulingRankDeficient { rank: 1, m: 2, .. })));
+}
+
+#[test]
+fn unknown_method_order_too_large_and_bad_windows() {
+    let err = "lti-n4sid".parse::<Method>().unwrap_err();
+    assert!(matches!(&err, Error::UnknownMethod(s) if s == "lti-n4sid"));
+    assert!(err.to_string().contains("lti-pbsid-opt"), "lists the valid names: {err}");
+
+    let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(500, Some(20.0), 1).unwrap();
+    let mut o = Options::new(Method::LtiPbsid, 5, 3);
+    o.order = Order::Fixed(7);
+    assert!(matches!(identify(&exp.train, &o), Err(Error::OrderTooLarge { order: 7, max: 6, .. })));
+    o.order = Order::Fixed(0);
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { .. })));
+    let o = Options::new(Method::LtiPbsidOpt, 4, 6);
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { option, .. }) if option == "--future"));
+    let o = Options::new(Method::LtiPbsid, 0, 3);
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { option, .. }) if option == "--past"));
+}
+
+#[test]
+fn inputs_are_not_modified() {
+    let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(800, Some(20.0), 2).unwrap();
+    let before = exp.train.clone();
+    let _ = identify(&exp.train, &Options::new(Method::LtiPbsid, 6, 6)).unwrap();
+    assert_eq!(before.u(), exp.train.u());
+    assert_eq!(before.y(), exp.train.y());
+}
