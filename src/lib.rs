@@ -40,3 +40,9 @@ pub mod score;
 pub use data::Dataset;
 pub use error::{Error, Result};
 pub use model::{LpvModel, LtiModel, Structure};
+
+/// The README's code examples, compiled and run as doctests so the README
+/// cannot drift from the API.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
