@@ -179,6 +179,29 @@ pub enum Error {
         /// Number of outputs l.
         outputs: usize,
     },
+    /// The problem would need more memory than allowed (estimated before
+    /// any work is done).
+    #[error("{what} needs about {} of memory, more than the limit of {}: {hint}", human_bytes(*bytes), human_bytes(*limit))]
+    TooBig {
+        /// What would be built.
+        what: String,
+        /// Estimated peak bytes.
+        bytes: u64,
+        /// The limit in force.
+        limit: u64,
+        /// What to do instead.
+        hint: String,
+    },
+    /// A model structure that appendix C's table does not allow.
+    #[error("structure {structure} is not one of appendix C's model structures ({allowed}): {why}")]
+    UnsupportedStructure {
+        /// The structure asked for.
+        structure: String,
+        /// The structures allowed.
+        allowed: String,
+        /// Why this one is not.
+        why: String,
+    },
     /// A model file does not follow the `lpvsid-model-1` schema.
     #[error("model: {0}")]
     ModelFormat(String),
@@ -203,4 +226,16 @@ impl Error {
             found: found.to_string(),
         }
     }
+}
+
+/// Bytes in binary units for messages ("1.5 GiB").
+pub(crate) fn human_bytes(b: u64) -> String {
+    let units = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    let mut v = b as f64;
+    let mut i = 0;
+    while v >= 1024.0 && i + 1 < units.len() {
+        v /= 1024.0;
+        i += 1;
+    }
+    if i == 0 { format!("{b} B") } else { format!("{v:.1} {}", units[i]) }
 }

@@ -33,9 +33,11 @@ pub mod cases;
 pub mod data;
 mod error;
 pub mod identify;
+pub mod kernel;
 pub mod linalg;
 pub mod model;
 pub mod score;
+pub mod solve;
 
 pub use data::Dataset;
 pub use error::{Error, Result};

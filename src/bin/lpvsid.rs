@@ -4,7 +4,9 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::ClosedLoopLti;
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{self, Method, Options, Order};
+use lpvsid::identify::{self, Form, Method, Options, Order};
+use lpvsid::solve::Regularisation;
+use lpvsid::Structure;
 use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::{Dataset, Error, LpvModel, Result};
 use std::path::{Path, PathBuf};
@@ -56,9 +58,25 @@ struct IdentifyArgs {
     /// Identification data (CSV with a header row).
     #[arg(long)]
     data: PathBuf,
-    /// Method: lti-pbsid or lti-pbsid-opt.
+    /// Method: lti-pbsid, lti-pbsid-opt, lpv-pbsid or lpv-pbsid-opt.
     #[arg(long, value_parser = parse_method)]
     method: Method,
+    /// LPV methods: kernel (default) or primal.
+    #[arg(long, value_parser = parse_form)]
+    form: Option<Form>,
+    /// LPV methods: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
+    #[arg(long = "reg", value_parser = parse_reg, default_value = "none")]
+    regularisation: Regularisation,
+    /// LPV methods: which of B, C, D, K vary, e.g. B=pv,C=const,D=const,K=pv
+    /// (keys not given keep the chapter-4 default: B, K pv; C, D const).
+    #[arg(long)]
+    structure: Option<String>,
+    /// LPV methods: bilinear identification, scheduling mu = [1; u] from the inputs.
+    #[arg(long)]
+    bilinear: bool,
+    /// Refuse problems estimated to need more memory than this many GiB.
+    #[arg(long, default_value_t = 8.0)]
+    memory_limit_gib: f64,
     /// Past window p.
     #[arg(long)]
     past: usize,
@@ -126,6 +144,14 @@ fn parse_method(s: &str) -> std::result::Result<Method, String> {
     s.parse::<Method>().map_err(|e| e.to_string())
 }
 
+fn parse_form(s: &str) -> std::result::Result<Form, String> {
+    s.parse::<Form>().map_err(|e| e.to_string())
+}
+
+fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
+    s.parse::<Regularisation>().map_err(|e| e.to_string())
+}
+
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
     let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns)?;
     if !ignored.is_empty() {
@@ -153,21 +179,47 @@ fn fmt_list(v: &[f64]) -> String {
 
 fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     let mut columns = a.columns.to_columns();
-    if columns.scheduling.is_none() {
-        columns.scheduling = Some(vec![]); // LTI methods use no scheduling
+    if columns.scheduling.is_none() && (!a.method.is_lpv() || a.bilinear) {
+        columns.scheduling = Some(vec![]); // these methods use no scheduling columns
+    }
+    if !a.method.is_lpv() && a.form.is_some() {
+        return Err(Error::InvalidOption { option: "--form".into(), message: format!("applies to the LPV methods; {} is the plain least-squares LTI method", a.method) });
+    }
+    if !(a.memory_limit_gib.is_finite() && a.memory_limit_gib > 0.0) {
+        return Err(Error::InvalidOption { option: "--memory-limit-gib".into(), message: format!("must be positive, got {}", a.memory_limit_gib) });
     }
     let data = load(&a.data, columns)?;
+    let structure = a.structure.as_deref().map(|s| Structure::parse(s, if a.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })).transpose()?;
     let opts = Options {
-        method: a.method,
-        past: a.past,
-        future: a.future,
         order: a.order.map_or(Order::LargestGap, Order::Fixed),
         feedthrough: !a.no_feedthrough,
+        structure,
+        form: a.form.unwrap_or(Form::Kernel),
+        regularisation: a.regularisation,
+        bilinear: a.bilinear,
+        memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
+        ..Options::new(a.method, a.past, a.future)
     };
     let id = identify::identify(&data, &opts)?;
     println!("singular values: {}", fmt_list(id.projection.singular_values()));
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
-    println!("regression rank: {}", id.projection.regression_ranks().iter().map(|r| r.to_string()).collect::<Vec<_>>().join(" "));
+    if a.method.is_lpv() {
+        println!("structure: {}, form: {}", opts.resolved_structure(), opts.form);
+    }
+    for (i, r) in id.projection.reports().iter().enumerate() {
+        let mut line = format!("regression {i}: {}", r.regularisation);
+        if let Some(l) = r.lambda {
+            line += &format!(", λ = {l:.4e}");
+        }
+        if let Some(k) = r.rank {
+            line += &format!(", rank {k}");
+        }
+        println!("{line}");
+        if !r.gcv_curve.is_empty() {
+            let pts: Vec<String> = r.gcv_curve.iter().map(|(x, g)| format!("{x:.3e}:{g:.4e}")).collect();
+            println!("  GCV curve ({}): {}", if r.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" "));
+        }
+    }
     id.model.save(&a.out)?;
     println!("model written to {}", a.out.display());
     Ok(())

@@ -5,6 +5,7 @@ use super::{Options, Projection};
 use crate::data::Dataset;
 use crate::error::Result;
 use crate::linalg::lstsq_rows;
+use crate::solve::SolveReport;
 use faer::Mat;
 
 /// z_k = [u_k; y_k] for every sample ((r+l) × N).
@@ -48,7 +49,7 @@ pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
         // (B.3) for i = 0, then (B.5): block row i applies the Markov
         // parameters of row 0 shifted by i blocks, [ΓKZ0]_i = Σ_{j=i}^{p-1} θ_{j-i} z_{k+j}.
         let ls = lstsq_rows(regressor(&z, data.u(), p, nt, opts.feedthrough).as_ref(), target(0), "ARX (B.3)")?;
-        ranks.push(ls.rank);
+        ranks.push(SolveReport::least_squares(ls.rank));
         for i in 0..f {
             let mut block = gkz.as_mut().subrows_mut(i * l, l);
             for j in i..p {
@@ -62,7 +63,7 @@ pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
         let z0 = regressor(&z, data.u(), p, nt, false);
         for i in 0..f {
             let ls = lstsq_rows(regressor(&z, data.u(), p + i, nt, opts.feedthrough).as_ref(), target(i), "ARX (B.3)")?;
-            ranks.push(ls.rank);
+            ranks.push(SolveReport::least_squares(ls.rank));
             let ck = ls.theta.as_ref().subcols(0, p * nz);
             gkz.as_mut().subrows_mut(i * l, l).copy_from(ck * &z0);
         }

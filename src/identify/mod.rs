@@ -5,8 +5,11 @@
 //! where users stop and look: project once, inspect the singular values,
 //! realise for one or several orders.
 //!
-//! Implemented here: LTI PBSID and PBSIDopt (thesis appendix B).
+//! Implemented: LTI PBSID and PBSIDopt (appendix B, primal least squares),
+//! LPV PBSID and PBSIDopt for arbitrary scheduling (chapter 4, appendix C)
+//! in kernel and primal form, every structure of appendix C's table.
 
+mod lpv;
 mod lti;
 mod projection;
 mod realise;
@@ -16,7 +19,11 @@ pub use realise::realise;
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
+use crate::kernel::{CpuBackend, KernelBackend};
 use crate::model::{LpvModel, Structure};
+use crate::solve::Regularisation;
+use faer::Mat;
+use std::borrow::Cow;
 use std::fmt;
 use std::str::FromStr;
 
@@ -29,13 +36,17 @@ pub enum Method {
     /// LTI PBSIDopt (Algorithm B.1): one ARX regression, Γ·K by the
     /// block-triangular eq. (B.5).
     LtiPbsidOpt,
+    /// LPV-PBSID (Algorithm 4.4 / Theorem 4.2, eq. 4.16): f regressions.
+    LpvPbsid,
+    /// LPV-PBSIDopt (Algorithm 4.3 / Theorem 4.1, eq. 4.15): one regression.
+    LpvPbsidOpt,
 }
 
 impl Method {
     /// The method names the CLI accepts, in the order of [`Method::ALL`].
-    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt"];
+    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt"];
     /// Every method.
-    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt];
+    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt];
 
     /// The method's CLI name.
     pub fn name(self) -> &'static str {
@@ -45,7 +56,12 @@ impl Method {
     /// Whether the method builds Γ·K by the PBSIDopt (shifted, block
     /// triangular) construction, which needs f ≤ p.
     pub fn is_opt(self) -> bool {
-        matches!(self, Method::LtiPbsidOpt)
+        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt)
+    }
+
+    /// Whether the method uses the scheduling (chapter 4).
+    pub fn is_lpv(self) -> bool {
+        matches!(self, Method::LpvPbsid | Method::LpvPbsidOpt)
     }
 }
 
@@ -66,6 +82,35 @@ impl FromStr for Method {
     }
 }
 
+/// How the LPV regressions are formed (`--form`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Form {
+    /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), any p.
+    Kernel,
+    /// Explicit Kronecker regressors (eq. 4.7c): q = (r+l)·Σ m^j rows, small p only.
+    Primal,
+}
+
+impl FromStr for Form {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "kernel" => Ok(Form::Kernel),
+            "primal" => Ok(Form::Primal),
+            other => Err(Error::option("--form", format!("'{other}': expected kernel or primal"))),
+        }
+    }
+}
+
+impl fmt::Display for Form {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Form::Kernel => "kernel",
+            Form::Primal => "primal",
+        })
+    }
+}
+
 /// How the model order n is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Order {
@@ -74,6 +119,9 @@ pub enum Order {
     /// The largest gap (ratio) between consecutive singular values of Γ·K·Z0.
     LargestGap,
 }
+
+/// Default memory limit for one identification: 8 GiB.
+pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
 
 /// Options of one identification. Validated against the data by
 /// [`project`] before any work is done.
@@ -89,25 +137,123 @@ pub struct Options {
     pub order: Order,
     /// Estimate the feed-through D (false: D = 0, a strictly proper model).
     pub feedthrough: bool,
+    /// Which of B, C, D, K vary (LPV methods). `None`: the chapter-4
+    /// default (A, B, K varying), or for bilinear data B, C, D, K constant.
+    pub structure: Option<Structure>,
+    /// Kernel or primal form (LPV methods).
+    pub form: Form,
+    /// Regularisation of the regressions (LPV methods).
+    pub regularisation: Regularisation,
+    /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
+    /// (eq. 4.22) and any scheduling in the data is ignored.
+    pub bilinear: bool,
+    /// Refuse problems whose estimated peak memory exceeds this many bytes.
+    pub memory_limit: u64,
 }
 
 impl Options {
-    /// Options with the given method and windows, order by the largest gap,
-    /// with feed-through.
+    /// Options with the given method and windows: order by the largest gap,
+    /// with feed-through, default structure, kernel form, no regularisation.
     pub fn new(method: Method, past: usize, future: usize) -> Self {
-        Options { method, past, future, order: Order::LargestGap, feedthrough: true }
+        Options {
+            method,
+            past,
+            future,
+            order: Order::LargestGap,
+            feedthrough: true,
+            structure: None,
+            form: Form::Kernel,
+            regularisation: Regularisation::None,
+            bilinear: false,
+            memory_limit: DEFAULT_MEMORY_LIMIT,
+        }
+    }
+
+    /// The structure used: the one given, or the default for the data.
+    pub fn resolved_structure(&self) -> Structure {
+        if !self.method.is_lpv() {
+            return Structure::CONSTANT;
+        }
+        self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
     }
 
     /// The options as recorded in the model's `method` field.
     pub fn to_json(&self, order: usize) -> serde_json::Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "name": self.method.name(),
             "past": self.past,
             "future": self.future,
             "order": order,
             "order_choice": match self.order { Order::Fixed(_) => "given", Order::LargestGap => "largest-gap" },
             "feedthrough": self.feedthrough,
-        })
+        });
+        if self.method.is_lpv() {
+            v["structure"] = self.resolved_structure().to_string().into();
+            v["form"] = self.form.to_string().into();
+            v["regularisation"] = self.regularisation.to_string().into();
+            v["bilinear"] = self.bilinear.into();
+        }
+        v
+    }
+
+    fn validate(&self, data: &Dataset) -> Result<()> {
+        if data.outputs() == 0 {
+            return Err(Error::NoOutputs);
+        }
+        if self.method.is_opt() && self.future > self.past {
+            return Err(Error::option(
+                "--future",
+                format!("{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}", self.method, self.future, self.past),
+            ));
+        }
+        if let Order::Fixed(n) = self.order {
+            if n == 0 {
+                return Err(Error::option("--order", "the order must be at least 1"));
+            }
+            if n > self.future * data.outputs() {
+                return Err(Error::OrderTooLarge { order: n, max: self.future * data.outputs(), future: self.future, outputs: data.outputs() });
+            }
+        }
+        if !self.method.is_lpv() {
+            let lpv_only = |what: &str| {
+                Error::option(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
+            };
+            if self.regularisation != Regularisation::None {
+                return Err(lpv_only("--reg"));
+            }
+            if self.structure.is_some() {
+                return Err(lpv_only("--structure"));
+            }
+            if self.bilinear {
+                return Err(lpv_only("--bilinear"));
+            }
+        } else {
+            self.resolved_structure().check_table()?;
+            if let Regularisation::Tsvd(k) = self.regularisation {
+                if k == 0 {
+                    return Err(Error::option("--reg", "the TSVD rank must be at least 1"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The data the method works on: without scheduling for LTI methods,
+    /// with mu = [1; u] for bilinear identification, as given otherwise.
+    /// The user's data are never modified.
+    pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
+        if !self.method.is_lpv() {
+            return Ok(Cow::Owned(data.without_scheduling()));
+        }
+        if self.bilinear {
+            if data.inputs() == 0 {
+                return Err(Error::option("--bilinear", "bilinear identification schedules on the inputs; the data have none"));
+            }
+            let u = data.u();
+            let mu = Mat::from_fn(u.nrows() + 1, data.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] });
+            return Ok(Cow::Owned(data.with_scheduling(mu)?));
+        }
+        Ok(Cow::Borrowed(data))
     }
 }
 
@@ -122,34 +268,30 @@ pub struct Identified {
     pub order: usize,
 }
 
-/// Step 1 of every method: the projection Γ·K·Z0 and its SVD. Validates
-/// the options against the data first.
+/// Step 1 of every method: the projection Γ·K·Z0 and its SVD, with kernels
+/// from the CPU f64 backend. Validates the options against the data first.
 pub fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
-    if data.outputs() == 0 {
-        return Err(Error::NoOutputs);
-    }
-    if opts.method.is_opt() && opts.future > opts.past {
-        return Err(Error::option(
-            "--future",
-            format!("{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}", opts.method, opts.future, opts.past),
-        ));
-    }
-    if let Order::Fixed(n) = opts.order {
-        if n == 0 {
-            return Err(Error::option("--order", "the order must be at least 1"));
-        }
-        if n > opts.future * data.outputs() {
-            return Err(Error::OrderTooLarge { order: n, max: opts.future * data.outputs(), future: opts.future, outputs: data.outputs() });
-        }
-    }
+    project_with(data, opts, &CpuBackend)
+}
+
+/// [`project`] with a chosen kernel backend (used by the kernel form).
+pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
+    opts.validate(data)?;
+    let work = opts.working_data(data)?;
     match opts.method {
-        Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&data.without_scheduling(), opts),
+        Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&work, opts),
+        Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend),
     }
 }
 
 /// The whole pipeline: project, choose the order, realise (C, D, then A, B, K).
 pub fn identify(data: &Dataset, opts: &Options) -> Result<Identified> {
-    let projection = project(data, opts)?;
+    identify_with(data, opts, &CpuBackend)
+}
+
+/// [`identify`] with a chosen kernel backend.
+pub fn identify_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Identified> {
+    let projection = project_with(data, opts, backend)?;
     let order = match opts.order {
         Order::Fixed(n) => n,
         Order::LargestGap => projection.largest_gap_order(),
@@ -160,12 +302,15 @@ pub fn identify(data: &Dataset, opts: &Options) -> Result<Identified> {
 
 impl Projection {
     /// Realises the model of order `n` from this projection (step 2 of the
-    /// pipeline; call it for several orders without projecting again).
+    /// pipeline; call it for several orders without projecting again). Pass
+    /// the same data and options the projection was made with.
     pub fn realise(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
         let states = self.states(n)?;
-        let lti_data = data.without_scheduling();
-        let mut model = realise(&lti_data, states.as_ref(), self.first_sample(), Structure::CONSTANT, opts.feedthrough)?;
-        model.method = opts.to_json(n);
+        let work = opts.working_data(data)?;
+        let mut model = realise(&work, states.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?;
+        let mut method = opts.to_json(n);
+        method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
+        model.method = method;
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();
         Ok(model)

@@ -2,6 +2,7 @@
 //! selection and the state sequence X = Σ_n V_nᵀ (eq. B.7 / 4.12).
 
 use crate::error::{Error, Result};
+use crate::solve::SolveReport;
 use faer::{Mat, MatRef};
 
 /// The expensive, order-independent part of an identification.
@@ -13,17 +14,17 @@ pub struct Projection {
     past: usize,
     future: usize,
     outputs: usize,
-    regression_ranks: Vec<usize>,
+    reports: Vec<SolveReport>,
 }
 
 impl Projection {
     /// Builds the projection from Γ·K·Z0 (f·l × Ñ) by a thin SVD.
-    /// `regression_ranks` records the numerical rank of each ARX regression.
-    pub(crate) fn new(gamma_k_z0: Mat<f64>, past: usize, future: usize, outputs: usize, regression_ranks: Vec<usize>) -> Result<Self> {
+    /// `reports` records what each regression chose (rank, λ, GCV curve).
+    pub(crate) fn new(gamma_k_z0: Mat<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>) -> Result<Self> {
         let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
         let v = svd.V().to_owned();
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, regression_ranks })
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports })
     }
 
     /// Γ·K·Z0, block rows i = 0..f-1 of l rows each, one column per regression
@@ -37,11 +38,12 @@ impl Projection {
         &self.s
     }
 
-    /// Numerical rank of each ARX regression (one for PBSIDopt, f for PBSID).
-    /// Below the number of regressors means a minimum-norm solution was used
-    /// (noise-free data make the regressor rank deficient).
-    pub fn regression_ranks(&self) -> &[usize] {
-        &self.regression_ranks
+    /// What each regression chose (one for PBSIDopt, f for PBSID): the
+    /// numerical rank of an unregularised solve (below the number of
+    /// regressors means a minimum-norm solution), the λ or TSVD rank, and the
+    /// GCV curve.
+    pub fn reports(&self) -> &[SolveReport] {
+        &self.reports
     }
 
     /// The time index of the first state column (= the past window p).

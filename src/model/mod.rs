@@ -55,6 +55,79 @@ impl Structure {
         Structure { b: Dependence::Varying, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Varying };
 }
 
+impl Structure {
+    /// The structures of appendix C's table (B, K, C, D): (pv, pv, c, c) eq.
+    /// 4.1; (pv, c, pv, pv) eq. 4.18; (pv, pv, pv, pv) eq. 4.20/4.21; and
+    /// (c, c or pv, c, c), the bilinear rows of eq. 4.22 (usable with any
+    /// scheduling).
+    pub const TABLE: [Structure; 5] = [
+        Structure::CHAPTER4,
+        Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Constant },
+        Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Varying },
+        Structure::CONSTANT,
+        Structure { b: Dependence::Constant, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Varying },
+    ];
+
+    /// The default structure of the bilinear model (eq. 4.22): B, K, C, D constant.
+    pub const BILINEAR: Structure = Structure::CONSTANT;
+
+    /// Parses `B=pv,C=const,D=const,K=pv` (any subset, keys B, C, D, K,
+    /// values `pv` or `const`), starting from `base` for the keys not given.
+    pub fn parse(s: &str, base: Structure) -> crate::Result<Structure> {
+        let mut out = base;
+        let mut seen = Vec::new();
+        let bad = |why: String| Error::option("--structure", format!("'{s}': {why} (expected e.g. B=pv,C=const,D=const,K=pv)"));
+        for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+            let (key, value) = item.split_once('=').ok_or_else(|| bad(format!("'{item}' is not KEY=VALUE")))?;
+            let dep = match value.trim() {
+                "pv" => Dependence::Varying,
+                "const" => Dependence::Constant,
+                other => return Err(bad(format!("value '{other}' for {key}: use pv or const"))),
+            };
+            let key = key.trim();
+            if seen.contains(&key.to_string()) {
+                return Err(bad(format!("{key} given twice")));
+            }
+            seen.push(key.to_string());
+            match key {
+                "B" => out.b = dep,
+                "C" => out.c = dep,
+                "D" => out.d = dep,
+                "K" => out.k = dep,
+                "A" => return Err(bad("A always varies with the scheduling".into())),
+                other => return Err(bad(format!("unknown matrix '{other}'"))),
+            }
+        }
+        Ok(out)
+    }
+
+    /// Checks the structure against appendix C's table.
+    pub fn check_table(&self) -> crate::Result<()> {
+        if Structure::TABLE.contains(self) {
+            return Ok(());
+        }
+        let why = if self.c != self.d {
+            "C and D vary together or not at all (eq. 4.18 / 4.20)".to_string()
+        } else if self.c == Dependence::Varying && self.b == Dependence::Constant {
+            "a parameter-varying output equation needs a parameter-varying B".to_string()
+        } else {
+            "this combination has no predictor form in the thesis".to_string()
+        };
+        Err(Error::UnsupportedStructure {
+            structure: self.to_string(),
+            allowed: Structure::TABLE.iter().map(|s| s.to_string()).collect::<Vec<_>>().join("; "),
+            why,
+        })
+    }
+}
+
+impl std::fmt::Display for Structure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = |d: Dependence| if d == Dependence::Varying { "pv" } else { "const" };
+        write!(f, "B={},C={},D={},K={}", v(self.b), v(self.c), v(self.d), v(self.k))
+    }
+}
+
 /// An LPV (or, with m = 1, LTI) state-space model in innovation form.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LpvModel {

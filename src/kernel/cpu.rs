@@ -1,0 +1,87 @@
+//! The CPU f64 reference backend: rayon over column tiles, symmetric
+//! kernels computed once per pair and mirrored. This is the oracle every
+//! other backend is tested against, so it favours plain clarity.
+
+use super::{KernelBackend, KernelData, KernelSpec};
+use crate::error::{Error, Result};
+use faer::{Mat, MatRef};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// The f64 CPU backend.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuBackend;
+
+/// Columns per parallel task of [`CpuBackend::apply`].
+const TILE: usize = 64;
+
+fn check_range(what: &str, r: &Range<usize>, size: usize) -> Result<()> {
+    if r.start > r.end || r.end > size {
+        return Err(Error::dims(format!("kernel {what}"), format!("a range inside 0..{size}"), format!("{}..{}", r.start, r.end)));
+    }
+    Ok(())
+}
+
+impl KernelBackend for CpuBackend {
+    fn name(&self) -> String {
+        "cpu-f64".into()
+    }
+
+    fn gram(&self, data: &KernelData, spec: &KernelSpec, rows: Range<usize>, cols: Range<usize>) -> Result<Mat<f64>> {
+        data.check(spec)?;
+        check_range("rows", &rows, spec.size)?;
+        check_range("columns", &cols, spec.size)?;
+        let square = spec.is_symmetric() && rows == cols;
+        let columns: Vec<Vec<f64>> = cols
+            .clone()
+            .into_par_iter()
+            .map(|b| {
+                // For a symmetric square block, only rows up to the diagonal.
+                let end = if square { b + 1 } else { rows.end };
+                (rows.start..end.max(rows.start)).map(|a| data.entry(spec, a, b)).collect()
+            })
+            .collect();
+        let nr = rows.len();
+        let mut out = Mat::zeros(nr, cols.len());
+        for (jc, col) in columns.iter().enumerate() {
+            for (ir, v) in col.iter().enumerate() {
+                out[(ir, jc)] = *v;
+                if square {
+                    out[(jc, ir)] = *v;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn gram_rows(&self, data: &KernelData, spec: &KernelSpec, rows: &[usize], cols: Range<usize>) -> Result<Mat<f64>> {
+        data.check(spec)?;
+        check_range("columns", &cols, spec.size)?;
+        if let Some(&bad) = rows.iter().find(|&&a| a >= spec.size) {
+            return Err(Error::dims("kernel row", format!("< {}", spec.size), bad));
+        }
+        let columns: Vec<Vec<f64>> = cols.clone().into_par_iter().map(|b| rows.iter().map(|&a| data.entry(spec, a, b)).collect()).collect();
+        Ok(Mat::from_fn(rows.len(), cols.len(), |i, j| columns[j][i]))
+    }
+
+    fn apply(&self, data: &KernelData, spec: &KernelSpec, alpha: MatRef<'_, f64>) -> Result<Mat<f64>> {
+        data.check(spec)?;
+        let n = spec.size;
+        if alpha.ncols() != n {
+            return Err(Error::dims("kernel product: alpha", format!("{n} columns"), alpha.ncols()));
+        }
+        let tiles: Vec<Mat<f64>> = (0..n.div_ceil(TILE))
+            .into_par_iter()
+            .map(|t| {
+                let cols = t * TILE..((t + 1) * TILE).min(n);
+                let g = Mat::from_fn(n, cols.len(), |a, jb| data.entry(spec, a, cols.start + jb));
+                alpha * &g
+            })
+            .collect();
+        let mut out = Mat::zeros(alpha.nrows(), n);
+        for (t, tile) in tiles.iter().enumerate() {
+            out.as_mut().subcols_mut(t * TILE, tile.ncols()).copy_from(tile);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,171 @@
+//! The thesis's Gram algebra behind one trait. Every kernel of Theorem 4.1
+//! (eq. 4.15), Theorem 4.2 (eq. 4.16) and appendix C (eq. C.1–C.4) is an
+//! instance of one entry formula, described by a [`KernelSpec`]:
+//!
+//! ```text
+//! G[a,b] = Σ_{j=0}^{w-1} ( P_u(j) · u_{a+j}ᵀ u_{b+s+j} + P_y(j) · y_{a+j}ᵀ y_{b+s+j} )
+//!        + [feed-through]  (M_w)^{D varying} · u_{a+w}ᵀ u_{b+s+w}
+//! P_part(j) = Π_{v = j + c_part}^{w-1} M_v · (M_w if C varies),   M_v = mu_{a+v}ᵀ mu_{b+s+v}
+//! ```
+//!
+//! with window w, column shift s, and c_part = 1 when that part's input
+//! matrix (B for u, K for y) is constant (the factor at the signal's own time
+//! is dropped, eq. C.1–C.2). The inner products of Kronecker products are
+//! products of inner products (Lemma 4.4), so an entry costs O(w (m + r + l))
+//! with a running product and no shifted Gram matrix is ever stored.
+//!
+//! This module owns the kernel definitions and the CPU f64 reference
+//! backend; it knows nothing about solving or realising.
+
+mod cpu;
+
+pub use cpu::CpuBackend;
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use faer::{Mat, MatRef};
+use std::ops::Range;
+
+/// The feed-through term of a regression kernel (eq. C.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FeedThrough {
+    /// No D is estimated.
+    None,
+    /// Constant D: u_{a+w}ᵀ u_{b+s+w}.
+    Constant,
+    /// Parameter-varying D: (mu_{a+w}ᵀ mu_{b+s+w}) (u_{a+w}ᵀ u_{b+s+w}).
+    Varying,
+}
+
+/// Which kernel: see the module documentation for the entry formula.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KernelSpec {
+    /// Window w (number of past samples in the regressor).
+    pub window: usize,
+    /// Column time shift s (b is read at b + s).
+    pub col_shift: usize,
+    /// The u part drops the factor at its own time (constant B̃).
+    pub const_u: bool,
+    /// The y part drops the factor at its own time (constant K).
+    pub const_y: bool,
+    /// Multiply by M_w (parameter-varying C, eq. C.3).
+    pub c_factor: bool,
+    /// The feed-through term.
+    pub feedthrough: FeedThrough,
+    /// Kernel size Ñ: rows a and columns b range over 0..Ñ.
+    pub size: usize,
+}
+
+impl KernelSpec {
+    /// Samples an entry reads past a (resp. b + s): w, or w + 1 with a term at time w.
+    fn span(&self) -> usize {
+        self.window + usize::from(self.c_factor || self.feedthrough != FeedThrough::None)
+    }
+
+    /// Whether G is symmetric (no column shift).
+    pub fn is_symmetric(&self) -> bool {
+        self.col_shift == 0
+    }
+}
+
+/// Signals laid out for kernel evaluation: each sample's channels
+/// contiguous (u: r per sample, y: l per sample, mu: m per sample).
+#[derive(Clone, Debug)]
+pub struct KernelData {
+    pub(crate) u: Vec<f64>,
+    pub(crate) y: Vec<f64>,
+    pub(crate) mu: Vec<f64>,
+    pub(crate) r: usize,
+    pub(crate) l: usize,
+    pub(crate) m: usize,
+    pub(crate) n: usize,
+}
+
+fn sample_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    let mut v = Vec::with_capacity(m.nrows() * m.ncols());
+    for k in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            v.push(m[(i, k)]);
+        }
+    }
+    v
+}
+
+impl KernelData {
+    /// Copies a data set into kernel layout. Without scheduling, mu ≡ 1
+    /// (m = 1): the LTI case.
+    pub fn new(data: &Dataset) -> Self {
+        let n = data.samples();
+        let (mu, m) = if data.scheduling() == 0 { (vec![1.0; n], 1) } else { (sample_major(data.mu()), data.scheduling()) };
+        KernelData { u: sample_major(data.u()), y: sample_major(data.y()), mu, r: data.inputs(), l: data.outputs(), m, n }
+    }
+
+    /// Number of samples.
+    pub fn samples(&self) -> usize {
+        self.n
+    }
+
+    /// Checks that every entry of `spec` reads inside the data.
+    pub(crate) fn check(&self, spec: &KernelSpec) -> Result<()> {
+        let last = spec.size + spec.col_shift + spec.span() - 1;
+        if spec.size == 0 || last > self.n {
+            return Err(Error::dims(
+                "kernel",
+                format!("Ñ + shift + window ≤ N = {}", self.n),
+                format!("{} + {} + {}", spec.size, spec.col_shift, spec.span()),
+            ));
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn dot(v: &[f64], dim: usize, a: usize, b: usize) -> f64 {
+        let (x, y) = (&v[a * dim..a * dim + dim], &v[b * dim..b * dim + dim]);
+        x.iter().zip(y).map(|(p, q)| p * q).sum()
+    }
+
+    /// One kernel entry G[a, b] by the running product (see the module docs).
+    #[inline]
+    pub fn entry(&self, spec: &KernelSpec, a: usize, b: usize) -> f64 {
+        let b = b + spec.col_shift;
+        let w = spec.window;
+        let mut run = if spec.c_factor { Self::dot(&self.mu, self.m, a + w, b + w) } else { 1.0 };
+        let mut acc = match spec.feedthrough {
+            FeedThrough::None => 0.0,
+            FeedThrough::Constant => Self::dot(&self.u, self.r, a + w, b + w),
+            FeedThrough::Varying => Self::dot(&self.u, self.r, a + w, b + w) * Self::dot(&self.mu, self.m, a + w, b + w),
+        };
+        for j in (0..w).rev() {
+            let uu = Self::dot(&self.u, self.r, a + j, b + j);
+            let yy = Self::dot(&self.y, self.l, a + j, b + j);
+            let incl = run * Self::dot(&self.mu, self.m, a + j, b + j);
+            acc += if spec.const_u { run } else { incl } * uu + if spec.const_y { run } else { incl } * yy;
+            run = incl;
+        }
+        acc
+    }
+}
+
+/// A way to evaluate kernel matrices and kernel products. The algorithms ask
+/// only this trait for O(Ñ²) work, so a GPU backend can replace the CPU one
+/// without touching them.
+pub trait KernelBackend: Send + Sync {
+    /// A short name for reports, e.g. "cpu-f64".
+    fn name(&self) -> String;
+
+    /// The rectangle G[rows, cols] of the kernel `spec`.
+    fn gram(&self, data: &KernelData, spec: &KernelSpec, rows: Range<usize>, cols: Range<usize>) -> Result<Mat<f64>>;
+
+    /// Selected rows of G: G[rows[i], cols] in row i (row selection and
+    /// low-rank methods).
+    fn gram_rows(&self, data: &KernelData, spec: &KernelSpec, rows: &[usize], cols: Range<usize>) -> Result<Mat<f64>>;
+
+    /// out = alpha · G for the whole kernel (alpha: k × Ñ) without storing G
+    /// (Γ·K·Z0 of eq. 4.15).
+    fn apply(&self, data: &KernelData, spec: &KernelSpec, alpha: MatRef<'_, f64>) -> Result<Mat<f64>>;
+
+    /// The whole Ñ×Ñ kernel.
+    fn full(&self, data: &KernelData, spec: &KernelSpec) -> Result<Mat<f64>> {
+        self.gram(data, spec, 0..spec.size, 0..spec.size)
+    }
+}

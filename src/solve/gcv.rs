@@ -1,0 +1,145 @@
+//! Generalised cross-validation on a spectrum (ALGORITHMS.md, §4.5.3). With
+//! G = Q Λ Qᵀ and R = Y Q:
+//!
+//! ```text
+//! GCV(λ) = Σ_j ‖R_j‖² (λ/(Λ_j+λ))²  /  ( Σ_j λ/(Λ_j+λ) )²
+//! GCV(k) = Σ_{j>k} ‖R_j‖²  /  (Ñ − k)²            (truncated SVD)
+//! ```
+//!
+//! Each λ costs O(Ñ), not a new factorisation.
+
+use super::{check_tsvd_rank, Regularisation, SolveReport};
+use crate::error::{Error, Result};
+use faer::Mat;
+
+/// Points of the logarithmic λ grid, before refinement.
+pub const GCV_GRID_POINTS: usize = 81;
+
+/// The spectrum of a kernel and the targets' energy along it.
+#[derive(Clone, Debug)]
+pub struct Spectrum {
+    /// Eigenvalues Λ_j, largest first (zeros included in the dual form).
+    pub values: Vec<f64>,
+    /// ‖R_j‖², the targets' energy along each eigenvector.
+    pub energy: Vec<f64>,
+    /// Energy in the null space not listed in `values` (primal form).
+    pub null_energy: f64,
+    /// Number of null directions not listed in `values`.
+    pub null_count: usize,
+    /// Ñ, the number of regression columns.
+    pub samples: usize,
+}
+
+impl Spectrum {
+    pub(super) fn from_projection(values: &[f64], r: &Mat<f64>, null_energy: f64, null_count: usize, samples: usize) -> Self {
+        let energy = (0..values.len()).map(|j| (0..r.nrows()).map(|i| r[(i, j)].powi(2)).sum()).collect();
+        Spectrum { values: values.to_vec(), energy, null_energy, null_count, samples }
+    }
+
+    fn rank_tol(&self) -> f64 {
+        (self.samples as f64) * f64::EPSILON * self.values.first().copied().unwrap_or(0.0)
+    }
+
+    /// GCV(λ) for Tikhonov regularisation.
+    pub fn gcv_tikhonov(&self, lambda: f64) -> f64 {
+        let (mut num, mut den) = (self.null_energy, self.null_count as f64);
+        for (&l, &e) in self.values.iter().zip(&self.energy) {
+            let f = lambda / (l + lambda);
+            num += e * f * f;
+            den += f;
+        }
+        num / (den * den)
+    }
+
+    /// GCV(k) for a truncated SVD keeping k directions.
+    pub fn gcv_tsvd(&self, k: usize) -> f64 {
+        let resid: f64 = self.energy[k..].iter().sum::<f64>() + self.null_energy;
+        let dof = (self.samples - k) as f64;
+        resid / (dof * dof)
+    }
+
+    /// λ minimising GCV: a logarithmic grid from 1e-12·Λ_max to 10·Λ_max,
+    /// then golden-section refinement in log λ between the best point's
+    /// neighbours. Returns (λ, curve over the grid).
+    pub fn choose_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
+        let lmax = self.values.first().copied().unwrap_or(0.0);
+        if !(lmax > 0.0) {
+            return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
+        }
+        let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
+        let pts = GCV_GRID_POINTS;
+        let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
+        let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), self.gcv_tikhonov(10f64.powf(g)))).collect();
+        let best = (0..pts).min_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)).unwrap();
+        let (mut a, mut b) = (grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)]);
+        let f = |x: f64| self.gcv_tikhonov(10f64.powf(x));
+        let phi = (5f64.sqrt() - 1.0) / 2.0;
+        let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
+        let (mut fc, mut fd) = (f(c), f(d));
+        for _ in 0..60 {
+            if fc < fd {
+                b = d;
+                d = c;
+                fd = fc;
+                c = b - phi * (b - a);
+                fc = f(c);
+            } else {
+                a = c;
+                c = d;
+                fc = fd;
+                d = a + phi * (b - a);
+                fd = f(d);
+            }
+        }
+        let refined = (a + b) / 2.0;
+        let lambda = if f(refined) <= curve[best].1 { 10f64.powf(refined) } else { curve[best].0 };
+        Ok((lambda, curve))
+    }
+
+    /// Rank minimising GCV(k) over k = 1 .. min(numerical rank, Ñ − 1).
+    pub fn choose_rank(&self) -> Result<(usize, Vec<(f64, f64)>)> {
+        let tol = self.rank_tol();
+        let kmax = self.values.iter().filter(|&&v| v > tol).count().min(self.samples - 1);
+        if kmax == 0 {
+            return Err(Error::Numerical("GCV: the kernel has no direction above rounding level".into()));
+        }
+        let curve: Vec<(f64, f64)> = (1..=kmax).map(|k| (k as f64, self.gcv_tsvd(k))).collect();
+        let best = curve.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0 as usize;
+        Ok((best, curve))
+    }
+
+    /// Per-direction weights w_j so that the solution is Σ_j w_j R_j q_jᵀ,
+    /// filling in the report.
+    pub(super) fn weights(&self, reg: &Regularisation, report: &mut SolveReport) -> Result<Vec<f64>> {
+        let tol = self.rank_tol();
+        let inv_kept = |k: usize| -> Vec<f64> { self.values.iter().enumerate().map(|(j, &l)| if j < k && l > tol { 1.0 / l } else { 0.0 }).collect() };
+        match *reg {
+            Regularisation::None => {
+                let rank = self.values.iter().filter(|&&v| v > tol).count();
+                report.rank = Some(rank);
+                Ok(inv_kept(rank))
+            }
+            Regularisation::Tikhonov(lambda) => {
+                report.lambda = Some(lambda);
+                Ok(self.values.iter().map(|&l| 1.0 / (l + lambda)).collect())
+            }
+            Regularisation::TikhonovGcv => {
+                let (lambda, curve) = self.choose_lambda()?;
+                report.lambda = Some(lambda);
+                report.gcv_curve = curve;
+                Ok(self.values.iter().map(|&l| 1.0 / (l + lambda)).collect())
+            }
+            Regularisation::Tsvd(k) => {
+                check_tsvd_rank(k, self.values.iter().filter(|&&v| v > tol).count())?;
+                report.rank = Some(k);
+                Ok(inv_kept(k))
+            }
+            Regularisation::TsvdGcv => {
+                let (k, curve) = self.choose_rank()?;
+                report.rank = Some(k);
+                report.gcv_curve = curve;
+                Ok(inv_kept(k))
+            }
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! The regularised regressions of the kernel and primal forms (thesis
+//! §4.5.3): min-norm, Tikhonov with fixed or GCV-chosen λ, truncated SVD with
+//! fixed or GCV-chosen rank. Knows nothing about LPV: it takes a kernel
+//! matrix G (dual form, α = Y (G + λI)⁻¹) or a regressor Φ (primal form,
+//! Θ = Y Φᵀ (ΦΦᵀ + λI)⁻¹, the same predictor), and targets Y.
+
+mod gcv;
+
+pub use gcv::{Spectrum, GCV_GRID_POINTS};
+
+use crate::error::{Error, Result};
+use faer::prelude::*;
+use faer::{Mat, MatRef, Side};
+use std::fmt;
+use std::str::FromStr;
+
+/// How the regression is regularised (`--reg`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Regularisation {
+    /// Minimum-norm solution; the numerical rank used is reported.
+    None,
+    /// Tikhonov with a fixed λ > 0.
+    Tikhonov(f64),
+    /// Tikhonov with λ chosen by generalised cross-validation.
+    TikhonovGcv,
+    /// Truncated SVD keeping this many singular directions.
+    Tsvd(usize),
+    /// Truncated SVD with the rank chosen by GCV.
+    TsvdGcv,
+}
+
+impl fmt::Display for Regularisation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Regularisation::None => write!(f, "none"),
+            Regularisation::Tikhonov(l) => write!(f, "tikhonov:{l}"),
+            Regularisation::TikhonovGcv => write!(f, "tikhonov:gcv"),
+            Regularisation::Tsvd(k) => write!(f, "tsvd:{k}"),
+            Regularisation::TsvdGcv => write!(f, "tsvd:gcv"),
+        }
+    }
+}
+
+impl FromStr for Regularisation {
+    type Err = Error;
+    /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tsvd:RANK`, `tsvd:gcv`.
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = |why: &str| Error::option("--reg", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"));
+        match s.split_once(':') {
+            None if s == "none" => Ok(Regularisation::None),
+            Some(("tikhonov", "gcv")) => Ok(Regularisation::TikhonovGcv),
+            Some(("tsvd", "gcv")) => Ok(Regularisation::TsvdGcv),
+            Some(("tikhonov", v)) => match v.parse::<f64>() {
+                Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::Tikhonov(l)),
+                _ => Err(bad("λ must be a positive number")),
+            },
+            Some(("tsvd", v)) => match v.parse::<usize>() {
+                Ok(k) if k > 0 => Ok(Regularisation::Tsvd(k)),
+                _ => Err(bad("the rank must be a positive integer")),
+            },
+            _ => Err(bad("unknown regularisation")),
+        }
+    }
+}
+
+/// What the regularisation chose, for the user and the model record.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SolveReport {
+    /// The regularisation asked for.
+    pub regularisation: String,
+    /// λ used (Tikhonov).
+    pub lambda: Option<f64>,
+    /// Rank used (none: numerical rank; TSVD: directions kept).
+    pub rank: Option<usize>,
+    /// The GCV curve: (λ or rank, GCV value) over the grid searched.
+    pub gcv_curve: Vec<(f64, f64)>,
+}
+
+impl SolveReport {
+    /// The report of an unregularised least-squares solve of numerical rank `rank`.
+    pub fn least_squares(rank: usize) -> Self {
+        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new() }
+    }
+
+    fn new(reg: &Regularisation) -> Self {
+        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new() }
+    }
+}
+
+/// Solution of a regularised regression.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// Dual: α (l × Ñ); primal: Θ (l × q).
+    pub coefficients: Mat<f64>,
+    /// What was chosen.
+    pub report: SolveReport,
+}
+
+fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>)> {
+    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|_| Error::Numerical(format!("eigendecomposition of the {what}")))?;
+    // faer sorts ascending; we want descending (largest first).
+    let n = g.nrows();
+    let s = evd.S().column_vector();
+    let vals: Vec<f64> = (0..n).rev().map(|i| s[i].max(0.0)).collect();
+    let u = evd.U();
+    let vecs = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
+    Ok((vals, vecs))
+}
+
+pub(crate) fn check_tsvd_rank(k: usize, max: usize) -> Result<()> {
+    if k > max {
+        return Err(Error::option("--reg", format!("tsvd rank {k} exceeds the {max} directions available")));
+    }
+    Ok(())
+}
+
+/// Dual (kernel) solve α = Y (G + λI)⁻¹ (eq. 4.13, C.5) for a symmetric
+/// PSD kernel G (Ñ × Ñ) and targets Y (l × Ñ).
+pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+    let n = g.nrows();
+    if g.ncols() != n || y.ncols() != n {
+        return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
+    }
+    let mut report = SolveReport::new(reg);
+    if let Regularisation::Tikhonov(lambda) = *reg {
+        let mut gl = g.to_owned();
+        for i in 0..n {
+            gl[(i, i)] += lambda;
+        }
+        let llt = gl.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of G + λI".into()))?;
+        // α (G + λI) = Y  ⇔  (G + λI) αᵀ = Yᵀ.
+        let alpha = llt.solve(y.transpose()).transpose().to_owned();
+        report.lambda = Some(lambda);
+        return Ok(Solution { coefficients: alpha, report });
+    }
+    let (vals, q) = symmetric_eigen(g, "kernel matrix")?;
+    let r = y * &q; // R = Y Q (l × Ñ)
+    let spec = Spectrum::from_projection(&vals, &r, 0.0, 0, n);
+    let weights = spec.weights(reg, &mut report)?;
+    // α = Σ_j w_j R_j q_jᵀ.
+    let mut rw = r;
+    for j in 0..n {
+        for i in 0..rw.nrows() {
+            rw[(i, j)] *= weights[j];
+        }
+    }
+    Ok(Solution { coefficients: &rw * q.transpose(), report })
+}
+
+/// Primal solve Θ = argmin ‖Y − ΘΦ‖² (+ λ‖Θ‖²) for a regressor Φ (q × Ñ):
+/// the same predictor as [`solve_dual`] with G = ΦᵀΦ, computed in the q-dimensional
+/// space (eigendecomposition of ΦΦᵀ).
+pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+    let (q, n) = (phi.nrows(), phi.ncols());
+    let mut report = SolveReport::new(reg);
+    if *reg == Regularisation::None {
+        let ls = crate::linalg::lstsq_rows(phi, y, "primal regression")?;
+        report.rank = Some(ls.rank);
+        return Ok(Solution { coefficients: ls.theta, report });
+    }
+    let ppt = phi * phi.transpose();
+    let ypt = y * phi.transpose(); // l × q
+    if let Regularisation::Tikhonov(lambda) = *reg {
+        let mut a = ppt;
+        for i in 0..q {
+            a[(i, i)] += lambda;
+        }
+        let llt = a.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of ΦΦᵀ + λI".into()))?;
+        report.lambda = Some(lambda);
+        return Ok(Solution { coefficients: llt.solve(ypt.transpose()).transpose().to_owned(), report });
+    }
+    let (vals, v) = symmetric_eigen(ppt.as_ref(), "primal Gram matrix")?;
+    // Dual eigenvectors q_j = Φᵀ v_j / √Λ_j, so R_j = Y q_j = (Y Φᵀ v_j)/√Λ_j.
+    let ypv = &ypt * &v; // l × q
+    let tol = (q.max(n) as f64) * f64::EPSILON * vals.first().copied().unwrap_or(0.0);
+    let positive = vals.iter().take_while(|&&x| x > tol).count();
+    let r = Mat::from_fn(y.nrows(), positive, |i, j| ypv[(i, j)] / vals[j].sqrt());
+    let y_energy: f64 = y.squared_norm_l2();
+    let explained: f64 = r.squared_norm_l2();
+    let spec = Spectrum::from_projection(&vals[..positive], &r, (y_energy - explained).max(0.0), n - positive, n);
+    let weights = spec.weights(reg, &mut report)?;
+    // Θ = Σ_j w_j (YΦᵀv_j) v_jᵀ  (w_j = 1/(Λ_j+λ) or 1/Λ_j on the kept directions).
+    let mut scaled = ypv.subcols(0, positive).to_owned();
+    for j in 0..positive {
+        for i in 0..scaled.nrows() {
+            scaled[(i, j)] *= weights[j];
+        }
+    }
+    Ok(Solution { coefficients: &scaled * v.subcols(0, positive).transpose(), report })
+}
+

@@ -1,0 +1,104 @@
+//! The kernel form (Theorems 4.1, 4.2, appendix C) against the primal form
+//! (explicit Kronecker regressors, eq. 4.7c) on seeded random problems, and
+//! the LPV methods with m = 1 against the LTI methods of appendix B.
+//!
+//! Tolerance: unregularised full-rank regressions solve the same least
+//! squares problem; the kernel route squares the regressor's condition
+//! number (G = ΦᵀΦ), so agreement is ~κ(Φ)²·ε ≈ 1e-12 for these random,
+//! well-conditioned data; 1e-9 (the acceptance bound) leaves room for that
+//! while any error in the Kronecker algebra gives O(1) differences.
+
+use faer::Mat;
+use lpvsid::cases::{stream, white_noise};
+use lpvsid::identify::{project, Form, Method, Options};
+use lpvsid::model::{Dependence, Structure};
+use lpvsid::Dataset;
+
+/// Random affine data: mu = [1; uniform(-1, 1) …], u and y white noise
+/// (the algebra needs no system: any data must give equal Γ·K·Z0).
+fn random_data(m: usize, r: usize, l: usize, n: usize, seed: u64) -> Dataset {
+    let mut rng = stream(seed, 3);
+    let u = white_noise(&mut rng, r, n);
+    let y = white_noise(&mut rng, l, n);
+    let w = white_noise(&mut rng, m, n);
+    let mu = Mat::from_fn(m, n, |i, k| if i == 0 { 1.0 } else { w[(i, k)].tanh() });
+    Dataset::new(u, y, if m > 1 { Some(mu) } else { None }).unwrap()
+}
+
+fn rel_diff(a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>) -> f64 {
+    (a - b).norm_l2() / a.norm_l2()
+}
+
+#[test]
+fn kernel_equals_primal_for_every_structure_and_method() {
+    // (m, r, l, p, f, N): SISO and MIMO, several scheduling dimensions.
+    let shapes = [(2, 1, 1, 2, 2, 500), (3, 1, 2, 2, 2, 700), (2, 2, 1, 3, 2, 900), (4, 2, 3, 1, 1, 300)];
+    let mut checked = 0;
+    for (si, &(m, r, l, p, f, n)) in shapes.iter().enumerate() {
+        let data = random_data(m, r, l, n, 100 + si as u64);
+        for structure in Structure::TABLE {
+            for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
+                for feedthrough in [true, false] {
+                    let mut o = Options::new(method, p, f);
+                    o.structure = Some(structure);
+                    o.feedthrough = feedthrough;
+                    let kernel = project(&data, &o).unwrap();
+                    o.form = Form::Primal;
+                    let primal = project(&data, &o).unwrap();
+                    for rep in primal.reports() {
+                        let q = rep.rank.unwrap();
+                        assert!(q < n - p - f + 1, "the test must be a full-rank case: rank {q}");
+                    }
+                    let d = rel_diff(kernel.gamma_k_z0(), primal.gamma_k_z0());
+                    assert!(d < 1e-9, "m={m} r={r} l={l} p={p} f={f} {method} {structure} D={feedthrough}: relative difference {d}");
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 4 * 5 * 2 * 2);
+}
+
+#[test]
+fn bilinear_kernel_equals_primal() {
+    let data = random_data(1, 2, 1, 600, 7);
+    for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
+        let mut o = Options::new(method, 2, 2);
+        o.bilinear = true;
+        let kernel = project(&data, &o).unwrap();
+        o.form = Form::Primal;
+        let primal = project(&data, &o).unwrap();
+        let d = rel_diff(kernel.gamma_k_z0(), primal.gamma_k_z0());
+        assert!(d < 1e-9, "{method}: {d}");
+    }
+}
+
+/// With no scheduling (m = 1, mu ≡ 1) the LPV methods are the LTI methods:
+/// same least squares, so Γ·K·Z0 agrees to rounding (same κ² argument).
+#[test]
+fn lpv_with_m1_reproduces_lti() {
+    let data = random_data(1, 2, 2, 800, 11);
+    for (lpv, lti) in [(Method::LpvPbsidOpt, Method::LtiPbsidOpt), (Method::LpvPbsid, Method::LtiPbsid)] {
+        let a = project(&data, &Options::new(lpv, 5, 4)).unwrap();
+        let b = project(&data, &Options::new(lti, 5, 4)).unwrap();
+        let d = rel_diff(a.gamma_k_z0(), b.gamma_k_z0());
+        assert!(d < 1e-9, "{lpv} vs {lti}: {d}");
+        for (x, y) in a.singular_values().iter().zip(b.singular_values()) {
+            assert!((x - y).abs() <= 1e-9 * b.singular_values()[0], "{x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn structure_strings_and_table() {
+    let s = Structure::parse("C=pv,D=pv,K=const", Structure::CHAPTER4).unwrap();
+    assert_eq!(s, Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Constant });
+    s.check_table().unwrap();
+    assert!(Structure::parse("B=maybe", Structure::CHAPTER4).is_err());
+    assert!(Structure::parse("X=pv", Structure::CHAPTER4).is_err());
+    assert!(Structure::parse("B=pv,B=const", Structure::CHAPTER4).is_err());
+    assert!(Structure::parse("B pv", Structure::CHAPTER4).is_err());
+    let not_in_table = Structure::parse("C=pv", Structure::CHAPTER4).unwrap();
+    let err = not_in_table.check_table().unwrap_err().to_string();
+    assert!(err.contains("C and D"), "{err}");
+}
