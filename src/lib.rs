@@ -37,6 +37,7 @@ pub mod kernel;
 pub mod linalg;
 pub mod model;
 pub mod score;
+pub mod signal;
 pub mod solve;
 
 pub use data::Dataset;

@@ -1,7 +1,9 @@
 //! Built-in example systems and the experiments that generate their data.
 //! They use the library as any user would. Issue by issue this grows into
-//! every example of the thesis; today it holds the LTI closed-loop example
-//! of the demo (`reference/lti-closed-loop.json`).
+//! every example of the thesis; today: the LTI closed-loop example of the
+//! demo (`reference/lti-closed-loop.json`), Verdult's benchmark of §4.8.1
+//! (`reference/verdult-4-8-1.json`) and the bilinear system of §4.8.3
+//! (`reference/bilinear-4-8-3.json`).
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -122,5 +124,138 @@ impl ClosedLoopLti {
         let (yv, _) = self.plant.simulate_with_noise(uv.as_ref(), Mat::zeros(0, samples).as_ref(), Mat::zeros(ny, samples).as_ref(), None)?;
         let validation = Dataset::new(uv, yv, None)?;
         Ok(Experiment { train, validation, truth: self.plant.clone(), noise_std })
+    }
+}
+
+fn row_variance(m: MatRef<'_, f64>, i: usize) -> f64 {
+    let n = m.ncols() as f64;
+    let mean = m.row(i).iter().sum::<f64>() / n;
+    m.row(i).iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n
+}
+
+/// Simulates `system` for inputs `u` and scheduling `mu`, with innovation
+/// noise scaled per output so that 10 log10(var(y_clean)/var(e)) = `snr_db`
+/// (y_clean: the noise-free output; `None`: no noise). Returns (y, noise std).
+pub fn simulate_at_snr(system: &LpvModel, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, snr_db: Option<f64>, rng: &mut ChaCha8Rng) -> Result<(Mat<f64>, Vec<f64>)> {
+    let (l, n) = (system.outputs(), u.ncols());
+    let w = white_noise(rng, l, n);
+    let (y_clean, _) = system.simulate_with_noise(u, mu, Mat::zeros(l, n).as_ref(), None)?;
+    let Some(snr) = snr_db else { return Ok((y_clean, vec![0.0; l])) };
+    let std: Vec<f64> = (0..l).map(|i| (row_variance(y_clean.as_ref(), i) / 10f64.powf(snr / 10.0)).sqrt()).collect();
+    let e = Mat::from_fn(l, n, |i, k| std[i] * w[(i, k)]);
+    let (y, _) = system.simulate_with_noise(u, mu, e.as_ref(), None)?;
+    Ok((y, std))
+}
+
+#[derive(serde::Deserialize)]
+struct CaseFile {
+    system: serde_json::Value,
+}
+
+fn builtin_system(text: &str, name: &str) -> LpvModel {
+    let file: CaseFile = serde_json::from_str(text).unwrap_or_else(|e| panic!("reference/{name} is valid JSON: {e}"));
+    LpvModel::from_json(&file.system.to_string()).unwrap_or_else(|e| panic!("reference/{name} follows lpvsid-model-1: {e}"))
+}
+
+/// Verdult's benchmark (thesis §4.8.1): n = 4, m = 4, r = 2, l = 3, open loop.
+///
+/// Choices where the text is silent (also in the reference file): ρ_k is
+/// U(−√3, √3) (uniform, unit variance); the noise is the innovation e_k
+/// through K, scaled per output to the SNR against the noise-free output;
+/// validation data are a fresh realisation of input and scheduling, noise-free.
+#[derive(Clone, Debug)]
+pub struct Verdult {
+    /// The true system.
+    pub system: LpvModel,
+}
+
+impl Verdult {
+    /// The system of `reference/verdult-4-8-1.json`.
+    pub fn builtin() -> Self {
+        Verdult { system: builtin_system(include_str!("../../reference/verdult-4-8-1.json"), "verdult-4-8-1.json") }
+    }
+
+    /// Scheduling mu_k = [1, ρ_k, ½ sin(2πk/100) ρ_k, ½ cos(2πk/100) ρ_k].
+    pub fn scheduling(rng: &mut ChaCha8Rng, samples: usize) -> Mat<f64> {
+        let s3 = 3f64.sqrt();
+        let rho: Vec<f64> = (0..samples).map(|_| rng.random_range(-s3..s3)).collect();
+        Mat::from_fn(4, samples, |i, k| {
+            let ph = 2.0 * std::f64::consts::PI * k as f64 / 100.0;
+            match i {
+                0 => 1.0,
+                1 => rho[k],
+                2 => 0.5 * ph.sin() * rho[k],
+                _ => 0.5 * ph.cos() * rho[k],
+            }
+        })
+    }
+
+    /// Inputs u_k = [G(q) η_k + 4 H(q) ν_k; ξ_k] with G(q) = 0.75 + 1.05 q⁻¹ +
+    /// 0.15 q⁻² and H(q) a 2nd-order Butterworth low-pass at fs/5.
+    pub fn inputs(rng: &mut ChaCha8Rng, samples: usize) -> Mat<f64> {
+        let w = white_noise(rng, 3, samples);
+        let row = |i: usize| (0..samples).map(|k| w[(i, k)]).collect::<Vec<_>>();
+        let g = crate::signal::lfilter(&[0.75, 1.05, 0.15], &[1.0], &row(0));
+        let (b, a) = crate::signal::butterworth_lowpass(2, 0.4);
+        let h = crate::signal::lfilter(&b, &a, &row(1));
+        let xi = row(2);
+        Mat::from_fn(2, samples, |i, k| if i == 0 { g[k] + 4.0 * h[k] } else { xi[k] })
+    }
+
+    /// Identification data (N = `samples`, innovation noise at `snr_db`) and
+    /// fresh noise-free validation data of the same length.
+    pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        let mut rng = stream(seed, 0);
+        let mu = Verdult::scheduling(&mut rng, samples);
+        let u = Verdult::inputs(&mut rng, samples);
+        let (y, noise_std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr_db, &mut rng)?;
+        let train = Dataset::new(u, y, Some(mu))?;
+        let mut vrng = stream(seed, 1);
+        let mu = Verdult::scheduling(&mut vrng, samples);
+        let u = Verdult::inputs(&mut vrng, samples);
+        let (y, _) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), None, &mut vrng)?;
+        let validation = Dataset::new(u, y, Some(mu))?;
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+    }
+}
+
+/// The bilinear system of thesis §4.8.3 (scheduling mu_k = [1; u_k]).
+///
+/// Choice where the text is silent: the white noise before the 4th-order
+/// Butterworth filter (cut-off 0.8 × Nyquist) has unit variance. The noise
+/// is output noise (K = 0) scaled to the SNR against the noise-free output.
+#[derive(Clone, Debug)]
+pub struct Bilinear {
+    /// The true system (m = 2: A1, A2; B, C, D, K constant).
+    pub system: LpvModel,
+}
+
+impl Bilinear {
+    /// The system of `reference/bilinear-4-8-3.json`.
+    pub fn builtin() -> Self {
+        Bilinear { system: builtin_system(include_str!("../../reference/bilinear-4-8-3.json"), "bilinear-4-8-3.json") }
+    }
+
+    fn input(rng: &mut ChaCha8Rng, samples: usize) -> Mat<f64> {
+        let w = white_noise(rng, 1, samples);
+        let (b, a) = crate::signal::butterworth_lowpass(4, 0.8);
+        let x: Vec<f64> = (0..samples).map(|k| w[(0, k)]).collect();
+        let u = crate::signal::lfilter(&b, &a, &x);
+        Mat::from_fn(1, samples, |_, k| u[k])
+    }
+
+    /// Identification data (output noise at `snr_db`) and fresh noise-free
+    /// validation data. The data sets carry the inputs only; identify with
+    /// `Options::bilinear` (the scheduling [1; u] is built from them).
+    pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        let mk = |rng: &mut ChaCha8Rng, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+            let u = Bilinear::input(rng, samples);
+            let mu = Mat::from_fn(2, samples, |i, k| if i == 0 { 1.0 } else { u[(0, k)] });
+            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, rng)?;
+            Ok((Dataset::new(u, y, Some(mu))?, std))
+        };
+        let (train, noise_std) = mk(&mut stream(seed, 0), snr_db)?;
+        let (validation, _) = mk(&mut stream(seed, 1), None)?;
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
     }
 }

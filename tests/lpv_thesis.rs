@@ -1,0 +1,114 @@
+//! The thesis's chapter-4 examples: Verdult's benchmark (§4.8.1, Table 4.3)
+//! and the bilinear system (§4.8.3, Fig. 4.4), kernel LPV-PBSIDopt.
+
+use lpvsid::cases::{Bilinear, Experiment, Verdult};
+use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::score::vaf;
+use lpvsid::solve::Regularisation;
+
+fn validation_vaf(exp: &Experiment, opts: &Options) -> Vec<f64> {
+    let id = identify(&exp.train, opts).unwrap();
+    match id.model.simulate(&exp.validation, None) {
+        Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref()).unwrap(),
+        // A diverging simulation is a VAF of 0, as the thesis's max(·, 0) would give.
+        Err(_) => vec![0.0; exp.validation.outputs()],
+    }
+}
+
+fn verdult_opts(p: usize, reg: Regularisation) -> Options {
+    Options { order: Order::Fixed(4), regularisation: reg, ..Options::new(Method::LpvPbsidOpt, p, p) }
+}
+
+/// Table 4.3, N = 1000, SNR = ∞, p = 3: the thesis reports 100.0 on every
+/// output; the acceptance bound is 99.9 (we measure ≥ 99.9995: an exact
+/// predictor exists in noise-free data, the residual is the p = 3 bias).
+#[test]
+fn verdult_noise_free_vaf() {
+    let exp = Verdult::builtin().generate(1000, None, 1).unwrap();
+    let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::None));
+    assert!(v.iter().all(|&x| x >= 99.9), "{v:?}");
+}
+
+/// Table 4.3, N = 1000, SNR = 40 dB, p = 3, Tikhonov + GCV: the thesis's
+/// means are 98.4 / 98.4 / 98.5 over 100 runs; the acceptance bound is the
+/// thesis minus 1 point over 20 seeded runs. We measure a mean of ≈ 99.98
+/// (far better than the thesis, as an independent reproduction found too);
+/// the bound is the thesis's, not ours.
+#[test]
+fn verdult_40db_tikhonov_gcv_mean_vaf() {
+    let case = Verdult::builtin();
+    let thesis = [98.4, 98.4, 98.5];
+    let runs = 20;
+    let mut mean = [0.0; 3];
+    for seed in 0..runs {
+        let exp = case.generate(1000, Some(40.0), 1000 + seed).unwrap();
+        let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::TikhonovGcv));
+        for i in 0..3 {
+            mean[i] += v[i] / runs as f64;
+        }
+    }
+    for i in 0..3 {
+        assert!(mean[i] >= thesis[i] - 1.0, "output {}: mean VAF {} < {} − 1", i + 1, mean[i], thesis[i]);
+    }
+}
+
+/// What regularisation is for: at p = 5 the regressor has
+/// q = (r+l)·Σ 4^j = 6820 rows for Ñ = 991 columns, the unregularised
+/// minimum-norm solution interpolates the noise, and Tikhonov + GCV does
+/// better (Table 4.3: 17–21 % against 95 %). With our reading of the noise
+/// the gap is far smaller: over these 20 runs GCV wins 16–17 runs per output
+/// and the medians are ≈ 99.9 % against 99.8 %, while the means are
+/// equal within 0.1 point because GCV over-smooths in a few runs. So the
+/// test states what holds: on the same data, GCV is better in most runs and
+/// in the median, on every output.
+#[test]
+fn regularisation_beats_minimum_norm_at_p5() {
+    let case = Verdult::builtin();
+    let runs = 20;
+    let (mut none, mut gcv) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
+    for seed in 0..runs {
+        let exp = case.generate(1000, Some(40.0), 2000 + seed).unwrap();
+        let a = validation_vaf(&exp, &verdult_opts(5, Regularisation::None));
+        let b = validation_vaf(&exp, &verdult_opts(5, Regularisation::TikhonovGcv));
+        for i in 0..3 {
+            none[i].push(a[i]);
+            gcv[i].push(b[i]);
+        }
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(|a, b| a.total_cmp(b));
+        (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0
+    };
+    for i in 0..3 {
+        let wins = (0..runs as usize).filter(|&k| gcv[i][k] > none[i][k]).count();
+        assert!(wins > runs as usize / 2, "output {}: GCV better in only {wins} of {runs} runs", i + 1);
+        let (mn, mg) = (median(&none[i]), median(&gcv[i]));
+        assert!(mg > mn, "output {}: median VAF with GCV {mg} ≤ unregularised {mn}", i + 1);
+    }
+}
+
+/// Fig. 4.4 (middle right: noise-free, N = 1000): the VAF rises from very
+/// small p (bias of the truncated predictor) and degrades for large p
+/// (minimum-norm solutions once q = 2·Σ 2^j ≫ N). Means over 5 runs; we
+/// measure ≈ 87 % at p = 2, 100 % at p = 5, 94 % at p = 14. The margins
+/// (5 and 1 points) are far outside the run-to-run spread of the means.
+/// f = 2: the order n = 2 needs f·l ≥ 2.
+#[test]
+fn bilinear_vaf_against_past_window_has_fig_4_4_shape() {
+    let case = Bilinear::builtin();
+    let mean_vaf = |p: usize| -> f64 {
+        (0..5)
+            .map(|s| {
+                let exp = case.generate(1000, None, 300 + s).unwrap();
+                let o = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
+                validation_vaf(&exp, &o)[0]
+            })
+            .sum::<f64>()
+            / 5.0
+    };
+    let (small, mid, large) = (mean_vaf(2), mean_vaf(5), mean_vaf(14));
+    assert!(mid > 99.0, "p = 5: {mid}");
+    assert!(small < mid - 5.0, "p = 2 ({small}) should be biased below p = 5 ({mid})");
+    assert!(large < mid - 1.0, "p = 14 ({large}) should have degraded from p = 5 ({mid})");
+}
