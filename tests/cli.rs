@@ -94,5 +94,71 @@ fn demo_prints_its_table() {
     let out = lpvsid(&["demo", "--samples", "2000"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let s = text(&out.stdout);
-    assert!(s.contains("lti-pbsid-opt") && s.contains("lti-pbsid ") && s.contains("VAF y1"), "{s}");
+    assert!(s.contains("lti-pbsid-opt") && s.contains("lti-pbsid ") && s.contains("lpv-pbsid-opt") && s.contains("VAF per output"), "{s}");
+    assert!(s.contains("Verdult") && s.contains("bilinear"), "{s}");
+}
+
+#[test]
+fn lpv_identify_with_gcv_reports_lambda_and_validates() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(600, Some(40.0), 3).unwrap();
+    let train = temp_file("cli-lpv-train.csv", "");
+    let val = temp_file("cli-lpv-val.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    exp.validation.write_csv(&val).unwrap();
+    let model = temp_file("cli-lpv-model.json", "");
+    let out = lpvsid(&[
+        "identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4",
+        "--reg", "tikhonov:gcv", "--out", model.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    assert!(s.contains("λ =") && s.contains("GCV curve") && s.contains("structure: B=pv,C=const,D=const,K=pv"), "{s}");
+    let m = LpvModel::load(&model).unwrap();
+    assert_eq!(m.scheduling(), 4);
+    assert_eq!(m.method["regularisation"], "tikhonov:gcv");
+    assert!(m.method["solves"][0]["lambda"].as_f64().unwrap() > 0.0);
+    let out = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", val.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
+    assert!(v["vaf"].as_array().unwrap().iter().all(|x| x.as_f64().unwrap() > 99.0), "{v}");
+
+    // Bilinear from the CLI: scheduling built from the inputs.
+    let bil = lpvsid::cases::Bilinear::builtin().generate(600, None, 2).unwrap();
+    let btrain = temp_file("cli-bil.csv", "");
+    bil.train.without_scheduling().write_csv(&btrain).unwrap();
+    let out = lpvsid(&["identify", "--data", btrain.to_str().unwrap(), "--method", "lpv-pbsid", "--past", "4", "--future", "2", "--order", "2", "--bilinear", "--out", model.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(LpvModel::load(&model).unwrap().scheduling(), 2);
+}
+
+#[test]
+fn lpv_bad_options_exit_2_with_one_line() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(300, Some(40.0), 3).unwrap();
+    let train = temp_file("cli-lpv-bad.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    let t = train.to_str().unwrap();
+    let o = temp_file("cli-lpv-bad.json", "");
+    let o = o.to_str().unwrap();
+    let base = |extra: &[&'static str]| {
+        let mut v: Vec<String> = ["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--out", o].iter().map(|s| s.to_string()).collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (base(&["--reg", "ridge:1"]), "--reg"),
+        (base(&["--structure", "B=sometimes"]), "--structure"),
+        (base(&["--structure", "C=pv"]), "appendix C"),
+        (base(&["--form", "dual"]), "--form"),
+        (["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "9", "--future", "3", "--form", "primal", "--out", o].iter().map(|s| s.to_string()).collect(), "--form kernel"),
+        (base(&["--order", "12"]), "order 12"),
+        (vec!["identify".into(), "--data".into(), t.into(), "--method".into(), "lti-pbsid".into(), "--past".into(), "3".into(), "--future".into(), "3".into(), "--form".into(), "primal".into(), "--out".into(), o.into()], "--form"),
+    ];
+    for (args, needle) in cases {
+        let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let out = lpvsid(&args);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err:?}");
+        assert!(err.contains(needle), "{args:?}: '{needle}' not in {err:?}");
+    }
 }

@@ -144,3 +144,75 @@ fn inputs_are_not_modified() {
     assert_eq!(before.u(), exp.train.u());
     assert_eq!(before.y(), exp.train.y());
 }
+
+mod lpv {
+    use lpvsid::cases::Verdult;
+    use lpvsid::identify::{identify, Form, Method, Options, Order};
+    use lpvsid::model::Structure;
+    use lpvsid::solve::Regularisation;
+    use lpvsid::{Dataset, Error};
+
+    fn verdult(n: usize) -> Dataset {
+        Verdult::builtin().generate(n, Some(40.0), 5).unwrap().train
+    }
+
+    #[test]
+    fn windows_too_large_for_n() {
+        let err = identify(&verdult(30), &Options::new(Method::LpvPbsidOpt, 12, 12)).unwrap_err();
+        // Γ·K·Z0 has f·l = 36 rows: Ñ ≥ 37, N ≥ 37 + p + f − 1 = 60.
+        assert!(matches!(err, Error::TooFewSamples { samples: 30, minimum: 60, .. }), "{err:?}");
+    }
+
+    #[test]
+    fn primal_memory_blow_up_is_refused_before_work() {
+        let o = Options { form: Form::Primal, ..Options::new(Method::LpvPbsidOpt, 8, 8) };
+        let err = identify(&verdult(1000), &o).unwrap_err();
+        assert!(matches!(&err, Error::TooBig { .. }), "{err:?}");
+        let msg = err.to_string();
+        assert!(msg.contains("--form kernel") && msg.contains("GiB"), "{msg}");
+        // q = (r + l)·Σ_{j=1..8} 4^j + r = 5·87 380 + 2 regressor rows.
+        assert!(msg.contains("436902"), "{msg}");
+    }
+
+    #[test]
+    fn kernel_memory_is_estimated_first() {
+        let o = Options { memory_limit: 1 << 20, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        let err = identify(&verdult(1000), &o).unwrap_err();
+        assert!(matches!(err, Error::TooBig { limit: 1048576, .. }), "{err:?}");
+    }
+
+    #[test]
+    fn order_larger_than_f_times_l() {
+        let o = Options { order: Order::Fixed(10), ..Options::new(Method::LpvPbsid, 3, 3) };
+        assert!(matches!(identify(&verdult(400), &o), Err(Error::OrderTooLarge { order: 10, max: 9, .. })));
+    }
+
+    #[test]
+    fn scheduling_checks_run_before_lpv_work() {
+        let d = verdult(300);
+        let mut mu = d.mu().to_owned();
+        mu[(0, 17)] = 0.9;
+        let bad = d.with_scheduling(mu).unwrap();
+        let err = identify(&bad, &Options::new(Method::LpvPbsidOpt, 3, 3)).unwrap_err();
+        assert!(matches!(err, Error::SchedulingNotAffine { sample: 17, .. }), "{err:?}");
+        let mut mu = d.mu().to_owned();
+        for k in 0..mu.ncols() {
+            mu[(3, k)] = 2.0 * mu[(1, k)];
+        }
+        let dependent = d.with_scheduling(mu).unwrap();
+        let err = identify(&dependent, &Options::new(Method::LpvPbsidOpt, 3, 3)).unwrap_err();
+        assert!(matches!(err, Error::SchedulingRankDeficient { rank: 3, m: 4, .. }), "{err:?}");
+    }
+
+    #[test]
+    fn structures_outside_the_table_and_lti_misuse() {
+        let s = Structure::parse("C=pv", Structure::CHAPTER4).unwrap();
+        let o = Options { structure: Some(s), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        assert!(matches!(identify(&verdult(400), &o), Err(Error::UnsupportedStructure { .. })));
+        let o = Options { regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LtiPbsidOpt, 3, 3) };
+        let err = identify(&verdult(400), &o).unwrap_err();
+        assert!(matches!(&err, Error::InvalidOption { option, .. } if option == "--reg"), "{err:?}");
+        let o = Options { regularisation: Regularisation::Tsvd(5000), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        assert!(matches!(identify(&verdult(400), &o), Err(Error::InvalidOption { .. })));
+    }
+}

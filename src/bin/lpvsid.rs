@@ -2,7 +2,7 @@
 //! one line on stderr and exit code 2.
 
 use clap::{Args, Parser, Subcommand};
-use lpvsid::cases::ClosedLoopLti;
+use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
 use lpvsid::identify::{self, Form, Method, Options, Order};
 use lpvsid::solve::Regularisation;
@@ -266,13 +266,29 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
 }
 
 fn demo_cmd(a: &DemoArgs) -> Result<()> {
-    let case = ClosedLoopLti::builtin();
-    let truth_ev = case.plant.local_eigenvalues()?.remove(0);
-    println!("lpvsid demo: LTI system (n = 4, r = 2, l = 2) in closed loop, u = r - F y, N = {}, seed {}", a.samples, a.seed);
-    println!("validation: fresh open-loop white-noise input, noise-free output; VAF of the simulated model output\n");
-    println!("{:<15} {:>8} {:>6} {:>6} {:>13} {:>9} {:>9} {:>9}", "method", "SNR", "p=f", "order", "max|Δλ|/|λ|", "VAF y1", "VAF y2", "time");
+    println!("lpvsid demo (seed {}): identify built-in systems, validate on fresh data (VAF of the simulated model output)\n", a.seed);
+    println!("{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}", "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time");
+    let row = |case: &str, exp: &Experiment, opts: &Options, snr: Option<f64>| -> Result<()> {
+        let t0 = Instant::now();
+        let id = identify::identify(&exp.train, opts)?;
+        let secs = t0.elapsed().as_secs_f64();
+        let y_hat = id.model.simulate(&exp.validation, None)?;
+        let v = vaf(exp.validation.y(), y_hat.as_ref())?;
+        let eig = if exp.truth.scheduling() == 1 && id.model.order() == exp.truth.order() {
+            let (e, t) = (id.model.local_eigenvalues()?.remove(0), exp.truth.local_eigenvalues()?.remove(0));
+            format!("{:.2e}", eigenvalue_errors(&e, &t)?.into_iter().fold(0.0, f64::max))
+        } else {
+            "-".into()
+        };
+        let vs = v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+        let snr_s = snr.map_or("∞".to_string(), |s| format!("{s}dB"));
+        let pf = format!("{}/{}", opts.past, opts.future);
+        println!("{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms", opts.method.name(), opts.regularisation.to_string(), id.order, secs * 1e3);
+        Ok(())
+    };
+    let lti = ClosedLoopLti::builtin();
     for snr in [None, Some(20.0)] {
-        let exp = case.generate(a.samples, snr, a.seed)?;
+        let exp = lti.generate(a.samples, snr, a.seed)?;
         if let (Some(dir), Some(_)) = (&a.out, snr) {
             std::fs::create_dir_all(dir).map_err(|e| Error::Io { path: dir.display().to_string(), source: e })?;
             exp.train.write_csv(&dir.join("train.csv"))?;
@@ -280,25 +296,27 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
             exp.truth.save(&dir.join("true-model.json"))?;
         }
         for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
-            let t0 = Instant::now();
-            let opts = Options::new(method, 10, 10);
-            let id = identify::identify(&exp.train, &opts)?;
-            let secs = t0.elapsed().as_secs_f64();
-            let y_hat = id.model.simulate(&exp.validation, None)?;
-            let v = vaf(exp.validation.y(), y_hat.as_ref())?;
-            let ev = id.model.local_eigenvalues()?.remove(0);
-            let err = if ev.len() == truth_ev.len() {
-                format!("{:.2e}", eigenvalue_errors(&ev, &truth_ev)?.into_iter().fold(0.0, f64::max))
-            } else {
-                "order differs".into()
-            };
-            let snr_s = snr.map_or("∞".to_string(), |s| format!("{s} dB"));
-            println!("{:<15} {:>8} {:>6} {:>6} {:>13} {:>9.3} {:>9.3} {:>7.0}ms", method.name(), snr_s, 10, id.order, err, v[0], v[1], secs * 1e3);
+            row("LTI closed loop (demo)", &exp, &Options::new(method, 10, 10), snr)?;
         }
     }
-    println!("\norder chosen by the largest gap in the singular values of Γ·K·Z0; eigenvalue errors after best pairing");
+    let verdult = Verdult::builtin();
+    for snr in [None, Some(40.0)] {
+        let exp = verdult.generate(1000, snr, a.seed)?;
+        for reg in [Regularisation::None, Regularisation::TikhonovGcv] {
+            let opts = Options { order: Order::Fixed(4), regularisation: reg, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+            row("Verdult §4.8.1, N=1000", &exp, &opts, snr)?;
+        }
+    }
+    let bilinear = Bilinear::builtin();
+    let exp = bilinear.generate(1000, None, a.seed)?;
+    for p in [2, 5, 14] {
+        let opts = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
+        row("bilinear §4.8.3, N=1000", &exp, &opts, None)?;
+    }
+    println!("\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: kernel form, order given");
+    println!("Table 4.3 (thesis, 100 runs, p = 3, N = 1000): 100.0 (noise-free), 98.0 (40 dB), 98.4 (40 dB, Tikhonov+GCV)");
     if let Some(dir) = &a.out {
-        println!("20 dB data and the true model written to {}", dir.display());
+        println!("LTI 20 dB data and its true model written to {}", dir.display());
     }
     Ok(())
 }

@@ -1,0 +1,109 @@
+//! The regularised solves: the spectral GCV formula against the direct
+//! influence-matrix definition, dual against primal, and option parsing.
+
+use faer::{Mat, Side};
+use lpvsid::cases::{stream, white_noise};
+use lpvsid::solve::{solve_dual, solve_primal, Regularisation};
+
+fn problem(q: usize, n: usize, seed: u64) -> (Mat<f64>, Mat<f64>) {
+    let mut rng = stream(seed, 9);
+    let phi = white_noise(&mut rng, q, n);
+    let theta = white_noise(&mut rng, 2, q);
+    let noise = white_noise(&mut rng, 2, n);
+    let y = &theta * &phi + faer::Scale(0.3) * &noise;
+    (phi, y)
+}
+
+/// GCV(λ) = ‖(I − A(λ)) Yᵀ‖² / tr(I − A(λ))² with the influence matrix
+/// A(λ) = G (G + λI)⁻¹, computed directly (no eigendecomposition).
+fn gcv_direct(g: &Mat<f64>, y: &Mat<f64>, lambda: f64) -> f64 {
+    let n = g.nrows();
+    let mut gl = g.clone();
+    for i in 0..n {
+        gl[(i, i)] += lambda;
+    }
+    use faer::prelude::*;
+    let inv = gl.llt(Side::Lower).unwrap().solve(Mat::<f64>::identity(n, n));
+    let a = g * &inv;
+    let i_a = Mat::<f64>::identity(n, n) - &a;
+    let resid = y * i_a.transpose();
+    let tr: f64 = (0..n).map(|i| i_a[(i, i)]).sum();
+    resid.squared_norm_l2() / (tr * tr)
+}
+
+/// The chosen λ is a minimum of the directly computed GCV (checked at
+/// ±1 % around it), and the dual solution equals the Cholesky solve at
+/// that λ (rounding: 1e-9 relative).
+#[test]
+fn gcv_lambda_minimises_the_direct_gcv() {
+    for (q, n, seed) in [(30, 60, 1), (50, 120, 2)] {
+        let (phi, y) = problem(q, n, seed);
+        let g = phi.transpose() * &phi;
+        let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TikhonovGcv).unwrap();
+        let lambda = sol.report.lambda.unwrap();
+        let at = gcv_direct(&g, &y, lambda);
+        assert!(at <= gcv_direct(&g, &y, lambda * 1.01) && at <= gcv_direct(&g, &y, lambda / 1.01), "q={q}: λ = {lambda} is not a local minimum");
+        // The curve's values are the same function.
+        let (l0, g0) = sol.report.gcv_curve[40];
+        let rel = (g0 - gcv_direct(&g, &y, l0)).abs() / g0;
+        assert!(rel < 1e-8, "spectral and direct GCV differ by {rel}");
+        let fixed = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::Tikhonov(lambda)).unwrap();
+        let d = (&sol.coefficients - &fixed.coefficients).norm_l2() / fixed.coefficients.norm_l2();
+        assert!(d < 1e-9, "eigen route vs Cholesky at the same λ: {d}");
+    }
+}
+
+/// Dual and primal forms give the same predictor α·G = Θ·Φ and choose the
+/// same λ / rank (they are the same spectrum seen from two sides).
+#[test]
+fn dual_and_primal_agree() {
+    let (phi, y) = problem(20, 70, 3);
+    let g = phi.transpose() * &phi;
+    for reg in [Regularisation::None, Regularisation::Tikhonov(0.5), Regularisation::TikhonovGcv, Regularisation::Tsvd(12), Regularisation::TsvdGcv] {
+        let d = solve_dual(g.as_ref(), y.as_ref(), &reg).unwrap();
+        let p = solve_primal(phi.as_ref(), y.as_ref(), &reg).unwrap();
+        let fit_d = &d.coefficients * &g;
+        let fit_p = &p.coefficients * &phi;
+        let diff = (&fit_d - &fit_p).norm_l2() / fit_p.norm_l2();
+        assert!(diff < 1e-9, "{reg}: fits differ by {diff}");
+        if let (Some(a), Some(b)) = (d.report.lambda, p.report.lambda) {
+            // The minimiser of a smooth minimum is fixed only to about
+            // √(rounding of GCV) relative: the two routes round differently.
+            assert!((a - b).abs() < 1e-5 * b, "{reg}: λ {a} vs {b}");
+        }
+        assert_eq!(d.report.rank, p.report.rank, "{reg}");
+    }
+}
+
+#[test]
+fn tsvd_gcv_picks_the_signal_rank() {
+    // Targets that live on 5 directions of a well-separated spectrum plus
+    // small noise: GCV(k) must find k = 5. (GCV(k) = resid/(Ñ−k)² can be
+    // fooled at k → Ñ, where one direction's noise energy can be tiny; with
+    // Ñ = 200 that needs a χ²₁ draw below ~1/200.)
+    let n = 200;
+    let mut rng = stream(4, 1);
+    let q = white_noise(&mut rng, n, n);
+    let qr = q.qr();
+    let basis = qr.compute_thin_Q();
+    let vals: Vec<f64> = (0..n).map(|i| if i < 5 { 100.0 } else { 1e-3 }).collect();
+    let g = Mat::from_fn(n, n, |i, j| (0..n).map(|k| basis[(i, k)] * vals[k] * basis[(j, k)]).sum());
+    let coef = white_noise(&mut rng, 1, 5);
+    let noise = white_noise(&mut rng, 1, n);
+    let y = Mat::from_fn(1, n, |_, j| (0..5).map(|k| coef[(0, k)] * basis[(j, k)]).sum::<f64>() * 10.0 + 1e-3 * noise[(0, j)]);
+    let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TsvdGcv).unwrap();
+    assert_eq!(sol.report.rank, Some(5), "{:?}", &sol.report.gcv_curve[..8]);
+}
+
+#[test]
+fn regularisation_strings() {
+    assert_eq!("none".parse::<Regularisation>().unwrap(), Regularisation::None);
+    assert_eq!("tikhonov:0.5".parse::<Regularisation>().unwrap(), Regularisation::Tikhonov(0.5));
+    assert_eq!("tikhonov:gcv".parse::<Regularisation>().unwrap(), Regularisation::TikhonovGcv);
+    assert_eq!("tsvd:7".parse::<Regularisation>().unwrap(), Regularisation::Tsvd(7));
+    assert_eq!("tsvd:gcv".parse::<Regularisation>().unwrap(), Regularisation::TsvdGcv);
+    for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", ""] {
+        let err = bad.parse::<Regularisation>().unwrap_err().to_string();
+        assert!(err.contains("--reg"), "{bad}: {err}");
+    }
+}
