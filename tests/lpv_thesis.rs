@@ -26,6 +26,7 @@ fn verdult_opts(p: usize, reg: Regularisation) -> Options {
 fn verdult_noise_free_vaf() {
     let exp = Verdult::builtin().generate(1000, None, 1).unwrap();
     let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::None));
+    eprintln!("Verdult N=1000 noise-free p=3: VAF {v:?}");
     assert!(v.iter().all(|&x| x >= 99.9), "{v:?}");
 }
 
@@ -47,6 +48,7 @@ fn verdult_40db_tikhonov_gcv_mean_vaf() {
             mean[i] += v[i] / runs as f64;
         }
     }
+    eprintln!("Verdult N=1000 40 dB p=3 Tikhonov+GCV, mean VAF over {runs} runs: {mean:?} (thesis {thesis:?})");
     for i in 0..3 {
         assert!(mean[i] >= thesis[i] - 1.0, "output {}: mean VAF {} < {} − 1", i + 1, mean[i], thesis[i]);
     }
@@ -84,6 +86,8 @@ fn regularisation_beats_minimum_norm_at_p5() {
         let wins = (0..runs as usize).filter(|&k| gcv[i][k] > none[i][k]).count();
         assert!(wins > runs as usize / 2, "output {}: GCV better in only {wins} of {runs} runs", i + 1);
         let (mn, mg) = (median(&none[i]), median(&gcv[i]));
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        eprintln!("output {}: GCV better in {wins}/{runs} runs; median {mg:.3} vs {mn:.3} unregularised; mean {:.3} vs {:.3}", i + 1, mean(&gcv[i]), mean(&none[i]));
         assert!(mg > mn, "output {}: median VAF with GCV {mg} ≤ unregularised {mn}", i + 1);
     }
 }
@@ -91,7 +95,7 @@ fn regularisation_beats_minimum_norm_at_p5() {
 /// Fig. 4.4 (middle right: noise-free, N = 1000): the VAF rises from very
 /// small p (bias of the truncated predictor) and degrades for large p
 /// (minimum-norm solutions once q = 2·Σ 2^j ≫ N). Means over 5 runs; we
-/// measure ≈ 87 % at p = 2, 100 % at p = 5, 94 % at p = 14. The margins
+/// measure ≈ 87 % at p = 2, 100 % at p = 5, 95 % at p = 14. The margins
 /// (5 and 1 points) are far outside the run-to-run spread of the means.
 /// f = 2: the order n = 2 needs f·l ≥ 2.
 #[test]
@@ -108,6 +112,7 @@ fn bilinear_vaf_against_past_window_has_fig_4_4_shape() {
             / 5.0
     };
     let (small, mid, large) = (mean_vaf(2), mean_vaf(5), mean_vaf(14));
+    eprintln!("bilinear noise-free N=1000, mean VAF over 5 runs: p=2 {small:.2}, p=5 {mid:.2}, p=14 {large:.2}");
     assert!(mid > 99.0, "p = 5: {mid}");
     assert!(small < mid - 5.0, "p = 2 ({small}) should be biased below p = 5 ({mid})");
     assert!(large < mid - 1.0, "p = 14 ({large}) should have degraded from p = 5 ({mid})");
