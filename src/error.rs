@@ -205,6 +205,12 @@ pub enum Error {
     /// A model file does not follow the `lpvsid-model-1` schema.
     #[error("model: {0}")]
     ModelFormat(String),
+    /// No GPU adapter could be used (none present, or it lacks a needed feature).
+    #[error("no usable GPU: {0}")]
+    GpuUnavailable(String),
+    /// A GPU step failed (validation, out of memory, device lost, mapping).
+    #[error("GPU failure in {0}")]
+    Gpu(String),
     /// A dense decomposition did not converge or hit a singular matrix.
     #[error("numerical failure in {0}")]
     Numerical(String),

@@ -31,6 +31,7 @@
 
 pub mod cases;
 pub mod data;
+pub mod gpu;
 mod error;
 pub mod identify;
 pub mod kernel;

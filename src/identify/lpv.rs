@@ -84,7 +84,8 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
         }
         Form::Primal => primal_form(&kd, &parts, opts, nt, target)?,
     };
-    Projection::new(gkz, p, f, l, reports)
+    let projection = Projection::new(gkz, p, f, l, reports)?;
+    Ok(if opts.form == Form::Kernel { projection.with_backend(backend.name()) } else { projection })
 }
 
 fn kernel_form<'a>(

@@ -309,6 +309,9 @@ impl Projection {
         let work = opts.working_data(data)?;
         let mut model = realise(&work, states.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?;
         let mut method = opts.to_json(n);
+        if let Some(b) = self.backend() {
+            method["backend"] = b.into();
+        }
         method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
         model.method = method;
         model.singular_values = self.singular_values().to_vec();

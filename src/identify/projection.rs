@@ -15,6 +15,7 @@ pub struct Projection {
     future: usize,
     outputs: usize,
     reports: Vec<SolveReport>,
+    backend: Option<String>,
 }
 
 impl Projection {
@@ -24,7 +25,7 @@ impl Projection {
         let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
         let v = svd.V().to_owned();
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports })
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None })
     }
 
     /// Γ·K·Z0, block rows i = 0..f-1 of l rows each, one column per regression
@@ -44,6 +45,17 @@ impl Projection {
     /// GCV curve.
     pub fn reports(&self) -> &[SolveReport] {
         &self.reports
+    }
+
+    /// The kernel backend that built the kernels (kernel form only), e.g.
+    /// "cpu-f64" or "gpu-f64 (adapter name)".
+    pub fn backend(&self) -> Option<&str> {
+        self.backend.as_deref()
+    }
+
+    pub(crate) fn with_backend(mut self, name: String) -> Self {
+        self.backend = Some(name);
+        self
     }
 
     /// The time index of the first state column (= the past window p).

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod backend_suite;
+
 use faer::Mat;
 use lpvsid::cases::{stream, white_noise, ClosedLoopLti};
 use lpvsid::{Dataset, LpvModel};

@@ -1,0 +1,151 @@
+//! The wgpu backend against the CPU f64 reference, on whatever Vulkan adapter
+//! is present (Mesa's lavapipe in CI). With LPVSID_REQUIRE_GPU=1 (set by
+//! .ci/run) a missing adapter fails these tests; otherwise they skip with a
+//! printed reason.
+
+mod common;
+
+use common::backend_suite::{all_specs, data, rel, suite};
+use lpvsid::cases::Verdult;
+use lpvsid::gpu::{GpuBackend, GpuContext, Precision};
+use lpvsid::identify::{identify, identify_with, Method, Options, Order};
+use lpvsid::kernel::{CpuBackend, KernelBackend};
+use lpvsid::score::vaf;
+use lpvsid::solve::Regularisation;
+use std::sync::{Arc, OnceLock};
+
+fn required() -> bool {
+    std::env::var("LPVSID_REQUIRE_GPU").is_ok_and(|v| v == "1")
+}
+
+/// A fresh context, or None (skip) when there is no adapter and none is required.
+fn new_context() -> Option<Arc<GpuContext>> {
+    match GpuContext::new() {
+        Ok(c) => Some(Arc::new(c)),
+        Err(e) if required() => panic!("LPVSID_REQUIRE_GPU=1 but {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+/// One context shared by the tests that do not change its settings.
+fn shared() -> Option<Arc<GpuContext>> {
+    static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
+    CTX.get_or_init(new_context).clone()
+}
+
+fn f64_backend(ctx: &Arc<GpuContext>) -> Option<GpuBackend> {
+    if !ctx.supports_f64() {
+        assert!(!required() || ctx.is_software() == false, "lavapipe exposes SHADER_F64; '{}' does not", ctx.adapter_name());
+        eprintln!("skipping f64 GPU test: '{}' has no SHADER_F64", ctx.adapter_name());
+        return None;
+    }
+    Some(GpuBackend::new(ctx.clone(), Some(Precision::F64)).unwrap())
+}
+
+/// f64 shaders perform the CPU's operations in the CPU's order: equal to
+/// rounding (FMA contraction by the driver may change the last bit), so
+/// 1e-13 relative Frobenius (the acceptance bound) is generous.
+#[test]
+fn gpu_f64_matches_cpu() {
+    let Some(ctx) = shared() else { return };
+    eprintln!("adapter: {} (software: {}, f64: {})", ctx.adapter_name(), ctx.is_software(), ctx.supports_f64());
+    let Some(b) = f64_backend(&ctx) else { return };
+    suite(&b, 1e-13);
+}
+
+/// f32 kernels: each entry sums ~3·(2+3+4) products of O(1) numbers, so the
+/// relative error is a few f32 ulps (~1e-7); 1e-5 is the acceptance bound.
+#[test]
+fn gpu_f32_matches_cpu() {
+    let Some(ctx) = shared() else { return };
+    let b = GpuBackend::new(ctx, Some(Precision::F32)).unwrap();
+    suite(&b, 1e-5);
+}
+
+/// The largest size the acceptance names (N = 2000) for every structure of
+/// the full kernel, in both precisions.
+#[test]
+fn gpu_full_kernels_at_n_2000() {
+    let Some(ctx) = shared() else { return };
+    let d = data(2008);
+    let specs = all_specs(2000);
+    for precision in [Precision::F64, Precision::F32] {
+        if precision == Precision::F64 && !ctx.supports_f64() {
+            continue;
+        }
+        let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
+        let tol = if precision == Precision::F64 { 1e-13 } else { 1e-5 };
+        // Every (const_u, const_y, c_factor) combination with a varying D.
+        for spec in specs.iter().filter(|s| s.window == 3 && s.feedthrough == lpvsid::kernel::FeedThrough::Varying) {
+            let e = rel(gpu.full(&d, spec).unwrap().as_ref(), CpuBackend.full(&d, spec).unwrap().as_ref());
+            assert!(e <= tol, "{precision:?} {spec:?}: {e:e}");
+        }
+    }
+}
+
+/// Outputs larger than the binding limit are computed in bands: force a
+/// limit of 8 KiB (≈ 5 columns of 200 f64 rows per band) and compare.
+#[test]
+fn banding_assembles_the_whole_matrix() {
+    let Some(ctx) = new_context() else { return };
+    let precision = if ctx.supports_f64() { Precision::F64 } else { Precision::F32 };
+    let tol = if precision == Precision::F64 { 1e-13 } else { 1e-5 };
+    ctx.set_binding_limit(8 << 10);
+    assert_eq!(ctx.binding_limit(), 8 << 10);
+    let gpu = GpuBackend::new(ctx, Some(precision)).unwrap();
+    let d = data(260);
+    for spec in all_specs(200).into_iter().step_by(5) {
+        let e = rel(gpu.full(&d, &spec).unwrap().as_ref(), CpuBackend.full(&d, &spec).unwrap().as_ref());
+        assert!(e <= tol, "banded {spec:?}: {e:e}");
+        let rows: Vec<usize> = (0..200).rev().step_by(3).collect();
+        let got = gpu.gram_rows(&d, &spec, &rows, 0..200).unwrap();
+        let want = CpuBackend.gram_rows(&d, &spec, &rows, 0..200).unwrap();
+        assert!(rel(got.as_ref(), want.as_ref()) <= tol, "banded rows {spec:?}");
+        let alpha = faer::Mat::from_fn(9, 200, |i, k| ((i + 3 * k) % 7) as f64 - 3.0);
+        let got = gpu.apply(&d, &spec, alpha.as_ref()).unwrap();
+        let want = CpuBackend.apply(&d, &spec, alpha.as_ref()).unwrap();
+        assert!(rel(got.as_ref(), want.as_ref()) <= tol, "banded product {spec:?}");
+    }
+}
+
+/// A failed mapping is an error, never a buffer of zeros; the context
+/// keeps working afterwards.
+#[test]
+fn injected_map_failure_is_an_error() {
+    let Some(ctx) = new_context() else { return };
+    let gpu = GpuBackend::new(ctx.clone(), None).unwrap();
+    let d = data(260);
+    let spec = all_specs(200)[0];
+    ctx.inject_map_failure();
+    let err = gpu.full(&d, &spec).unwrap_err();
+    assert!(matches!(err, lpvsid::Error::Gpu(_)), "{err:?}");
+    assert!(err.to_string().contains("mapping"), "{err}");
+    assert!(gpu.full(&d, &spec).is_ok(), "the next call works again");
+}
+
+/// §4.8.1 through the GPU path gives the CPU path's model: VAF equal to
+/// 0.1 points (the acceptance bound; f64 agrees to ~1e-10).
+#[test]
+fn verdult_identified_through_the_gpu_path() {
+    let Some(ctx) = shared() else { return };
+    let exp = Verdult::builtin().generate(1000, Some(40.0), 8).unwrap();
+    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let score = |m: &lpvsid::LpvModel| vaf(exp.validation.y(), m.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+    let cpu = score(&identify(&exp.train, &opts).unwrap().model);
+    for precision in [Precision::F64, Precision::F32] {
+        if precision == Precision::F64 && !ctx.supports_f64() {
+            continue;
+        }
+        let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
+        let id = identify_with(&exp.train, &opts, &gpu).unwrap();
+        let v = score(&id.model);
+        eprintln!("{}: VAF {v:?} (CPU {cpu:?})", gpu.name());
+        for i in 0..3 {
+            assert!((v[i] - cpu[i]).abs() <= 0.1, "{precision:?} output {}: {} vs CPU {}", i + 1, v[i], cpu[i]);
+        }
+        assert_eq!(id.model.method["backend"], gpu.name());
+    }
+}
