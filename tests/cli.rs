@@ -162,3 +162,35 @@ fn lpv_bad_options_exit_2_with_one_line() {
         assert!(err.contains(needle), "{args:?}: '{needle}' not in {err:?}");
     }
 }
+
+/// `--backend gpu` without any Vulkan driver (the loader is pointed at a
+/// file that does not exist) is a clear error, exit 2; `cpu` still works.
+#[test]
+fn backend_gpu_without_adapter_is_a_clear_error() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(300, Some(40.0), 3).unwrap();
+    let train = temp_file("cli-backend.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    let model = temp_file("cli-backend.json", "");
+    let run = |backend: &str| {
+        Command::new(env!("CARGO_BIN_EXE_lpvsid"))
+            .args(["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "2", "--future", "2", "--order", "4"])
+            .args(["--backend", backend, "--out", model.to_str().unwrap()])
+            .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+            .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+            .output()
+            .unwrap()
+    };
+    let out = run("gpu");
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("no usable GPU") && err.trim_end().lines().count() == 1, "{err}");
+    let out = run("cpu");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("backend: cpu-f64"));
+    let out = run("auto");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("backend: cpu-f64 (auto"), "{}", text(&out.stdout));
+    let out = run("tpu");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("--backend"));
+}

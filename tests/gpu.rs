@@ -149,3 +149,26 @@ fn verdult_identified_through_the_gpu_path() {
         assert_eq!(id.model.method["backend"], gpu.name());
     }
 }
+
+/// Products α·G over kernels larger than one product dispatch sums over
+/// (1024 rows), at N = 2000 and 5000, f64 and f32.
+#[test]
+fn gpu_products_at_large_n() {
+    let Some(ctx) = shared() else { return };
+    let spec0 = all_specs(10)[1];
+    for n in [2000usize, 5000] {
+        let d = data(n + 10);
+        let spec = lpvsid::kernel::KernelSpec { size: n, ..spec0 };
+        let alpha = faer::Mat::from_fn(6, n, |i, k| ((i * 7 + k * 3) % 11) as f64 / 11.0 - 0.5);
+        let want = CpuBackend.apply(&d, &spec, alpha.as_ref()).unwrap();
+        for precision in [Precision::F64, Precision::F32] {
+            if precision == Precision::F64 && !ctx.supports_f64() {
+                continue;
+            }
+            let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
+            let tol = if precision == Precision::F64 { 1e-13 } else { 1e-5 };
+            let e = rel(gpu.apply(&d, &spec, alpha.as_ref()).unwrap().as_ref(), want.as_ref());
+            assert!(e <= tol, "{precision:?} N = {n}: {e:e}");
+        }
+    }
+}

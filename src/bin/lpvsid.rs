@@ -5,6 +5,7 @@ use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
 use lpvsid::identify::{self, Form, Method, Options, Order};
+use lpvsid::gpu::{select_backend, BackendChoice};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
 use lpvsid::score::{eigenvalue_errors, vaf};
@@ -74,6 +75,9 @@ struct IdentifyArgs {
     /// LPV methods: bilinear identification, scheduling mu = [1; u] from the inputs.
     #[arg(long)]
     bilinear: bool,
+    /// Kernel backend of the kernel form: auto (default), cpu or gpu.
+    #[arg(long, value_parser = parse_backend)]
+    backend: Option<BackendChoice>,
     /// Refuse problems estimated to need more memory than this many GiB.
     #[arg(long, default_value_t = 8.0)]
     memory_limit_gib: f64,
@@ -148,6 +152,10 @@ fn parse_form(s: &str) -> std::result::Result<Form, String> {
     s.parse::<Form>().map_err(|e| e.to_string())
 }
 
+fn parse_backend(s: &str) -> std::result::Result<BackendChoice, String> {
+    s.parse::<BackendChoice>().map_err(|e| e.to_string())
+}
+
 fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
     s.parse::<Regularisation>().map_err(|e| e.to_string())
 }
@@ -200,7 +208,18 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
         ..Options::new(a.method, a.past, a.future)
     };
-    let id = identify::identify(&data, &opts)?;
+    let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
+    if !kernel_form && a.backend.is_some() {
+        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the kernel form of the LPV methods, which builds kernel matrices".into() });
+    }
+    let id = if kernel_form {
+        let size = (data.samples() + 1).saturating_sub(a.past + a.future);
+        let chosen = select_backend(a.backend.unwrap_or(BackendChoice::Auto), size)?;
+        println!("backend: {}", chosen.reason);
+        identify::identify_with(&data, &opts, chosen.backend.as_ref())?
+    } else {
+        identify::identify(&data, &opts)?
+    };
     println!("singular values: {}", fmt_list(id.projection.singular_values()));
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
     if a.method.is_lpv() {

@@ -22,6 +22,13 @@ const GRAM: &str = include_str!("../../shaders/gram.wgsl");
 const GRAM_ROWS: &str = include_str!("../../shaders/gram_rows.wgsl");
 const APPLY: &str = include_str!("../../shaders/apply.wgsl");
 
+/// Kernel rows one product dispatch sums over; the host adds the partial
+/// products. Measured on lavapipe (Mesa 22, LLVM 15): invocations whose loop
+/// over a runs past ~1500 kernel rows returned wrong sums without any error,
+/// while 1495 and every band of 1024 were exact. The test
+/// `gpu_products_at_large_n` guards this.
+const APPLY_MAX_ROWS: usize = 1024;
+
 /// Floating-point precision of the GPU kernels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Precision {
@@ -486,7 +493,7 @@ impl KernelBackend for GpuBackend {
         }
         let mut a0 = 0;
         while a0 < n {
-            let acount = band.min(n - a0);
+            let acount = band.min(n - a0).min(APPLY_MAX_ROWS);
             let flat: Vec<f64> = (0..k).flat_map(|i| (a0..a0 + acount).map(move |a| alpha[(i, a)])).collect();
             let alpha_buf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("alpha"), contents: &to_bytes(&flat, self.precision), usage: wgpu::BufferUsages::STORAGE });
             let mut start = 0;
@@ -514,5 +521,69 @@ impl KernelBackend for GpuBackend {
             a0 += acount;
         }
         Ok(out)
+    }
+}
+
+/// Which kernel backend to use (`--backend`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The GPU for a real (non-software) adapter and a kernel of at least
+    /// [`AUTO_GPU_MIN_SIZE`] columns, the CPU otherwise.
+    Auto,
+    /// The CPU f64 reference backend.
+    Cpu,
+    /// The GPU (f64 where available); an error if there is no adapter.
+    Gpu,
+}
+
+impl std::str::FromStr for BackendChoice {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(BackendChoice::Auto),
+            "cpu" => Ok(BackendChoice::Cpu),
+            "gpu" => Ok(BackendChoice::Gpu),
+            other => Err(Error::option("--backend", format!("'{other}': expected auto, cpu or gpu"))),
+        }
+    }
+}
+
+/// Smallest kernel (Ñ) for which `auto` tries the GPU: below it the CPU
+/// builds the kernel in well under 0.3 s (BENCHMARKS.md), less than opening a
+/// device and moving the data costs.
+pub const AUTO_GPU_MIN_SIZE: usize = 4000;
+
+/// A chosen backend and why it was chosen.
+pub struct SelectedBackend {
+    /// The backend.
+    pub backend: Box<dyn KernelBackend>,
+    /// One line for the user: the choice, adapter and precision, and the reason.
+    pub reason: String,
+}
+
+/// Picks the kernel backend for a kernel of `kernel_size` columns.
+pub fn select_backend(choice: BackendChoice, kernel_size: usize) -> Result<SelectedBackend> {
+    let cpu = |why: String| SelectedBackend { backend: Box::new(crate::kernel::CpuBackend), reason: format!("cpu-f64 ({why})") };
+    match choice {
+        BackendChoice::Cpu => Ok(cpu("asked for".into())),
+        BackendChoice::Gpu => {
+            let gpu = GpuBackend::new(Arc::new(GpuContext::new()?), None)?;
+            let reason = format!("{} (asked for)", gpu.name());
+            Ok(SelectedBackend { backend: Box::new(gpu), reason })
+        }
+        BackendChoice::Auto => {
+            if kernel_size < AUTO_GPU_MIN_SIZE {
+                return Ok(cpu(format!("auto: Ñ = {kernel_size} < {AUTO_GPU_MIN_SIZE}, too small to pay for a device")));
+            }
+            match GpuContext::new() {
+                Ok(ctx) if ctx.is_software() => Ok(cpu(format!("auto: the only adapter, '{}', is a software one", ctx.adapter_name()))),
+                Ok(ctx) => {
+                    let gpu = GpuBackend::new(Arc::new(ctx), None)?;
+                    let reason = format!("{} (auto: Ñ = {kernel_size})", gpu.name());
+                    Ok(SelectedBackend { backend: Box::new(gpu), reason })
+                }
+                Err(e) => Ok(cpu(format!("auto: {e}"))),
+            }
+        }
     }
 }
