@@ -1,0 +1,60 @@
+//! Kernel construction, CPU (1 and 2 threads) against GPU (f32, f64), for
+//! N = 1000 … 8000, m = 4, r + l = 5 (Verdult's signals), p = 3 and 5; and
+//! end-to-end identification on both backends. GPU rows run on whatever
+//! adapter is present (lavapipe here; its name is printed) and are skipped
+//! without one. Flop counts are in BENCHMARKS.md.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use lpvsid::cases::Verdult;
+use lpvsid::gpu::{GpuBackend, GpuContext, Precision};
+use lpvsid::identify::{identify_with, Method, Options, Order};
+use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
+use lpvsid::solve::Regularisation;
+use std::hint::black_box;
+use std::sync::Arc;
+
+fn bench(c: &mut Criterion) {
+    let case = Verdult::builtin();
+    let gpu = GpuContext::new().ok().map(Arc::new);
+    match &gpu {
+        Some(ctx) => eprintln!("GPU adapter: {} (software: {}, f64: {})", ctx.adapter_name(), ctx.is_software(), ctx.supports_f64()),
+        None => eprintln!("no GPU adapter: GPU rows skipped"),
+    }
+    let sizes: Vec<usize> = std::env::var("LPVSID_BENCH_N").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1000, 2000, 4000, 8000]);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for &n in &sizes {
+        let data = KernelData::new(&case.generate(n + 10, Some(40.0), 1).unwrap().train);
+        for p in [3usize, 5] {
+            let spec = KernelSpec { window: p, col_shift: 0, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, size: n };
+            let mut g = c.benchmark_group(format!("kernel N={n} p={p}"));
+            g.sample_size(10);
+            g.bench_function("cpu-f64 1 thread", |b| b.iter(|| one.install(|| CpuBackend.full(black_box(&data), &spec).unwrap())));
+            g.bench_function("cpu-f64 2 threads", |b| b.iter(|| two.install(|| CpuBackend.full(black_box(&data), &spec).unwrap())));
+            if let Some(ctx) = &gpu {
+                for precision in [Precision::F32, Precision::F64] {
+                    if precision == Precision::F64 && !ctx.supports_f64() {
+                        continue;
+                    }
+                    let backend = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
+                    g.bench_function(format!("gpu-{}", precision.name()), |b| b.iter(|| backend.full(black_box(&data), &spec).unwrap()));
+                }
+            }
+            g.finish();
+        }
+    }
+    // End to end: kernel LPV-PBSIDopt, Tikhonov + GCV, Verdult N = 2000, p = f = 3.
+    let exp = case.generate(2000, Some(40.0), 1).unwrap();
+    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let mut g = c.benchmark_group("identify N=2000 p=f=3 tikhonov:gcv");
+    g.sample_size(10);
+    g.bench_function("cpu-f64", |b| b.iter(|| identify_with(black_box(&exp.train), &opts, &CpuBackend).unwrap()));
+    if let Some(ctx) = &gpu {
+        let backend = GpuBackend::new(ctx.clone(), None).unwrap();
+        g.bench_function(backend.name(), |b| b.iter(|| identify_with(black_box(&exp.train), &opts, &backend).unwrap()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
