@@ -10,7 +10,7 @@
 //! failure is an [`Error`], never a buffer of zeros.
 
 use crate::error::{Error, Result};
-use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
+use crate::kernel::{check_range, check_rows, FeedThrough, KernelBackend, KernelData, KernelSpec};
 use faer::{Mat, MatRef};
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -446,13 +446,6 @@ impl RowSet<'_> {
     }
 }
 
-fn check_range(what: &str, r: &Range<usize>, size: usize) -> Result<()> {
-    if r.start > r.end || r.end > size {
-        return Err(Error::dims(format!("kernel {what}"), format!("a range inside 0..{size}"), format!("{}..{}", r.start, r.end)));
-    }
-    Ok(())
-}
-
 impl KernelBackend for GpuBackend {
     fn name(&self) -> String {
         format!("gpu-{} ({})", self.precision.name(), self.ctx.info.name)
@@ -466,9 +459,7 @@ impl KernelBackend for GpuBackend {
 
     fn gram_rows(&self, data: &KernelData, spec: &KernelSpec, rows: &[usize], cols: Range<usize>) -> Result<Mat<f64>> {
         check_range("columns", &cols, spec.size)?;
-        if let Some(&bad) = rows.iter().find(|&&a| a >= spec.size) {
-            return Err(Error::dims("kernel row", format!("< {}", spec.size), bad));
-        }
+        check_rows(rows, spec.size)?;
         self.bands(data, spec, RowSet::List(rows), cols)
     }
 

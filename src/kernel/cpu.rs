@@ -2,7 +2,7 @@
 //! kernels computed once per pair and mirrored. This is the oracle every
 //! other backend is tested against, so it favours plain clarity.
 
-use super::{KernelBackend, KernelData, KernelSpec};
+use super::{check_range, check_rows, KernelBackend, KernelData, KernelSpec};
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -14,13 +14,6 @@ pub struct CpuBackend;
 
 /// Columns per parallel task of [`CpuBackend::apply`].
 const TILE: usize = 64;
-
-fn check_range(what: &str, r: &Range<usize>, size: usize) -> Result<()> {
-    if r.start > r.end || r.end > size {
-        return Err(Error::dims(format!("kernel {what}"), format!("a range inside 0..{size}"), format!("{}..{}", r.start, r.end)));
-    }
-    Ok(())
-}
 
 impl KernelBackend for CpuBackend {
     fn name(&self) -> String {
@@ -57,9 +50,7 @@ impl KernelBackend for CpuBackend {
     fn gram_rows(&self, data: &KernelData, spec: &KernelSpec, rows: &[usize], cols: Range<usize>) -> Result<Mat<f64>> {
         data.check(spec)?;
         check_range("columns", &cols, spec.size)?;
-        if let Some(&bad) = rows.iter().find(|&&a| a >= spec.size) {
-            return Err(Error::dims("kernel row", format!("< {}", spec.size), bad));
-        }
+        check_rows(rows, spec.size)?;
         let columns: Vec<Vec<f64>> = cols.clone().into_par_iter().map(|b| rows.iter().map(|&a| data.entry(spec, a, b)).collect()).collect();
         Ok(Mat::from_fn(rows.len(), cols.len(), |i, j| columns[j][i]))
     }

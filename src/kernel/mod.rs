@@ -146,6 +146,22 @@ impl KernelData {
     }
 }
 
+/// Checks a requested row or column range against the kernel size.
+pub(crate) fn check_range(what: &str, r: &Range<usize>, size: usize) -> Result<()> {
+    if r.start > r.end || r.end > size {
+        return Err(Error::dims(format!("kernel {what}"), format!("a range inside 0..{size}"), format!("{}..{}", r.start, r.end)));
+    }
+    Ok(())
+}
+
+/// Checks a list of requested kernel rows against the kernel size.
+pub(crate) fn check_rows(rows: &[usize], size: usize) -> Result<()> {
+    match rows.iter().find(|&&a| a >= size) {
+        Some(&bad) => Err(Error::dims("kernel row", format!("< {size}"), bad)),
+        None => Ok(()),
+    }
+}
+
 /// A way to evaluate kernel matrices and kernel products. The algorithms ask
 /// only this trait for O(Ñ²) work, so a GPU backend can replace the CPU one
 /// without touching them.
