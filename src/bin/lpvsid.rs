@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{self, Form, Method, Options, Order};
+use lpvsid::identify::{self, Form, Method, Options, Order, Selection};
 use lpvsid::gpu::{select_backend, BackendChoice};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
@@ -75,6 +75,12 @@ struct IdentifyArgs {
     /// LPV methods: bilinear identification, scheduling mu = [1; u] from the inputs.
     #[arg(long)]
     bilinear: bool,
+    /// Kernel form: keep M kernel rows chosen by pivoted Cholesky (§4.7).
+    #[arg(long, conflicts_with = "select_tol")]
+    select: Option<usize>,
+    /// Kernel form: keep kernel rows until the residual falls below EPS of the largest diagonal.
+    #[arg(long)]
+    select_tol: Option<f64>,
     /// Kernel backend of the kernel form: auto (default), cpu or gpu.
     #[arg(long, value_parser = parse_backend)]
     backend: Option<BackendChoice>,
@@ -205,6 +211,11 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         form: a.form.unwrap_or(Form::Kernel),
         regularisation: a.regularisation,
         bilinear: a.bilinear,
+        selection: match (a.select, a.select_tol) {
+            (Some(m), _) => Selection::Count(m),
+            (None, Some(e)) => Selection::Tolerance(e),
+            (None, None) => Selection::All,
+        },
         memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
         ..Options::new(a.method, a.past, a.future)
     };
@@ -232,6 +243,9 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         }
         if let Some(k) = r.rank {
             line += &format!(", rank {k}");
+        }
+        if let Some(m) = r.selected_rows {
+            line += &format!(", {m} kernel rows selected");
         }
         println!("{line}");
         if !r.gcv_curve.is_empty() {

@@ -259,3 +259,45 @@ impl Bilinear {
         Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
     }
 }
+
+/// The flapping model of thesis §3.8.1 (Felici et al. 2007b): n = 2, one
+/// input, one output, periodic scheduling mu_k = [1, cos(2πk/10)].
+///
+/// Choices where the text is silent: the innovation e_k through K is scaled
+/// per output to the SNR against the noise-free output; validation data have
+/// the same periodic scheduling, a fresh input and no noise.
+#[derive(Clone, Debug)]
+pub struct Flapping {
+    /// The true system (A, B, C, D, K varying; the second local B, C, D, K are zero).
+    pub system: LpvModel,
+}
+
+impl Flapping {
+    /// The period of the scheduling, in samples.
+    pub const PERIOD: usize = 10;
+
+    /// The system of `reference/flapping-3-8-1.json`.
+    pub fn builtin() -> Self {
+        Flapping { system: builtin_system(include_str!("../../reference/flapping-3-8-1.json"), "flapping-3-8-1.json") }
+    }
+
+    /// mu_k = [1, cos(2πk/10)].
+    pub fn scheduling(samples: usize) -> Mat<f64> {
+        Mat::from_fn(2, samples, |i, k| if i == 0 { 1.0 } else { (2.0 * std::f64::consts::PI * k as f64 / Self::PERIOD as f64).cos() })
+    }
+
+    /// Identification data (u white, mean 10, variance 1; innovation noise at
+    /// `snr_db`) and fresh noise-free validation data.
+    pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        let mu = Flapping::scheduling(samples);
+        let mk = |rng: &mut ChaCha8Rng, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+            let w = white_noise(rng, 1, samples);
+            let u = Mat::from_fn(1, samples, |_, k| 10.0 + w[(0, k)]);
+            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, rng)?;
+            Ok((Dataset::new(u, y, Some(mu.clone()))?, std))
+        };
+        let (train, noise_std) = mk(&mut stream(seed, 0), snr_db)?;
+        let (validation, _) = mk(&mut stream(seed, 1), None)?;
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+    }
+}

@@ -5,7 +5,8 @@
 //! Both forms produce the same Γ·K·Z0 (f·l × Ñ); the primal form is the
 //! independent oracle of the kernel algebra on small problems.
 
-use super::{Form, Options, Projection};
+use super::select::select_rows;
+use super::{Form, Options, Projection, Selection};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
 use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
@@ -69,6 +70,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     let kd = KernelData::new(data);
     let target = |i: usize| data.y().subcols(p + i, nt);
     let (gkz, reports) = match opts.form {
+        Form::Kernel if opts.selection != Selection::All => selected_form(&kd, &parts, opts, nt, backend, target)?,
         Form::Kernel => {
             let copies = if opts.method.is_opt() { 3 } else { 4 };
             let bytes = 8 * (nt as u64).pow(2) * copies;
@@ -121,6 +123,68 @@ fn kernel_form<'a>(
             reports.push(sol.report);
         }
         gkz = backend.apply(kd, &parts.state(p, nt), alphas.as_ref())?;
+    }
+    Ok((gkz, reports))
+}
+
+/// Bytes per kept kernel row: the row itself, its Cholesky column, and the
+/// least-squares copies of the M × Ñ regressor (SVD factors).
+const SELECTED_COPIES: u64 = 5;
+
+/// The kernel form with row selection (§4.7): per regression, pivoted rows
+/// G_sel (M × Ñ), α = argmin ‖Y − α G_sel‖ (l × M, regularised as asked), and
+/// Γ·K·Z0 from the same rows of Σ_j H_{i,j} (PBSIDopt, eq. 4.15 restricted)
+/// or of Z0ᵀZ0 (PBSID, eq. 4.16 restricted).
+fn selected_form<'a>(
+    kd: &KernelData,
+    parts: &Parts,
+    opts: &Options,
+    nt: usize,
+    backend: &dyn KernelBackend,
+    target: impl Fn(usize) -> faer::MatRef<'a, f64>,
+) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+    let (p, f) = (opts.past, opts.future);
+    let l = target(0).nrows();
+    let per_row = 8 * SELECTED_COPIES * nt as u64;
+    let max_rows = (opts.memory_limit / per_row).min(nt as u64) as usize;
+    if let Selection::Count(m) = opts.selection {
+        if m.min(nt) > max_rows {
+            return Err(Error::TooBig {
+                what: format!("row selection of {m} kernel rows × Ñ = {nt}"),
+                bytes: per_row * m as u64,
+                limit: opts.memory_limit,
+                hint: "select fewer rows, or raise the memory limit".into(),
+            });
+        }
+    }
+    if max_rows == 0 {
+        return Err(Error::TooBig { what: format!("one kernel row of Ñ = {nt}"), bytes: per_row, limit: opts.memory_limit, hint: "raise the memory limit".into() });
+    }
+    let mut gkz = Mat::zeros(f * l, nt);
+    let mut reports = Vec::new();
+    let mut solve = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Vec<usize>, Mat<f64>)> {
+        let sel = select_rows(kd, spec, backend, opts.selection, max_rows)?;
+        let sol = solve_primal(sel.rows.as_ref(), y, &opts.regularisation)?;
+        let mut report = sol.report;
+        report.selected_rows = Some(sel.pivots.len());
+        if sel.capped {
+            report.regularisation += &format!(" (selection stopped at {} rows by the memory limit)", sel.pivots.len());
+        }
+        reports.push(report);
+        Ok((sel.pivots, sol.coefficients))
+    };
+    if opts.method.is_opt() {
+        let (pivots, alpha) = solve(&parts.regression(p, nt), target(0))?;
+        for i in 0..f {
+            let h = backend.gram_rows(kd, &parts.shifted(p, i, nt), &pivots, 0..nt)?;
+            gkz.as_mut().subrows_mut(i * l, l).copy_from(&alpha * &h);
+        }
+    } else {
+        for i in 0..f {
+            let (pivots, alpha) = solve(&parts.regression(p + i, nt), target(i))?;
+            let g = backend.gram_rows(kd, &parts.state(p, nt), &pivots, 0..nt)?;
+            gkz.as_mut().subrows_mut(i * l, l).copy_from(&alpha * &g);
+        }
     }
     Ok((gkz, reports))
 }

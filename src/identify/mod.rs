@@ -13,6 +13,7 @@ mod lpv;
 mod lti;
 mod projection;
 mod realise;
+mod select;
 
 pub use projection::Projection;
 pub use realise::realise;
@@ -111,6 +112,21 @@ impl fmt::Display for Form {
     }
 }
 
+/// Kernel row selection (thesis §4.7, Algorithm 4.5), done stably by a
+/// pivoted partial Cholesky factorisation of the kernel: only the diagonal
+/// and the pivot rows are ever evaluated (M × Ñ entries, never Ñ × Ñ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Selection {
+    /// Use the whole kernel.
+    All,
+    /// Keep exactly this many rows (fewer if the kernel's rank is exhausted
+    /// first, at 1e-13 of its largest diagonal entry) (`--select M`).
+    Count(usize),
+    /// Keep rows until the largest residual diagonal entry falls below this
+    /// fraction of the largest diagonal entry (`--select-tol EPS`).
+    Tolerance(f64),
+}
+
 /// How the model order n is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Order {
@@ -147,6 +163,8 @@ pub struct Options {
     /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
     /// (eq. 4.22) and any scheduling in the data is ignored.
     pub bilinear: bool,
+    /// Kernel row selection (kernel form of the LPV methods).
+    pub selection: Selection,
     /// Refuse problems whose estimated peak memory exceeds this many bytes.
     pub memory_limit: u64,
 }
@@ -165,6 +183,7 @@ impl Options {
             form: Form::Kernel,
             regularisation: Regularisation::None,
             bilinear: false,
+            selection: Selection::All,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }
@@ -192,6 +211,11 @@ impl Options {
             v["form"] = self.form.to_string().into();
             v["regularisation"] = self.regularisation.to_string().into();
             v["bilinear"] = self.bilinear.into();
+            v["selection"] = match self.selection {
+                Selection::All => "all".into(),
+                Selection::Count(m) => format!("count:{m}").into(),
+                Selection::Tolerance(e) => format!("tol:{e}").into(),
+            };
         }
         v
     }
@@ -227,8 +251,20 @@ impl Options {
             if self.bilinear {
                 return Err(lpv_only("--bilinear"));
             }
+            if self.selection != Selection::All {
+                return Err(lpv_only("--select"));
+            }
         } else {
             self.resolved_structure().check_table()?;
+            match self.selection {
+                Selection::Count(0) => return Err(Error::option("--select", "keep at least one kernel row")),
+                Selection::Tolerance(e) if !(e > 0.0 && e < 1.0) => {
+                    return Err(Error::option("--select-tol", format!("must lie strictly between 0 and 1, got {e}")))
+                }
+                Selection::All => {}
+                _ if self.form == Form::Primal => return Err(Error::option("--select", "row selection applies to the kernel form")),
+                _ => {}
+            }
             if let Regularisation::Tsvd(k) = self.regularisation {
                 if k == 0 {
                     return Err(Error::option("--reg", "the TSVD rank must be at least 1"));

@@ -74,16 +74,18 @@ pub struct SolveReport {
     pub rank: Option<usize>,
     /// The GCV curve: (λ or rank, GCV value) over the grid searched.
     pub gcv_curve: Vec<(f64, f64)>,
+    /// Kernel rows kept by row selection (§4.7), when it was used.
+    pub selected_rows: Option<usize>,
 }
 
 impl SolveReport {
     /// The report of an unregularised least-squares solve of numerical rank `rank`.
     pub fn least_squares(rank: usize) -> Self {
-        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new() }
+        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new(), selected_rows: None }
     }
 
     fn new(reg: &Regularisation) -> Self {
-        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new() }
+        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new(), selected_rows: None }
     }
 }
 
