@@ -53,3 +53,29 @@ fn bad_selection_options() {
     let tight = Options { memory_limit: 1 << 20, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
     assert!(matches!(bad(tight), Error::TooBig { .. }));
 }
+
+/// §4.8.2 (Fig. 4.1): the flapping model with C = I under a periodic LQR
+/// state feedback, N = 2000, p = f = 8, kernel LPV-PBSIDopt with M = 100
+/// selected rows and no regularisation: validation VAF ≥ 90 % on both
+/// channels (mean of 5 seeded runs; we measure ≈ 92 / 92, and ≈ 99.8 / 99.7
+/// with all 180 rows of the kernel's rank). D = 0 is imposed
+/// (--no-feedthrough): the plant is strictly proper, and with u_k fed back
+/// from y_k a feed-through cannot be estimated consistently in closed loop.
+#[test]
+fn closed_loop_periodic_feedback_with_100_selected_rows() {
+    let case = lpvsid::cases::FlappingClosedLoop::builtin();
+    let runs = 5;
+    let mut mean = [0.0; 2];
+    for seed in 0..runs {
+        let exp = case.generate(2000, 10 + seed).unwrap();
+        let o = Options { feedthrough: false, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
+        let id = lpvsid::identify::identify(&exp.train, &o).unwrap();
+        assert_eq!(id.projection.reports()[0].selected_rows, Some(100));
+        let v = lpvsid::score::vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+        for i in 0..2 {
+            mean[i] += v[i] / runs as f64;
+        }
+    }
+    eprintln!("§4.8.2, M = 100: mean validation VAF {mean:?}");
+    assert!(mean.iter().all(|&v| v >= 90.0), "{mean:?}");
+}

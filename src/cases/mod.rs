@@ -301,3 +301,83 @@ impl Flapping {
         Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
     }
 }
+
+/// The closed-loop example of thesis §4.8.2: the flapping model of §3.8.1
+/// with an identity output matrix (y = x, l = 2), process noise of variance
+/// √0.1 on each state, under a periodic state feedback u_k = r_k − F_k y_k
+/// from the periodic Riccati equation (LQR with Q = I, R = 1, solved by
+/// iterating the Riccati recursion backwards over periods until it is
+/// periodic to 1e-12).
+///
+/// Choices where the text is silent: r_k is white with unit variance; the
+/// feedback acts on the measured y_k = x_k. In innovation form the system is
+/// x̂_{k+1} = A(mu_k) x̂_k + B(mu_k) u_k + A(mu_k) e_k, y_k = x̂_k + e_k with
+/// e_k the process noise of the previous step, so K = A varies (the
+/// chapter-4 default structure). Validation: a fresh noise-free closed-loop
+/// run; the model is scored by simulating it with the recorded inputs.
+#[derive(Clone, Debug)]
+pub struct FlappingClosedLoop {
+    /// The true system in innovation form (C = I, D = 0, K_i = A_i).
+    pub system: LpvModel,
+    /// Periodic feedback gains F_0 … F_9 (1 × 2 each).
+    pub gains: Vec<Mat<f64>>,
+}
+
+impl FlappingClosedLoop {
+    /// The system and its periodic LQR gains.
+    pub fn builtin() -> Self {
+        let open = Flapping::builtin().system;
+        let a = open.a().to_vec();
+        let b = open.b().to_vec();
+        let eye = Mat::<f64>::identity(2, 2);
+        let system = LpvModel::new(a.clone(), b.clone(), vec![eye], vec![Mat::zeros(2, 1)], a.clone()).expect("consistent shapes");
+        let pi = Flapping::PERIOD;
+        let mu = Flapping::scheduling(pi);
+        let at = |k: usize| crate::model::combine(&a, &[mu[(0, k)], mu[(1, k)]]);
+        let bt = |k: usize| crate::model::combine(&b, &[mu[(0, k)], mu[(1, k)]]);
+        // Backward periodic Riccati recursion P_k = Q + AᵀP A − AᵀP B (R + BᵀP B)⁻¹ BᵀP A.
+        let mut p = Mat::<f64>::identity(2, 2);
+        let mut gains = vec![Mat::zeros(1, 2); pi];
+        for sweep in 0..10_000 {
+            let start = p.clone();
+            for k in (0..pi).rev() {
+                let (ak, bk) = (at(k), bt(k));
+                let s = 1.0 + (bk.transpose() * &p * &bk)[(0, 0)];
+                let f = faer::Scale(1.0 / s) * (bk.transpose() * &p * &ak);
+                p = Mat::<f64>::identity(2, 2) + ak.transpose() * &p * &ak - (ak.transpose() * &p * &bk) * &f;
+                gains[k] = f;
+            }
+            if (&p - &start).norm_max() < 1e-12 * p.norm_max() && sweep > 2 {
+                break;
+            }
+        }
+        FlappingClosedLoop { system, gains }
+    }
+
+    fn run(&self, rng: &mut ChaCha8Rng, samples: usize, noise: bool) -> Result<Dataset> {
+        let (a, b) = (self.system.a(), self.system.b());
+        let mu = Flapping::scheduling(samples);
+        let r = white_noise(rng, 1, samples);
+        let w = white_noise(rng, 2, samples);
+        let std = if noise { 0.1f64.sqrt().sqrt() } else { 0.0 };
+        let (mut u, mut y) = (Mat::zeros(1, samples), Mat::zeros(2, samples));
+        let mut x = Mat::<f64>::zeros(2, 1);
+        for k in 0..samples {
+            let m = [mu[(0, k)], mu[(1, k)]];
+            let uk = r[(0, k)] - (&self.gains[k % Flapping::PERIOD] * &x)[(0, 0)];
+            y.as_mut().col_mut(k).copy_from(x.col(0));
+            u[(0, k)] = uk;
+            x = crate::model::combine(a, &m) * &x + faer::Scale(uk) * crate::model::combine(b, &m) + Mat::from_fn(2, 1, |i, _| std * w[(i, k)]);
+        }
+        Dataset::new(u, y, Some(mu))
+    }
+
+    /// Closed-loop identification data (process noise of variance √0.1) and a
+    /// fresh noise-free closed-loop validation run.
+    pub fn generate(&self, samples: usize, seed: u64) -> Result<Experiment> {
+        let train = self.run(&mut stream(seed, 0), samples, true)?;
+        let validation = self.run(&mut stream(seed, 1), samples, false)?;
+        let s = 0.1f64.sqrt().sqrt();
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std: vec![s, s] })
+    }
+}
