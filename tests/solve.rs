@@ -3,7 +3,7 @@
 
 use faer::{Mat, Side};
 use lpvsid::cases::{stream, white_noise};
-use lpvsid::solve::{solve_dual, solve_primal, Regularisation};
+use lpvsid::solve::{solve_dual, solve_dual_eigen, solve_primal, Regularisation};
 
 fn problem(q: usize, n: usize, seed: u64) -> (Mat<f64>, Mat<f64>) {
     let mut rng = stream(seed, 9);
@@ -105,5 +105,37 @@ fn regularisation_strings() {
     for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", ""] {
         let err = bad.parse::<Regularisation>().unwrap_err().to_string();
         assert!(err.contains("--reg"), "{bad}: {err}");
+    }
+}
+
+/// The tridiagonal GCV route (no eigenvectors) against the eigendecomposition
+/// route: the GCV function is the same (1e-9 relative against the direct
+/// definition wherever that one is accurate: λ ≥ 1e-6·λ_max, since the direct
+/// Cholesky of G + λI loses cond(G + λI)·ε below), the
+/// chosen λ agrees to the precision a flat minimum allows (the two grids
+/// differ: Gershgorin bound against the largest eigenvalue), and α agrees
+/// accordingly.
+#[test]
+fn tridiagonal_gcv_matches_the_eigen_route() {
+    use lpvsid::solve::tikhonov_gcv_tridiagonal;
+    for (q, n, seed) in [(30, 60, 1), (50, 120, 2), (200, 90, 3)] {
+        let (phi, y) = problem(q, n, seed);
+        let g = phi.transpose() * &phi;
+        let eig = solve_dual_eigen(g.as_ref(), y.as_ref(), &Regularisation::TikhonovGcv).unwrap();
+        let tri = tikhonov_gcv_tridiagonal(g.as_ref(), y.as_ref()).unwrap();
+        let lmax = tri.report.gcv_curve.last().unwrap().0 / 10.0;
+        for &(l, v) in tri.report.gcv_curve.iter().step_by(10).filter(|(l, _)| *l >= 1e-6 * lmax) {
+            let direct = gcv_direct(&g, &y, l);
+            assert!((v - direct).abs() <= 1e-9 * direct, "q={q}: GCV({l}) {v} vs direct {direct}");
+        }
+        let (a, b) = (eig.report.lambda.unwrap(), tri.report.lambda.unwrap());
+        let da = (&eig.coefficients - &tri.coefficients).norm_l2() / eig.coefficients.norm_l2();
+        eprintln!("q={q} n={n}: λ eigen {a:e}, tridiagonal {b:e} (rel {:e}), α rel {da:e}", (a - b).abs() / a);
+        // With q > Ñ the kernel is full rank and GCV is flat as λ → 0: λ is
+        // then not determined (we see 8 % apart at ~5e-10) while α is (1e-12).
+        if q < n {
+            assert!((a - b).abs() <= 1e-5 * a, "λ {a} vs {b}");
+        }
+        assert!(da <= 1e-5, "α differs by {da}");
     }
 }

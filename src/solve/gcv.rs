@@ -71,28 +71,8 @@ impl Spectrum {
         let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
         let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), self.gcv_tikhonov(10f64.powf(g)))).collect();
         let best = (0..pts).min_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)).unwrap();
-        let (mut a, mut b) = (grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)]);
         let f = |x: f64| self.gcv_tikhonov(10f64.powf(x));
-        let phi = (5f64.sqrt() - 1.0) / 2.0;
-        let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
-        let (mut fc, mut fd) = (f(c), f(d));
-        for _ in 0..60 {
-            if fc < fd {
-                b = d;
-                d = c;
-                fd = fc;
-                c = b - phi * (b - a);
-                fc = f(c);
-            } else {
-                a = c;
-                c = d;
-                fc = fd;
-                d = a + phi * (b - a);
-                fd = f(d);
-            }
-        }
-        let refined = (a + b) / 2.0;
-        let lambda = if f(refined) <= curve[best].1 { 10f64.powf(refined) } else { curve[best].0 };
+        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
         Ok((lambda, curve))
     }
 
@@ -141,5 +121,35 @@ impl Spectrum {
                 Ok(inv_kept(k))
             }
         }
+    }
+}
+
+/// Golden-section refinement of a GCV minimum in log10 λ over [a, b]; keeps
+/// the grid's best point (λ, GCV) when the refinement does not improve on it.
+pub(super) fn golden_refine(f: &dyn Fn(f64) -> f64, a: f64, b: f64, best: (f64, f64)) -> f64 {
+    let (mut a, mut b) = (a, b);
+    let phi = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..60 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = f(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = f(d);
+        }
+    }
+    let refined = (a + b) / 2.0;
+    if f(refined) <= best.1 {
+        10f64.powf(refined)
+    } else {
+        best.0
     }
 }

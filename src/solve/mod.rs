@@ -5,6 +5,9 @@
 //! Θ = Y Φᵀ (ΦΦᵀ + λI)⁻¹, the same predictor), and targets Y.
 
 mod gcv;
+mod tridiag;
+
+pub use tridiag::tikhonov_gcv_tridiagonal;
 
 pub use gcv::{Spectrum, GCV_GRID_POINTS};
 
@@ -135,6 +138,22 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
         report.lambda = Some(lambda);
         return Ok(Solution { coefficients: alpha, report });
     }
+    if *reg == Regularisation::TikhonovGcv {
+        // No eigenvectors needed: the tridiagonal route (4/3 Ñ³ instead of ≳ 4Ñ³).
+        return tikhonov_gcv_tridiagonal(g, y);
+    }
+    solve_dual_eigen(g, y, reg)
+}
+
+/// [`solve_dual`] through the full eigendecomposition G = QΛQᵀ for every
+/// regularisation (the reference route: Tikhonov + GCV by the spectral
+/// formula of ALGORITHMS.md).
+pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+    let n = g.nrows();
+    if g.ncols() != n || y.ncols() != n {
+        return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
+    }
+    let mut report = SolveReport::new(reg);
     let (vals, q) = symmetric_eigen(g, "kernel matrix")?;
     let r = y * &q; // R = Y Q (l × Ñ)
     let spec = Spectrum::from_projection(&vals, &r, 0.0, 0, n);
