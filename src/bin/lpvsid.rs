@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{self, Form, Method, Options, Order, Selection};
+use lpvsid::identify::{self, Form, LowRank, Method, Options, Order, Selection};
 use lpvsid::gpu::{select_backend, BackendChoice};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
@@ -81,6 +81,9 @@ struct IdentifyArgs {
     /// Kernel form: keep kernel rows until the residual falls below EPS of the largest diagonal.
     #[arg(long)]
     select_tol: Option<f64>,
+    /// Kernel form: low-rank factorisation G ≈ L Lᵀ: auto (default), off or always.
+    #[arg(long, value_parser = parse_low_rank)]
+    low_rank: Option<LowRank>,
     /// Kernel backend of the kernel form: auto (default), cpu or gpu.
     #[arg(long, value_parser = parse_backend)]
     backend: Option<BackendChoice>,
@@ -158,6 +161,10 @@ fn parse_form(s: &str) -> std::result::Result<Form, String> {
     s.parse::<Form>().map_err(|e| e.to_string())
 }
 
+fn parse_low_rank(s: &str) -> std::result::Result<LowRank, String> {
+    s.parse::<LowRank>().map_err(|e| e.to_string())
+}
+
 fn parse_backend(s: &str) -> std::result::Result<BackendChoice, String> {
     s.parse::<BackendChoice>().map_err(|e| e.to_string())
 }
@@ -211,6 +218,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         form: a.form.unwrap_or(Form::Kernel),
         regularisation: a.regularisation,
         bilinear: a.bilinear,
+        low_rank: a.low_rank.unwrap_or(LowRank::Auto),
         selection: match (a.select, a.select_tol) {
             (Some(m), _) => Selection::Count(m),
             (None, Some(e)) => Selection::Tolerance(e),
@@ -246,6 +254,9 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         }
         if let Some(m) = r.selected_rows {
             line += &format!(", {m} kernel rows selected");
+        }
+        if let Some(m) = r.low_rank {
+            line += &format!(", low-rank kernel of rank {m}");
         }
         println!("{line}");
         if !r.gcv_curve.is_empty() {

@@ -6,12 +6,12 @@
 //! independent oracle of the kernel algebra on small problems.
 
 use super::select::select_rows;
-use super::{Form, Options, Projection, Selection};
+use super::{Form, LowRank, Options, Projection, Selection, LOW_RANK_MIN_SIZE};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
 use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
 use crate::model::Dependence;
-use crate::solve::{solve_dual, solve_primal, SolveReport};
+use crate::solve::{solve_dual, solve_dual_low_rank, solve_primal, Solution, SolveReport};
 use faer::Mat;
 
 /// The kernel-side description of the structure (eq. C.1–C.4).
@@ -72,15 +72,8 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     let (gkz, reports) = match opts.form {
         Form::Kernel if opts.selection != Selection::All => selected_form(&kd, &parts, opts, nt, backend, target)?,
         Form::Kernel => {
-            let copies = if opts.method.is_opt() { 3 } else { 4 };
-            let bytes = 8 * (nt as u64).pow(2) * copies;
-            if bytes > opts.memory_limit {
-                return Err(Error::TooBig {
-                    what: format!("the kernel form with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
-                    bytes,
-                    limit: opts.memory_limit,
-                    hint: "use fewer samples, or raise the memory limit".into(),
-                });
+            if opts.low_rank == LowRank::Off {
+                check_dense_memory(opts, nt)?;
             }
             kernel_form(&kd, &parts, opts, nt, backend, target)?
         }
@@ -88,6 +81,21 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     };
     let projection = Projection::new(gkz, p, f, l, reports)?;
     Ok(if opts.form == Form::Kernel { projection.with_backend(backend.name()) } else { projection })
+}
+
+/// Refuses the dense kernel route when its matrices would not fit.
+fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
+    let copies = if opts.method.is_opt() { 3 } else { 4 };
+    let bytes = 8 * (nt as u64).pow(2) * copies;
+    if bytes > opts.memory_limit {
+        return Err(Error::TooBig {
+            what: format!("the kernel form with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
+            bytes,
+            limit: opts.memory_limit,
+            hint: "use fewer samples, row selection (--select / --select-tol), or raise the memory limit".into(),
+        });
+    }
+    Ok(())
 }
 
 fn kernel_form<'a>(
@@ -102,12 +110,30 @@ fn kernel_form<'a>(
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
+    // One regression's dual solve: through a low-rank factor when it pays,
+    // else the dense kernel.
+    let dual = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<Solution> {
+        let cap = match opts.low_rank {
+            LowRank::Off => 0,
+            LowRank::Auto if nt < LOW_RANK_MIN_SIZE => 0,
+            LowRank::Auto => nt / 4,
+            LowRank::Always => nt,
+        }
+        .min((opts.memory_limit / (8 * 3 * nt as u64)) as usize);
+        if cap > 0 {
+            let sel = select_rows(kd, spec, backend, Selection::Tolerance(LOW_RANK_TOL), cap)?;
+            if !sel.capped {
+                return solve_dual_low_rank(sel.factor.as_ref(), y, &opts.regularisation);
+            }
+        }
+        check_dense_memory(opts, nt)?;
+        let g = backend.full(kd, spec)?;
+        solve_dual(g.as_ref(), y, &opts.regularisation)
+    };
     if opts.method.is_opt() {
         // Theorem 4.1: α0 from the window-p regression, then block row i is
         // α0 · Σ_j H_{i,j}, evaluated on the fly (no Ñ×Ñ H stored).
-        let g0 = backend.full(kd, &parts.regression(p, nt))?;
-        let sol = solve_dual(g0.as_ref(), target(0), &opts.regularisation)?;
-        drop(g0);
+        let sol = dual(&parts.regression(p, nt), target(0))?;
         for i in 0..f {
             let block = backend.apply(kd, &parts.shifted(p, i, nt), sol.coefficients.as_ref())?;
             gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
@@ -117,8 +143,7 @@ fn kernel_form<'a>(
         // Theorem 4.2: α_i from the window-(p+i) regressions, Γ·K·Z0 = [α_i] · Z0ᵀZ0.
         let mut alphas = Mat::zeros(f * l, nt);
         for i in 0..f {
-            let gi = backend.full(kd, &parts.regression(p + i, nt))?;
-            let sol = solve_dual(gi.as_ref(), target(i), &opts.regularisation)?;
+            let sol = dual(&parts.regression(p + i, nt), target(i))?;
             alphas.as_mut().subrows_mut(i * l, l).copy_from(&sol.coefficients);
             reports.push(sol.report);
         }
@@ -126,6 +151,11 @@ fn kernel_form<'a>(
     }
     Ok((gkz, reports))
 }
+
+/// Residual tolerance of the low-rank factorisation, relative to the largest
+/// kernel diagonal entry: rounding level (the selection's own floor), so the
+/// factor reproduces G as well as f64 holds it.
+const LOW_RANK_TOL: f64 = 1e-13;
 
 /// Bytes per kept kernel row: the row itself, its Cholesky column, and the
 /// least-squares copies of the M × Ñ regressor (SVD factors).

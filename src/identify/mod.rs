@@ -127,6 +127,35 @@ pub enum Selection {
     Tolerance(f64),
 }
 
+/// Whether the kernel form factors the kernel as G ≈ L Lᵀ (pivoted partial
+/// Cholesky to rounding level, issue #7) and solves in O(Ñ·M²) instead of
+/// O(Ñ³) (`--low-rank`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LowRank {
+    /// When Ñ ≥ [`LOW_RANK_MIN_SIZE`] and the rank is at most Ñ/4 (the probe
+    /// stops at Ñ/4 rows, costing at most ~5 % of the dense route).
+    Auto,
+    /// Never: always the dense kernel.
+    Off,
+    /// Always (up to rank Ñ): for testing and for known low-rank kernels.
+    Always,
+}
+
+impl FromStr for LowRank {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(LowRank::Auto),
+            "off" => Ok(LowRank::Off),
+            "always" => Ok(LowRank::Always),
+            other => Err(Error::option("--low-rank", format!("'{other}': expected auto, off or always"))),
+        }
+    }
+}
+
+/// Smallest kernel for which `LowRank::Auto` probes the rank.
+pub const LOW_RANK_MIN_SIZE: usize = 1500;
+
 /// How the model order n is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Order {
@@ -165,6 +194,8 @@ pub struct Options {
     pub bilinear: bool,
     /// Kernel row selection (kernel form of the LPV methods).
     pub selection: Selection,
+    /// Low-rank kernel factorisation (kernel form without row selection).
+    pub low_rank: LowRank,
     /// Refuse problems whose estimated peak memory exceeds this many bytes.
     pub memory_limit: u64,
 }
@@ -184,6 +215,7 @@ impl Options {
             regularisation: Regularisation::None,
             bilinear: false,
             selection: Selection::All,
+            low_rank: LowRank::Auto,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }

@@ -21,6 +21,8 @@ pub(super) struct Selected {
     pub pivots: Vec<usize>,
     /// G[pivots, 0..Ñ] (M × Ñ).
     pub rows: Mat<f64>,
+    /// The Cholesky factor L (Ñ × M): G ≈ L Lᵀ to the selection tolerance.
+    pub factor: Mat<f64>,
     /// Whether the `max_rows` cap (memory) stopped a tolerance-based selection.
     pub capped: bool,
 }
@@ -72,7 +74,10 @@ pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn Kern
         l_cols.push(l);
         rows.push(row);
     }
-    let capped = matches!(selection, Selection::Tolerance(_)) && pivots.len() == max_rows && max_rows < n;
+    // The rank floor not reached within the cap: a tolerance-based selection
+    // stopped early.
+    let capped = matches!(selection, Selection::Tolerance(_)) && pivots.len() == limit && limit < n && d.iter().copied().fold(0.0, f64::max) > tol * dmax;
     let m = rows.len();
-    Ok(Selected { pivots, rows: Mat::from_fn(m, n, |i, b| rows[i][b]), capped })
+    let factor = Mat::from_fn(n, m, |a, k| l_cols[k][a]);
+    Ok(Selected { pivots, rows: Mat::from_fn(m, n, |i, b| rows[i][b]), factor, capped })
 }

@@ -79,16 +79,18 @@ pub struct SolveReport {
     pub gcv_curve: Vec<(f64, f64)>,
     /// Kernel rows kept by row selection (§4.7), when it was used.
     pub selected_rows: Option<usize>,
+    /// Rank M of the low-rank factor G ≈ L Lᵀ, when the low-rank route was used.
+    pub low_rank: Option<usize>,
 }
 
 impl SolveReport {
     /// The report of an unregularised least-squares solve of numerical rank `rank`.
     pub fn least_squares(rank: usize) -> Self {
-        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new(), selected_rows: None }
+        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new(), selected_rows: None, low_rank: None }
     }
 
     fn new(reg: &Regularisation) -> Self {
-        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new(), selected_rows: None }
+        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new(), selected_rows: None, low_rank: None }
     }
 }
 
@@ -210,3 +212,46 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
     Ok(Solution { coefficients: &scaled * v.subcols(0, positive).transpose(), report })
 }
 
+
+/// Dual solve α = Y (G + λI)⁻¹ for a kernel given by a low-rank factor
+/// G = L Lᵀ (L: Ñ × M), in O(Ñ·M²): the nonzero spectrum comes from the
+/// M × M matrix LᵀL, the null space of G contributes (1/λ)·Y P⊥ under
+/// Tikhonov (Woodbury) and nothing to the minimum-norm or TSVD solutions.
+/// Every regularisation and the GCV function are those of [`solve_dual`]
+/// on G = L Lᵀ.
+pub fn solve_dual_low_rank(l_factor: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+    let (n, m) = (l_factor.nrows(), l_factor.ncols());
+    if y.ncols() != n {
+        return Err(Error::dims("low-rank dual solve: targets", format!("{n} columns"), y.ncols()));
+    }
+    let mut report = SolveReport::new(reg);
+    let ltl = l_factor.transpose() * l_factor;
+    let (vals, v) = symmetric_eigen(ltl.as_ref(), "low-rank kernel factor")?;
+    let tol = (n as f64) * f64::EPSILON * vals.first().copied().unwrap_or(0.0);
+    let positive = vals.iter().take_while(|&&x| x > tol).count();
+    // Orthonormal eigenvectors of G on its range: q_j = L v_j / √Λ_j.
+    let lv = l_factor * v.subcols(0, positive);
+    let q = Mat::from_fn(n, positive, |i, j| lv[(i, j)] / vals[j].sqrt());
+    let r = y * &q; // l × positive
+    let explained = r.squared_norm_l2();
+    let spec = Spectrum::from_projection(&vals[..positive], &r, (y.squared_norm_l2() - explained).max(0.0), n - positive, n);
+    let weights = spec.weights(reg, &mut report)?;
+    let mut rw = r.clone();
+    for j in 0..positive {
+        for i in 0..rw.nrows() {
+            rw[(i, j)] *= weights[j];
+        }
+    }
+    let mut alpha = &rw * q.transpose();
+    // The null space of G: weight 1/λ under Tikhonov, 0 otherwise.
+    let null_weight = match *reg {
+        Regularisation::Tikhonov(_) | Regularisation::TikhonovGcv => 1.0 / report.lambda.expect("Tikhonov reports its λ"),
+        _ => 0.0,
+    };
+    if null_weight != 0.0 {
+        let perp = y - &r * q.transpose(); // Y P⊥
+        alpha += faer::Scale(null_weight) * &perp;
+    }
+    report.low_rank = Some(m);
+    Ok(Solution { coefficients: alpha, report })
+}

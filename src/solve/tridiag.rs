@@ -133,6 +133,6 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
             MemStack::new(&mut buf),
         );
     }
-    let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None };
+    let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None, low_rank: None };
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
 }
