@@ -29,6 +29,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod cases;
 pub mod data;
 pub mod gpu;

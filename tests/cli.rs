@@ -194,3 +194,14 @@ fn backend_gpu_without_adapter_is_a_clear_error() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("--backend"));
 }
+
+#[test]
+fn bench_command_prints_its_table() {
+    let out = lpvsid(&["bench", "--samples", "400", "--routes", "dense,low-rank,selected"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    assert!(s.contains("dense") && s.contains("low-rank") && s.contains("selected") && s.contains("Gflop/s"), "{s}");
+    let out = lpvsid(&["bench", "--samples", "400", "--routes", "sparse"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("--routes"));
+}

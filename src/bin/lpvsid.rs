@@ -31,6 +31,27 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run the main job on built-in data: generate, identify, validate, print a table.
     Demo(DemoArgs),
+    /// Time kernel LPV-PBSIDopt + Tikhonov/GCV on Verdult's benchmark over N, routes and backends.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Sample counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1000usize, 2000, 4000])]
+    samples: Vec<usize>,
+    /// Past (= future) window.
+    #[arg(long, default_value_t = 3)]
+    past: usize,
+    /// Routes: dense, low-rank, selected (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["dense".to_string(), "low-rank".to_string(), "selected".to_string()])]
+    routes: Vec<String>,
+    /// Backends: cpu, gpu (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["cpu".to_string()])]
+    backends: Vec<String>,
+    /// Skip dense runs estimated above this many seconds (at 20 Gflop/s).
+    #[arg(long, default_value_t = 120.0)]
+    max_dense_seconds: f64,
 }
 
 /// Column selection shared by every command that reads CSV.
@@ -365,12 +386,42 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
+fn bench_cmd(a: &BenchArgs) -> Result<()> {
+    let mut backends: Vec<Box<dyn lpvsid::kernel::KernelBackend>> = Vec::new();
+    for b in &a.backends {
+        match b.as_str() {
+            "cpu" => backends.push(Box::new(lpvsid::kernel::CpuBackend)),
+            "gpu" => backends.push(select_backend(BackendChoice::Gpu, 0)?.backend),
+            other => return Err(Error::InvalidOption { option: "--backends".into(), message: format!("'{other}': expected cpu or gpu") }),
+        }
+    }
+    println!("kernel LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), p = f = {}, SNR 40 dB", a.past);
+    println!("{:>8} {:<9} {:<40} {:>10} {:>9} {:>9} {:>6} {}", "N", "route", "backend", "time [s]", "Gflop", "Gflop/s", "rank", "VAF [%]");
+    for &n in &a.samples {
+        for route in &a.routes {
+            let kind: lpvsid::bench::Route = route.parse()?;
+            for backend in &backends {
+                let est = lpvsid::bench::flops(n, a.past, None) / 20e9;
+                if kind == lpvsid::bench::Route::Dense && est > a.max_dense_seconds {
+                    println!("{n:>8} {route:<9} {:<40} skipped: estimated {est:.0} s (raise --max-dense-seconds)", backend.name());
+                    continue;
+                }
+                let r = lpvsid::bench::run(n, a.past, kind, backend.as_ref())?;
+                let v = r.vaf.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+                println!("{:>8} {:<9} {:<40} {:>10.3} {:>9.2} {:>9.2} {:>6} {v}", n, r.route, r.backend, r.seconds, r.flops / 1e9, r.flops / 1e9 / r.seconds, r.rank.map_or("-".into(), |m| m.to_string()));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Identify(a) => identify_cmd(a),
         Command::Validate(a) => validate_cmd(a),
         Command::Simulate(a) => simulate_cmd(a),
         Command::Demo(a) => demo_cmd(a),
+        Command::Bench(a) => bench_cmd(a),
     }
 }
 
