@@ -111,10 +111,9 @@ fn regularisation_strings() {
 /// The tridiagonal GCV route (no eigenvectors) against the eigendecomposition
 /// route: the GCV function is the same (1e-9 relative against the direct
 /// definition wherever that one is accurate: λ ≥ 1e-6·λ_max, since the direct
-/// Cholesky of G + λI loses cond(G + λI)·ε below), the
-/// chosen λ agrees to the precision a flat minimum allows (the two grids
-/// differ: Gershgorin bound against the largest eigenvalue), and α agrees
-/// accordingly.
+/// Cholesky of G + λI loses cond(G + λI)·ε below); both routes search the
+/// same grid (Λ_max from Sturm bisection equals the eigenvalue to rounding),
+/// so the chosen λ and α agree to 1e-8 relative (issue #7's bound).
 #[test]
 fn tridiagonal_gcv_matches_the_eigen_route() {
     use lpvsid::solve::tikhonov_gcv_tridiagonal;
@@ -134,8 +133,8 @@ fn tridiagonal_gcv_matches_the_eigen_route() {
         // With q > Ñ the kernel is full rank and GCV is flat as λ → 0: λ is
         // then not determined (we see 8 % apart at ~5e-10) while α is (1e-12).
         if q < n {
-            assert!((a - b).abs() <= 1e-5 * a, "λ {a} vs {b}");
+            assert!((a - b).abs() <= 1e-8 * a, "λ {a} vs {b}");
         }
-        assert!(da <= 1e-5, "α differs by {da}");
+        assert!(da <= 1e-8, "α differs by {da}");
     }
 }

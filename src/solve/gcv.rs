@@ -146,7 +146,26 @@ pub(super) fn golden_refine(f: &dyn Fn(f64) -> f64, a: f64, b: f64, best: (f64, 
             fd = f(d);
         }
     }
-    let refined = (a + b) / 2.0;
+    let mut refined = (a + b) / 2.0;
+    // Golden section stops where GCV is flat to rounding (~1e-7 relative in
+    // λ). A parabola through f(x ± h), h = 1e-5 decades, where the
+    // differences are ~1e-10 of f (far above rounding, far below the cubic
+    // term), puts the vertex to ~1e-10 decades.
+    // The step is then rescaled so that the second difference is ~1e-8 of f:
+    // flat minima get a wider stencil.
+    let mut h = 1e-5;
+    for _ in 0..2 {
+        let (fm, f0, fp) = (f(refined - h), f(refined), f(refined + h));
+        let curvature = fm - 2.0 * f0 + fp;
+        if !(curvature > 0.0) {
+            break;
+        }
+        let offset = h * (fm - fp) / (2.0 * curvature);
+        if offset.abs() <= 2.0 * h {
+            refined += offset;
+        }
+        h = (h * (1e-8 * f0.abs() / curvature).sqrt()).clamp(1e-7, 1e-3);
+    }
     if f(refined) <= best.1 {
         10f64.powf(refined)
     } else {

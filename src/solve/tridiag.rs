@@ -72,12 +72,50 @@ impl Tridiagonal {
             .map(|i| self.diag[i] + if i > 0 { self.off[i - 1].abs() } else { 0.0 } + if i + 1 < n { self.off[i].abs() } else { 0.0 })
             .fold(0.0, f64::max)
     }
+
+    /// Number of eigenvalues below x (Sturm count: negative pivots of the
+    /// LDLᵀ factorisation of T − xI).
+    fn count_below(&self, x: f64) -> usize {
+        let mut count = 0;
+        let mut d = 1.0;
+        for i in 0..self.diag.len() {
+            let b2 = if i > 0 { self.off[i - 1] * self.off[i - 1] } else { 0.0 };
+            d = self.diag[i] - x - if i > 0 { b2 / d } else { 0.0 };
+            if d == 0.0 {
+                d = -f64::EPSILON * (self.diag[i].abs() + x.abs()).max(f64::MIN_POSITIVE);
+            }
+            if d < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// The largest eigenvalue by bisection on the Sturm count, to rounding
+    /// level: the λ grid then matches the eigendecomposition route's.
+    fn max_eigenvalue(&self) -> f64 {
+        let n = self.diag.len();
+        let (mut lo, mut hi) = (self.diag.iter().copied().fold(f64::MIN, f64::max).min(self.max_eigenvalue_bound()), self.max_eigenvalue_bound());
+        lo = lo.min(hi);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if self.count_below(mid) == n {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
+    }
 }
 
 /// Tikhonov regularisation with λ chosen by GCV through a tridiagonalisation
 /// (see the module docs). Same grid and refinement as the spectral route:
-/// 81 logarithmic points from 1e-12·Λ̂ to 10·Λ̂ (Λ̂ a Gershgorin bound of the
-/// largest eigenvalue), then golden-section search in log λ.
+/// 81 logarithmic points from 1e-12·Λ_max to 10·Λ_max (Λ_max by Sturm
+/// bisection on T), then golden-section search in log λ.
 pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Result<Solution> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
@@ -109,7 +147,7 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
             MemStack::new(&mut buf),
         );
     }
-    let lmax = t.max_eigenvalue_bound();
+    let lmax = t.max_eigenvalue();
     if !(lmax > 0.0) {
         return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
     }
