@@ -248,6 +248,8 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
         ..Options::new(a.method, a.past, a.future)
     };
+    let plan = identify::memory_plan(&data, &opts)?;
+    println!("memory plan: {}, about {:.1} MiB at the peak", plan.path, plan.bytes as f64 / 1048576.0);
     let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
     if !kernel_form && a.backend.is_some() {
         return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the kernel form of the LPV methods, which builds kernel matrices".into() });

@@ -84,9 +84,30 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
 }
 
 /// Refuses the dense kernel route when its matrices would not fit.
+/// Dense Ñ×Ñ matrices alive at the peak of the dense route: the kernel and
+/// the tridiagonalisation's copy (Tikhonov + GCV), the Cholesky copy (fixed
+/// λ), or the kernel, its eigenvectors, their reordered copy and the
+/// eigensolver's tridiagonal copy (minimum norm, TSVD).
+pub(super) fn dense_copies(opts: &Options) -> u64 {
+    match opts.regularisation {
+        crate::solve::Regularisation::TikhonovGcv | crate::solve::Regularisation::Tikhonov(_) => 2,
+        _ => 4,
+    }
+}
+
+/// Bytes of the dense route's peak (see [`dense_copies`]).
+pub(super) fn dense_bytes(opts: &Options, nt: usize) -> u64 {
+    8 * (nt as u64).pow(2) * dense_copies(opts)
+}
+
+/// Bytes of the selected route's peak with `rows` kept rows.
+pub(super) fn selected_bytes(nt: usize, rows: usize) -> u64 {
+    8 * SELECTED_COPIES * nt as u64 * rows as u64
+}
+
 fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
-    let copies = if opts.method.is_opt() { 3 } else { 4 };
-    let bytes = 8 * (nt as u64).pow(2) * copies;
+    let copies = dense_copies(opts);
+    let bytes = dense_bytes(opts, nt);
     if bytes > opts.memory_limit {
         return Err(Error::TooBig {
             what: format!("the kernel form with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
@@ -175,7 +196,7 @@ fn selected_form<'a>(
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
     let (p, f) = (opts.past, opts.future);
     let l = target(0).nrows();
-    let per_row = 8 * SELECTED_COPIES * nt as u64;
+    let per_row = selected_bytes(nt, 1);
     let max_rows = (opts.memory_limit / per_row).min(nt as u64) as usize;
     if let Selection::Count(m) = opts.selection {
         if m.min(nt) > max_rows {

@@ -325,6 +325,42 @@ impl Options {
     }
 }
 
+/// The memory planner's estimate of an identification's peak: the bytes of
+/// the dominant matrices of the path these options take on these data,
+/// computed before any work (the same numbers decide whether a path is
+/// refused). Signals and small matrices are not counted.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MemoryPlan {
+    /// The path: "dense kernel", "low-rank probe (upper bound)", "selected rows", "primal", "lti".
+    pub path: &'static str,
+    /// Estimated peak bytes.
+    pub bytes: u64,
+}
+
+/// Estimates the peak memory of `identify(data, opts)` (see [`MemoryPlan`]).
+pub fn memory_plan(data: &Dataset, opts: &Options) -> Result<MemoryPlan> {
+    opts.validate(data)?;
+    let work = opts.working_data(data)?;
+    let nt = (work.samples() + 1).saturating_sub(opts.past + opts.future);
+    let regressor = |q: u64| 8 * q * (3 * nt as u64 + q);
+    Ok(match opts.method {
+        Method::LtiPbsid | Method::LtiPbsidOpt => MemoryPlan { path: "lti", bytes: regressor(lti::regressors(&work, opts) as u64) },
+        Method::LpvPbsid | Method::LpvPbsidOpt => match (opts.form, opts.selection, opts.low_rank) {
+            (Form::Primal, _, _) => {
+                let m = work.scheduling().max(1) as u64;
+                let widest = if opts.method.is_opt() { opts.past } else { opts.past + opts.future - 1 } as u32;
+                let q = (work.inputs() + work.outputs()) as u64 * (1..=widest).map(|j| m.saturating_pow(j)).fold(0u64, |a, b| a.saturating_add(b));
+                MemoryPlan { path: "primal", bytes: regressor(q) }
+            }
+            (Form::Kernel, Selection::Count(m), _) => MemoryPlan { path: "selected rows", bytes: lpv::selected_bytes(nt, m.min(nt)) },
+            (Form::Kernel, Selection::Tolerance(_), _) => MemoryPlan { path: "selected rows (upper bound)", bytes: lpv::selected_bytes(nt, nt).min(opts.memory_limit) },
+            (Form::Kernel, Selection::All, LowRank::Off) => MemoryPlan { path: "dense kernel", bytes: lpv::dense_bytes(opts, nt) },
+            (Form::Kernel, Selection::All, LowRank::Auto) if nt < LOW_RANK_MIN_SIZE => MemoryPlan { path: "dense kernel", bytes: lpv::dense_bytes(opts, nt) },
+            (Form::Kernel, Selection::All, _) => MemoryPlan { path: "low-rank probe (upper bound: dense if the rank is high)", bytes: lpv::dense_bytes(opts, nt) },
+        },
+    })
+}
+
 /// The result of a full identification.
 #[derive(Clone, Debug)]
 pub struct Identified {
