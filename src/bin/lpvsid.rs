@@ -430,6 +430,11 @@ fn run(cli: Cli) -> Result<()> {
 fn main() -> ExitCode {
     std::panic::set_hook(Box::new(|info| {
         let msg = info.payload().downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| info.payload().downcast_ref::<String>().cloned()).unwrap_or_default();
+        if msg.contains("Broken pipe") {
+            // The reader went away (`lpvsid … | head`): stop quietly, as a
+            // SIGPIPE would.
+            std::process::exit(141);
+        }
         eprintln!("lpvsid: internal error (please report): {msg}");
     }));
     let cli = match Cli::try_parse() {
