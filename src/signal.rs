@@ -6,7 +6,7 @@ use faer::c64;
 
 /// Digital Butterworth low-pass filter of `order` with cut-off `wn` as a
 /// fraction of the Nyquist frequency (0 < wn < 1). Returns (b, a) with
-/// a[0] = 1.
+/// `a[0] = 1`.
 pub fn butterworth_lowpass(order: usize, wn: f64) -> (Vec<f64>, Vec<f64>) {
     assert!(order >= 1 && wn > 0.0 && wn < 1.0, "Butterworth design needs order ≥ 1 and 0 < wn < 1");
     // Analog prototype poles, pre-warped cut-off (sampling frequency 2, as

@@ -172,7 +172,7 @@ pub trait KernelBackend: Send + Sync {
     /// The rectangle G[rows, cols] of the kernel `spec`.
     fn gram(&self, data: &KernelData, spec: &KernelSpec, rows: Range<usize>, cols: Range<usize>) -> Result<Mat<f64>>;
 
-    /// Selected rows of G: G[rows[i], cols] in row i (row selection and
+    /// Selected rows of G: `G[rows[i], cols]` in row i (row selection and
     /// low-rank methods).
     fn gram_rows(&self, data: &KernelData, spec: &KernelSpec, rows: &[usize], cols: Range<usize>) -> Result<Mat<f64>>;
 
