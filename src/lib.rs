@@ -41,6 +41,7 @@ pub mod model;
 pub mod score;
 pub mod signal;
 pub mod solve;
+pub mod study;
 
 pub use data::Dataset;
 pub use error::{Error, Result};

@@ -33,6 +33,83 @@ enum Command {
     Demo(DemoArgs),
     /// Time kernel LPV-PBSIDopt + Tikhonov/GCV on Verdult's benchmark over N, routes and backends.
     Bench(BenchArgs),
+    /// List the built-in cases of the thesis.
+    Cases,
+    /// Write a case's identification and validation data (CSV) and true model (JSON).
+    Generate(GenerateArgs),
+    /// Run a seeded Monte-Carlo study of a case, one JSON line per run.
+    Montecarlo(MonteCarloArgs),
+    /// Merge results files (shards) and print mean / median / spread per output.
+    Summarize(SummarizeArgs),
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    /// The case (see `lpvsid cases`).
+    #[arg(long, value_parser = parse_case)]
+    case: lpvsid::study::Case,
+    /// Samples (default: the case's).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// SNR in dB (default: the case's; "inf" for noise-free).
+    #[arg(long)]
+    snr: Option<String>,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder (train.csv, validation.csv, true-model.json).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct MonteCarloArgs {
+    /// The case (see `lpvsid cases`).
+    #[arg(long, value_parser = parse_case)]
+    case: lpvsid::study::Case,
+    /// Number of runs in the whole study.
+    #[arg(long)]
+    runs: u64,
+    /// Master seed: run r uses a stream that depends only on (seed, r).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Samples per run (default: the case's).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// SNR in dB (default: the case's; "inf" for noise-free).
+    #[arg(long)]
+    snr: Option<String>,
+    /// Run only shard K of N (0-based, runs with id ≡ K mod N), e.g. --shard $SLURM_ARRAY_TASK_ID/$N.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Override the case's method.
+    #[arg(long, value_parser = parse_method)]
+    method: Option<Method>,
+    /// Override the past window.
+    #[arg(long)]
+    past: Option<usize>,
+    /// Override the future window.
+    #[arg(long)]
+    future: Option<usize>,
+    /// Override the order.
+    #[arg(long)]
+    order: Option<usize>,
+    /// Override the regularisation.
+    #[arg(long = "reg", value_parser = parse_reg)]
+    regularisation: Option<Regularisation>,
+    /// Results file (JSON lines).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct SummarizeArgs {
+    /// Results files (JSON lines), e.g. one per shard.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -180,6 +257,87 @@ fn parse_method(s: &str) -> std::result::Result<Method, String> {
 
 fn parse_form(s: &str) -> std::result::Result<Form, String> {
     s.parse::<Form>().map_err(|e| e.to_string())
+}
+
+fn parse_case(s: &str) -> std::result::Result<lpvsid::study::Case, String> {
+    s.parse::<lpvsid::study::Case>().map_err(|e| e.to_string())
+}
+
+fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
+    match s.as_deref() {
+        None => Ok(default),
+        Some("inf") | Some("∞") => Ok(None),
+        Some(v) => v.parse::<f64>().ok().filter(|x| x.is_finite()).map(Some).ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
+    }
+}
+
+fn generate_cmd(a: &GenerateArgs) -> Result<()> {
+    let (n0, snr0) = a.case.default_experiment();
+    let exp = a.case.generate(a.samples.unwrap_or(n0), parse_snr(&a.snr, snr0)?, a.seed)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
+    exp.train.write_csv(&a.out.join("train.csv"))?;
+    exp.validation.write_csv(&a.out.join("validation.csv"))?;
+    exp.truth.save(&a.out.join("true-model.json"))?;
+    println!("{}: {} samples written to {}", a.case.name(), exp.train.samples(), a.out.display());
+    Ok(())
+}
+
+fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
+    let (n0, snr0) = a.case.default_experiment();
+    let samples = a.samples.unwrap_or(n0);
+    let snr = parse_snr(&a.snr, snr0)?;
+    let mut opts = a.case.default_options();
+    if let Some(m) = a.method {
+        opts.method = m;
+    }
+    opts.past = a.past.unwrap_or(opts.past);
+    opts.future = a.future.unwrap_or(opts.future);
+    if let Some(n) = a.order {
+        opts.order = Order::Fixed(n);
+    }
+    if let Some(r) = a.regularisation {
+        opts.regularisation = r;
+    }
+    let (k, n) = match &a.shard {
+        None => (0, 1),
+        Some(s) => {
+            let bad = || Error::InvalidOption { option: "--shard".into(), message: format!("'{s}': expected K/N, e.g. 3/10") };
+            let (k, n) = s.split_once('/').ok_or_else(bad)?;
+            (k.trim().parse::<u64>().map_err(|_| bad())?, n.trim().parse::<u64>().map_err(|_| bad())?)
+        }
+    };
+    let ids = lpvsid::study::shard_ids(a.runs, k, n)?;
+    let results = lpvsid::study::run_study(a.case, a.seed, &ids, samples, snr, &opts)?;
+    let mut text = String::new();
+    for r in &results {
+        text += &serde_json::to_string(r).expect("results serialise");
+        text.push('\n');
+    }
+    std::fs::write(&a.out, text).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
+    println!("{} runs of {} (shard {k}/{n}) written to {}", results.len(), a.case.name(), a.out.display());
+    Ok(())
+}
+
+fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
+    let mut results = Vec::new();
+    for f in &a.files {
+        let text = std::fs::read_to_string(f).map_err(|e| Error::Io { path: f.display().to_string(), source: e })?;
+        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let r: lpvsid::study::RunResult = serde_json::from_str(line).map_err(|e| Error::InvalidOption { option: "results".into(), message: format!("{} line {}: {e}", f.display(), i + 1) })?;
+            results.push(r);
+        }
+    }
+    let s = lpvsid::study::summarize(&results)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&s).expect("summary serialises"));
+    } else {
+        println!("{} runs", s.runs);
+        println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
+        for i in 0..s.mean.len() {
+            println!("{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}", format!("y{}", i + 1), s.mean[i], s.median[i], s.std[i], s.min[i], s.max[i]);
+        }
+    }
+    Ok(())
 }
 
 fn parse_low_rank(s: &str) -> std::result::Result<LowRank, String> {
@@ -424,6 +582,15 @@ fn run(cli: Cli) -> Result<()> {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Demo(a) => demo_cmd(a),
         Command::Bench(a) => bench_cmd(a),
+        Command::Cases => {
+            for c in lpvsid::study::Case::ALL {
+                println!("{:<22} {}", c.name(), c.description());
+            }
+            Ok(())
+        }
+        Command::Generate(a) => generate_cmd(a),
+        Command::Montecarlo(a) => montecarlo_cmd(a),
+        Command::Summarize(a) => summarize_cmd(a),
     }
 }
 

@@ -1,0 +1,217 @@
+//! Monte-Carlo studies over the built-in cases: one identification per run,
+//! each run's random stream a function of (master seed, run id) only, so a
+//! study gives identical results however its runs are sharded. Results are
+//! JSON lines; [`summarize`] merges shards.
+
+use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Verdult};
+use crate::error::{Error, Result};
+use crate::identify::{identify, Method, Options, Order, Selection};
+use crate::score::vaf;
+use crate::solve::Regularisation;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// A built-in case of the thesis with its experiment and default settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Case {
+    /// §4.8.1, Verdult's benchmark (m = 4, r = 2, l = 3, n = 4).
+    Verdult,
+    /// §4.8.3, the bilinear system (n = 2).
+    Bilinear,
+    /// §4.8.2, the flapping model with C = I under periodic LQR feedback.
+    FlappingClosedLoop,
+    /// §3.8.1, the flapping model with periodic scheduling (identified with
+    /// the kernel method and row selection until the periodic methods land).
+    FlappingPeriodic,
+}
+
+impl Case {
+    /// Every case, in the order `lpvsid cases` lists them.
+    pub const ALL: [Case; 4] = [Case::FlappingPeriodic, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
+
+    /// The case's CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::Verdult => "verdult",
+            Case::Bilinear => "bilinear",
+            Case::FlappingClosedLoop => "flapping-closed-loop",
+            Case::FlappingPeriodic => "flapping-periodic",
+        }
+    }
+
+    /// One line about the case and its defaults.
+    pub fn description(self) -> &'static str {
+        match self {
+            Case::Verdult => "thesis §4.8.1, Verdult's LPV benchmark; default N = 1000, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv, n = 4",
+            Case::Bilinear => "thesis §4.8.3, bilinear system; default N = 1000, noise-free, lpv-pbsid-opt --bilinear p = 5, f = 2, n = 2",
+            Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, --select 100, D = 0, n = 2",
+            Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, lpv-pbsid-opt p = f = 8 with --select-tol 1e-10, n = 2",
+        }
+    }
+
+    /// Default (samples, SNR in dB or None for noise-free).
+    pub fn default_experiment(self) -> (usize, Option<f64>) {
+        match self {
+            Case::Verdult => (1000, Some(40.0)),
+            Case::Bilinear => (1000, None),
+            Case::FlappingClosedLoop => (2000, None),
+            Case::FlappingPeriodic => (5000, Some(10.0)),
+        }
+    }
+
+    /// The default identification options.
+    pub fn default_options(self) -> Options {
+        match self {
+            Case::Verdult => Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) },
+            Case::Bilinear => Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, 5, 2) },
+            Case::FlappingClosedLoop => Options { order: Order::Fixed(2), selection: Selection::Count(100), feedthrough: false, ..Options::new(Method::LpvPbsidOpt, 8, 8) },
+            Case::FlappingPeriodic => Options { order: Order::Fixed(2), selection: Selection::Tolerance(1e-10), ..Options::new(Method::LpvPbsidOpt, 8, 8) },
+        }
+    }
+
+    /// Generates the experiment (`snr_db` is ignored by the closed-loop
+    /// case, whose process noise the thesis fixes).
+    pub fn generate(self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        match self {
+            Case::Verdult => Verdult::builtin().generate(samples, snr_db, seed),
+            Case::Bilinear => Bilinear::builtin().generate(samples, snr_db, seed),
+            Case::FlappingClosedLoop => FlappingClosedLoop::builtin().generate(samples, seed),
+            Case::FlappingPeriodic => Flapping::builtin().generate(samples, snr_db, seed),
+        }
+    }
+}
+
+impl std::str::FromStr for Case {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Case::ALL.iter().copied().find(|c| c.name() == s).ok_or_else(|| {
+            Error::option("--case", format!("unknown case '{s}'; expected one of: {}", Case::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")))
+        })
+    }
+}
+
+/// The seed of run `run_id` of a study with `master` seed (SplitMix64 of
+/// both): independent of how the runs are sharded.
+pub fn run_seed(master: u64, run_id: u64) -> u64 {
+    let mut z = master ^ run_id.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x6A09_E667_F3BC_C909);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Seconds spent per stage of one run.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct StageSeconds {
+    /// Data generation.
+    pub generate: f64,
+    /// Identification (projection and realisation).
+    pub identify: f64,
+    /// Validation (simulation and VAF).
+    pub validate: f64,
+}
+
+/// One line of a results file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunResult {
+    /// The case.
+    pub case: String,
+    /// The study's master seed.
+    pub master_seed: u64,
+    /// The run's index in the study.
+    pub run_id: u64,
+    /// Validation VAF per output (0 if the model's simulation diverged).
+    pub vaf: Vec<f64>,
+    /// Eigenvalues of each local A_i as [re, im] pairs.
+    pub eigenvalues: Vec<Vec<[f64; 2]>>,
+    /// λ chosen per regression (Tikhonov), null otherwise.
+    pub lambda: Vec<Option<f64>>,
+    /// Time per stage.
+    pub seconds: StageSeconds,
+}
+
+/// Runs one identification of a study.
+pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let exp = case.generate(samples, snr_db, run_seed(master, run_id))?;
+    let t1 = Instant::now();
+    let id = identify(&exp.train, opts)?;
+    let t2 = Instant::now();
+    let vaf = match id.model.simulate(&exp.validation, None) {
+        Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref())?,
+        Err(_) => vec![0.0; exp.validation.outputs()],
+    };
+    let t3 = Instant::now();
+    let eigenvalues = id.model.local_eigenvalues()?.into_iter().map(|ev| ev.into_iter().map(|z| [z.re, z.im]).collect()).collect();
+    Ok(RunResult {
+        case: case.name().into(),
+        master_seed: master,
+        run_id,
+        vaf,
+        eigenvalues,
+        lambda: id.projection.reports().iter().map(|r| r.lambda).collect(),
+        seconds: StageSeconds { generate: (t1 - t0).as_secs_f64(), identify: (t2 - t1).as_secs_f64(), validate: (t3 - t2).as_secs_f64() },
+    })
+}
+
+/// The run ids of shard `k` of `n` (0-based): ids ≡ k (mod n).
+pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
+    if n == 0 || k >= n {
+        return Err(Error::option("--shard", format!("{k}/{n}: expected K/N with 0 ≤ K < N")));
+    }
+    Ok((0..runs).filter(|r| r % n == k).collect())
+}
+
+/// Runs the given ids in parallel (rayon), in id order.
+pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<Vec<RunResult>> {
+    ids.par_iter().map(|&id| run_one(case, master, id, samples, snr_db, opts)).collect()
+}
+
+/// Per-output statistics of the VAF over runs.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Summary {
+    /// Number of runs.
+    pub runs: usize,
+    /// Mean VAF per output.
+    pub mean: Vec<f64>,
+    /// Median VAF per output.
+    pub median: Vec<f64>,
+    /// Standard deviation per output.
+    pub std: Vec<f64>,
+    /// Smallest VAF per output.
+    pub min: Vec<f64>,
+    /// Largest VAF per output.
+    pub max: Vec<f64>,
+}
+
+/// Merges results (e.g. of several shards) and summarises the VAF. Duplicate
+/// (master seed, run id) pairs are an error: a shard was merged twice.
+pub fn summarize(results: &[RunResult]) -> Result<Summary> {
+    let mut seen = std::collections::HashSet::new();
+    for r in results {
+        if !seen.insert((r.master_seed, r.run_id)) {
+            return Err(Error::option("results", format!("run {} of master seed {} appears twice", r.run_id, r.master_seed)));
+        }
+    }
+    let l = results.first().map_or(0, |r| r.vaf.len());
+    if results.is_empty() || results.iter().any(|r| r.vaf.len() != l) {
+        return Err(Error::option("results", "no runs, or runs with different numbers of outputs"));
+    }
+    let col = |i: usize| {
+        let mut v: Vec<f64> = results.iter().map(|r| r.vaf[i]).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        v
+    };
+    let (mut mean, mut median, mut std, mut min, mut max) = (vec![], vec![], vec![], vec![], vec![]);
+    for i in 0..l {
+        let v = col(i);
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        mean.push(m);
+        median.push(if v.len() % 2 == 1 { v[v.len() / 2] } else { (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0 });
+        std.push((v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt());
+        min.push(v[0]);
+        max.push(v[v.len() - 1]);
+    }
+    Ok(Summary { runs: results.len(), mean, median, std, min, max })
+}
