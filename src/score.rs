@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use faer::{c64, MatRef};
 
 /// Population variance of one row.
-fn row_var(m: MatRef<'_, f64>, i: usize) -> f64 {
+pub(crate) fn row_variance(m: MatRef<'_, f64>, i: usize) -> f64 {
     let n = m.ncols() as f64;
     let mean = (0..m.ncols()).map(|k| m[(i, k)]).sum::<f64>() / n;
     (0..m.ncols()).map(|k| (m[(i, k)] - mean).powi(2)).sum::<f64>() / n
@@ -25,8 +25,8 @@ pub fn vaf(y: MatRef<'_, f64>, y_hat: MatRef<'_, f64>) -> Result<Vec<f64>> {
     let diff = y - y_hat;
     Ok((0..y.nrows())
         .map(|i| {
-            let vy = row_var(y, i);
-            let ve = row_var(diff.as_ref(), i);
+            let vy = row_variance(y, i);
+            let ve = row_variance(diff.as_ref(), i);
             if vy == 0.0 {
                 return if ve == 0.0 { 100.0 } else { 0.0 };
             }
@@ -40,7 +40,7 @@ pub fn snr_db(signal: MatRef<'_, f64>, noise: MatRef<'_, f64>) -> Result<Vec<f64
     if signal.nrows() != noise.nrows() || signal.ncols() != noise.ncols() {
         return Err(Error::dims("SNR: noise", format!("{}×{}", signal.nrows(), signal.ncols()), format!("{}×{}", noise.nrows(), noise.ncols())));
     }
-    Ok((0..signal.nrows()).map(|i| 10.0 * (row_var(signal, i) / row_var(noise, i)).log10()).collect())
+    Ok((0..signal.nrows()).map(|i| 10.0 * (row_variance(signal, i) / row_variance(noise, i)).log10()).collect())
 }
 
 /// Relative errors |λ̂ − λ| / |λ| of estimated eigenvalues against true ones,

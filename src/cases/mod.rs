@@ -9,6 +9,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::linalg::mat_from_rows;
 use crate::model::LpvModel;
+use crate::score::row_variance;
 use faer::{Mat, MatRef};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -107,12 +108,7 @@ impl ClosedLoopLti {
         let noise_std: Vec<f64> = match snr_db {
             None => vec![0.0; ny],
             Some(snr) => (0..ny)
-                .map(|i| {
-                    let row = y_clean.as_ref().row(i);
-                    let mean = row.iter().sum::<f64>() / samples as f64;
-                    let var = row.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / samples as f64;
-                    (var / 10f64.powf(snr / 10.0)).sqrt()
-                })
+                .map(|i| (row_variance(y_clean.as_ref(), i) / 10f64.powf(snr / 10.0)).sqrt())
                 .collect(),
         };
         let e = Mat::from_fn(ny, samples, |i, k| noise_std[i] * w[(i, k)]);
@@ -127,11 +123,6 @@ impl ClosedLoopLti {
     }
 }
 
-fn row_variance(m: MatRef<'_, f64>, i: usize) -> f64 {
-    let n = m.ncols() as f64;
-    let mean = m.row(i).iter().sum::<f64>() / n;
-    m.row(i).iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n
-}
 
 /// Simulates `system` for inputs `u` and scheduling `mu`, with innovation
 /// noise scaled per output so that 10 log10(var(y_clean)/var(e)) = `snr_db`
