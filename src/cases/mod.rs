@@ -138,6 +138,21 @@ pub fn simulate_at_snr(system: &LpvModel, u: MatRef<'_, f64>, mu: MatRef<'_, f64
     Ok((y, std))
 }
 
+/// Identification data from stream 0 of `seed` (noise at `snr_db`) and
+/// noise-free validation data from stream 1, each from fresh signals (u, mu)
+/// drawn by `signals` before the noise.
+fn open_loop_experiment(system: &LpvModel, seed: u64, snr_db: Option<f64>, signals: impl Fn(&mut ChaCha8Rng) -> (Mat<f64>, Mat<f64>)) -> Result<Experiment> {
+    let mk = |purpose: u64, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+        let mut rng = stream(seed, purpose);
+        let (u, mu) = signals(&mut rng);
+        let (y, std) = simulate_at_snr(system, u.as_ref(), mu.as_ref(), snr, &mut rng)?;
+        Ok((Dataset::new(u, y, Some(mu))?, std))
+    };
+    let (train, noise_std) = mk(0, snr_db)?;
+    let (validation, _) = mk(1, None)?;
+    Ok(Experiment { train, validation, truth: system.clone(), noise_std })
+}
+
 #[derive(serde::Deserialize)]
 struct CaseFile {
     system: serde_json::Value,
@@ -196,17 +211,10 @@ impl Verdult {
     /// Identification data (N = `samples`, innovation noise at `snr_db`) and
     /// fresh noise-free validation data of the same length.
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        let mut rng = stream(seed, 0);
-        let mu = Verdult::scheduling(&mut rng, samples);
-        let u = Verdult::inputs(&mut rng, samples);
-        let (y, noise_std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr_db, &mut rng)?;
-        let train = Dataset::new(u, y, Some(mu))?;
-        let mut vrng = stream(seed, 1);
-        let mu = Verdult::scheduling(&mut vrng, samples);
-        let u = Verdult::inputs(&mut vrng, samples);
-        let (y, _) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), None, &mut vrng)?;
-        let validation = Dataset::new(u, y, Some(mu))?;
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+        open_loop_experiment(&self.system, seed, snr_db, |rng| {
+            let mu = Verdult::scheduling(rng, samples);
+            (Verdult::inputs(rng, samples), mu)
+        })
     }
 }
 
@@ -239,15 +247,11 @@ impl Bilinear {
     /// validation data. The data sets carry the inputs only; identify with
     /// `Options::bilinear` (the scheduling [1; u] is built from them).
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        let mk = |rng: &mut ChaCha8Rng, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+        open_loop_experiment(&self.system, seed, snr_db, |rng| {
             let u = Bilinear::input(rng, samples);
             let mu = Mat::from_fn(2, samples, |i, k| if i == 0 { 1.0 } else { u[(0, k)] });
-            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, rng)?;
-            Ok((Dataset::new(u, y, Some(mu))?, std))
-        };
-        let (train, noise_std) = mk(&mut stream(seed, 0), snr_db)?;
-        let (validation, _) = mk(&mut stream(seed, 1), None)?;
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+            (u, mu)
+        })
     }
 }
 
@@ -280,16 +284,10 @@ impl Flapping {
     /// Identification data (u white, mean 10, variance 1; innovation noise at
     /// `snr_db`) and fresh noise-free validation data.
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        let mu = Flapping::scheduling(samples);
-        let mk = |rng: &mut ChaCha8Rng, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+        open_loop_experiment(&self.system, seed, snr_db, |rng| {
             let w = white_noise(rng, 1, samples);
-            let u = Mat::from_fn(1, samples, |_, k| 10.0 + w[(0, k)]);
-            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, rng)?;
-            Ok((Dataset::new(u, y, Some(mu.clone()))?, std))
-        };
-        let (train, noise_std) = mk(&mut stream(seed, 0), snr_db)?;
-        let (validation, _) = mk(&mut stream(seed, 1), None)?;
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+            (Mat::from_fn(1, samples, |_, k| 10.0 + w[(0, k)]), Flapping::scheduling(samples))
+        })
     }
 }
 
