@@ -11,6 +11,7 @@
 
 mod lpv;
 mod lti;
+mod periodic;
 mod projection;
 mod realise;
 mod select;
@@ -41,13 +42,17 @@ pub enum Method {
     LpvPbsid,
     /// LPV-PBSIDopt (Algorithm 4.3 / Theorem 4.1, eq. 4.15): one regression.
     LpvPbsidOpt,
+    /// Periodic LPV-PBSID (Algorithm 3.2): f ARX problems per phase, (3.10).
+    PeriodicPbsid,
+    /// Periodic LPV-PBSIDopt (Algorithm 3.1): one ARX problem per phase, (3.11).
+    PeriodicPbsidOpt,
 }
 
 impl Method {
     /// The method names the CLI accepts, in the order of [`Method::ALL`].
-    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt"];
+    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
     /// Every method.
-    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt];
+    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
 
     /// The method's CLI name.
     pub fn name(self) -> &'static str {
@@ -57,10 +62,15 @@ impl Method {
     /// Whether the method builds Γ·K by the PBSIDopt (shifted, block
     /// triangular) construction, which needs f ≤ p.
     pub fn is_opt(self) -> bool {
-        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt)
+        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt | Method::PeriodicPbsidOpt)
     }
 
-    /// Whether the method uses the scheduling (chapter 4).
+    /// Whether the method is one of chapter 3's periodic-scheduling methods.
+    pub fn is_periodic(self) -> bool {
+        matches!(self, Method::PeriodicPbsid | Method::PeriodicPbsidOpt)
+    }
+
+    /// Whether the method is one of chapter 4's arbitrary-scheduling methods.
     pub fn is_lpv(self) -> bool {
         matches!(self, Method::LpvPbsid | Method::LpvPbsidOpt)
     }
@@ -136,6 +146,21 @@ pub enum Order {
     LargestGap,
 }
 
+/// Default ν1: the thesis found ν1 of little effect and used 0 (§3.8.2); it
+/// must be positive here, so a value far below UᵀU = I.
+pub const DEFAULT_NU1: f64 = 1e-10;
+/// Default ν2: the value the thesis chose for its well-behaved scheduling
+/// µ_{k,2} in §3.8.2.
+pub const DEFAULT_NU2: f64 = 1e-4;
+
+/// The model structure of chapter 3 (eq. 3.1): A, B, C, D varying, K constant.
+pub const PERIODIC_STRUCTURE: Structure = Structure {
+    b: crate::model::Dependence::Varying,
+    c: crate::model::Dependence::Varying,
+    d: crate::model::Dependence::Varying,
+    k: crate::model::Dependence::Constant,
+};
+
 /// Default memory limit for one identification: 8 GiB.
 pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
 
@@ -165,6 +190,12 @@ pub struct Options {
     pub bilinear: bool,
     /// Kernel row selection (kernel form of the LPV methods).
     pub selection: Selection,
+    /// Scheduling period in samples (periodic methods, `--period`).
+    pub period: Option<usize>,
+    /// CCA regularisation ν1 on UᵀU (periodic methods, §3.4.2; > 0).
+    pub nu1: f64,
+    /// CCA regularisation ν2 on ΘᵀΘ (periodic methods, §3.4.2; > 0).
+    pub nu2: f64,
     /// Refuse problems whose estimated peak memory exceeds this many bytes.
     pub memory_limit: u64,
 }
@@ -184,12 +215,18 @@ impl Options {
             regularisation: Regularisation::None,
             bilinear: false,
             selection: Selection::All,
+            period: None,
+            nu1: DEFAULT_NU1,
+            nu2: DEFAULT_NU2,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }
 
     /// The structure used: the one given, or the default for the data.
     pub fn resolved_structure(&self) -> Structure {
+        if self.method.is_periodic() {
+            return PERIODIC_STRUCTURE;
+        }
         if !self.method.is_lpv() {
             return Structure::CONSTANT;
         }
@@ -206,6 +243,12 @@ impl Options {
             "order_choice": match self.order { Order::Fixed(_) => "given", Order::LargestGap => "largest-gap" },
             "feedthrough": self.feedthrough,
         });
+        if self.method.is_periodic() {
+            v["structure"] = self.resolved_structure().to_string().into();
+            v["period"] = self.period.into();
+            v["nu1"] = self.nu1.into();
+            v["nu2"] = self.nu2.into();
+        }
         if self.method.is_lpv() {
             v["structure"] = self.resolved_structure().to_string().into();
             v["form"] = self.form.to_string().into();
@@ -238,7 +281,24 @@ impl Options {
                 return Err(Error::OrderTooLarge { order: n, max: self.future * data.outputs(), future: self.future, outputs: data.outputs() });
             }
         }
-        if !self.method.is_lpv() {
+        if self.period.is_some() && !self.method.is_periodic() {
+            return Err(Error::option("--period", format!("applies to the periodic methods, not {}", self.method)));
+        }
+        if self.method.is_periodic() {
+            let not_here = |what: &str| Error::option(what, format!("does not apply to {} (model 3.1 has a fixed structure; least squares per phase)", self.method));
+            if self.structure.is_some() {
+                return Err(not_here("--structure"));
+            }
+            if self.regularisation != Regularisation::None {
+                return Err(not_here("--reg"));
+            }
+            if self.selection != Selection::All {
+                return Err(not_here("--select"));
+            }
+            if self.bilinear {
+                return Err(not_here("--bilinear"));
+            }
+        } else if !self.method.is_lpv() {
             let lpv_only = |what: &str| {
                 Error::option(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
             };
@@ -278,6 +338,9 @@ impl Options {
     /// with mu = [1; u] for bilinear identification, as given otherwise.
     /// The user's data are never modified.
     pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
+        if self.method.is_periodic() {
+            return Ok(Cow::Borrowed(data));
+        }
         if !self.method.is_lpv() {
             return Ok(Cow::Owned(data.without_scheduling()));
         }
@@ -317,6 +380,7 @@ pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend)
     match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&work, opts),
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => periodic::project(&work, opts),
     }
 }
 

@@ -16,6 +16,7 @@ pub struct Projection {
     outputs: usize,
     reports: Vec<SolveReport>,
     backend: Option<String>,
+    periodic: Option<Box<super::periodic::PeriodicParts>>,
 }
 
 impl Projection {
@@ -25,7 +26,21 @@ impl Projection {
         let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
         let v = svd.V().to_owned();
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None })
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, periodic: None })
+    }
+
+    /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
+    /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
+    /// of the phases' singular values.
+    pub(crate) fn periodic(gamma_k_z0: Mat<f64>, s: Vec<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>, parts: super::periodic::PeriodicParts) -> Result<Self> {
+        Ok(Projection { gamma_k_z0, v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, periodic: Some(Box::new(parts)) })
+    }
+
+    /// For a periodic projection, the n largest canonical correlations of the
+    /// common-basis problem at order n (near 1: the intersection is well
+    /// determined); `None` for the other methods.
+    pub fn canonical_correlations(&self, n: usize) -> Option<Result<Vec<f64>>> {
+        self.periodic.as_ref().map(|p| p.states(n).map(|(_, c)| c))
     }
 
     /// Γ·K·Z0, block rows i = 0..f-1 of l rows each, one column per regression
@@ -34,7 +49,8 @@ impl Projection {
         self.gamma_k_z0.as_ref()
     }
 
-    /// Singular values of Γ·K·Z0, largest first (min(f·l, Ñ) of them).
+    /// Singular values of Γ·K·Z0, largest first (min(f·l, Ñ) of them); for
+    /// a periodic projection, the mean over the phases of each phase's.
     pub fn singular_values(&self) -> &[f64] {
         &self.s
     }
@@ -94,6 +110,9 @@ impl Projection {
         }
         if n > self.s.len() {
             return Err(Error::option("--order", format!("order {n} exceeds the {} regression columns", self.s.len())));
+        }
+        if let Some(p) = &self.periodic {
+            return Ok(p.states(n)?.0);
         }
         Ok(Mat::from_fn(n, self.v.nrows(), |i, k| self.s[i] * self.v[(k, i)]))
     }
