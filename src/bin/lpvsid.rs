@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{self, Form, LowRank, Method, Options, Order, Selection};
+use lpvsid::identify::{self, Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
 use lpvsid::gpu::{select_backend, BackendChoice};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
@@ -152,14 +152,69 @@ impl ColumnArgs {
     }
 }
 
+/// Options of the periodic methods (thesis chapter 3).
+#[derive(Args, Clone, Default)]
+struct PeriodicArgs {
+    /// Periodic methods: the scheduling period π in samples.
+    #[arg(long)]
+    period: Option<usize>,
+    /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2).
+    #[arg(long)]
+    nu1: Option<f64>,
+    /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2).
+    #[arg(long)]
+    nu2: Option<f64>,
+    /// Periodic methods: group samples whose scheduling windows (p + f long)
+    /// match a phase of the first period within TOL (max-abs), §3.7.1.
+    #[arg(long)]
+    almost_periodic: Option<f64>,
+    /// Periodic methods: common basis by cca (the thesis) or refined (default).
+    #[arg(long, value_parser = parse_basis)]
+    basis: Option<Basis>,
+    /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
+    #[arg(long, value_parser = parse_cca)]
+    cca: Option<CcaForm>,
+}
+
+impl PeriodicArgs {
+    /// Applies the flags to `opts`; refuses them for the other methods.
+    fn apply(&self, opts: &mut Options) -> Result<()> {
+        if !opts.method.is_periodic() {
+            for (set, flag) in [(self.nu1.is_some(), "--nu1"), (self.nu2.is_some(), "--nu2"), (self.basis.is_some(), "--basis"), (self.cca.is_some(), "--cca")] {
+                if set {
+                    return Err(Error::InvalidOption { option: flag.into(), message: format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", opts.method) });
+                }
+            }
+        }
+        opts.period = self.period.or(opts.period);
+        opts.nu1 = self.nu1.unwrap_or(opts.nu1);
+        opts.nu2 = self.nu2.unwrap_or(opts.nu2);
+        opts.almost_periodic = self.almost_periodic.or(opts.almost_periodic);
+        opts.basis = self.basis.unwrap_or(opts.basis);
+        opts.cca = self.cca.unwrap_or(opts.cca);
+        Ok(())
+    }
+}
+
+fn parse_basis(s: &str) -> std::result::Result<Basis, String> {
+    s.parse::<Basis>().map_err(|e| e.to_string())
+}
+
+fn parse_cca(s: &str) -> std::result::Result<CcaForm, String> {
+    s.parse::<CcaForm>().map_err(|e| e.to_string())
+}
+
 #[derive(Args)]
 struct IdentifyArgs {
     /// Identification data (CSV with a header row).
     #[arg(long)]
     data: PathBuf,
-    /// Method: lti-pbsid, lti-pbsid-opt, lpv-pbsid or lpv-pbsid-opt.
+    /// Method: lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
+    /// periodic-pbsid or periodic-pbsid-opt.
     #[arg(long, value_parser = parse_method)]
     method: Method,
+    #[command(flatten)]
+    periodic: PeriodicArgs,
     /// LPV methods: kernel (default) or primal.
     #[arg(long, value_parser = parse_form)]
     form: Option<Form>,
@@ -379,7 +434,7 @@ fn fmt_list(v: &[f64]) -> String {
 
 fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     let mut columns = a.columns.to_columns();
-    if columns.scheduling.is_none() && (!a.method.is_lpv() || a.bilinear) {
+    if columns.scheduling.is_none() && ((!a.method.is_lpv() && !a.method.is_periodic()) || a.bilinear) {
         columns.scheduling = Some(vec![]); // these methods use no scheduling columns
     }
     if !a.method.is_lpv() && a.form.is_some() {
@@ -390,7 +445,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     }
     let data = load(&a.data, columns)?;
     let structure = a.structure.as_deref().map(|s| Structure::parse(s, if a.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })).transpose()?;
-    let opts = Options {
+    let mut opts = Options {
         order: a.order.map_or(Order::LargestGap, Order::Fixed),
         feedthrough: !a.no_feedthrough,
         structure,
@@ -406,6 +461,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
         ..Options::new(a.method, a.past, a.future)
     };
+    a.periodic.apply(&mut opts)?;
     let plan = identify::memory_plan(&data, &opts)?;
     println!("memory plan: {}, about {:.1} MiB at the peak", plan.path, plan.bytes as f64 / 1048576.0);
     let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
@@ -424,6 +480,13 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
     if a.method.is_lpv() {
         println!("structure: {}, form: {}", opts.resolved_structure(), opts.form);
+    }
+    if let Some(report) = id.projection.periodic_report(id.order) {
+        let report = report?;
+        println!("structure: {} (model 3.1)", opts.resolved_structure());
+        println!("phase groups: {} window starts per phase ({} unassigned)", report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "), report.unassigned);
+        println!("canonical correlations (first {} of 2n): {}", id.order, report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" "));
+        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} used", opts.basis, report.misfit_cca, report.misfit_refined);
     }
     for (i, r) in id.projection.reports().iter().enumerate() {
         let mut line = format!("regression {i}: {}", r.regularisation);

@@ -11,12 +11,14 @@
 
 mod lpv;
 mod lti;
+mod periodic;
 mod projection;
 mod realise;
 mod select;
 
 pub use projection::Projection;
-pub use realise::realise;
+pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
+pub use realise::{realise, realise_at};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -41,13 +43,17 @@ pub enum Method {
     LpvPbsid,
     /// LPV-PBSIDopt (Algorithm 4.3 / Theorem 4.1, eq. 4.15): one regression.
     LpvPbsidOpt,
+    /// Periodic LPV-PBSID (Algorithm 3.2): f ARX problems per phase, (3.10).
+    PeriodicPbsid,
+    /// Periodic LPV-PBSIDopt (Algorithm 3.1): one ARX problem per phase, (3.11).
+    PeriodicPbsidOpt,
 }
 
 impl Method {
     /// The method names the CLI accepts, in the order of [`Method::ALL`].
-    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt"];
+    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
     /// Every method.
-    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt];
+    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
 
     /// The method's CLI name.
     pub fn name(self) -> &'static str {
@@ -57,10 +63,15 @@ impl Method {
     /// Whether the method builds Γ·K by the PBSIDopt (shifted, block
     /// triangular) construction, which needs f ≤ p.
     pub fn is_opt(self) -> bool {
-        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt)
+        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt | Method::PeriodicPbsidOpt)
     }
 
-    /// Whether the method uses the scheduling (chapter 4).
+    /// Whether the method is one of chapter 3's periodic-scheduling methods.
+    pub fn is_periodic(self) -> bool {
+        matches!(self, Method::PeriodicPbsid | Method::PeriodicPbsidOpt)
+    }
+
+    /// Whether the method is one of chapter 4's arbitrary-scheduling methods.
     pub fn is_lpv(self) -> bool {
         matches!(self, Method::LpvPbsid | Method::LpvPbsidOpt)
     }
@@ -153,6 +164,66 @@ impl FromStr for LowRank {
     }
 }
 
+/// How the periodic methods fix the common state basis (`--basis`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Basis {
+    /// The thesis's regularised CCA (§3.4.2) alone.
+    Cca,
+    /// The CCA, then the misfit of the local periodic models to one LPV
+    /// model minimised over the transformations (see the periodic module's
+    /// documentation); kept only where it lowers the misfit.
+    Refined,
+}
+
+impl FromStr for Basis {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "cca" => Ok(Basis::Cca),
+            "refined" => Ok(Basis::Refined),
+            other => Err(Error::option("--basis", format!("'{other}': expected cca or refined"))),
+        }
+    }
+}
+
+impl fmt::Display for Basis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Basis::Cca => "cca",
+            Basis::Refined => "refined",
+        })
+    }
+}
+
+/// Which form of the intersection problem the periodic methods solve (`--cca`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CcaForm {
+    /// Theorem 3.2: the kernel Θ = M Mᵀ (l·f·π square).
+    Kernel,
+    /// Theorem 3.1: the explicit M (q = l Σ m^j columns; small f and m only).
+    Explicit,
+}
+
+impl FromStr for CcaForm {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "kernel" => Ok(CcaForm::Kernel),
+            "explicit" => Ok(CcaForm::Explicit),
+            other => Err(Error::option("--cca", format!("'{other}': expected kernel or explicit"))),
+        }
+    }
+}
+
+impl fmt::Display for CcaForm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CcaForm::Kernel => "kernel",
+            CcaForm::Explicit => "explicit",
+        })
+    }
+}
+
 /// Smallest kernel for which `LowRank::Auto` probes the rank.
 pub const LOW_RANK_MIN_SIZE: usize = 1500;
 
@@ -164,6 +235,21 @@ pub enum Order {
     /// The largest gap (ratio) between consecutive singular values of Γ·K·Z0.
     LargestGap,
 }
+
+/// Default ν1: the thesis found ν1 of little effect and used 0 (§3.8.2); it
+/// must be positive here, so a value far below UᵀU = I.
+pub const DEFAULT_NU1: f64 = 1e-10;
+/// Default ν2: the value the thesis chose for its well-behaved scheduling
+/// µ_{k,2} in §3.8.2.
+pub const DEFAULT_NU2: f64 = 1e-4;
+
+/// The model structure of chapter 3 (eq. 3.1): A, B, C, D varying, K constant.
+pub const PERIODIC_STRUCTURE: Structure = Structure {
+    b: crate::model::Dependence::Varying,
+    c: crate::model::Dependence::Varying,
+    d: crate::model::Dependence::Varying,
+    k: crate::model::Dependence::Constant,
+};
 
 /// Default memory limit for one identification: 8 GiB.
 pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
@@ -196,6 +282,20 @@ pub struct Options {
     pub selection: Selection,
     /// Low-rank kernel factorisation (kernel form without row selection).
     pub low_rank: LowRank,
+    /// Scheduling period in samples (periodic methods, `--period`).
+    pub period: Option<usize>,
+    /// CCA regularisation ν1 on UᵀU (periodic methods, §3.4.2; > 0).
+    pub nu1: f64,
+    /// CCA regularisation ν2 on ΘᵀΘ (periodic methods, §3.4.2; > 0).
+    pub nu2: f64,
+    /// Almost-periodic grouping tolerance (periodic methods,
+    /// `--almost-periodic`): window starts join the phase whose template
+    /// window matches within this max-abs distance; `None`: exactly periodic.
+    pub almost_periodic: Option<f64>,
+    /// How the periodic methods fix the common basis.
+    pub basis: Basis,
+    /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
+    pub cca: CcaForm,
     /// Refuse problems whose estimated peak memory exceeds this many bytes.
     pub memory_limit: u64,
 }
@@ -216,12 +316,21 @@ impl Options {
             bilinear: false,
             selection: Selection::All,
             low_rank: LowRank::Auto,
+            period: None,
+            nu1: DEFAULT_NU1,
+            nu2: DEFAULT_NU2,
+            almost_periodic: None,
+            basis: Basis::Refined,
+            cca: CcaForm::Kernel,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }
 
     /// The structure used: the one given, or the default for the data.
     pub fn resolved_structure(&self) -> Structure {
+        if self.method.is_periodic() {
+            return PERIODIC_STRUCTURE;
+        }
         if !self.method.is_lpv() {
             return Structure::CONSTANT;
         }
@@ -238,6 +347,15 @@ impl Options {
             "order_choice": match self.order { Order::Fixed(_) => "given", Order::LargestGap => "largest-gap" },
             "feedthrough": self.feedthrough,
         });
+        if self.method.is_periodic() {
+            v["structure"] = self.resolved_structure().to_string().into();
+            v["period"] = self.period.into();
+            v["nu1"] = self.nu1.into();
+            v["nu2"] = self.nu2.into();
+            v["almost_periodic"] = self.almost_periodic.into();
+            v["basis"] = self.basis.to_string().into();
+            v["cca"] = self.cca.to_string().into();
+        }
         if self.method.is_lpv() {
             v["structure"] = self.resolved_structure().to_string().into();
             v["form"] = self.form.to_string().into();
@@ -270,7 +388,30 @@ impl Options {
                 return Err(Error::OrderTooLarge { order: n, max: self.future * data.outputs(), future: self.future, outputs: data.outputs() });
             }
         }
-        if !self.method.is_lpv() {
+        if !self.method.is_periodic() {
+            let periodic_only = |what: &str| Error::option(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method));
+            if self.period.is_some() {
+                return Err(periodic_only("--period"));
+            }
+            if self.almost_periodic.is_some() {
+                return Err(periodic_only("--almost-periodic"));
+            }
+        }
+        if self.method.is_periodic() {
+            let not_here = |what: &str| Error::option(what, format!("does not apply to {} (model 3.1 has a fixed structure; least squares per phase)", self.method));
+            if self.structure.is_some() {
+                return Err(not_here("--structure"));
+            }
+            if self.regularisation != Regularisation::None {
+                return Err(not_here("--reg"));
+            }
+            if self.selection != Selection::All {
+                return Err(not_here("--select"));
+            }
+            if self.bilinear {
+                return Err(not_here("--bilinear"));
+            }
+        } else if !self.method.is_lpv() {
             let lpv_only = |what: &str| {
                 Error::option(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
             };
@@ -310,6 +451,9 @@ impl Options {
     /// with mu = [1; u] for bilinear identification, as given otherwise.
     /// The user's data are never modified.
     pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
+        if self.method.is_periodic() {
+            return Ok(Cow::Borrowed(data));
+        }
         if !self.method.is_lpv() {
             return Ok(Cow::Owned(data.without_scheduling()));
         }
@@ -345,6 +489,18 @@ pub fn memory_plan(data: &Dataset, opts: &Options) -> Result<MemoryPlan> {
     let regressor = |q: u64| 8 * q * (3 * nt as u64 + q);
     Ok(match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => MemoryPlan { path: "lti", bytes: regressor(lti::regressors(&work, opts) as u64) },
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => {
+            // Per phase: the ARX regressor (q × Ñ/π) and its SVD; all phases'
+            // Γ_k·K_k·Z_k (f·l × Ñ) and right singular vectors; Θ or M.
+            let nz = (work.inputs() + work.outputs()) as u64;
+            let widest = if opts.method.is_opt() { opts.past } else { opts.past + opts.future - 1 } as u64;
+            let pi = opts.period.unwrap_or(1).max(1) as u64;
+            let q = widest * nz + work.inputs() as u64;
+            let cols = nt as u64 / pi + 1;
+            let fl = (opts.future * work.outputs()) as u64;
+            let side = fl * pi;
+            MemoryPlan { path: "periodic", bytes: 8 * (q * (3 * cols + q) + 3 * fl * nt as u64 + 4 * side * side) }
+        }
         Method::LpvPbsid | Method::LpvPbsidOpt => match (opts.form, opts.selection, opts.low_rank) {
             (Form::Primal, _, _) => {
                 let m = work.scheduling().max(1) as u64;
@@ -385,6 +541,7 @@ pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend)
     match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&work, opts),
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => periodic::project(&work, opts),
     }
 }
 
@@ -409,9 +566,14 @@ impl Projection {
     /// pipeline; call it for several orders without projecting again). Pass
     /// the same data and options the projection was made with.
     pub fn realise(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
-        let states = self.states(n)?;
         let work = opts.working_data(data)?;
-        let mut model = realise(&work, states.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?;
+        let mut model = match self.periodic_states(n) {
+            Some(ps) => {
+                let ps = ps?;
+                realise_at(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?
+            }
+            None => realise(&work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
+        };
         let mut method = opts.to_json(n);
         if let Some(b) = self.backend() {
             method["backend"] = b.into();

@@ -16,6 +16,7 @@ pub struct Projection {
     outputs: usize,
     reports: Vec<SolveReport>,
     backend: Option<String>,
+    periodic: Option<Box<super::periodic::PeriodicParts>>,
 }
 
 impl Projection {
@@ -25,7 +26,28 @@ impl Projection {
         let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
         let v = svd.V().to_owned();
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None })
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, periodic: None })
+    }
+
+    /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
+    /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
+    /// of the phases' singular values.
+    pub(crate) fn periodic(gamma_k_z0: Mat<f64>, s: Vec<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>, parts: super::periodic::PeriodicParts) -> Result<Self> {
+        Ok(Projection { gamma_k_z0, v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, periodic: Some(Box::new(parts)) })
+    }
+
+    /// For a periodic projection, what the common-basis step found at order
+    /// n (phase group sizes, canonical correlations, the misfit before and
+    /// after refinement); `None` for the other methods.
+    pub fn periodic_report(&self, n: usize) -> Option<Result<super::PeriodicReport>> {
+        self.periodic_states(n).map(|r| r.map(|s| s.report))
+    }
+
+    pub(crate) fn periodic_states(&self, n: usize) -> Option<Result<super::periodic::PeriodicStates>> {
+        self.periodic.as_ref().map(|p| {
+            self.check_order(n)?;
+            p.states(n)
+        })
     }
 
     /// Γ·K·Z0, block rows i = 0..f-1 of l rows each, one column per regression
@@ -34,7 +56,8 @@ impl Projection {
         self.gamma_k_z0.as_ref()
     }
 
-    /// Singular values of Γ·K·Z0, largest first (min(f·l, Ñ) of them).
+    /// Singular values of Γ·K·Z0, largest first (min(f·l, Ñ) of them); for
+    /// a periodic projection, the mean over the phases of each phase's.
     pub fn singular_values(&self) -> &[f64] {
         &self.s
     }
@@ -84,8 +107,18 @@ impl Projection {
     }
 
     /// The state sequence X = Σ_n V_nᵀ (n × Ñ): x_{p+k} in column k, in the
-    /// basis fixed by the SVD.
+    /// basis fixed by the SVD. For a periodic projection: the states in the
+    /// common basis, one column per grouped window start in time order (all
+    /// Ñ unless almost-periodic grouping left samples out).
     pub fn states(&self, n: usize) -> Result<Mat<f64>> {
+        self.check_order(n)?;
+        if let Some(p) = &self.periodic {
+            return Ok(p.states(n)?.states);
+        }
+        Ok(Mat::from_fn(n, self.v.nrows(), |i, k| self.s[i] * self.v[(k, i)]))
+    }
+
+    fn check_order(&self, n: usize) -> Result<()> {
         if n == 0 {
             return Err(Error::option("--order", "the order must be at least 1"));
         }
@@ -95,6 +128,6 @@ impl Projection {
         if n > self.s.len() {
             return Err(Error::option("--order", format!("order {n} exceeds the {} regression columns", self.s.len())));
         }
-        Ok(Mat::from_fn(n, self.v.nrows(), |i, k| self.s[i] * self.v[(k, i)]))
+        Ok(())
     }
 }

@@ -11,13 +11,14 @@ use faer::{Mat, MatRef};
 /// Appends rows for signal `s` (rows × samples, column k ↔ time `first + k`)
 /// to `rows`: mu_t ⊗ s_t when `dep` is varying (row i·dim + a holds
 /// mu^(i)_t s^(a)_t), s_t itself otherwise.
-fn push_block(rows: &mut Vec<Vec<f64>>, s: MatRef<'_, f64>, mu: &Mat<f64>, first: usize, ncols: usize, dep: Dependence) {
+fn push_block(rows: &mut Vec<Vec<f64>>, s: MatRef<'_, f64>, mu: &Mat<f64>, times: &[usize], dep: Dependence) {
+    let ncols = times.len();
     let m = if dep == Dependence::Varying { mu.nrows() } else { 1 };
     for i in 0..m {
         for a in 0..s.nrows() {
             rows.push(
                 (0..ncols)
-                    .map(|k| if dep == Dependence::Varying { mu[(i, first + k)] * s[(a, k)] } else { s[(a, k)] })
+                    .map(|k| if dep == Dependence::Varying { mu[(i, times[k])] * s[(a, k)] } else { s[(a, k)] })
                     .collect(),
             );
         }
@@ -38,10 +39,25 @@ fn split(theta: MatRef<'_, f64>, start: usize, count: usize, cols: usize) -> Vec
 /// Σ_i mu_t^(i)(A_i x_t + B_i u_t + K_i ê_t) over the columns whose successor
 /// is known. With `feedthrough = false`, D = 0.
 pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure: Structure, feedthrough: bool) -> Result<LpvModel> {
+    let times: Vec<usize> = (first..first + states.ncols()).collect();
+    realise_at(data, states, &times, structure, feedthrough)
+}
+
+/// [`realise`] for states at the given (increasing) sample times: column j
+/// holds x at `times[j]`. The output equation uses every column, the state
+/// equation the columns whose successor sample is also present (gaps come
+/// from almost-periodic grouping, which leaves unmatched samples out).
+pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], structure: Structure, feedthrough: bool) -> Result<LpvModel> {
     let (n, nt) = (states.nrows(), states.ncols());
     let (r, l) = (data.inputs(), data.outputs());
-    if first + nt > data.samples() {
-        return Err(Error::dims("realise: state columns", format!("at most {} after sample {first}", data.samples() - first.min(data.samples())), nt));
+    if times.len() != nt {
+        return Err(Error::dims("realise: state times", nt, times.len()));
+    }
+    if times.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(Error::dims("realise: state times", "strictly increasing", "unordered"));
+    }
+    if times.last().is_some_and(|&t| t >= data.samples()) {
+        return Err(Error::dims("realise: state columns", format!("sample times below {}", data.samples()), times[nt - 1]));
     }
     if nt < 2 {
         return Err(Error::dims("realise: state columns", "at least 2", nt));
@@ -49,18 +65,18 @@ pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure:
     let mu = if data.scheduling() <= 1 { Mat::from_fn(1, data.samples(), |_, _| 1.0) } else { data.mu().to_owned() };
     let m = mu.nrows();
     let structure = if m == 1 { Structure::CONSTANT } else { structure };
-    let u = data.u().subcols(first, nt);
-    let y = data.y().subcols(first, nt);
+    let u = Mat::from_fn(r, nt, |i, j| data.u()[(i, times[j])]);
+    let y = Mat::from_fn(l, nt, |i, j| data.y()[(i, times[j])]);
 
     // Step 1: C and D.
     let mut rows = Vec::new();
-    push_block(&mut rows, states, &mu, first, nt, structure.c);
+    push_block(&mut rows, states, &mu, times, structure.c);
     if feedthrough {
-        push_block(&mut rows, u, &mu, first, nt, structure.d);
+        push_block(&mut rows, u.as_ref(), &mu, times, structure.d);
     }
     let reg = Mat::from_fn(rows.len(), nt, |i, k| rows[i][k]);
-    let cd = lstsq_rows(reg.as_ref(), y, "output equation")?.theta;
-    let mut e_hat = y - &cd * &reg;
+    let cd = lstsq_rows(reg.as_ref(), y.as_ref(), "output equation")?.theta;
+    let mut e_hat = &y - &cd * &reg;
     // Noise-free data leave a residual at rounding level; regressing on it
     // would turn rounding noise into an arbitrary K. Below 1e-10 of the
     // output (far under any measurement noise, far over f64 rounding of an
@@ -73,14 +89,19 @@ pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure:
     let c = split(cd.as_ref(), 0, mc, n);
     let d = if feedthrough { split(cd.as_ref(), mc * n, md, r) } else { vec![Mat::zeros(l, r)] };
 
-    // Step 2: A, B, K.
-    let nc = nt - 1;
+    // Step 2: A, B, K over the columns whose successor is present.
+    let cur: Vec<usize> = (0..nt - 1).filter(|&j| times[j + 1] == times[j] + 1).collect();
+    if cur.is_empty() {
+        return Err(Error::dims("realise: consecutive state pairs", "at least 1", 0));
+    }
+    let pick = |x: MatRef<'_, f64>, shift: usize| Mat::from_fn(x.nrows(), cur.len(), |i, j| x[(i, cur[j] + shift)]);
+    let t_cur: Vec<usize> = cur.iter().map(|&j| times[j]).collect();
     let mut rows = Vec::new();
-    push_block(&mut rows, states.subcols(0, nc), &mu, first, nc, Dependence::Varying);
-    push_block(&mut rows, u.subcols(0, nc), &mu, first, nc, structure.b);
-    push_block(&mut rows, e_hat.as_ref().subcols(0, nc), &mu, first, nc, structure.k);
-    let reg = Mat::from_fn(rows.len(), nc, |i, k| rows[i][k]);
-    let abk = lstsq_rows(reg.as_ref(), states.subcols(1, nc), "state equation")?.theta;
+    push_block(&mut rows, pick(states, 0).as_ref(), &mu, &t_cur, Dependence::Varying);
+    push_block(&mut rows, pick(u.as_ref(), 0).as_ref(), &mu, &t_cur, structure.b);
+    push_block(&mut rows, pick(e_hat.as_ref(), 0).as_ref(), &mu, &t_cur, structure.k);
+    let reg = Mat::from_fn(rows.len(), cur.len(), |i, k| rows[i][k]);
+    let abk = lstsq_rows(reg.as_ref(), pick(states, 1).as_ref(), "state equation")?.theta;
     let mb = if structure.b == Dependence::Varying { m } else { 1 };
     let mk = if structure.k == Dependence::Varying { m } else { 1 };
     let a = split(abk.as_ref(), 0, m, n);
