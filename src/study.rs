@@ -3,7 +3,7 @@
 //! study gives identical results however its runs are sharded. Results are
 //! JSON lines; [`summarize`] merges shards.
 
-use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Verdult};
+use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, Verdult};
 use crate::error::{Error, Result};
 use crate::identify::{identify, Method, Options, Order, Selection};
 use crate::score::vaf;
@@ -21,14 +21,16 @@ pub enum Case {
     Bilinear,
     /// §4.8.2, the flapping model with C = I under periodic LQR feedback.
     FlappingClosedLoop,
-    /// §3.8.1, the flapping model with periodic scheduling (identified with
-    /// the kernel method and row selection until the periodic methods land).
+    /// §3.8.1, the flapping model with periodic scheduling (period 10).
     FlappingPeriodic,
+    /// §3.8.2, the third-order MIMO system, periodic scheduling µ_{k,2}
+    /// (period 18), validated on non-periodic scheduling.
+    Mimo3Periodic,
 }
 
 impl Case {
     /// Every case, in the order `lpvsid cases` lists them.
-    pub const ALL: [Case; 4] = [Case::FlappingPeriodic, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
+    pub const ALL: [Case; 5] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
 
     /// The case's CLI name.
     pub fn name(self) -> &'static str {
@@ -37,6 +39,7 @@ impl Case {
             Case::Bilinear => "bilinear",
             Case::FlappingClosedLoop => "flapping-closed-loop",
             Case::FlappingPeriodic => "flapping-periodic",
+            Case::Mimo3Periodic => "mimo3-periodic",
         }
     }
 
@@ -46,7 +49,8 @@ impl Case {
             Case::Verdult => "thesis §4.8.1, Verdult's LPV benchmark; default N = 1000, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv, n = 4",
             Case::Bilinear => "thesis §4.8.3, bilinear system; default N = 1000, noise-free, lpv-pbsid-opt --bilinear p = 5, f = 2, n = 2",
             Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, --select 100, D = 0, n = 2",
-            Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, lpv-pbsid-opt p = f = 8 with --select-tol 1e-10, n = 2",
+            Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, periodic-pbsid-opt --period 10 p = f = 8, n = 2",
+            Case::Mimo3Periodic => "thesis §3.8.2, third-order MIMO system, periodic scheduling mu_k,2 (period 18), non-periodic validation; default N = 18000, 30 dB, periodic-pbsid-opt --period 18 p = f = 7 --nu2 1e-4, n = 3",
         }
     }
 
@@ -57,6 +61,7 @@ impl Case {
             Case::Bilinear => (1000, None),
             Case::FlappingClosedLoop => (2000, None),
             Case::FlappingPeriodic => (5000, Some(10.0)),
+            Case::Mimo3Periodic => (18000, Some(30.0)),
         }
     }
 
@@ -66,7 +71,8 @@ impl Case {
             Case::Verdult => Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) },
             Case::Bilinear => Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, 5, 2) },
             Case::FlappingClosedLoop => Options { order: Order::Fixed(2), selection: Selection::Count(100), feedthrough: false, ..Options::new(Method::LpvPbsidOpt, 8, 8) },
-            Case::FlappingPeriodic => Options { order: Order::Fixed(2), selection: Selection::Tolerance(1e-10), ..Options::new(Method::LpvPbsidOpt, 8, 8) },
+            Case::FlappingPeriodic => Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) },
+            Case::Mimo3Periodic => Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) },
         }
     }
 
@@ -78,6 +84,7 @@ impl Case {
             Case::Bilinear => Bilinear::builtin().generate(samples, snr_db, seed),
             Case::FlappingClosedLoop => FlappingClosedLoop::builtin().generate(samples, seed),
             Case::FlappingPeriodic => Flapping::builtin().generate(samples, snr_db, seed),
+            Case::Mimo3Periodic => Mimo3::builtin().generate_with(Mimo3Scheduling::Mu2, samples, snr_db, seed),
         }
     }
 }

@@ -97,6 +97,8 @@ struct MonteCarloArgs {
     /// Override the regularisation.
     #[arg(long = "reg", value_parser = parse_reg)]
     regularisation: Option<Regularisation>,
+    #[command(flatten)]
+    periodic: PeriodicArgs,
     /// Results file (JSON lines).
     #[arg(long)]
     out: PathBuf,
@@ -353,6 +355,7 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     if let Some(r) = a.regularisation {
         opts.regularisation = r;
     }
+    a.periodic.apply(&mut opts)?;
     let (k, n) = match &a.shard {
         None => (0, 1),
         Some(s) => {
@@ -486,7 +489,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         println!("structure: {} (model 3.1)", opts.resolved_structure());
         println!("phase groups: {} window starts per phase ({} unassigned)", report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "), report.unassigned);
         println!("canonical correlations (first {} of 2n): {}", id.order, report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" "));
-        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} used", opts.basis, report.misfit_cca, report.misfit_refined);
+        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, id.model.method["basis_chosen"].as_str().unwrap_or("?"));
     }
     for (i, r) in id.projection.reports().iter().enumerate() {
         let mut line = format!("regression {i}: {}", r.regularisation);

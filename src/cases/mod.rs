@@ -291,6 +291,80 @@ impl Flapping {
     }
 }
 
+/// The periodic scheduling sequences of thesis §3.8.2.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mimo3Scheduling {
+    /// µ_{k,1} = [0.2 cos(2πk/18) + 0.8, 0.2 sin(2πk/18) + 0.8] (needs ν2 ≈ 1e-1 in the thesis).
+    Mu1,
+    /// µ_{k,2} = [0.8 cos(2πk/18) + 0.2, 0.8 sin(2πk/18) + 0.2] (ν2 = 1e-4 in the thesis).
+    Mu2,
+}
+
+/// The third-order MIMO example of thesis §3.8.2: n = 3, r = 1, l = 2,
+/// m = 2 with A, B, C, D varying and K constant (model 3.1), periodic
+/// scheduling of period 18 for identification and a NON-periodic scheduling
+/// for validation (µ^(1) white, mean 0.5, variance 0.01, µ^(2) = 1 − µ^(1)).
+///
+/// Choices where the text is silent: u is Gaussian white with variance
+/// √2/2 (the text's "1/2 √2"); µ^(1) of the validation is Gaussian; the
+/// noise is the innovation e_k through K, scaled per output to the SNR
+/// against the noise-free output; validation data are noise-free. With
+/// µ_{k,1} the printed matrices reach a spectral radius of about 1.27 over
+/// the scheduling range (see the reference file), so an identified model can
+/// be unstable on the validation scheduling.
+#[derive(Clone, Debug)]
+pub struct Mimo3 {
+    /// The true system.
+    pub system: LpvModel,
+}
+
+impl Mimo3 {
+    /// The period of the identification scheduling, in samples.
+    pub const PERIOD: usize = 18;
+
+    /// The system of `reference/mimo3-3-8-2.json`.
+    pub fn builtin() -> Self {
+        Mimo3 { system: builtin_system(include_str!("../../reference/mimo3-3-8-2.json"), "mimo3-3-8-2.json") }
+    }
+
+    /// The periodic identification scheduling.
+    pub fn scheduling(which: Mimo3Scheduling, samples: usize) -> Mat<f64> {
+        let (a, b) = match which {
+            Mimo3Scheduling::Mu1 => (0.2, 0.8),
+            Mimo3Scheduling::Mu2 => (0.8, 0.2),
+        };
+        Mat::from_fn(2, samples, |i, k| {
+            let w = 2.0 * std::f64::consts::PI * k as f64 / Self::PERIOD as f64;
+            a * if i == 0 { w.cos() } else { w.sin() } + b
+        })
+    }
+
+    /// Identification data with the periodic scheduling `which` (noise at
+    /// `snr_db`) and noise-free validation data with the non-periodic one.
+    pub fn generate_with(&self, which: Mimo3Scheduling, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        let u_std = (std::f64::consts::SQRT_2 / 2.0).sqrt();
+        let mk = |purpose: u64, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
+            let mut rng = stream(seed, purpose);
+            let w = white_noise(&mut rng, 1, samples);
+            let u = Mat::from_fn(1, samples, |_, k| u_std * w[(0, k)]);
+            let mu = if purpose == 0 {
+                Mimo3::scheduling(which, samples)
+            } else {
+                let v = white_noise(&mut rng, 1, samples);
+                Mat::from_fn(2, samples, |i, k| {
+                    let m1 = 0.5 + 0.1 * v[(0, k)];
+                    if i == 0 { m1 } else { 1.0 - m1 }
+                })
+            };
+            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, &mut rng)?;
+            Ok((Dataset::new(u, y, Some(mu))?, std))
+        };
+        let (train, noise_std) = mk(0, snr_db)?;
+        let (validation, _) = mk(1, None)?;
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+    }
+}
+
 /// The closed-loop example of thesis §4.8.2: the flapping model of §3.8.1
 /// with an identity output matrix (y = x, l = 2), process noise of variance
 /// √0.1 on each state, under a periodic state feedback u_k = r_k − F_k y_k

@@ -173,6 +173,11 @@ pub enum Basis {
     /// model minimised over the transformations (see the periodic module's
     /// documentation); kept only where it lowers the misfit.
     Refined,
+    /// Both; keep the model with the higher mean simulation VAF on the
+    /// identification data (the refinement helps where the CCA is
+    /// ambiguous, e.g. §3.8.1, and can hurt where the local models are
+    /// biased by a short past window, e.g. §3.8.2).
+    Auto,
 }
 
 impl FromStr for Basis {
@@ -181,7 +186,8 @@ impl FromStr for Basis {
         match s {
             "cca" => Ok(Basis::Cca),
             "refined" => Ok(Basis::Refined),
-            other => Err(Error::option("--basis", format!("'{other}': expected cca or refined"))),
+            "auto" => Ok(Basis::Auto),
+            other => Err(Error::option("--basis", format!("'{other}': expected cca, refined or auto"))),
         }
     }
 }
@@ -191,6 +197,7 @@ impl fmt::Display for Basis {
         f.write_str(match self {
             Basis::Cca => "cca",
             Basis::Refined => "refined",
+            Basis::Auto => "auto",
         })
     }
 }
@@ -320,7 +327,7 @@ impl Options {
             nu1: DEFAULT_NU1,
             nu2: DEFAULT_NU2,
             almost_periodic: None,
-            basis: Basis::Refined,
+            basis: Basis::Auto,
             cca: CcaForm::Kernel,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
@@ -567,10 +574,26 @@ impl Projection {
     /// the same data and options the projection was made with.
     pub fn realise(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
         let work = opts.working_data(data)?;
+        let mut chosen_basis: Option<String> = None;
         let mut model = match self.periodic_states(n) {
             Some(ps) => {
                 let ps = ps?;
-                realise_at(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?
+                chosen_basis = Some(ps.report.chosen.clone());
+                let model = realise_at(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
+                // The better simulation on the identification data; a diverging model scores 0.
+                let fit = |m: &LpvModel| m.simulate(&work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok()).map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
+                let mut best = (fit(&model), model);
+                for (i, alt) in self.periodic_alternatives(n).into_iter().enumerate() {
+                    // A candidate whose basis is singular is skipped, not fatal.
+                    let Ok(alt) = alt else { continue };
+                    let Ok(other) = realise_at(&work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else { continue };
+                    let score = fit(&other);
+                    if score > best.0 {
+                        chosen_basis = Some(if i == 0 { "cca".into() } else { format!("cca without canonical direction {i}") });
+                        best = (score, other);
+                    }
+                }
+                best.1
             }
             None => realise(&work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
         };
@@ -579,6 +602,9 @@ impl Projection {
             method["backend"] = b.into();
         }
         method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
+        if let Some(b) = chosen_basis {
+            method["basis_chosen"] = b.into();
+        }
         model.method = method;
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();

@@ -13,15 +13,17 @@
 //! 3. Common basis: the regularised canonical-correlation problem of §3.4.2
 //!    between U = blockdiag(U_k) and Θ = M Mᵀ (Theorem 3.2) or M itself
 //!    (Theorem 3.1), with ν1, ν2 > 0.
-//! 4. Optional refinement (default): the intersection of Theorem 3.1 is not
+//! 4. Optional refinement (`--basis refined`, or `auto`: both bases are
+//!    realised and the model that simulates the identification data better
+//!    is kept): the intersection of Theorem 3.1 is not
 //!    always n-dimensional (condition 3.19 fails for the §3.8.1 flapping
 //!    system: with the exact observability matrices rank Θ = 60 and
 //!    rank [Γ, Θ] = 76 for n π = 20, a 4-dimensional intersection), and then
 //!    the canonical directions mix the phases' bases. The refinement starts
 //!    from the CCA's transformations T_k and minimises, by Levenberg–Marquardt
 //!    with variable projection, the misfit of the local periodic models
-//!    (A'_k, B'_k, K'_k, C'_k: regressions of Z_{k+1} on Z_k, u, y) to model
-//!    3.1 in one basis: A'_k T_k = T_{k+1} Ã(µ_k), B'_k = T_{k+1} B̃(µ_k),
+//!    (C'_k, D_k: y on Z_k, u; A'_k, B'_k, K'_k: Z_{k+1} on Z_k, u, ê) to
+//!    model 3.1 in one basis: A'_k T_k = T_{k+1} A(µ_k), B'_k = T_{k+1} B(µ_k),
 //!    K'_k = T_{k+1} K, C'_k T_k = C(µ_k) — the LPV matrices eliminated by
 //!    least squares for every T. On exact data the true bases are the only
 //!    zero of this misfit where the CCA alone is ambiguous.
@@ -63,9 +65,12 @@ pub struct PeriodicReport {
     /// Relative misfit of the local models to one LPV model, in the CCA's
     /// basis.
     pub misfit_cca: f64,
-    /// The same after the refinement (equal to `misfit_cca` with
-    /// `--basis cca`).
+    /// The same after the refinement (equal to `misfit_cca` without it).
     pub misfit_refined: f64,
+    /// The basis the model was realised in: "cca" or "refined" (with
+    /// `--basis auto`, the one whose model simulates the identification
+    /// data better).
+    pub chosen: String,
 }
 
 /// The order-independent part of a periodic identification.
@@ -362,7 +367,7 @@ fn lower_solve(l: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
 }
 
 /// The local periodic models in the phases' own bases: for phase k,
-/// Z_{k+1} ≈ A'_k Z_k + B'_k u + K'_k y and y ≈ C'_k Z_k (+ D_k u).
+/// y ≈ C'_k Z_k (+ D_k u) + ê and Z_{k+1} ≈ A'_k Z_k + B'_k u + K'_k ê.
 struct LocalModels {
     a: Vec<Mat<f64>>,
     b: Vec<Mat<f64>>,
@@ -401,13 +406,28 @@ impl PeriodicParts {
             if pairs.len() <= n + r + l {
                 return Err(Error::option("--almost-periodic", format!("phase {kk} has only {} transitions into phase {}; the local model needs more than {}", pairs.len(), (kk + 1) % pi, n + r + l)));
             }
+            // Output equation first (y = C'_k Z_k + D_k u + e), then the state
+            // equation on the innovation estimate ê, as in the realisation:
+            // regressing on y itself would be rank deficient on noise-free
+            // data (y a linear function of Z_k and u) and leave A'_k undetermined.
+            let cols = ph.starts.len();
+            let rows = n + if self.feedthrough { r } else { 0 };
+            let reg = Mat::from_fn(rows, cols, |i, c| if i < n { z[kk][(i, c)] } else { self.z_state[(i - n, ph.starts[c])] });
+            let y = Mat::from_fn(l, cols, |o, c| self.z_state[(r + o, ph.starts[c])]);
+            let cd = lstsq_rows(reg.as_ref(), y.as_ref(), &format!("local output equation of phase {kk}"))?.theta;
+            let mut e_hat = &y - &cd * &reg;
+            if e_hat.norm_l2() <= 1e-10 * y.norm_l2() {
+                e_hat.fill(0.0);
+            }
             let next = &z[(kk + 1) % pi];
             let reg = Mat::from_fn(n + r + l, pairs.len(), |i, j| {
                 let (c, _) = pairs[j];
                 if i < n {
                     z[kk][(i, c)]
-                } else {
+                } else if i < n + r {
                     self.z_state[(i - n, ph.starts[c])]
+                } else {
+                    e_hat[(i - n - r, c)]
                 }
             });
             let tgt = Mat::from_fn(n, pairs.len(), |i, j| next[(i, pairs[j].1)]);
@@ -415,11 +435,6 @@ impl PeriodicParts {
             out.a.push(abk.subcols(0, n).to_owned());
             out.b.push(abk.subcols(n, r).to_owned());
             out.k.push(abk.subcols(n + r, l).to_owned());
-            let cols = ph.starts.len();
-            let rows = n + if self.feedthrough { r } else { 0 };
-            let reg = Mat::from_fn(rows, cols, |i, c| if i < n { z[kk][(i, c)] } else { self.z_state[(i - n, ph.starts[c])] });
-            let y = Mat::from_fn(l, cols, |o, c| self.z_state[(r + o, ph.starts[c])]);
-            let cd = lstsq_rows(reg.as_ref(), y.as_ref(), &format!("local output equation of phase {kk}"))?.theta;
             out.c.push(cd.subcols(0, n).to_owned());
         }
         Ok(out)
@@ -434,7 +449,7 @@ impl PeriodicParts {
         let t = orthonormal(t);
         let tk = |k: usize| t.as_ref().subrows((k % pi) * n, n);
         let mut res = Vec::new();
-        // A'_k T_k = T_{k+1} Σ µ Ã^(i);  B'_k = T_{k+1} Σ µ B̃^(i).
+        // A'_k T_k = T_{k+1} Σ µ A^(i);  B'_k = T_{k+1} Σ µ B^(i).
         let qa = Mat::from_fn(pi * n, m * n, |row, col| {
             let (k, a) = (row / n, row % n);
             let (i, b) = (col / n, col % n);
@@ -465,7 +480,7 @@ impl PeriodicParts {
     /// of UᵀU + ν1 I and TᵀT + ν2 I (T = Θ or M) and an SVD (the singular
     /// values are the canonical correlations). Returns φ (n π × n, stacking
     /// T_0 … T_{π-1}) and the 2n largest correlations.
-    fn cca(&self, n: usize) -> Result<(Mat<f64>, Vec<f64>)> {
+    fn cca(&self, n: usize, subset: &[usize]) -> Result<(Mat<f64>, Vec<f64>)> {
         let (pi, fl) = (self.period, self.phases[0].u.nrows());
         let mut u = Mat::zeros(fl * pi, n * pi);
         for (k, ph) in self.phases.iter().enumerate() {
@@ -486,19 +501,51 @@ impl PeriodicParts {
         let k = lower_solve(lt.L(), a.transpose()).transpose().to_owned();
         let svd = k.thin_svd().map_err(|_| Error::Numerical("SVD of the whitened CCA matrix".into()))?;
         let corr: Vec<f64> = svd.S().column_vector().iter().take(2 * n).copied().collect();
-        let mut phi = svd.U().subcols(0, n).to_owned();
+        let mut phi = Mat::from_fn(svd.U().nrows(), subset.len(), |i, j| svd.U()[(i, subset[j])]);
         faer::linalg::triangular_solve::solve_upper_triangular_in_place(lu.L().transpose(), phi.as_mut(), faer::Par::Seq);
         Ok((phi, corr))
     }
 
     /// The common-basis states for order n.
     pub(crate) fn states(&self, n: usize) -> Result<PeriodicStates> {
+        self.states_with(n, self.basis != Basis::Cca)
+    }
+
+    /// Whether [`Basis::Auto`] asks for both bases to be realised and compared.
+    pub(crate) fn compare_bases(&self) -> bool {
+        self.basis == Basis::Auto
+    }
+
+    /// The common-basis states for order n, with or without the refinement.
+    pub(crate) fn states_with(&self, n: usize, refine: bool) -> Result<PeriodicStates> {
+        self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
+    }
+
+    /// With `--basis auto`, the other candidates: the CCA basis from n of
+    /// the n + 1 leading canonical directions (each of the n leading ones
+    /// left out in turn; where the intersection is larger than n the n-th
+    /// and (n+1)-th correlations are both near 1 and the leading n need not
+    /// be the right ones), unrefined.
+    pub(crate) fn alternatives(&self, n: usize) -> Vec<Result<PeriodicStates>> {
+        let dirs = self.phases[0].u.ncols().min(self.target.ncols()).min(n * self.period);
+        if dirs <= n {
+            return vec![self.states_with(n, false)];
+        }
+        let mut out = vec![self.states_with(n, false)];
+        for skip in 0..n {
+            let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+            out.push(self.states_from(n, false, &subset));
+        }
+        out
+    }
+
+    fn states_from(&self, n: usize, refine: bool, subset: &[usize]) -> Result<PeriodicStates> {
         let pi = self.period;
         if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
             return Err(Error::option("--order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
         }
         let z = self.local_states(n);
-        let (phi, corr) = self.cca(n)?;
+        let (phi, corr) = self.cca(n, subset)?;
         let lm = self.local_models(&z)?;
         let scale = {
             let norm = |v: &[Mat<f64>]| v.iter().map(|x| x.squared_norm_l2()).sum::<f64>();
@@ -509,12 +556,36 @@ impl PeriodicParts {
         let misfit_cca = cost(phi.as_ref())?;
         let mut t = orthonormal(phi.as_ref());
         let mut misfit_refined = misfit_cca;
-        if self.basis == Basis::Refined {
-            let refined = levenberg_marquardt(|g| self.misfit(&lm, g), t.as_ref())?;
-            let c = cost(refined.as_ref())?;
-            if c < misfit_cca {
-                t = orthonormal(refined.as_ref());
-                misfit_refined = c;
+        if refine {
+            // Several starts, as the misfit has local minima: the CCA basis,
+            // and fixed combinations of the 2n leading canonical directions
+            // (each n of the n + 1 leading ones; then a deterministic
+            // pseudo-random mix of all 2n). The lowest misfit wins.
+            let wide: Vec<usize> = (0..(2 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+            let (all, _) = self.cca(n, &wide)?;
+            let mut starts = vec![phi.clone()];
+            for skip in 0..n.min(wide.len().saturating_sub(n)) {
+                let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+                starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
+            }
+            let mut state = 0x9E37_79B9_7F4A_7C15u64;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            for _ in 0..4 {
+                let mix = Mat::from_fn(wide.len(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
+                starts.push(&all * &mix);
+            }
+            for start in starts {
+                let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
+                let c = cost(refined.as_ref())?;
+                if c < misfit_refined {
+                    t = orthonormal(refined.as_ref());
+                    misfit_refined = c;
+                }
             }
         }
         let mut states = Mat::zeros(n, 0);
@@ -540,6 +611,7 @@ impl PeriodicParts {
             canonical_correlations: corr,
             misfit_cca,
             misfit_refined,
+            chosen: if misfit_refined < misfit_cca { "refined" } else { "cca" }.to_string(),
         };
         Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report })
     }

@@ -43,6 +43,12 @@ impl Projection {
         self.periodic_states(n).map(|r| r.map(|s| s.report))
     }
 
+    /// With `--basis auto`: the CCA-only candidates, to compare with
+    /// [`Projection::periodic_states`]' refined ones.
+    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<Result<super::periodic::PeriodicStates>> {
+        self.periodic.as_ref().filter(|p| p.compare_bases()).map_or_else(Vec::new, |p| p.alternatives(n))
+    }
+
     pub(crate) fn periodic_states(&self, n: usize) -> Option<Result<super::periodic::PeriodicStates>> {
         self.periodic.as_ref().map(|p| {
             self.check_order(n)?;

@@ -1,0 +1,216 @@
+//! Periodic-scheduling identification (thesis chapter 3, issue #5): the
+//! §3.8.1 and §3.8.2 examples, Theorem 3.1 against Theorem 3.2,
+//! almost-periodic grouping and the bad-input errors.
+
+use faer::Mat;
+use lpvsid::cases::{Flapping, Mimo3, Mimo3Scheduling};
+use lpvsid::identify::{identify, project, Basis, CcaForm, Method, Options, Order};
+use lpvsid::score::vaf;
+use lpvsid::study::run_seed;
+use lpvsid::{Dataset, Error, LpvModel};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Validation VAF per output; a model that diverges on the validation data scores 0.
+fn validation_vaf(model: &LpvModel, data: &Dataset) -> Vec<f64> {
+    match model.simulate(data, None) {
+        Ok(y) => vaf(data.y(), y.as_ref()).unwrap(),
+        Err(_) => vec![0.0; data.outputs()],
+    }
+}
+
+/// Mean absolute eigenvalue error of the local A_i against the truth, each
+/// estimated eigenvalue paired with the nearest unused true one.
+fn mean_abs_eig_error(model: &LpvModel, truth: &LpvModel) -> f64 {
+    let (est, tru) = (model.local_eigenvalues().unwrap(), truth.local_eigenvalues().unwrap());
+    let mut errs = Vec::new();
+    for (e, t) in est.iter().zip(&tru) {
+        let mut used = vec![false; t.len()];
+        for z in e {
+            let (j, d) = t.iter().enumerate().filter(|(j, _)| !used[*j]).map(|(j, w)| (j, (z - w).norm())).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+            used[j] = true;
+            errs.push(d);
+        }
+    }
+    mean(&errs)
+}
+
+fn flapping_opts(method: Method) -> Options {
+    Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(method, 8, 8) }
+}
+
+/// §3.8.1: Π = 500 periods of 10, p = f = 8, 10 dB, 20 seeded runs per
+/// method. The thesis shows the VAF histogram (Fig. 3.4) and the eigenvalue
+/// scatter (Fig. 3.3); the PBSID toolbox reached 71 % on one data set. The
+/// bound is the issue's: median validation VAF ≥ 70 %. The thesis's CCA
+/// alone cannot fix the basis for this system (condition 3.19 fails): with
+/// `--basis cca` the median is far lower, which this test also checks, so
+/// that the refinement is shown to be what makes the difference.
+#[test]
+fn flapping_3_8_1_at_10_db() {
+    let system = Flapping::builtin();
+    for method in [Method::PeriodicPbsid, Method::PeriodicPbsidOpt] {
+        let (mut vafs, mut eig, mut cca_vafs) = (Vec::new(), Vec::new(), Vec::new());
+        for run in 0..20 {
+            let exp = system.generate(5000, Some(10.0), run_seed(381, run)).unwrap();
+            let id = identify(&exp.train, &flapping_opts(method)).unwrap();
+            vafs.push(validation_vaf(&id.model, &exp.validation)[0]);
+            eig.push(mean_abs_eig_error(&id.model, &exp.truth));
+            let cca = identify(&exp.train, &Options { basis: Basis::Cca, ..flapping_opts(method) });
+            cca_vafs.push(cca.map_or(0.0, |id| validation_vaf(&id.model, &exp.validation)[0]));
+        }
+        let (med, med_cca) = (median(vafs.clone()), median(cca_vafs.clone()));
+        println!(
+            "{method}: validation VAF median {med:.2} %, mean {:.2} %, min {:.2} %, max {:.2} %; mean abs eigenvalue error {:.4} (median {:.4}); CCA only: median VAF {med_cca:.2} %",
+            mean(&vafs),
+            vafs.iter().copied().fold(f64::MAX, f64::min),
+            vafs.iter().copied().fold(0.0, f64::max),
+            mean(&eig),
+            median(eig.clone())
+        );
+        assert!(med >= 70.0, "{method}: median VAF {med:.2} < 70 (runs: {vafs:?})");
+        assert!(med_cca < med - 20.0, "{method}: the CCA basis alone gave median {med_cca:.2} vs {med:.2} refined");
+    }
+}
+
+/// Noise-free §3.8.1: the intersection of Theorem 3.1 is larger than n —
+/// the (n+1)-th canonical correlation is 1 to within 1e-6 (rounding and the
+/// truncation of Ã^p, not noise) — and the refined basis still recovers the
+/// system: the local models fit one LPV model to 1e-6 and the validation
+/// VAF exceeds 99.9 %.
+#[test]
+fn flapping_noise_free_ambiguous_intersection_is_resolved() {
+    let exp = Flapping::builtin().generate(5000, None, 3).unwrap();
+    let opts = Options { basis: Basis::Refined, ..flapping_opts(Method::PeriodicPbsidOpt) };
+    let proj = project(&exp.train, &opts).unwrap();
+    let report = proj.periodic_report(2).unwrap().unwrap();
+    println!("noise-free: canonical correlations {:?}, misfit CCA {:.3e}, refined {:.3e}", report.canonical_correlations, report.misfit_cca, report.misfit_refined);
+    assert!(report.canonical_correlations[2] > 1.0 - 1e-6, "third correlation {}", report.canonical_correlations[2]);
+    assert!(report.misfit_refined < 1e-6 && report.misfit_cca > 1e-2, "{report:?}");
+    let model = proj.realise(&exp.train, 2, &opts).unwrap();
+    let v = validation_vaf(&model, &exp.validation)[0];
+    assert!(v > 99.9, "VAF {v}");
+}
+
+fn mimo3_opts(method: Method, nu2: f64) -> Options {
+    Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2, ..Options::new(method, 7, 7) }
+}
+
+fn mimo3_study(which: Mimo3Scheduling, method: Method, nu2: f64, runs: u64) -> Vec<Vec<f64>> {
+    let system = Mimo3::builtin();
+    (0..runs)
+        .map(|run| {
+            let exp = system.generate_with(which, 18000, Some(30.0), run_seed(382, run)).unwrap();
+            identify(&exp.train, &mimo3_opts(method, nu2)).map_or(vec![0.0; 2], |id| validation_vaf(&id.model, &exp.validation))
+        })
+        .collect()
+}
+
+fn per_output_mean(v: &[Vec<f64>]) -> Vec<f64> {
+    (0..v[0].len()).map(|i| mean(&v.iter().map(|r| r[i]).collect::<Vec<_>>())).collect()
+}
+
+/// §3.8.2 with µ_{k,2}, ν2 = 1e-4 (the thesis's choice), Π = 1000 periods of
+/// 18, p = f = 7, 30 dB, validated on the NON-periodic scheduling: mean
+/// validation VAF ≥ 95 % on both outputs over 10 runs (periodic PBSID; the
+/// PBSIDopt numbers are printed — its block rows i see only p − i past
+/// samples, and with Ã's spectral radius near 0.9 and p = 7 that truncation
+/// costs it most runs here).
+#[test]
+fn mimo3_3_8_2_mu2_nu2_1e4() {
+    let runs = mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsid, 1e-4, 10);
+    let m = per_output_mean(&runs);
+    println!("mimo3 µ_k,2, ν2 = 1e-4, periodic-pbsid: mean VAF {m:?}; runs {runs:?}");
+    let opt = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsidOpt, 1e-4, 10));
+    println!("mimo3 µ_k,2, ν2 = 1e-4, periodic-pbsid-opt: mean VAF {opt:?}");
+    assert!(m.iter().all(|&v| v >= 95.0), "mean VAF {m:?}");
+}
+
+/// Fig. 3.5's message: with µ_{k,1} (small amplitude around 0.8) ν2 = 1e-4
+/// is too little regularisation; the thesis used ν2 = 1e-1 for it. Over 10
+/// runs, the mean VAF at ν2 = 1e-1 beats the one at 1e-4 on both outputs.
+#[test]
+fn mimo3_mu1_needs_a_larger_nu2() {
+    let small = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu1, Method::PeriodicPbsid, 1e-4, 10));
+    let large = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu1, Method::PeriodicPbsid, 1e-1, 10));
+    let mu2 = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsid, 1e-1, 10));
+    println!("mimo3 µ_k,1: mean VAF {small:?} at ν2 = 1e-4, {large:?} at ν2 = 1e-1; µ_k,2 at ν2 = 1e-1: {mu2:?}");
+    assert!(large.iter().zip(&small).all(|(l, s)| l > s), "µ_k,1: {large:?} (1e-1) vs {small:?} (1e-4)");
+}
+
+/// Theorem 3.1 (explicit M, q = Σ 2^j = 510 columns) and Theorem 3.2 (kernel
+/// Θ) pose the same intersection: the canonical correlations agree to 1e-8
+/// (f64 rounding through two different Cholesky whitenings of matrices with
+/// entries up to 2^8).
+#[test]
+fn explicit_m_and_kernel_theta_agree() {
+    let exp = Flapping::builtin().generate(5000, Some(20.0), 5).unwrap();
+    let report = |cca| project(&exp.train, &Options { cca, basis: Basis::Cca, ..flapping_opts(Method::PeriodicPbsidOpt) }).unwrap().periodic_report(2).unwrap().unwrap();
+    let (k, e) = (report(CcaForm::Kernel), report(CcaForm::Explicit));
+    println!("kernel {:?}\nexplicit {:?}", k.canonical_correlations, e.canonical_correlations);
+    for (a, b) in k.canonical_correlations.iter().zip(&e.canonical_correlations) {
+        assert!((a - b).abs() < 1e-8, "{a} vs {b}");
+    }
+}
+
+/// Almost-periodic grouping (§3.7.1): scheduling perturbed by up to 1e-4
+/// (a rotor-speed jitter) is refused as periodic, with the sample named;
+/// with `--almost-periodic 1e-3` every window joins its phase, and the model
+/// validates as well as on the exact data (within 1 point: the perturbation
+/// is 1e-4 of the scheduling, far below the 10 dB noise). A tolerance below
+/// the jitter leaves the phases too small, and that is refused by name.
+#[test]
+fn almost_periodic_grouping() {
+    let exp = Flapping::builtin().generate(5000, Some(10.0), 8).unwrap();
+    let mu = exp.train.mu();
+    let jitter = Mat::from_fn(mu.nrows(), mu.ncols(), |i, k| if i == 0 { 1.0 } else { mu[(i, k)] + 1e-4 * ((k as f64) * 0.7).sin() });
+    let jittered = exp.train.with_scheduling(jitter).unwrap();
+    let opts = flapping_opts(Method::PeriodicPbsidOpt);
+    let err = identify(&jittered, &opts).unwrap_err().to_string();
+    assert!(err.contains("--period") && err.contains("not periodic") && err.contains("sample"), "{err}");
+    let almost = Options { almost_periodic: Some(1e-3), ..opts.clone() };
+    let id = identify(&jittered, &almost).unwrap();
+    let report = id.projection.periodic_report(2).unwrap().unwrap();
+    assert_eq!(report.unassigned, 0);
+    assert_eq!(report.groups.iter().sum::<usize>(), 5000 - 16 + 1);
+    let exact = identify(&exp.train, &opts).unwrap();
+    let (a, b) = (validation_vaf(&id.model, &exp.validation)[0], validation_vaf(&exact.model, &exp.validation)[0]);
+    println!("almost-periodic VAF {a:.3} vs exact {b:.3}");
+    assert!((a - b).abs() < 1.0, "{a} vs {b}");
+    let err = identify(&jittered, &Options { almost_periodic: Some(1e-6), ..opts }).unwrap_err().to_string();
+    assert!(err.contains("--almost-periodic") && err.contains("phase") && err.contains("matched only"), "{err}");
+}
+
+/// Bad input: too few periods, ν ≤ 0, periodic options on other methods,
+/// missing period.
+#[test]
+fn periodic_bad_input() {
+    let exp = Flapping::builtin().generate(5000, Some(10.0), 9).unwrap();
+    let short = Flapping::builtin().generate(150, Some(10.0), 9).unwrap();
+    let opts = flapping_opts(Method::PeriodicPbsid);
+    match identify(&short.train, &opts) {
+        Err(Error::TooFewSamples { samples, minimum, reason, .. }) => {
+            assert_eq!(samples, 150);
+            assert!(minimum > 150 && reason.contains("periods of 10 samples"), "{reason}");
+        }
+        other => panic!("expected TooFewSamples, got {other:?}"),
+    }
+    for (nu1, nu2, name) in [(0.0, 1e-4, "--nu1"), (1e-10, -1.0, "--nu2"), (1e-10, f64::NAN, "--nu2")] {
+        let err = identify(&exp.train, &Options { nu1, nu2, ..opts.clone() }).unwrap_err().to_string();
+        assert!(err.contains(name) && err.contains("positive"), "{err}");
+    }
+    let err = identify(&exp.train, &Options { period: None, ..opts.clone() }).unwrap_err().to_string();
+    assert!(err.contains("--period"), "{err}");
+    let err = identify(&exp.train, &Options { period: Some(10), ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
+    assert!(err.contains("--period") && err.contains("periodic methods"), "{err}");
+    let err = identify(&exp.train, &Options { period: Some(7), ..opts }).unwrap_err().to_string();
+    assert!(err.contains("not periodic with period 7"), "{err}");
+}
