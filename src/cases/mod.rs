@@ -141,10 +141,10 @@ pub fn simulate_at_snr(system: &LpvModel, u: MatRef<'_, f64>, mu: MatRef<'_, f64
 /// Identification data from stream 0 of `seed` (noise at `snr_db`) and
 /// noise-free validation data from stream 1, each from fresh signals (u, mu)
 /// drawn by `signals` before the noise.
-fn open_loop_experiment(system: &LpvModel, seed: u64, snr_db: Option<f64>, signals: impl Fn(&mut ChaCha8Rng) -> (Mat<f64>, Mat<f64>)) -> Result<Experiment> {
+fn open_loop_experiment(system: &LpvModel, seed: u64, snr_db: Option<f64>, signals: impl Fn(&mut ChaCha8Rng, bool) -> (Mat<f64>, Mat<f64>)) -> Result<Experiment> {
     let mk = |purpose: u64, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
         let mut rng = stream(seed, purpose);
-        let (u, mu) = signals(&mut rng);
+        let (u, mu) = signals(&mut rng, purpose == 1);
         let (y, std) = simulate_at_snr(system, u.as_ref(), mu.as_ref(), snr, &mut rng)?;
         Ok((Dataset::new(u, y, Some(mu))?, std))
     };
@@ -211,7 +211,7 @@ impl Verdult {
     /// Identification data (N = `samples`, innovation noise at `snr_db`) and
     /// fresh noise-free validation data of the same length.
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        open_loop_experiment(&self.system, seed, snr_db, |rng| {
+        open_loop_experiment(&self.system, seed, snr_db, |rng, _| {
             let mu = Verdult::scheduling(rng, samples);
             (Verdult::inputs(rng, samples), mu)
         })
@@ -247,7 +247,7 @@ impl Bilinear {
     /// validation data. The data sets carry the inputs only; identify with
     /// `Options::bilinear` (the scheduling [1; u] is built from them).
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        open_loop_experiment(&self.system, seed, snr_db, |rng| {
+        open_loop_experiment(&self.system, seed, snr_db, |rng, _| {
             let u = Bilinear::input(rng, samples);
             let mu = Mat::from_fn(2, samples, |i, k| if i == 0 { 1.0 } else { u[(0, k)] });
             (u, mu)
@@ -284,7 +284,7 @@ impl Flapping {
     /// Identification data (u white, mean 10, variance 1; innovation noise at
     /// `snr_db`) and fresh noise-free validation data.
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
-        open_loop_experiment(&self.system, seed, snr_db, |rng| {
+        open_loop_experiment(&self.system, seed, snr_db, |rng, _| {
             let w = white_noise(rng, 1, samples);
             (Mat::from_fn(1, samples, |_, k| 10.0 + w[(0, k)]), Flapping::scheduling(samples))
         })
@@ -343,25 +343,20 @@ impl Mimo3 {
     /// `snr_db`) and noise-free validation data with the non-periodic one.
     pub fn generate_with(&self, which: Mimo3Scheduling, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
         let u_std = (std::f64::consts::SQRT_2 / 2.0).sqrt();
-        let mk = |purpose: u64, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
-            let mut rng = stream(seed, purpose);
-            let w = white_noise(&mut rng, 1, samples);
+        open_loop_experiment(&self.system, seed, snr_db, |rng, validation| {
+            let w = white_noise(rng, 1, samples);
             let u = Mat::from_fn(1, samples, |_, k| u_std * w[(0, k)]);
-            let mu = if purpose == 0 {
-                Mimo3::scheduling(which, samples)
-            } else {
-                let v = white_noise(&mut rng, 1, samples);
+            let mu = if validation {
+                let v = white_noise(rng, 1, samples);
                 Mat::from_fn(2, samples, |i, k| {
                     let m1 = 0.5 + 0.1 * v[(0, k)];
                     if i == 0 { m1 } else { 1.0 - m1 }
                 })
+            } else {
+                Mimo3::scheduling(which, samples)
             };
-            let (y, std) = simulate_at_snr(&self.system, u.as_ref(), mu.as_ref(), snr, &mut rng)?;
-            Ok((Dataset::new(u, y, Some(mu))?, std))
-        };
-        let (train, noise_std) = mk(0, snr_db)?;
-        let (validation, _) = mk(1, None)?;
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+            (u, mu)
+        })
     }
 }
 
