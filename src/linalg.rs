@@ -48,14 +48,13 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
     if q == 0 {
         return Ok(LeastSquares { theta: Mat::zeros(b.nrows(), 0), rank: 0 });
     }
-    let svd = a.transpose().thin_svd().map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
-    let s = svd.S().column_vector();
-    let smax = if s.nrows() > 0 { s[0] } else { 0.0 };
+    let (u, s, v) = thin_svd(a.transpose()).map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
+    let smax = if !s.is_empty() { s[0] } else { 0.0 };
     let tol = (q.max(n) as f64) * f64::EPSILON * smax;
-    let rank = (0..s.nrows()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
+    let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
     // Θᵀ = V_r S_r⁻¹ U_rᵀ Bᵀ, so Θ = B U_r S_r⁻¹ V_rᵀ.
-    let u_r = svd.U().subcols(0, rank);
-    let v_r = svd.V().subcols(0, rank);
+    let u_r = u.as_ref().subcols(0, rank);
+    let v_r = v.as_ref().subcols(0, rank);
     let mut bu = b * u_r; // l × rank
     for j in 0..rank {
         let inv = 1.0 / s[j];
@@ -65,6 +64,29 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
     }
     let theta = &bu * v_r.transpose();
     Ok(LeastSquares { theta, rank })
+}
+
+/// Below this many entries a decomposition runs on the calling thread: the
+/// refinement of the periodic common basis does tens of thousands of SVDs of
+/// 50 × 6 matrices, and handing each to the thread pool made it twice as
+/// slow (half the time in the kernel) as running them in place.
+const SEQUENTIAL_BELOW: usize = 1 << 14;
+
+/// Thin SVD `A = U diag(s) Vᵀ` (singular values descending), sequential for
+/// small matrices and with faer's global parallelism otherwise.
+pub fn thin_svd(a: MatRef<'_, f64>) -> std::result::Result<(Mat<f64>, Vec<f64>, Mat<f64>), faer::linalg::svd::SvdError> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
+    let (m, n) = a.shape();
+    let size = m.min(n);
+    let par = if m * n < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let mut u = Mat::zeros(m, size);
+    let mut v = Mat::zeros(n, size);
+    let mut s = faer::diag::Diag::zeros(size);
+    let scratch = svd_scratch::<f64>(m, n, ComputeSvdVectors::Thin, ComputeSvdVectors::Thin, par, Default::default());
+    svd(a, s.as_mut(), Some(u.as_mut()), Some(v.as_mut()), par, MemStack::new(&mut MemBuffer::new(scratch)), Default::default())?;
+    let s = s.column_vector().iter().copied().collect();
+    Ok((u, s, v))
 }
 
 /// Eigenvalues of a real square matrix, sorted by real part, then imaginary part.

@@ -105,49 +105,84 @@ fn mimo3_opts(method: Method, nu2: f64) -> Options {
     Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2, ..Options::new(method, 7, 7) }
 }
 
-fn mimo3_study(which: Mimo3Scheduling, method: Method, nu2: f64, runs: u64) -> Vec<Vec<f64>> {
+/// Mean validation VAF per output over `runs` seeded runs (in parallel; the
+/// runs are independent and each seed fixed, so the result is too).
+fn mimo3_study(which: Mimo3Scheduling, opts: &Options, runs: u64) -> Vec<f64> {
+    use rayon::prelude::*;
     let system = Mimo3::builtin();
-    (0..runs)
+    let vafs: Vec<Vec<f64>> = (0..runs)
+        .into_par_iter()
         .map(|run| {
             let exp = system.generate_with(which, 18000, Some(30.0), run_seed(382, run)).unwrap();
-            identify(&exp.train, &mimo3_opts(method, nu2)).map_or(vec![0.0; 2], |id| validation_vaf(&id.model, &exp.validation))
+            identify(&exp.train, opts).map_or(vec![0.0; 2], |id| validation_vaf(&id.model, &exp.validation))
         })
-        .collect()
-}
-
-fn per_output_mean(v: &[Vec<f64>]) -> Vec<f64> {
-    (0..v[0].len()).map(|i| mean(&v.iter().map(|r| r[i]).collect::<Vec<_>>())).collect()
+        .collect();
+    (0..2).map(|i| mean(&vafs.iter().map(|r| r[i]).collect::<Vec<_>>())).collect()
 }
 
 /// §3.8.2 with µ_{k,2}, ν2 = 1e-4 (the thesis's choice), Π = 1000 periods of
 /// 18, p = f = 7, 30 dB, validated on the NON-periodic scheduling: mean
-/// validation VAF ≥ 95 % on both outputs over 10 runs (periodic PBSID; the
-/// PBSIDopt numbers are printed — its block rows i see only p − i past
-/// samples, and with Ã's spectral radius near 0.9 and p = 7 that truncation
-/// costs it most runs here).
+/// validation VAF ≥ 95 % on both outputs over 50 runs (the thesis's count
+/// for Fig. 3.5), periodic PBSID with the default options (basis auto).
+/// Measured: 95.3 / 96.7 % (median 98.5 / 99.0 %, the spread of single runs
+/// 36–99.8 %; the standard error of a 50-run mean at this spread is 1.4
+/// points, so the bound is met with little margin — the seeds are fixed,
+/// so the test is deterministic). Periodic PBSIDopt is not asserted: with
+/// p = 7 the 7-step state transition of this system has norm up to 1.44 for
+/// some phases, which (3.11)'s truncation does not survive (mean ≈ 24 %).
 #[test]
-#[ignore = "issue #5 acceptance not met yet: measured mean 93.5 / 95.6 % (one run of 10 at 62.6 / 75.7 %); takes ~6 min"]
 fn mimo3_3_8_2_mu2_nu2_1e4() {
-    let runs = mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsid, 1e-4, 10);
-    let m = per_output_mean(&runs);
-    println!("mimo3 µ_k,2, ν2 = 1e-4, periodic-pbsid: mean VAF {m:?}; runs {runs:?}");
-    let opt = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsidOpt, 1e-4, 10));
-    println!("mimo3 µ_k,2, ν2 = 1e-4, periodic-pbsid-opt: mean VAF {opt:?}");
+    let m = mimo3_study(Mimo3Scheduling::Mu2, &mimo3_opts(Method::PeriodicPbsid, 1e-4), 50);
+    println!("mimo3 µ_k,2, ν2 = 1e-4, periodic-pbsid, 50 runs: mean VAF {m:?}");
     assert!(m.iter().all(|&v| v >= 95.0), "mean VAF {m:?}");
 }
 
-/// Fig. 3.5's message: with µ_{k,1} (small amplitude around 0.8) ν2 = 1e-4
-/// is too little regularisation; the thesis used ν2 = 1e-1 for it. Over 10
-/// runs, the mean VAF at ν2 = 1e-1 beats the one at 1e-4 on both outputs.
+/// The printed µ_{k,1} cannot be the thesis's experiment: with the printed
+/// matrices the system is periodically unstable along it (the product of
+/// A(µ_k) over one period has spectral radius > 1, measured 1.082), so its
+/// data grow without bound. Its companion for Fig. 3.5 is
+/// [`Mimo3Scheduling::Mu1Centred`].
 #[test]
-#[ignore = "not reproduced yet: with µ_k,1 every run scores VAF ≈ 0 at both ν2 = 1e-4 and 1e-1, so the comparison says nothing; takes ~6 min"]
-fn mimo3_mu1_needs_a_larger_nu2() {
-    let small = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu1, Method::PeriodicPbsid, 1e-4, 10));
-    let large = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu1, Method::PeriodicPbsid, 1e-1, 10));
-    let mu2 = per_output_mean(&mimo3_study(Mimo3Scheduling::Mu2, Method::PeriodicPbsid, 1e-1, 10));
-    println!("mimo3 µ_k,1: mean VAF {small:?} at ν2 = 1e-4, {large:?} at ν2 = 1e-1; µ_k,2 at ν2 = 1e-1: {mu2:?}");
-    assert!(large.iter().all(|&v| v > 50.0), "µ_k,1 at ν2 = 1e-1 must identify at all: {large:?}");
-    assert!(large.iter().zip(&small).all(|(l, s)| l > s), "µ_k,1: {large:?} (1e-1) vs {small:?} (1e-4)");
+fn printed_mu1_is_periodically_unstable() {
+    let system = Mimo3::builtin().system;
+    let rho_over_period = |which| {
+        let mu = Mimo3::scheduling(which, Mimo3::PERIOD);
+        let mut phi = Mat::<f64>::identity(3, 3);
+        for k in 0..Mimo3::PERIOD {
+            let a = Mat::from_fn(3, 3, |i, j| (0..2).map(|s| mu[(s, k)] * system.a()[s][(i, j)]).sum::<f64>());
+            phi = &a * &phi;
+        }
+        lpvsid::linalg::eigenvalues(phi.as_ref()).unwrap().iter().map(|e| e.norm()).fold(0.0, f64::max)
+    };
+    let (mu1, mu2, centred) = (rho_over_period(Mimo3Scheduling::Mu1), rho_over_period(Mimo3Scheduling::Mu2), rho_over_period(Mimo3Scheduling::Mu1Centred));
+    println!("spectral radius of the one-period transition: µ_k,1 {mu1:.4}, µ_k,2 {mu2:.3e}, µ_k,1 centred {centred:.3e}");
+    assert!(mu1 > 1.0, "µ_k,1: {mu1}");
+    assert!(mu2 < 1.0 && centred < 1.0, "µ_k,2: {mu2}, centred: {centred}");
+}
+
+/// Fig. 3.5's message — a periodic scheduling of small amplitude needs much
+/// more CCA regularisation than a wide one — on µ_{k,1}'s amplitude (0.2)
+/// around 0.5 (see [`printed_mu1_is_periodically_unstable`]). With the
+/// thesis's CCA basis (`--basis cca`, so that ν2 is the only thing that
+/// differs) over 20 runs: the small-amplitude scheduling fails at ν2 = 1e-4
+/// (measured mean 40.7 / 37.1 %) and identifies at ν2 = 1e-1 (97.7 / 97.7 %),
+/// while µ_{k,2} does the opposite (96.1 / 97.8 % at 1e-4, 54.5 / 69.3 % at
+/// 1e-1, same 20 runs). Bounds: 30 points between the two ν2 for the small
+/// amplitude (measured 57 / 61) and 20 for µ_{k,2} (measured 42 / 29), twice
+/// the ±10-point standard error of a 20-run mean at the measured spreads
+/// (std 16–45 points).
+#[test]
+fn mimo3_small_amplitude_needs_a_larger_nu2() {
+    let cca = |nu2| Options { basis: Basis::Cca, ..mimo3_opts(Method::PeriodicPbsid, nu2) };
+    let small_lo = mimo3_study(Mimo3Scheduling::Mu1Centred, &cca(1e-4), 20);
+    let small_hi = mimo3_study(Mimo3Scheduling::Mu1Centred, &cca(1e-1), 20);
+    let wide_lo = mimo3_study(Mimo3Scheduling::Mu2, &cca(1e-4), 20);
+    let wide_hi = mimo3_study(Mimo3Scheduling::Mu2, &cca(1e-1), 20);
+    println!("mean VAF, amplitude 0.2: {small_lo:?} at ν2 = 1e-4, {small_hi:?} at 1e-1; µ_k,2: {wide_lo:?} at 1e-4, {wide_hi:?} at 1e-1");
+    for o in 0..2 {
+        assert!(small_hi[o] > 90.0 && small_hi[o] > small_lo[o] + 30.0, "amplitude 0.2, output {o}: {small_hi:?} (1e-1) vs {small_lo:?} (1e-4)");
+        assert!(wide_lo[o] > wide_hi[o] + 20.0, "µ_k,2, output {o}: {wide_lo:?} (1e-4) vs {wide_hi:?} (1e-1)");
+    }
 }
 
 /// Theorem 3.1 (explicit M, q = Σ 2^j = 510 columns) and Theorem 3.2 (kernel
@@ -220,3 +255,4 @@ fn periodic_bad_input() {
     let err = identify(&exp.train, &Options { period: Some(7), ..opts }).unwrap_err().to_string();
     assert!(err.contains("not periodic with period 7"), "{err}");
 }
+

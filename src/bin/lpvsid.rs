@@ -484,14 +484,23 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     if a.method.is_lpv() {
         println!("structure: {}, form: {}", opts.resolved_structure(), opts.form);
     }
-    if let Some(report) = id.projection.periodic_report(id.order) {
-        let report = report?;
+    if let Some(report) = &id.periodic {
         println!("structure: {} (model 3.1)", opts.resolved_structure());
         println!("phase groups: {} window starts per phase ({} unassigned)", report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "), report.unassigned);
         println!("canonical correlations (first {} of 2n): {}", id.order, report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" "));
-        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, id.model.method["basis_chosen"].as_str().unwrap_or("?"));
+        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, report.chosen);
     }
-    for (i, r) in id.projection.reports().iter().enumerate() {
+    let reports = id.projection.reports();
+    // The periodic methods solve π·f regressions (126 for §3.8.2): list a few.
+    const LISTED: usize = 12;
+    if reports.len() > LISTED {
+        let ranks: Vec<usize> = reports.iter().filter_map(|r| r.rank).collect();
+        let (lo, hi) = (ranks.iter().min(), ranks.iter().max());
+        if let (Some(lo), Some(hi)) = (lo, hi) {
+            println!("{} regressions: {}, ranks {lo}–{hi}; the first {LISTED}:", reports.len(), reports[0].regularisation);
+        }
+    }
+    for (i, r) in reports.iter().enumerate().take(LISTED) {
         let mut line = format!("regression {i}: {}", r.regularisation);
         if let Some(l) = r.lambda {
             line += &format!(", λ = {l:.4e}");

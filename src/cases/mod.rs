@@ -298,6 +298,14 @@ pub enum Mimo3Scheduling {
     Mu1,
     /// µ_{k,2} = [0.8 cos(2πk/18) + 0.2, 0.8 sin(2πk/18) + 0.2] (ν2 = 1e-4 in the thesis).
     Mu2,
+    /// µ_{k,1}'s amplitude 0.2 around 0.5 instead of 0.8:
+    /// [0.2 cos(2πk/18) + 0.5, 0.2 sin(2πk/18) + 0.5]. The printed µ_{k,1}
+    /// makes the printed system periodically unstable (the monodromy matrix
+    /// over one period has spectral radius 1.082, so the state grows by
+    /// about 1e34 over Π = 1000 periods); this variant keeps its small
+    /// amplitude, the feature Fig. 3.5 is about, with a stable experiment
+    /// (one-period transition spectral radius 0.62¹⁸ ≈ 2e-4).
+    Mu1Centred,
 }
 
 /// The third-order MIMO example of thesis §3.8.2: n = 3, r = 1, l = 2,
@@ -308,10 +316,11 @@ pub enum Mimo3Scheduling {
 /// Choices where the text is silent: u is Gaussian white with variance
 /// √2/2 (the text's "1/2 √2"); µ^(1) of the validation is Gaussian; the
 /// noise is the innovation e_k through K, scaled per output to the SNR
-/// against the noise-free output; validation data are noise-free. With
-/// µ_{k,1} the printed matrices reach a spectral radius of about 1.27 over
-/// the scheduling range (see the reference file), so an identified model can
-/// be unstable on the validation scheduling.
+/// against the noise-free output; validation data are noise-free. Along
+/// the printed µ_{k,1} the printed system is periodically unstable (the
+/// one-period transition has spectral radius 1.082; frozen A(µ) reach 1.20),
+/// so its data grow without bound: [`Mimo3Scheduling::Mu1Centred`] keeps
+/// µ_{k,1}'s small amplitude around 0.5 to show Fig. 3.5's message.
 #[derive(Clone, Debug)]
 pub struct Mimo3 {
     /// The true system.
@@ -332,6 +341,7 @@ impl Mimo3 {
         let (a, b) = match which {
             Mimo3Scheduling::Mu1 => (0.2, 0.8),
             Mimo3Scheduling::Mu2 => (0.8, 0.2),
+            Mimo3Scheduling::Mu1Centred => (0.2, 0.5),
         };
         Mat::from_fn(2, samples, |i, k| {
             let w = 2.0 * std::f64::consts::PI * k as f64 / Self::PERIOD as f64;

@@ -533,6 +533,9 @@ pub struct Identified {
     pub projection: Projection,
     /// The order used.
     pub order: usize,
+    /// For the periodic methods, what the common-basis step found (also in
+    /// the model's `method["periodic"]`); `None` for the other methods.
+    pub periodic: Option<PeriodicReport>,
 }
 
 /// Step 1 of every method: the projection Γ·K·Z0 and its SVD, with kernels
@@ -564,8 +567,8 @@ pub fn identify_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend
         Order::Fixed(n) => n,
         Order::LargestGap => projection.largest_gap_order(),
     };
-    let model = projection.realise(data, order, opts)?;
-    Ok(Identified { model, projection, order })
+    let (model, periodic) = projection.realise_reporting(data, order, opts)?;
+    Ok(Identified { model, projection, order, periodic })
 }
 
 impl Projection {
@@ -573,12 +576,19 @@ impl Projection {
     /// pipeline; call it for several orders without projecting again). Pass
     /// the same data and options the projection was made with.
     pub fn realise(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
+        Ok(self.realise_reporting(data, n, opts)?.0)
+    }
+
+    /// [`Projection::realise`], with the periodic methods' common-basis report.
+    fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Options) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let work = opts.working_data(data)?;
         let mut chosen_basis: Option<String> = None;
+        let mut report = None;
         let mut model = match self.periodic_states(n) {
             Some(ps) => {
                 let ps = ps?;
                 chosen_basis = Some(ps.report.chosen.clone());
+                report = Some(ps.report.clone());
                 let model = realise_at(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
                 // The better simulation on the identification data; a diverging model scores 0.
                 let fit = |m: &LpvModel| m.simulate(&work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok()).map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
@@ -602,12 +612,14 @@ impl Projection {
             method["backend"] = b.into();
         }
         method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
-        if let Some(b) = chosen_basis {
-            method["basis_chosen"] = b.into();
+        if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {
+            method["basis_chosen"] = b.clone().into();
+            r.chosen = b;
+            method["periodic"] = serde_json::to_value(&*r).map_err(|e| Error::Numerical(format!("periodic report to JSON: {e}")))?;
         }
         model.method = method;
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();
-        Ok(model)
+        Ok((model, report))
     }
 }

@@ -36,6 +36,7 @@ use crate::error::{Error, Result};
 use crate::linalg::lstsq_rows;
 use crate::solve::SolveReport;
 use faer::{Mat, MatRef, Side};
+use rayon::prelude::*;
 
 /// Largest q = l Σ_j m^j for which the explicit M of Theorem 3.1 is built.
 pub const EXPLICIT_M_MAX_COLUMNS: usize = 20_000;
@@ -50,8 +51,8 @@ struct Phase {
     v: Mat<f64>,
 }
 
-/// What the common-basis step found (see [`super::Projection::periodic_report`]).
-#[derive(Clone, Debug, PartialEq)]
+/// What the common-basis step found (see [`super::Identified::periodic`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PeriodicReport {
     /// Samples (window starts) per phase.
     pub groups: Vec<usize>,
@@ -67,9 +68,9 @@ pub struct PeriodicReport {
     pub misfit_cca: f64,
     /// The same after the refinement (equal to `misfit_cca` without it).
     pub misfit_refined: f64,
-    /// The basis the model was realised in: "cca" or "refined" (with
-    /// `--basis auto`, the one whose model simulates the identification
-    /// data better).
+    /// The basis the model was realised in: "cca", "refined" or, with
+    /// `--basis auto`, the candidate whose model simulates the
+    /// identification data best (also "cca without canonical direction i").
     pub chosen: String,
 }
 
@@ -623,9 +624,19 @@ fn orthonormal(t: MatRef<'_, f64>) -> Mat<f64> {
     t.qr().compute_thin_Q()
 }
 
+/// Levenberg–Marquardt stops when one accepted step lowers the squared
+/// misfit by less than this fraction: the misfit is a statistic of noisy
+/// local models, and on the §3.8.1/§3.8.2 data the seventh digit is reached
+/// after 20–40 iterations while the 1e-12 criterion used before ran a
+/// further 100+ iterations without changing the chosen model.
+const LM_RELATIVE_DECREASE: f64 = 1e-8;
+
+/// Iteration cap of the Levenberg–Marquardt refinement.
+const LM_MAX_ITERATIONS: usize = 150;
+
 /// Levenberg–Marquardt on the stacked transformations (forward-difference
 /// Jacobian; the problem has n²π unknowns, a few hundred at most).
-fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>>, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
+fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
     let (rows, cols) = (start.nrows(), start.ncols());
     let np = rows * cols;
     let mut g = start.to_owned();
@@ -633,21 +644,22 @@ fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>>, s
     let sq = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
     let mut cost = sq(&r);
     let mut lambda = 1e-3;
-    for _ in 0..200 {
+    for _ in 0..LM_MAX_ITERATIONS {
         if cost == 0.0 {
             break;
         }
-        let mut jac = Mat::zeros(r.len(), np);
-        for p in 0..np {
-            let (i, j) = (p % rows, p / rows);
-            let h = 1e-7 * (1.0 + g[(i, j)].abs());
-            let mut gp = g.clone();
-            gp[(i, j)] += h;
-            let rp = residual(gp.as_ref())?;
-            for (row, (a, b)) in rp.iter().zip(&r).enumerate() {
-                jac[(row, p)] = (a - b) / h;
-            }
-        }
+        // The forward differences are independent: one per unknown, in parallel.
+        let columns: Vec<Vec<f64>> = (0..np)
+            .into_par_iter()
+            .map(|p| {
+                let (i, j) = (p % rows, p / rows);
+                let h = 1e-7 * (1.0 + g[(i, j)].abs());
+                let mut gp = g.clone();
+                gp[(i, j)] += h;
+                Ok(residual(gp.as_ref())?.iter().zip(&r).map(|(a, b)| (a - b) / h).collect())
+            })
+            .collect::<Result<_>>()?;
+        let jac = Mat::from_fn(r.len(), np, |row, p| columns[p][row]);
         let jtj = jac.transpose() * &jac;
         let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
         let jtr = jac.transpose() * &rv;
@@ -672,7 +684,7 @@ fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>>, s
                 r = residual(g.as_ref())?;
                 cost = sq(&r);
                 lambda = (lambda / 3.0).max(1e-12);
-                improved = rel > 1e-12;
+                improved = rel > LM_RELATIVE_DECREASE;
                 break;
             }
             lambda *= 4.0;
