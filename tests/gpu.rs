@@ -172,3 +172,60 @@ fn gpu_products_at_large_n() {
         }
     }
 }
+
+/// Θ of Theorem 3.2 (running products of shifted scheduling Gram matrices)
+/// on the device against the CPU reference, on the §3.8.2 scheduling
+/// (π = 18 starts, depth f = 7): f64 to rounding (1e-13 relative Frobenius,
+/// as for the other kernels); f32 to 1e-6 (each entry is a product of 7
+/// two-term dot products: ~15 f32 roundings of 6e-8).
+#[test]
+fn gpu_theta_products_match_cpu() {
+    let Some(ctx) = shared() else { return };
+    let exp = lpvsid::cases::Mimo3::builtin().generate_with(lpvsid::cases::Mimo3Scheduling::Mu2, 18 * 40, Some(30.0), 3).unwrap();
+    let data = lpvsid::kernel::KernelData::new(&exp.train);
+    let starts: Vec<usize> = (7..25).collect();
+    let cpu = CpuBackend.scheduling_products(&data, &starts, 7).unwrap();
+    for (precision, tol) in [(Precision::F64, 1e-13), (Precision::F32, 1e-6)] {
+        if precision == Precision::F64 && !ctx.supports_f64() {
+            continue;
+        }
+        let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap().scheduling_products(&data, &starts, 7).unwrap();
+        assert_eq!(gpu.len(), 7);
+        for (j, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+            let e = rel(g.as_ref(), c.as_ref());
+            assert!(e <= tol, "{precision:?} block {j}: relative error {e:e}");
+        }
+    }
+    // Reading past the data is an error, not a wrong answer.
+    assert!(GpuBackend::new(ctx, Some(Precision::F32)).unwrap().scheduling_products(&data, &[18 * 40 - 3], 7).is_err());
+}
+
+/// A periodic identification (§3.8.2, 100 periods) with Θ from the device
+/// gives the CPU's canonical correlations: to 1e-9 with f64 shaders (Θ
+/// equal to rounding, the CCA's conditioning at ν2 = 1e-4 amplifies it by
+/// at most 1e4) and to 1e-5 with f32 ones (Θ to ~1e-7 relative through the
+/// same CCA; measured 4e-8).
+#[test]
+fn periodic_identified_with_gpu_theta() {
+    let Some(ctx) = shared() else { return };
+    let exp = lpvsid::cases::Mimo3::builtin().generate_with(lpvsid::cases::Mimo3Scheduling::Mu2, 1800, Some(30.0), 4).unwrap();
+    let opts = Options {
+        order: Order::Fixed(3),
+        period: Some(18),
+        nu2: 1e-4,
+        basis: lpvsid::identify::Basis::Cca,
+        ..Options::new(Method::PeriodicPbsid, 7, 7)
+    };
+    let cpu = identify(&exp.train, &opts).unwrap().periodic.unwrap().canonical_correlations;
+    for (precision, tol) in [(Precision::F64, 1e-9), (Precision::F32, 1e-5)] {
+        if precision == Precision::F64 && !ctx.supports_f64() {
+            continue;
+        }
+        let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
+        let got = identify_with(&exp.train, &opts, &gpu).unwrap().periodic.unwrap().canonical_correlations;
+        eprintln!("{}: canonical correlations {got:?} (CPU {cpu:?})", gpu.name());
+        for (g, c) in got.iter().zip(&cpu) {
+            assert!((g - c).abs() <= tol, "{precision:?}: {got:?} vs CPU {cpu:?}");
+        }
+    }
+}

@@ -239,7 +239,7 @@ struct IdentifyArgs {
     /// Kernel form: low-rank factorisation G ≈ L Lᵀ: auto (default), off or always.
     #[arg(long, value_parser = parse_low_rank)]
     low_rank: Option<LowRank>,
-    /// Kernel backend of the kernel form: auto (default), cpu or gpu.
+    /// Kernel backend of the kernel form, and for Θ of the periodic methods: auto (default), cpu or gpu.
     #[arg(long, value_parser = parse_backend)]
     backend: Option<BackendChoice>,
     /// Refuse problems estimated to need more memory than this many GiB.
@@ -468,11 +468,12 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     let plan = identify::memory_plan(&data, &opts)?;
     println!("memory plan: {}, about {:.1} MiB at the peak", plan.path, plan.bytes as f64 / 1048576.0);
     let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
-    if !kernel_form && a.backend.is_some() {
-        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the kernel form of the LPV methods, which builds kernel matrices".into() });
+    if !kernel_form && !a.method.is_periodic() && a.backend.is_some() {
+        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the methods that build kernel matrices: the kernel form of the LPV methods and Θ of the periodic ones".into() });
     }
-    let id = if kernel_form {
-        let size = (data.samples() + 1).saturating_sub(a.past + a.future);
+    let id = if kernel_form || a.method.is_periodic() {
+        // The periodic methods' Θ is (l f π)² entries, not Ñ²: size it so.
+        let size = if kernel_form { (data.samples() + 1).saturating_sub(a.past + a.future) } else { opts.period.unwrap_or(0) };
         let chosen = select_backend(a.backend.unwrap_or(BackendChoice::Auto), size)?;
         println!("backend: {}", chosen.reason);
         identify::identify_with(&data, &opts, chosen.backend.as_ref())?

@@ -21,6 +21,7 @@ const COMMON: &str = include_str!("../../shaders/kernel_common.wgsl");
 const GRAM: &str = include_str!("../../shaders/gram.wgsl");
 const GRAM_ROWS: &str = include_str!("../../shaders/gram_rows.wgsl");
 const APPLY: &str = include_str!("../../shaders/apply.wgsl");
+const THETA: &str = include_str!("../../shaders/theta.wgsl");
 
 /// Kernel rows one product dispatch sums over; the host adds the partial
 /// products. Measured on lavapipe (Mesa 22, LLVM 15): invocations whose loop
@@ -65,6 +66,7 @@ enum Family {
     Gram,
     GramRows,
     Apply,
+    Theta,
 }
 
 #[repr(C)]
@@ -112,6 +114,7 @@ fn shader_source(family: Family, precision: Precision) -> String {
         Family::Gram => GRAM,
         Family::GramRows => GRAM_ROWS,
         Family::Apply => APPLY,
+        Family::Theta => THETA,
     };
     format!("{}{COMMON}\n{body}", precision.alias())
 }
@@ -151,7 +154,7 @@ impl GpuContext {
         };
         let precisions: &[Precision] = if has_f64 { &[Precision::F32, Precision::F64] } else { &[Precision::F32] };
         for &precision in precisions {
-            for family in [Family::Gram, Family::GramRows, Family::Apply] {
+            for family in [Family::Gram, Family::GramRows, Family::Apply, Family::Theta] {
                 let pipeline = ctx.compile(family, precision)?;
                 ctx.pipelines.push(((family, precision), pipeline));
             }
@@ -512,6 +515,28 @@ impl KernelBackend for GpuBackend {
             a0 += acount;
         }
         Ok(out)
+    }
+
+    fn scheduling_products(&self, data: &KernelData, starts: &[usize], depth: usize) -> Result<Vec<Mat<f64>>> {
+        crate::kernel::check_products(data, starts, depth)?;
+        let k = starts.len();
+        if k == 0 || depth == 0 {
+            return Ok(vec![Mat::zeros(k, k); depth]);
+        }
+        let bytes = (depth * k * k) as u64 * self.precision.bytes();
+        if bytes > self.ctx.binding_limit() {
+            return Err(Error::Gpu(format!("Θ's {depth} blocks of {k}×{k} ({bytes} bytes) exceed the binding limit of {} bytes; use the CPU backend", self.ctx.binding_limit())));
+        }
+        let signals = self.signals(data);
+        let idx: Vec<u32> = starts.iter().map(|&s| s as u32).collect();
+        let startbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("starts"), contents: bytemuck::cast_slice(&idx), usage: wgpu::BufferUsages::STORAGE });
+        let outbuf = self.ctx.buffer(bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+        let p = Params { window: depth as u32, m: data.m as u32, r: data.r as u32, l: data.l as u32, nrows: k as u32, ncols: k as u32, ..Default::default() };
+        let groups = ((k as u32).div_ceil(16), (k as u32).div_ceil(16));
+        let values = self.run(Family::Theta, &signals, p, &[&outbuf, &startbuf], &outbuf, bytes, groups);
+        self.ctx.give_back([outbuf]);
+        let values = values?;
+        Ok((0..depth).map(|j| Mat::from_fn(k, k, |a, b| values[(j * k + b) * k + a])).collect())
     }
 }
 

@@ -544,14 +544,15 @@ pub fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
     project_with(data, opts, &CpuBackend)
 }
 
-/// [`project`] with a chosen kernel backend (used by the kernel form).
+/// [`project`] with a chosen kernel backend (used by the kernel form of the
+/// LPV methods and for Θ of the periodic methods).
 pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
     opts.validate(data)?;
     let work = opts.working_data(data)?;
     match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&work, opts),
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend),
-        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => periodic::project(&work, opts),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => periodic::project(&work, opts, backend),
     }
 }
 

@@ -33,6 +33,7 @@
 use super::{Basis, CcaForm, Options, Projection};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
+use crate::kernel::{KernelBackend, KernelData};
 use crate::linalg::lstsq_rows;
 use crate::solve::SolveReport;
 use faer::{Mat, MatRef, Side};
@@ -116,10 +117,6 @@ fn z_at(data: &Dataset, t: usize, i: usize) -> f64 {
     }
 }
 
-fn mu_dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// Groups the window starts 0..nt by phase. Periodic: t mod π, after
 /// checking that the scheduling repeats. Almost periodic: nearest template
 /// window within `tol` (max-abs over the p + f samples and all signals).
@@ -176,7 +173,7 @@ fn group(data: &Dataset, period: usize, window: usize, nt: usize, tol: Option<f6
     Ok((groups, unassigned))
 }
 
-pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
+pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
     let (p, f, l, r) = (opts.past, opts.future, data.outputs(), data.inputs());
     let period = opts.period.ok_or_else(|| Error::option("--period", "the periodic methods need the scheduling period in samples"))?;
     if period == 0 {
@@ -272,7 +269,7 @@ pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
     }
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
-        CcaForm::Kernel => theta_kernel(data, &templates, p, f),
+        CcaForm::Kernel => theta_kernel(data, backend, &templates, p, f)?,
         CcaForm::Explicit => explicit_m(data, &templates, p, f)?,
     };
     let sched: Vec<Vec<f64>> = (0..period).map(|k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
@@ -307,25 +304,24 @@ pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
 
 /// Θ = M Mᵀ of Theorem 3.2 for the template windows starting at `templates`:
 /// block (k, k'), row block j = 0..f-1: Π_{t=0}^{j} (µ_{k+p+t}ᵀ µ_{k'+p+t}) · I_l.
-pub(crate) fn theta_kernel(data: &Dataset, templates: &[usize], p: usize, f: usize) -> Mat<f64> {
+pub(crate) fn theta_kernel(data: &Dataset, backend: &dyn KernelBackend, templates: &[usize], p: usize, f: usize) -> Result<Mat<f64>> {
     let l = data.outputs();
-    let mu = data.mu();
-    let col = |t: usize| -> Vec<f64> { (0..mu.nrows()).map(|i| mu[(i, t)]).collect() };
     let pi = templates.len();
+    let starts: Vec<usize> = templates.iter().map(|&k| k + p).collect();
+    // The products run over the scheduling only: the kernel data need no signals.
+    let products = backend.scheduling_products(&KernelData::new(data), &starts, f)?;
     let size = l * f * pi;
     let mut theta = Mat::zeros(size, size);
-    for (k, &a) in templates.iter().enumerate() {
-        for (k2, &b) in templates.iter().enumerate() {
-            let mut prod = 1.0;
-            for j in 0..f {
-                prod *= mu_dot(&col(a + p + j), &col(b + p + j));
+    for (j, prod) in products.iter().enumerate() {
+        for k in 0..pi {
+            for k2 in 0..pi {
                 for o in 0..l {
-                    theta[(k * f * l + j * l + o, k2 * f * l + j * l + o)] = prod;
+                    theta[(k * f * l + j * l + o, k2 * f * l + j * l + o)] = prod[(k, k2)];
                 }
             }
         }
     }
-    theta
+    Ok(theta)
 }
 
 /// The explicit M of Theorem 3.1 / eq. (3.14): row block j of phase k is

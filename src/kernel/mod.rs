@@ -184,4 +184,37 @@ pub trait KernelBackend: Send + Sync {
     fn full(&self, data: &KernelData, spec: &KernelSpec) -> Result<Mat<f64>> {
         self.gram(data, spec, 0..spec.size, 0..spec.size)
     }
+
+    /// Running Hadamard products of shifted scheduling Gram matrices, the
+    /// entries of the periodic CCA kernel Θ (Theorem 3.2):
+    /// `out[j][(a, b)] = Π_{i=0}^{j} µ_{starts[a]+i}ᵀ µ_{starts[b]+i}` for
+    /// j < depth. The CPU f64 reference unless a backend overrides it.
+    fn scheduling_products(&self, data: &KernelData, starts: &[usize], depth: usize) -> Result<Vec<Mat<f64>>> {
+        scheduling_products_cpu(data, starts, depth)
+    }
+}
+
+/// Checks that every sample [`KernelBackend::scheduling_products`] reads
+/// lies inside the data.
+pub(crate) fn check_products(data: &KernelData, starts: &[usize], depth: usize) -> Result<()> {
+    match starts.iter().find(|&&s| s + depth > data.n) {
+        Some(&bad) => Err(Error::dims("scheduling products", format!("start + depth ≤ N = {}", data.n), format!("{bad} + {depth}"))),
+        None => Ok(()),
+    }
+}
+
+/// The f64 reference of [`KernelBackend::scheduling_products`].
+pub fn scheduling_products_cpu(data: &KernelData, starts: &[usize], depth: usize) -> Result<Vec<Mat<f64>>> {
+    check_products(data, starts, depth)?;
+    let k = starts.len();
+    let mut out: Vec<Mat<f64>> = Vec::with_capacity(depth);
+    for j in 0..depth {
+        let step = Mat::from_fn(k, k, |a, b| KernelData::dot(&data.mu, data.m, starts[a] + j, starts[b] + j));
+        let next = match out.last() {
+            Some(prev) => Mat::from_fn(k, k, |a, b| prev[(a, b)] * step[(a, b)]),
+            None => step,
+        };
+        out.push(next);
+    }
+    Ok(out)
 }
