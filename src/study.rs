@@ -89,6 +89,14 @@ impl Case {
     }
 }
 
+impl Case {
+    /// The case's true system.
+    pub fn truth(self) -> Result<crate::LpvModel> {
+        let (samples, _) = self.default_experiment();
+        Ok(self.generate(samples, None, 0)?.truth)
+    }
+}
+
 impl std::str::FromStr for Case {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
@@ -135,6 +143,46 @@ pub struct RunResult {
     pub lambda: Vec<Option<f64>>,
     /// Time per stage.
     pub seconds: StageSeconds,
+    /// The method's name (absent in files written before it was recorded).
+    #[serde(default)]
+    pub method: String,
+    /// Past window p.
+    #[serde(default)]
+    pub past: usize,
+    /// Future window f.
+    #[serde(default)]
+    pub future: usize,
+    /// The singular values the order was chosen from.
+    #[serde(default)]
+    pub singular_values: Vec<f64>,
+    /// The identified model (schema `lpvsid-model-1`), for Bode plots of the
+    /// spread; null in files written before it was recorded.
+    #[serde(default)]
+    pub model: serde_json::Value,
+}
+
+impl RunResult {
+    /// The identified model of this run, if the results file holds it.
+    pub fn identified_model(&self) -> Result<Option<crate::LpvModel>> {
+        if self.model.is_null() {
+            return Ok(None);
+        }
+        crate::LpvModel::from_json(&self.model.to_string()).map(Some)
+    }
+}
+
+/// Reads results files (JSON lines, e.g. one per shard); a line that does
+/// not parse is an error naming the file and line.
+pub fn read_results(paths: &[std::path::PathBuf]) -> Result<Vec<RunResult>> {
+    let mut results = Vec::new();
+    for f in paths {
+        let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let r: RunResult = serde_json::from_str(line).map_err(|e| Error::option("results", format!("{} line {}: {e}", f.display(), i + 1)))?;
+            results.push(r);
+        }
+    }
+    Ok(results)
 }
 
 /// Runs one identification of a study.
@@ -158,6 +206,11 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
         eigenvalues,
         lambda: id.projection.reports().iter().map(|r| r.lambda).collect(),
         seconds: StageSeconds { generate: (t1 - t0).as_secs_f64(), identify: (t2 - t1).as_secs_f64(), validate: (t3 - t2).as_secs_f64() },
+        method: opts.method.name().to_string(),
+        past: opts.past,
+        future: opts.future,
+        singular_values: id.projection.singular_values().to_vec(),
+        model: serde_json::from_str(&id.model.to_json()).map_err(|e| Error::ModelFormat(format!("model JSON of run {run_id}: {e}")))?,
     })
 }
 

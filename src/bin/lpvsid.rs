@@ -41,6 +41,56 @@ enum Command {
     Montecarlo(MonteCarloArgs),
     /// Merge results files (shards) and print mean / median / spread per output.
     Summarize(SummarizeArgs),
+    /// Plot results files (or a model) as SVG or PNG, by the --out extension.
+    Plot(PlotArgs),
+}
+
+/// The plots of `lpvsid plot`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PlotKind {
+    /// Validation VAF histogram per output, 2 % bins (Fig. 3.4, 3.9).
+    Histogram,
+    /// Eigenvalues of the local A_i of every run against the true ones (Fig. 3.3, 4.3).
+    Eigenvalues,
+    /// Frozen-scheduling Bode magnitude of every run's model against the truth (Fig. 3.10, 4.8).
+    Bode,
+    /// Mean VAF against the past window p, over studies with different --past (Fig. 4.4).
+    VafVsPast,
+    /// Singular values for the order choice (median and range over runs, or of --model).
+    SingularValues,
+}
+
+#[derive(Args)]
+struct PlotArgs {
+    /// What to plot.
+    #[arg(value_enum)]
+    kind: PlotKind,
+    /// Results files (JSON lines from `montecarlo`), e.g. one per shard.
+    files: Vec<PathBuf>,
+    /// singular-values: plot this model's singular values instead of results.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The true model (JSON); default: the results' case's true system.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Draw no true system.
+    #[arg(long, conflicts_with = "truth")]
+    no_truth: bool,
+    /// bode: the frozen scheduling µ (comma separated, m values); default the first local model, µ = [1, 0, …].
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    mu: Option<Vec<f64>>,
+    /// bode: input channel (1-based).
+    #[arg(long, default_value_t = 1)]
+    input: usize,
+    /// bode: output channel (1-based).
+    #[arg(long, default_value_t = 1)]
+    output: usize,
+    /// Title (default: from the kind and the case).
+    #[arg(long)]
+    title: Option<String>,
+    /// Where to write the plot: a .svg or .png file.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -306,6 +356,12 @@ struct DemoArgs {
     /// model (true-model.json) into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Folder for the small §4.8.1 / §4.8.3 study's plots (SVG).
+    #[arg(long, default_value = "demo-plots")]
+    plots: PathBuf,
+    /// Skip the study and its plots.
+    #[arg(long)]
+    no_plots: bool,
 }
 
 fn parse_method(s: &str) -> std::result::Result<Method, String> {
@@ -376,15 +432,51 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     Ok(())
 }
 
-fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
-    let mut results = Vec::new();
-    for f in &a.files {
-        let text = std::fs::read_to_string(f).map_err(|e| Error::Io { path: f.display().to_string(), source: e })?;
-        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let r: lpvsid::study::RunResult = serde_json::from_str(line).map_err(|e| Error::InvalidOption { option: "results".into(), message: format!("{} line {}: {e}", f.display(), i + 1) })?;
-            results.push(r);
-        }
+fn plot_cmd(a: &PlotArgs) -> Result<()> {
+    use lpvsid::plot::results as plots;
+    if let (PlotKind::SingularValues, Some(m)) = (a.kind, &a.model) {
+        let model = LpvModel::load(m)?;
+        plots::model_singular_values(&model, &a.out, a.title.as_deref().unwrap_or("singular values"))?;
+        println!("plot written to {}", a.out.display());
+        return Ok(());
     }
+    if a.files.is_empty() {
+        return Err(Error::InvalidOption { option: "files".into(), message: "give one or more results files (from `lpvsid montecarlo`)".into() });
+    }
+    let results = lpvsid::study::read_results(&a.files)?;
+    let case = results.first().map(|r| r.case.clone()).unwrap_or_default();
+    let truth = if a.no_truth {
+        None
+    } else if let Some(t) = &a.truth {
+        Some(LpvModel::load(t)?)
+    } else {
+        match case.parse::<lpvsid::study::Case>() {
+            Ok(c) => Some(c.truth()?),
+            Err(_) => None,
+        }
+    };
+    let n = results.len();
+    let title = |what: &str| a.title.clone().unwrap_or_else(|| format!("{case}: {what} ({n} runs)"));
+    match a.kind {
+        PlotKind::Histogram => plots::vaf_histogram(&results, &a.out, &title("validation VAF"))?,
+        PlotKind::Eigenvalues => plots::eigenvalues(&results, truth.as_ref(), &a.out, &title("eigenvalues"))?,
+        PlotKind::Bode => {
+            let one = |what: &str, v: usize| if v == 0 { Err(Error::InvalidOption { option: what.into(), message: "channels count from 1".into() }) } else { Ok(v - 1) };
+            let (i, o) = (one("--input", a.input)?, one("--output", a.output)?);
+            let m = results.iter().find_map(|r| r.identified_model().ok().flatten()).map_or(1, |m| m.scheduling());
+            let mu = a.mu.clone().unwrap_or_else(|| (0..m).map(|j| if j == 0 { 1.0 } else { 0.0 }).collect());
+            let label = mu.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", ");
+            plots::bode(&results, truth.as_ref(), &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
+        }
+        PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
+        PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
+    }
+    println!("plot written to {}", a.out.display());
+    Ok(())
+}
+
+fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
+    let results = lpvsid::study::read_results(&a.files)?;
     let s = lpvsid::study::summarize(&results)?;
     if a.json {
         println!("{}", serde_json::to_string(&s).expect("summary serialises"));
@@ -619,6 +711,43 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
     if let Some(dir) = &a.out {
         println!("LTI 20 dB data and its true model written to {}", dir.display());
     }
+    if !a.no_plots {
+        demo_study(a)?;
+    }
+    Ok(())
+}
+
+/// The demo's small study: 20 runs of §4.8.1 (the case's defaults) and the
+/// bilinear §4.8.3 over p, with their plots.
+fn demo_study(a: &DemoArgs) -> Result<()> {
+    use lpvsid::plot::results as plots;
+    use lpvsid::study::{run_study, Case};
+    let t0 = Instant::now();
+    let case = Case::Verdult;
+    let (samples, snr) = case.default_experiment();
+    let ids: Vec<u64> = (0..20).collect();
+    let runs = run_study(case, a.seed, &ids, samples, snr, &case.default_options())?;
+    let s = lpvsid::study::summarize(&runs)?;
+    let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" / ");
+    println!("
+study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv: mean VAF {} (median {}, min {})", fmt(&s.mean), fmt(&s.median), fmt(&s.min));
+    let truth = case.truth()?;
+    let dir = &a.plots;
+    let title = |what: &str| format!("§4.8.1 Verdult benchmark: {what} (20 runs, 40 dB)");
+    plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"))?;
+    plots::eigenvalues(&runs, Some(&truth), &dir.join("verdult-eigenvalues.svg"), &title("eigenvalues of A_i"))?;
+    plots::bode(&runs, Some(&truth), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
+    plots::singular_values(&runs, &dir.join("verdult-singular-values.svg"), &title("singular values"))?;
+    // §4.8.3 (Fig. 4.4): the bilinear example's VAF against the past window, 10 runs per p at 20 dB.
+    let bilinear = Case::Bilinear;
+    let mut over_p = Vec::new();
+    for p in 2..=6 {
+        let opts = Options { past: p, ..bilinear.default_options() };
+        let ids: Vec<u64> = (0..10).collect();
+        over_p.extend(run_study(bilinear, a.seed, &ids, 1000, Some(20.0), &opts)?);
+    }
+    plots::vaf_against_past(&over_p, &dir.join("bilinear-vaf-vs-p.svg"), "§4.8.3 bilinear: VAF against p (10 runs per p, N = 1000, 20 dB)")?;
+    println!("plots (SVG) written to {}/ in {:.1} s: verdult-vaf-histogram, verdult-eigenvalues, verdult-bode-u1-y1, verdult-singular-values, bilinear-vaf-vs-p", dir.display(), t0.elapsed().as_secs_f64());
     Ok(())
 }
 
@@ -667,6 +796,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Generate(a) => generate_cmd(a),
         Command::Montecarlo(a) => montecarlo_cmd(a),
         Command::Summarize(a) => summarize_cmd(a),
+        Command::Plot(a) => plot_cmd(a),
     }
 }
 
