@@ -34,3 +34,31 @@ fn sharded_study_equals_one_shard() {
     assert!(shard_ids(6, 3, 3).is_err());
     assert!("wind".parse::<Case>().is_err());
 }
+
+/// The CLI study is bit-identical on 1 and 2 threads (each run's linear
+/// algebra runs on its own thread), and sharded over processes: the
+/// merged shard files hold the same lines, apart from the timings.
+#[test]
+fn cli_study_is_identical_on_any_thread_count_and_sharding() {
+    let dir = std::env::temp_dir().join(format!("lpvsid-study-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |threads: &str, shard: Option<&str>, name: &str| -> Vec<RunResult> {
+        let out = dir.join(name);
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid"));
+        cmd.env("RAYON_NUM_THREADS", threads).args(["montecarlo", "--case", "verdult", "--runs", "6", "--samples", "600", "--seed", "9", "--out", out.to_str().unwrap()]);
+        if let Some(s) = shard {
+            cmd.args(["--shard", s]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        lpvsid::study::read_results(&[out]).unwrap().into_iter().map(strip).collect()
+    };
+    let one = run("1", None, "t1.jsonl");
+    let two = run("2", None, "t2.jsonl");
+    assert_eq!(one.len(), 6);
+    assert_eq!(one, two, "1 vs 2 threads");
+    let mut sharded = run("2", Some("0/2"), "s0.jsonl");
+    sharded.extend(run("1", Some("1/2"), "s1.jsonl"));
+    sharded.sort_by_key(|r| r.run_id);
+    assert_eq!(one, sharded, "one process vs two shards");
+}

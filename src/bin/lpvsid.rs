@@ -421,7 +421,26 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
         }
     };
     let ids = lpvsid::study::shard_ids(a.runs, k, n)?;
-    let results = lpvsid::study::run_study(a.case, a.seed, &ids, samples, snr, &opts)?;
+    // The runs are the parallel work: each run's linear algebra runs on its
+    // own thread, so its floating-point operations happen in one order and
+    // a study's results are bit-identical on any number of cores, not only
+    // for any sharding (faer's threaded reductions otherwise differ in the
+    // last bits with the thread count).
+    faer::set_global_parallelism(faer::Par::Seq);
+    // A progress bar with ETA on stderr, only when a person is watching it.
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let bar = indicatif::ProgressBar::new(ids.len() as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ETA {eta}") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(a.case.name());
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let results = lpvsid::study::run_study_with_progress(a.case, a.seed, &ids, samples, snr, &opts, &|| bar.inc(1));
+    bar.finish_and_clear();
+    let results = results?;
     let mut text = String::new();
     for r in &results {
         text += &serde_json::to_string(r).expect("results serialise");
