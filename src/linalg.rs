@@ -118,3 +118,49 @@ pub fn rank(a: MatRef<'_, f64>) -> Result<usize> {
     let tol = (a.nrows().max(a.ncols()) as f64) * f64::EPSILON * smax;
     Ok(s.iter().filter(|&&v| v > tol && v > 0.0).count())
 }
+
+/// Matrix exponential e^M of a square matrix by scaling and squaring with a
+/// Taylor series: M is scaled by 2^-s to norm ≤ 1/2, where 18 Taylor terms
+/// leave a remainder below (1/2)^19/19! ≈ 2e-23, far under f64 rounding; s
+/// squarings follow. Meant for the small matrices of a model (zero-order
+/// hold discretisation).
+pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let n = m.nrows();
+    if m.ncols() != n {
+        return Err(Error::dims("matrix exponential", "a square matrix", format!("{}×{}", n, m.ncols())));
+    }
+    let norm = m.norm_max() * n as f64; // ≥ the induced ∞-norm
+    if !norm.is_finite() {
+        return Err(Error::Numerical("matrix exponential of a non-finite matrix".into()));
+    }
+    let s = if norm > 0.5 { (norm / 0.5).log2().ceil() as i32 } else { 0 };
+    let a = faer::Scale(0.5f64.powi(s)) * m;
+    let mut term = Mat::<f64>::identity(n, n);
+    let mut sum = term.clone();
+    for k in 1..=18 {
+        term = faer::Scale(1.0 / k as f64) * (&term * &a);
+        sum += &term;
+    }
+    for _ in 0..s {
+        sum = &sum * &sum;
+    }
+    Ok(sum)
+}
+
+/// Zero-order-hold discretisation of ẋ = A x + B u over a sample time `dt`:
+/// (e^{A dt}, ∫_0^dt e^{A s} ds) from the exponential of [[A, I], [0, 0]] dt
+/// (A may be singular, e.g. with an integrator). Multiply the second factor
+/// by each input matrix.
+pub fn zoh(a: MatRef<'_, f64>, dt: f64) -> Result<(Mat<f64>, Mat<f64>)> {
+    let n = a.nrows();
+    if !(dt > 0.0 && dt.is_finite()) {
+        return Err(Error::option("sample time", format!("must be positive and finite, got {dt}")));
+    }
+    let big = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+        (true, true) => a[(i, j)] * dt,
+        (true, false) if i == j - n => dt,
+        _ => 0.0,
+    });
+    let e = expm(big.as_ref())?;
+    Ok((e.as_ref().submatrix(0, 0, n, n).to_owned(), e.as_ref().submatrix(0, n, n, n).to_owned()))
+}

@@ -3,7 +3,7 @@
 //! study gives identical results however its runs are sharded. Results are
 //! JSON lines; [`summarize`] merges shards.
 
-use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, Verdult};
+use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, Verdult, WindTurbine};
 use crate::error::{Error, Result};
 use crate::identify::{identify, Method, Options, Order, Selection};
 use crate::score::vaf;
@@ -26,11 +26,14 @@ pub enum Case {
     /// §3.8.2, the third-order MIMO system, periodic scheduling µ_{k,2}
     /// (period 18), validated on non-periodic scheduling.
     Mimo3Periodic,
+    /// §3.9, the wind turbine's rotational dynamics (7 states, azimuth
+    /// scheduling of period 35) under collective-pitch feedback.
+    WindTurbine,
 }
 
 impl Case {
     /// Every case, in the order `lpvsid cases` lists them.
-    pub const ALL: [Case; 5] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
+    pub const ALL: [Case; 6] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::WindTurbine, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
 
     /// The case's CLI name.
     pub fn name(self) -> &'static str {
@@ -40,6 +43,7 @@ impl Case {
             Case::FlappingClosedLoop => "flapping-closed-loop",
             Case::FlappingPeriodic => "flapping-periodic",
             Case::Mimo3Periodic => "mimo3-periodic",
+            Case::WindTurbine => "wind-turbine",
         }
     }
 
@@ -50,6 +54,7 @@ impl Case {
             Case::Bilinear => "thesis §4.8.3, bilinear system; default N = 1000, noise-free, lpv-pbsid-opt --bilinear p = 5, f = 2, n = 2",
             Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, --select 100, D = 0, n = 2",
             Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, periodic-pbsid-opt --period 10 p = f = 8, n = 2",
+            Case::WindTurbine => "thesis §3.9, wind-turbine rotational dynamics (7 states, 4 inputs, 6 outputs), azimuth scheduling [1, phi1, phi2] of period 35, collective-pitch feedback, wind disturbance; default N = 35000, lpv-pbsid-opt p = f = 10, B, C, D, K pv, --select 500 --scale, n = 7 (the thesis's periodic-pbsid --period 35 p = 10 f = 16 is available by --method)",
             Case::Mimo3Periodic => "thesis §3.8.2, third-order MIMO system, periodic scheduling mu_k,2 (period 18), non-periodic validation; default N = 18000, 30 dB, periodic-pbsid-opt --period 18 p = f = 7 --nu2 1e-4, n = 3",
         }
     }
@@ -62,6 +67,7 @@ impl Case {
             Case::FlappingClosedLoop => (2000, None),
             Case::FlappingPeriodic => (5000, Some(10.0)),
             Case::Mimo3Periodic => (18000, Some(30.0)),
+            Case::WindTurbine => (35000, None),
         }
     }
 
@@ -73,11 +79,18 @@ impl Case {
             Case::FlappingClosedLoop => Options { order: Order::Fixed(2), selection: Selection::Count(100), feedthrough: false, ..Options::new(Method::LpvPbsidOpt, 8, 8) },
             Case::FlappingPeriodic => Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) },
             Case::Mimo3Periodic => Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) },
+            Case::WindTurbine => Options {
+                order: Order::Fixed(7),
+                structure: Some(crate::Structure { b: crate::model::Dependence::Varying, c: crate::model::Dependence::Varying, d: crate::model::Dependence::Varying, k: crate::model::Dependence::Varying }),
+                selection: Selection::Count(500),
+                scale: true,
+                ..Options::new(Method::LpvPbsidOpt, 10, 10)
+            },
         }
     }
 
     /// Generates the experiment (`snr_db` is ignored by the closed-loop
-    /// case, whose process noise the thesis fixes).
+    /// cases, whose process noise / wind the thesis fixes).
     pub fn generate(self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
         match self {
             Case::Verdult => Verdult::builtin().generate(samples, snr_db, seed),
@@ -85,6 +98,7 @@ impl Case {
             Case::FlappingClosedLoop => FlappingClosedLoop::builtin().generate(samples, seed),
             Case::FlappingPeriodic => Flapping::builtin().generate(samples, snr_db, seed),
             Case::Mimo3Periodic => Mimo3::builtin().generate_with(Mimo3Scheduling::Mu2, samples, snr_db, seed),
+            Case::WindTurbine => WindTurbine::builtin().generate(samples, seed),
         }
     }
 }

@@ -147,6 +147,9 @@ struct MonteCarloArgs {
     /// Override the regularisation.
     #[arg(long = "reg", value_parser = parse_reg)]
     regularisation: Option<Regularisation>,
+    /// Scale inputs and outputs to unit variance for the identification.
+    #[arg(long)]
+    scale: bool,
     #[command(flatten)]
     periodic: PeriodicArgs,
     /// Results file (JSON lines).
@@ -280,6 +283,9 @@ struct IdentifyArgs {
     /// LPV methods: bilinear identification, scheduling mu = [1; u] from the inputs.
     #[arg(long)]
     bilinear: bool,
+    /// Scale every input and output to unit variance for the identification (model returned in the data's units).
+    #[arg(long)]
+    scale: bool,
     /// Kernel form: keep M kernel rows chosen by pivoted Cholesky (§4.7).
     #[arg(long, conflicts_with = "select_tol")]
     select: Option<usize>,
@@ -411,6 +417,7 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     if let Some(r) = a.regularisation {
         opts.regularisation = r;
     }
+    opts.scale |= a.scale;
     a.periodic.apply(&mut opts)?;
     let (k, n) = match &a.shard {
         None => (0, 1),
@@ -566,6 +573,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         form: a.form.unwrap_or(Form::Kernel),
         regularisation: a.regularisation,
         bilinear: a.bilinear,
+        scale: a.scale,
         low_rank: a.low_rank.unwrap_or(LowRank::Auto),
         selection: match (a.select, a.select_tol) {
             (Some(m), _) => Selection::Count(m),

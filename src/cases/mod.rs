@@ -5,6 +5,10 @@
 //! (`reference/verdult-4-8-1.json`) and the bilinear system of §4.8.3
 //! (`reference/bilinear-4-8-3.json`).
 
+mod wind_turbine;
+
+pub use wind_turbine::WindTurbine;
+
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::linalg::mat_from_rows;

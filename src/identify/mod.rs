@@ -285,6 +285,14 @@ pub struct Options {
     /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
     /// (eq. 4.22) and any scheduling in the data is ignored.
     pub bilinear: bool,
+    /// Scale every input and output channel to unit variance for the
+    /// identification (`--scale`) and return the model in the data's units
+    /// (B S_u⁻¹, S_y C, S_y D S_u⁻¹, K S_y⁻¹). For data whose channels
+    /// differ by orders of magnitude (Nm against m/s), where the largest
+    /// channels would otherwise decide the kernels, row selection and SVDs.
+    /// The scheduling is never scaled; with `bilinear` it is built from the
+    /// unscaled inputs.
+    pub scale: bool,
     /// Kernel row selection (kernel form of the LPV methods).
     pub selection: Selection,
     /// Low-rank kernel factorisation (kernel form without row selection).
@@ -321,6 +329,7 @@ impl Options {
             form: Form::Kernel,
             regularisation: Regularisation::None,
             bilinear: false,
+            scale: false,
             selection: Selection::All,
             low_rank: LowRank::Auto,
             period: None,
@@ -363,6 +372,7 @@ impl Options {
             v["basis"] = self.basis.to_string().into();
             v["cca"] = self.cca.to_string().into();
         }
+        v["scale"] = self.scale.into();
         if self.method.is_lpv() {
             v["structure"] = self.resolved_structure().to_string().into();
             v["form"] = self.form.to_string().into();
@@ -458,6 +468,23 @@ impl Options {
     /// with mu = [1; u] for bilinear identification, as given otherwise.
     /// The user's data are never modified.
     pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
+        let work = self.shaped_data(data)?;
+        if !self.scale {
+            return Ok(work);
+        }
+        let (su, sy) = channel_scales(&work);
+        let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
+        let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
+        let mu = if work.scheduling() == 0 { None } else { Some(work.mu().to_owned()) };
+        let mut scaled = Dataset::new(u, y, mu)?;
+        if let Some(dt) = work.sample_time() {
+            scaled = scaled.with_sample_time(dt)?;
+        }
+        Ok(Cow::Owned(scaled))
+    }
+
+    /// The data as the method sees them, before any scaling.
+    fn shaped_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
         if self.method.is_periodic() {
             return Ok(Cow::Borrowed(data));
         }
@@ -474,6 +501,32 @@ impl Options {
         }
         Ok(Cow::Borrowed(data))
     }
+}
+
+/// Standard deviations of the input and output channels (1 for a constant
+/// channel, which scaling leaves alone).
+fn channel_scales(data: &Dataset) -> (Vec<f64>, Vec<f64>) {
+    let sd = |m: faer::MatRef<'_, f64>, i: usize| {
+        let s = crate::score::row_variance(m, i).sqrt();
+        if s > 0.0 && s.is_finite() { s } else { 1.0 }
+    };
+    ((0..data.inputs()).map(|i| sd(data.u(), i)).collect(), (0..data.outputs()).map(|i| sd(data.y(), i)).collect())
+}
+
+/// A model identified on scaled data, in the data's units.
+fn unscale(model: &LpvModel, su: &[f64], sy: &[f64]) -> Result<LpvModel> {
+    let each = |list: &[Mat<f64>], f: &dyn Fn(usize, usize) -> f64| -> Vec<Mat<f64>> { list.iter().map(|m| Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * f(i, j))).collect() };
+    let mut out = LpvModel::new(
+        model.a().to_vec(),
+        each(model.b(), &|_, j| 1.0 / su[j]),
+        each(model.c(), &|i, _| sy[i]),
+        each(model.d(), &|i, j| sy[i] / su[j]),
+        each(model.k(), &|_, j| 1.0 / sy[j]),
+    )?;
+    out.sample_time = model.sample_time;
+    out.method = model.method.clone();
+    out.singular_values = model.singular_values.clone();
+    Ok(out)
 }
 
 /// The memory planner's estimate of an identification's peak: the bytes of
@@ -621,6 +674,10 @@ impl Projection {
         model.method = method;
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();
+        if opts.scale {
+            let (su, sy) = channel_scales(opts.shaped_data(data)?.as_ref());
+            model = unscale(&model, &su, &sy)?;
+        }
         Ok((model, report))
     }
 }
