@@ -1,9 +1,10 @@
 //! Built-in example systems and the experiments that generate their data.
-//! They use the library as any user would. Issue by issue this grows into
-//! every example of the thesis; today: the LTI closed-loop example of the
-//! demo (`reference/lti-closed-loop.json`), Verdult's benchmark of §4.8.1
-//! (`reference/verdult-4-8-1.json`) and the bilinear system of §4.8.3
-//! (`reference/bilinear-4-8-3.json`).
+//! They use the library as any user would: the LTI closed-loop example of
+//! the demo (`reference/lti-closed-loop.json`), the periodic examples of
+//! §3.8.1 and §3.8.2, the wind turbine of §3.9 ([`WindTurbine`]), Verdult's
+//! benchmark of §4.8.1, the closed-loop flapping model of §4.8.2 and the
+//! bilinear system of §4.8.3, each with its file in `reference/`. The smart
+//! airfoil of §4.9 is not built yet.
 
 mod wind_turbine;
 
