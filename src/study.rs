@@ -3,7 +3,7 @@
 //! study gives identical results however its runs are sharded. Results are
 //! JSON lines; [`summarize`] merges shards.
 
-use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, Verdult, WindTurbine};
+use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, SmartAirfoil, Verdult, WindTurbine};
 use crate::error::{Error, Result};
 use crate::identify::{identify, Method, Options, Order, Selection};
 use crate::score::vaf;
@@ -29,11 +29,14 @@ pub enum Case {
     /// §3.9, the wind turbine's rotational dynamics (7 states, azimuth
     /// scheduling of period 35) under collective-pitch feedback.
     WindTurbine,
+    /// §4.9, the 'smart' airfoil (flutter model) scheduled by the wind speed,
+    /// under time-varying state feedback.
+    SmartAirfoil,
 }
 
 impl Case {
     /// Every case, in the order `lpvsid cases` lists them.
-    pub const ALL: [Case; 6] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::WindTurbine, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear];
+    pub const ALL: [Case; 7] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::WindTurbine, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear, Case::SmartAirfoil];
 
     /// The case's CLI name.
     pub fn name(self) -> &'static str {
@@ -44,6 +47,7 @@ impl Case {
             Case::FlappingPeriodic => "flapping-periodic",
             Case::Mimo3Periodic => "mimo3-periodic",
             Case::WindTurbine => "wind-turbine",
+            Case::SmartAirfoil => "smart-airfoil",
         }
     }
 
@@ -55,6 +59,7 @@ impl Case {
             Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, --select 100, D = 0, n = 2",
             Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, periodic-pbsid-opt --period 10 p = f = 8, n = 2",
             Case::WindTurbine => "thesis §3.9, wind-turbine rotational dynamics (7 states, 4 inputs, 6 outputs), azimuth scheduling [1, phi1, phi2] of period 35, collective-pitch feedback, wind disturbance; default N = 35000, lpv-pbsid-opt p = f = 10, B, C, D, K pv, --select 500 --scale, n = 7 (the thesis's periodic-pbsid --period 35 p = 10 f = 16 is available by --method)",
+            Case::SmartAirfoil => "thesis §4.9, 'smart' airfoil (plunge, pitch; flap input) scheduled by the wind speed, Tustin at 0.08 s, finite-horizon LQR state feedback; default N = 2500, 40 dB, lpv-pbsid-opt p = f = 3, mu = [1, V, V^2], A, B, C, D, K pv, tikhonov:gcv --scale, n = 4 (the thesis's 140 selected rows fit worse here)",
             Case::Mimo3Periodic => "thesis §3.8.2, third-order MIMO system, periodic scheduling mu_k,2 (period 18), non-periodic validation; default N = 18000, 30 dB, periodic-pbsid-opt --period 18 p = f = 7 --nu2 1e-4, n = 3",
         }
     }
@@ -68,6 +73,7 @@ impl Case {
             Case::FlappingPeriodic => (5000, Some(10.0)),
             Case::Mimo3Periodic => (18000, Some(30.0)),
             Case::WindTurbine => (35000, None),
+            Case::SmartAirfoil => (2500, Some(40.0)),
         }
     }
 
@@ -86,6 +92,13 @@ impl Case {
                 scale: true,
                 ..Options::new(Method::LpvPbsidOpt, 10, 10)
             },
+            Case::SmartAirfoil => Options {
+                order: Order::Fixed(4),
+                structure: Some(crate::Structure { b: crate::model::Dependence::Varying, c: crate::model::Dependence::Varying, d: crate::model::Dependence::Varying, k: crate::model::Dependence::Varying }),
+                regularisation: Regularisation::TikhonovGcv,
+                scale: true,
+                ..Options::new(Method::LpvPbsidOpt, 3, 3)
+            },
         }
     }
 
@@ -99,15 +112,35 @@ impl Case {
             Case::FlappingPeriodic => Flapping::builtin().generate(samples, snr_db, seed),
             Case::Mimo3Periodic => Mimo3::builtin().generate_with(Mimo3Scheduling::Mu2, samples, snr_db, seed),
             Case::WindTurbine => WindTurbine::builtin().generate(samples, seed),
+            Case::SmartAirfoil => SmartAirfoil::builtin().generate(samples, snr_db, seed),
         }
     }
 }
 
 impl Case {
-    /// The case's true system.
+    /// The case's true system (for the smart airfoil, whose Tustin model is
+    /// not affine in µ, its affine least-squares fit: see
+    /// [`Case::frozen_truth`] for the exact frozen models).
     pub fn truth(self) -> Result<crate::LpvModel> {
-        let (samples, _) = self.default_experiment();
-        Ok(self.generate(samples, None, 0)?.truth)
+        match self {
+            Case::SmartAirfoil => SmartAirfoil::builtin().affine_fit(),
+            _ => {
+                let (samples, _) = self.default_experiment();
+                Ok(self.generate(samples, None, 0)?.truth)
+            }
+        }
+    }
+
+    /// The true LTI model at frozen scheduling µ: exact for every case (the
+    /// smart airfoil's Tustin model at V = µ[1]).
+    pub fn frozen_truth(self, mu: &[f64]) -> Result<crate::LtiModel> {
+        match self {
+            Case::SmartAirfoil => match mu {
+                [_, v, ..] => SmartAirfoil::builtin().frozen(*v),
+                _ => Err(Error::option("--mu", "the smart airfoil is scheduled by µ = [1, V, V²]: give at least [1, V]")),
+            },
+            _ => self.truth()?.frozen(mu),
+        }
     }
 }
 

@@ -1,7 +1,8 @@
 //! `--scale` (Options::scale): identification on unit-variance channels,
 //! the model returned in the data's units. Rescaling a channel of the data
-//! then changes nothing but the model's units: the frozen frequency
-//! responses transform as H → S_y H S_u⁻¹ and the VAFs are unchanged.
+//! (input, output or scheduling) then changes nothing but the model's
+//! units: the frozen frequency responses transform as H → S_y H S_u⁻¹ at
+//! the correspondingly scaled µ, and the VAFs are unchanged.
 
 use faer::Mat;
 use lpvsid::cases::Verdult;
@@ -10,10 +11,14 @@ use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
 use lpvsid::Dataset;
 
+/// The scheduling channels' factors (the first, µ = 1, stays).
+const SM: [f64; 4] = [1.0, 3.0, 0.5, 1.0];
+
 fn rescaled(d: &Dataset, su: &[f64], sy: &[f64]) -> Dataset {
     let u = Mat::from_fn(d.inputs(), d.samples(), |i, k| d.u()[(i, k)] * su[i]);
     let y = Mat::from_fn(d.outputs(), d.samples(), |i, k| d.y()[(i, k)] * sy[i]);
-    Dataset::new(u, y, Some(d.mu().to_owned())).unwrap()
+    let mu = Mat::from_fn(d.scheduling(), d.samples(), |i, k| d.mu()[(i, k)] * SM[i]);
+    Dataset::new(u, y, Some(mu)).unwrap()
 }
 
 /// Tolerances: the scaled problems differ only by the rounding of x·s/std(x·s)
@@ -38,7 +43,8 @@ fn scaled_identification_is_unit_invariant() {
     let omega = [0.01, 0.3, 1.0, 2.5];
     let mu = [1.0, 0.3, -0.2, 0.1];
     let ha = a.frozen(&mu).unwrap().frequency_response(&omega).unwrap();
-    let hb = b.frozen(&mu).unwrap().frequency_response(&omega).unwrap();
+    let mu_b: Vec<f64> = mu.iter().zip(SM).map(|(m, s)| m * s).collect();
+    let hb = b.frozen(&mu_b).unwrap().frequency_response(&omega).unwrap();
     for (x, y) in ha.iter().zip(&hb) {
         for i in 0..3 {
             for j in 0..2 {

@@ -471,15 +471,12 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
     }
     let results = lpvsid::study::read_results(&a.files)?;
     let case = results.first().map(|r| r.case.clone()).unwrap_or_default();
-    let truth = if a.no_truth {
-        None
-    } else if let Some(t) = &a.truth {
-        Some(LpvModel::load(t)?)
-    } else {
-        match case.parse::<lpvsid::study::Case>() {
-            Ok(c) => Some(c.truth()?),
-            Err(_) => None,
-        }
+    let known = if a.no_truth || a.truth.is_some() { None } else { case.parse::<lpvsid::study::Case>().ok() };
+    let truth = match (&a.truth, known) {
+        _ if a.no_truth => None,
+        (Some(t), _) => Some(LpvModel::load(t)?),
+        (None, Some(c)) => Some(c.truth()?),
+        (None, None) => None,
     };
     let n = results.len();
     let title = |what: &str| a.title.clone().unwrap_or_else(|| format!("{case}: {what} ({n} runs)"));
@@ -492,7 +489,12 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
             let m = results.iter().find_map(|r| r.identified_model().ok().flatten()).map_or(1, |m| m.scheduling());
             let mu = a.mu.clone().unwrap_or_else(|| (0..m).map(|j| if j == 0 { 1.0 } else { 0.0 }).collect());
             let label = mu.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", ");
-            plots::bode(&results, truth.as_ref(), &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
+            // The exact frozen truth of a built-in case (the airfoil's is not its affine fit).
+            let frozen = match known {
+                Some(c) => Some(c.frozen_truth(&mu)?),
+                None => truth.as_ref().map(|t| t.frozen(&mu)).transpose()?,
+            };
+            plots::bode(&results, frozen.as_ref(), &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
         }
         PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
         PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
@@ -763,7 +765,7 @@ study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov
     let title = |what: &str| format!("§4.8.1 Verdult benchmark: {what} (20 runs, 40 dB)");
     plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"))?;
     plots::eigenvalues(&runs, Some(&truth), &dir.join("verdult-eigenvalues.svg"), &title("eigenvalues of A_i"))?;
-    plots::bode(&runs, Some(&truth), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
+    plots::bode(&runs, Some(&truth.frozen(&[1.0, 0.0, 0.0, 0.0])?), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
     plots::singular_values(&runs, &dir.join("verdult-singular-values.svg"), &title("singular values"))?;
     // §4.8.3 (Fig. 4.4): the bilinear example's VAF against the past window, 10 runs per p at 20 dB.
     let bilinear = Case::Bilinear;

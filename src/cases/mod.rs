@@ -3,12 +3,14 @@
 //! the demo (`reference/lti-closed-loop.json`), the periodic examples of
 //! §3.8.1 and §3.8.2, the wind turbine of §3.9 ([`WindTurbine`]), Verdult's
 //! benchmark of §4.8.1, the closed-loop flapping model of §4.8.2 and the
-//! bilinear system of §4.8.3, each with its file in `reference/`. The smart
-//! airfoil of §4.9 is not built yet.
+//! bilinear system of §4.8.3, each with its file in `reference/`.,
+//! and the smart airfoil of §4.9 ([`SmartAirfoil`]).
 
+mod smart_airfoil;
 mod wind_turbine;
 
-pub use wind_turbine::WindTurbine;
+pub use smart_airfoil::{AirfoilExperiment, SmartAirfoil};
+pub use wind_turbine::{ExperimentSettings, WindTurbine};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};

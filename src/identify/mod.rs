@@ -290,8 +290,12 @@ pub struct Options {
     /// (B S_u⁻¹, S_y C, S_y D S_u⁻¹, K S_y⁻¹). For data whose channels
     /// differ by orders of magnitude (Nm against m/s), where the largest
     /// channels would otherwise decide the kernels, row selection and SVDs.
-    /// The scheduling is never scaled; with `bilinear` it is built from the
-    /// unscaled inputs.
+    /// Non-constant scheduling channels are scaled too (a reparametrisation
+    /// of the same affine model: the local parts X_i are divided by the
+    /// scale of µ_i on return); the Gram products of the kernel form square
+    /// the scheduling's magnitude window by window, so µ = [1, V, V²] with V
+    /// up to 12 loses the fit without it. With `bilinear` µ = [1; u] is
+    /// built from the unscaled inputs, then scaled.
     pub scale: bool,
     /// Kernel row selection (kernel form of the LPV methods).
     pub selection: Selection,
@@ -472,10 +476,10 @@ impl Options {
         if !self.scale {
             return Ok(work);
         }
-        let (su, sy) = channel_scales(&work);
+        let (su, sy, sm) = channel_scales(&work);
         let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
         let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
-        let mu = if work.scheduling() == 0 { None } else { Some(work.mu().to_owned()) };
+        let mu = if work.scheduling() == 0 { None } else { Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i])) };
         let mut scaled = Dataset::new(u, y, mu)?;
         if let Some(dt) = work.sample_time() {
             scaled = scaled.with_sample_time(dt)?;
@@ -503,21 +507,30 @@ impl Options {
     }
 }
 
-/// Standard deviations of the input and output channels (1 for a constant
-/// channel, which scaling leaves alone).
-fn channel_scales(data: &Dataset) -> (Vec<f64>, Vec<f64>) {
+/// Standard deviations of the input, output and scheduling channels (1 for
+/// a constant channel, such as the affine µ = 1, which scaling leaves alone).
+fn channel_scales(data: &Dataset) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let sd = |m: faer::MatRef<'_, f64>, i: usize| {
         let s = crate::score::row_variance(m, i).sqrt();
         if s > 0.0 && s.is_finite() { s } else { 1.0 }
     };
-    ((0..data.inputs()).map(|i| sd(data.u(), i)).collect(), (0..data.outputs()).map(|i| sd(data.y(), i)).collect())
+    let all = |m: faer::MatRef<'_, f64>| (0..m.nrows()).map(|i| sd(m, i)).collect::<Vec<_>>();
+    (all(data.u()), all(data.y()), all(data.mu()))
 }
 
-/// A model identified on scaled data, in the data's units.
-fn unscale(model: &LpvModel, su: &[f64], sy: &[f64]) -> Result<LpvModel> {
-    let each = |list: &[Mat<f64>], f: &dyn Fn(usize, usize) -> f64| -> Vec<Mat<f64>> { list.iter().map(|m| Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * f(i, j))).collect() };
+/// A model identified on scaled data, in the data's units: a varying
+/// matrix's local parts X_i are divided by the scale of µ_i as well.
+fn unscale(model: &LpvModel, su: &[f64], sy: &[f64], sm: &[f64]) -> Result<LpvModel> {
+    let m = model.scheduling();
+    let each = |list: &[Mat<f64>], f: &dyn Fn(usize, usize) -> f64| -> Vec<Mat<f64>> {
+        let varying = list.len() == m && m == sm.len();
+        list.iter().enumerate().map(|(part, x)| {
+            let s = if varying { 1.0 / sm[part] } else { 1.0 };
+            Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] * f(i, j) * s)
+        }).collect()
+    };
     let mut out = LpvModel::new(
-        model.a().to_vec(),
+        each(model.a(), &|_, _| 1.0),
         each(model.b(), &|_, j| 1.0 / su[j]),
         each(model.c(), &|i, _| sy[i]),
         each(model.d(), &|i, j| sy[i] / su[j]),
@@ -675,8 +688,8 @@ impl Projection {
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();
         if opts.scale {
-            let (su, sy) = channel_scales(opts.shaped_data(data)?.as_ref());
-            model = unscale(&model, &su, &sy)?;
+            let (su, sy, sm) = channel_scales(opts.shaped_data(data)?.as_ref());
+            model = unscale(&model, &su, &sy, &sm)?;
         }
         Ok((model, report))
     }

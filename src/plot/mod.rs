@@ -265,6 +265,9 @@ impl Draw for BodeSpread<'_> {
             return Err(format!("a magnitude curve has {} points, the frequency grid {nf}", bad.len()));
         }
         let (y0, y1) = finite_range(self.estimates.iter().flatten().chain(self.truth.into_iter().flatten()).copied(), "magnitude")?;
+        // A transmission zero (e.g. Tustin's at the Nyquist frequency) would
+        // stretch the axis to −300 dB: show the top 100 dB.
+        let y0 = y0.max(y1 - 100.0);
         let (f0, f1) = (self.frequency[0], self.frequency[nf - 1]);
         let mut chart = ChartBuilder::on(root)
             .caption(self.title, ("sans-serif", 20))
@@ -275,7 +278,7 @@ impl Draw for BodeSpread<'_> {
             .map_err(e2s)?;
         chart.configure_mesh().x_desc(self.x_label).y_desc("magnitude (dB)").draw().map_err(e2s)?;
         let est = colour(0);
-        let curve = |m: &[f64]| -> Vec<(f64, f64)> { self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).collect() };
+        let curve = |m: &[f64]| -> Vec<(f64, f64)> { self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).map(|(f, v)| (f, v.max(y0 - 3.0))).collect() };
         let mut first = true;
         for m in self.estimates {
             let s = chart.draw_series(LineSeries::new(curve(m), est.mix(0.35))).map_err(e2s)?;

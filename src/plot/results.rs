@@ -42,10 +42,10 @@ pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path,
 
 /// The frozen-scheduling magnitude response |H(e^{jω})| in dB from input
 /// `input` to output `output` (0-based) at scheduling `mu`, for every run
-/// whose model the results hold, against the truth (thesis Fig. 3.10,
-/// 4.8). Frequencies: 200 points from 1e-3 to π rad/sample, in Hz when the
+/// whose model the results hold, against the true model frozen there
+/// (thesis Fig. 3.10, 4.8). Frequencies: 200 points from 1e-3 to 0.98π rad/sample, in Hz when the
 /// models know their sample time.
-pub fn bode(results: &[RunResult], truth: Option<&LpvModel>, mu: &[f64], input: usize, output: usize, path: &Path, title: &str) -> Result<()> {
+pub fn bode(results: &[RunResult], truth: Option<&crate::LtiModel>, mu: &[f64], input: usize, output: usize, path: &Path, title: &str) -> Result<()> {
     need(results)?;
     let models: Vec<LpvModel> = results.iter().map(|r| r.identified_model()).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     if models.is_empty() {
@@ -58,12 +58,12 @@ pub fn bode(results: &[RunResult], truth: Option<&LpvModel>, mu: &[f64], input: 
     if output >= first.outputs() {
         return Err(Error::option("--output", format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs())));
     }
-    let omega = super::log_grid(1e-3, std::f64::consts::PI, 200);
-    let magnitude = |m: &LpvModel| -> Result<Vec<f64>> {
-        let h = m.frozen(mu)?.frequency_response(&omega)?;
+    let omega = super::log_grid(1e-3, 0.98 * std::f64::consts::PI, 200);
+    let magnitude = |m: &crate::LtiModel| -> Result<Vec<f64>> {
+        let h = m.frequency_response(&omega)?;
         Ok(h.iter().map(|hw| 20.0 * hw[(output, input)].norm().max(1e-300).log10()).collect())
     };
-    let estimates: Vec<Vec<f64>> = models.iter().map(&magnitude).collect::<Result<_>>()?;
+    let estimates: Vec<Vec<f64>> = models.iter().map(|m| magnitude(&m.frozen(mu)?)).collect::<Result<_>>()?;
     let truth_mag = truth.map(&magnitude).transpose()?;
     let (frequency, x_label) = match first.sample_time {
         Some(dt) if dt > 0.0 => (omega.iter().map(|w| w / (2.0 * std::f64::consts::PI * dt)).collect(), "frequency (Hz)"),
