@@ -589,6 +589,12 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     let plan = identify::memory_plan(&data, &opts)?;
     println!("memory plan: {}, about {:.1} MiB at the peak", plan.path, plan.bytes as f64 / 1048576.0);
     let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
+    if kernel_form && !opts.scale && data.scheduling() > 0 {
+        let big = data.mu().norm_max();
+        if big > 10.0 {
+            eprintln!("note: the scheduling reaches {big:.3e}; the kernel's Gram products square its scale window by window and can lose the fit: consider --scale");
+        }
+    }
     if !kernel_form && !a.method.is_periodic() && a.backend.is_some() {
         return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the methods that build kernel matrices: the kernel form of the LPV methods and Θ of the periodic ones".into() });
     }
