@@ -124,6 +124,8 @@ impl Case {
     pub fn truth(self) -> Result<crate::LpvModel> {
         match self {
             Case::SmartAirfoil => SmartAirfoil::builtin().affine_fit(),
+            // Built from parameters: no need to simulate 35 000 samples for it.
+            Case::WindTurbine => Ok(WindTurbine::builtin().system),
             _ => {
                 let (samples, _) = self.default_experiment();
                 Ok(self.generate(samples, None, 0)?.truth)

@@ -472,17 +472,20 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
     let results = lpvsid::study::read_results(&a.files)?;
     let case = results.first().map(|r| r.case.clone()).unwrap_or_default();
     let known = if a.no_truth || a.truth.is_some() { None } else { case.parse::<lpvsid::study::Case>().ok() };
-    let truth = match (&a.truth, known) {
-        _ if a.no_truth => None,
-        (Some(t), _) => Some(LpvModel::load(t)?),
-        (None, Some(c)) => Some(c.truth()?),
-        (None, None) => None,
+    // The truth as a file's LPV model, or the case's (built only where a plot draws it).
+    let truth = || -> Result<Option<LpvModel>> {
+        match (&a.truth, known) {
+            _ if a.no_truth => Ok(None),
+            (Some(t), _) => LpvModel::load(t).map(Some),
+            (None, Some(c)) => c.truth().map(Some),
+            (None, None) => Ok(None),
+        }
     };
     let n = results.len();
     let title = |what: &str| a.title.clone().unwrap_or_else(|| format!("{case}: {what} ({n} runs)"));
     match a.kind {
         PlotKind::Histogram => plots::vaf_histogram(&results, &a.out, &title("validation VAF"))?,
-        PlotKind::Eigenvalues => plots::eigenvalues(&results, truth.as_ref(), &a.out, &title("eigenvalues"))?,
+        PlotKind::Eigenvalues => plots::eigenvalues(&results, truth()?.as_ref(), &a.out, &title("eigenvalues"))?,
         PlotKind::Bode => {
             let one = |what: &str, v: usize| if v == 0 { Err(Error::InvalidOption { option: what.into(), message: "channels count from 1".into() }) } else { Ok(v - 1) };
             let (i, o) = (one("--input", a.input)?, one("--output", a.output)?);
@@ -490,11 +493,13 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
             let mu = a.mu.clone().unwrap_or_else(|| (0..m).map(|j| if j == 0 { 1.0 } else { 0.0 }).collect());
             let label = mu.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", ");
             // The exact frozen truth of a built-in case (the airfoil's is not its affine fit).
-            let frozen = match known {
-                Some(c) => Some(c.frozen_truth(&mu)?),
-                None => truth.as_ref().map(|t| t.frozen(&mu)).transpose()?,
+            let frozen = |mu: &[f64]| -> Result<Option<lpvsid::LtiModel>> {
+                match known {
+                    Some(c) => c.frozen_truth(mu).map(Some),
+                    None => truth()?.map(|t| t.frozen(mu)).transpose(),
+                }
             };
-            plots::bode(&results, frozen.as_ref(), &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
+            plots::bode(&results, &frozen, &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
         }
         PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
         PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
@@ -771,7 +776,7 @@ study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov
     let title = |what: &str| format!("§4.8.1 Verdult benchmark: {what} (20 runs, 40 dB)");
     plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"))?;
     plots::eigenvalues(&runs, Some(&truth), &dir.join("verdult-eigenvalues.svg"), &title("eigenvalues of A_i"))?;
-    plots::bode(&runs, Some(&truth.frozen(&[1.0, 0.0, 0.0, 0.0])?), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
+    plots::bode(&runs, &|mu| truth.frozen(mu).map(Some), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
     plots::singular_values(&runs, &dir.join("verdult-singular-values.svg"), &title("singular values"))?;
     // §4.8.3 (Fig. 4.4): the bilinear example's VAF against the past window, 10 runs per p at 20 dB.
     let bilinear = Case::Bilinear;

@@ -42,10 +42,11 @@ pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path,
 
 /// The frozen-scheduling magnitude response |H(e^{jω})| in dB from input
 /// `input` to output `output` (0-based) at scheduling `mu`, for every run
-/// whose model the results hold, against the true model frozen there
-/// (thesis Fig. 3.10, 4.8). Frequencies: 200 points from 1e-3 to 0.98π rad/sample, in Hz when the
+/// whose model the results hold, against the true model frozen there,
+/// `truth(mu)` (thesis Fig. 3.10, 4.8; asked for only once the results are
+/// known to hold models). Frequencies: 200 points from 1e-3 to 0.98π rad/sample, in Hz when the
 /// models know their sample time.
-pub fn bode(results: &[RunResult], truth: Option<&crate::LtiModel>, mu: &[f64], input: usize, output: usize, path: &Path, title: &str) -> Result<()> {
+pub fn bode(results: &[RunResult], truth: &dyn Fn(&[f64]) -> Result<Option<crate::LtiModel>>, mu: &[f64], input: usize, output: usize, path: &Path, title: &str) -> Result<()> {
     need(results)?;
     let models: Vec<LpvModel> = results.iter().map(|r| r.identified_model()).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     if models.is_empty() {
@@ -64,7 +65,7 @@ pub fn bode(results: &[RunResult], truth: Option<&crate::LtiModel>, mu: &[f64], 
         Ok(h.iter().map(|hw| 20.0 * hw[(output, input)].norm().max(1e-300).log10()).collect())
     };
     let estimates: Vec<Vec<f64>> = models.iter().map(|m| magnitude(&m.frozen(mu)?)).collect::<Result<_>>()?;
-    let truth_mag = truth.map(&magnitude).transpose()?;
+    let truth_mag = truth(mu)?.as_ref().map(&magnitude).transpose()?;
     let (frequency, x_label) = match first.sample_time {
         Some(dt) if dt > 0.0 => (omega.iter().map(|w| w / (2.0 * std::f64::consts::PI * dt)).collect(), "frequency (Hz)"),
         _ => (omega.clone(), "frequency (rad/sample)"),
