@@ -124,12 +124,12 @@ fn mimo3_study(which: Mimo3Scheduling, opts: &Options, runs: u64) -> Vec<f64> {
 /// 18, p = f = 7, 30 dB, validated on the NON-periodic scheduling: mean
 /// validation VAF ≥ 95 % on both outputs over 50 runs (the thesis's count
 /// for Fig. 3.5), periodic PBSID with the default options (basis auto).
-/// Measured: 95.3 / 96.7 % (median 98.5 / 99.0 %, the spread of single runs
-/// 36–99.8 %; the standard error of a 50-run mean at this spread is 1.4
-/// points, so the bound is met with little margin — the seeds are fixed,
-/// so the test is deterministic). Periodic PBSIDopt is not asserted: with
-/// p = 7 the 7-step state transition of this system has norm up to 1.44 for
-/// some phases, which (3.11)'s truncation does not survive (mean ≈ 24 %).
+/// Measured: 99.84 / 99.85 % since `--basis auto` also weighs the
+/// alternating-least-squares refinement (95.3 / 96.7 % with the CCA
+/// candidates and Levenberg–Marquardt alone; 95.7 / 97.6 % with the CCA
+/// basis only). Periodic PBSIDopt, the case's default method, measured
+/// 98.5 / 98.3 % over 20 runs (it was ≈ 24 % before the ALS candidate: with
+/// p = 7 its truncation hurts some phases, and the LM basis did not cope).
 #[test]
 fn mimo3_3_8_2_mu2_nu2_1e4() {
     let m = mimo3_study(Mimo3Scheduling::Mu2, &mimo3_opts(Method::PeriodicPbsid, 1e-4), 50);

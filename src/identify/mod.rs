@@ -12,6 +12,7 @@
 mod lpv;
 mod lti;
 mod periodic;
+mod periodic_als;
 mod projection;
 mod realise;
 mod select;
@@ -660,13 +661,13 @@ impl Projection {
                 // The better simulation on the identification data; a diverging model scores 0.
                 let fit = |m: &LpvModel| m.simulate(&work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok()).map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
                 let mut best = (fit(&model), model);
-                for (i, alt) in self.periodic_alternatives(n).into_iter().enumerate() {
+                for (name, alt) in self.periodic_alternatives(n) {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
                     let Ok(other) = realise_at(&work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else { continue };
                     let score = fit(&other);
                     if score > best.0 {
-                        chosen_basis = Some(if i == 0 { "cca".into() } else { format!("cca without canonical direction {i}") });
+                        chosen_basis = Some(name);
                         best = (score, other);
                     }
                 }

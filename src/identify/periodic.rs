@@ -13,9 +13,9 @@
 //! 3. Common basis: the regularised canonical-correlation problem of §3.4.2
 //!    between U = blockdiag(U_k) and Θ = M Mᵀ (Theorem 3.2) or M itself
 //!    (Theorem 3.1), with ν1, ν2 > 0.
-//! 4. Optional refinement (`--basis refined`, or `auto`: both bases are
-//!    realised and the model that simulates the identification data better
-//!    is kept): the intersection of Theorem 3.1 is not
+//! 4. Optional refinement (`--basis refined`, or `auto`: the CCA candidates
+//!    and both refinements are realised and the model that simulates the
+//!    identification data best is kept): the intersection of Theorem 3.1 is not
 //!    always n-dimensional (condition 3.19 fails for the §3.8.1 flapping
 //!    system: with the exact observability matrices rank Θ = 60 and
 //!    rank [Γ, Θ] = 76 for n π = 20, a 4-dimensional intersection), and then
@@ -26,7 +26,10 @@
 //!    model 3.1 in one basis: A'_k T_k = T_{k+1} A(µ_k), B'_k = T_{k+1} B(µ_k),
 //!    K'_k = T_{k+1} K, C'_k T_k = C(µ_k) — the LPV matrices eliminated by
 //!    least squares for every T. On exact data the true bases are the only
-//!    zero of this misfit where the CCA alone is ambiguous.
+//!    zero of this misfit where the CCA alone is ambiguous. Beyond
+//!    n²π = 500 unknowns (and as a further candidate below it) the same
+//!    misfit is minimised by alternating least squares with T_0 = I
+//!    (`periodic_als.rs`).
 //! 5. The states, put in the common basis and interleaved in time, are
 //!    realised with model (3.1): A, B, C, D varying, K constant.
 
@@ -503,9 +506,16 @@ impl PeriodicParts {
         Ok((phi, corr))
     }
 
-    /// The common-basis states for order n.
+    /// The common-basis states for order n: the CCA basis (`--basis cca`),
+    /// or the refined one — by Levenberg–Marquardt where n²π is small
+    /// enough, by alternating least squares beyond.
     pub(crate) fn states(&self, n: usize) -> Result<PeriodicStates> {
-        self.states_with(n, self.basis != Basis::Cca)
+        let refine = match self.basis {
+            Basis::Cca => Refine::No,
+            _ if n * n * self.period <= LM_MAX_UNKNOWNS => Refine::Lm,
+            _ => Refine::Als,
+        };
+        self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
     }
 
     /// Whether [`Basis::Auto`] asks for both bases to be realised and compared.
@@ -513,30 +523,32 @@ impl PeriodicParts {
         self.basis == Basis::Auto
     }
 
-    /// The common-basis states for order n, with or without the refinement.
-    pub(crate) fn states_with(&self, n: usize, refine: bool) -> Result<PeriodicStates> {
-        self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
-    }
-
-    /// With `--basis auto`, the other candidates: the CCA basis from n of
-    /// the n + 1 leading canonical directions (each of the n leading ones
-    /// left out in turn; where the intersection is larger than n the n-th
-    /// and (n+1)-th correlations are both near 1 and the leading n need not
-    /// be the right ones), unrefined.
-    pub(crate) fn alternatives(&self, n: usize) -> Vec<Result<PeriodicStates>> {
+    /// With `--basis auto`, the other candidates, each with its name: the
+    /// CCA basis from n of the n + 1 leading canonical directions (each of
+    /// the n leading ones left out in turn; where the intersection is larger
+    /// than n the n-th and (n+1)-th correlations are both near 1 and the
+    /// leading n need not be the right ones), unrefined; and, where the
+    /// primary refinement was Levenberg–Marquardt, the alternating-least-
+    /// squares one (the two minimise the misfit in different gauges and
+    /// reach different minima: on §3.8.2 ALS gave mean VAF 99.9 % where LM
+    /// gave 95 %, on §3.8.1 the reverse).
+    pub(crate) fn alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
+        let leading: Vec<usize> = (0..n).collect();
+        let mut out = vec![("cca".to_string(), self.states_from(n, Refine::No, &leading))];
         let dirs = self.phases[0].u.ncols().min(self.target.ncols()).min(n * self.period);
-        if dirs <= n {
-            return vec![self.states_with(n, false)];
+        if dirs > n {
+            for skip in 0..n {
+                let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+                out.push((format!("cca without canonical direction {}", skip + 1), self.states_from(n, Refine::No, &subset)));
+            }
         }
-        let mut out = vec![self.states_with(n, false)];
-        for skip in 0..n {
-            let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
-            out.push(self.states_from(n, false, &subset));
+        if n * n * self.period <= LM_MAX_UNKNOWNS {
+            out.push(("refined (alternating least squares)".to_string(), self.states_from(n, Refine::Als, &leading)));
         }
         out
     }
 
-    fn states_from(&self, n: usize, refine: bool, subset: &[usize]) -> Result<PeriodicStates> {
+    fn states_from(&self, n: usize, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
         let pi = self.period;
         if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
             return Err(Error::option("--order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
@@ -553,7 +565,7 @@ impl PeriodicParts {
         let misfit_cca = cost(phi.as_ref())?;
         let mut t = orthonormal(phi.as_ref());
         let mut misfit_refined = misfit_cca;
-        if refine {
+        if refine == Refine::Lm {
             // Several starts, as the misfit has local minima: the CCA basis,
             // and fixed combinations of the 2n leading canonical directions
             // (each n of the n + 1 leading ones; then a deterministic
@@ -585,6 +597,25 @@ impl PeriodicParts {
                 }
             }
         }
+        if refine == Refine::Als {
+            // Alternating least squares (periodic_als.rs) from the CCA basis
+            // and from the start that takes C and K as nearly constant.
+            let local = super::periodic_als::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched };
+            let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
+            let mut als_starts = vec![split(&phi)];
+            if let Ok(s) = local.output_start() {
+                als_starts.push(s);
+            }
+            for start in als_starts {
+                let Ok(refined) = local.refine(&start, ALS_RELATIVE_DECREASE, ALS_MAX_SWEEPS) else { continue };
+                let stacked = Mat::from_fn(n * pi, n, |i, j| refined[i / n][(i % n, j)]);
+                let c = cost(stacked.as_ref())?;
+                if c < misfit_refined {
+                    t = orthonormal(stacked.as_ref());
+                    misfit_refined = c;
+                }
+            }
+        }
         let mut states = Mat::zeros(n, 0);
         let mut per_phase = Vec::with_capacity(pi);
         for (kk, zk) in z.iter().enumerate() {
@@ -608,10 +639,23 @@ impl PeriodicParts {
             canonical_correlations: corr,
             misfit_cca,
             misfit_refined,
-            chosen: if misfit_refined < misfit_cca { "refined" } else { "cca" }.to_string(),
+            chosen: match refine {
+                _ if misfit_refined >= misfit_cca => "cca",
+                Refine::Als => "refined (alternating least squares)",
+                _ => "refined",
+            }
+            .to_string(),
         };
         Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report })
     }
+}
+
+/// Which refinement of the CCA basis a candidate gets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Refine {
+    No,
+    Lm,
+    Als,
 }
 
 /// Q of a thin QR: an orthonormal basis of the columns (the misfit is
@@ -629,6 +673,18 @@ const LM_RELATIVE_DECREASE: f64 = 1e-8;
 
 /// Iteration cap of the Levenberg–Marquardt refinement.
 const LM_MAX_ITERATIONS: usize = 150;
+
+/// Beyond this many unknowns (n²π) the refinement uses alternating least
+/// squares instead of Levenberg–Marquardt, whose forward-difference
+/// Jacobian costs n²π misfit evaluations per iteration (§3.8.1: 40, §3.8.2:
+/// 162, the §3.9 wind turbine: 1715).
+const LM_MAX_UNKNOWNS: usize = 500;
+
+/// Alternating least squares stops below this relative decrease per sweep.
+const ALS_RELATIVE_DECREASE: f64 = 1e-7;
+
+/// Sweep cap of the alternating least squares.
+const ALS_MAX_SWEEPS: usize = 300;
 
 /// Levenberg–Marquardt on the stacked transformations (forward-difference
 /// Jacobian; the problem has n²π unknowns, a few hundred at most).

@@ -45,7 +45,7 @@ impl Projection {
 
     /// With `--basis auto`: the CCA-only candidates, to compare with
     /// [`Projection::periodic_states`]' refined ones.
-    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<Result<super::periodic::PeriodicStates>> {
+    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<(String, Result<super::periodic::PeriodicStates>)> {
         self.periodic.as_ref().filter(|p| p.compare_bases()).map_or_else(Vec::new, |p| p.alternatives(n))
     }
 
