@@ -134,7 +134,7 @@ impl Case {
     }
 
     /// The true LTI model at frozen scheduling µ: exact for every case (the
-    /// smart airfoil's Tustin model at V = µ[1]).
+    /// smart airfoil's Tustin model at V = µ₁, the second component of µ).
     pub fn frozen_truth(self, mu: &[f64]) -> Result<crate::LtiModel> {
         match self {
             Case::SmartAirfoil => match mu {
