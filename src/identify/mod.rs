@@ -473,9 +473,15 @@ impl Options {
     /// with mu = [1; u] for bilinear identification, as given otherwise.
     /// The user's data are never modified.
     pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
+        Ok(self.working_data_and_scales(data)?.0)
+    }
+
+    /// [`Options::working_data`] with the channel scales it divided by
+    /// (`None` without `scale`), for returning the model in the data's units.
+    fn working_data_and_scales<'a>(&self, data: &'a Dataset) -> Result<(Cow<'a, Dataset>, Option<Scales>)> {
         let work = self.shaped_data(data)?;
         if !self.scale {
-            return Ok(work);
+            return Ok((work, None));
         }
         let (su, sy, sm) = channel_scales(&work);
         let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
@@ -485,7 +491,7 @@ impl Options {
         if let Some(dt) = work.sample_time() {
             scaled = scaled.with_sample_time(dt)?;
         }
-        Ok(Cow::Owned(scaled))
+        Ok((Cow::Owned(scaled), Some((su, sy, sm))))
     }
 
     /// The data as the method sees them, before any scaling.
@@ -508,9 +514,12 @@ impl Options {
     }
 }
 
+/// Per-channel scales of the inputs, outputs and scheduling.
+type Scales = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// Standard deviations of the input, output and scheduling channels (1 for
 /// a constant channel, such as the affine µ = 1, which scaling leaves alone).
-fn channel_scales(data: &Dataset) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+fn channel_scales(data: &Dataset) -> Scales {
     let sd = |m: faer::MatRef<'_, f64>, i: usize| {
         let s = crate::score::row_variance(m, i).sqrt();
         if s > 0.0 && s.is_finite() { s } else { 1.0 }
@@ -649,7 +658,7 @@ impl Projection {
 
     /// [`Projection::realise`], with the periodic methods' common-basis report.
     fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Options) -> Result<(LpvModel, Option<PeriodicReport>)> {
-        let work = opts.working_data(data)?;
+        let (work, scales) = opts.working_data_and_scales(data)?;
         let mut chosen_basis: Option<String> = None;
         let mut report = None;
         let mut model = match self.periodic_states(n) {
@@ -688,9 +697,8 @@ impl Projection {
         model.method = method;
         model.singular_values = self.singular_values().to_vec();
         model.sample_time = data.sample_time();
-        if opts.scale {
-            let (su, sy, sm) = channel_scales(opts.shaped_data(data)?.as_ref());
-            model = unscale(&model, &su, &sy, &sm)?;
+        if let Some((su, sy, sm)) = &scales {
+            model = unscale(&model, su, sy, sm)?;
         }
         Ok((model, report))
     }

@@ -46,6 +46,9 @@ fn vec_of(m: MatRef<'_, f64>) -> Vec<f64> {
     (0..m.ncols()).flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)])).collect()
 }
 
+/// Σ_i µ_i X_i over every part, also for a single one (unlike
+/// `model::combine`, which reads a one-element list as a constant matrix):
+/// the LPV fit above weights each part by its µ component.
 fn combine(parts: &[Mat<f64>], mu: &[f64]) -> Mat<f64> {
     let mut out = Mat::zeros(parts[0].nrows(), parts[0].ncols());
     for (p, &w) in parts.iter().zip(mu) {
