@@ -85,12 +85,19 @@ impl Case {
             Case::FlappingClosedLoop => Options { order: Order::Fixed(2), selection: Selection::Count(100), feedthrough: false, ..Options::new(Method::LpvPbsidOpt, 8, 8) },
             Case::FlappingPeriodic => Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) },
             Case::Mimo3Periodic => Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) },
+            // The thesis's method and windows (§3.9.3). The model A is
+            // constant (eq. 3.24) and the innovation gain turns with the
+            // azimuth (the wind enters through F(φ)), so A is held constant
+            // and K varies; channels are scaled (moments ~1e5 Nm against
+            // velocities ~1e-2 m/s).
             Case::WindTurbine => Options {
                 order: Order::Fixed(7),
-                structure: Some(crate::Structure { b: crate::model::Dependence::Varying, c: crate::model::Dependence::Varying, d: crate::model::Dependence::Varying, k: crate::model::Dependence::Varying }),
-                selection: Selection::Count(500),
+                period: Some(35),
+                constant_a: true,
+                structure: Some(crate::Structure { k: crate::model::Dependence::Varying, ..crate::identify::PERIODIC_STRUCTURE }),
+                basis: crate::identify::Basis::Refined,
                 scale: true,
-                ..Options::new(Method::LpvPbsidOpt, 10, 10)
+                ..Options::new(Method::PeriodicPbsid, 10, 16)
             },
             Case::SmartAirfoil => Options {
                 order: Order::Fixed(4),
@@ -241,7 +248,7 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
     let t1 = Instant::now();
     let id = identify(&exp.train, opts)?;
     let t2 = Instant::now();
-    let vaf = match id.model.simulate(&exp.validation, None) {
+    let vaf = match exp.validate(&id.model) {
         Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref())?,
         Err(_) => vec![0.0; exp.validation.outputs()],
     };

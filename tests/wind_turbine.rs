@@ -49,27 +49,65 @@ fn collective_pitch_loop_is_stable() {
     assert!(rho < 1.0, "closed loop {rho}");
 }
 
-/// One run of the case with its defaults (N = 35 000 closed-loop samples
-/// with wind; kernel LPV-PBSIDopt, 500 selected rows, scaled channels): the
-/// blade root moments score at least 98 % on the wind-free validation run,
-/// the thesis's lower edge (Fig. 3.9). Measured: 99.73 / 99.75 / 99.70 %.
-/// This bound is weak here and the test says so: with 1 deg of pitch
-/// excitation per blade the feed-through k_Mz θ_i alone explains 99.74 % of
-/// each moment, and the identified model does not beat it; the tower
-/// velocities (measured 17 % and 0 %) and the generator speed (31 %; the
-/// thesis does not score it, it holds the integrator) are far from the
-/// thesis's "satisfactory" values. Both numbers are printed.
+/// The validation run is closed loop; a model is validated in that loop
+/// (`Experiment::validate`). The check that this is the same loop: the true
+/// system under the case's feedback, driven by the excitation recovered
+/// from the recorded run (r = u − F y), reproduces the recorded outputs and
+/// inputs to f64 rounding (1e-9 relative: 35 000 samples of a recursion
+/// with a pole at 0.99911).
 #[test]
-fn blade_root_moments_are_identified() {
+fn closed_loop_validation_reproduces_the_recorded_run() {
+    let case = Case::WindTurbine;
+    let exp = case.generate(3500, None, 2).unwrap();
+    let f = exp.validation_feedback.as_ref().expect("the turbine is validated in closed loop");
+    let r = exp.validation.u() - f * exp.validation.y();
+    let (y, u) = exp.truth.simulate_closed_loop(r.as_ref(), exp.validation.mu(), f.as_ref()).unwrap();
+    let rel = |a: faer::MatRef<'_, f64>, b: faer::MatRef<'_, f64>| (a - b).norm_l2() / b.norm_l2();
+    assert!(rel(y.as_ref(), exp.validation.y()) < 1e-9, "outputs {}", rel(y.as_ref(), exp.validation.y()));
+    assert!(rel(u.as_ref(), exp.validation.u()) < 1e-9, "inputs {}", rel(u.as_ref(), exp.validation.u()));
+    // Open-loop simulation of the truth from the recorded inputs also holds
+    // (the truth's integrator is exact); an identified pole at 1.001 is not.
+    let open = exp.truth.simulate(&exp.validation, None).unwrap();
+    assert!(rel(open.as_ref(), exp.validation.y()) < 1e-9);
+}
+
+/// One run of the case with its defaults — the thesis's periodic LPV-PBSID
+/// (p = 10, f = 16, π = 35, Π = 1000 periods, N = 35 000 closed-loop samples
+/// with wind), A held constant, K varying with the azimuth, channels scaled —
+/// validated in closed loop on the wind-free validation run.
+///
+/// Measured (seed 1): VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3] = 96.4, 99.5,
+/// 98.2, 99.94, 99.92, 99.90 %; every true pole matched within 1.3e-3
+/// (the rotor integrator, identified at 1.0013).
+/// Bounds: the blade root moments ≥ 98 % (the thesis's lower edge, Fig.
+/// 3.9) and above the true feed-through k_Mz θ_i alone (99.74 %, so the
+/// bound is not met by D alone); the tower velocities ≥ 95 % and the
+/// generator speed ≥ 90 % (the thesis calls them "satisfactory"; one run,
+/// so the bounds leave a few points for the wind realisation); each true
+/// pole within 3e-3 of an identified one, a third of the distance between
+/// the two tower pole pairs (0.9515 ± 0.2743i, 0.9600 ± 0.2769i), so the
+/// modes are told apart.
+#[test]
+fn wind_turbine_is_identified_by_periodic_pbsid() {
     let case = Case::WindTurbine;
     let (samples, snr) = case.default_experiment();
     let exp = case.generate(samples, snr, 1).unwrap();
     let id = identify(&exp.train, &case.default_options()).unwrap();
-    let v = vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
-    println!("validation VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3]: {v:?}");
+    let v = vaf(exp.validation.y(), exp.validate(&id.model).unwrap().as_ref()).unwrap();
+    println!("closed-loop validation VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3]: {v:?}");
     let d = &exp.truth.d()[0];
     let feedthrough = Mat::from_fn(6, exp.validation.samples(), |o, k| (0..4).map(|i| d[(o, i)] * exp.validation.u()[(i, k)]).sum::<f64>());
     let baseline = vaf(exp.validation.y(), feedthrough.as_ref()).unwrap();
     println!("the true feed-through D u alone: {baseline:?}");
-    assert!(v[3..].iter().all(|&m| m >= 98.0), "blade root moments {v:?}");
+    for o in 3..6 {
+        assert!(v[o] >= 98.0 && v[o] > baseline[o], "blade root moment {}: {} (feed-through alone {})", o - 2, v[o], baseline[o]);
+    }
+    assert!(v[1] >= 95.0 && v[2] >= 95.0, "tower velocities {v:?}");
+    assert!(v[0] >= 90.0, "generator speed {v:?}");
+    let truth = eigenvalues(exp.truth.a()[0].as_ref()).unwrap();
+    let found = eigenvalues(id.model.a()[0].as_ref()).unwrap();
+    let worst = truth.iter().map(|t| found.iter().map(|f| (f - t).norm()).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+    println!("largest distance of a true pole to the nearest identified one: {worst:.2e}");
+    assert!(worst < 3e-3, "true {truth:?}, identified {found:?}");
+    assert!(id.model.a()[1..].iter().all(|a| a.norm_max() == 0.0), "A is held constant");
 }

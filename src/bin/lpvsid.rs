@@ -229,6 +229,10 @@ struct PeriodicArgs {
     /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
     #[arg(long, value_parser = parse_cca)]
     cca: Option<CcaForm>,
+    /// Periodic methods: A does not vary with the scheduling (a rotor whose
+    /// input and output maps turn with the azimuth, §3.9).
+    #[arg(long)]
+    constant_a: bool,
 }
 
 impl PeriodicArgs {
@@ -247,6 +251,8 @@ impl PeriodicArgs {
         opts.almost_periodic = self.almost_periodic.or(opts.almost_periodic);
         opts.basis = self.basis.unwrap_or(opts.basis);
         opts.cca = self.cca.unwrap_or(opts.cca);
+        // Validated with the rest of the options (refused for the other methods).
+        opts.constant_a |= self.constant_a;
         Ok(())
     }
 }
@@ -572,7 +578,16 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         return Err(Error::InvalidOption { option: "--memory-limit-gib".into(), message: format!("must be positive, got {}", a.memory_limit_gib) });
     }
     let data = load(&a.data, columns)?;
-    let structure = a.structure.as_deref().map(|s| Structure::parse(s, if a.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })).transpose()?;
+    let structure = a.structure.as_deref().map(|s| {
+            let base = if a.method.is_periodic() {
+                lpvsid::identify::PERIODIC_STRUCTURE
+            } else if a.bilinear {
+                Structure::BILINEAR
+            } else {
+                Structure::CHAPTER4
+            };
+            Structure::parse(s, base)
+        }).transpose()?;
     let mut opts = Options {
         order: a.order.map_or(Order::LargestGap, Order::Fixed),
         feedthrough: !a.no_feedthrough,
@@ -618,7 +633,8 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         println!("structure: {}, form: {}", opts.resolved_structure(), opts.form);
     }
     if let Some(report) = &id.periodic {
-        println!("structure: {} (model 3.1)", opts.resolved_structure());
+        let note = if opts.structure.is_none() { " (model 3.1)" } else { "" };
+        println!("structure: {}{note}", opts.resolved_structure());
         println!("phase groups: {} window starts per phase ({} unassigned)", report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "), report.unassigned);
         println!("canonical correlations (first {} of 2n): {}", id.order, report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" "));
         println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, report.chosen);

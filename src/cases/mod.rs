@@ -33,6 +33,28 @@ pub struct Experiment {
     pub truth: LpvModel,
     /// Standard deviation of the innovation on each output.
     pub noise_std: Vec<f64>,
+    /// The static output feedback F (inputs × outputs) of the validation
+    /// run's loop, u = r + F y, for a plant that is not stable on its own
+    /// (§3.9: the rotor integrator): models are then validated in closed loop
+    /// with it ([`Experiment::validate`]). `None`: open-loop simulation.
+    pub validation_feedback: Option<Mat<f64>>,
+}
+
+impl Experiment {
+    /// A model's simulated validation outputs: open-loop from the recorded
+    /// inputs, or, with [`Experiment::validation_feedback`], in closed loop
+    /// with that feedback and the excitation r = u − F y recovered from the
+    /// recorded run.
+    pub fn validate(&self, model: &LpvModel) -> Result<Mat<f64>> {
+        let v = &self.validation;
+        match &self.validation_feedback {
+            None => model.simulate(v, None),
+            Some(f) => {
+                let r = v.u() - f * v.y();
+                Ok(model.simulate_closed_loop(r.as_ref(), v.mu(), f.as_ref())?.0)
+            }
+        }
+    }
 }
 
 /// White Gaussian noise (rows × cols) from `rng`.
@@ -126,7 +148,7 @@ impl ClosedLoopLti {
         let uv = white_noise(&mut vrng, nu, samples);
         let (yv, _) = self.plant.simulate_with_noise(uv.as_ref(), Mat::zeros(0, samples).as_ref(), Mat::zeros(ny, samples).as_ref(), None)?;
         let validation = Dataset::new(uv, yv, None)?;
-        Ok(Experiment { train, validation, truth: self.plant.clone(), noise_std })
+        Ok(Experiment { train, validation, truth: self.plant.clone(), noise_std, validation_feedback: None })
     }
 }
 
@@ -157,7 +179,7 @@ fn open_loop_experiment(system: &LpvModel, seed: u64, snr_db: Option<f64>, signa
     };
     let (train, noise_std) = mk(0, snr_db)?;
     let (validation, _) = mk(1, None)?;
-    Ok(Experiment { train, validation, truth: system.clone(), noise_std })
+    Ok(Experiment { train, validation, truth: system.clone(), noise_std, validation_feedback: None })
 }
 
 #[derive(serde::Deserialize)]
@@ -453,6 +475,6 @@ impl FlappingClosedLoop {
         let train = self.run(&mut stream(seed, 0), samples, true)?;
         let validation = self.run(&mut stream(seed, 1), samples, false)?;
         let s = 0.1f64.sqrt().sqrt();
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std: vec![s, s] })
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std: vec![s, s], validation_feedback: None })
     }
 }

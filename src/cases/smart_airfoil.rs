@@ -232,6 +232,6 @@ impl SmartAirfoil {
     pub fn generate(&self, samples: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
         let train = self.run(seed, 0, samples, snr_db)?;
         let validation = self.run(seed, 1, samples, None)?;
-        Ok(Experiment { train, validation, truth: self.affine_fit()?, noise_std: vec![] })
+        Ok(Experiment { train, validation, truth: self.affine_fit()?, noise_std: vec![], validation_feedback: None })
     }
 }

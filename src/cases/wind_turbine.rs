@@ -203,12 +203,19 @@ impl WindTurbine {
         Dataset::new(u, y, Some(mu))?.with_sample_time(ex.sample_time_s)
     }
 
+    /// The collective-pitch loop as a static output feedback u = r + F y
+    /// (4 × 6): each blade's pitch gets K times the generator speed.
+    pub fn feedback(&self) -> Mat<f64> {
+        let k = self.experiment.collective_pitch_gain_deg_per_rad_per_s;
+        Mat::from_fn(4, 6, |i, o| if i < 3 && o == 0 { k } else { 0.0 })
+    }
+
     /// Closed-loop identification data with wind, and a fresh closed-loop
     /// validation run (new pitch and torque excitation) without wind.
     pub fn generate(&self, samples: usize, seed: u64) -> Result<Experiment> {
         let train = self.run(seed, 0, samples, true)?;
         let validation = self.run(seed, 1, samples, false)?;
         let noise_std = (0..6).map(|o| (0..3).map(|i| (self.wind_output[(o, i)] * self.experiment.wind_std_m_per_s).powi(2)).sum::<f64>().sqrt()).collect();
-        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std })
+        Ok(Experiment { train, validation, truth: self.system.clone(), noise_std, validation_feedback: Some(self.feedback()) })
     }
 }

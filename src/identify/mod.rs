@@ -12,7 +12,7 @@
 mod lpv;
 mod lti;
 mod periodic;
-mod periodic_als;
+mod periodic_joint;
 mod projection;
 mod realise;
 mod select;
@@ -314,6 +314,15 @@ pub struct Options {
     pub almost_periodic: Option<f64>,
     /// How the periodic methods fix the common basis.
     pub basis: Basis,
+    /// Periodic methods only: A does not vary with the scheduling
+    /// (A(µ_k) = A), as in a rotor whose dynamics are time-invariant while
+    /// its input and output maps turn with the azimuth (§3.9). Θ then has
+    /// one µ factor per row block (the C(µ) at that time; eq. 3.14 with
+    /// A^(i) = 0 for i > 1), the common-basis misfit and the realisation fit
+    /// one A. On such a system the general Θ's intersection is far larger
+    /// than n, because products of one smooth periodic µ along a window span
+    /// few directions.
+    pub constant_a: bool,
     /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
     pub cca: CcaForm,
     /// Refuse problems whose estimated peak memory exceeds this many bytes.
@@ -342,6 +351,7 @@ impl Options {
             nu2: DEFAULT_NU2,
             almost_periodic: None,
             basis: Basis::Auto,
+            constant_a: false,
             cca: CcaForm::Kernel,
             memory_limit: DEFAULT_MEMORY_LIMIT,
         }
@@ -350,7 +360,7 @@ impl Options {
     /// The structure used: the one given, or the default for the data.
     pub fn resolved_structure(&self) -> Structure {
         if self.method.is_periodic() {
-            return PERIODIC_STRUCTURE;
+            return self.structure.unwrap_or(PERIODIC_STRUCTURE);
         }
         if !self.method.is_lpv() {
             return Structure::CONSTANT;
@@ -375,6 +385,7 @@ impl Options {
             v["nu2"] = self.nu2.into();
             v["almost_periodic"] = self.almost_periodic.into();
             v["basis"] = self.basis.to_string().into();
+            v["constant_a"] = self.constant_a.into();
             v["cca"] = self.cca.to_string().into();
         }
         v["scale"] = self.scale.into();
@@ -418,12 +429,12 @@ impl Options {
             if self.almost_periodic.is_some() {
                 return Err(periodic_only("--almost-periodic"));
             }
+            if self.constant_a {
+                return Err(periodic_only("--constant-a"));
+            }
         }
         if self.method.is_periodic() {
-            let not_here = |what: &str| Error::option(what, format!("does not apply to {} (model 3.1 has a fixed structure; least squares per phase)", self.method));
-            if self.structure.is_some() {
-                return Err(not_here("--structure"));
-            }
+            let not_here = |what: &str| Error::option(what, format!("does not apply to {} (least squares per phase)", self.method));
             if self.regularisation != Regularisation::None {
                 return Err(not_here("--reg"));
             }
@@ -666,14 +677,14 @@ impl Projection {
                 let ps = ps?;
                 chosen_basis = Some(ps.report.chosen.clone());
                 report = Some(ps.report.clone());
-                let model = realise_at(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
+                let model = realise::realise_periodic(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough, opts.constant_a)?;
                 // The better simulation on the identification data; a diverging model scores 0.
                 let fit = |m: &LpvModel| m.simulate(&work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok()).map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
                 let mut best = (fit(&model), model);
                 for (name, alt) in self.periodic_alternatives(n) {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
-                    let Ok(other) = realise_at(&work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else { continue };
+                    let Ok(other) = realise::realise_periodic(&work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough, opts.constant_a) else { continue };
                     let score = fit(&other);
                     if score > best.0 {
                         chosen_basis = Some(name);

@@ -28,11 +28,15 @@
 //!    least squares for every T. On exact data the true bases are the only
 //!    zero of this misfit where the CCA alone is ambiguous. Beyond
 //!    n²π = 500 unknowns (and as a further candidate below it) the same
-//!    misfit is minimised by alternating least squares with T_0 = I
-//!    (`periodic_als.rs`).
+//!    misfit is minimised jointly over T_1 … T_{π−1} (T_0 = I) and the LPV
+//!    matrices by Levenberg–Marquardt with the analytic Jacobian of the
+//!    bilinear residuals (`periodic_joint.rs`).
 //! 5. The states, put in the common basis and interleaved in time, are
-//!    realised with model (3.1): A, B, C, D varying, K constant.
+//!    realised with model (3.1): A, B, C, D varying, K constant — or the
+//!    structure given (`--structure`, and `--constant-a` for a constant A),
+//!    which the misfit of step 4 then uses too.
 
+use super::periodic_joint::Varying;
 use super::{Basis, CcaForm, Options, Projection};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -99,6 +103,8 @@ pub(crate) struct PeriodicParts {
     inputs: usize,
     outputs: usize,
     feedthrough: bool,
+    /// Which of B, C, K the common-basis misfit lets vary (the structure realised).
+    varying: Varying,
 }
 
 /// The common-basis states of order n.
@@ -272,8 +278,9 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     }
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
+        CcaForm::Kernel if opts.constant_a => theta_constant_a(data, &templates, p, f),
         CcaForm::Kernel => theta_kernel(data, backend, &templates, p, f)?,
-        CcaForm::Explicit => explicit_m(data, &templates, p, f)?,
+        CcaForm::Explicit => explicit_m(data, &templates, p, f, opts.constant_a)?,
     };
     let sched: Vec<Vec<f64>> = (0..period).map(|k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
     let z_state = Mat::from_fn(nz, nt, |i, t| z_at(data, t + p, i));
@@ -301,6 +308,11 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
         inputs: r,
         outputs: l,
         feedthrough: opts.feedthrough,
+        varying: {
+            let s = opts.resolved_structure();
+            let var = |d: crate::model::Dependence| d != crate::model::Dependence::Constant;
+            Varying { a: !opts.constant_a, b: var(s.b), c: var(s.c), k: var(s.k) }
+        },
     };
     Projection::periodic(gkz_all, mean_s, p, f, l, reports, parts)
 }
@@ -327,10 +339,48 @@ pub(crate) fn theta_kernel(data: &Dataset, backend: &dyn KernelBackend, template
     Ok(theta)
 }
 
-/// The explicit M of Theorem 3.1 / eq. (3.14): row block j of phase k is
-/// (µ_{k+p} ⊗ … ⊗ µ_{k+p+j})ᵀ ⊗ I_l; q = l Σ_{j=1}^{f} m^j columns.
-pub(crate) fn explicit_m(data: &Dataset, templates: &[usize], p: usize, f: usize) -> Result<Mat<f64>> {
+/// Θ for a constant A: row block j of the observability is C(µ_{k+p+j}) A^j
+/// = (µ_{k+p+j}ᵀ ⊗ I_l)[C_i A^j]_i, so block (k, k'), row block j, is
+/// (µ_{k+p+j}ᵀ µ_{k'+p+j}) · I_l: one factor instead of j + 1. Computed
+/// here on the CPU (l f π entries per row, one m-term dot product each).
+pub(crate) fn theta_constant_a(data: &Dataset, templates: &[usize], p: usize, f: usize) -> Mat<f64> {
     let (l, m) = (data.outputs(), data.scheduling());
+    let pi = templates.len();
+    let mu = data.mu();
+    let size = l * f * pi;
+    let mut theta = Mat::zeros(size, size);
+    for j in 0..f {
+        for (k, &a) in templates.iter().enumerate() {
+            for (k2, &b) in templates.iter().enumerate() {
+                let dot: f64 = (0..m).map(|i| mu[(i, a + p + j)] * mu[(i, b + p + j)]).sum();
+                for o in 0..l {
+                    theta[(k * f * l + j * l + o, k2 * f * l + j * l + o)] = dot;
+                }
+            }
+        }
+    }
+    theta
+}
+
+/// The explicit M of Theorem 3.1 / eq. (3.14): row block j of phase k is
+/// (µ_{k+p} ⊗ … ⊗ µ_{k+p+j})ᵀ ⊗ I_l; q = l Σ_{j=1}^{f} m^j columns. With a
+/// constant A, row block j is µ_{k+p+j}ᵀ ⊗ I_l (q = l f m).
+pub(crate) fn explicit_m(data: &Dataset, templates: &[usize], p: usize, f: usize, constant_a: bool) -> Result<Mat<f64>> {
+    let (l, m) = (data.outputs(), data.scheduling());
+    if constant_a {
+        let pi = templates.len();
+        let mut out = Mat::zeros(l * f * pi, l * f * m);
+        for (k, &a) in templates.iter().enumerate() {
+            for j in 0..f {
+                for i in 0..m {
+                    for o in 0..l {
+                        out[(k * f * l + j * l + o, j * m * l + i * l + o)] = data.mu()[(i, a + p + j)];
+                    }
+                }
+            }
+        }
+        return Ok(out);
+    }
     let mut q = 0usize;
     let mut offsets = Vec::with_capacity(f);
     let mut width = 1usize;
@@ -392,6 +442,8 @@ impl PeriodicParts {
     fn local_models(&self, z: &[Mat<f64>]) -> Result<LocalModels> {
         let (n, r, l, pi) = (z[0].nrows(), self.inputs, self.outputs, self.period);
         let mut out = LocalModels { a: vec![], b: vec![], k: vec![], c: vec![] };
+        let mut e_power = vec![0.0; l];
+        let mut e_count = 0usize;
         for (kk, ph) in self.phases.iter().enumerate() {
             // Transitions t → t + 1 with t + 1 grouped in phase k + 1.
             let pairs: Vec<(usize, usize)> = ph
@@ -419,6 +471,10 @@ impl PeriodicParts {
             if e_hat.norm_l2() <= 1e-10 * y.norm_l2() {
                 e_hat.fill(0.0);
             }
+            for (o, p) in e_power.iter_mut().enumerate() {
+                *p += e_hat.row(o).squared_norm_l2();
+            }
+            e_count += cols;
             let next = &z[(kk + 1) % pi];
             let reg = Mat::from_fn(n + r + l, pairs.len(), |i, j| {
                 let (c, _) = pairs[j];
@@ -437,6 +493,21 @@ impl PeriodicParts {
             out.k.push(abk.subcols(n + r, l).to_owned());
             out.c.push(cd.subcols(0, n).to_owned());
         }
+        // K'_k's columns weighted by each innovation channel's RMS relative
+        // to their mean: the misfit then measures K ê, the state change the
+        // innovations cause, instead of gains on channels whose innovation
+        // is (nearly) zero — noise-free outputs, where the gain is neither
+        // determined nor of any effect (§3.9: generator speed and tower
+        // velocities are measured without noise).
+        let mean = e_power.iter().sum::<f64>() / (l * e_count.max(1)) as f64;
+        if mean > 0.0 {
+            let w: Vec<f64> = e_power.iter().map(|p| (p / e_count as f64 / mean).sqrt()).collect();
+            for k in &mut out.k {
+                for (j, wj) in w.iter().enumerate() {
+                    k.as_mut().col_mut(j).iter_mut().for_each(|x| *x *= wj);
+                }
+            }
+        }
         Ok(out)
     }
 
@@ -449,25 +520,32 @@ impl PeriodicParts {
         let t = orthonormal(t);
         let tk = |k: usize| t.as_ref().subrows((k % pi) * n, n);
         let mut res = Vec::new();
-        // A'_k T_k = T_{k+1} Σ µ A^(i);  B'_k = T_{k+1} Σ µ B^(i).
-        let qa = Mat::from_fn(pi * n, m * n, |row, col| {
-            let (k, a) = (row / n, row % n);
-            let (i, b) = (col / n, col % n);
-            self.sched[k][i] * tk(k + 1)[(a, b)]
-        });
-        let mut ra = Mat::zeros(pi * n, n + r);
+        let v = self.varying;
+        // T_{k+1} Σ µ X^(i) (or T_{k+1} X for a constant X) as rows k·n …
+        // of a regression on the stacked X parts.
+        let q_next = |varying: bool| {
+            let parts = if varying { m } else { 1 };
+            Mat::from_fn(pi * n, parts * n, |row, col| {
+                let (k, a) = (row / n, row % n);
+                let (i, b) = (col / n, col % n);
+                (if varying { self.sched[k][i] } else { 1.0 }) * tk(k + 1)[(a, b)]
+            })
+        };
+        // A'_k T_k = T_{k+1} Σ µ A^(i);  B'_k = T_{k+1} B(µ_k);  K'_k = T_{k+1} K(µ_k).
+        let mut ra = Mat::zeros(pi * n, n);
+        let mut rb = Mat::zeros(pi * n, r);
         let mut rk = Mat::zeros(pi * n, l);
         for k in 0..pi {
             ra.as_mut().submatrix_mut(k * n, 0, n, n).copy_from(&lm.a[k] * tk(k));
-            ra.as_mut().submatrix_mut(k * n, n, n, r).copy_from(&lm.b[k]);
+            rb.as_mut().submatrix_mut(k * n, 0, n, r).copy_from(&lm.b[k]);
             rk.as_mut().submatrix_mut(k * n, 0, n, l).copy_from(&lm.k[k]);
         }
-        push_residual(&mut res, qa.as_ref(), ra.as_ref())?;
-        // K'_k = T_{k+1} K.
-        let qk = Mat::from_fn(pi * n, n, |row, col| tk(row / n + 1)[(row % n, col)]);
-        push_residual(&mut res, qk.as_ref(), rk.as_ref())?;
-        // C'_k T_k = Σ µ C^(i).
-        let qc = Mat::from_fn(pi * l, m * l, |row, col| if row % l == col % l { self.sched[row / l][col / l] } else { 0.0 });
+        push_residual(&mut res, q_next(v.a).as_ref(), ra.as_ref())?;
+        push_residual(&mut res, q_next(v.b).as_ref(), rb.as_ref())?;
+        push_residual(&mut res, q_next(v.k).as_ref(), rk.as_ref())?;
+        // C'_k T_k = C(µ_k).
+        let parts = if v.c { m } else { 1 };
+        let qc = Mat::from_fn(pi * l, parts * l, |row, col| if row % l == col % l { if v.c { self.sched[row / l][col / l] } else { 1.0 } } else { 0.0 });
         let mut rc = Mat::zeros(pi * l, n);
         for k in 0..pi {
             rc.as_mut().submatrix_mut(k * l, 0, l, n).copy_from(&lm.c[k] * tk(k));
@@ -507,13 +585,13 @@ impl PeriodicParts {
     }
 
     /// The common-basis states for order n: the CCA basis (`--basis cca`),
-    /// or the refined one — by Levenberg–Marquardt where n²π is small
-    /// enough, by alternating least squares beyond.
+    /// or the refined one — by Levenberg–Marquardt on T alone where n²π is
+    /// small enough, jointly on T and the LPV matrices beyond.
     pub(crate) fn states(&self, n: usize) -> Result<PeriodicStates> {
         let refine = match self.basis {
             Basis::Cca => Refine::No,
             _ if n * n * self.period <= LM_MAX_UNKNOWNS => Refine::Lm,
-            _ => Refine::Als,
+            _ => Refine::Joint,
         };
         self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
     }
@@ -528,10 +606,10 @@ impl PeriodicParts {
     /// the n leading ones left out in turn; where the intersection is larger
     /// than n the n-th and (n+1)-th correlations are both near 1 and the
     /// leading n need not be the right ones), unrefined; and, where the
-    /// primary refinement was Levenberg–Marquardt, the alternating-least-
-    /// squares one (the two minimise the misfit in different gauges and
-    /// reach different minima: on §3.8.2 ALS gave mean VAF 99.9 % where LM
-    /// gave 95 %, on §3.8.1 the reverse).
+    /// primary refinement was Levenberg–Marquardt on T alone, the joint one
+    /// (the two minimise the misfit in different gauges and reach different
+    /// minima: on §3.8.2 the joint gauge T_0 = I gave mean VAF 99.8 % where
+    /// LM on the orthonormalised T gave 95 %, on §3.8.1 the reverse).
     pub(crate) fn alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
         let leading: Vec<usize> = (0..n).collect();
         let mut out = vec![("cca".to_string(), self.states_from(n, Refine::No, &leading))];
@@ -543,7 +621,7 @@ impl PeriodicParts {
             }
         }
         if n * n * self.period <= LM_MAX_UNKNOWNS {
-            out.push(("refined (alternating least squares)".to_string(), self.states_from(n, Refine::Als, &leading)));
+            out.push((JOINT_NAME.to_string(), self.states_from(n, Refine::Joint, &leading)));
         }
         out
     }
@@ -597,17 +675,17 @@ impl PeriodicParts {
                 }
             }
         }
-        if refine == Refine::Als {
-            // Alternating least squares (periodic_als.rs) from the CCA basis
+        if refine == Refine::Joint {
+            // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis
             // and from the start that takes C and K as nearly constant.
-            let local = super::periodic_als::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched };
+            let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
             let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
-            let mut als_starts = vec![split(&phi)];
+            let mut starts = vec![split(&phi)];
             if let Ok(s) = local.output_start() {
-                als_starts.push(s);
+                starts.push(s);
             }
-            for start in als_starts {
-                let Ok(refined) = local.refine(&start, ALS_RELATIVE_DECREASE, ALS_MAX_SWEEPS) else { continue };
+            for start in starts {
+                let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
                 let stacked = Mat::from_fn(n * pi, n, |i, j| refined[i / n][(i % n, j)]);
                 let c = cost(stacked.as_ref())?;
                 if c < misfit_refined {
@@ -641,7 +719,7 @@ impl PeriodicParts {
             misfit_refined,
             chosen: match refine {
                 _ if misfit_refined >= misfit_cca => "cca",
-                Refine::Als => "refined (alternating least squares)",
+                Refine::Joint => JOINT_NAME,
                 _ => "refined",
             }
             .to_string(),
@@ -655,8 +733,11 @@ impl PeriodicParts {
 enum Refine {
     No,
     Lm,
-    Als,
+    Joint,
 }
+
+/// The name of the joint refinement's basis in reports and `basis_chosen`.
+const JOINT_NAME: &str = "refined (joint Levenberg-Marquardt)";
 
 /// Q of a thin QR: an orthonormal basis of the columns (the misfit is
 /// invariant to T → T S, so only the column space matters; this fixes scale).
@@ -674,17 +755,20 @@ const LM_RELATIVE_DECREASE: f64 = 1e-8;
 /// Iteration cap of the Levenberg–Marquardt refinement.
 const LM_MAX_ITERATIONS: usize = 150;
 
-/// Beyond this many unknowns (n²π) the refinement uses alternating least
-/// squares instead of Levenberg–Marquardt, whose forward-difference
+/// Beyond this many unknowns (n²π) the refinement is the joint one instead
+/// of Levenberg–Marquardt on T alone, whose forward-difference
 /// Jacobian costs n²π misfit evaluations per iteration (§3.8.1: 40, §3.8.2:
 /// 162, the §3.9 wind turbine: 1715).
 const LM_MAX_UNKNOWNS: usize = 500;
 
-/// Alternating least squares stops below this relative decrease per sweep.
-const ALS_RELATIVE_DECREASE: f64 = 1e-7;
-
-/// Sweep cap of the alternating least squares.
-const ALS_MAX_SWEEPS: usize = 300;
+/// The joint Levenberg–Marquardt stops when an accepted step lowers the
+/// squared misfit by less than this fraction.
+const JOINT_RELATIVE_DECREASE: f64 = 1e-10;
+/// Iteration cap of the joint refinement: each iteration assembles and
+/// factors the normal equations of (π − 1) n² + LPV unknowns (§3.9: 1 936,
+/// ~0.3 s); on the §3.9 turbine the misfit is within 1 % of its floor
+/// after ~60 iterations.
+const JOINT_MAX_ITERATIONS: usize = 100;
 
 /// Levenberg–Marquardt on the stacked transformations (forward-difference
 /// Jacobian; the problem has n²π unknowns, a few hundred at most).

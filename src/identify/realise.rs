@@ -48,6 +48,13 @@ pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure:
 /// equation the columns whose successor sample is also present (gaps come
 /// from almost-periodic grouping, which leaves unmatched samples out).
 pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], structure: Structure, feedthrough: bool) -> Result<LpvModel> {
+    realise_periodic(data, states, times, structure, feedthrough, false)
+}
+
+/// [`realise_at`], with A optionally held constant (the periodic methods'
+/// `constant_a`): the state equation then regresses on x_k itself instead
+/// of µ_k ⊗ x_k, and A^(i) = 0 for i > 1.
+pub(crate) fn realise_periodic(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], structure: Structure, feedthrough: bool, constant_a: bool) -> Result<LpvModel> {
     let (n, nt) = (states.nrows(), states.ncols());
     let (r, l) = (data.inputs(), data.outputs());
     if times.len() != nt {
@@ -97,15 +104,27 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     let pick = |x: MatRef<'_, f64>, shift: usize| Mat::from_fn(x.nrows(), cur.len(), |i, j| x[(i, cur[j] + shift)]);
     let t_cur: Vec<usize> = cur.iter().map(|&j| times[j]).collect();
     let mut rows = Vec::new();
-    push_block(&mut rows, pick(states, 0).as_ref(), &mu, &t_cur, Dependence::Varying);
+    let a_dep = if constant_a { Dependence::Constant } else { Dependence::Varying };
+    push_block(&mut rows, pick(states, 0).as_ref(), &mu, &t_cur, a_dep);
     push_block(&mut rows, pick(u.as_ref(), 0).as_ref(), &mu, &t_cur, structure.b);
     push_block(&mut rows, pick(e_hat.as_ref(), 0).as_ref(), &mu, &t_cur, structure.k);
     let reg = Mat::from_fn(rows.len(), cur.len(), |i, k| rows[i][k]);
     let abk = lstsq_rows(reg.as_ref(), pick(states, 1).as_ref(), "state equation")?.theta;
     let mb = if structure.b == Dependence::Varying { m } else { 1 };
     let mk = if structure.k == Dependence::Varying { m } else { 1 };
-    let a = split(abk.as_ref(), 0, m, n);
-    let b = split(abk.as_ref(), m * n, mb, r);
-    let k = split(abk.as_ref(), m * n + mb * r, mk, l);
+    let ma = if constant_a { 1 } else { m };
+    let mut a = split(abk.as_ref(), 0, ma, n);
+    if constant_a && m > 1 {
+        // The model keeps one A part per µ component, A(µ) = Σ µ_i A_i: a
+        // constant A is A_1 = A / µ_1 where the first column is constant.
+        let first = mu[(0, 0)];
+        if !(first != 0.0 && mu.row(0).iter().all(|&v| v == first)) {
+            return Err(Error::option("--constant-a", "the first scheduling column must be constant (e.g. 1) to carry the constant A"));
+        }
+        a[0] = faer::Scale(1.0 / first) * &a[0];
+        a.resize_with(m, || Mat::zeros(n, n));
+    }
+    let b = split(abk.as_ref(), ma * n, mb, r);
+    let k = split(abk.as_ref(), ma * n + mb * r, mk, l);
     LpvModel::new(a, b, c, d, k)
 }

@@ -132,4 +132,43 @@ impl LpvModel {
         }
         Ok(self.run(data.u(), data.mu(), None, Some(data.y()), x0)?.0)
     }
+
+    /// Noise-free simulation in closed loop with a static output feedback
+    /// u_k = r_k + F y_k (F: inputs × outputs), from x0 = 0: how a model of
+    /// a plant that is not stable on its own (the §3.9 turbine's rotor
+    /// integrator) is validated against closed-loop data, where open-loop
+    /// simulation from the recorded inputs drifts with any error in the
+    /// integrator's pole. A feed-through D closes an algebraic loop, solved
+    /// per sample: (I − D F) y_k = C x_k + D r_k. Returns (y, u).
+    pub fn simulate_closed_loop(&self, r: MatRef<'_, f64>, mu: MatRef<'_, f64>, feedback: MatRef<'_, f64>) -> Result<(Mat<f64>, Mat<f64>)> {
+        use faer::prelude::*;
+        self.check_signals(r, mu, "closed-loop simulation")?;
+        let (n, l, m, nsamp) = (self.order(), self.outputs(), self.inputs(), r.ncols());
+        if feedback.nrows() != m || feedback.ncols() != l {
+            return Err(Error::dims("closed-loop simulation: feedback gain", format!("{m}×{l} (inputs × outputs)"), format!("{}×{}", feedback.nrows(), feedback.ncols())));
+        }
+        let f = feedback.to_owned();
+        let mut x = Mat::<f64>::zeros(n, 1);
+        let (mut y, mut u) = (Mat::zeros(l, nsamp), Mat::zeros(m, nsamp));
+        let mut muk = vec![1.0; self.scheduling()];
+        for k in 0..nsamp {
+            if self.scheduling() > 1 {
+                for (i, v) in muk.iter_mut().enumerate() {
+                    *v = mu[(i, k)];
+                }
+            }
+            let cur = self.frozen(&muk)?;
+            let rk = r.subcols(k, 1).to_owned();
+            let loop_gain = Mat::<f64>::identity(l, l) - &cur.d * &f;
+            let yk = loop_gain.partial_piv_lu().solve(&cur.c * &x + &cur.d * &rk);
+            if !yk.norm_max().is_finite() {
+                return Err(Error::Numerical(format!("closed-loop simulation: I − D F is singular or the loop diverged at sample {k}")));
+            }
+            let uk = &rk + &f * &yk;
+            y.as_mut().col_mut(k).copy_from(yk.col(0));
+            u.as_mut().col_mut(k).copy_from(uk.col(0));
+            x = &cur.a * &x + &cur.b * &uk;
+        }
+        Ok((y, u))
+    }
 }
