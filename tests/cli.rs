@@ -149,6 +149,7 @@ fn lpv_bad_options_exit_2_with_one_line() {
         (base(&["--structure", "B=sometimes"]), "--structure"),
         (base(&["--structure", "C=pv"]), "appendix C"),
         (base(&["--form", "dual"]), "--form"),
+        (base(&["--constant-a"]), "--constant-a"),
         (["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "9", "--future", "3", "--form", "primal", "--out", o].iter().map(|s| s.to_string()).collect(), "--form kernel"),
         (base(&["--order", "12"]), "order 12"),
         (vec!["identify".into(), "--data".into(), t.into(), "--method".into(), "lti-pbsid".into(), "--past".into(), "3".into(), "--future".into(), "3".into(), "--form".into(), "primal".into(), "--out".into(), o.into()], "--form"),

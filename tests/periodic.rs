@@ -252,7 +252,15 @@ fn periodic_bad_input() {
     assert!(err.contains("--period"), "{err}");
     let err = identify(&exp.train, &Options { period: Some(10), ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
     assert!(err.contains("--period") && err.contains("periodic methods"), "{err}");
-    let err = identify(&exp.train, &Options { period: Some(7), ..opts }).unwrap_err().to_string();
+    let err = identify(&exp.train, &Options { period: Some(7), ..opts.clone() }).unwrap_err().to_string();
     assert!(err.contains("not periodic with period 7"), "{err}");
+    // A constant A: the periodic methods only, and µ_1 must be constant to carry it.
+    let err = identify(&exp.train, &Options { constant_a: true, ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
+    assert!(err.contains("--constant-a") && err.contains("periodic methods"), "{err}");
+    let d = &exp.train;
+    let swapped = faer::Mat::from_fn(d.scheduling(), d.samples(), |i, k| d.mu()[(d.scheduling() - 1 - i, k)]);
+    let swapped = lpvsid::Dataset::new(d.u().to_owned(), d.y().to_owned(), Some(swapped)).unwrap();
+    let err = identify(&swapped, &Options { constant_a: true, ..opts }).unwrap_err().to_string();
+    assert!(err.contains("--constant-a") && err.contains("first scheduling column"), "{err}");
 }
 

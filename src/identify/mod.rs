@@ -434,6 +434,12 @@ impl Options {
             }
         }
         if self.method.is_periodic() {
+            if self.constant_a && data.scheduling() > 1 {
+                let first = data.mu()[(0, 0)];
+                if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
+                    return Err(Error::option("--constant-a", "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)"));
+                }
+            }
             let not_here = |what: &str| Error::option(what, format!("does not apply to {} (least squares per phase)", self.method));
             if self.regularisation != Regularisation::None {
                 return Err(not_here("--reg"));
