@@ -190,15 +190,18 @@ fn mimo3_small_amplitude_needs_a_larger_nu2() {
 /// With ν2 > 0 they differ by the regularisation itself (ν2 I is added to
 /// MᵀM in one and to ΘᵀΘ = M MᵀM Mᵀ in the other), so the comparison uses
 /// ν1 = 1e-12, ν2 = 1e-9 and allows 1e-6 (the bias of that ν2 against the
-/// smallest retained eigenvalues, not rounding).
+/// smallest retained eigenvalues, not rounding). The same holds for the
+/// constant-A forms (`--constant-a`: one µ factor per row block, q = l f m).
 #[test]
 fn explicit_m_and_kernel_theta_agree() {
     let exp = Flapping::builtin().generate(5000, Some(20.0), 5).unwrap();
-    let report = |cca| project(&exp.train, &Options { cca, basis: Basis::Cca, nu1: 1e-12, nu2: 1e-9, ..flapping_opts(Method::PeriodicPbsidOpt) }).unwrap().periodic_report(2).unwrap().unwrap();
-    let (k, e) = (report(CcaForm::Kernel), report(CcaForm::Explicit));
-    println!("kernel {:?}\nexplicit {:?}", k.canonical_correlations, e.canonical_correlations);
-    for (a, b) in k.canonical_correlations.iter().zip(&e.canonical_correlations) {
-        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    for constant_a in [false, true] {
+        let report = |cca| project(&exp.train, &Options { cca, constant_a, basis: Basis::Cca, nu1: 1e-12, nu2: 1e-9, ..flapping_opts(Method::PeriodicPbsidOpt) }).unwrap().periodic_report(2).unwrap().unwrap();
+        let (k, e) = (report(CcaForm::Kernel), report(CcaForm::Explicit));
+        println!("constant A {constant_a}: kernel {:?}\nexplicit {:?}", k.canonical_correlations, e.canonical_correlations);
+        for (a, b) in k.canonical_correlations.iter().zip(&e.canonical_correlations) {
+            assert!((a - b).abs() < 1e-6, "constant A {constant_a}: {a} vs {b}");
+        }
     }
 }
 

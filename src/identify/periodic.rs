@@ -103,7 +103,7 @@ pub(crate) struct PeriodicParts {
     inputs: usize,
     outputs: usize,
     feedthrough: bool,
-    /// Which of B, C, K the common-basis misfit lets vary (the structure realised).
+    /// Which of A, B, C, K the common-basis misfit lets vary (the structure realised).
     varying: Varying,
 }
 
