@@ -684,6 +684,26 @@ impl PeriodicParts {
             if let Ok(s) = local.output_start() {
                 starts.push(s);
             }
+            if n * n * pi > LM_MAX_UNKNOWNS {
+                // As the primary refinement: also fixed pseudo-random mixes of
+                // the 3n leading canonical directions. On the §3.9 turbine the
+                // two starts above end in a wrong basin in about half the runs
+                // (misfit 0.02–0.06 against a noise floor of ~0.015); on run 1
+                // of the 100-run study two of four mixes reached 0.0147.
+                let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+                let (all, _) = self.cca(n, &wide)?;
+                let mut state = 0x9E37_79B9_7F4A_7C15u64;
+                let mut next = || {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                };
+                for _ in 0..JOINT_EXTRA_STARTS {
+                    let mix = Mat::from_fn(wide.len(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
+                    starts.push(split(&(&all * &mix)));
+                }
+            }
             for start in starts {
                 let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
                 let stacked = Mat::from_fn(n * pi, n, |i, j| refined[i / n][(i % n, j)]);
@@ -769,6 +789,9 @@ const JOINT_RELATIVE_DECREASE: f64 = 1e-10;
 /// ~0.3 s); on the §3.9 turbine the misfit is within 1 % of its floor
 /// after ~60 iterations.
 const JOINT_MAX_ITERATIONS: usize = 100;
+
+/// Extra starts of the joint refinement where it is the primary one.
+const JOINT_EXTRA_STARTS: usize = 4;
 
 /// Levenberg–Marquardt on the stacked transformations (forward-difference
 /// Jacobian; the problem has n²π unknowns, a few hundred at most).
