@@ -655,17 +655,7 @@ impl PeriodicParts {
                 let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
                 starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
             }
-            let mut state = 0x9E37_79B9_7F4A_7C15u64;
-            let mut next = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-            };
-            for _ in 0..4 {
-                let mix = Mat::from_fn(wide.len(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
-                starts.push(&all * &mix);
-            }
+            starts.extend(canonical_mixes(&all, n, 4));
             for start in starts {
                 let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
                 let c = cost(refined.as_ref())?;
@@ -692,17 +682,7 @@ impl PeriodicParts {
                 // of the 100-run study two of four mixes reached 0.0147.
                 let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
                 let (all, _) = self.cca(n, &wide)?;
-                let mut state = 0x9E37_79B9_7F4A_7C15u64;
-                let mut next = || {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-                };
-                for _ in 0..JOINT_EXTRA_STARTS {
-                    let mix = Mat::from_fn(wide.len(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
-                    starts.push(split(&(&all * &mix)));
-                }
+                starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
             }
             for start in starts {
                 let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
@@ -746,6 +726,25 @@ impl PeriodicParts {
         };
         Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report })
     }
+}
+
+/// `count` fixed pseudo-random mixes (I + uniform(−½, ½), xorshift from a
+/// fixed seed, so every run gets the same ones) of the canonical directions
+/// `all` (n π × d), n columns each: refinement starts beyond the CCA basis.
+fn canonical_mixes(all: &Mat<f64>, n: usize, count: usize) -> Vec<Mat<f64>> {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    (0..count)
+        .map(|_| {
+            let mix = Mat::from_fn(all.ncols(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
+            all * &mix
+        })
+        .collect()
 }
 
 /// Which refinement of the CCA basis a candidate gets.
