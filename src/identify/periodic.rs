@@ -656,6 +656,12 @@ impl PeriodicParts {
                 starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
             }
             starts.extend(canonical_mixes(&all, n, 4));
+            if !self.varying.a {
+                let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
+                if let Ok(s) = local.monodromy_start() {
+                    starts.push(Mat::from_fn(n * pi, n, |i, j| s[i / n][(i % n, j)]));
+                }
+            }
             for start in starts {
                 let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
                 let c = cost(refined.as_ref())?;
@@ -666,20 +672,25 @@ impl PeriodicParts {
             }
         }
         if refine == Refine::Joint {
-            // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis
-            // and from the start that takes C and K as nearly constant.
+            // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
+            // from the start that takes C and K as nearly constant and, for a
+            // constant A, from the monodromy matrix's π-th root.
             let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
             let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
             let mut starts = vec![split(&phi)];
             if let Ok(s) = local.output_start() {
                 starts.push(s);
             }
-            if n * n * pi > LM_MAX_UNKNOWNS {
-                // As the primary refinement: also fixed pseudo-random mixes of
-                // the 3n leading canonical directions. On the §3.9 turbine the
-                // two starts above end in a wrong basin in about half the runs
-                // (misfit 0.02–0.06 against a noise floor of ~0.015); on run 1
-                // of the 100-run study two of four mixes reached 0.0147.
+            let monodromy = if self.varying.a { None } else { local.monodromy_start().ok() };
+            let have_monodromy = monodromy.is_some();
+            starts.extend(monodromy);
+            if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {
+                // As the primary refinement without the monodromy start: also
+                // fixed pseudo-random mixes of the 3n leading canonical
+                // directions. On the §3.9 turbine (solved with a constant A,
+                // where the monodromy start is the one that reaches the noise
+                // floor) the CCA and output starts ended in a wrong basin in
+                // about half the runs, and two of four mixes fixed run 1.
                 let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
                 let (all, _) = self.cca(n, &wide)?;
                 starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));

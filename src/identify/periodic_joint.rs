@@ -158,6 +158,128 @@ impl Local<'_> {
     }
 }
 
+impl Local<'_> {
+    /// A start for a constant A (`varying.a` false) from the monodromy
+    /// matrix Φ = A'_{π−1} ⋯ A'_0 of the local models. With T_0 = I the
+    /// residuals A'_k T_k − T_{k+1} A vanish exactly for T_k = Φ_k A^{−k}
+    /// (Φ_k = A'_{k−1} ⋯ A'_0) and A^π = Φ, so A is a π-th root of Φ:
+    /// A = V diag(a) V⁻¹ from the eigenvectors V of Φ, each a_j one of the π
+    /// roots of λ_j. The roots of one λ_j differ by ω^m, ω = e^{2πi/π}, and
+    /// in the modal coordinates of A the sequences over the phases that B,
+    /// K and C must fit,
+    ///
+    /// ```text
+    /// C(µ_k) v_j = a_j^{−k} C'_k Φ_k v_j,   e_jᵀ V⁻¹ B(µ_k) = a_j^{k+1} e_jᵀ V⁻¹ Φ_{k+1}⁻¹ B'_k,
+    /// ```
+    ///
+    /// are modulated by ω^{∓mk}: the right root is the one whose sequences
+    /// are best fitted by the scheduling (affine in µ_k where the matrix
+    /// varies, constant where not), which is chosen for each eigenvalue on
+    /// its own. On the §3.9 turbine the tower modes turn 9.8 rad and the
+    /// blade mode 41 rad per revolution, so the principal root is wrong for
+    /// every complex pair.
+    pub fn monodromy_start(&self) -> Result<Vec<Mat<f64>>> {
+        use faer::prelude::*;
+        let (pi, n, _, _, m) = self.dims();
+        if self.varying.a {
+            return Err(Error::Numerical("the monodromy start needs a constant A".into()));
+        }
+        let fail = || Error::Numerical("common-basis refinement: the monodromy matrix of the local models is singular".into());
+        let mut phis = vec![Mat::<f64>::identity(n, n)];
+        for k in 0..pi {
+            let next = &self.a[k] * &phis[k];
+            phis.push(next);
+        }
+        let eig = phis[pi].eigen().map_err(|_| Error::Numerical("eigendecomposition of the monodromy matrix".into()))?;
+        let v = eig.U().to_owned();
+        let lam: Vec<c64> = (0..n).map(|j| eig.S().column_vector()[j]).collect();
+        let cx = |x: &Mat<f64>| Mat::from_fn(x.nrows(), x.ncols(), |i, j| c64::new(x[(i, j)], 0.0));
+        let vinv = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+        if !vinv.norm_max().is_finite() || lam.iter().any(|z| !(z.norm() > 0.0)) {
+            return Err(fail());
+        }
+        // Per phase: g_k = C'_k Φ_k V (l × n) and h_k = V⁻¹ Φ_{k+1}⁻¹ [B'_k K'_k] (n × (r + l)).
+        let mut g = Vec::with_capacity(pi);
+        let mut h = Vec::with_capacity(pi);
+        for k in 0..pi {
+            g.push(cx(&(&self.c[k] * &phis[k])) * &v);
+            let inv = phis[k + 1].partial_piv_lu().solve(Mat::<f64>::identity(n, n));
+            if !inv.norm_max().is_finite() {
+                return Err(fail());
+            }
+            h.push((&vinv * cx(&inv)) * cx(&Mat::from_fn(n, self.b[k].ncols() + self.k[k].ncols(), |i, c| if c < self.b[k].ncols() { self.b[k][(i, c)] } else { self.k[k][(i, c - self.b[k].ncols())] })));
+        }
+        // Projectors onto what each sequence may be: span of µ_k over the
+        // phases, or the constants.
+        let projector = |varying: bool| -> Result<Mat<f64>> {
+            let parts = if varying { m } else { 1 };
+            let reg = Mat::from_fn(pi, parts, |k, i| if varying { self.sched[k][i] } else { 1.0 });
+            let gram = reg.transpose() * &reg;
+            let chol = gram.llt(Side::Lower).map_err(|_| Error::Numerical("the scheduling over one period is rank-deficient".into()))?;
+            Ok(&reg * chol.solve(reg.transpose()))
+        };
+        let (r, l) = (self.b[0].ncols(), self.c[0].nrows());
+        let (pc, pb, pk) = (projector(self.varying.c)?, projector(self.varying.b)?, projector(self.varying.k)?);
+        // Fraction of a sequence (π × cols, complex) the projector misses.
+        let miss = |p: &Mat<f64>, s: &Mat<c64>| -> f64 {
+            let energy = s.squared_norm_l2();
+            if !(energy > 0.0) {
+                return 0.0;
+            }
+            (s - cx(p) * s).squared_norm_l2() / energy
+        };
+        let root = |j: usize, branch: usize| -> c64 {
+            let z = lam[j];
+            let arg = (z.arg() + 2.0 * std::f64::consts::PI * branch as f64) / pi as f64;
+            c64::new(arg.cos(), arg.sin()) * z.norm().powf(1.0 / pi as f64)
+        };
+        let score = |j: usize, a: c64| -> f64 {
+            let pow = |e: i32| -> c64 { let (mag, arg) = (a.norm().powi(e), a.arg() * e as f64); c64::new(mag * arg.cos(), mag * arg.sin()) };
+            let sc = Mat::from_fn(pi, l, |k, o| g[k][(o, j)] * pow(-(k as i32)));
+            let sb = Mat::from_fn(pi, r, |k, i| h[k][(j, i)] * pow(k as i32 + 1));
+            let sk = Mat::from_fn(pi, l, |k, i| h[k][(j, r + i)] * pow(k as i32 + 1));
+            miss(&pc, &sc) + miss(&pb, &sb) + miss(&pk, &sk)
+        };
+        let mut a = vec![c64::new(0.0, 0.0); n];
+        let mut done = vec![false; n];
+        for j in 0..n {
+            if done[j] {
+                continue;
+            }
+            let z = lam[j];
+            if z.im.abs() <= 1e-10 * z.norm() {
+                // A real eigenvalue: its real root (for π even and λ < 0
+                // there is none; the magnitude is kept and the refinement
+                // has to do the rest).
+                let mag = z.norm().powf(1.0 / pi as f64);
+                a[j] = c64::new(if z.re < 0.0 && pi % 2 == 1 { -mag } else { mag }, 0.0);
+                done[j] = true;
+                continue;
+            }
+            let best = (0..pi).map(|b| (score(j, root(j, b)), b)).min_by(|x, y| x.0.total_cmp(&y.0)).expect("π ≥ 1").1;
+            a[j] = root(j, best);
+            done[j] = true;
+            // Its conjugate partner takes the conjugate root.
+            if let Some(p) = (0..n).filter(|&p| !done[p]).min_by(|&x, &y| (lam[x] - z.conj()).norm().total_cmp(&(lam[y] - z.conj()).norm())) {
+                a[p] = a[j].conj();
+                done[p] = true;
+            }
+        }
+        let ac = Mat::from_fn(n, n, |i, j| v[(i, j)] * a[j]) * &vinv;
+        let a_real = Mat::from_fn(n, n, |i, j| ac[(i, j)].re);
+        let a_inv = a_real.partial_piv_lu().solve(Mat::<f64>::identity(n, n));
+        if !a_inv.norm_max().is_finite() {
+            return Err(fail());
+        }
+        let mut t = vec![Mat::<f64>::identity(n, n)];
+        for k in 0..pi - 1 {
+            let next = &self.a[k] * &t[k] * &a_inv;
+            t.push(next);
+        }
+        Ok(t)
+    }
+}
+
 /// Where each unknown of the joint problem sits in the parameter vector:
 /// T_1 … T_{π−1} (n² each, column-major), then the parts of A, B, K, C.
 struct Layout {
@@ -338,5 +460,74 @@ impl Local<'_> {
             }
         }
         Ok(self.unpack(&theta).0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::c64;
+
+    /// Local models of an exact constant-A LPV model seen through known
+    /// per-phase bases: the monodromy start must recover the common basis
+    /// (misfit at f64 rounding) and A's eigenvalues. The §3.9 turbine's A,
+    /// B(µ) and C(µ) with π = 35 are used because its modes turn up to 41 rad
+    /// per period, so a wrong choice of root (e.g. the principal one) leaves
+    /// an O(1) misfit instead.
+    #[test]
+    fn monodromy_start_recovers_a_constant_a_basis() {
+        let wt = crate::cases::WindTurbine::builtin();
+        let sys = &wt.system;
+        let (pi, n) = (35usize, 7usize);
+        let sched: Vec<Vec<f64>> = (0..pi)
+            .map(|k| {
+                let psi = 2.0 * std::f64::consts::PI * k as f64 / pi as f64;
+                vec![1.0, psi.sin(), (psi + 2.0 * std::f64::consts::PI / 3.0).sin()]
+            })
+            .collect();
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let t: Vec<Mat<f64>> = (0..pi).map(|_| Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 } + 0.4 * next())).collect();
+        let kpart: Vec<Mat<f64>> = (0..3).map(|_| Mat::from_fn(n, 6, |_, _| 0.1 * next())).collect();
+        let inv = |m: &Mat<f64>| {
+            use faer::prelude::*;
+            m.partial_piv_lu().solve(Mat::<f64>::identity(n, n))
+        };
+        let at = |parts: &[Mat<f64>], mu: &[f64]| combine(parts, mu, parts.len() > 1);
+        let a0 = &sys.a()[0];
+        let a: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * a0 * inv(&t[k])).collect();
+        let b: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(sys.b(), &sched[k])).collect();
+        let kk: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(&kpart, &sched[k])).collect();
+        let c: Vec<Mat<f64>> = (0..pi).map(|k| at(sys.c(), &sched[k]) * inv(&t[k])).collect();
+        let local = Local { a: &a, b: &b, k: &kk, c: &c, sched: &sched, varying: Varying { a: false, b: true, c: true, k: true } };
+        let start = local.monodromy_start().expect("monodromy start");
+        let x = local.lpv_for(&start).expect("LPV fit");
+        let size: f64 = a.iter().chain(&b).chain(&kk).chain(&c).map(|m| m.squared_norm_l2()).sum();
+        let rel = (local.cost(&start, &x) / size).sqrt();
+        // 35 products and inverses of 7×7 matrices with condition numbers of
+        // a few tens: rounding grows to ~1e-12 relative, far below the O(1)
+        // misfit of a wrong root.
+        assert!(rel < 1e-8, "relative misfit {rel:e}");
+        let mut got = crate::linalg::eigenvalues(x.a[0].as_ref()).unwrap();
+        let mut want = crate::linalg::eigenvalues(a0.as_ref()).unwrap();
+        for v in [&mut got, &mut want] {
+            v.sort_by(|p, q| p.re.total_cmp(&q.re).then(p.im.total_cmp(&q.im)));
+        }
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).norm() < 1e-8, "eigenvalue {g} against {w}");
+        }
+        // The principal roots are wrong here: the test could not pass with them.
+        let mut phi = Mat::<f64>::identity(n, n);
+        for ak in &a {
+            phi = ak * &phi;
+        }
+        let principal: Vec<c64> = crate::linalg::eigenvalues(phi.as_ref()).unwrap().iter().map(|z| z.powf(1.0 / pi as f64)).collect();
+        let off = want.iter().map(|w| principal.iter().map(|p| (p - w).norm()).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+        assert!(off > 0.1, "principal roots would already be right ({off})");
     }
 }
