@@ -280,17 +280,20 @@ pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
 
 /// Runs the given ids in parallel (rayon), in id order.
 pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<Vec<RunResult>> {
-    run_study_with_progress(case, master, ids, samples, snr_db, opts, &|| {})
+    run_study_with_progress(case, master, ids, samples, snr_db, opts, &|_, _| {})
 }
 
-/// [`run_study`], calling `done` after each run (from the worker threads;
-/// e.g. to advance a progress bar).
-pub fn run_study_with_progress(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options, done: &(dyn Fn() + Sync)) -> Result<Vec<RunResult>> {
+/// [`run_study`], calling `done(i, result)` as soon as run `ids[i]` has
+/// finished (from the worker threads, in completion order): to advance a
+/// progress bar, or to write each result as it comes so that a long study
+/// stopped halfway keeps what it finished.
+pub fn run_study_with_progress(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options, done: &(dyn Fn(usize, &RunResult) + Sync)) -> Result<Vec<RunResult>> {
     ids.par_iter()
-        .map(|&id| {
-            let r = run_one(case, master, id, samples, snr_db, opts);
-            done();
-            r
+        .enumerate()
+        .map(|(i, &id)| {
+            let r = run_one(case, master, id, samples, snr_db, opts)?;
+            done(i, &r);
+            Ok(r)
         })
         .collect()
 }

@@ -78,6 +78,7 @@ fn bad_input_exits_2_with_one_line() {
         (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "abc", "--future", "5", "--out", o], "--past"),
         (vec!["validate", "--model", garbage.to_str().unwrap(), "--data", t], "model"),
         (vec!["frobnicate"], "frobnicate"),
+        (vec!["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "600", "--out", "/nonexistent-dir/r.jsonl"], "/nonexistent-dir/r.jsonl"),
     ];
     for (args, needle) in cases {
         let out = lpvsid(&args);

@@ -56,6 +56,8 @@ fn cli_study_is_identical_on_any_thread_count_and_sharding() {
     let one = run("1", None, "t1.jsonl");
     let two = run("2", None, "t2.jsonl");
     assert_eq!(one.len(), 6);
+    // Written as the runs finish, but in run order.
+    assert_eq!(two.iter().map(|r| r.run_id).collect::<Vec<_>>(), (0..6).collect::<Vec<_>>());
     assert_eq!(one, two, "1 vs 2 threads");
     let mut sharded = run("2", Some("0/2"), "s0.jsonl");
     sharded.extend(run("1", Some("1/2"), "s1.jsonl"));

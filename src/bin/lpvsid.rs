@@ -451,17 +451,49 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let results = lpvsid::study::run_study_with_progress(a.case, a.seed, &ids, samples, snr, &opts, &|| bar.inc(1));
+    // Each result is written as soon as every run before it in the shard
+    // has finished: the file is in run order (as after a whole study) and a
+    // study stopped halfway keeps its finished prefix. Creating the file
+    // first also reports an unwritable --out before any run starts.
+    let file = std::fs::File::create(&a.out).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
+    let sink = std::sync::Mutex::new(OrderedLines { out: std::io::BufWriter::new(file), next: 0, pending: std::collections::BTreeMap::new(), error: None });
+    let results = lpvsid::study::run_study_with_progress(a.case, a.seed, &ids, samples, snr, &opts, &|i, r| {
+        bar.inc(1);
+        let line = serde_json::to_string(r).expect("results serialise");
+        sink.lock().unwrap_or_else(|p| p.into_inner()).push(i, line);
+    });
     bar.finish_and_clear();
-    let results = results?;
-    let mut text = String::new();
-    for r in &results {
-        text += &serde_json::to_string(r).expect("results serialise");
-        text.push('\n');
+    let sink = sink.into_inner().unwrap_or_else(|p| p.into_inner());
+    if let Some(e) = sink.error {
+        return Err(Error::Io { path: a.out.display().to_string(), source: e });
     }
-    std::fs::write(&a.out, text).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
+    let results = results?;
     println!("{} runs of {} (shard {k}/{n}) written to {}", results.len(), a.case.name(), a.out.display());
     Ok(())
+}
+
+/// JSON lines that arrive out of order (index in the shard) and are written
+/// in order, each contiguous run flushed at once.
+struct OrderedLines {
+    out: std::io::BufWriter<std::fs::File>,
+    next: usize,
+    pending: std::collections::BTreeMap<usize, String>,
+    error: Option<std::io::Error>,
+}
+
+impl OrderedLines {
+    fn push(&mut self, i: usize, line: String) {
+        use std::io::Write;
+        self.pending.insert(i, line);
+        while let Some(line) = self.pending.remove(&self.next) {
+            self.next += 1;
+            if self.error.is_none() {
+                if let Err(e) = writeln!(self.out, "{line}").and_then(|_| self.out.flush()) {
+                    self.error = Some(e);
+                }
+            }
+        }
+    }
 }
 
 fn plot_cmd(a: &PlotArgs) -> Result<()> {
