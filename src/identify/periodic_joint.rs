@@ -180,7 +180,7 @@ impl Local<'_> {
     /// every complex pair.
     pub fn monodromy_start(&self) -> Result<Vec<Mat<f64>>> {
         use faer::prelude::*;
-        let (pi, n, _, _, m) = self.dims();
+        let (pi, n, r, l, m) = self.dims();
         if self.varying.a {
             return Err(Error::Numerical("the monodromy start needs a constant A".into()));
         }
@@ -193,21 +193,20 @@ impl Local<'_> {
         let eig = phis[pi].eigen().map_err(|_| Error::Numerical("eigendecomposition of the monodromy matrix".into()))?;
         let v = eig.U().to_owned();
         let lam: Vec<c64> = (0..n).map(|j| eig.S().column_vector()[j]).collect();
-        let cx = |x: &Mat<f64>| Mat::from_fn(x.nrows(), x.ncols(), |i, j| c64::new(x[(i, j)], 0.0));
         let vinv = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
         if !vinv.norm_max().is_finite() || lam.iter().any(|z| !(z.norm() > 0.0)) {
             return Err(fail());
         }
-        // Per phase: g_k = C'_k Φ_k V (l × n) and h_k = V⁻¹ Φ_{k+1}⁻¹ [B'_k K'_k] (n × (r + l)).
+        // Per phase: g_k = C'_k Φ_k (l × n) and h_k = Φ_{k+1}⁻¹ [B'_k K'_k] (n × (r + l)).
         let mut g = Vec::with_capacity(pi);
         let mut h = Vec::with_capacity(pi);
         for k in 0..pi {
-            g.push(cx(&(&self.c[k] * &phis[k])) * &v);
+            g.push(&self.c[k] * &phis[k]);
             let inv = phis[k + 1].partial_piv_lu().solve(Mat::<f64>::identity(n, n));
             if !inv.norm_max().is_finite() {
                 return Err(fail());
             }
-            h.push((&vinv * cx(&inv)) * cx(&Mat::from_fn(n, self.b[k].ncols() + self.k[k].ncols(), |i, c| if c < self.b[k].ncols() { self.b[k][(i, c)] } else { self.k[k][(i, c - self.b[k].ncols())] })));
+            h.push(inv * Mat::from_fn(n, r + l, |i, c| if c < r { self.b[k][(i, c)] } else { self.k[k][(i, c - r)] }));
         }
         // Projectors onto what each sequence may be: span of µ_k over the
         // phases, or the constants.
@@ -218,54 +217,152 @@ impl Local<'_> {
             let chol = gram.llt(Side::Lower).map_err(|_| Error::Numerical("the scheduling over one period is rank-deficient".into()))?;
             Ok(&reg * chol.solve(reg.transpose()))
         };
-        let (r, l) = (self.b[0].ncols(), self.c[0].nrows());
         let (pc, pb, pk) = (projector(self.varying.c)?, projector(self.varying.b)?, projector(self.varying.k)?);
+        let cx = |x: &Mat<f64>| Mat::from_fn(x.nrows(), x.ncols(), |i, j| c64::new(x[(i, j)], 0.0));
+        let (pc, pb, pk) = (cx(&pc), cx(&pb), cx(&pk));
         // Fraction of a sequence (π × cols, complex) the projector misses.
-        let miss = |p: &Mat<f64>, s: &Mat<c64>| -> f64 {
+        let miss = |p: &Mat<c64>, s: &Mat<c64>| -> f64 {
             let energy = s.squared_norm_l2();
             if !(energy > 0.0) {
                 return 0.0;
             }
-            (s - cx(p) * s).squared_norm_l2() / energy
+            (s - p * s).squared_norm_l2() / energy
         };
-        let root = |j: usize, branch: usize| -> c64 {
-            let z = lam[j];
+        let pow = |a: c64, e: i32| -> c64 {
+            let (mag, arg) = (a.norm().powi(e), a.arg() * e as f64);
+            c64::new(mag * arg.cos(), mag * arg.sin())
+        };
+        // How badly the mode with right eigenvector `ve`, left eigenvector
+        // `ue` and eigenvalue a of A misses the scheduling's span.
+        let score = |ve: &[c64], ue: &[c64], a: c64| -> f64 {
+            let sc = Mat::from_fn(pi, l, |k, o| (0..n).map(|i| ve[i] * g[k][(o, i)]).sum::<c64>() * pow(a, -(k as i32)));
+            let shk = Mat::from_fn(pi, r + l, |k, c| (0..n).map(|i| ue[i] * h[k][(i, c)]).sum::<c64>() * pow(a, k as i32 + 1));
+            miss(&pc, &sc) + miss(&pb, &shk.as_ref().subcols(0, r).to_owned()) + miss(&pk, &shk.as_ref().subcols(r, l).to_owned())
+        };
+        let root = |z: c64, branch: usize| -> c64 {
             let arg = (z.arg() + 2.0 * std::f64::consts::PI * branch as f64) / pi as f64;
             c64::new(arg.cos(), arg.sin()) * z.norm().powf(1.0 / pi as f64)
         };
-        let score = |j: usize, a: c64| -> f64 {
-            let pow = |e: i32| -> c64 { let (mag, arg) = (a.norm().powi(e), a.arg() * e as f64); c64::new(mag * arg.cos(), mag * arg.sin()) };
-            let sc = Mat::from_fn(pi, l, |k, o| g[k][(o, j)] * pow(-(k as i32)));
-            let sb = Mat::from_fn(pi, r, |k, i| h[k][(j, i)] * pow(k as i32 + 1));
-            let sk = Mat::from_fn(pi, l, |k, i| h[k][(j, r + i)] * pow(k as i32 + 1));
-            miss(&pc, &sc) + miss(&pb, &sb) + miss(&pk, &sk)
+        let best_root = |ve: &[c64], ue: &[c64], z: c64| -> (f64, c64) {
+            (0..pi).map(|b| (score(ve, ue, root(z, b)), root(z, b))).min_by(|x, y| x.0.total_cmp(&y.0)).expect("π ≥ 1")
         };
-        let mut a = vec![c64::new(0.0, 0.0); n];
+        let col = |j: usize| -> Vec<c64> { (0..n).map(|i| v[(i, j)]).collect() };
+        let row = |j: usize| -> Vec<c64> { (0..n).map(|i| vinv[(j, i)]).collect() };
+        let real = |z: c64| z.im.abs() <= 1e-10 * z.norm();
+        // The modes of A: (right eigenvector, eigenvalue), conjugates included.
+        let mut modes: Vec<(Vec<c64>, c64)> = Vec::with_capacity(n);
         let mut done = vec![false; n];
         for j in 0..n {
-            if done[j] {
+            if done[j] || real(lam[j]) {
                 continue;
             }
-            let z = lam[j];
-            if z.im.abs() <= 1e-10 * z.norm() {
-                // A real eigenvalue: its real root (for π even and λ < 0
-                // there is none; the magnitude is kept and the refinement
-                // has to do the rest).
-                let mag = z.norm().powf(1.0 / pi as f64);
-                a[j] = c64::new(if z.re < 0.0 && pi % 2 == 1 { -mag } else { mag }, 0.0);
-                done[j] = true;
-                continue;
-            }
-            let best = (0..pi).map(|b| (score(j, root(j, b)), b)).min_by(|x, y| x.0.total_cmp(&y.0)).expect("π ≥ 1").1;
-            a[j] = root(j, best);
+            let (_, a) = best_root(&col(j), &row(j), lam[j]);
             done[j] = true;
+            modes.push((col(j), a));
             // Its conjugate partner takes the conjugate root.
-            if let Some(p) = (0..n).filter(|&p| !done[p]).min_by(|&x, &y| (lam[x] - z.conj()).norm().total_cmp(&(lam[y] - z.conj()).norm())) {
-                a[p] = a[j].conj();
+            if let Some(p) = (0..n).filter(|&p| !done[p]).min_by(|&x, &y| (lam[x] - lam[j].conj()).norm().total_cmp(&(lam[y] - lam[j].conj()).norm())) {
                 done[p] = true;
+                modes.push((col(p), a.conj()));
             }
         }
-        let ac = Mat::from_fn(n, n, |i, j| v[(i, j)] * a[j]) * &vinv;
+        // Real eigenvalues of Φ: each its real root, unless two of them are
+        // a complex pair of A that Φ maps near the real axis (a mode turning
+        // close to a multiple of π per period, as the turbine's blade mode
+        // does: 40.8 rad), which noise splits into two real eigenvalues.
+        // Then A's eigenvector in their plane is e_1 + w e_2 for some complex
+        // w that Φ no longer tells; it is searched for with the root.
+        let reals: Vec<usize> = (0..n).filter(|&j| !done[j]).collect();
+        let real_root = |z: c64| -> Option<c64> {
+            let mag = z.norm().powf(1.0 / pi as f64);
+            match (z.re > 0.0, pi % 2 == 1) {
+                (true, _) => Some(c64::new(mag, 0.0)),
+                (false, true) => Some(c64::new(-mag, 0.0)),
+                (false, false) => None,
+            }
+        };
+        let real_score = |j: usize| real_root(lam[j]).map_or(f64::INFINITY, |a| score(&col(j), &row(j), a));
+        let re_of = |x: Vec<c64>| -> Vec<f64> { x.iter().map(|z| z.re).collect() };
+        let pair_search = |i: usize, j: usize| -> (f64, Vec<c64>, c64) {
+            let (e1, e2, f1, f2) = (re_of(col(i)), re_of(col(j)), re_of(row(i)), re_of(row(j)));
+            let z = (lam[i] + lam[j]) * 0.5;
+            let vecs = |w: c64| -> (Vec<c64>, Vec<c64>) {
+                let ve = (0..n).map(|q| c64::new(e1[q], 0.0) + w * e2[q]).collect();
+                let d = w.conj() - w;
+                let ue = (0..n).map(|q| (w.conj() * f1[q] - c64::new(f2[q], 0.0)) / d).collect();
+                (ve, ue)
+            };
+            let eval = |w: c64| -> (f64, c64) {
+                let (ve, ue) = vecs(w);
+                best_root(&ve, &ue, z)
+            };
+            let mut best = (f64::INFINITY, c64::new(0.0, 1.0), c64::new(0.0, 0.0));
+            for x in [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0] {
+                for y in [0.2, 0.5, 1.0, 2.0, 5.0] {
+                    let w = c64::new(x, y);
+                    let (sc, a) = eval(w);
+                    if sc < best.0 {
+                        best = (sc, w, a);
+                    }
+                }
+            }
+            // Pattern search on w from the best grid point.
+            let mut step = 0.25;
+            while step > 1e-9 {
+                let w0 = best.1;
+                let mut moved = false;
+                for dw in [c64::new(step, 0.0), c64::new(-step, 0.0), c64::new(0.0, step), c64::new(0.0, -step)] {
+                    let w = w0 + dw * w0.im.abs().max(1e-3);
+                    if w.im <= 0.0 {
+                        continue;
+                    }
+                    let (sc, a) = eval(w);
+                    if sc < best.0 {
+                        best = (sc, w, a);
+                        moved = true;
+                    }
+                }
+                if !moved {
+                    step *= 0.5;
+                }
+            }
+            let (ve, _) = vecs(best.1);
+            (2.0 * best.0, ve, best.2)
+        };
+        let mut left = reals.clone();
+        loop {
+            // The pair (same sign) that gains most over two real roots, if
+            // its score is under half theirs.
+            let mut pick: Option<(f64, usize, usize, Vec<c64>, c64)> = None;
+            for (x, &i) in left.iter().enumerate() {
+                for &j in &left[x + 1..] {
+                    if (lam[i].re > 0.0) != (lam[j].re > 0.0) {
+                        continue;
+                    }
+                    let (sc, ve, a) = pair_search(i, j);
+                    let alone = real_score(i) + real_score(j);
+                    if sc < 0.5 * alone && pick.as_ref().is_none_or(|p| alone - sc > p.0) {
+                        pick = Some((alone - sc, i, j, ve, a));
+                    }
+                }
+            }
+            let Some((_, i, j, ve, a)) = pick else { break };
+            left.retain(|&q| q != i && q != j);
+            let conj: Vec<c64> = ve.iter().map(|z| z.conj()).collect();
+            modes.push((ve, a));
+            modes.push((conj, a.conj()));
+        }
+        for j in left {
+            // Without a real root (π even, λ < 0) the magnitude is kept and
+            // the refinement has to do the rest.
+            let a = real_root(lam[j]).unwrap_or(c64::new(lam[j].norm().powf(1.0 / pi as f64), 0.0));
+            modes.push((re_of(col(j)).into_iter().map(|x| c64::new(x, 0.0)).collect(), a));
+        }
+        let vm = Mat::from_fn(n, n, |i, j| modes[j].0[i]);
+        let vm_inv = vm.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+        if !vm_inv.norm_max().is_finite() {
+            return Err(fail());
+        }
+        let ac = Mat::from_fn(n, n, |i, j| vm[(i, j)] * modes[j].1) * &vm_inv;
         let a_real = Mat::from_fn(n, n, |i, j| ac[(i, j)].re);
         let a_inv = a_real.partial_piv_lu().solve(Mat::<f64>::identity(n, n));
         if !a_inv.norm_max().is_finite() {
@@ -468,14 +565,12 @@ mod tests {
     use super::*;
     use faer::c64;
 
-    /// Local models of an exact constant-A LPV model seen through known
-    /// per-phase bases: the monodromy start must recover the common basis
-    /// (misfit at f64 rounding) and A's eigenvalues. The §3.9 turbine's A,
-    /// B(µ) and C(µ) with π = 35 are used because its modes turn up to 41 rad
-    /// per period, so a wrong choice of root (e.g. the principal one) leaves
-    /// an O(1) misfit instead.
-    #[test]
-    fn monodromy_start_recovers_a_constant_a_basis() {
+    /// Local models of an exact constant-A LPV model (the §3.9 turbine's B(µ)
+    /// and C(µ), π = 35, a pseudo-random K(µ)) seen through pseudo-random
+    /// per-phase bases; checks that the monodromy start recovers the common
+    /// basis (misfit at rounding level) and A's eigenvalues, and that the
+    /// principal roots would not have.
+    fn check_monodromy_start(a0: &Mat<f64>, tol: f64) {
         let wt = crate::cases::WindTurbine::builtin();
         let sys = &wt.system;
         let (pi, n) = (35usize, 7usize);
@@ -499,7 +594,6 @@ mod tests {
             m.partial_piv_lu().solve(Mat::<f64>::identity(n, n))
         };
         let at = |parts: &[Mat<f64>], mu: &[f64]| combine(parts, mu, parts.len() > 1);
-        let a0 = &sys.a()[0];
         let a: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * a0 * inv(&t[k])).collect();
         let b: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(sys.b(), &sched[k])).collect();
         let kk: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(&kpart, &sched[k])).collect();
@@ -509,17 +603,14 @@ mod tests {
         let x = local.lpv_for(&start).expect("LPV fit");
         let size: f64 = a.iter().chain(&b).chain(&kk).chain(&c).map(|m| m.squared_norm_l2()).sum();
         let rel = (local.cost(&start, &x) / size).sqrt();
-        // 35 products and inverses of 7×7 matrices with condition numbers of
-        // a few tens: rounding grows to ~1e-12 relative, far below the O(1)
-        // misfit of a wrong root.
-        assert!(rel < 1e-8, "relative misfit {rel:e}");
+        assert!(rel < tol, "relative misfit {rel:e}");
         let mut got = crate::linalg::eigenvalues(x.a[0].as_ref()).unwrap();
         let mut want = crate::linalg::eigenvalues(a0.as_ref()).unwrap();
         for v in [&mut got, &mut want] {
             v.sort_by(|p, q| p.re.total_cmp(&q.re).then(p.im.total_cmp(&q.im)));
         }
         for (g, w) in got.iter().zip(&want) {
-            assert!((g - w).norm() < 1e-8, "eigenvalue {g} against {w}");
+            assert!((g - w).norm() < tol, "eigenvalue {g} against {w}");
         }
         // The principal roots are wrong here: the test could not pass with them.
         let mut phi = Mat::<f64>::identity(n, n);
@@ -529,5 +620,51 @@ mod tests {
         let principal: Vec<c64> = crate::linalg::eigenvalues(phi.as_ref()).unwrap().iter().map(|z| z.powf(1.0 / pi as f64)).collect();
         let off = want.iter().map(|w| principal.iter().map(|p| (p - w).norm()).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
         assert!(off > 0.1, "principal roots would already be right ({off})");
+    }
+
+    /// The turbine's own A: its modes turn up to 41 rad per period. 35
+    /// products and inverses of 7×7 matrices with condition numbers of a
+    /// few tens: rounding grows to ~1e-12 relative, far below the O(1)
+    /// misfit of a wrong root.
+    #[test]
+    fn monodromy_start_recovers_a_constant_a_basis() {
+        let wt = crate::cases::WindTurbine::builtin();
+        check_monodromy_start(&wt.system.a()[0], 1e-8);
+    }
+
+    /// The blade mode turned to exactly 13π per period (from 40.80 to 40.84
+    /// rad): Φ then has a double real eigenvalue, Φ's eigenvectors no longer
+    /// tell A's in that plane, and the start has to find them (with the root)
+    /// from B, K and C. The search stops at steps of 1e-9 relative in w,
+    /// hence the looser tolerance.
+    #[test]
+    fn monodromy_start_resolves_a_pair_that_the_period_maps_to_the_real_axis() {
+        use faer::prelude::*;
+        let wt = crate::cases::WindTurbine::builtin();
+        let a0 = &wt.system.a()[0];
+        let n = a0.nrows();
+        let eig = a0.eigen().unwrap();
+        let (v, s) = (eig.U().to_owned(), eig.S().column_vector().to_owned());
+        let turn = 13.0 * std::f64::consts::PI / 35.0;
+        let lam: Vec<c64> = (0..n)
+            .map(|j| {
+                let z = s[j];
+                if z.im.abs() > 0.5 {
+                    c64::new(turn.cos(), turn.sin().copysign(z.im)) * z.norm()
+                } else {
+                    z
+                }
+            })
+            .collect();
+        let vinv = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+        let ac = Mat::from_fn(n, n, |i, j| v[(i, j)] * lam[j]) * &vinv;
+        let a = Mat::from_fn(n, n, |i, j| ac[(i, j)].re);
+        let mut a35 = Mat::<f64>::identity(n, n);
+        for _ in 0..35 {
+            a35 = &a * &a35;
+        }
+        let doubled = crate::linalg::eigenvalues(a35.as_ref()).unwrap().iter().filter(|z| z.re < 0.0 && z.im.abs() < 1e-6).count();
+        assert_eq!(doubled, 2, "the blade mode maps to one negative real eigenvalue of Φ");
+        check_monodromy_start(&a, 1e-6);
     }
 }
