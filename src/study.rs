@@ -288,14 +288,35 @@ pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: O
 /// progress bar, or to write each result as it comes so that a long study
 /// stopped halfway keeps what it finished.
 pub fn run_study_with_progress(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options, done: &(dyn Fn(usize, &RunResult) + Sync)) -> Result<Vec<RunResult>> {
-    ids.par_iter()
-        .enumerate()
-        .map(|(i, &id)| {
-            let r = run_one(case, master, id, samples, snr_db, opts)?;
-            done(i, &r);
-            Ok(r)
-        })
-        .collect()
+    use rayon::iter::ParallelBridge;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Mutex;
+    // Runs are handed to the threads in id order as each becomes free
+    // (`par_bridge`), not as contiguous halves: results then finish roughly
+    // in order, so a caller that writes them in order can write as it goes.
+    // After a failed run no further run starts; every run started before it
+    // has a lower index, so the first error in index order is that one.
+    let failed = AtomicBool::new(false);
+    let slots: Vec<Mutex<Option<Result<RunResult>>>> = ids.iter().map(|_| Mutex::new(None)).collect();
+    ids.iter().enumerate().par_bridge().for_each(|(i, &id)| {
+        if failed.load(Ordering::SeqCst) {
+            return;
+        }
+        let r = run_one(case, master, id, samples, snr_db, opts);
+        match &r {
+            Ok(run) => done(i, run),
+            Err(_) => failed.store(true, Ordering::SeqCst),
+        }
+        *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
+    });
+    let mut out = Vec::with_capacity(ids.len());
+    for slot in slots {
+        match slot.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            Some(r) => out.push(r?),
+            None => return Err(Error::Numerical("a study run was skipped after an earlier failure".into())),
+        }
+    }
+    Ok(out)
 }
 
 /// Per-output statistics of the VAF over runs.
