@@ -74,11 +74,10 @@ fn closed_loop_validation_reproduces_the_recorded_run() {
 /// One run of the case with its defaults — the thesis's periodic LPV-PBSID
 /// (p = 10, f = 16, π = 35, Π = 1000 periods, N = 35 000 closed-loop samples
 /// with wind), A held constant, K varying with the azimuth, channels scaled —
-/// validated in closed loop on the wind-free validation run. Not every
-/// realisation identifies this well: over the README's 100-run study about
-/// half the runs end in another basin of the common-basis refinement
-/// (refined misfit 0.02–0.06 against the 0.014–0.016 of the good runs).
-/// Seed 1 is a good run, and this test keeps it one.
+/// validated in closed loop on the wind-free validation run. Over the
+/// README's 100-run study every run reaches the refined misfit's noise
+/// floor (0.0134–0.0156) and every moment is ≥ 99.86 %; ẋ_sw spreads most
+/// (82.2–99.5 %), so seed 1's bounds below would not hold for every seed.
 ///
 /// Measured (seed 1): VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3] = 96.4, 99.5,
 /// 98.2, 99.94, 99.92, 99.90 %; every true pole matched within 1.3e-3
