@@ -294,8 +294,8 @@ pub fn run_study_with_progress(case: Case, master: u64, ids: &[u64], samples: us
     // Runs are handed to the threads in id order as each becomes free
     // (`par_bridge`), not as contiguous halves: results then finish roughly
     // in order, so a caller that writes them in order can write as it goes.
-    // After a failed run no further run starts; every run started before it
-    // has a lower index, so the first error in index order is that one.
+    // After a failed run no further run starts; the runs it skips were
+    // handed out after it, so in index order an error comes before them.
     let failed = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Result<RunResult>>>> = ids.iter().map(|_| Mutex::new(None)).collect();
     ids.iter().enumerate().par_bridge().for_each(|(i, &id)| {

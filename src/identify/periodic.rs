@@ -643,6 +643,9 @@ impl PeriodicParts {
         let misfit_cca = cost(phi.as_ref())?;
         let mut t = orthonormal(phi.as_ref());
         let mut misfit_refined = misfit_cca;
+        let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
+        // Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
+        let stack = |t: &[Mat<f64>]| Mat::from_fn(n * pi, n, |i, j| t[i / n][(i % n, j)]);
         if refine == Refine::Lm {
             // Several starts, as the misfit has local minima: the CCA basis,
             // and fixed combinations of the 2n leading canonical directions
@@ -657,9 +660,8 @@ impl PeriodicParts {
             }
             starts.extend(canonical_mixes(&all, n, 4));
             if !self.varying.a {
-                let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
                 if let Ok(s) = local.monodromy_start() {
-                    starts.push(Mat::from_fn(n * pi, n, |i, j| s[i / n][(i % n, j)]));
+                    starts.push(stack(&s));
                 }
             }
             for start in starts {
@@ -675,7 +677,6 @@ impl PeriodicParts {
             // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
             // from the start that takes C and K as nearly constant and, for a
             // constant A, from the monodromy matrix's π-th root.
-            let local = super::periodic_joint::Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
             let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
             let mut starts = vec![split(&phi)];
             if let Ok(s) = local.output_start() {
@@ -697,7 +698,7 @@ impl PeriodicParts {
             }
             for start in starts {
                 let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
-                let stacked = Mat::from_fn(n * pi, n, |i, j| refined[i / n][(i % n, j)]);
+                let stacked = stack(&refined);
                 let c = cost(stacked.as_ref())?;
                 if c < misfit_refined {
                     t = orthonormal(stacked.as_ref());
