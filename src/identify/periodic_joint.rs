@@ -328,24 +328,28 @@ impl Local<'_> {
             let (ve, _) = vecs(best.1);
             (2.0 * best.0, ve, best.2)
         };
-        let mut left = reals.clone();
-        loop {
-            // The pair (same sign) that gains most over two real roots, if
-            // its score is under half theirs.
-            let mut pick: Option<(f64, usize, usize, Vec<c64>, c64)> = None;
-            for (x, &i) in left.iter().enumerate() {
-                for &j in &left[x + 1..] {
-                    if (lam[i].re > 0.0) != (lam[j].re > 0.0) {
-                        continue;
-                    }
-                    let (sc, ve, a) = pair_search(i, j);
-                    let alone = real_score(i) + real_score(j);
-                    if sc < 0.5 * alone && pick.as_ref().is_none_or(|p| alone - sc > p.0) {
-                        pick = Some((alone - sc, i, j, ve, a));
-                    }
+        // Every same-sign pair whose score is under half that of two real
+        // roots, taken greedily by gain (a pair's score does not depend on
+        // the others, so each is searched once).
+        let mut pairs: Vec<(f64, usize, usize, Vec<c64>, c64)> = Vec::new();
+        for (x, &i) in reals.iter().enumerate() {
+            for &j in &reals[x + 1..] {
+                if (lam[i].re > 0.0) != (lam[j].re > 0.0) {
+                    continue;
+                }
+                let (sc, ve, a) = pair_search(i, j);
+                let alone = real_score(i) + real_score(j);
+                if sc < 0.5 * alone {
+                    pairs.push((alone - sc, i, j, ve, a));
                 }
             }
-            let Some((_, i, j, ve, a)) = pick else { break };
+        }
+        pairs.sort_by(|p, q| q.0.total_cmp(&p.0));
+        let mut left = reals;
+        for (_, i, j, ve, a) in pairs {
+            if !(left.contains(&i) && left.contains(&j)) {
+                continue;
+            }
             left.retain(|&q| q != i && q != j);
             let conj: Vec<c64> = ve.iter().map(|z| z.conj()).collect();
             modes.push((ve, a));
