@@ -2,23 +2,27 @@
 //! rounding level, solves in O(Ñ·M²)) against the dense f64 route.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{project, LowRank, Method, Options};
+use lpvsid::identify::{project, Form, LowRank, Method, Options};
 use lpvsid::solve::Regularisation;
 
 /// Verdult's kernel at p = 3 has rank ≤ q = 422 (we find ≈ 240) for Ñ = 1595:
 /// the factor reproduces G to rounding, so every regularisation gives the
 /// dense route's Γ·K·Z0 to the conditioning of the solve (bound 1e-6;
 /// Tikhonov/TSVD, measured ~1e-10) and the same λ (GCV: the same function
-/// on the same spectrum, 1e-5 for the flat minimum).
+/// on the same spectrum, 1e-5 for the flat minimum). Γ·K·Z0 comes from the
+/// pivot rows in O(Ñ·M) (β = α L L11⁻¹), not from the Ñ×Ñ products: the
+/// same bound holds, since the pivot columns span the regressor's columns
+/// to the factor's rounding level.
 #[test]
 fn low_rank_route_matches_dense() {
     let exp = Verdult::builtin().generate(1600, Some(40.0), 6).unwrap();
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
         for reg in [Regularisation::None, Regularisation::Tikhonov(1.0), Regularisation::TikhonovGcv, Regularisation::Tsvd(100)] {
-            let base = Options { regularisation: reg, ..Options::new(method, 3, 3) };
+            let base = Options { regularisation: reg, form: Form::Kernel, ..Options::new(method, 3, 3) };
             let dense = project(&exp.train, &Options { low_rank: LowRank::Off, ..base.clone() }).unwrap();
-            let low = project(&exp.train, &Options { low_rank: LowRank::Auto, ..base.clone() }).unwrap();
-            let m = low.reports()[0].low_rank.expect("auto takes the low-rank route for this kernel");
+            let low = project(&exp.train, &Options { low_rank: LowRank::Always, ..base.clone() }).unwrap();
+            let m = low.reports()[0].low_rank.expect("the low-rank route reports its rank");
+            assert_eq!(low.route(), Some("low-rank kernel"));
             assert!(dense.reports()[0].low_rank.is_none());
             let d = (dense.gamma_k_z0() - low.gamma_k_z0()).norm_l2() / dense.gamma_k_z0().norm_l2();
             eprintln!("{method} {reg}: rank {m}, relative difference {d:e}");

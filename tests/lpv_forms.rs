@@ -42,6 +42,7 @@ fn kernel_equals_primal_for_every_structure_and_method() {
                     let mut o = Options::new(method, p, f);
                     o.structure = Some(structure);
                     o.feedthrough = feedthrough;
+                    o.form = Form::Kernel;
                     let kernel = project(&data, &o).unwrap();
                     o.form = Form::Primal;
                     let primal = project(&data, &o).unwrap();
@@ -65,6 +66,7 @@ fn bilinear_kernel_equals_primal() {
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
         let mut o = Options::new(method, 2, 2);
         o.bilinear = true;
+        o.form = Form::Kernel;
         let kernel = project(&data, &o).unwrap();
         o.form = Form::Primal;
         let primal = project(&data, &o).unwrap();

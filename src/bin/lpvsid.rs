@@ -5,7 +5,7 @@ use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
 use lpvsid::identify::{self, Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
-use lpvsid::gpu::{select_backend, BackendChoice};
+use lpvsid::gpu::{select_backend, select_backend_for, BackendChoice};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
 use lpvsid::score::{eigenvalue_errors, vaf};
@@ -276,7 +276,8 @@ struct IdentifyArgs {
     method: Method,
     #[command(flatten)]
     periodic: PeriodicArgs,
-    /// LPV methods: kernel (default) or primal.
+    /// LPV methods: auto (default: the route planner takes the fastest exact
+    /// route that fits --memory-limit-gib), kernel or primal.
     #[arg(long, value_parser = parse_form)]
     form: Option<Form>,
     /// LPV methods: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
@@ -298,10 +299,10 @@ struct IdentifyArgs {
     /// Kernel form: keep kernel rows until the residual falls below EPS of the largest diagonal.
     #[arg(long)]
     select_tol: Option<f64>,
-    /// Kernel form: low-rank factorisation G ≈ L Lᵀ: auto (default), off or always.
+    /// Kernel routes: low-rank factorisation G ≈ L Lᵀ: auto (default: when the planner estimates it faster), off or always.
     #[arg(long, value_parser = parse_low_rank)]
     low_rank: Option<LowRank>,
-    /// Kernel backend of the kernel form, and for Θ of the periodic methods: auto (default), cpu or gpu.
+    /// Backend of the kernel and primal Gram matrices (LPV methods) and of Θ (periodic methods): auto (default: a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
     #[arg(long, value_parser = parse_backend)]
     backend: Option<BackendChoice>,
     /// Refuse problems estimated to need more memory than this many GiB.
@@ -624,7 +625,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         order: a.order.map_or(Order::LargestGap, Order::Fixed),
         feedthrough: !a.no_feedthrough,
         structure,
-        form: a.form.unwrap_or(Form::Kernel),
+        form: a.form.unwrap_or(Form::Auto),
         regularisation: a.regularisation,
         bilinear: a.bilinear,
         scale: a.scale,
@@ -638,31 +639,45 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         ..Options::new(a.method, a.past, a.future)
     };
     a.periodic.apply(&mut opts)?;
-    let plan = identify::memory_plan(&data, &opts)?;
-    println!("memory plan: {}, about {:.1} MiB at the peak", plan.path, plan.bytes as f64 / 1048576.0);
-    let kernel_form = a.method.is_lpv() && opts.form == Form::Kernel;
+    let plan = identify::plan(&data, &opts)?;
+    println!("{}", plan.summary());
+    let route = plan.chosen.route;
+    let kernel_form = a.method.is_lpv() && route != identify::Route::Primal;
     if kernel_form && !opts.scale && data.scheduling() > 0 {
         let big = data.mu().norm_max();
         if big > 10.0 {
             eprintln!("note: the scheduling reaches {big:.3e}; the kernel's Gram products square its scale window by window and can lose the fit: consider --scale");
         }
     }
-    if !kernel_form && !a.method.is_periodic() && a.backend.is_some() {
-        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the methods that build kernel matrices: the kernel form of the LPV methods and Θ of the periodic ones".into() });
+    if !a.method.is_lpv() && !a.method.is_periodic() && a.backend.is_some() {
+        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones".into() });
     }
-    let id = if kernel_form || a.method.is_periodic() {
+    let choice = a.backend.unwrap_or(BackendChoice::Auto);
+    let chosen = if a.method.is_periodic() {
         // The periodic methods' Θ is (l f π)² entries, not Ñ²: size it so.
-        let size = if kernel_form { (data.samples() + 1).saturating_sub(a.past + a.future) } else { opts.period.unwrap_or(0) };
-        let chosen = select_backend(a.backend.unwrap_or(BackendChoice::Auto), size)?;
-        println!("backend: {}", chosen.reason);
-        identify::identify_with(&data, &opts, chosen.backend.as_ref())?
+        Some(select_backend(choice, opts.period.unwrap_or(0))?)
+    } else if a.method.is_lpv() {
+        Some(select_backend_for(choice, plan.chosen.seconds)?)
     } else {
-        identify::identify(&data, &opts)?
+        None
     };
+    let stage_bar = Stage::new();
+    let id = match &chosen {
+        Some(chosen) => {
+            // The adapter only when it is used (or the user asked).
+            if a.backend.is_some() || chosen.backend.name().starts_with("gpu") {
+                println!("backend: {}", chosen.reason);
+            }
+            identify::identify_planned(&data, &opts, chosen.backend.as_ref(), &plan, &|s: &str| stage_bar.set(s))
+        }
+        None => identify::identify_planned(&data, &opts, &lpvsid::kernel::CpuBackend, &plan, &|s: &str| stage_bar.set(s)),
+    };
+    stage_bar.finish();
+    let id = id?;
     println!("singular values: {}", fmt_list(id.projection.singular_values()));
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
     if a.method.is_lpv() {
-        println!("structure: {}, form: {}", opts.resolved_structure(), opts.form);
+        println!("structure: {}, route: {}", opts.resolved_structure(), route.name());
     }
     if let Some(report) = &id.periodic {
         let note = if opts.structure.is_none() { " (model 3.1)" } else { "" };
@@ -926,5 +941,37 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Err(_) => ExitCode::from(2),
+    }
+}
+
+/// The stage of a long identification on a spinner, on a terminal only:
+/// nothing is printed when stderr is not a terminal.
+struct Stage {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Stage {
+    fn new() -> Self {
+        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            return Stage { bar: None };
+        }
+        let bar = indicatif::ProgressBar::new_spinner();
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg} ({elapsed})") {
+            bar.set_style(style);
+        }
+        bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        Stage { bar: Some(bar) }
+    }
+
+    fn set(&self, stage: &str) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(stage.to_string());
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
     }
 }

@@ -577,6 +577,70 @@ pub struct SelectedBackend {
     pub reason: String,
 }
 
+/// Runs `f` with the process's standard error sent to /dev/null: Vulkan
+/// loaders and drivers print to it while they are probed (Mesa's
+/// "XDG_RUNTIME_DIR is invalid or not set"), which a user reads as a
+/// failure of a run that then goes on without a device.
+#[cfg(unix)]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> T {
+    use std::io::Write;
+    let _ = std::io::stderr().flush();
+    // SAFETY: plain file-descriptor calls; fd 2 is restored before returning.
+    let saved = unsafe { libc::dup(2) };
+    let null = std::fs::OpenOptions::new().write(true).open("/dev/null");
+    let redirected = match (&null, saved >= 0) {
+        (Ok(file), true) => unsafe { libc::dup2(std::os::unix::io::AsRawFd::as_raw_fd(file), 2) >= 0 },
+        _ => false,
+    };
+    let out = f();
+    if redirected {
+        let _ = std::io::stderr().flush();
+        unsafe {
+            libc::dup2(saved, 2);
+        }
+    }
+    if saved >= 0 {
+        unsafe {
+            libc::close(saved);
+        }
+    }
+    out
+}
+
+#[cfg(not(unix))]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> T {
+    f()
+}
+
+/// Estimated CPU seconds of an identification below which `auto` does not
+/// even probe for a device: opening one, compiling the pipelines and moving
+/// the data cost about that much.
+pub const AUTO_GPU_MIN_SECONDS: f64 = 2.0;
+
+/// Picks the backend for work the planner estimates at `estimated_seconds`
+/// on the CPU ([`crate::identify::plan`]). `auto` probes Vulkan, without
+/// printing anything, only for large work, and takes a device only when it
+/// is a hardware one with f64 shaders.
+pub fn select_backend_for(choice: BackendChoice, estimated_seconds: f64) -> Result<SelectedBackend> {
+    if choice != BackendChoice::Auto {
+        return select_backend(choice, 0);
+    }
+    let cpu = |why: String| SelectedBackend { backend: Box::new(crate::kernel::CpuBackend), reason: format!("cpu-f64 ({why})") };
+    if !(estimated_seconds >= AUTO_GPU_MIN_SECONDS) {
+        return Ok(cpu(format!("auto: about {estimated_seconds:.2} s of work, too little to pay for a device")));
+    }
+    match quiet_stderr(GpuContext::new) {
+        Ok(ctx) if ctx.is_software() => Ok(cpu(format!("auto: the only adapter, '{}', is a software one", ctx.adapter_name()))),
+        Ok(ctx) if !ctx.supports_f64() => Ok(cpu(format!("auto: the adapter '{}' has no f64 shaders", ctx.adapter_name()))),
+        Ok(ctx) => {
+            let gpu = GpuBackend::new(Arc::new(ctx), None)?;
+            let reason = format!("{} (auto: about {estimated_seconds:.1} s of work on the CPU)", gpu.name());
+            Ok(SelectedBackend { backend: Box::new(gpu), reason })
+        }
+        Err(e) => Ok(cpu(format!("auto: {e}"))),
+    }
+}
+
 /// Picks the kernel backend for a kernel of `kernel_size` columns.
 pub fn select_backend(choice: BackendChoice, kernel_size: usize) -> Result<SelectedBackend> {
     let cpu = |why: String| SelectedBackend { backend: Box::new(crate::kernel::CpuBackend), reason: format!("cpu-f64 ({why})") };
@@ -591,7 +655,7 @@ pub fn select_backend(choice: BackendChoice, kernel_size: usize) -> Result<Selec
             if kernel_size < AUTO_GPU_MIN_SIZE {
                 return Ok(cpu(format!("auto: Ñ = {kernel_size} < {AUTO_GPU_MIN_SIZE}, too small to pay for a device")));
             }
-            match GpuContext::new() {
+            match quiet_stderr(GpuContext::new) {
                 Ok(ctx) if ctx.is_software() => Ok(cpu(format!("auto: the only adapter, '{}', is a software one", ctx.adapter_name()))),
                 Ok(ctx) => {
                     let gpu = GpuBackend::new(Arc::new(ctx), None)?;

@@ -5,18 +5,19 @@
 //! Both forms produce the same Γ·K·Z0 (f·l × Ñ); the primal form is the
 //! independent oracle of the kernel algebra on small problems.
 
+use super::plan::Route;
 use super::select::select_rows;
-use super::{Form, LowRank, Options, Projection, Selection, LOW_RANK_MIN_SIZE};
+use super::{Options, Projection, Selection, Stage};
 use crate::data::Dataset;
-use crate::error::{human_bytes, Error, Result};
-use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
+use crate::error::{Error, Result};
+use crate::kernel::{block_columns, primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
 use crate::model::Dependence;
-use crate::solve::{solve_dual, solve_dual_low_rank, solve_primal, Solution, SolveReport};
+use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
 
 /// The kernel-side description of the structure (eq. C.1–C.4).
 #[derive(Clone, Copy, Debug)]
-struct Parts {
+pub(super) struct Parts {
     /// The u part drops the factor at its own time: B̃ = B − K D constant.
     const_u: bool,
     /// The y part drops it: K constant.
@@ -27,7 +28,7 @@ struct Parts {
 }
 
 impl Parts {
-    fn new(opts: &Options) -> Self {
+    pub(super) fn new(opts: &Options) -> Self {
         let s = opts.resolved_structure();
         let k_const = s.k == Dependence::Constant;
         // In predictor form the u-part matrix is B̃ = B − K D: constant only
@@ -59,7 +60,32 @@ impl Parts {
     }
 }
 
-pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
+impl Parts {
+    /// The primal regressor of window w (with the output equation's factor
+    /// and the feed-through rows, and the targets y_{k+w}: a regression), or
+    /// the state regressor of window p (without them).
+    pub(super) fn primal(&self, w: usize, regression: bool) -> PrimalSpec {
+        PrimalSpec {
+            window: w,
+            const_u: self.const_u,
+            const_y: self.const_y,
+            c_factor: regression && self.c_factor,
+            feedthrough: if regression { self.feedthrough } else { FeedThrough::None },
+            targets: regression,
+        }
+    }
+}
+
+/// The windows of the regressions: p (PBSIDopt) or p, …, p + f − 1 (PBSID).
+pub(super) fn windows(opts: &Options) -> std::ops::Range<usize> {
+    if opts.method.is_opt() {
+        opts.past..opts.past + 1
+    } else {
+        opts.past..opts.past + opts.future
+    }
+}
+
+pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     if data.scheduling() > 0 {
         data.check_affine()?;
@@ -69,21 +95,17 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     let parts = Parts::new(opts);
     let kd = KernelData::new(data);
     let target = |i: usize| data.y().subcols(p + i, nt);
-    let (gkz, reports) = match opts.form {
-        Form::Kernel if opts.selection != Selection::All => selected_form(&kd, &parts, opts, nt, backend, target)?,
-        Form::Kernel => {
-            if opts.low_rank == LowRank::Off {
-                check_dense_memory(opts, nt)?;
-            }
-            kernel_form(&kd, &parts, opts, nt, backend, target)?
-        }
-        Form::Primal => primal_form(&kd, &parts, opts, nt, target)?,
+    let (gkz, reports) = match route {
+        Route::SelectedRows => selected_form(&kd, &parts, opts, nt, backend, target)?,
+        Route::DenseKernel | Route::LowRankKernel => kernel_form(&kd, &parts, opts, nt, backend, target, route == Route::LowRankKernel, stage)?,
+        Route::Primal => primal_form(&kd, &parts, opts, nt, backend, stage)?,
+        other => return Err(Error::Numerical(format!("the LPV methods have no {} route", other.name()))),
     };
+    stage("SVD of Γ·K·Z0");
     let projection = Projection::new(gkz, p, f, l, reports)?;
-    Ok(if opts.form == Form::Kernel { projection.with_backend(backend.name()) } else { projection })
+    Ok(projection.with_backend(backend.name()).with_route(route.name()))
 }
 
-/// Refuses the dense kernel route when its matrices would not fit.
 /// Dense Ñ×Ñ matrices alive at the peak of the dense route: the kernel and
 /// the tridiagonalisation's copy (Tikhonov + GCV), the Cholesky copy (fixed
 /// λ), or the kernel, its eigenvectors, their reordered copy and the
@@ -105,20 +127,23 @@ pub(super) fn selected_bytes(nt: usize, rows: usize) -> u64 {
     8 * SELECTED_COPIES * nt as u64 * rows as u64
 }
 
-fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
-    let copies = dense_copies(opts);
-    let bytes = dense_bytes(opts, nt);
-    if bytes > opts.memory_limit {
-        return Err(Error::TooBig {
-            what: format!("the kernel form with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
-            bytes,
-            limit: opts.memory_limit,
-            hint: "use fewer samples, row selection (--select / --select-tol), or raise the memory limit".into(),
-        });
-    }
-    Ok(())
+/// Ñ × M matrices alive at the low-rank route's peak: the Cholesky columns
+/// and the factor built from them, then the factor and M kernel rows of a
+/// product.
+pub(super) const LOW_RANK_COPIES: u64 = 2;
+
+/// Bytes of the low-rank route's peak with a factor of rank `rank`.
+pub(super) fn low_rank_bytes(nt: usize, rank: usize) -> u64 {
+    8 * LOW_RANK_COPIES * nt as u64 * rank as u64
 }
 
+/// The largest rank the low-rank route may reach: the kernel G = ΦᵀΦ has
+/// rank at most q (the primal regressor's rows) and Ñ.
+pub(super) fn low_rank_cap(kd_rows: Option<usize>, nt: usize) -> usize {
+    kd_rows.map_or(nt, |q| q.min(nt))
+}
+
+#[allow(clippy::too_many_arguments)]
 fn kernel_form<'a>(
     kd: &KernelData,
     parts: &Parts,
@@ -126,51 +151,111 @@ fn kernel_form<'a>(
     nt: usize,
     backend: &dyn KernelBackend,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
+    low_rank: bool,
+    stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
     let (p, f) = (opts.past, opts.future);
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
-    // One regression's dual solve: through a low-rank factor when it pays,
-    // else the dense kernel.
-    let dual = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<Solution> {
-        let cap = match opts.low_rank {
-            LowRank::Off => 0,
-            LowRank::Auto if nt < LOW_RANK_MIN_SIZE => 0,
-            LowRank::Auto => nt / 4,
-            LowRank::Always => nt,
-        }
-        .min((opts.memory_limit / (8 * 3 * nt as u64)) as usize);
-        if cap > 0 {
-            let sel = select_rows(kd, spec, backend, Selection::Tolerance(LOW_RANK_TOL), cap)?;
+    // One regression's dual solve. Low rank: G ≈ L Lᵀ by pivoted Cholesky
+    // up to the rank bound q (the plan's estimate), and the coefficients
+    // in the pivot basis, β = α L L11⁻¹ (L11 = L[pivots, :]), so that
+    // α·K = β·K[pivots, :] for every kernel K = Φᵀ S Ψ that is linear in the
+    // regression's features (see [`pivot_coefficients`]).
+    let dual = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Solution, Option<(Vec<usize>, Mat<f64>)>)> {
+        if low_rank {
+            let q = primal_rows(kd.r, kd.l, kd.m, &parts.primal(spec.window, true));
+            let cap = low_rank_cap(q, nt);
+            stage(&format!("low-rank kernel factor (rank ≤ {cap})"));
+            let sel = select_rows(kd, spec, backend, Selection::Tolerance(LOW_RANK_TOL), cap, false)?;
             if !sel.capped {
-                return solve_dual_low_rank(sel.factor.as_ref(), y, &opts.regularisation);
+                stage("low-rank solve");
+                let sol = solve_dual_low_rank(sel.factor.as_ref(), y, &opts.regularisation)?;
+                let beta = pivot_coefficients(sol.coefficients.as_ref(), &sel)?;
+                return Ok((sol, Some((sel.pivots, beta))));
             }
+            // Not exhausted at the rank bound (rounding): the dense kernel, if it fits.
+            check_dense_memory(opts, nt)?;
         }
-        check_dense_memory(opts, nt)?;
+        stage("dense kernel");
         let g = backend.full(kd, spec)?;
-        solve_dual(g.as_ref(), y, &opts.regularisation)
+        stage("dense solve");
+        Ok((solve_dual(g.as_ref(), y, &opts.regularisation)?, None))
+    };
+    // α·K for the kernel `spec`: O(Ñ·M) through the pivots, else on the fly (O(Ñ²)).
+    let product = |spec: &KernelSpec, alpha: faer::MatRef<'_, f64>, pivots: &Option<(Vec<usize>, Mat<f64>)>| -> Result<Mat<f64>> {
+        match pivots {
+            Some((rows, beta)) => Ok(beta * backend.gram_rows(kd, spec, rows, 0..nt)?),
+            None => backend.apply(kd, spec, alpha),
+        }
     };
     if opts.method.is_opt() {
         // Theorem 4.1: α0 from the window-p regression, then block row i is
         // α0 · Σ_j H_{i,j}, evaluated on the fly (no Ñ×Ñ H stored).
-        let sol = dual(&parts.regression(p, nt), target(0))?;
+        let (sol, pivots) = dual(&parts.regression(p, nt), target(0))?;
+        stage("Γ·K·Z0");
         for i in 0..f {
-            let block = backend.apply(kd, &parts.shifted(p, i, nt), sol.coefficients.as_ref())?;
+            let block = product(&parts.shifted(p, i, nt), sol.coefficients.as_ref(), &pivots)?;
             gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
         }
         reports.push(sol.report);
     } else {
         // Theorem 4.2: α_i from the window-(p+i) regressions, Γ·K·Z0 = [α_i] · Z0ᵀZ0.
+        // Z0 selects rows of each regression's features (µ^(1) = 1), so the
+        // pivot route applies to Z0ᵀZ0 row block by row block.
         let mut alphas = Mat::zeros(f * l, nt);
+        let mut all_pivots = true;
+        let mut blocks = Vec::new();
         for i in 0..f {
-            let sol = dual(&parts.regression(p + i, nt), target(i))?;
+            let (sol, pivots) = dual(&parts.regression(p + i, nt), target(i))?;
             alphas.as_mut().subrows_mut(i * l, l).copy_from(&sol.coefficients);
+            all_pivots &= pivots.is_some();
+            blocks.push(pivots);
             reports.push(sol.report);
         }
-        gkz = backend.apply(kd, &parts.state(p, nt), alphas.as_ref())?;
+        stage("Γ·K·Z0");
+        if all_pivots {
+            for (i, pivots) in blocks.iter().enumerate() {
+                let block = product(&parts.state(p, nt), alphas.as_ref().subrows(i * l, l), pivots)?;
+                gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
+            }
+        } else {
+            gkz = backend.apply(kd, &parts.state(p, nt), alphas.as_ref())?;
+        }
     }
     Ok((gkz, reports))
+}
+
+/// β = α L L11⁻¹ (l × M), with L the pivoted Cholesky factor (Ñ × M) and
+/// L11 = L[pivots, :], lower triangular in pivot order. When the pivot
+/// columns of the regressor Φ span its columns (the factorisation reached
+/// rounding level), Φ = Φ_P C with Cᵀ = G[:, P] G_PP⁻¹ = L L11⁻¹, so
+/// α Φᵀ = β Φ_Pᵀ and α·K = β·K[P, :] for K = Φᵀ S Ψ.
+fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &super::select::Selected) -> Result<Mat<f64>> {
+    let m = sel.pivots.len();
+    let l11 = Mat::from_fn(m, m, |i, k| if k <= i { sel.factor[(sel.pivots[i], k)] } else { 0.0 });
+    // β L11 = α L  ⇔  L11ᵀ βᵀ = (α L)ᵀ.
+    let mut bt = (alpha * &sel.factor).transpose().to_owned();
+    faer::linalg::triangular_solve::solve_upper_triangular_in_place(l11.transpose(), bt.as_mut(), faer::get_global_parallelism());
+    if !bt.as_ref().is_all_finite() {
+        return Err(Error::Numerical("low-rank kernel: the pivot block of the factor is singular".into()));
+    }
+    Ok(bt.transpose().to_owned())
+}
+
+fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
+    let copies = dense_copies(opts);
+    let bytes = dense_bytes(opts, nt);
+    if bytes > opts.memory_limit {
+        return Err(Error::TooBig {
+            what: format!("the dense kernel route with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
+            bytes,
+            limit: opts.memory_limit,
+            hint: "use fewer samples, row selection (--select / --select-tol), or raise the memory limit".into(),
+        });
+    }
+    Ok(())
 }
 
 /// Residual tolerance of the low-rank factorisation, relative to the largest
@@ -214,7 +299,7 @@ fn selected_form<'a>(
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
     let mut solve = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Vec<usize>, Mat<f64>)> {
-        let sel = select_rows(kd, spec, backend, opts.selection, max_rows)?;
+        let sel = select_rows(kd, spec, backend, opts.selection, max_rows, true)?;
         let sol = solve_primal(sel.rows.as_ref(), y, &opts.regularisation)?;
         let mut report = sol.report;
         report.selected_rows = Some(sel.pivots.len());
@@ -240,156 +325,57 @@ fn selected_form<'a>(
     Ok((gkz, reports))
 }
 
-/// Where one signal part of one lag sits in a primal regressor.
-#[derive(Clone, Copy, Debug)]
-struct Block {
-    offset: usize,
-    dim: usize,
-}
-
-/// An explicit Kronecker regressor (one column per k) with its layout:
-/// `blocks[j] = (u block, y block)` for lag j.
-struct Regressor {
-    phi: Mat<f64>,
-    blocks: Vec<(Block, Block)>,
-}
-
-/// Row count of the window-w regressor (the "curse of dimensionality",
-/// Table 4.2): Σ_j r·m^{F_u(j)} + l·m^{F_y(j)} (+ the feed-through rows).
-fn regressor_rows(kd: &KernelData, parts: &Parts, w: usize, with_output_terms: bool) -> Option<usize> {
-    let cf = usize::from(with_output_terms && parts.c_factor);
-    let mut q: usize = 0;
-    for j in 0..w {
-        let fu = (w - j - usize::from(parts.const_u)) + cf;
-        let fy = (w - j - usize::from(parts.const_y)) + cf;
-        q = q.checked_add(kd.r.checked_mul(kd.m.checked_pow(fu as u32)?)?)?;
-        q = q.checked_add(kd.l.checked_mul(kd.m.checked_pow(fy as u32)?)?)?;
-    }
-    if with_output_terms {
-        q = q.checked_add(match parts.feedthrough {
-            FeedThrough::None => 0,
-            FeedThrough::Constant => kd.r,
-            FeedThrough::Varying => kd.r * kd.m,
-        })?;
-    }
-    Some(q)
-}
-
-/// kron(mu_{t_last}, …, kron(mu_{t_first}, base)): the latest time is the
-/// outermost factor (ALGORITHMS.md, eq. 4.7c).
-fn kron_column(kd: &KernelData, times: impl Iterator<Item = usize>, base: &[f64]) -> Vec<f64> {
-    let mut s = base.to_vec();
-    for t in times {
-        let mu = &kd.mu[t * kd.m..(t + 1) * kd.m];
-        let mut next = Vec::with_capacity(s.len() * kd.m);
-        for &c in mu {
-            next.extend(s.iter().map(|v| c * v));
-        }
-        s = next;
-    }
-    s
-}
-
-/// Builds the window-w regressor Z (with the output equation's factor and
-/// the feed-through rows when `with_output_terms`) for columns k = 0..Ñ-1.
-fn build_regressor(kd: &KernelData, parts: &Parts, w: usize, nt: usize, with_output_terms: bool) -> Regressor {
-    let q = regressor_rows(kd, parts, w, with_output_terms).expect("checked by the memory estimate");
-    let cf = with_output_terms && parts.c_factor;
-    let mut phi = Mat::zeros(q, nt);
-    let mut blocks = Vec::new();
-    for k in 0..nt {
-        let mut col = Vec::with_capacity(q);
-        for j in 0..w {
-            let t = k + j;
-            for (part, (sig, dim, konst)) in [(&kd.u, kd.r, parts.const_u), (&kd.y, kd.l, parts.const_y)].into_iter().enumerate() {
-                let first = t + usize::from(konst);
-                let times = (first..k + w).chain(cf.then_some(k + w));
-                let offset = col.len();
-                col.extend(kron_column(kd, times, &sig[t * dim..(t + 1) * dim]));
-                if k == 0 {
-                    let b = Block { offset, dim: col.len() - offset };
-                    if part == 0 {
-                        blocks.push((b, b));
-                    } else {
-                        blocks.last_mut().expect("u block pushed first").1 = b;
-                    }
-                }
-            }
-        }
-        if with_output_terms {
-            let t = k + w;
-            let u = &kd.u[t * kd.r..(t + 1) * kd.r];
-            match parts.feedthrough {
-                FeedThrough::None => {}
-                FeedThrough::Constant => col.extend_from_slice(u),
-                FeedThrough::Varying => col.extend(kron_column(kd, std::iter::once(t), u)),
-            }
-        }
-        debug_assert_eq!(col.len(), q);
-        for (i, v) in col.into_iter().enumerate() {
-            phi[(i, k)] = v;
-        }
-    }
-    Regressor { phi, blocks }
-}
-
-fn primal_form<'a>(kd: &KernelData, parts: &Parts, opts: &Options, nt: usize, target: impl Fn(usize) -> faer::MatRef<'a, f64>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let (p, f) = (opts.past, opts.future);
-    let l = target(0).nrows();
-    let widest = if opts.method.is_opt() { p } else { p + f - 1 };
-    let q = regressor_rows(kd, parts, widest, true);
-    // The regressor, the SVD's copy and factors, and the q×q Gram matrix.
-    let bytes = q.map(|q| 8 * (q as u64) * (3 * nt as u64 + q as u64));
-    match (q, bytes) {
-        (Some(q), Some(b)) if b <= opts.memory_limit => {
-            let _ = q;
-        }
-        _ => {
-            return Err(Error::TooBig {
-                what: format!(
-                    "the primal form with p = {p}{} ({} regressor rows × Ñ = {nt})",
-                    if opts.method.is_opt() { String::new() } else { format!(", window up to p + f − 1 = {widest}") },
-                    q.map_or("more than 2^64".to_string(), |q| q.to_string())
-                ),
-                bytes: bytes.unwrap_or(u64::MAX),
-                limit: opts.memory_limit,
-                hint: format!("use --form kernel (memory {} for Ñ = {nt})", human_bytes(8 * 3 * (nt as u64).pow(2))),
-            });
-        }
-    }
-    let state = build_regressor(kd, parts, p, nt, false);
-    let state_block = |j: usize, part: usize| if part == 0 { state.blocks[j].0 } else { state.blocks[j].1 };
-    let mut gkz = Mat::zeros(f * l, nt);
+/// The primal form, streamed: for each regression, the Gram matrix of the
+/// augmented regressor [Φ; Y] is summed over blocks of samples by the
+/// backend (Φ, q × Ñ, is never stored), the coefficients Θ come from it
+/// ([`solve_gram`]), and Γ·K·Z0 = W·Z0 is formed block by block from the
+/// state regressor Z0, with W gathering the rows of Θ that act on the
+/// state's features. Block row i = Σ_j Θ[:, rows of lag j − shift] · (state
+/// block of lag j): the selected rows have scheduling index 1 in the i
+/// latest (and the output equation's) factors, i.e. they lead their block
+/// (latest factor outermost), and µ^(1) = 1.
+fn primal_form(kd: &KernelData, parts: &Parts, opts: &Options, nt: usize, backend: &dyn KernelBackend, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+    let (p, f, l) = (opts.past, opts.future, kd.l);
+    let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
+    let mut w = Mat::<f64>::zeros(f * l, state.regressors);
     let mut reports = Vec::new();
-    // Block row i = Σ_j θ[:, first rows of the regression block of lag j − shift]
-    // · (state block of lag j): the selected rows have scheduling index 1 in the
-    // i latest (and the output equation's) factors, i.e. they are the leading
-    // rows of the block (latest factor outermost), and mu^(1) = 1.
-    let mut accumulate = |row: usize, theta: &Mat<f64>, reg: &Regressor, lags: std::ops::Range<usize>, shift: usize| {
-        let mut out = gkz.as_mut().subrows_mut(row * l, l);
+    let mut gather = |row: usize, theta: &Mat<f64>, reg: &PrimalLayout, lags: std::ops::Range<usize>, shift: usize| {
         for j in lags {
-            for part in 0..2 {
-                let sb = state_block(j, part);
-                let rb = if part == 0 { reg.blocks[j - shift].0 } else { reg.blocks[j - shift].1 };
-                let coef = theta.as_ref().subcols(rb.offset, sb.dim);
-                out += coef * state.phi.as_ref().subrows(sb.offset, sb.dim);
+            let (su, sy) = state.blocks[j];
+            let (ru, ry) = reg.blocks[j - shift];
+            for (sb, rb) in [(su, ru), (sy, ry)] {
+                let mut dst = w.as_mut().submatrix_mut(row * l, sb.offset, l, sb.dim);
+                dst += theta.as_ref().subcols(rb.offset, sb.dim);
             }
         }
     };
-    if opts.method.is_opt() {
-        let reg = build_regressor(kd, parts, p, nt, true);
-        let sol = solve_primal(reg.phi.as_ref(), target(0), &opts.regularisation)?;
-        for i in 0..f {
-            accumulate(i, &sol.coefficients, &reg, i..p, i);
+    for (i, window) in windows(opts).enumerate() {
+        let reg = PrimalLayout::new(kd, &parts.primal(window, true), usize::MAX)?;
+        stage(&format!("primal Gram of {} regressor rows over Ñ = {nt}", reg.regressors));
+        let g = backend.primal_gram(kd, &reg, 0..nt)?;
+        let q = reg.regressors;
+        let y_energy: f64 = (0..l).map(|c| g[(q + c, q + c)]).sum();
+        stage("primal solve");
+        let sol = solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?;
+        drop(g);
+        if opts.method.is_opt() {
+            for row in 0..f {
+                gather(row, &sol.coefficients, &reg, row..p, row);
+            }
+        } else {
+            gather(i, &sol.coefficients, &reg, 0..p, 0);
         }
         reports.push(sol.report);
-    } else {
-        for i in 0..f {
-            let reg = build_regressor(kd, parts, p + i, nt, true);
-            let sol = solve_primal(reg.phi.as_ref(), target(i), &opts.regularisation)?;
-            accumulate(i, &sol.coefficients, &reg, 0..p, 0);
-            reports.push(sol.report);
-        }
+    }
+    stage("Γ·K·Z0");
+    let mut gkz = Mat::zeros(f * l, nt);
+    let step = block_columns(state.rows());
+    let mut start = 0;
+    while start < nt {
+        let end = (start + step).min(nt);
+        let z0 = state.block(kd, start..end)?;
+        gkz.as_mut().subcols_mut(start, end - start).copy_from(&w * &z0);
+        start = end;
     }
     Ok((gkz, reports))
 }

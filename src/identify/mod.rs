@@ -13,10 +13,12 @@ mod lpv;
 mod lti;
 mod periodic;
 mod periodic_joint;
+mod plan;
 mod projection;
 mod realise;
 mod select;
 
+pub use plan::{plan, Plan, Rates, Route, RouteEstimate};
 pub use projection::Projection;
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use realise::{realise, realise_at};
@@ -98,9 +100,14 @@ impl FromStr for Method {
 /// How the LPV regressions are formed (`--form`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Form {
-    /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), any p.
+    /// The route planner's choice ([`plan`]): the fastest exact route that
+    /// fits the memory limit, primal or kernel (the default).
+    Auto,
+    /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), dense or low
+    /// rank as [`LowRank`] says, any p.
     Kernel,
-    /// Explicit Kronecker regressors (eq. 4.7c): q = (r+l)·Σ m^j rows, small p only.
+    /// Explicit Kronecker regressors (eq. 4.7c), streamed over blocks of
+    /// samples: q = (r+l)·Σ m^j rows, small p only.
     Primal,
 }
 
@@ -108,9 +115,10 @@ impl FromStr for Form {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         match s {
+            "auto" => Ok(Form::Auto),
             "kernel" => Ok(Form::Kernel),
             "primal" => Ok(Form::Primal),
-            other => Err(Error::option("--form", format!("'{other}': expected kernel or primal"))),
+            other => Err(Error::option("--form", format!("'{other}': expected auto, kernel or primal"))),
         }
     }
 }
@@ -118,11 +126,19 @@ impl FromStr for Form {
 impl fmt::Display for Form {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
+            Form::Auto => "auto",
             Form::Kernel => "kernel",
             Form::Primal => "primal",
         })
     }
 }
+
+/// A stage observer: called with a short description as a long
+/// identification enters each stage (the CLI shows it on a spinner).
+pub type Stage<'a> = &'a (dyn Fn(&str) + Sync);
+
+/// The observer that ignores every stage.
+pub fn quiet(_: &str) {}
 
 /// Kernel row selection (thesis §4.7, Algorithm 4.5), done stably by a
 /// pivoted partial Cholesky factorisation of the kernel: only the diagonal
@@ -140,12 +156,12 @@ pub enum Selection {
 }
 
 /// Whether the kernel form factors the kernel as G ≈ L Lᵀ (pivoted partial
-/// Cholesky to rounding level, issue #7) and solves in O(Ñ·M²) instead of
-/// O(Ñ³) (`--low-rank`).
+/// Cholesky to rounding level) and solves in O(Ñ·M²) instead of O(Ñ³), with
+/// Γ·K·Z0 from the M pivot rows in O(Ñ·M) (`--low-rank`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LowRank {
-    /// When Ñ ≥ [`LOW_RANK_MIN_SIZE`] and the rank is at most Ñ/4 (the probe
-    /// stops at Ñ/4 rows, costing at most ~5 % of the dense route).
+    /// When the planner estimates it faster than the dense kernel, with the
+    /// rank bounded by min(q, Ñ) (the kernel is ΦᵀΦ with Φ of q rows).
     Auto,
     /// Never: always the dense kernel.
     Off,
@@ -232,9 +248,6 @@ impl fmt::Display for CcaForm {
     }
 }
 
-/// Smallest kernel for which `LowRank::Auto` probes the rank.
-pub const LOW_RANK_MIN_SIZE: usize = 1500;
-
 /// How the model order n is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Order {
@@ -279,7 +292,7 @@ pub struct Options {
     /// Which of B, C, D, K vary (LPV methods). `None`: the chapter-4
     /// default (A, B, K varying), or for bilinear data B, C, D, K constant.
     pub structure: Option<Structure>,
-    /// Kernel or primal form (LPV methods).
+    /// The planner's choice, kernel or primal form (LPV methods).
     pub form: Form,
     /// Regularisation of the regressions (LPV methods).
     pub regularisation: Regularisation,
@@ -331,7 +344,8 @@ pub struct Options {
 
 impl Options {
     /// Options with the given method and windows: order by the largest gap,
-    /// with feed-through, default structure, kernel form, no regularisation.
+    /// with feed-through, default structure, the planner's form, no
+    /// regularisation.
     pub fn new(method: Method, past: usize, future: usize) -> Self {
         Options {
             method,
@@ -340,7 +354,7 @@ impl Options {
             order: Order::LargestGap,
             feedthrough: true,
             structure: None,
-            form: Form::Kernel,
+            form: Form::Auto,
             regularisation: Regularisation::None,
             bilinear: false,
             scale: false,
@@ -569,52 +583,23 @@ fn unscale(model: &LpvModel, su: &[f64], sy: &[f64], sm: &[f64]) -> Result<LpvMo
     Ok(out)
 }
 
-/// The memory planner's estimate of an identification's peak: the bytes of
-/// the dominant matrices of the path these options take on these data,
-/// computed before any work (the same numbers decide whether a path is
-/// refused). Signals and small matrices are not counted.
+/// The planner's estimate of an identification's peak memory: the route
+/// [`plan`] chooses and its estimated bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MemoryPlan {
-    /// The path: "dense kernel", "low-rank probe (upper bound)", "selected rows", "primal", "lti".
+    /// The route's name ([`Route::name`]): "primal", "dense kernel",
+    /// "low-rank kernel", "selected rows", "least squares",
+    /// "per-phase least squares".
     pub path: &'static str,
     /// Estimated peak bytes.
     pub bytes: u64,
 }
 
-/// Estimates the peak memory of `identify(data, opts)` (see [`MemoryPlan`]).
+/// Estimates the peak memory of `identify(data, opts)` (the chosen route of
+/// [`plan`]).
 pub fn memory_plan(data: &Dataset, opts: &Options) -> Result<MemoryPlan> {
-    opts.validate(data)?;
-    let work = opts.working_data(data)?;
-    let nt = (work.samples() + 1).saturating_sub(opts.past + opts.future);
-    let regressor = |q: u64| 8 * q * (3 * nt as u64 + q);
-    Ok(match opts.method {
-        Method::LtiPbsid | Method::LtiPbsidOpt => MemoryPlan { path: "lti", bytes: regressor(lti::regressors(&work, opts) as u64) },
-        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => {
-            // Per phase: the ARX regressor (q × Ñ/π) and its SVD; all phases'
-            // Γ_k·K_k·Z_k (f·l × Ñ) and right singular vectors; Θ or M.
-            let nz = (work.inputs() + work.outputs()) as u64;
-            let widest = if opts.method.is_opt() { opts.past } else { opts.past + opts.future - 1 } as u64;
-            let pi = opts.period.unwrap_or(1).max(1) as u64;
-            let q = widest * nz + work.inputs() as u64;
-            let cols = nt as u64 / pi + 1;
-            let fl = (opts.future * work.outputs()) as u64;
-            let side = fl * pi;
-            MemoryPlan { path: "periodic", bytes: 8 * (q * (3 * cols + q) + 3 * fl * nt as u64 + 4 * side * side) }
-        }
-        Method::LpvPbsid | Method::LpvPbsidOpt => match (opts.form, opts.selection, opts.low_rank) {
-            (Form::Primal, _, _) => {
-                let m = work.scheduling().max(1) as u64;
-                let widest = if opts.method.is_opt() { opts.past } else { opts.past + opts.future - 1 } as u32;
-                let q = (work.inputs() + work.outputs()) as u64 * (1..=widest).map(|j| m.saturating_pow(j)).fold(0u64, |a, b| a.saturating_add(b));
-                MemoryPlan { path: "primal", bytes: regressor(q) }
-            }
-            (Form::Kernel, Selection::Count(m), _) => MemoryPlan { path: "selected rows", bytes: lpv::selected_bytes(nt, m.min(nt)) },
-            (Form::Kernel, Selection::Tolerance(_), _) => MemoryPlan { path: "selected rows (upper bound)", bytes: lpv::selected_bytes(nt, nt).min(opts.memory_limit) },
-            (Form::Kernel, Selection::All, LowRank::Off) => MemoryPlan { path: "dense kernel", bytes: lpv::dense_bytes(opts, nt) },
-            (Form::Kernel, Selection::All, LowRank::Auto) if nt < LOW_RANK_MIN_SIZE => MemoryPlan { path: "dense kernel", bytes: lpv::dense_bytes(opts, nt) },
-            (Form::Kernel, Selection::All, _) => MemoryPlan { path: "low-rank probe (upper bound: dense if the rank is high)", bytes: lpv::dense_bytes(opts, nt) },
-        },
-    })
+    let p = plan(data, opts)?;
+    Ok(MemoryPlan { path: p.chosen.route.name(), bytes: p.chosen.bytes })
 }
 
 /// The result of a full identification.
@@ -640,12 +625,18 @@ pub fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
 /// [`project`] with a chosen kernel backend (used by the kernel form of the
 /// LPV methods and for Θ of the periodic methods).
 pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
+    project_planned(data, opts, backend, &plan(data, opts)?, &quiet)
+}
+
+/// [`project_with`] along a plan made by [`plan`] for these data and
+/// options, reporting each stage to `stage`.
+pub fn project_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
     opts.validate(data)?;
     let work = opts.working_data(data)?;
     match opts.method {
-        Method::LtiPbsid | Method::LtiPbsidOpt => lti::project(&work, opts),
-        Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend),
-        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => periodic::project(&work, opts, backend),
+        Method::LtiPbsid | Method::LtiPbsidOpt => Ok(lti::project(&work, opts)?.with_route(plan.chosen.route.name())),
+        Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend, plan.chosen.route, stage),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => Ok(periodic::project(&work, opts, backend)?.with_route(plan.chosen.route.name())),
     }
 }
 
@@ -656,7 +647,14 @@ pub fn identify(data: &Dataset, opts: &Options) -> Result<Identified> {
 
 /// [`identify`] with a chosen kernel backend.
 pub fn identify_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Identified> {
-    let projection = project_with(data, opts, backend)?;
+    identify_planned(data, opts, backend, &plan(data, opts)?, &quiet)
+}
+
+/// [`identify_with`] along a plan made by [`plan`] for these data and
+/// options, reporting each stage to `stage`.
+pub fn identify_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Identified> {
+    let projection = project_planned(data, opts, backend, plan, stage)?;
+    stage("realising the model");
     let order = match opts.order {
         Order::Fixed(n) => n,
         Order::LargestGap => projection.largest_gap_order(),
@@ -704,6 +702,9 @@ impl Projection {
         let mut method = opts.to_json(n);
         if let Some(b) = self.backend() {
             method["backend"] = b.into();
+        }
+        if let Some(r) = self.route() {
+            method["route"] = r.into();
         }
         method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
         if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {

@@ -16,6 +16,7 @@ pub struct Projection {
     outputs: usize,
     reports: Vec<SolveReport>,
     backend: Option<String>,
+    route: Option<&'static str>,
     periodic: Option<Box<super::periodic::PeriodicParts>>,
 }
 
@@ -26,14 +27,14 @@ impl Projection {
         let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
         let v = svd.V().to_owned();
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, periodic: None })
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None })
     }
 
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
     /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
     /// of the phases' singular values.
     pub(crate) fn periodic(gamma_k_z0: Mat<f64>, s: Vec<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>, parts: super::periodic::PeriodicParts) -> Result<Self> {
-        Ok(Projection { gamma_k_z0, v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, periodic: Some(Box::new(parts)) })
+        Ok(Projection { gamma_k_z0, v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, route: None, periodic: Some(Box::new(parts)) })
     }
 
     /// For a periodic projection, what the common-basis step found at order
@@ -80,6 +81,17 @@ impl Projection {
     /// "cpu-f64" or "gpu-f64 (adapter name)".
     pub fn backend(&self) -> Option<&str> {
         self.backend.as_deref()
+    }
+
+    /// The route the planner chose for the regressions, e.g. "primal" or
+    /// "low-rank kernel" (see [`super::Route`]).
+    pub fn route(&self) -> Option<&'static str> {
+        self.route
+    }
+
+    pub(crate) fn with_route(mut self, route: &'static str) -> Self {
+        self.route = Some(route);
+        self
     }
 
     pub(crate) fn with_backend(mut self, name: String) -> Self {

@@ -19,7 +19,7 @@ const RANK_FLOOR: f64 = 1e-13;
 pub(super) struct Selected {
     /// Kernel row indices, in pivot order.
     pub pivots: Vec<usize>,
-    /// G[pivots, 0..Ñ] (M × Ñ).
+    /// G[pivots, 0..Ñ] (M × Ñ), when asked for (else 0 × Ñ).
     pub rows: Mat<f64>,
     /// The Cholesky factor L (Ñ × M): G ≈ L Lᵀ to the selection tolerance.
     pub factor: Mat<f64>,
@@ -29,7 +29,10 @@ pub(super) struct Selected {
 
 /// Selects kernel rows of `spec` by pivoted partial Cholesky until the
 /// selection rule is met, at most `max_rows` rows.
-pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn KernelBackend, selection: Selection, max_rows: usize) -> Result<Selected> {
+///
+/// `keep_rows`: also return the kernel rows G[pivots, :] (row selection
+/// regresses on them; the low-rank route needs only the factor).
+pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn KernelBackend, selection: Selection, max_rows: usize, keep_rows: bool) -> Result<Selected> {
     let n = spec.size;
     let mut d: Vec<f64> = (0..n).map(|a| kd.entry(spec, a, a)).collect();
     let dmax = d.iter().copied().fold(0.0, f64::max);
@@ -72,12 +75,16 @@ pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn Kern
         }
         pivots.push(j);
         l_cols.push(l);
-        rows.push(row);
+        if keep_rows {
+            rows.push(row);
+        }
     }
     // The rank floor not reached within the cap: a tolerance-based selection
     // stopped early.
     let capped = matches!(selection, Selection::Tolerance(_)) && pivots.len() == limit && limit < n && d.iter().copied().fold(0.0, f64::max) > tol * dmax;
-    let m = rows.len();
+    let m = pivots.len();
     let factor = Mat::from_fn(n, m, |a, k| l_cols[k][a]);
-    Ok(Selected { pivots, rows: Mat::from_fn(m, n, |i, b| rows[i][b]), factor, capped })
+    drop(l_cols);
+    let rows = Mat::from_fn(rows.len(), n, |i, b| rows[i][b]);
+    Ok(Selected { pivots, rows, factor, capped })
 }

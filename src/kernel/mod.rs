@@ -18,8 +18,10 @@
 //! backend; it knows nothing about solving or realising.
 
 mod cpu;
+mod primal;
 
 pub use cpu::CpuBackend;
+pub use primal::{block_columns, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -191,6 +193,15 @@ pub trait KernelBackend: Send + Sync {
     /// j < depth. The CPU f64 reference unless a backend overrides it.
     fn scheduling_products(&self, data: &KernelData, starts: &[usize], depth: usize) -> Result<Vec<Mat<f64>>> {
         scheduling_products_cpu(data, starts, depth)
+    }
+
+    /// The Gram matrix Φ Φᵀ of the primal regressor `layout` (targets
+    /// included, so it holds Φ Φᵀ, Φ Yᵀ and Y Yᵀ) summed over the sample
+    /// columns `cols`: (q + l) × (q + l), O((q + l)²·|cols|) flops, and the
+    /// regressor is never stored. The CPU f64 reference
+    /// ([`primal_gram_cpu`]) unless a backend overrides it.
+    fn primal_gram(&self, data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
+        primal_gram_cpu(data, layout, cols)
     }
 }
 

@@ -174,7 +174,7 @@ pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisa
 /// the same predictor as [`solve_dual`] with G = ΦᵀΦ, computed in the q-dimensional
 /// space (eigendecomposition of ΦΦᵀ).
 pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
-    let (q, n) = (phi.nrows(), phi.ncols());
+    let n = phi.ncols();
     let mut report = SolveReport::new(reg);
     if *reg == Regularisation::None {
         let ls = crate::linalg::lstsq_rows(phi, y, "primal regression")?;
@@ -183,24 +183,47 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
     }
     let ppt = phi * phi.transpose();
     let ypt = y * phi.transpose(); // l × q
+    solve_gram(ppt.as_ref(), ypt.as_ref(), y.squared_norm_l2(), n, reg)
+}
+
+/// The primal solve from the Gram matrices alone: Θ = argmin ‖Y − ΘΦ‖² (+
+/// λ‖Θ‖²) given G = ΦΦᵀ (q × q), C = YΦᵀ (l × q), the targets' energy
+/// ‖Y‖²_F and the number of columns Ñ of Φ — what the streaming primal form
+/// accumulates block by block, so Φ (q × Ñ) is never stored.
+///
+/// Every regularisation works from one eigendecomposition G = V Λ Vᵀ, the
+/// nonzero spectrum of the dual kernel ΦᵀΦ, so the GCV function, λ and the
+/// predictor are those of [`solve_dual`] on G = ΦᵀΦ (fixed λ: one Cholesky
+/// of G + λI). The minimum-norm solution keeps the directions with Λ_j
+/// above Ñ·ε·Λ_max, the dual route's tolerance: like the kernel form, this
+/// works with the squared singular values of Φ.
+pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
+    let q = g.nrows();
+    if g.ncols() != q || c.ncols() != q {
+        return Err(Error::dims("primal Gram solve", format!("G {q}×{q}, YΦᵀ with {q} columns"), format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols())));
+    }
+    let mut report = SolveReport::new(reg);
+    if q == 0 {
+        report.rank = Some(0);
+        return Ok(Solution { coefficients: Mat::zeros(c.nrows(), 0), report });
+    }
     if let Regularisation::Tikhonov(lambda) = *reg {
-        let mut a = ppt;
+        let mut a = g.to_owned();
         for i in 0..q {
             a[(i, i)] += lambda;
         }
         let llt = a.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of ΦΦᵀ + λI".into()))?;
         report.lambda = Some(lambda);
-        return Ok(Solution { coefficients: llt.solve(ypt.transpose()).transpose().to_owned(), report });
+        return Ok(Solution { coefficients: llt.solve(c.transpose()).transpose().to_owned(), report });
     }
-    let (vals, v) = symmetric_eigen(ppt.as_ref(), "primal Gram matrix")?;
+    let (vals, v) = symmetric_eigen(g, "primal Gram matrix")?;
     // Dual eigenvectors q_j = Φᵀ v_j / √Λ_j, so R_j = Y q_j = (Y Φᵀ v_j)/√Λ_j.
-    let ypv = &ypt * &v; // l × q
-    let tol = (q.max(n) as f64) * f64::EPSILON * vals.first().copied().unwrap_or(0.0);
+    let ypv = c * &v; // l × q
+    let tol = (q.max(samples) as f64) * f64::EPSILON * vals.first().copied().unwrap_or(0.0);
     let positive = vals.iter().take_while(|&&x| x > tol).count();
-    let r = Mat::from_fn(y.nrows(), positive, |i, j| ypv[(i, j)] / vals[j].sqrt());
-    let y_energy: f64 = y.squared_norm_l2();
+    let r = Mat::from_fn(c.nrows(), positive, |i, j| ypv[(i, j)] / vals[j].sqrt());
     let explained: f64 = r.squared_norm_l2();
-    let spec = Spectrum::from_projection(&vals[..positive], &r, (y_energy - explained).max(0.0), n - positive, n);
+    let spec = Spectrum::from_projection(&vals[..positive], &r, (y_energy - explained).max(0.0), samples.saturating_sub(positive), samples);
     let weights = spec.weights(reg, &mut report)?;
     // Θ = Σ_j w_j (YΦᵀv_j) v_jᵀ  (w_j = 1/(Λ_j+λ) or 1/Λ_j on the kept directions).
     let mut scaled = ypv.subcols(0, positive).to_owned();
@@ -211,7 +234,6 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
     }
     Ok(Solution { coefficients: &scaled * v.subcols(0, positive).transpose(), report })
 }
-
 
 /// Dual solve α = Y (G + λI)⁻¹ for a kernel given by a low-rank factor
 /// G = L Lᵀ (L: Ñ × M), in O(Ñ·M²): the nonzero spectrum comes from the

@@ -1,0 +1,226 @@
+//! The primal (explicit Kronecker) regressors of the LPV methods as a row
+//! table, and their Gram matrix Φ Φᵀ accumulated over blocks of samples.
+//!
+//! Row ρ of a window-w regressor (eq. 4.7c) at sample k is one signal entry
+//! times a product of scheduling entries:
+//!
+//! ```text
+//! Φ[ρ, k] = s_{k+t_ρ}[c_ρ] · Π_{(t, i) ∈ F_ρ} µ_{k+t}[i]
+//! ```
+//!
+//! with s = u or y, channel c_ρ, time offset t_ρ and a list F_ρ of
+//! (time offset, scheduling index) factors. The lag-j block of the u part is
+//! kron(µ_{k+w−1}, …, kron(µ_{k+j+c_u}, u_{k+j})) (the latest time outermost,
+//! c_u = 1 when B̃ is constant), the same for y with c_y, each with a factor
+//! µ_{k+w} when C varies; the feed-through rows are u_{k+w} (or
+//! kron(µ_{k+w}, u_{k+w}) for a varying D). A [`PrimalLayout`] can append the
+//! regression's targets y_{k+w} as rows without factors, so that one Gram
+//! matrix of the augmented regressor [Φ; Y] holds Φ Φᵀ, Φ Yᵀ and Y Yᵀ.
+//!
+//! The table is the one description both backends evaluate: the CPU below,
+//! and `shaders/primal_gram.wgsl` entry by entry on the device. Each entry
+//! costs |F_ρ| ≤ w + 1 multiplications, against the 2·q flops its Gram
+//! column costs, so building Φ is a small part of the Gram's work.
+
+use super::{FeedThrough, KernelData};
+use crate::error::{Error, Result};
+use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
+use faer::{Accum, Mat, MatRef};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// Where one signal part of one lag sits in a regressor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Block {
+    /// First row.
+    pub offset: usize,
+    /// Rows.
+    pub dim: usize,
+}
+
+/// The row table of one primal regressor (see the module documentation).
+#[derive(Clone, Debug)]
+pub struct PrimalLayout {
+    /// Window w.
+    pub window: usize,
+    /// Regressor rows q (targets not included).
+    pub regressors: usize,
+    /// Target rows appended after the regressors (0 or l).
+    pub targets: usize,
+    /// Per row, `stride` u32: part (0 u, 1 y), channel, time offset, factor
+    /// count, then (time offset, scheduling index) pairs.
+    pub(crate) desc: Vec<u32>,
+    /// u32 per row in `desc`: 4 + 2·(w + 1).
+    pub(crate) stride: usize,
+    /// `blocks[j] = (u block, y block)` of lag j.
+    pub blocks: Vec<(Block, Block)>,
+    /// Samples a column reads past k: w, or w + 1 with a term at time w.
+    pub span: usize,
+}
+
+/// What a regressor contains (the kernel-side structure of eq. C.1–C.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PrimalSpec {
+    /// Window w.
+    pub window: usize,
+    /// The u part drops the factor at its own time (constant B̃).
+    pub const_u: bool,
+    /// The y part drops it (constant K).
+    pub const_y: bool,
+    /// A factor µ_{k+w} on every row (parameter-varying C).
+    pub c_factor: bool,
+    /// The feed-through rows.
+    pub feedthrough: FeedThrough,
+    /// Append the targets y_{k+w}.
+    pub targets: bool,
+}
+
+/// Rows of the regressor `spec` for data of these dimensions (the "curse of
+/// dimensionality" of Table 4.2), targets excluded; `None` on overflow.
+pub fn primal_rows(r: usize, l: usize, m: usize, spec: &PrimalSpec) -> Option<usize> {
+    let cf = usize::from(spec.c_factor);
+    let mut q: usize = 0;
+    for j in 0..spec.window {
+        let fu = (spec.window - j - usize::from(spec.const_u)) + cf;
+        let fy = (spec.window - j - usize::from(spec.const_y)) + cf;
+        q = q.checked_add(r.checked_mul(m.checked_pow(fu as u32)?)?)?;
+        q = q.checked_add(l.checked_mul(m.checked_pow(fy as u32)?)?)?;
+    }
+    q.checked_add(match spec.feedthrough {
+        FeedThrough::None => 0,
+        FeedThrough::Constant => r,
+        FeedThrough::Varying => r.checked_mul(m)?,
+    })
+}
+
+impl PrimalLayout {
+    /// The row table of `spec` for `data`'s dimensions. Fails when the
+    /// table itself would not fit `max_rows` rows.
+    pub fn new(data: &KernelData, spec: &PrimalSpec, max_rows: usize) -> Result<Self> {
+        let (r, l, m, w) = (data.r, data.l, data.m, spec.window);
+        let q = primal_rows(r, l, m, spec).filter(|&q| q <= max_rows).ok_or_else(|| {
+            Error::dims("primal regressor", format!("at most {max_rows} rows"), primal_rows(r, l, m, spec).map_or("more than 2^64".into(), |q| q.to_string()))
+        })?;
+        let stride = 4 + 2 * (w + 1);
+        let total = q + if spec.targets { l } else { 0 };
+        let mut desc = Vec::with_capacity(total * stride);
+        let mut push = |part: u32, ch: usize, t: usize, factors: &[(usize, usize)]| {
+            let start = desc.len();
+            desc.extend_from_slice(&[part, ch as u32, t as u32, factors.len() as u32]);
+            for &(tf, i) in factors {
+                desc.extend_from_slice(&[tf as u32, i as u32]);
+            }
+            desc.resize(start + stride, 0);
+        };
+        let mut blocks = Vec::with_capacity(w);
+        let mut offset = 0;
+        let mut factors = Vec::with_capacity(w + 1);
+        for j in 0..w {
+            let mut pair = [Block { offset: 0, dim: 0 }; 2];
+            for (part, (dim, konst)) in [(r, spec.const_u), (l, spec.const_y)].into_iter().enumerate() {
+                // Times applied innermost first: j + c .. w − 1, then w for a varying C.
+                let times: Vec<usize> = (j + usize::from(konst)..w).chain(spec.c_factor.then_some(w)).collect();
+                let rows = dim * m.pow(times.len() as u32);
+                for row in 0..rows {
+                    let (ch, mut rem) = (row % dim, row / dim);
+                    factors.clear();
+                    for &t in &times {
+                        factors.push((t, rem % m));
+                        rem /= m;
+                    }
+                    push(part as u32, ch, j, &factors);
+                }
+                pair[part] = Block { offset, dim: rows };
+                offset += rows;
+            }
+            blocks.push((pair[0], pair[1]));
+        }
+        match spec.feedthrough {
+            FeedThrough::None => {}
+            FeedThrough::Constant => (0..r).for_each(|c| push(0, c, w, &[])),
+            FeedThrough::Varying => (0..r * m).for_each(|row| push(0, row % r, w, &[(w, row / r)])),
+        }
+        if spec.targets {
+            (0..l).for_each(|c| push(1, c, w, &[]));
+        }
+        debug_assert_eq!(desc.len(), total * stride);
+        let span = w + usize::from(spec.c_factor || spec.feedthrough != FeedThrough::None || spec.targets);
+        Ok(PrimalLayout { window: w, regressors: q, targets: total - q, desc, stride, blocks, span })
+    }
+
+    /// All rows, regressors and targets.
+    pub fn rows(&self) -> usize {
+        self.regressors + self.targets
+    }
+
+    /// Checks that columns `cols` read inside the data.
+    pub(crate) fn check(&self, data: &KernelData, cols: &Range<usize>) -> Result<()> {
+        if cols.start > cols.end || cols.end + self.span > data.n + 1 {
+            return Err(Error::dims("primal regressor columns", format!("k + {} ≤ N = {}", self.span, data.n), format!("{}..{}", cols.start, cols.end)));
+        }
+        Ok(())
+    }
+
+    /// One entry Φ[row, k].
+    #[inline]
+    pub fn entry(&self, data: &KernelData, row: usize, k: usize) -> f64 {
+        let d = &self.desc[row * self.stride..(row + 1) * self.stride];
+        let t = k + d[2] as usize;
+        let c = d[1] as usize;
+        let mut v = if d[0] == 0 { data.u[t * data.r + c] } else { data.y[t * data.l + c] };
+        for f in 0..d[3] as usize {
+            let (tf, i) = (d[4 + 2 * f] as usize, d[5 + 2 * f] as usize);
+            v *= data.mu[(k + tf) * data.m + i];
+        }
+        v
+    }
+
+    /// The columns `cols` of the regressor (all rows, targets included), one
+    /// column per sample, filled in parallel.
+    pub fn block(&self, data: &KernelData, cols: Range<usize>) -> Result<Mat<f64>> {
+        self.check(data, &cols)?;
+        let rows = self.rows();
+        let mut v = vec![0.0; rows * cols.len()];
+        if rows > 0 {
+            v.par_chunks_mut(rows).enumerate().for_each(|(jc, col)| {
+                let k = cols.start + jc;
+                for (row, out) in col.iter_mut().enumerate() {
+                    *out = self.entry(data, row, k);
+                }
+            });
+        }
+        Ok(MatRef::from_column_major_slice(&v, rows, cols.len()).to_owned())
+    }
+}
+
+/// Sample columns per block of the CPU Gram: a block of the augmented
+/// regressor is kept near 8 MiB, so it stays in cache-friendly sizes while
+/// the GEMM still runs at full speed (blocks of ≥ 256 columns).
+pub fn block_columns(rows: usize) -> usize {
+    ((1usize << 20) / rows.max(1)).clamp(256, 16384)
+}
+
+/// The f64 reference of [`super::KernelBackend::primal_gram`]: Φ Φᵀ over
+/// the columns `cols` of the regressor `layout` (targets included), summed
+/// block by block with the lower triangle of a GEMM, then mirrored. The
+/// regressor is never stored whole: peak memory is the Gram plus one block.
+pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
+    layout.check(data, &cols)?;
+    let rows = layout.rows();
+    let mut g = Mat::<f64>::zeros(rows, rows);
+    let step = block_columns(rows);
+    let par = faer::get_global_parallelism();
+    let mut start = cols.start;
+    while start < cols.end {
+        let end = (start + step).min(cols.end);
+        let blk = layout.block(data, start..end)?;
+        tri_matmul(g.as_mut(), BlockStructure::TriangularLower, Accum::Add, blk.as_ref(), BlockStructure::Rectangular, blk.transpose(), BlockStructure::Rectangular, 1.0, par);
+        start = end;
+    }
+    for j in 0..rows {
+        for i in 0..j {
+            g[(i, j)] = g[(j, i)];
+        }
+    }
+    Ok(g)
+}
