@@ -229,3 +229,59 @@ fn periodic_identified_with_gpu_theta() {
         }
     }
 }
+
+/// The primal Gram Φ Φᵀ (augmented with the targets) on the device against
+/// the CPU f64 reference, for every structure of appendix C's table, with and
+/// without feed-through, over a column range that spans several dispatch
+/// chunks and a ragged last chunk. Both sum the same products in f64 in a
+/// different order (tiles of 16 and chunks of 1024 on the device, GEMM
+/// blocks on the CPU): the difference is rounding of sums of Ñ ≈ 2500 terms,
+/// ~Ñ·ε ≈ 5e-13 relative in the worst case, so 1e-12 (the acceptance bound)
+/// holds it while any error in the row table gives O(1).
+#[test]
+fn gpu_primal_gram_matches_cpu() {
+    use lpvsid::kernel::{primal_gram_cpu, FeedThrough, KernelData, PrimalLayout, PrimalSpec};
+    let Some(ctx) = shared() else { return };
+    let Some(b) = f64_backend(&ctx) else { return };
+    let exp = Verdult::builtin().generate(2600, Some(40.0), 4).unwrap();
+    let kd = KernelData::new(&exp.train);
+    let mut checked = 0;
+    for (const_u, const_y, c_factor) in [(false, false, false), (true, true, false), (false, true, true), (true, false, true)] {
+        for feedthrough in [FeedThrough::None, FeedThrough::Constant, FeedThrough::Varying] {
+            let spec = PrimalSpec { window: 2, const_u, const_y, c_factor, feedthrough, targets: true };
+            let layout = PrimalLayout::new(&kd, &spec, usize::MAX).unwrap();
+            let cols = 3..2590;
+            let cpu = primal_gram_cpu(&kd, &layout, cols.clone()).unwrap();
+            let gpu = b.primal_gram(&kd, &layout, cols).unwrap();
+            let d = rel(cpu.as_ref(), gpu.as_ref());
+            assert!(d <= 1e-12, "{spec:?}: relative difference {d:e}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 12);
+}
+
+/// A whole identification along the primal route with the device's Gram
+/// matrices gives the CPU route's model: Γ·K·Z0 to 1e-9 (the Gram agrees to
+/// ~1e-13; the solve and the SVD amplify it by the Gram's condition number,
+/// ~1e3 here), and the same validation VAF to 1e-6 points.
+#[test]
+fn gpu_primal_route_matches_cpu() {
+    use lpvsid::identify::{project_with, Form};
+    let Some(ctx) = shared() else { return };
+    let Some(b) = f64_backend(&ctx) else { return };
+    let exp = Verdult::builtin().generate(3000, Some(40.0), 8).unwrap();
+    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, form: Form::Primal, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let cpu = project_with(&exp.train, &opts, &CpuBackend).unwrap();
+    let gpu = project_with(&exp.train, &opts, &b).unwrap();
+    assert_eq!(gpu.route(), Some("primal"));
+    let d = rel(cpu.gamma_k_z0(), gpu.gamma_k_z0());
+    assert!(d < 1e-9, "Γ·K·Z0 relative difference {d:e}");
+    let a = identify_with(&exp.train, &opts, &CpuBackend).unwrap();
+    let g = identify_with(&exp.train, &opts, &b).unwrap();
+    let va = vaf(exp.validation.y(), a.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+    let vg = vaf(exp.validation.y(), g.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+    for (x, y) in va.iter().zip(&vg) {
+        assert!((x - y).abs() < 1e-6, "VAF {x} vs {y}");
+    }
+}

@@ -10,7 +10,7 @@
 //! failure is an [`Error`], never a buffer of zeros.
 
 use crate::error::{Error, Result};
-use crate::kernel::{check_range, check_rows, FeedThrough, KernelBackend, KernelData, KernelSpec};
+use crate::kernel::{check_range, check_rows, primal_gram_cpu, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout};
 use faer::{Mat, MatRef};
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -22,6 +22,15 @@ const GRAM: &str = include_str!("../../shaders/gram.wgsl");
 const GRAM_ROWS: &str = include_str!("../../shaders/gram_rows.wgsl");
 const APPLY: &str = include_str!("../../shaders/apply.wgsl");
 const THETA: &str = include_str!("../../shaders/theta.wgsl");
+const PRIMAL_GRAM: &str = include_str!("../../shaders/primal_gram.wgsl");
+
+/// Sample columns one primal-Gram dispatch sums over (the loop-length
+/// caution of [`APPLY_MAX_ROWS`]); the dispatches of one Gram run back to
+/// back in one compute pass, each adding to the same output.
+const PRIMAL_CHUNK: usize = 1024;
+
+/// Primal-Gram dispatches per queue submission.
+const PRIMAL_DISPATCHES_PER_SUBMIT: usize = 256;
 
 /// Kernel rows one product dispatch sums over; the host adds the partial
 /// products. Measured on lavapipe (Mesa 22, LLVM 15): invocations whose loop
@@ -67,6 +76,7 @@ enum Family {
     GramRows,
     Apply,
     Theta,
+    PrimalGram,
 }
 
 #[repr(C)]
@@ -115,6 +125,7 @@ fn shader_source(family: Family, precision: Precision) -> String {
         Family::GramRows => GRAM_ROWS,
         Family::Apply => APPLY,
         Family::Theta => THETA,
+        Family::PrimalGram => PRIMAL_GRAM,
     };
     format!("{}{COMMON}\n{body}", precision.alias())
 }
@@ -154,7 +165,7 @@ impl GpuContext {
         };
         let precisions: &[Precision] = if has_f64 { &[Precision::F32, Precision::F64] } else { &[Precision::F32] };
         for &precision in precisions {
-            for family in [Family::Gram, Family::GramRows, Family::Apply, Family::Theta] {
+            for family in [Family::Gram, Family::GramRows, Family::Apply, Family::Theta, Family::PrimalGram] {
                 let pipeline = ctx.compile(family, precision)?;
                 ctx.pipelines.push(((family, precision), pipeline));
             }
@@ -324,6 +335,14 @@ impl GpuBackend {
     /// (`out_bytes` long) back and returns its values.
     #[allow(clippy::too_many_arguments)]
     fn run(&self, family: Family, signals: &[wgpu::Buffer; 3], params: Params, extra: &[&wgpu::Buffer], out: &wgpu::Buffer, out_bytes: u64, groups: (u32, u32)) -> Result<Vec<f64>> {
+        self.run_many(family, signals, &[params], extra, out, out_bytes, groups)
+    }
+
+    /// Dispatches `family` once per entry of `params`, in order (each a
+    /// usage scope of its own, so each sees the writes of the one before),
+    /// then copies `out` back once and returns its values.
+    #[allow(clippy::too_many_arguments)]
+    fn run_many(&self, family: Family, signals: &[wgpu::Buffer; 3], params: &[Params], extra: &[&wgpu::Buffer], out: &wgpu::Buffer, out_bytes: u64, groups: (u32, u32)) -> Result<Vec<f64>> {
         let ctx = &self.ctx;
         let (gx, gy) = groups;
         if gx > ctx.max_workgroups || gy > ctx.max_workgroups {
@@ -331,27 +350,38 @@ impl GpuBackend {
         }
         let scope_oom = ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let scope_val = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let uniform = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&params), usage: wgpu::BufferUsages::UNIFORM });
         let pipeline = ctx.pipeline(family, self.precision);
         let layout = pipeline.get_bind_group_layout(0);
-        let mut entries = vec![
-            wgpu::BindGroupEntry { binding: 0, resource: signals[0].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: signals[1].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: signals[2].as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: uniform.as_entire_binding() },
-        ];
-        for (i, b) in extra.iter().enumerate() {
-            entries.push(wgpu::BindGroupEntry { binding: 4 + i as u32, resource: b.as_entire_binding() });
+        for batch in params.chunks(PRIMAL_DISPATCHES_PER_SUBMIT) {
+            let binds: Vec<wgpu::BindGroup> = batch
+                .iter()
+                .map(|p| {
+                    let uniform = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(p), usage: wgpu::BufferUsages::UNIFORM });
+                    let mut entries = vec![
+                        wgpu::BindGroupEntry { binding: 0, resource: signals[0].as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: signals[1].as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: signals[2].as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: uniform.as_entire_binding() },
+                    ];
+                    for (i, b) in extra.iter().enumerate() {
+                        entries.push(wgpu::BindGroupEntry { binding: 4 + i as u32, resource: b.as_entire_binding() });
+                    }
+                    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("lpvsid kernel"), layout: &layout, entries: &entries })
+                })
+                .collect();
+            let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("lpvsid kernel") });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("lpvsid kernel"), timestamp_writes: None });
+                pass.set_pipeline(pipeline);
+                for bind in &binds {
+                    pass.set_bind_group(0, bind, &[]);
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+            }
+            ctx.queue.submit(Some(encoder.finish()));
         }
-        let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("lpvsid kernel"), layout: &layout, entries: &entries });
         let staging = ctx.buffer(out_bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
-        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("lpvsid kernel") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("lpvsid kernel"), timestamp_writes: None });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(gx, gy, 1);
-        }
+        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("lpvsid readback") });
         encoder.copy_buffer_to_buffer(out, 0, &staging, 0, out_bytes);
         ctx.queue.submit(Some(encoder.finish()));
         let (tx, rx) = std::sync::mpsc::channel();
@@ -513,6 +543,41 @@ impl KernelBackend for GpuBackend {
                 start += count;
             }
             a0 += acount;
+        }
+        Ok(out)
+    }
+
+    /// On the device in f64 (`shaders/primal_gram.wgsl`); an f32 backend
+    /// uses the CPU f64 reference, since a Gram matrix in f32 loses the
+    /// squared condition number of the regressor.
+    fn primal_gram(&self, data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
+        if self.precision != Precision::F64 {
+            return primal_gram_cpu(data, layout, cols);
+        }
+        layout.check(data, &cols)?;
+        let rows = layout.rows();
+        let mut out = Mat::zeros(rows, rows);
+        if rows == 0 || cols.is_empty() {
+            return Ok(out);
+        }
+        let bytes = (rows * rows) as u64 * 8;
+        if bytes > self.ctx.binding_limit() {
+            return Err(Error::Gpu(format!("the primal Gram of {rows} rows ({bytes} bytes) exceeds the binding limit of {} bytes; use the CPU backend", self.ctx.binding_limit())));
+        }
+        let groups = (rows as u32).div_ceil(16);
+        if groups > self.ctx.max_workgroups {
+            return Err(Error::Gpu(format!("a primal Gram of {rows} rows needs {groups} workgroups per dimension, more than the adapter's {}", self.ctx.max_workgroups)));
+        }
+        let signals = self.signals(data);
+        let descbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("primal rows"), contents: bytemuck::cast_slice(&layout.desc), usage: wgpu::BufferUsages::STORAGE });
+        let outbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("primal gram"), contents: &vec![0u8; bytes as usize], usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC });
+        let base = Params { r: data.r as u32, l: data.l as u32, m: data.m as u32, nrows: rows as u32, krows: layout.stride as u32, ..Default::default() };
+        let params: Vec<Params> = cols.clone().step_by(PRIMAL_CHUNK).map(|c0| Params { col0: c0 as u32, ncols: (PRIMAL_CHUNK.min(cols.end - c0)) as u32, ..base }).collect();
+        let values = self.run_many(Family::PrimalGram, &signals, &params, &[&outbuf, &descbuf], &outbuf, bytes, (groups, groups))?;
+        for j in 0..rows {
+            for i in 0..rows {
+                out[(i, j)] = values[j * rows + i];
+            }
         }
         Ok(out)
     }
