@@ -107,7 +107,12 @@ pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     if a.nrows() == 0 || a.ncols() == 0 {
         return Ok(Vec::new());
     }
-    a.singular_values().map_err(|_| Error::Numerical("singular value decomposition".into()))
+    // A wide matrix through its transpose (the same singular values):
+    // faer's wide path asked for scratch of the long side squared (about 1
+    // GiB for a 4 × 12 000 scheduling block, measured), a tall one for
+    // the short side's.
+    let tall = if a.nrows() < a.ncols() { a.transpose() } else { a };
+    tall.singular_values().map_err(|_| Error::Numerical("singular value decomposition".into()))
 }
 
 /// Numerical rank of a matrix with the usual relative tolerance

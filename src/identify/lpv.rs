@@ -263,9 +263,10 @@ fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
 /// factor reproduces G as well as f64 holds it.
 const LOW_RANK_TOL: f64 = 1e-13;
 
-/// Bytes per kept kernel row: the row itself, its Cholesky column, and the
-/// least-squares copies of the M × Ñ regressor (SVD factors).
-const SELECTED_COPIES: u64 = 5;
+/// Bytes per kept kernel row, in Ñ-long f64 vectors: the row itself and its
+/// Cholesky column, then the least-squares copy of the M × Ñ regressor
+/// (measured: 2.4 per row at M = 300, Ñ = 5995, tests/route_memory.rs).
+const SELECTED_COPIES: u64 = 3;
 
 /// The kernel form with row selection (§4.7): per regression, pivoted rows
 /// G_sel (M × Ñ), α = argmin ‖Y − α G_sel‖ (l × M, regularised as asked), and

@@ -154,14 +154,20 @@ struct Dims {
     m: usize,
     samples: usize,
     nt: usize,
+    /// The order realised (the given one, or its bound f·l).
+    order: usize,
 }
 
 impl Dims {
-    /// Bytes every LPV route holds at its peak besides its own matrices:
-    /// the working data and their kernel layout (2 copies of N·(r+l+m)), and
-    /// Γ·K·Z0 with its SVD's copies (4 × f·l·Ñ).
+    /// Bytes every route holds at its peak besides its own matrices: the
+    /// working data and their kernel layout (2 copies of N·(r+l+m)),
+    /// Γ·K·Z0 with its SVD's copies (4 × f·l·Ñ), or the realisation's
+    /// regressor kron(µ, [x; u; y]) with its least-squares copies
+    /// (3 × (n+r+l)·m·Ñ), whichever is larger.
     fn common_bytes(&self, f: usize) -> u64 {
-        8 * (2 * self.samples * (self.r + self.l + self.m) + 4 * f * self.l * self.nt) as u64
+        let projection = 4 * f * self.l * self.nt;
+        let realisation = 3 * (self.order + self.r + self.l) * self.m * self.nt;
+        8 * (2 * self.samples * (self.r + self.l + self.m) + projection.max(realisation)) as u64
     }
 
     /// Flops of one kernel entry of window w: per lag the dots of u, y and
@@ -184,6 +190,10 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
         m: work.scheduling().max(1),
         samples: work.samples(),
         nt: (work.samples() + 1).saturating_sub(opts.past + opts.future).max(1),
+        order: match opts.order {
+            super::Order::Fixed(n) => n,
+            super::Order::LargestGap => opts.future * work.outputs(),
+        },
     };
     let rates = Rates::DEV_2C;
     let mut candidates = match opts.method {
@@ -320,9 +330,11 @@ fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
 }
 
 fn selected(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+    // A tolerance keeps rows until the rule is met or the memory limit
+    // stops it (the route then says so): the bound is what fits.
     let rows = match opts.selection {
         Selection::Count(m) => m.min(d.nt),
-        _ => d.nt.min((opts.memory_limit / (8 * 5 * d.nt as u64).max(1)) as usize).max(1),
+        _ => d.nt.min((opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / lpv::selected_bytes(d.nt, 1).max(1)) as usize).max(1),
     };
     let nt = d.nt as f64;
     let mf = rows as f64;
@@ -376,7 +388,7 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
         }
     }
     if opts.method.is_lpv() {
-        let rows = opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / (8 * 5 * d.nt as u64).max(1);
+        let rows = opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / lpv::selected_bytes(d.nt, 1).max(1);
         if rows > 0 {
             ways.push(format!("row selection of at most {} kernel rows (--select {})", rows.min(d.nt as u64), rows.min(d.nt as u64)));
         }

@@ -24,9 +24,11 @@ impl Projection {
     /// Builds the projection from Γ·K·Z0 (f·l × Ñ) by a thin SVD.
     /// `reports` records what each regression chose (rank, λ, GCV curve).
     pub(crate) fn new(gamma_k_z0: Mat<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>) -> Result<Self> {
-        let svd = gamma_k_z0.thin_svd().map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
-        let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
-        let v = svd.V().to_owned();
+        // Through linalg::thin_svd with faer's own thin scratch: faer's
+        // `Mat::thin_svd` of this wide matrix asked for Ñ²-sized scratch
+        // (1.9 GiB of allocation at Ñ = 12 000, measured), which a long
+        // record cannot get.
+        let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None })
     }
 
