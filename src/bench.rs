@@ -1,11 +1,14 @@
-//! The `lpvsid bench` study: kernel LPV-PBSIDopt with Tikhonov + GCV on
-//! Verdult's benchmark (§4.8.1, m = 4, r = 2, l = 3) over sample counts,
-//! kernel routes (dense, low-rank) and backends, with flop estimates. It uses
+//! The `lpvsid bench` study: LPV-PBSIDopt with Tikhonov + GCV on Verdult's
+//! benchmark (§4.8.1, m = 4, r = 2, l = 3) over sample counts, routes
+//! (the planner's choice, primal, dense, low-rank, selected rows) and
+//! backends. Each row records the time of the identification, its peak
+//! memory, the planner's estimates of both and its flop count, and the
+//! floor that flop count sets at this machine's measured GEMM rate. It uses
 //! the library as any user would; BENCHMARKS.md records its output.
 
 use crate::cases::Verdult;
 use crate::error::Result;
-use crate::identify::{identify_with, LowRank, Method, Options, Order, Selection};
+use crate::identify::{identify_planned, plan, quiet, Form, LowRank, Method, Options, Order, Selection};
 use crate::kernel::KernelBackend;
 use crate::score::vaf;
 use crate::solve::Regularisation;
@@ -16,48 +19,42 @@ use std::time::Instant;
 pub struct BenchRow {
     /// Samples N.
     pub samples: usize,
-    /// "dense" or "low-rank".
+    /// Past = future window.
+    pub past: usize,
+    /// The route taken (the planner's name).
     pub route: String,
     /// Backend name.
     pub backend: String,
-    /// Wall-clock seconds for identify (projection + realisation).
+    /// Wall-clock seconds of the identification (projection + realisation).
     pub seconds: f64,
-    /// Estimated floating-point operations.
+    /// The planner's estimate of the seconds.
+    pub estimated_seconds: f64,
+    /// The planner's flop count of the route.
     pub flops: f64,
-    /// Rank of the low-rank factor, if that route ran.
+    /// Growth of the process's peak resident memory over the identification
+    /// (bytes; `None` where /proc is not available).
+    pub peak_bytes: Option<u64>,
+    /// The planner's estimate of the peak bytes.
+    pub estimated_bytes: u64,
+    /// Rank of the low-rank factor or rows kept, if that route ran.
     pub rank: Option<usize>,
     /// Validation VAF per output.
     pub vaf: Vec<f64>,
 }
 
-/// Estimated flops of kernel LPV-PBSIDopt (window p, f = p, l = 3): kernel
-/// entries cost 23p + 4 flops; the dense route builds Ñ²/2 entries and
-/// tridiagonalises (4/3 Ñ³); the low-rank route builds M rows and factors
-/// (2ÑM²); both apply f on-the-fly products of Ñ² entries.
-pub fn flops(samples: usize, past: usize, rank: Option<usize>) -> f64 {
-    let n = (samples + 1 - 2 * past) as f64;
-    let entry = (23 * past + 4) as f64;
-    let products = past as f64 * n * n * (entry + 6.0);
-    match rank {
-        None => n * n / 2.0 * entry + 4.0 / 3.0 * n * n * n + products,
-        Some(m) => {
-            let m = m as f64;
-            m * n * entry + 2.0 * n * m * m + products
-        }
-    }
-}
-
-/// The kernel route of a bench run.
+/// The route of a bench run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Route {
+    /// The planner's choice (the default flags).
+    Auto,
+    /// The streamed primal form.
+    Primal,
     /// The dense Ñ×Ñ kernel (tridiagonal GCV).
     Dense,
-    /// G = L Lᵀ to rounding level, then the O(Ñ·M²) spectral solve; the
-    /// products α·ΣH stay O(Ñ²).
+    /// G = L Lᵀ to rounding level, the O(Ñ·M²) spectral solve and Γ·K·Z0
+    /// from the pivot rows.
     LowRank,
-    /// Row selection (§4.7) to rounding level: only M×Ñ kernel entries
-    /// anywhere, including the products (regularisation of the selected
-    /// least squares).
+    /// Row selection (§4.7) to 1e-10: approximate.
     Selected,
 }
 
@@ -65,46 +62,97 @@ impl std::str::FromStr for Route {
     type Err = crate::Error;
     fn from_str(s: &str) -> Result<Self> {
         match s {
+            "auto" => Ok(Route::Auto),
+            "primal" => Ok(Route::Primal),
             "dense" => Ok(Route::Dense),
             "low-rank" => Ok(Route::LowRank),
             "selected" => Ok(Route::Selected),
-            other => Err(crate::Error::option("--routes", format!("'{other}': expected dense, low-rank or selected"))),
+            other => Err(crate::Error::option("--routes", format!("'{other}': expected auto, primal, dense, low-rank or selected"))),
         }
     }
 }
 
-/// Runs one configuration: data of `samples` samples (seed 1, 40 dB),
-/// p = f = `past`, order 4, Tikhonov + GCV.
+/// The options of a bench run: p = f = `past`, order 4, Tikhonov + GCV.
+pub fn options(past: usize, route: Route) -> Options {
+    let base = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, memory_limit: 16 << 30, ..Options::new(Method::LpvPbsidOpt, past, past) };
+    match route {
+        Route::Auto => base,
+        Route::Primal => Options { form: Form::Primal, ..base },
+        Route::Dense => Options { form: Form::Kernel, low_rank: LowRank::Off, ..base },
+        Route::LowRank => Options { form: Form::Kernel, low_rank: LowRank::Always, ..base },
+        Route::Selected => Options { form: Form::Kernel, selection: Selection::Tolerance(1e-10), ..base },
+    }
+}
+
+/// The planner's estimate (seconds, bytes) of a bench configuration, without
+/// running it.
+pub fn estimate(samples: usize, past: usize, route: Route) -> Result<(f64, u64)> {
+    let exp = Verdult::builtin().generate(samples, Some(40.0), 1)?;
+    let p = plan(&exp.train, &options(past, route))?;
+    Ok((p.chosen.seconds, p.chosen.bytes))
+}
+
+fn status_kib(key: &str) -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Runs one configuration: data of `samples` samples (seed 1, 40 dB).
 pub fn run(samples: usize, past: usize, route: Route, backend: &dyn KernelBackend) -> Result<BenchRow> {
     let exp = Verdult::builtin().generate(samples, Some(40.0), 1)?;
-    let base = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, past, past) };
-    let opts = match route {
-        Route::Dense => Options { low_rank: LowRank::Off, ..base },
-        Route::LowRank => Options { low_rank: LowRank::Always, ..base },
-        Route::Selected => Options { selection: Selection::Tolerance(1e-10), ..base },
-    };
+    let opts = options(past, route);
+    let p = plan(&exp.train, &opts)?;
+    // Reset the peak-RSS counter (Linux: clear_refs 5) so VmHWM is this run's.
+    let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
+    let before = status_kib("VmRSS:");
     let t0 = Instant::now();
-    let id = identify_with(&exp.train, &opts, backend)?;
+    let id = identify_planned(&exp.train, &opts, backend, &p, &quiet)?;
     let seconds = t0.elapsed().as_secs_f64();
+    let peak_bytes = match (reset, before, status_kib("VmHWM:")) {
+        (true, Some(b), Some(h)) => Some(h.saturating_sub(b) * 1024),
+        _ => None,
+    };
     let y_hat = id.model.simulate(&exp.validation, None)?;
     let report = &id.projection.reports()[0];
-    let rank = report.low_rank.or(report.selected_rows);
-    let flops = match route {
-        Route::Dense => flops(samples, past, None),
-        Route::LowRank => flops(samples, past, rank),
-        Route::Selected => {
-            // M rows of G and f·M rows of ΣH, and the Ñ×M least squares.
-            let (n, m) = ((samples + 1 - 2 * past) as f64, rank.unwrap_or(0) as f64);
-            (1.0 + past as f64) * m * n * (23 * past + 4) as f64 + 6.0 * n * m * m
-        }
-    };
     Ok(BenchRow {
         samples,
-        route: match route { Route::Dense => "dense", Route::LowRank => "low-rank", Route::Selected => "selected" }.into(),
+        past,
+        route: p.chosen.route.name().into(),
         backend: backend.name(),
         seconds,
-        flops,
-        rank,
+        estimated_seconds: p.chosen.seconds,
+        flops: p.chosen.flops,
+        peak_bytes,
+        estimated_bytes: p.chosen.bytes,
+        rank: report.low_rank.or(report.selected_rows),
         vaf: vaf(exp.validation.y(), y_hat.as_ref())?,
     })
+}
+
+/// This machine's sustained f64 GEMM rate (flop/s): the best of three
+/// 2000 × 2000 products with faer's global parallelism.
+pub fn gemm_rate() -> f64 {
+    let n = 2000;
+    let a = faer::Mat::<f64>::from_fn(n, n, |i, j| ((i * 31 + j * 17) % 97) as f64 / 97.0);
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let c = &a * &a;
+        std::hint::black_box(&c);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    2.0 * (n as f64).powi(3) / best
+}
+
+/// Monte-Carlo throughput: seconds for `runs` identifications of the §4.8.1
+/// study (N = 1000, p = f = 3, Tikhonov + GCV) with validation, on the
+/// current thread pool.
+pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
+    use crate::study::{run_study, Case};
+    let case = Case::Verdult;
+    let (samples, snr) = case.default_experiment();
+    let ids: Vec<u64> = (0..runs as u64).collect();
+    let t = Instant::now();
+    run_study(case, 1, &ids, samples, snr, &case.default_options())?;
+    Ok(t.elapsed().as_secs_f64())
 }

@@ -207,3 +207,32 @@ fn bench_command_prints_its_table() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("--routes"));
 }
+
+/// A default run whose work is large enough for `--backend auto` to probe
+/// Vulkan prints nothing on stderr: not the driver's complaints about a
+/// missing XDG_RUNTIME_DIR (the probe runs with stderr silenced), not the
+/// stage spinner (stderr is not a terminal here). The route and its
+/// runner-up are on stdout; the backend line only when a device is used.
+#[test]
+fn default_run_prints_nothing_from_the_device_probe() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(2500, Some(40.0), 3).unwrap();
+    let train = temp_file("cli-probe.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    let model = temp_file("cli-probe.json", "");
+    let out = Command::new(env!("CARGO_BIN_EXE_lpvsid"))
+        .args(["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4"])
+        .args(["--reg", "tikhonov:gcv", "--form", "kernel", "--low-rank", "off", "--out", model.to_str().unwrap()])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let first = stdout.lines().next().unwrap_or("");
+    assert!(first.starts_with("route: dense kernel"), "{stdout}");
+    let secs: f64 = first.split("about ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+    assert!(first.contains(" s,") && secs >= lpvsid::gpu::AUTO_GPU_MIN_SECONDS, "the estimate must be large enough to probe: {first}");
+    assert_eq!(text(&out.stderr), "", "stderr must be empty");
+    if !stdout.contains("backend: gpu") {
+        assert!(!stdout.contains("backend:"), "{stdout}");
+    }
+}

@@ -50,7 +50,7 @@ fn bad_selection_options() {
     assert!(matches!(bad(primal), Error::InvalidOption { .. }));
     let lti = Options { selection: Selection::Count(5), ..Options::new(Method::LtiPbsidOpt, 3, 3) };
     assert!(matches!(bad(lti), Error::InvalidOption { .. }));
-    let tight = Options { memory_limit: 1 << 20, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
+    let tight = Options { memory_limit: 1 << 18, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
     assert!(matches!(bad(tight), Error::TooBig { .. }));
 }
 

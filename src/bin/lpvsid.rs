@@ -172,18 +172,24 @@ struct BenchArgs {
     /// Sample counts, comma separated.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1000usize, 2000, 4000])]
     samples: Vec<usize>,
-    /// Past (= future) window.
-    #[arg(long, default_value_t = 3)]
-    past: usize,
-    /// Routes: dense, low-rank, selected (comma separated).
-    #[arg(long, value_delimiter = ',', default_values_t = vec!["dense".to_string(), "low-rank".to_string(), "selected".to_string()])]
+    /// Past (= future) windows, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![3usize])]
+    past: Vec<usize>,
+    /// Routes: auto (the planner's choice), primal, dense, low-rank, selected (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["auto".to_string(), "primal".to_string(), "dense".to_string(), "low-rank".to_string()])]
     routes: Vec<String>,
     /// Backends: cpu, gpu (comma separated).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["cpu".to_string()])]
     backends: Vec<String>,
-    /// Skip dense runs estimated above this many seconds (at 20 Gflop/s).
+    /// Skip runs the planner estimates above this many seconds.
     #[arg(long, default_value_t = 120.0)]
-    max_dense_seconds: f64,
+    max_seconds: f64,
+    /// Also time this many runs of the §4.8.1 Monte-Carlo study (0: none).
+    #[arg(long, default_value_t = 0)]
+    montecarlo: usize,
+    /// Write the rows as JSON lines to this file as well.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 /// Column selection shared by every command that reads CSV.
@@ -863,22 +869,59 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
             other => return Err(Error::InvalidOption { option: "--backends".into(), message: format!("'{other}': expected cpu or gpu") }),
         }
     }
-    println!("kernel LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), p = f = {}, SNR 40 dB", a.past);
-    println!("{:>8} {:<9} {:<40} {:>10} {:>9} {:>9} {:>6} {}", "N", "route", "backend", "time [s]", "Gflop", "Gflop/s", "rank", "VAF [%]");
-    for &n in &a.samples {
-        for route in &a.routes {
-            let kind: lpvsid::bench::Route = route.parse()?;
-            for backend in &backends {
-                let est = lpvsid::bench::flops(n, a.past, None) / 20e9;
-                if kind == lpvsid::bench::Route::Dense && est > a.max_dense_seconds {
-                    println!("{n:>8} {route:<9} {:<40} skipped: estimated {est:.0} s (raise --max-dense-seconds)", backend.name());
-                    continue;
+    let routes = a.routes.iter().map(|r| r.parse::<lpvsid::bench::Route>()).collect::<Result<Vec<_>>>()?;
+    let gemm = lpvsid::bench::gemm_rate();
+    println!("LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s", gemm / 1e9);
+    println!("{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]", "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank");
+    let mut json = match &a.json {
+        Some(path) => Some(std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?)),
+        None => None,
+    };
+    for &p in &a.past {
+        for &n in &a.samples {
+            for &route in &routes {
+                for backend in &backends {
+                    let (est, _) = match lpvsid::bench::estimate(n, p, route) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            println!("{n:>8} {p:>2} {:<16} refused: {e}", format!("{route:?}").to_lowercase());
+                            continue;
+                        }
+                    };
+                    if est > a.max_seconds {
+                        println!("{n:>8} {p:>2} {:<16} skipped: estimated {est:.0} s (raise --max-seconds)", format!("{route:?}").to_lowercase());
+                        continue;
+                    }
+                    let r = lpvsid::bench::run(n, p, route, backend.as_ref())?;
+                    let v = r.vaf.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+                    let mib = |b: u64| b as f64 / 1048576.0;
+                    let name = if r.backend.starts_with("gpu") { "gpu" } else { "cpu" };
+                    println!(
+                        "{:>8} {:>2} {:<16} {:<12} {:>9.3} {:>9.3} {:>9.3} {:>10} {:>10.1} {:>9.2} {:>5} {v}",
+                        n,
+                        p,
+                        r.route,
+                        name,
+                        r.seconds,
+                        r.estimated_seconds,
+                        r.flops / gemm,
+                        r.peak_bytes.map_or("-".into(), |b| format!("{:.1}", mib(b))),
+                        mib(r.estimated_bytes),
+                        r.flops / 1e9,
+                        r.rank.map_or("-".into(), |m| m.to_string())
+                    );
+                    if let Some(w) = json.as_mut() {
+                        use std::io::Write;
+                        let line = serde_json::to_string(&r).map_err(|e| Error::Numerical(format!("bench row to JSON: {e}")))?;
+                        writeln!(w, "{line}").map_err(|e| Error::Io { path: a.json.as_ref().map(|p| p.display().to_string()).unwrap_or_default(), source: e })?;
+                    }
                 }
-                let r = lpvsid::bench::run(n, a.past, kind, backend.as_ref())?;
-                let v = r.vaf.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
-                println!("{:>8} {:<9} {:<40} {:>10.3} {:>9.2} {:>9.2} {:>6} {v}", n, r.route, r.backend, r.seconds, r.flops / 1e9, r.flops / 1e9 / r.seconds, r.rank.map_or("-".into(), |m| m.to_string()));
             }
         }
+    }
+    if a.montecarlo > 0 {
+        let secs = lpvsid::bench::montecarlo_seconds(a.montecarlo)?;
+        println!("Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {:.0} runs/s on {} threads", a.montecarlo, a.montecarlo as f64 / secs, rayon::current_num_threads());
     }
     Ok(())
 }

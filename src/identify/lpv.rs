@@ -335,7 +335,7 @@ fn selected_form<'a>(
 /// block of lag j): the selected rows have scheduling index 1 in the i
 /// latest (and the output equation's) factors, i.e. they lead their block
 /// (latest factor outermost), and µ^(1) = 1.
-fn primal_form(kd: &KernelData, parts: &Parts, opts: &Options, nt: usize, backend: &dyn KernelBackend, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+pub(super) fn primal_form(kd: &KernelData, parts: &Parts, opts: &Options, nt: usize, backend: &dyn KernelBackend, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
     let (p, f, l) = (opts.past, opts.future, kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut w = Mat::<f64>::zeros(f * l, state.regressors);

@@ -36,6 +36,19 @@ pub(crate) fn regressors(data: &Dataset, opts: &Options) -> usize {
     window * (data.inputs() + data.outputs()) + if opts.feedthrough { data.inputs() } else { 0 }
 }
 
+/// The same regressions along the streamed primal route (Gram matrices of
+/// the ARX regressors summed over blocks of samples; the LPV regressor with
+/// µ ≡ 1 is exactly (B.2c)'s, lag by lag u then y, then u_{k+w}): for
+/// records whose stored regressor would not fit the memory limit.
+pub(super) fn project_streamed(data: &Dataset, opts: &Options, backend: &dyn crate::kernel::KernelBackend, stage: super::Stage<'_>) -> Result<Projection> {
+    let (p, f, l) = (opts.past, opts.future, data.outputs());
+    let q = regressors(data, opts);
+    let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method))?;
+    let kd = crate::kernel::KernelData::new(data);
+    let (gkz, reports) = super::lpv::primal_form(&kd, &super::lpv::Parts::new(opts), opts, nt, backend, stage)?;
+    Projection::new(gkz, p, f, l, reports)
+}
+
 pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     let q = regressors(data, opts);

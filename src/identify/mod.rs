@@ -634,6 +634,7 @@ pub fn project_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBacke
     opts.validate(data)?;
     let work = opts.working_data(data)?;
     match opts.method {
+        Method::LtiPbsid | Method::LtiPbsidOpt if plan.chosen.route == Route::Primal => Ok(lti::project_streamed(&work, opts, backend, stage)?.with_route(plan.chosen.route.name())),
         Method::LtiPbsid | Method::LtiPbsidOpt => Ok(lti::project(&work, opts)?.with_route(plan.chosen.route.name())),
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend, plan.chosen.route, stage),
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => Ok(periodic::project(&work, opts, backend)?.with_route(plan.chosen.route.name())),

@@ -197,7 +197,7 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
     };
     let rates = Rates::DEV_2C;
     let mut candidates = match opts.method {
-        Method::LtiPbsid | Method::LtiPbsidOpt => vec![least_squares(&d, opts, &work, &rates)],
+        Method::LtiPbsid | Method::LtiPbsidOpt => vec![least_squares(&d, opts, &work, &rates), primal(&d, opts, &rates)],
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => vec![per_phase(&d, opts, &rates)],
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv_routes(opts)
             .into_iter()
@@ -214,7 +214,11 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
     }
     candidates.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
     let limit = opts.memory_limit;
-    match candidates.iter().find(|c| c.fits) {
+    // The LTI least squares works on the regressor itself, not its Gram
+    // (the condition number is not squared): taken whenever it fits, the
+    // streamed Gram only for records too long to store.
+    let preferred = candidates.iter().find(|c| c.fits && c.route == Route::LeastSquares);
+    match preferred.or_else(|| candidates.iter().find(|c| c.fits)) {
         Some(chosen) => Ok(Plan { chosen: chosen.clone(), candidates, limit }),
         None => {
             let cheapest = candidates.iter().min_by_key(|c| c.bytes).expect("every method has a route").clone();
@@ -394,10 +398,22 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
         }
         let fits = |p: usize| {
             let o = Options { past: p, future: opts.future.min(p), ..opts.clone() };
+            // The order must still fit the f·l rows of Γ·K·Z0.
+            if let super::Order::Fixed(n) = o.order {
+                if n > o.future * d.l {
+                    return false;
+                }
+            }
             let dd = Dims { nt: (d.samples + 1).saturating_sub(p + o.future).max(1), ..*d };
-            let mut c = vec![primal(&dd, &o, &Rates::DEV_2C), dense(&dd, &o, &Rates::DEV_2C), low_rank(&dd, &o, &Rates::DEV_2C)];
-            c.retain(|c| c.bytes <= opts.memory_limit);
-            !c.is_empty()
+            lpv_routes(&o).into_iter().any(|route| {
+                let c = match route {
+                    Route::Primal => primal(&dd, &o, &Rates::DEV_2C),
+                    Route::DenseKernel => dense(&dd, &o, &Rates::DEV_2C),
+                    Route::LowRankKernel => low_rank(&dd, &o, &Rates::DEV_2C),
+                    _ => selected(&dd, &o, &Rates::DEV_2C),
+                };
+                c.bytes <= opts.memory_limit
+            })
         };
         if let Some(p) = (1..opts.past).rev().find(|&p| fits(p)) {
             ways.push(format!("a past window of p = {p} (--past {p})"));
