@@ -66,6 +66,53 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
     Ok(LeastSquares { theta, rank })
 }
 
+/// [`lstsq_rows`] for a regressor given in sample-major layout, `at` = Aᵀ
+/// (N × q, one column per regressor row) and consumed: a Householder QR in
+/// place, Qᵀ applied to the targets, then the minimum-norm solve through the
+/// SVD of the q × q factor R (the same singular values as A, the same rank
+/// tolerance). Peak memory is Aᵀ itself plus the targets, where the thin SVD
+/// of Aᵀ holds U (N × q) and a copy beside it: the realisation at N = 10⁶
+/// regresses on 36 rows, 288 MB each.
+pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<LeastSquares> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::householder::{apply_block_householder_sequence_transpose_on_the_left_in_place_scratch, apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj};
+    use faer::linalg::qr::no_pivoting::factor::{qr_in_place, qr_in_place_scratch, recommended_block_size};
+    let (n, q) = at.shape();
+    if b.ncols() != n {
+        return Err(Error::dims(format!("{what}: targets"), format!("{n} columns"), b.ncols()));
+    }
+    if q == 0 {
+        return Ok(LeastSquares { theta: Mat::zeros(b.nrows(), 0), rank: 0 });
+    }
+    if n < q || !at.as_ref().is_all_finite() {
+        return lstsq_rows(at.transpose(), b, what);
+    }
+    let par = if n * q < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let bs = recommended_block_size::<f64>(n, q);
+    let mut coeff = Mat::zeros(bs, q);
+    let scratch = qr_in_place_scratch::<f64>(n, q, bs, par, Default::default());
+    qr_in_place(at.as_mut(), coeff.as_mut(), par, MemStack::new(&mut MemBuffer::new(scratch)), Default::default());
+    let mut c = b.transpose().to_owned();
+    let scratch = apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n, bs, c.ncols());
+    apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(at.as_ref(), coeff.as_ref(), faer::Conj::No, c.as_mut(), par, MemStack::new(&mut MemBuffer::new(scratch)));
+    let r = Mat::from_fn(q, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 });
+    drop(at);
+    let (u, s, v) = thin_svd(r.as_ref()).map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
+    let smax = s.first().copied().unwrap_or(0.0);
+    let tol = (q.max(n) as f64) * f64::EPSILON * smax;
+    let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
+    // Aᵀ = Q R, R = U S Vᵀ: Θᵀ = V_r S_r⁻¹ U_rᵀ (Qᵀ Bᵀ)[..q].
+    let mut w = u.as_ref().subcols(0, rank).transpose() * c.as_ref().subrows(0, q); // rank × l
+    for i in 0..rank {
+        let inv = 1.0 / s[i];
+        for j in 0..w.ncols() {
+            w[(i, j)] *= inv;
+        }
+    }
+    let theta = (v.as_ref().subcols(0, rank) * &w).transpose().to_owned();
+    Ok(LeastSquares { theta, rank })
+}
+
 /// Below this many entries a decomposition runs on the calling thread: the
 /// refinement of the periodic common basis does tens of thousands of SVDs of
 /// 50 × 6 matrices, and handing each to the thread pool made it twice as

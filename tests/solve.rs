@@ -138,3 +138,44 @@ fn tridiagonal_gcv_matches_the_eigen_route() {
         assert!(da <= 1e-8, "α differs by {da}");
     }
 }
+
+/// The primal Gram route's tridiagonal GCV (no eigenvectors) against the
+/// Gram eigendecomposition route and the direct GCV of the dual kernel
+/// ΦᵀΦ: the same function (Q is orthogonal; the Gram's and the kernel's
+/// nonzero spectra coincide), so GCV to 1e-9 of itself on the grid (f64
+/// rounding of the O(q) sums, where λ is above 1e-6 of Λ_max) and Θ to 1e-8
+/// relative. λ itself is compared through the function it minimises: GCV is
+/// flat to second order at its minimum, so the two λ (measured 1e-7 to 1e-6
+/// apart, with Θ 5e-11 to 6e-10 apart) must give the same direct GCV to
+/// 1e-10 of its value. With q < Ñ (the primal route's use) and q > Ñ.
+#[test]
+fn primal_gram_tridiagonal_gcv_matches_the_eigen_route() {
+    use lpvsid::solve::{solve_gram_eigen, tikhonov_gcv_gram_tridiagonal};
+    for (q, n, seed) in [(30, 400, 4), (80, 300, 5), (120, 90, 6)] {
+        let (phi, y) = problem(q, n, seed);
+        let g = &phi * phi.transpose();
+        let c = &y * phi.transpose();
+        let energy = y.squared_norm_l2();
+        let eig = solve_gram_eigen(g.as_ref(), c.as_ref(), energy, n, &Regularisation::TikhonovGcv).unwrap();
+        let tri = tikhonov_gcv_gram_tridiagonal(g.as_ref(), c.as_ref(), energy, n).unwrap();
+        let kernel = phi.transpose() * &phi;
+        let lmax = tri.report.gcv_curve.last().unwrap().0 / 10.0;
+        // With q > Ñ the Gram has q − Ñ null directions, which the reduction
+        // holds at rounding level (~1e-13·Λ_max), not at zero: each adds
+        // λ/(ε + λ) ≈ 1 − ε/λ to the trace, so GCV is compared only where
+        // λ ≥ 1e-3·Λ_max makes that error < 1e-9.
+        let floor = if q < n { 1e-6 } else { 1e-3 };
+        for &(l, v) in tri.report.gcv_curve.iter().step_by(10).filter(|(l, _)| *l >= floor * lmax) {
+            let direct = gcv_direct(&kernel, &y, l);
+            assert!((v - direct).abs() <= 1e-9 * direct, "q={q}: GCV({l}) {v} vs direct {direct}");
+        }
+        let (a, b) = (eig.report.lambda.unwrap(), tri.report.lambda.unwrap());
+        let dt = (&eig.coefficients - &tri.coefficients).norm_l2() / eig.coefficients.norm_l2();
+        eprintln!("q={q} n={n}: λ eigen {a:e}, tridiagonal {b:e}, Θ rel {dt:e}");
+        if q < n {
+            let (ga, gb) = (gcv_direct(&kernel, &y, a), gcv_direct(&kernel, &y, b));
+            assert!((ga - gb).abs() <= 1e-10 * ga, "GCV at λ {a}: {ga}, at λ {b}: {gb}");
+        }
+        assert!(dt <= 1e-8, "Θ differs by {dt}");
+    }
+}

@@ -769,7 +769,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
 
 fn demo_cmd(a: &DemoArgs) -> Result<()> {
     println!("lpvsid demo (seed {}): identify built-in systems, validate on fresh data (VAF of the simulated model output)\n", a.seed);
-    println!("{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}", "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time");
+    println!("{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}  route", "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time");
     let row = |case: &str, exp: &Experiment, opts: &Options, snr: Option<f64>| -> Result<()> {
         let t0 = Instant::now();
         let id = identify::identify(&exp.train, opts)?;
@@ -785,7 +785,8 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
         let vs = v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
         let snr_s = snr.map_or("∞".to_string(), |s| format!("{s}dB"));
         let pf = format!("{}/{}", opts.past, opts.future);
-        println!("{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms", opts.method.name(), opts.regularisation.to_string(), id.order, secs * 1e3);
+        let route = id.projection.route().unwrap_or("-");
+        println!("{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms  {route}", opts.method.name(), opts.regularisation.to_string(), id.order, secs * 1e3);
         Ok(())
     };
     let lti = ClosedLoopLti::builtin();
@@ -815,7 +816,7 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
         let opts = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
         row("bilinear §4.8.3, N=1000", &exp, &opts, None)?;
     }
-    println!("\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: kernel form, order given");
+    println!("\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: the planner's route, order given");
     println!("Table 4.3 (thesis, 100 runs, p = 3, N = 1000): 100.0 (noise-free), 98.0 (40 dB), 98.4 (40 dB, Tikhonov+GCV)");
     if let Some(dir) = &a.out {
         println!("LTI 20 dB data and its true model written to {}", dir.display());

@@ -156,9 +156,8 @@ impl Dataset {
         }
         let names = |cols: &[usize]| cols.iter().map(|&c| header[c].clone()).collect::<Vec<_>>();
         let nsamp = lines.len();
-        let to_mat = |rows: &[Vec<f64>]| Mat::from_fn(rows.len(), nsamp, |i, k| rows[i][k]);
-        let mu = if mi.is_empty() { None } else { Some(to_mat(&mu)) };
-        let mut data = Dataset::new(to_mat(&u), to_mat(&y), mu)?.with_names(names(&ui), names(&yi), names(&mi))?;
+        let pack = |rows: Vec<Vec<f64>>| super::Packed::from_channels(&rows, nsamp);
+        let mut data = Dataset::from_packed(pack(u), pack(y), pack(mu))?.with_names(names(&ui), names(&yi), names(&mi))?;
         if let Some(c) = time_col {
             if t.len() >= 2 {
                 let first = t[1] - t[0];
@@ -209,7 +208,7 @@ impl Dataset {
             if let Some(dt) = self.sample_time {
                 push(k as f64 * dt, &mut line);
             }
-            for m in [&self.u, &self.y, &self.mu] {
+            for m in [self.u.as_ref(), self.y.as_ref(), self.mu.as_ref()] {
                 for i in 0..m.nrows() {
                     push(m[(i, k)], &mut line);
                 }

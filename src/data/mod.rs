@@ -17,13 +17,65 @@ use faer::{Mat, MatRef};
 /// mu is m×N). `m = 0` means no scheduling was given (LTI data).
 #[derive(Clone, Debug)]
 pub struct Dataset {
-    u: Mat<f64>,
-    y: Mat<f64>,
-    mu: Mat<f64>,
+    u: Packed,
+    y: Packed,
+    mu: Packed,
     input_names: Vec<String>,
     output_names: Vec<String>,
     scheduling_names: Vec<String>,
     sample_time: Option<f64>,
+}
+
+/// A channels × samples matrix stored densely, column after column with no
+/// padding. faer's `Mat` pads every column to 8 f64 (64 bytes), so a 3 × N
+/// signal took 8·N values: at N = 10⁶ the data's 9 channels held 192 MB
+/// instead of 72 MB (measured).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Packed {
+    values: Vec<f64>,
+    rows: usize,
+    cols: usize,
+}
+
+impl Packed {
+    pub(crate) fn from_mat(m: MatRef<'_, f64>) -> Self {
+        let (rows, cols) = m.shape();
+        let mut values = Vec::with_capacity(rows * cols);
+        for k in 0..cols {
+            for i in 0..rows {
+                values.push(m[(i, k)]);
+            }
+        }
+        Packed { values, rows, cols }
+    }
+
+    /// From one vector per channel (each `cols` long).
+    pub(crate) fn from_channels(channels: &[Vec<f64>], cols: usize) -> Self {
+        let rows = channels.len();
+        let mut values = Vec::with_capacity(rows * cols);
+        for k in 0..cols {
+            for c in channels {
+                values.push(c[k]);
+            }
+        }
+        Packed { values, rows, cols }
+    }
+
+    fn empty(cols: usize) -> Self {
+        Packed { values: Vec::new(), rows: 0, cols }
+    }
+
+    pub(crate) fn as_ref(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.values, self.rows, self.cols)
+    }
+
+    fn nrows(&self) -> usize {
+        self.rows
+    }
+
+    fn ncols(&self) -> usize {
+        self.cols
+    }
 }
 
 fn default_names(prefix: &str, count: usize) -> Vec<String> {
@@ -61,8 +113,24 @@ impl Dataset {
         if mu.ncols() != n && mu.nrows() != 0 {
             return Err(Error::dims("scheduling", format!("{n} samples (as the outputs)"), format!("{} samples", mu.ncols())));
         }
-        let u = if u.nrows() == 0 { Mat::zeros(0, n) } else { u };
-        let mu = if mu.nrows() == 0 { Mat::zeros(0, n) } else { mu };
+        let pack = |m: Mat<f64>| if m.nrows() == 0 { Packed::empty(n) } else { Packed::from_mat(m.as_ref()) };
+        Dataset::from_packed(pack(u), pack(y), pack(mu))
+    }
+
+    /// [`Dataset::new`] from packed signals (the CSV reader's path, which
+    /// never holds a padded copy).
+    pub(crate) fn from_packed(u: Packed, y: Packed, mu: Packed) -> Result<Self> {
+        let n = y.ncols();
+        if n == 0 {
+            return Err(Error::dims("outputs", "at least one sample", "0 samples"));
+        }
+        for (what, p) in [("inputs", &u), ("scheduling", &mu)] {
+            if p.ncols() != n && p.nrows() != 0 {
+                return Err(Error::dims(what, format!("{n} samples (as the outputs)"), format!("{} samples", p.ncols())));
+            }
+        }
+        let u = if u.nrows() == 0 { Packed::empty(n) } else { u };
+        let mu = if mu.nrows() == 0 { Packed::empty(n) } else { mu };
         let input_names = default_names("u", u.nrows());
         let output_names = default_names("y", y.nrows());
         let scheduling_names = default_names("mu", mu.nrows());
@@ -123,7 +191,7 @@ impl Dataset {
     /// Replaces the scheduling (e.g. the bilinear scheduling [1; u] built
     /// from the inputs). Validated as in [`Dataset::new`].
     pub fn with_scheduling(&self, mu: Mat<f64>) -> Result<Self> {
-        let mut d = Dataset::new(self.u.clone(), self.y.clone(), Some(mu))?;
+        let mut d = Dataset::new(self.u.as_ref().to_owned(), self.y.as_ref().to_owned(), Some(mu))?;
         d.input_names = self.input_names.clone();
         d.output_names = self.output_names.clone();
         d.sample_time = self.sample_time;
@@ -133,7 +201,7 @@ impl Dataset {
     /// The same data without scheduling (what LTI methods use).
     pub fn without_scheduling(&self) -> Self {
         let mut d = self.clone();
-        d.mu = Mat::zeros(0, self.samples());
+        d.mu = Packed::empty(self.samples());
         d.scheduling_names.clear();
         d
     }
@@ -209,7 +277,7 @@ impl Dataset {
             return Err(Error::option("--scheduling", "LPV methods need scheduling columns (mu1 = 1, mu2, ...)"));
         }
         for k in 0..self.samples() {
-            let v = self.mu[(0, k)];
+            let v = self.mu.as_ref()[(0, k)];
             if (v - 1.0).abs() > 1e-12 {
                 return Err(Error::SchedulingNotAffine { column: self.scheduling_names[0].clone(), sample: k, value: v });
             }

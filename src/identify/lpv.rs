@@ -10,10 +10,11 @@ use super::select::select_rows;
 use super::{Options, Projection, Selection, Stage};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::kernel::{block_columns, primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
+use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
 use crate::model::Dependence;
 use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
+use rayon::prelude::*;
 
 /// The kernel-side description of the structure (eq. C.1–C.4).
 #[derive(Clone, Copy, Debug)]
@@ -92,6 +93,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
         data.check_scheduling_rank(0, data.samples() - 1)?;
     }
     let nt = data.check_windows(p, f, f * l + 1, "Γ·K·Z0 has f·l rows and needs more regression columns than that")?;
+    stage("checked the scheduling");
     let parts = Parts::new(opts);
     let kd = KernelData::new(data);
     let target = |i: usize| data.y().subcols(p + i, nt);
@@ -369,14 +371,27 @@ pub(super) fn primal_form(kd: &KernelData, parts: &Parts, opts: &Options, nt: us
         reports.push(sol.report);
     }
     stage("Γ·K·Z0");
-    let mut gkz = Mat::zeros(f * l, nt);
-    let step = block_columns(state.rows());
-    let mut start = 0;
-    while start < nt {
-        let end = (start + step).min(nt);
-        let z0 = state.block(kd, start..end)?;
-        gkz.as_mut().subcols_mut(start, end - start).copy_from(&w * &z0);
-        start = end;
-    }
+    // Γ·K·Z0 = W·Z0 column by column, in parallel over blocks of columns:
+    // each column of Z0 is filled into a buffer and multiplied by W there
+    // (f·l·q_s multiply-adds). Z0 is never stored. (faer's GEMM of f·l = 9
+    // rows by blocks of Z0 ran at < 1 Gflop/s on long records, measured.)
+    state.check(kd, &(0..nt))?;
+    let fl = f * l;
+    let qs = state.rows();
+    let wt: Vec<f64> = (0..qs).flat_map(|r| (0..fl).map(move |i| (r, i))).map(|(r, i)| w[(i, r)]).collect();
+    let mut values = vec![0.0; fl * nt];
+    const STEP: usize = 256;
+    values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
+        let mut z = vec![0.0; qs];
+        for (j, col) in out.chunks_mut(fl).enumerate() {
+            state.fill_column(kd, b * STEP + j, &mut z);
+            for (zr, wr) in z.iter().zip(wt.chunks(fl)) {
+                for (o, wv) in col.iter_mut().zip(wr) {
+                    *o += wv * zr;
+                }
+            }
+        }
+    });
+    let gkz = faer::MatRef::from_column_major_slice(&values, fl, nt).to_owned();
     Ok((gkz, reports))
 }

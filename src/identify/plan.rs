@@ -160,13 +160,13 @@ struct Dims {
 
 impl Dims {
     /// Bytes every route holds at its peak besides its own matrices: the
-    /// working data and their kernel layout (2 copies of N·(r+l+m)),
-    /// Γ·K·Z0 with its SVD's copies (4 × f·l·Ñ), or the realisation's
-    /// regressor kron(µ, [x; u; y]) with its least-squares copies
-    /// (3 × (n+r+l)·m·Ñ), whichever is larger.
+    /// working data and their kernel layout (2 copies of N·(r+l+m)), and the
+    /// larger of Γ·K·Z0 with its SVD (3 × f·l·Ñ: the matrix, its packed copy
+    /// and V) and the realisation's regressor kron(µ, [x; u; ê]) with its
+    /// target and the least squares' right-hand side (1.5 × (n+r+l)·m·Ñ).
     fn common_bytes(&self, f: usize) -> u64 {
-        let projection = 4 * f * self.l * self.nt;
-        let realisation = 3 * (self.order + self.r + self.l) * self.m * self.nt;
+        let projection = 3 * f * self.l * self.nt;
+        let realisation = 3 * (self.order + self.r + self.l) * self.m * self.nt / 2;
         8 * (2 * self.samples * (self.r + self.l + self.m) + projection.max(realisation)) as u64
     }
 
@@ -279,9 +279,9 @@ fn primal(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         flops += gram + build + solve;
         seconds += gram / rates.gemm + build / rates.entry + solve / rates.gemm;
         // The Gram, the eigenvectors and the eigensolver's workspace, and
-        // one block of the regressor with its copy.
+        // one block of the regressor.
         let block = crate::kernel::block_columns(q + d.l) as u64;
-        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64)).saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64))).saturating_add(16 * (q + d.l) as u64 * block);
+        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64)).saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64))).saturating_add(8 * (q + d.l) as u64 * block);
         peak = peak.max(bytes);
     }
     if overflow {

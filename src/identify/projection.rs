@@ -8,7 +8,7 @@ use faer::{Mat, MatRef};
 /// The expensive, order-independent part of an identification.
 #[derive(Clone, Debug)]
 pub struct Projection {
-    gamma_k_z0: Mat<f64>,
+    gamma_k_z0: crate::data::Packed,
     v: Mat<f64>,
     s: Vec<f64>,
     past: usize,
@@ -28,6 +28,9 @@ impl Projection {
         // `Mat::thin_svd` of this wide matrix asked for Ñ²-sized scratch
         // (1.9 GiB of allocation at Ñ = 12 000, measured), which a long
         // record cannot get.
+        // Packed: f·l rows without faer's padding of each column to 8
+        // values (9 rows took 16·Ñ values).
+        let gamma_k_z0 = crate::data::Packed::from_mat(gamma_k_z0.as_ref());
         let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
         Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None })
     }
@@ -36,7 +39,7 @@ impl Projection {
     /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
     /// of the phases' singular values.
     pub(crate) fn periodic(gamma_k_z0: Mat<f64>, s: Vec<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>, parts: super::periodic::PeriodicParts) -> Result<Self> {
-        Ok(Projection { gamma_k_z0, v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, route: None, periodic: Some(Box::new(parts)) })
+        Ok(Projection { gamma_k_z0: crate::data::Packed::from_mat(gamma_k_z0.as_ref()), v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, route: None, periodic: Some(Box::new(parts)) })
     }
 
     /// For a periodic projection, what the common-basis step found at order

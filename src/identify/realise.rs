@@ -4,25 +4,45 @@
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::linalg::lstsq_rows;
+use crate::linalg::lstsq_cols;
 use crate::model::{Dependence, LpvModel, Structure};
 use faer::{Mat, MatRef};
 
-/// Appends rows for signal `s` (rows × samples, column k ↔ time `first + k`)
-/// to `rows`: mu_t ⊗ s_t when `dep` is varying (row i·dim + a holds
-/// mu^(i)_t s^(a)_t), s_t itself otherwise.
-fn push_block(rows: &mut Vec<Vec<f64>>, s: MatRef<'_, f64>, mu: &Mat<f64>, times: &[usize], dep: Dependence) {
-    let ncols = times.len();
-    let m = if dep == Dependence::Varying { mu.nrows() } else { 1 };
-    for i in 0..m {
-        for a in 0..s.nrows() {
-            rows.push(
-                (0..ncols)
-                    .map(|k| if dep == Dependence::Varying { mu[(i, times[k])] * s[(a, k)] } else { s[(a, k)] })
-                    .collect(),
-            );
+/// One block of a realisation regressor: signal `s` (rows × samples,
+/// column k ↔ time `times[k]`), times the scheduling when `dep` is varying.
+struct Part<'a> {
+    s: MatRef<'a, f64>,
+    dep: Dependence,
+}
+
+/// The regressor of `parts` in sample-major layout (Ñ × q, one column per
+/// regressor row): mu_t ⊗ s_t for a varying part (row i·dim + a holds
+/// mu^(i)_t s^(a)_t), s_t itself otherwise, parts one after the other.
+fn regressor_cols(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize]) -> Mat<f64> {
+    regressor_cols_at(parts, mu, times, None)
+}
+
+/// [`regressor_cols`] over the signal columns `cols` (column k of the
+/// regressor reads column `cols[k]` of each part; all when `None`).
+fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
+    let width = |p: &Part<'_>| p.s.nrows() * if p.dep == Dependence::Varying { mu.nrows() } else { 1 };
+    let q: usize = parts.iter().map(width).sum();
+    let mut at = Mat::zeros(times.len(), q);
+    let mut col = 0;
+    for p in parts {
+        let m = if p.dep == Dependence::Varying { mu.nrows() } else { 1 };
+        for i in 0..m {
+            for a in 0..p.s.nrows() {
+                let mut dst = at.col_mut(col);
+                for (k, &t) in times.iter().enumerate() {
+                    let j = cols.map_or(k, |c| c[k]);
+                    dst[k] = if p.dep == Dependence::Varying { mu[(i, t)] * p.s[(a, j)] } else { p.s[(a, j)] };
+                }
+                col += 1;
+            }
         }
     }
+    at
 }
 
 /// Splits the columns of θ into `count` matrices of `cols` columns each.
@@ -69,21 +89,44 @@ pub(crate) fn realise_periodic(data: &Dataset, states: MatRef<'_, f64>, times: &
     if nt < 2 {
         return Err(Error::dims("realise: state columns", "at least 2", nt));
     }
-    let mu = if data.scheduling() <= 1 { Mat::from_fn(1, data.samples(), |_, _| 1.0) } else { data.mu().to_owned() };
+    let ones;
+    let mu = if data.scheduling() <= 1 {
+        ones = Mat::from_fn(1, data.samples(), |_, _| 1.0);
+        ones.as_ref()
+    } else {
+        data.mu()
+    };
     let m = mu.nrows();
     let structure = if m == 1 { Structure::CONSTANT } else { structure };
-    let u = Mat::from_fn(r, nt, |i, j| data.u()[(i, times[j])]);
-    let y = Mat::from_fn(l, nt, |i, j| data.y()[(i, times[j])]);
+    // Views of the data where the state times are consecutive (every
+    // method but almost-periodic grouping), copies where they are not.
+    let contiguous = times.windows(2).all(|w| w[1] == w[0] + 1);
+    let (u_own, y_own);
+    let (u, y) = if contiguous {
+        (data.u().subcols(times[0], nt), data.y().subcols(times[0], nt))
+    } else {
+        u_own = Mat::from_fn(r, nt, |i, j| data.u()[(i, times[j])]);
+        y_own = Mat::from_fn(l, nt, |i, j| data.y()[(i, times[j])]);
+        (u_own.as_ref(), y_own.as_ref())
+    };
 
     // Step 1: C and D.
-    let mut rows = Vec::new();
-    push_block(&mut rows, states, &mu, times, structure.c);
+    let mut parts = vec![Part { s: states, dep: structure.c }];
     if feedthrough {
-        push_block(&mut rows, u.as_ref(), &mu, times, structure.d);
+        parts.push(Part { s: u, dep: structure.d });
     }
-    let reg = Mat::from_fn(rows.len(), nt, |i, k| rows[i][k]);
-    let cd = lstsq_rows(reg.as_ref(), y.as_ref(), "output equation")?.theta;
-    let mut e_hat = &y - &cd * &reg;
+    let cd = lstsq_cols(regressor_cols(&parts, mu, times), y, "output equation")?.theta;
+    // ê = y − C(µ)x − D(µ)u, block of columns by block (the regressor is
+    // built again per block rather than kept: it is (n+r)·m rows × Ñ).
+    let mut e_hat = y.to_owned();
+    const BLOCK: usize = 8192;
+    for start in (0..nt).step_by(BLOCK) {
+        let len = BLOCK.min(nt - start);
+        let sub: Vec<Part<'_>> = parts.iter().map(|p| Part { s: p.s.subcols(start, len), dep: p.dep }).collect();
+        let reg = regressor_cols(&sub, mu, &times[start..start + len]);
+        let mut dst = e_hat.as_mut().subcols_mut(start, len);
+        dst -= &cd * reg.transpose();
+    }
     // Noise-free data leave a residual at rounding level; regressing on it
     // would turn rounding noise into an arbitrary K. Below 1e-10 of the
     // output (far under any measurement noise, far over f64 rounding of an
@@ -103,13 +146,10 @@ pub(crate) fn realise_periodic(data: &Dataset, states: MatRef<'_, f64>, times: &
     }
     let pick = |x: MatRef<'_, f64>, shift: usize| Mat::from_fn(x.nrows(), cur.len(), |i, j| x[(i, cur[j] + shift)]);
     let t_cur: Vec<usize> = cur.iter().map(|&j| times[j]).collect();
-    let mut rows = Vec::new();
     let a_dep = if constant_a { Dependence::Constant } else { Dependence::Varying };
-    push_block(&mut rows, pick(states, 0).as_ref(), &mu, &t_cur, a_dep);
-    push_block(&mut rows, pick(u.as_ref(), 0).as_ref(), &mu, &t_cur, structure.b);
-    push_block(&mut rows, pick(e_hat.as_ref(), 0).as_ref(), &mu, &t_cur, structure.k);
-    let reg = Mat::from_fn(rows.len(), cur.len(), |i, k| rows[i][k]);
-    let abk = lstsq_rows(reg.as_ref(), pick(states, 1).as_ref(), "state equation")?.theta;
+    let parts = [Part { s: states, dep: a_dep }, Part { s: u, dep: structure.b }, Part { s: e_hat.as_ref(), dep: structure.k }];
+    let reg = regressor_cols_at(&parts, mu, &t_cur, Some(&cur));
+    let abk = lstsq_cols(reg, pick(states, 1).as_ref(), "state equation")?.theta;
     let mb = if structure.b == Dependence::Varying { m } else { 1 };
     let mk = if structure.k == Dependence::Varying { m } else { 1 };
     let ma = if constant_a { 1 } else { m };

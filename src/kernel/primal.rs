@@ -25,7 +25,7 @@
 use super::{FeedThrough, KernelData};
 use crate::error::{Error, Result};
 use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
-use faer::{Accum, Mat, MatRef};
+use faer::{Accum, Mat};
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -54,8 +54,22 @@ pub struct PrimalLayout {
     pub(crate) stride: usize,
     /// `blocks[j] = (u block, y block)` of lag j.
     pub blocks: Vec<(Block, Block)>,
+    /// The same rows as runs of one Kronecker product each, for the CPU's
+    /// column fill (one multiplication per entry instead of one per factor).
+    segments: Vec<Segment>,
     /// Samples a column reads past k: w, or w + 1 with a term at time w.
     pub span: usize,
+}
+
+/// A run of rows kron(µ_{k+t_n}, …, kron(µ_{k+t_1}, s_{k+t})): `dim`
+/// channels of signal `part` at time offset `t`, then one factor per entry
+/// of `times` (innermost first).
+#[derive(Clone, Debug)]
+struct Segment {
+    part: u8,
+    dim: usize,
+    t: usize,
+    times: Vec<usize>,
 }
 
 /// What a regressor contains (the kernel-side structure of eq. C.1–C.4).
@@ -113,6 +127,7 @@ impl PrimalLayout {
             desc.resize(start + stride, 0);
         };
         let mut blocks = Vec::with_capacity(w);
+        let mut segments = Vec::new();
         let mut offset = 0;
         let mut factors = Vec::with_capacity(w + 1);
         for j in 0..w {
@@ -131,21 +146,29 @@ impl PrimalLayout {
                     push(part as u32, ch, j, &factors);
                 }
                 pair[part] = Block { offset, dim: rows };
+                segments.push(Segment { part: part as u8, dim, t: j, times });
                 offset += rows;
             }
             blocks.push((pair[0], pair[1]));
         }
         match spec.feedthrough {
             FeedThrough::None => {}
-            FeedThrough::Constant => (0..r).for_each(|c| push(0, c, w, &[])),
-            FeedThrough::Varying => (0..r * m).for_each(|row| push(0, row % r, w, &[(w, row / r)])),
+            FeedThrough::Constant => {
+                (0..r).for_each(|c| push(0, c, w, &[]));
+                segments.push(Segment { part: 0, dim: r, t: w, times: vec![] });
+            }
+            FeedThrough::Varying => {
+                (0..r * m).for_each(|row| push(0, row % r, w, &[(w, row / r)]));
+                segments.push(Segment { part: 0, dim: r, t: w, times: vec![w] });
+            }
         }
         if spec.targets {
             (0..l).for_each(|c| push(1, c, w, &[]));
+            segments.push(Segment { part: 1, dim: l, t: w, times: vec![] });
         }
         debug_assert_eq!(desc.len(), total * stride);
         let span = w + usize::from(spec.c_factor || spec.feedthrough != FeedThrough::None || spec.targets);
-        Ok(PrimalLayout { window: w, regressors: q, targets: total - q, desc, stride, blocks, span })
+        Ok(PrimalLayout { window: w, regressors: q, targets: total - q, desc, stride, blocks, segments, span })
     }
 
     /// All rows, regressors and targets.
@@ -154,7 +177,7 @@ impl PrimalLayout {
     }
 
     /// Checks that columns `cols` read inside the data.
-    pub(crate) fn check(&self, data: &KernelData, cols: &Range<usize>) -> Result<()> {
+    pub fn check(&self, data: &KernelData, cols: &Range<usize>) -> Result<()> {
         if cols.start > cols.end || cols.end + self.span > data.n + 1 {
             return Err(Error::dims("primal regressor columns", format!("k + {} ≤ N = {}", self.span, data.n), format!("{}..{}", cols.start, cols.end)));
         }
@@ -175,21 +198,53 @@ impl PrimalLayout {
         v
     }
 
+    /// Column k of the regressor (all rows) into `out`, segment by segment:
+    /// the signal's channels, then each Kronecker factor expands the run in
+    /// place (the highest scheduling index first, so nothing is read after
+    /// it is overwritten).
+    pub fn fill_column(&self, data: &KernelData, k: usize, out: &mut [f64]) {
+        let m = data.m;
+        let mut offset = 0;
+        for seg in &self.segments {
+            let t = k + seg.t;
+            let src = if seg.part == 0 { &data.u[t * data.r..t * data.r + seg.dim] } else { &data.y[t * data.l..t * data.l + seg.dim] };
+            out[offset..offset + seg.dim].copy_from_slice(src);
+            let mut len = seg.dim;
+            for &tf in &seg.times {
+                let mu = &data.mu[(k + tf) * m..(k + tf + 1) * m];
+                let run = &mut out[offset..offset + len * m];
+                for c in (1..m).rev() {
+                    let (head, tail) = run.split_at_mut(c * len);
+                    for (d, s) in tail[..len].iter_mut().zip(&head[..len]) {
+                        *d = mu[c] * s;
+                    }
+                }
+                for v in &mut run[..len] {
+                    *v *= mu[0];
+                }
+                len *= m;
+            }
+            offset += len;
+        }
+        debug_assert_eq!(offset, self.rows());
+    }
+
     /// The columns `cols` of the regressor (all rows, targets included), one
     /// column per sample, filled in parallel.
     pub fn block(&self, data: &KernelData, cols: Range<usize>) -> Result<Mat<f64>> {
         self.check(data, &cols)?;
         let rows = self.rows();
-        let mut v = vec![0.0; rows * cols.len()];
+        let mut out = Mat::zeros(rows, cols.len());
         if rows > 0 {
-            v.par_chunks_mut(rows).enumerate().for_each(|(jc, col)| {
-                let k = cols.start + jc;
-                for (row, out) in col.iter_mut().enumerate() {
-                    *out = self.entry(data, row, k);
+            const CHUNK: usize = 64;
+            out.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
+                for j in 0..part.ncols() {
+                    let col = part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a new matrix is contiguous").as_slice_mut();
+                    self.fill_column(data, cols.start + chunk * CHUNK + j, col);
                 }
             });
         }
-        Ok(MatRef::from_column_major_slice(&v, rows, cols.len()).to_owned())
+        Ok(out)
     }
 }
 

@@ -7,7 +7,7 @@
 mod gcv;
 mod tridiag;
 
-pub use tridiag::tikhonov_gcv_tridiagonal;
+pub use tridiag::{tikhonov_gcv_gram_tridiagonal, tikhonov_gcv_tridiagonal};
 
 pub use gcv::{Spectrum, GCV_GRID_POINTS};
 
@@ -197,7 +197,21 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
 /// of G + λI). The minimum-norm solution keeps the directions with Λ_j
 /// above Ñ·ε·Λ_max, the dual route's tolerance: like the kernel form, this
 /// works with the squared singular values of Φ.
+///
+/// Tikhonov + GCV takes the tridiagonal route
+/// ([`tikhonov_gcv_gram_tridiagonal`]: 4/3 q³ flops instead of ≈ 9q³);
+/// [`solve_gram_eigen`] is the eigendecomposition route for every
+/// regularisation, the reference the tests compare it with.
 pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
+    if *reg == Regularisation::TikhonovGcv && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
+        return tikhonov_gcv_gram_tridiagonal(g, c, y_energy, samples);
+    }
+    solve_gram_eigen(g, c, y_energy, samples, reg)
+}
+
+/// [`solve_gram`] through the eigendecomposition G = V Λ Vᵀ for every
+/// regularisation.
+pub fn solve_gram_eigen(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
     let q = g.nrows();
     if g.ncols() != q || c.ncols() != q {
         return Err(Error::dims("primal Gram solve", format!("G {q}×{q}, YΦᵀ with {q} columns"), format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols())));

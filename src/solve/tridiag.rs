@@ -112,6 +112,69 @@ impl Tridiagonal {
     }
 }
 
+/// G = Q T Qᵀ by Householder reflectors (faer's `tridiag_in_place`), kept
+/// to apply Q and Qᵀ to right-hand sides.
+struct Reduced {
+    t: Tridiagonal,
+    a: Mat<f64>,
+    hh: Mat<f64>,
+    bs: usize,
+}
+
+impl Reduced {
+    fn new(g: MatRef<'_, f64>) -> Self {
+        let n = g.nrows();
+        let par = faer::get_global_parallelism();
+        let mut a = g.to_owned();
+        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
+        let mut hh = Mat::<f64>::zeros(bs, n.saturating_sub(1));
+        let mut buf = MemBuffer::new(tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
+        tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
+        let t = Tridiagonal { diag: (0..n).map(|i| a[(i, i)]).collect(), off: (0..n.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect() };
+        Reduced { t, a, hh, bs }
+    }
+
+    /// m ← Qᵀ m (transpose) or Q m: the reflectors act on rows 1..n (row 0
+    /// is untouched).
+    fn apply(&self, mut m: faer::MatMut<'_, f64>, transpose: bool) {
+        let n = self.a.nrows();
+        if n <= 1 {
+            return;
+        }
+        let par = faer::get_global_parallelism();
+        let req = StackReq::any_of(&[
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),
+            householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),
+        ]);
+        let mut buf = MemBuffer::new(req);
+        let basis = self.a.as_ref().submatrix(1, 0, n - 1, n - 1);
+        let rows = m.as_mut().subrows_mut(1, n - 1);
+        if transpose {
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
+        } else {
+            householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
+        }
+    }
+
+    /// The λ minimising `gcv` on the spectral route's grid (81 logarithmic
+    /// points from 1e-12·Λ_max to 10·Λ_max, Λ_max by Sturm bisection), then
+    /// golden-section search in log λ; with the grid's curve.
+    fn choose_lambda(&self, gcv: &dyn Fn(f64) -> f64) -> Result<(f64, Vec<(f64, f64)>)> {
+        let lmax = self.t.max_eigenvalue();
+        if !(lmax > 0.0) {
+            return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
+        }
+        let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
+        let pts = GCV_GRID_POINTS;
+        let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
+        let f = |x: f64| gcv(10f64.powf(x));
+        let curve: Vec<(f64, f64)> = grid.iter().map(|&x| (10f64.powf(x), f(x))).collect();
+        let best = (0..pts).min_by(|&i, &j| curve[i].1.total_cmp(&curve[j].1)).expect("a non-empty grid");
+        let lambda = super::gcv::golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
+        Ok((lambda, curve))
+    }
+}
+
 /// Tikhonov regularisation with λ chosen by GCV through a tridiagonalisation
 /// (see the module docs). Same grid and refinement as the spectral route:
 /// 81 logarithmic points from 1e-12·Λ_max to 10·Λ_max (Λ_max by Sturm
@@ -121,56 +184,64 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     if g.ncols() != n || y.ncols() != n {
         return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
     }
-    let l = y.nrows();
-    let par = faer::get_global_parallelism();
-    let mut a = g.to_owned();
-    let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
-    let mut hh = Mat::<f64>::zeros(bs, n.saturating_sub(1));
-    let req = StackReq::any_of(&[
-        tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()),
-        householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n.saturating_sub(1), bs, l),
-        householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n.saturating_sub(1), bs, l),
-    ]);
-    let mut buf = MemBuffer::new(req);
-    let stack = MemStack::new(&mut buf);
-    tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, stack, Default::default());
-    let t = Tridiagonal { diag: (0..n).map(|i| a[(i, i)]).collect(), off: (0..n.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect() };
-    // Ỹ = Qᵀ Yᵀ: the reflectors act on rows 1..Ñ (row 0 is untouched).
+    let red = Reduced::new(g);
+    // Ỹ = Qᵀ Yᵀ.
     let mut yt = y.transpose().to_owned();
-    if n > 1 {
-        householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-            a.as_ref().submatrix(1, 0, n - 1, n - 1),
-            hh.as_ref(),
-            Conj::No,
-            yt.as_mut().subrows_mut(1, n - 1),
-            par,
-            MemStack::new(&mut buf),
-        );
-    }
-    let lmax = t.max_eigenvalue();
-    if !(lmax > 0.0) {
-        return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
-    }
-    let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
-    let pts = GCV_GRID_POINTS;
-    let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
-    let f = |x: f64| t.gcv(10f64.powf(x), yt.as_ref());
-    let curve: Vec<(f64, f64)> = grid.iter().map(|&x| (10f64.powf(x), f(x))).collect();
-    let best = (0..pts).min_by(|&i, &j| curve[i].1.total_cmp(&curve[j].1)).expect("a non-empty grid");
-    let lambda = super::gcv::golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
-    let (w, _) = t.solve_and_trace(lambda, yt.as_ref());
+    red.apply(yt.as_mut(), true);
+    let (lambda, curve) = red.choose_lambda(&|lambda| red.t.gcv(lambda, yt.as_ref()))?;
+    let (w, _) = red.t.solve_and_trace(lambda, yt.as_ref());
     // αᵀ = Q W.
     let mut alpha_t = w;
-    if n > 1 {
-        householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
-            a.as_ref().submatrix(1, 0, n - 1, n - 1),
-            hh.as_ref(),
-            Conj::No,
-            alpha_t.as_mut().subrows_mut(1, n - 1),
-            par,
-            MemStack::new(&mut buf),
-        );
-    }
+    red.apply(alpha_t.as_mut(), false);
     let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None, low_rank: None };
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
+}
+
+/// Tikhonov + GCV in the primal form from the Gram matrices alone (G = ΦΦᵀ,
+/// q × q; C = YΦᵀ, l × q; ‖Y‖²; Ñ columns), without eigenvectors: G = Q T
+/// Qᵀ, C̃ = Qᵀ Cᵀ, and for every λ, with W = (T + λI)⁻¹ C̃,
+///
+/// ```text
+/// GCV(λ) = (‖Y‖² − tr C̃ᵀW − λ‖W‖²) / (Ñ − q + λ·tr (T + λI)⁻¹)²
+/// ```
+///
+/// — the residual ‖Y − ΘΦ‖² of Θ = C (G + λI)⁻¹ and the trace of
+/// I − Φᵀ(G + λI)⁻¹Φ, the dual GCV function on ΦᵀΦ (its zero eigenvalues
+/// add 1 each to the trace). 4/3 q³ flops for the reduction against ≈ 9q³
+/// for an eigendecomposition with vectors; Θᵀ = Q W at the chosen λ.
+///
+/// Only for a numerically full-rank Gram with q < Ñ: a null direction of G
+/// sits in T at rounding level ε, not at zero, and adds λ/(ε + λ) to a trace
+/// from which Ñ − q < its count is subtracted, so at small λ the
+/// denominator would be a difference of nearly equal numbers. A Gram with
+/// an eigenvalue below max(q, Ñ)·ε·Λ_max (a Sturm count on T, as the
+/// eigendecomposition route's rank tolerance), or q ≥ Ñ, goes through
+/// [`super::solve_gram_eigen`] instead, which drops those directions
+/// exactly.
+pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
+    let q = g.nrows();
+    if g.ncols() != q || c.ncols() != q {
+        return Err(Error::dims("primal Gram solve", format!("G {q}×{q}, YΦᵀ with {q} columns"), format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols())));
+    }
+    let red = Reduced::new(g);
+    let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
+    if q >= samples || red.t.count_below(tol) > 0 {
+        return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TikhonovGcv);
+    }
+    let mut ct = c.transpose().to_owned();
+    red.apply(ct.as_mut(), true);
+    let null = samples as f64 - q as f64;
+    let gcv = |lambda: f64| {
+        let (w, trace) = red.t.solve_and_trace(lambda, ct.as_ref());
+        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
+        let num = (y_energy - fit - lambda * w.squared_norm_l2()).max(0.0);
+        let den = null + lambda * trace;
+        num / (den * den)
+    };
+    let (lambda, curve) = red.choose_lambda(&gcv)?;
+    let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
+    let mut theta_t = w;
+    red.apply(theta_t.as_mut(), false);
+    let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None, low_rank: None };
+    Ok(Solution { coefficients: theta_t.transpose().to_owned(), report })
 }
