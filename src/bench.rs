@@ -58,6 +58,19 @@ pub enum Route {
     Selected,
 }
 
+impl Route {
+    /// The name `--routes` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Route::Auto => "auto",
+            Route::Primal => "primal",
+            Route::Dense => "dense",
+            Route::LowRank => "low-rank",
+            Route::Selected => "selected",
+        }
+    }
+}
+
 impl std::str::FromStr for Route {
     type Err = crate::Error;
     fn from_str(s: &str) -> Result<Self> {

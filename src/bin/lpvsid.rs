@@ -885,12 +885,12 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
                     let (est, _) = match lpvsid::bench::estimate(n, p, route) {
                         Ok(e) => e,
                         Err(e) => {
-                            println!("{n:>8} {p:>2} {:<16} refused: {e}", format!("{route:?}").to_lowercase());
+                            println!("{n:>8} {p:>2} {:<16} refused: {e}", route.name());
                             continue;
                         }
                     };
                     if est > a.max_seconds {
-                        println!("{n:>8} {p:>2} {:<16} skipped: estimated {est:.0} s (raise --max-seconds)", format!("{route:?}").to_lowercase());
+                        println!("{n:>8} {p:>2} {:<16} skipped: estimated {est:.0} s (raise --max-seconds)", route.name());
                         continue;
                     }
                     let r = lpvsid::bench::run(n, p, route, backend.as_ref())?;

@@ -77,12 +77,15 @@ pub struct Rates {
     /// Seconds per sample of the work every route shares: loading the data
     /// into kernel layout, the SVD of Γ·K·Z0 and the realisation.
     pub per_sample: f64,
+    /// Seconds every identification costs whatever its size (thread-pool
+    /// wake-ups, the small decompositions of the realisation).
+    pub fixed: f64,
 }
 
 impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner").
-    pub const DEV_2C: Rates = Rates { gemm: 5.0e10, entry: 3.0e9, eig: 4.0e9, tridiag: 1.0e10, axpy: 2.0e9, per_sample: 2.0e-6 };
+    pub const DEV_2C: Rates = Rates { gemm: 5.0e10, entry: 3.0e9, eig: 2.0e10, tridiag: 1.0e10, axpy: 6.0e9, per_sample: 2.0e-6, fixed: 0.025 };
 }
 
 /// One route's estimate.
@@ -261,7 +264,7 @@ fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
 fn primal(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     let parts = Parts::new(opts);
     let (nt, l) = (d.nt as f64, d.l as f64);
-    let mut seconds = d.samples as f64 * rates.per_sample;
+    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
     let mut flops = 0.0;
     let mut peak: u64 = 0;
     let mut widest = 0;
@@ -305,7 +308,7 @@ fn dense(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         solve += solve_flops(nt, &opts.regularisation, rates);
     }
     let products = if opts.method.is_opt() { (0..f).map(|i| nt * nt * (d.entry_flops(p - i) + 2.0 * d.l as f64)).sum::<f64>() } else { nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64) };
-    let seconds = d.samples as f64 * rates.per_sample + (entries + products) / rates.entry + solve / rates.gemm;
+    let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve / rates.gemm;
     let bytes = lpv::dense_bytes(opts, d.nt).saturating_add(d.common_bytes(f));
     RouteEstimate { route: Route::DenseKernel, bytes, flops: entries + products + solve, seconds, fits: false, detail: format!("Ñ = {}, {} Ñ×Ñ matrices", d.nt, lpv::dense_copies(opts)) }
 }
@@ -314,7 +317,7 @@ fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     let parts = Parts::new(opts);
     let nt = d.nt as f64;
     let (p, f) = (opts.past, opts.future);
-    let mut seconds = d.samples as f64 * rates.per_sample;
+    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
     let mut flops = 0.0;
     let mut widest = 0;
     for w in lpv::windows(opts) {
@@ -351,7 +354,7 @@ fn selected(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         route: Route::SelectedRows,
         bytes,
         flops: entries + ls,
-        seconds: d.samples as f64 * rates.per_sample + entries / rates.entry + ls / rates.eig,
+        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + entries / rates.entry + ls / rates.eig,
         fits: false,
         detail: format!("Ñ = {}, {rows} rows{upper}", d.nt),
     }
@@ -363,7 +366,7 @@ fn least_squares(d: &Dims, opts: &Options, work: &Dataset, rates: &Rates) -> Rou
     let regressions = lpv::windows(opts).len() as f64;
     let flops = regressions * 6.0 * nt * q * q;
     let bytes = 8 * (q as u64) * (3 * d.nt as u64 + q as u64) + 8 * (d.samples * (d.r + d.l)) as u64 + d.common_bytes(opts.future);
-    RouteEstimate { route: Route::LeastSquares, bytes, flops, seconds: d.samples as f64 * rates.per_sample + flops / rates.eig, fits: false, detail: format!("q = {q} regressors") }
+    RouteEstimate { route: Route::LeastSquares, bytes, flops, seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig, fits: false, detail: format!("q = {q} regressors") }
 }
 
 fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
@@ -378,7 +381,7 @@ fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     let side = fl * pi;
     let bytes = 8 * (q * (3 * cols + q) + 3 * fl * d.nt as u64 + 4 * side * side);
     let flops = 6.0 * (d.nt as f64) * (q as f64).powi(2) * lpv::windows(opts).len() as f64 + 9.0 * (side as f64).powi(3);
-    RouteEstimate { route: Route::PerPhase, bytes, flops, seconds: d.samples as f64 * rates.per_sample + flops / rates.eig, fits: false, detail: format!("π = {pi} phases of q = {q} regressors") }
+    RouteEstimate { route: Route::PerPhase, bytes, flops, seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig, fits: false, detail: format!("π = {pi} phases of q = {q} regressors") }
 }
 
 /// What would fit the limit instead: a row selection, a shorter past
