@@ -20,7 +20,7 @@ prebuilt=.gpu-bench
 if [ "${1:-}" = "--prepare" ]; then
   cargo build --release --locked
   test_bin=$(cargo test --release --locked --test gpu --no-run --message-format=json 2>/dev/null \
-    | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
+    | grep '"name":"gpu"' | grep '"test":true' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
   mkdir -p "$prebuilt"
   cp target/release/lpvsid "$prebuilt/lpvsid"
   cp "$test_bin" "$prebuilt/gpu-tests"
@@ -51,15 +51,15 @@ else
   cargo build --release --locked
   bin=target/release/lpvsid
   tests=$(cargo test --release --locked --test gpu --no-run --message-format=json 2>/dev/null \
-    | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
+    | grep '"name":"gpu"' | grep '"test":true' | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
 fi
 
 echo "== GPU tests (LPVSID_REQUIRE_GPU=1)"
 set +e
-LPVSID_REQUIRE_GPU=1 "$tests" --test-threads 1 2>&1 | tee "$out/gpu-tests.log"
+LPVSID_REQUIRE_GPU=1 "$tests" --test-threads 1 --nocapture 2>&1 | tee "$out/gpu-tests.log"
 tests_rc=${PIPESTATUS[0]}
 set -e
-adapter=$(sed -n 's/^adapter: \(.*\) (software.*/\1/p' "$out/gpu-tests.log" | head -1)
+adapter=$(sed -n 's/.*adapter: \(.*\) (software.*/\1/p' "$out/gpu-tests.log" | head -1)
 
 echo "== routes on CPU and GPU"
 sizes=${SIZES:-20000,100000,400000}

@@ -1,5 +1,7 @@
 //! The thesis's chapter-4 examples: Verdult's benchmark (§4.8.1, Table 4.3)
-//! and the bilinear system (§4.8.3, Fig. 4.4), kernel LPV-PBSIDopt.
+//! and the bilinear system (§4.8.3, Fig. 4.4), LPV-PBSIDopt on the route
+//! the planner takes (the primal form for these windows, a kernel route for
+//! the bilinear system's p = 14).
 
 use lpvsid::cases::{Bilinear, Experiment, Verdult};
 use lpvsid::identify::{identify, Method, Options, Order};

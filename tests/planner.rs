@@ -36,7 +36,7 @@ fn planner_takes_a_kernel_route_when_q_exceeds_n() {
 }
 
 /// Every exact route against the dense f64 kernel, Tikhonov + GCV, on a
-/// small problem where all three run: the same predictor, so Γ·K·Z0 agrees
+/// small problem where all three run (q = 422 < Ñ): the same predictor, so Γ·K·Z0 agrees
 /// to the solve's conditioning (primal: the Gram's eigendecomposition in
 /// place of the tridiagonal GCV, 1e-6; low rank: the factor to rounding
 /// level, 1e-6), λ to 1e-5 (the flat GCV minimum) and the validation VAF to
@@ -44,8 +44,10 @@ fn planner_takes_a_kernel_route_when_q_exceeds_n() {
 #[test]
 fn every_route_matches_the_dense_kernel() {
     let exp = Verdult::builtin().generate(1600, Some(40.0), 6).unwrap();
-    for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
-        let base = Options { method, ..opts(3) };
+    // PBSID with p = f = 2 (windows 2 and 3, q = 422): at p = f = 3 its
+    // widest regression, window 5, has q = 6822 > Ñ rows.
+    for (method, p) in [(Method::LpvPbsidOpt, 3), (Method::LpvPbsid, 2)] {
+        let base = Options { method, ..opts(p) };
         let dense_opts = Options { form: Form::Kernel, low_rank: LowRank::Off, ..base.clone() };
         let dense = project(&exp.train, &dense_opts).unwrap();
         assert_eq!(dense.route(), Some("dense kernel"));

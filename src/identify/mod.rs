@@ -7,7 +7,12 @@
 //!
 //! Implemented: LTI PBSID and PBSIDopt (appendix B, primal least squares),
 //! LPV PBSID and PBSIDopt for arbitrary scheduling (chapter 4, appendix C)
-//! in kernel and primal form, every structure of appendix C's table.
+//! in kernel and primal form, every structure of appendix C's table, and the
+//! periodic methods of chapter 3. Before any work, [`plan`] estimates the
+//! flops and peak bytes of every exact route of the regressions (streamed
+//! primal Gram, dense kernel, low-rank kernel; least squares for LTI, per
+//! phase for the periodic methods) and takes the fastest that fits the
+//! memory limit ([`Form::Auto`], the default).
 
 mod lpv;
 mod lti;

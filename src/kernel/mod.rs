@@ -14,6 +14,11 @@
 //! products of inner products (Lemma 4.4), so an entry costs O(w (m + r + l))
 //! with a running product and no shifted Gram matrix is ever stored.
 //!
+//! The primal form's explicit regressors are described here too
+//! ([`PrimalLayout`]: one row table that both backends evaluate), with their
+//! Gram matrix Φ Φᵀ summed over blocks of samples
+//! ([`KernelBackend::primal_gram`]).
+//!
 //! This module owns the kernel definitions and the CPU f64 reference
 //! backend; it knows nothing about solving or realising.
 
