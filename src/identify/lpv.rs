@@ -145,6 +145,9 @@ pub(super) fn low_rank_cap(kd_rows: Option<usize>, nt: usize) -> usize {
     kd_rows.map_or(nt, |q| q.min(nt))
 }
 
+/// A low-rank solve's pivot rows and its coefficients β in their basis.
+type Pivoted = (Vec<usize>, Mat<f64>);
+
 #[allow(clippy::too_many_arguments)]
 fn kernel_form<'a>(
     kd: &KernelData,
@@ -165,7 +168,7 @@ fn kernel_form<'a>(
     // in the pivot basis, β = α L L11⁻¹ (L11 = L[pivots, :]), so that
     // α·K = β·K[pivots, :] for every kernel K = Φᵀ S Ψ that is linear in the
     // regression's features (see [`pivot_coefficients`]).
-    let dual = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Solution, Option<(Vec<usize>, Mat<f64>)>)> {
+    let dual = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Solution, Option<Pivoted>)> {
         if low_rank {
             let q = primal_rows(kd.r, kd.l, kd.m, &parts.primal(spec.window, true));
             let cap = low_rank_cap(q, nt);
@@ -186,7 +189,7 @@ fn kernel_form<'a>(
         Ok((solve_dual(g.as_ref(), y, &opts.regularisation)?, None))
     };
     // α·K for the kernel `spec`: O(Ñ·M) through the pivots, else on the fly (O(Ñ²)).
-    let product = |spec: &KernelSpec, alpha: faer::MatRef<'_, f64>, pivots: &Option<(Vec<usize>, Mat<f64>)>| -> Result<Mat<f64>> {
+    let product = |spec: &KernelSpec, alpha: faer::MatRef<'_, f64>, pivots: &Option<Pivoted>| -> Result<Mat<f64>> {
         match pivots {
             Some((rows, beta)) => Ok(beta * backend.gram_rows(kd, spec, rows, 0..nt)?),
             None => backend.apply(kd, spec, alpha),
