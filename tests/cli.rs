@@ -236,3 +236,27 @@ fn default_run_prints_nothing_from_the_device_probe() {
         assert!(!stdout.contains("backend:"), "{stdout}");
     }
 }
+
+/// Negative numbers are values of numeric options (`--snr -40`, not only
+/// `--snr=-40`), and a zero past window is reported as itself.
+#[test]
+fn negative_numbers_and_a_zero_past_window() {
+    let dir = temp_file("cli-negative-marker", "").with_file_name("cli-negative-dir");
+    let out = lpvsid(&["generate", "--case", "verdult", "--samples", "300", "--snr", "-40", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let train = dir.join("train.csv");
+    let model = temp_file("cli-negative.json", "");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--order", "2", "--out", model.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        lpvsid(&args)
+    };
+    let out = run(&["--past", "3", "--future", "3", "--memory-limit-gib", "-1"]);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--memory-limit-gib") && err.contains("must be positive, got -1"), "{err}");
+    let out = run(&["--past", "0", "--future", "3"]);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--past") && err.contains("p = 0") && !err.contains("f = 3 > p"), "{err}");
+}

@@ -102,7 +102,7 @@ struct GenerateArgs {
     #[arg(long)]
     samples: Option<usize>,
     /// SNR in dB (default: the case's; "inf" for noise-free).
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     snr: Option<String>,
     /// Seed.
     #[arg(long, default_value_t = 1)]
@@ -127,7 +127,7 @@ struct MonteCarloArgs {
     #[arg(long)]
     samples: Option<usize>,
     /// SNR in dB (default: the case's; "inf" for noise-free).
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     snr: Option<String>,
     /// Run only shard K of N (0-based, runs with id ≡ K mod N), e.g. --shard $SLURM_ARRAY_TASK_ID/$N.
     #[arg(long)]
@@ -182,7 +182,7 @@ struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_values_t = vec!["cpu".to_string()])]
     backends: Vec<String>,
     /// Skip runs the planner estimates above this many seconds.
-    #[arg(long, default_value_t = 120.0)]
+    #[arg(allow_negative_numbers = true, long, default_value_t = 120.0)]
     max_seconds: f64,
     /// Also time this many runs of the §4.8.1 Monte-Carlo study (0: none).
     #[arg(long, default_value_t = 0)]
@@ -220,14 +220,14 @@ struct PeriodicArgs {
     #[arg(long)]
     period: Option<usize>,
     /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2).
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     nu1: Option<f64>,
     /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2).
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     nu2: Option<f64>,
     /// Periodic methods: group samples whose scheduling windows (p + f long)
     /// match a phase of the first period within TOL (max-abs), §3.7.1.
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     almost_periodic: Option<f64>,
     /// Periodic methods: common basis by cca (the thesis) or refined (default).
     #[arg(long, value_parser = parse_basis)]
@@ -303,7 +303,7 @@ struct IdentifyArgs {
     #[arg(long, conflicts_with = "select_tol")]
     select: Option<usize>,
     /// Kernel form: keep kernel rows until the residual falls below EPS of the largest diagonal.
-    #[arg(long)]
+    #[arg(allow_negative_numbers = true, long)]
     select_tol: Option<f64>,
     /// Kernel routes: low-rank factorisation G ≈ L Lᵀ: auto (default: when the planner estimates it faster), off or always.
     #[arg(long, value_parser = parse_low_rank)]
@@ -312,7 +312,7 @@ struct IdentifyArgs {
     #[arg(long, value_parser = parse_backend)]
     backend: Option<BackendChoice>,
     /// Refuse problems estimated to need more memory than this many GiB.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(allow_negative_numbers = true, long, default_value_t = 8.0)]
     memory_limit_gib: f64,
     /// Past window p.
     #[arg(long)]

@@ -426,6 +426,14 @@ impl Options {
         if data.outputs() == 0 {
             return Err(Error::NoOutputs);
         }
+        // The windows themselves first: p = 0 is reported as itself, not as
+        // f > p.
+        if self.past == 0 {
+            return Err(Error::option("--past", "the past window p must be at least 1, got p = 0"));
+        }
+        if self.future == 0 {
+            return Err(Error::option("--future", "the future window f must be at least 1, got f = 0"));
+        }
         if self.method.is_opt() && self.future > self.past {
             return Err(Error::option(
                 "--future",
