@@ -28,6 +28,17 @@ pub enum Error {
         /// What the CSV parser reported.
         message: String,
     },
+    /// The file is not delimited text (a NumPy, MATLAB or HDF5 file, or
+    /// other binary data).
+    #[error("{source_name}: this is {format}, not CSV text; lpvsid reads comma-, semicolon- or tab-separated text with a header row (u1…, y1…, mu1…): {hint}")]
+    NotCsv {
+        /// File name (or "<input>").
+        source_name: String,
+        /// What the file looks like.
+        format: String,
+        /// How to get CSV from it.
+        hint: String,
+    },
     /// The CSV file has no header row or no data rows.
     #[error("{source_name}: {message}")]
     EmptyData {

@@ -3,6 +3,35 @@
 //! numeric order. A column named `t` or `time` gives the sample time.
 
 use super::Dataset;
+
+/// What a file that is not delimited text looks like, from its first bytes,
+/// with a hint on getting CSV out of it.
+fn binary_format(head: &[u8]) -> Option<(&'static str, &'static str)> {
+    const HDF5: &[u8] = b"\x89HDF\r\n\x1a\n";
+    if head.starts_with(b"\x93NUMPY") {
+        return Some(("a NumPy .npy file", "write it as CSV, e.g. numpy.savetxt(path, np.column_stack([u, y, mu]), delimiter=',', header='u1,y1,mu1', comments='')"));
+    }
+    if head.starts_with(b"PK\x03\x04") {
+        return Some(("a zip archive (a NumPy .npz file?)", "write its arrays as CSV, e.g. with numpy.savetxt"));
+    }
+    if head.starts_with(b"MATLAB 5.0 MAT-file") {
+        return Some(("a MATLAB .mat (v5) file", "write it as CSV from MATLAB, e.g. writematrix([u y mu], 'data.csv') under a header line u1,…,y1,…,mu1,…"));
+    }
+    if head.starts_with(HDF5) || (head.len() >= 520 && &head[512..520] == HDF5) {
+        return Some(("an HDF5 file (a MATLAB v7.3 .mat file?)", "v7.3 .mat files are HDF5; write the data as CSV from MATLAB (writematrix)"));
+    }
+    let sample = &head[..head.len().min(4096)];
+    let text = match std::str::from_utf8(sample) {
+        Ok(t) => t,
+        // A multi-byte character cut at the end of the sample is still text.
+        Err(e) if e.error_len().is_none() => std::str::from_utf8(&sample[..e.valid_up_to()]).unwrap_or(""),
+        Err(_) => return Some(("binary data", "export the signals as text, one column per channel")),
+    };
+    if text.chars().any(|c| c == '\0' || (c.is_control() && !c.is_whitespace())) {
+        return Some(("binary data", "export the signals as text, one column per channel"));
+    }
+    None
+}
 use crate::error::{Error, Result};
 use faer::Mat;
 use std::collections::HashMap;
@@ -81,8 +110,27 @@ impl Dataset {
 
     /// Reads a data set from CSV text: one header row, then one row per
     /// sample. Every error names `source_name`, the line and the column.
+    ///
+    /// The delimiter is the header's: a comma, or else a semicolon or a tab
+    /// when the header has one and no comma. Files that start like a NumPy
+    /// (.npy, .npz), MATLAB (.mat v5, v7.3/HDF5) or other binary file are
+    /// refused as such, before any parsing.
     pub fn parse_csv<R: Read>(reader: R, source_name: &str, columns: &CsvColumns) -> Result<CsvLoad> {
-        let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).from_reader(reader);
+        let mut reader = std::io::BufReader::new(reader);
+        let head = std::io::BufRead::fill_buf(&mut reader).map_err(|e| Error::Io { path: source_name.to_string(), source: e })?.to_vec();
+        if let Some((format, hint)) = binary_format(&head) {
+            return Err(Error::NotCsv { source_name: source_name.into(), format: format.into(), hint: hint.into() });
+        }
+        let first_line = head.split(|&b| b == b'\n').next().unwrap_or(&[]);
+        let count = |c: u8| first_line.iter().filter(|&&b| b == c).count();
+        let delimiter = if count(b',') == 0 && count(b';') > 0 {
+            b';'
+        } else if count(b',') == 0 && count(b'\t') > 0 {
+            b'\t'
+        } else {
+            b','
+        };
+        let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).delimiter(delimiter).from_reader(reader);
         let csv_err = |e: csv::Error| Error::Csv {
             source_name: source_name.to_string(),
             line: e.position().map(|p| p.line()),

@@ -1,0 +1,44 @@
+//! What the CSV reader makes of files that are not comma-separated text:
+//! semicolon- and tab-separated text is read (the header's delimiter), and
+//! NumPy, MATLAB, HDF5 and other binary files are refused as what they are,
+//! with one line saying how to get CSV out of them.
+
+use lpvsid::data::CsvColumns;
+use lpvsid::{Dataset, Error};
+
+fn parse(bytes: &[u8]) -> lpvsid::Result<Dataset> {
+    Dataset::parse_csv(bytes, "data.x", &CsvColumns::default()).map(|l| l.data)
+}
+
+#[test]
+fn semicolon_and_tab_separated_text_is_read() {
+    let comma = parse(b"u1,y1,y2\n1,2,3\n4,5,6\n").unwrap();
+    for text in [&b"u1;y1;y2\n1;2;3\n4;5;6\n"[..], &b"u1\ty1\ty2\n1\t2\t3\n4\t5\t6\n"[..]] {
+        let d = parse(text).unwrap();
+        assert_eq!((d.inputs(), d.outputs(), d.samples()), (1, 2, 2));
+        assert_eq!(d.y(), comma.y());
+        assert_eq!(d.u(), comma.u());
+    }
+}
+
+#[test]
+fn binary_files_are_named_not_parsed() {
+    let mut npy = b"\x93NUMPY\x01\x00v\x00{'descr': '<f8', 'fortran_order': False, 'shape': (3,), }".to_vec();
+    npy.extend_from_slice(&[0u8; 24]);
+    let mut mat = b"MATLAB 5.0 MAT-file, Platform: GLNXA64, Created on: Tue Dec 15 2026".to_vec();
+    mat.resize(128, b' ');
+    mat.extend_from_slice(&[0, 1, 0x49, 0x4d, 14, 0, 0, 0]);
+    let mut hdf5 = vec![0u8; 512];
+    hdf5[..21].copy_from_slice(b"MATLAB 7.3 MAT-file, ");
+    hdf5.extend_from_slice(b"\x89HDF\r\n\x1a\n");
+    hdf5.extend_from_slice(&[0u8; 64]);
+    let npz = b"PK\x03\x04\x14\x00\x00\x00\x00\x00u.npy".to_vec();
+    let garbage: Vec<u8> = (0..600u32).map(|i| (i * 97 % 251) as u8).collect();
+    for (bytes, what) in [(npy, "NumPy .npy"), (mat, "MATLAB .mat (v5)"), (hdf5, "HDF5"), (npz, "zip archive"), (garbage, "binary data")] {
+        let err = parse(&bytes).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, Error::NotCsv { .. }), "{what}: {err:?}");
+        assert!(msg.starts_with("data.x: this is ") && msg.contains(what) && msg.contains("not CSV text"), "{msg}");
+        assert_eq!(msg.lines().count(), 1, "{msg}");
+    }
+}
