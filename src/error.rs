@@ -71,9 +71,18 @@ pub enum Error {
         /// The text found.
         value: String,
     },
+    /// Values so large that the Gram products of the identification would
+    /// overflow f64.
+    #[error("the data reach {max:.3e}: their Gram products would overflow f64; scale the channels to unit variance (--scale) or rescale the data")]
+    DataTooLarge {
+        /// The largest magnitude in the data.
+        max: f64,
+    },
     /// A value is NaN or infinite.
-    #[error("{field}, sample {sample}{}: value {value} is not finite", line.map(|l| format!(" (line {l})")).unwrap_or_default())]
+    #[error("{}{field}, sample {sample}{}: value {value} is not finite", source_name.as_ref().map(|s| format!("{s}: ")).unwrap_or_default(), line.map(|l| format!(" (line {l})")).unwrap_or_default())]
     NonFinite {
+        /// The file, when read from one.
+        source_name: Option<String>,
         /// Channel name, e.g. `y2` or `inputs row 0`.
         field: String,
         /// 0-based sample index.

@@ -15,7 +15,7 @@ pub fn mat_from_rows(rows: &[Vec<f64>], cols_if_empty: usize, what: &str) -> Res
             return Err(Error::dims(format!("{what}, row {i}"), format!("{ncols} columns"), format!("{} columns", r.len())));
         }
         if let Some((j, v)) = r.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(Error::NonFinite { field: format!("{what}, row {i}"), sample: j, line: None, value: *v });
+            return Err(Error::NonFinite { source_name: None, field: format!("{what}, row {i}"), sample: j, line: None, value: *v });
         }
     }
     Ok(Mat::from_fn(rows.len(), ncols, |i, j| rows[i][j]))

@@ -42,3 +42,28 @@ fn binary_files_are_named_not_parsed() {
         assert_eq!(msg.lines().count(), 1, "{msg}");
     }
 }
+
+/// A non-finite value read from a file names the file as well as the column
+/// and line.
+#[test]
+fn non_finite_values_name_the_file() {
+    let err = parse(b"u1,y1\n1,2\n3,NaN\n").unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.starts_with("data.x: y1, sample 1 (line 3)") && msg.contains("not finite"), "{msg}");
+}
+
+/// Data whose Gram products would overflow f64 are refused before any
+/// work, pointing to --scale; with scaling the same data identify.
+#[test]
+fn huge_values_point_to_scale() {
+    use lpvsid::identify::{identify, Method, Options, Order};
+    let exp = lpvsid::cases::Verdult::builtin().generate(400, Some(40.0), 2).unwrap();
+    let big = |m: faer::MatRef<'_, f64>| faer::Scale(1e200) * m;
+    let huge = Dataset::new(big(exp.train.u()), big(exp.train.y()), Some(exp.train.mu().to_owned())).unwrap();
+    let opts = Options { order: Order::Fixed(4), ..Options::new(Method::LpvPbsidOpt, 2, 2) };
+    let err = identify(&huge, &opts).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, Error::DataTooLarge { max } if max > 1e200), "{err:?}");
+    assert!(msg.starts_with("the data reach ") && msg.contains("--scale"), "{msg}");
+    identify(&huge, &Options { scale: true, ..opts }).unwrap();
+}

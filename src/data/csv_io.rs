@@ -185,7 +185,7 @@ impl Dataset {
                     value: text.to_string(),
                 })?;
                 if !v.is_finite() {
-                    return Err(Error::NonFinite { field: header[c].clone(), sample, line: Some(line), value: v });
+                    return Err(Error::NonFinite { source_name: Some(source_name.into()), field: header[c].clone(), sample, line: Some(line), value: v });
                 }
                 Ok(v)
             };

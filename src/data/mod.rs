@@ -87,7 +87,7 @@ fn check_finite(m: MatRef<'_, f64>, names: &[String]) -> Result<()> {
         for i in 0..m.nrows() {
             let v = m[(i, j)];
             if !v.is_finite() {
-                return Err(Error::NonFinite { field: names[i].clone(), sample: j, line: None, value: v });
+                return Err(Error::NonFinite { source_name: None, field: names[i].clone(), sample: j, line: None, value: v });
             }
         }
     }

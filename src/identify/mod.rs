@@ -277,6 +277,10 @@ pub const PERIODIC_STRUCTURE: Structure = Structure {
     k: crate::model::Dependence::Constant,
 };
 
+/// Largest magnitude accepted without `scale`: products of up to ~20 such
+/// values (a window's Gram entries) stay far from f64's 1.8e308.
+pub const HUGE_VALUE: f64 = 1e15;
+
 /// Default memory limit for one identification: 8 GiB.
 pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
 
@@ -426,6 +430,15 @@ impl Options {
         if data.outputs() == 0 {
             return Err(Error::NoOutputs);
         }
+        // Values whose Gram products overflow f64 (a kernel entry multiplies
+        // up to w + 2 of them) fail deep inside a decomposition: say so
+        // first, with the remedy.
+        if !self.scale {
+            let big = [data.u(), data.y(), data.mu()].iter().map(|m| m.norm_max()).fold(0.0, f64::max);
+            if big > HUGE_VALUE {
+                return Err(Error::DataTooLarge { max: big });
+            }
+        }
         // The windows themselves first: p = 0 is reported as itself, not as
         // f > p.
         if self.past == 0 {
@@ -564,8 +577,16 @@ type Scales = (Vec<f64>, Vec<f64>, Vec<f64>);
 /// Standard deviations of the input, output and scheduling channels (1 for
 /// a constant channel, such as the affine µ = 1, which scaling leaves alone).
 fn channel_scales(data: &Dataset) -> Scales {
+    // Where the variance itself overflows (data near 1e200), the standard
+    // deviation of x/max|x| times max|x|; the direct formula otherwise, so
+    // that ordinary data scale exactly as before.
     let sd = |m: faer::MatRef<'_, f64>, i: usize| {
-        let s = crate::score::row_variance(m, i).sqrt();
+        let mut s = crate::score::row_variance(m, i).sqrt();
+        if s.is_infinite() {
+            let big = m.row(i).iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+            let row = Mat::from_fn(1, m.ncols(), |_, k| m[(i, k)] / big);
+            s = crate::score::row_variance(row.as_ref(), 0).sqrt() * big;
+        }
         if s > 0.0 && s.is_finite() { s } else { 1.0 }
     };
     let all = |m: faer::MatRef<'_, f64>| (0..m.nrows()).map(|i| sd(m, i)).collect::<Vec<_>>();

@@ -265,7 +265,7 @@ impl LpvModel {
             return Err(Error::dims("frozen scheduling point", format!("{} values", self.scheduling()), mu.len()));
         }
         if let Some(v) = mu.iter().find(|v| !v.is_finite()) {
-            return Err(Error::NonFinite { field: "frozen scheduling point".into(), sample: 0, line: None, value: *v });
+            return Err(Error::NonFinite { source_name: None, field: "frozen scheduling point".into(), sample: 0, line: None, value: *v });
         }
         Ok(mu.to_vec())
     }
