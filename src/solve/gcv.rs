@@ -1,4 +1,4 @@
-//! Generalised cross-validation on a spectrum (ALGORITHMS.md, §4.5.3). With
+//! Generalised cross-validation on a spectrum (thesis §4.5.3). With
 //! G = Q Λ Qᵀ and R = Y Q:
 //!
 //! ```text

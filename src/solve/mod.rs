@@ -149,7 +149,7 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
 
 /// [`solve_dual`] through the full eigendecomposition G = QΛQᵀ for every
 /// regularisation (the reference route: Tikhonov + GCV by the spectral
-/// formula of ALGORITHMS.md).
+/// formula of [`Spectrum`], written out in the `gcv` module's docs).
 pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
