@@ -97,10 +97,14 @@ pub fn options(past: usize, route: Route) -> Options {
     }
 }
 
+/// The bench's data: Verdult's system, `samples` samples, 40 dB, seed 1.
+pub fn data(samples: usize) -> Result<crate::cases::Experiment> {
+    Verdult::builtin().generate(samples, Some(40.0), 1)
+}
+
 /// The planner's estimate (seconds, bytes) of a bench configuration, without
 /// running it.
-pub fn estimate(samples: usize, past: usize, route: Route) -> Result<(f64, u64)> {
-    let exp = Verdult::builtin().generate(samples, Some(40.0), 1)?;
+pub fn estimate(exp: &crate::cases::Experiment, past: usize, route: Route) -> Result<(f64, u64)> {
     let p = plan(&exp.train, &options(past, route))?;
     Ok((p.chosen.seconds, p.chosen.bytes))
 }
@@ -110,9 +114,9 @@ fn status_kib(key: &str) -> Option<u64> {
     status.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// Runs one configuration: data of `samples` samples (seed 1, 40 dB).
-pub fn run(samples: usize, past: usize, route: Route, backend: &dyn KernelBackend) -> Result<BenchRow> {
-    let exp = Verdult::builtin().generate(samples, Some(40.0), 1)?;
+/// Runs one configuration on data from [`data`].
+pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &dyn KernelBackend) -> Result<BenchRow> {
+    let samples = exp.train.samples();
     let opts = options(past, route);
     let p = plan(&exp.train, &opts)?;
     // Reset the peak-RSS counter (Linux: clear_refs 5) so VmHWM is this run's.

@@ -880,9 +880,10 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     };
     for &p in &a.past {
         for &n in &a.samples {
+            let exp = lpvsid::bench::data(n)?;
             for &route in &routes {
                 for backend in &backends {
-                    let (est, _) = match lpvsid::bench::estimate(n, p, route) {
+                    let (est, _) = match lpvsid::bench::estimate(&exp, p, route) {
                         Ok(e) => e,
                         Err(e) => {
                             println!("{n:>8} {p:>2} {:<16} refused: {e}", route.name());
@@ -893,7 +894,7 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
                         println!("{n:>8} {p:>2} {:<16} skipped: estimated {est:.0} s (raise --max-seconds)", route.name());
                         continue;
                     }
-                    let r = lpvsid::bench::run(n, p, route, backend.as_ref())?;
+                    let r = lpvsid::bench::run(&exp, p, route, backend.as_ref())?;
                     let v = r.vaf.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
                     let mib = |b: u64| b as f64 / 1048576.0;
                     let name = if r.backend.starts_with("gpu") { "gpu" } else { "cpu" };

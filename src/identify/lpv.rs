@@ -59,9 +59,7 @@ impl Parts {
     fn shifted(&self, p: usize, i: usize, size: usize) -> KernelSpec {
         KernelSpec { window: p - i, col_shift: i, const_u: self.const_u, const_y: self.const_y, c_factor: false, feedthrough: FeedThrough::None, size }
     }
-}
 
-impl Parts {
     /// The primal regressor of window w (with the output equation's factor
     /// and the feed-through rows, and the targets y_{k+w}: a regression), or
     /// the state regressor of window p (without them).

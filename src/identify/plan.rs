@@ -202,15 +202,7 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
     let mut candidates = match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => vec![least_squares(&d, opts, &work, &rates), primal(&d, opts, &rates)],
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => vec![per_phase(&d, opts, &rates)],
-        Method::LpvPbsid | Method::LpvPbsidOpt => lpv_routes(opts)
-            .into_iter()
-            .map(|route| match route {
-                Route::Primal => primal(&d, opts, &rates),
-                Route::DenseKernel => dense(&d, opts, &rates),
-                Route::LowRankKernel => low_rank(&d, opts, &rates),
-                _ => selected(&d, opts, &rates),
-            })
-            .collect(),
+        Method::LpvPbsid | Method::LpvPbsidOpt => lpv_routes(opts).into_iter().map(|route| lpv_estimate(route, &d, opts, &rates)).collect(),
     };
     for c in &mut candidates {
         c.fits = c.bytes <= opts.memory_limit;
@@ -232,6 +224,16 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
                 hint: what_would_fit(&d, opts),
             })
         }
+    }
+}
+
+/// The estimate of one LPV route.
+fn lpv_estimate(route: Route, d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+    match route {
+        Route::Primal => primal(d, opts, rates),
+        Route::DenseKernel => dense(d, opts, rates),
+        Route::LowRankKernel => low_rank(d, opts, rates),
+        _ => selected(d, opts, rates),
     }
 }
 
@@ -408,15 +410,7 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
                 }
             }
             let dd = Dims { nt: (d.samples + 1).saturating_sub(p + o.future).max(1), ..*d };
-            lpv_routes(&o).into_iter().any(|route| {
-                let c = match route {
-                    Route::Primal => primal(&dd, &o, &Rates::DEV_2C),
-                    Route::DenseKernel => dense(&dd, &o, &Rates::DEV_2C),
-                    Route::LowRankKernel => low_rank(&dd, &o, &Rates::DEV_2C),
-                    _ => selected(&dd, &o, &Rates::DEV_2C),
-                };
-                c.bytes <= opts.memory_limit
-            })
+            lpv_routes(&o).into_iter().any(|route| lpv_estimate(route, &dd, &o, &Rates::DEV_2C).bytes <= opts.memory_limit)
         };
         if let Some(p) = (1..opts.past).rev().find(|&p| fits(p)) {
             ways.push(format!("a past window of p = {p} (--past {p})"));
