@@ -231,6 +231,19 @@ pub enum Error {
     /// A GPU step failed (validation, out of memory, device lost, mapping).
     #[error("GPU failure in {0}")]
     Gpu(String),
+    /// A study stopped at a failed run (fail-fast): the runs finished before
+    /// it are kept in the partial results file, which a resumed study reads.
+    #[error("run {run_id} failed: {source}; {}", match partial { Some(p) => format!("the {kept} runs finished before it are kept in {p} (resume the study to run the rest)"), None => "no run had finished, so no results file was written".into() })]
+    StudyStopped {
+        /// The run that failed.
+        run_id: u64,
+        /// Runs kept in the partial file.
+        kept: usize,
+        /// The partial results file, when it holds any run.
+        partial: Option<String>,
+        /// Why the run failed.
+        source: Box<Error>,
+    },
     /// A dense decomposition did not converge or hit a singular matrix.
     #[error("numerical failure in {0}")]
     Numerical(String),

@@ -38,6 +38,7 @@ pub mod identify;
 pub mod kernel;
 pub mod linalg;
 pub mod model;
+pub mod output;
 pub mod plot;
 pub mod score;
 pub mod signal;

@@ -227,15 +227,130 @@ impl RunResult {
     }
 }
 
-/// Reads results files (JSON lines, e.g. one per shard); a line that does
-/// not parse is an error naming the file and line.
-pub fn read_results(paths: &[std::path::PathBuf]) -> Result<Vec<RunResult>> {
-    let mut results = Vec::new();
+/// A run that failed: one line of the results file, so that the study goes
+/// on and the failure is counted (`{"case", "master_seed", "run_id",
+/// "error"}`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunFailure {
+    /// The case.
+    pub case: String,
+    /// The study's master seed.
+    pub master_seed: u64,
+    /// The run's index in the study.
+    pub run_id: u64,
+    /// The error, as its one-line message.
+    pub error: String,
+}
+
+/// One line of a results file: a finished run or a failed one.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Line {
+    /// A finished run.
+    Run(Box<RunResult>),
+    /// A failed run.
+    Failed(RunFailure),
+}
+
+impl Line {
+    /// (case, master seed, run id) of the line.
+    fn id(&self) -> (&str, u64, u64) {
+        match self {
+            Line::Run(r) => (&r.case, r.master_seed, r.run_id),
+            Line::Failed(f) => (&f.case, f.master_seed, f.run_id),
+        }
+    }
+}
+
+/// The contents of one or more results files.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Results {
+    /// The finished runs, in file order.
+    pub runs: Vec<RunResult>,
+    /// The failed runs, in file order.
+    pub failed: Vec<RunFailure>,
+    /// Notes for the reader, e.g. a cut last line that was skipped.
+    pub warnings: Vec<String>,
+}
+
+impl Results {
+    /// Refuses a run that appears twice (a file or shard given twice): two
+    /// lines of the same case, method, windows, master seed and run id.
+    pub fn check_unique(&self) -> Result<()> {
+        let mut seen = std::collections::HashSet::new();
+        let keys = self.runs.iter().map(|r| (r.case.as_str(), r.method.as_str(), r.past, r.future, r.master_seed, r.run_id)).chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
+        for k in keys {
+            if !seen.insert(k) {
+                return Err(Error::option("results", format!("run {} of master seed {} ({}) appears twice: was a file or shard given twice?", k.5, k.4, k.0)));
+            }
+        }
+        Ok(())
+    }
+
+    /// One line on the failed runs ("2 runs failed: run 40 (…), run 77 (…)"),
+    /// or `None` when every run finished.
+    pub fn failure_note(&self) -> Option<String> {
+        if self.failed.is_empty() {
+            return None;
+        }
+        let first: Vec<String> = self.failed.iter().take(3).map(|f| format!("run {} ({})", f.run_id, f.error)).collect();
+        let more = if self.failed.len() > 3 { format!(", and {} more", self.failed.len() - 3) } else { String::new() };
+        let n = self.failed.len();
+        Some(format!("{n} run{} failed and {} not counted: {}{more}", if n == 1 { "" } else { "s" }, if n == 1 { "is" } else { "are" }, first.join(", ")))
+    }
+}
+
+/// Parses one results file's text. A line that does not parse is an error
+/// naming the file and line, except a last line without its newline (a
+/// study killed while writing it), which is skipped with a warning.
+fn parse_lines(name: &str, text: &str, warnings: &mut Vec<String>) -> Result<Vec<(String, Line)>> {
+    let mut out = Vec::new();
+    let lines: Vec<&str> = text.split('\n').collect();
+    for (i, raw) in lines.iter().enumerate() {
+        let line = raw.trim_end_matches('\r');
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cut = i + 1 == lines.len(); // no newline after it
+        let mut bad = |e: String| -> Result<Option<Line>> {
+            if cut {
+                warnings.push(format!("{name} line {}: the last line is cut (a study stopped while writing it); it is skipped", i + 1));
+                Ok(None)
+            } else {
+                Err(Error::option("results", format!("{name} line {}: {e}", i + 1)))
+            }
+        };
+        let parsed = match serde_json::from_str::<serde_json::Value>(line) {
+            Err(e) => bad(e.to_string())?,
+            Ok(v) if v.get("error").is_some() => match serde_json::from_value::<RunFailure>(v) {
+                Ok(f) => Some(Line::Failed(f)),
+                Err(e) => bad(format!("a failed-run line: {e}"))?,
+            },
+            Ok(v) => match serde_json::from_value::<RunResult>(v) {
+                Ok(r) => Some(Line::Run(Box::new(r))),
+                Err(e) => bad(e.to_string())?,
+            },
+        };
+        if let Some(l) = parsed {
+            out.push((line.to_string(), l));
+        }
+    }
+    Ok(out)
+}
+
+/// Reads results files (JSON lines, e.g. one per shard): finished runs and
+/// failed-run lines. A line that does not parse is an error naming the file
+/// and line; a cut last line is skipped with a warning in
+/// [`Results::warnings`].
+pub fn read_results(paths: &[std::path::PathBuf]) -> Result<Results> {
+    let mut results = Results::default();
     for f in paths {
-        let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
-        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let r: RunResult = serde_json::from_str(line).map_err(|e| Error::option("results", format!("{} line {}: {e}", f.display(), i + 1)))?;
-            results.push(r);
+        let bytes = std::fs::read(f).map_err(|e| Error::io(f, e))?;
+        let text = String::from_utf8_lossy(&bytes);
+        for (_, line) in parse_lines(&f.display().to_string(), &text, &mut results.warnings)? {
+            match line {
+                Line::Run(r) => results.runs.push(*r),
+                Line::Failed(x) => results.failed.push(x),
+            }
         }
     }
     Ok(results)
@@ -278,45 +393,195 @@ pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
     Ok((0..runs).filter(|r| r % n == k).collect())
 }
 
-/// Runs the given ids in parallel (rayon), in id order.
+/// Runs the given ids in parallel (rayon), in id order; the first failed
+/// run is the error.
 pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<Vec<RunResult>> {
-    run_study_with_progress(case, master, ids, samples, snr_db, opts, &|_, _| {})
+    run_parallel(ids, true, &|id| run_one(case, master, id, samples, snr_db, opts), &|_, _| {}).into_iter().collect()
 }
 
-/// [`run_study`], calling `done(i, result)` as soon as run `ids[i]` has
-/// finished (from the worker threads, in completion order): to advance a
-/// progress bar, or to write each result as it comes so that a long study
-/// stopped halfway keeps what it finished.
-pub fn run_study_with_progress(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options, done: &(dyn Fn(usize, &RunResult) + Sync)) -> Result<Vec<RunResult>> {
+/// Runs `run(ids[i])` for every i on the rayon pool and returns the results
+/// in index order, calling `done(i, result)` from the worker threads as each
+/// run finishes. Runs are handed out in index order as threads become free
+/// (`par_bridge`), so they finish roughly in order. With `fail_fast`, no run
+/// starts after a failure, and the skipped runs come after it in the list.
+fn run_parallel(ids: &[u64], fail_fast: bool, run: &(dyn Fn(u64) -> Result<RunResult> + Sync), done: &(dyn Fn(usize, &Result<RunResult>) + Sync)) -> Vec<Result<RunResult>> {
     use rayon::iter::ParallelBridge;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Mutex;
-    // Runs are handed to the threads in id order as each becomes free
-    // (`par_bridge`), not as contiguous halves: results then finish roughly
-    // in order, so a caller that writes them in order can write as it goes.
-    // After a failed run no further run starts; the runs it skips were
-    // handed out after it, so in index order an error comes before them.
     let failed = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Result<RunResult>>>> = ids.iter().map(|_| Mutex::new(None)).collect();
     ids.iter().enumerate().par_bridge().for_each(|(i, &id)| {
-        if failed.load(Ordering::SeqCst) {
+        if fail_fast && failed.load(Ordering::SeqCst) {
             return;
         }
-        let r = run_one(case, master, id, samples, snr_db, opts);
-        match &r {
-            Ok(run) => done(i, run),
-            Err(_) => failed.store(true, Ordering::SeqCst),
+        let r = run(id);
+        if r.is_err() {
+            failed.store(true, Ordering::SeqCst);
         }
+        done(i, &r);
         *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
     });
     let mut out = Vec::with_capacity(ids.len());
     for slot in slots {
         match slot.into_inner().unwrap_or_else(|p| p.into_inner()) {
-            Some(r) => out.push(r?),
-            None => return Err(Error::Numerical("a study run was skipped after an earlier failure".into())),
+            Some(r) => out.push(r),
+            None => break, // skipped after a failure (fail-fast only)
         }
     }
-    Ok(out)
+    out
+}
+
+/// How a study writes its results file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StudyFile {
+    /// Stop at the first failed run instead of recording it and going on.
+    pub fail_fast: bool,
+    /// Keep the complete lines of an earlier, interrupted study (its partial
+    /// file, or the results file) and run only the missing run ids.
+    pub resume: bool,
+}
+
+/// What [`write_study`] did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StudyReport {
+    /// Lines kept from the earlier study (with `resume`).
+    pub kept: usize,
+    /// Runs run now that finished.
+    pub finished: usize,
+    /// Runs run now that failed (recorded as failed-run lines).
+    pub failed: Vec<RunFailure>,
+    /// Notes, e.g. a cut last line of the resumed file.
+    pub warnings: Vec<String>,
+}
+
+/// The partial file a study writes while it runs: `<out>.part`, renamed to
+/// `out` when the study is complete.
+pub fn partial_path(out: &std::path::Path) -> std::path::PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".part");
+    s.into()
+}
+
+/// The study's identity, checked against a resumed file's lines.
+#[derive(Clone, Copy, Debug)]
+pub struct StudyId<'a> {
+    /// The case's name.
+    pub case: &'a str,
+    /// The master seed.
+    pub master_seed: u64,
+}
+
+/// Runs a study into a JSON-lines results file, one line per run id in the
+/// order of `ids`, however the runs finish.
+///
+/// - Each line is written as soon as every run before it has finished, to
+///   [`partial_path`]`(out)`, which is renamed to `out` once every run has a
+///   line: a reader never sees a half-written study under `out`, and a
+///   study that is killed keeps its finished prefix in the partial file.
+/// - A failed run becomes a [`RunFailure`] line and the study goes on;
+///   with [`StudyFile::fail_fast`] it stops instead
+///   ([`Error::StudyStopped`]).
+/// - With [`StudyFile::resume`] the complete lines of the partial file (or,
+///   when there is none, of `out`) are kept byte for byte and only the
+///   missing ids run, so the result is the file an uninterrupted study
+///   writes (up to the timings, which differ between any two runs).
+/// - A study that writes no line leaves no file.
+pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode: StudyFile, run: &(dyn Fn(u64) -> Result<RunResult> + Sync), progress: &(dyn Fn() + Sync)) -> Result<StudyReport> {
+    use std::collections::BTreeMap;
+    crate::output::check_writable(out)?;
+    let part = partial_path(out);
+    let mut report = StudyReport::default();
+    let position: std::collections::HashMap<u64, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    let mut pending: BTreeMap<usize, String> = BTreeMap::new();
+    if mode.resume {
+        let source = [&part, &out.to_path_buf()].into_iter().find(|p| p.exists()).cloned();
+        if let Some(src) = source {
+            let bytes = std::fs::read(&src).map_err(|e| Error::io(&src, e))?;
+            let name = src.display().to_string();
+            for (raw, line) in parse_lines(&name, &String::from_utf8_lossy(&bytes), &mut report.warnings)? {
+                let (case, seed, id) = line.id();
+                if case != study.case || seed != study.master_seed {
+                    return Err(Error::option("resume", format!("{name} holds runs of case {case}, master seed {seed}; this study is case {}, master seed {}", study.case, study.master_seed)));
+                }
+                let i = *position.get(&id).ok_or_else(|| Error::option("resume", format!("{name} holds run {id}, which is not in this study (its runs or shard)")))?;
+                if pending.insert(i, raw).is_some() {
+                    return Err(Error::option("resume", format!("{name} holds run {id} twice")));
+                }
+            }
+            report.kept = pending.len();
+        } else {
+            report.warnings.push(format!("nothing to resume: neither {} nor {} exists; running the whole study", part.display(), out.display()));
+        }
+    }
+    let todo: Vec<u64> = ids.iter().enumerate().filter(|(i, _)| !pending.contains_key(i)).map(|(_, &id)| id).collect();
+    let file = std::fs::File::create(&part).map_err(|e| Error::io(&part, e))?;
+    let sink = std::sync::Mutex::new(OrderedLines { out: std::io::BufWriter::new(file), next: 0, written: 0, pending, error: None });
+    sink.lock().unwrap_or_else(|p| p.into_inner()).flush_ready();
+    let outcomes = run_parallel(&todo, mode.fail_fast, run, &|i, r| {
+        progress();
+        let line = match r {
+            Ok(run) => serde_json::to_string(run),
+            Err(_) if mode.fail_fast => return,
+            Err(e) => serde_json::to_string(&RunFailure { case: study.case.to_string(), master_seed: study.master_seed, run_id: todo[i], error: e.to_string() }),
+        };
+        let line = line.unwrap_or_else(|e| format!("{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}", study.case, study.master_seed, todo[i], format!("result not serialisable: {e}")));
+        let mut sink = sink.lock().unwrap_or_else(|p| p.into_inner());
+        sink.pending.insert(position[&todo[i]], line);
+        sink.flush_ready();
+    });
+    let sink = sink.into_inner().unwrap_or_else(|p| p.into_inner());
+    let written = sink.written;
+    if let Some(e) = sink.error {
+        return Err(Error::io(&part, e));
+    }
+    drop(sink.out);
+    for (i, r) in outcomes.into_iter().enumerate() {
+        match r {
+            Ok(_) => report.finished += 1,
+            Err(e) if mode.fail_fast => {
+                let partial = (written > 0).then(|| part.display().to_string());
+                if written == 0 {
+                    let _ = std::fs::remove_file(&part);
+                }
+                return Err(Error::StudyStopped { run_id: todo[i], kept: written, partial, source: Box::new(e) });
+            }
+            Err(e) => report.failed.push(RunFailure { case: study.case.to_string(), master_seed: study.master_seed, run_id: todo[i], error: e.to_string() }),
+        }
+    }
+    if written == 0 {
+        let _ = std::fs::remove_file(&part);
+        return Ok(report);
+    }
+    if written != ids.len() {
+        return Err(Error::Numerical(format!("study writer: {written} of {} lines written", ids.len())));
+    }
+    std::fs::File::open(&part).and_then(|f| f.sync_all()).and_then(|_| std::fs::rename(&part, out)).map_err(|e| Error::io(out, e))?;
+    Ok(report)
+}
+
+/// JSON lines that arrive out of order (by position in the study) and are
+/// written in order, each contiguous run flushed at once.
+struct OrderedLines {
+    out: std::io::BufWriter<std::fs::File>,
+    next: usize,
+    written: usize,
+    pending: std::collections::BTreeMap<usize, String>,
+    error: Option<std::io::Error>,
+}
+
+impl OrderedLines {
+    fn flush_ready(&mut self) {
+        use std::io::Write;
+        while let Some(line) = self.pending.remove(&self.next) {
+            self.next += 1;
+            if self.error.is_none() {
+                match writeln!(self.out, "{line}").and_then(|_| self.out.flush()) {
+                    Ok(()) => self.written += 1,
+                    Err(e) => self.error = Some(e),
+                }
+            }
+        }
+    }
 }
 
 /// Per-output statistics of the VAF over runs.
@@ -334,6 +599,26 @@ pub struct Summary {
     pub min: Vec<f64>,
     /// Largest VAF per output.
     pub max: Vec<f64>,
+    /// Run ids of the failed runs, not counted in the statistics.
+    pub failed: Vec<u64>,
+}
+
+/// [`summarize`] of the finished runs of [`read_results`], with the failed
+/// runs counted apart ([`Summary::failed`]); a failed run also counts as a
+/// duplicate if its id appears twice.
+pub fn summarize_results(results: &Results) -> Result<Summary> {
+    let mut ids = std::collections::HashSet::new();
+    for (seed, id) in results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id))) {
+        if !ids.insert((seed, id)) {
+            return Err(Error::option("results", format!("run {id} of master seed {seed} appears twice")));
+        }
+    }
+    if results.runs.is_empty() && !results.failed.is_empty() {
+        return Err(Error::option("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
+    }
+    let mut s = summarize(&results.runs)?;
+    s.failed = results.failed.iter().map(|f| f.run_id).collect();
+    Ok(s)
 }
 
 /// Merges results (e.g. of several shards) and summarises the VAF. Duplicate
@@ -365,5 +650,5 @@ pub fn summarize(results: &[RunResult]) -> Result<Summary> {
         min.push(v[0]);
         max.push(v[v.len() - 1]);
     }
-    Ok(Summary { runs: results.len(), mean, median, std, min, max })
+    Ok(Summary { runs: results.len(), mean, median, std, min, max, failed: Vec::new() })
 }

@@ -51,7 +51,7 @@ fn cli_study_is_identical_on_any_thread_count_and_sharding() {
         }
         let o = cmd.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        lpvsid::study::read_results(&[out]).unwrap().into_iter().map(strip).collect()
+        lpvsid::study::read_results(&[out]).unwrap().runs.into_iter().map(strip).collect()
     };
     let one = run("1", None, "t1.jsonl");
     let two = run("2", None, "t2.jsonl");
@@ -63,4 +63,178 @@ fn cli_study_is_identical_on_any_thread_count_and_sharding() {
     sharded.extend(run("1", Some("1/2"), "s1.jsonl"));
     sharded.sort_by_key(|r| r.run_id);
     assert_eq!(one, sharded, "one process vs two shards");
+}
+
+/// The timings are the one part of a results line that differs between two
+/// runs of the same study: blank them, keep every other byte.
+fn without_timings(text: &str) -> String {
+    text.lines()
+        .map(|l| match (l.find("\"seconds\":{"), l.find("\"seconds\":{").and_then(|i| l[i..].find('}').map(|j| i + j))) {
+            (Some(i), Some(j)) => format!("{}{}", &l[..i], &l[j + 1..]),
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("lpvsid-study-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A failed run is recorded as one error line and the study goes on; with
+/// fail-fast it stops, keeping the finished runs before it in the partial
+/// file, which a resumed study completes.
+#[test]
+fn a_failed_run_is_recorded_and_the_study_goes_on() {
+    use lpvsid::study::{read_results, run_one, summarize_results, write_study, StudyFile, StudyId};
+    let dir = tmp("inject");
+    let case = Case::Verdult;
+    let opts = case.default_options();
+    let ids: Vec<u64> = (0..100).collect();
+    let run = |id: u64| if id == 40 { Err(lpvsid::Error::Numerical("injected failure".into())) } else { run_one(case, 5, id, 500, Some(40.0), &opts) };
+    let out = dir.join("runs.jsonl");
+    let study = StudyId { case: case.name(), master_seed: 5 };
+    let report = write_study(&out, study, &ids, StudyFile::default(), &run, &|| {}).unwrap();
+    assert_eq!((report.finished, report.failed.len(), report.kept), (99, 1, 0));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 100);
+    assert!(lines[40].contains("\"run_id\":40") && lines[40].contains("\"error\":\"numerical failure in injected failure\""), "{}", lines[40]);
+    assert!(!lpvsid::study::partial_path(&out).exists(), "the partial file is renamed when complete");
+    let r = read_results(&[out.clone()]).unwrap();
+    assert_eq!((r.runs.len(), r.failed.len()), (99, 1));
+    assert_eq!(r.runs.iter().map(|x| x.run_id).collect::<Vec<_>>(), ids.iter().copied().filter(|&i| i != 40).collect::<Vec<_>>());
+    let s = summarize_results(&r).unwrap();
+    assert_eq!((s.runs, s.failed.clone()), (99, vec![40]));
+    assert_eq!(r.failure_note().unwrap(), "1 run failed and is not counted: run 40 (numerical failure in injected failure)");
+
+    // Fail-fast: the error names the run and the partial file; only the
+    // in-order prefix before run 40 is written.
+    let ff = dir.join("ff.jsonl");
+    let e = write_study(&ff, study, &ids, StudyFile { fail_fast: true, resume: false }, &run, &|| {}).unwrap_err();
+    let msg = e.to_string();
+    let part = lpvsid::study::partial_path(&ff);
+    assert!(msg.starts_with("run 40 failed: numerical failure in injected failure; the 40 runs finished before it are kept in "), "{msg}");
+    assert!(!ff.exists() && part.exists());
+    assert_eq!(std::fs::read_to_string(&part).unwrap().lines().count(), 40);
+    // Resuming (with the failure gone) completes the same study.
+    let fixed = |id: u64| run_one(case, 5, id, 500, Some(40.0), &opts);
+    let report = write_study(&ff, study, &ids, StudyFile { fail_fast: false, resume: true }, &fixed, &|| {}).unwrap();
+    assert_eq!((report.kept, report.finished), (40, 60));
+    let whole = write_study(&dir.join("whole.jsonl"), study, &ids, StudyFile::default(), &fixed, &|| {}).unwrap();
+    assert_eq!(whole.finished, 100);
+    assert_eq!(without_timings(&std::fs::read_to_string(&ff).unwrap()), without_timings(&std::fs::read_to_string(dir.join("whole.jsonl")).unwrap()));
+    // A resumed file of another study is refused.
+    let other = StudyId { case: case.name(), master_seed: 6 };
+    let e = write_study(&ff, other, &ids, StudyFile { fail_fast: false, resume: true }, &fixed, &|| {}).unwrap_err().to_string();
+    assert!(e.contains("holds runs of case verdult, master seed 5; this study is case verdult, master seed 6"), "{e}");
+}
+
+fn lpvsid_cmd() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid"))
+}
+
+/// A study killed midway and resumed gives the uninterrupted study's file
+/// (every byte but the timings); a cut last line is skipped with a warning
+/// by summarize and by --resume, a cut line elsewhere is an error.
+#[test]
+fn a_killed_study_resumes_to_the_uninterrupted_file() {
+    let dir = tmp("resume");
+    let args = |out: &std::path::Path| -> Vec<String> { ["montecarlo", "--case", "verdult", "--runs", "60", "--samples", "800", "--seed", "3", "--out", out.to_str().unwrap()].map(String::from).to_vec() };
+    let whole = dir.join("whole.jsonl");
+    let o = lpvsid_cmd().args(args(&whole)).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let expected = without_timings(&std::fs::read_to_string(&whole).unwrap());
+    assert_eq!(expected.lines().count(), 60);
+
+    // A real kill: one thread, killed once a few lines are out.
+    let out = dir.join("killed.jsonl");
+    let part = lpvsid::study::partial_path(&out);
+    let mut child = lpvsid_cmd().env("RAYON_NUM_THREADS", "1").args(args(&out)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&part).map_or(0, |t| t.lines().count()) < 5 && t0.elapsed().as_secs() < 60 && !out.exists() {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    if out.exists() {
+        eprintln!("the study finished before it could be killed; the cut-file case below still runs");
+    } else {
+        let kept = std::fs::read_to_string(&part).unwrap().lines().count();
+        assert!(kept < 60, "killed midway: {kept} lines");
+        let o = lpvsid_cmd().args(args(&out)).arg("--resume").output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(!part.exists());
+        assert_eq!(without_timings(&std::fs::read_to_string(&out).unwrap()), expected, "resumed after a kill at {kept} lines");
+    }
+
+    // A partial file whose last line was cut mid-write.
+    let text = std::fs::read_to_string(&whole).unwrap();
+    let mut cut_at = 0;
+    for _ in 0..17 {
+        cut_at += text[cut_at..].find('\n').unwrap() + 1;
+    }
+    let cut = &text[..cut_at + 40];
+    let out = dir.join("cut.jsonl");
+    std::fs::write(lpvsid::study::partial_path(&out), cut).unwrap();
+    std::fs::write(dir.join("cut-copy.jsonl"), cut).unwrap();
+    let o = lpvsid_cmd().args(["summarize", dir.join("cut-copy.jsonl").to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("17 runs\n"));
+    assert_eq!(err.trim(), format!("warning: {} line 18: the last line is cut (a study stopped while writing it); it is skipped", dir.join("cut-copy.jsonl").display()));
+    let o = lpvsid_cmd().args(args(&out)).arg("--resume").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("line 18: the last line is cut"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("60 runs of verdult (shard 0/1) written to"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(17 kept from the earlier study)"));
+    assert_eq!(without_timings(&std::fs::read_to_string(&out).unwrap()), expected);
+
+    // A cut line that is not the last is an error naming the file and line.
+    let mid = format!("{}\n{}", &text[..cut_at + 40], &text[cut_at..]);
+    std::fs::write(dir.join("mid.jsonl"), mid).unwrap();
+    let o = lpvsid_cmd().args(["summarize", dir.join("mid.jsonl").to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with(&format!("lpvsid: invalid results: {} line 18: ", dir.join("mid.jsonl").display())), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Every run of a study failing leaves error lines, not an empty file, and
+/// a fail-fast study whose first run fails leaves no file at all; plot
+/// refuses a file given twice, as summarize does.
+#[test]
+fn failing_studies_leave_no_empty_file_and_plots_refuse_duplicates() {
+    let dir = tmp("fail");
+    let out = dir.join("runs.jsonl");
+    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--out", out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.starts_with("warning: 3 of 3 runs failed, recorded as error lines (run 0: too few samples"), "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().count(), 3);
+    let o = lpvsid_cmd().args(["summarize", out.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with("lpvsid: invalid results: no finished run: 3 runs failed and are not counted: run 0 (too few samples"), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let ff = dir.join("ff.jsonl");
+    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--fail-fast", "--out", ff.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no run had finished, so no results file was written"), "{err}");
+    assert!(!ff.exists() && !lpvsid::study::partial_path(&ff).exists());
+
+    let good = dir.join("good.jsonl");
+    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "500", "--out", good.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success());
+    let png = dir.join("h.svg");
+    let o = lpvsid_cmd().args(["plot", "histogram", good.to_str().unwrap(), good.to_str().unwrap(), "--out", png.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("appears twice: was a file or shard given twice?"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!png.exists());
+    // Failed runs are reported apart by plot, and the plot is drawn.
+    let o = lpvsid_cmd().args(["plot", "histogram", good.to_str().unwrap(), out.to_str().unwrap(), "--out", png.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with("note: 3 runs failed and are not counted"));
 }

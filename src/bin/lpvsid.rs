@@ -152,7 +152,13 @@ struct MonteCarloArgs {
     scale: bool,
     #[command(flatten)]
     periodic: PeriodicArgs,
-    /// Results file (JSON lines).
+    /// Stop at the first failed run (default: record it as an error line and go on).
+    #[arg(long)]
+    fail_fast: bool,
+    /// Keep the complete lines of an interrupted study (OUT.part, or OUT) and run only the missing runs.
+    #[arg(long)]
+    resume: bool,
+    /// Results file (JSON lines), written as OUT.part while the study runs and renamed when it is complete.
     #[arg(long)]
     out: PathBuf,
 }
@@ -458,49 +464,26 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     } else {
         indicatif::ProgressBar::hidden()
     };
-    // Each result is written as soon as every run before it in the shard
-    // has finished: the file is in run order (as after a whole study) and a
-    // study stopped halfway keeps its finished prefix. Creating the file
-    // first also reports an unwritable --out before any run starts.
-    let file = std::fs::File::create(&a.out).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
-    let sink = std::sync::Mutex::new(OrderedLines { out: std::io::BufWriter::new(file), next: 0, pending: std::collections::BTreeMap::new(), error: None });
-    let results = lpvsid::study::run_study_with_progress(a.case, a.seed, &ids, samples, snr, &opts, &|i, r| {
-        bar.inc(1);
-        let line = serde_json::to_string(r).expect("results serialise");
-        sink.lock().unwrap_or_else(|p| p.into_inner()).push(i, line);
-    });
+    let study = lpvsid::study::StudyId { case: a.case.name(), master_seed: a.seed };
+    let mode = lpvsid::study::StudyFile { fail_fast: a.fail_fast, resume: a.resume };
+    let report = lpvsid::study::write_study(&a.out, study, &ids, mode, &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &opts), &|| bar.inc(1));
     bar.finish_and_clear();
-    let sink = sink.into_inner().unwrap_or_else(|p| p.into_inner());
-    if let Some(e) = sink.error {
-        return Err(Error::Io { path: a.out.display().to_string(), source: e });
+    let report = report?;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
     }
-    let results = results?;
-    println!("{} runs of {} (shard {k}/{n}) written to {}", results.len(), a.case.name(), a.out.display());
+    let kept = if report.kept > 0 { format!(" ({} kept from the earlier study)", report.kept) } else { String::new() };
+    let total = report.kept + report.finished + report.failed.len();
+    if total == 0 {
+        println!("no runs in shard {k}/{n} of {} runs: no file written", a.runs);
+        return Ok(());
+    }
+    println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
+    if !report.failed.is_empty() {
+        let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, f.error)).collect();
+        eprintln!("warning: {} of {total} runs failed, recorded as error lines ({}{})", report.failed.len(), list.join("; "), if report.failed.len() > 3 { "; …" } else { "" });
+    }
     Ok(())
-}
-
-/// JSON lines that arrive out of order (index in the shard) and are written
-/// in order, each contiguous run flushed at once.
-struct OrderedLines {
-    out: std::io::BufWriter<std::fs::File>,
-    next: usize,
-    pending: std::collections::BTreeMap<usize, String>,
-    error: Option<std::io::Error>,
-}
-
-impl OrderedLines {
-    fn push(&mut self, i: usize, line: String) {
-        use std::io::Write;
-        self.pending.insert(i, line);
-        while let Some(line) = self.pending.remove(&self.next) {
-            self.next += 1;
-            if self.error.is_none() {
-                if let Err(e) = writeln!(self.out, "{line}").and_then(|_| self.out.flush()) {
-                    self.error = Some(e);
-                }
-            }
-        }
-    }
 }
 
 fn plot_cmd(a: &PlotArgs) -> Result<()> {
@@ -514,7 +497,18 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
     if a.files.is_empty() {
         return Err(Error::InvalidOption { option: "files".into(), message: "give one or more results files (from `lpvsid montecarlo`)".into() });
     }
-    let results = lpvsid::study::read_results(&a.files)?;
+    let all = lpvsid::study::read_results(&a.files)?;
+    all.check_unique()?;
+    for w in &all.warnings {
+        eprintln!("warning: {w}");
+    }
+    if let Some(note) = all.failure_note() {
+        eprintln!("note: {note}");
+    }
+    let results = all.runs;
+    if results.is_empty() {
+        return Err(Error::InvalidOption { option: "files".into(), message: "the results files hold no finished run".into() });
+    }
     let case = results.first().map(|r| r.case.clone()).unwrap_or_default();
     let known = if a.no_truth || a.truth.is_some() { None } else { case.parse::<lpvsid::study::Case>().ok() };
     // The truth as a file's LPV model, or the case's (built only where a plot draws it).
@@ -555,11 +549,17 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
 
 fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
     let results = lpvsid::study::read_results(&a.files)?;
-    let s = lpvsid::study::summarize(&results)?;
+    for w in &results.warnings {
+        eprintln!("warning: {w}");
+    }
+    let s = lpvsid::study::summarize_results(&results)?;
     if a.json {
         println!("{}", serde_json::to_string(&s).expect("summary serialises"));
     } else {
         println!("{} runs", s.runs);
+        if let Some(note) = results.failure_note() {
+            println!("{note}");
+        }
         println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
         for i in 0..s.mean.len() {
             println!("{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}", format!("y{}", i + 1), s.mean[i], s.median[i], s.std[i], s.min[i], s.max[i]);

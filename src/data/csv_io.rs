@@ -224,16 +224,14 @@ impl Dataset {
     /// Writes the data set as CSV (a `t` column when the sample time is
     /// known, then inputs, outputs, scheduling under their names). Values
     /// are written in Rust's shortest round-trip form: reading the file back
-    /// gives bit-identical numbers.
+    /// gives bit-identical numbers. The file is written atomically (a
+    /// temporary file in the same directory, renamed over `path`).
     pub fn write_csv(&self, path: &Path) -> Result<()> {
-        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        self.write_csv_to(&mut w).map_err(|e| Error::io(path, e))?;
-        w.flush().map_err(|e| Error::io(path, e))
+        crate::output::atomic_write(path, |w| self.write_csv_to(w))
     }
 
     /// Writes the CSV text to any writer (see [`Dataset::write_csv`]).
-    pub fn write_csv_to<W: Write>(&self, w: &mut W) -> std::io::Result<()> {
+    pub fn write_csv_to<W: Write + ?Sized>(&self, w: &mut W) -> std::io::Result<()> {
         let mut cols: Vec<&str> = Vec::new();
         if self.sample_time.is_some() {
             cols.push("t");

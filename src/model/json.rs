@@ -111,9 +111,11 @@ impl LpvModel {
         Ok(model)
     }
 
-    /// Writes the model to a JSON file.
+    /// Writes the model to a JSON file (atomically: a temporary file in the
+    /// same directory, renamed over `path`).
     pub fn save(&self, path: &Path) -> Result<()> {
-        std::fs::write(path, self.to_json() + "\n").map_err(|e| Error::io(path, e))
+        let text = self.to_json() + "\n";
+        crate::output::atomic_write(path, |w| w.write_all(text.as_bytes()))
     }
 
     /// Reads a model from a JSON file.
