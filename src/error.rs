@@ -244,6 +244,28 @@ pub enum Error {
         /// Why the run failed.
         source: Box<Error>,
     },
+    /// Every run of a study failed (each is recorded as an error line).
+    #[error("all {runs} runs failed (recorded as error lines in {path}); the first, run {first_run}: {first_error}")]
+    AllRunsFailed {
+        /// Runs in the study (or shard).
+        runs: usize,
+        /// The results file.
+        path: String,
+        /// The first failed run.
+        first_run: u64,
+        /// Its error.
+        first_error: String,
+    },
+    /// A simulation's state stopped being finite.
+    #[error("simulation diverged at sample {sample}: the model is unstable on these data")]
+    SimulationDiverged {
+        /// The first sample with a non-finite state.
+        sample: usize,
+    },
+    /// A validation whose score would not mean anything (an unstable or
+    /// divergent simulation): the score is refused rather than reported.
+    #[error("{0}")]
+    NotScorable(String),
     /// A dense decomposition did not converge or hit a singular matrix.
     #[error("numerical failure in {0}")]
     Numerical(String),

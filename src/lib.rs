@@ -44,6 +44,7 @@ pub mod score;
 pub mod signal;
 pub mod solve;
 pub mod study;
+pub mod validate;
 
 pub use data::Dataset;
 pub use error::{Error, Result};

@@ -209,9 +209,9 @@ fn failing_studies_leave_no_empty_file_and_plots_refuse_duplicates() {
     let dir = tmp("fail");
     let out = dir.join("runs.jsonl");
     let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--out", out.to_str().unwrap()]).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(2), "a study of which every run failed is an error");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.starts_with("warning: 3 of 3 runs failed, recorded as error lines (run 0: too few samples"), "{err}");
+    assert!(err.starts_with(&format!("lpvsid: all 3 runs failed (recorded as error lines in {}); the first, run 0: too few samples", out.display())), "{err}");
     let text = std::fs::read_to_string(&out).unwrap();
     assert_eq!(text.lines().count(), 3);
     let o = lpvsid_cmd().args(["summarize", out.to_str().unwrap()]).output().unwrap();

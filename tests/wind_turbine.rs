@@ -128,4 +128,36 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     println!("frozen Bode mean |Δ dB| to the generator speed: pitch 1 {:.2}, generator torque {:.2}", mean_db(0), mean_db(3));
     assert!(mean_db(0) < 3.0, "pitch → generator speed {:.2} dB", mean_db(0));
     assert!(id.model.a()[1..].iter().all(|a| a.norm_max() == 0.0), "A is held constant");
+
+    // The library's validation in the experiment's loop gives the same
+    // VAF; in open loop it refuses to score (the identified integrator
+    // lies just outside the unit circle, or the drift diverges).
+    use lpvsid::validate::{validate, Feedback, Loop};
+    let feedback = Feedback { gain: exp.validation_feedback.clone().unwrap() };
+    let closed = validate(&id.model, &exp.validation, Loop::Closed { feedback: &feedback, reference: None }).unwrap();
+    assert_eq!(closed.vaf, v);
+    assert!(closed.problems.is_empty());
+    let open = validate(&id.model, &exp.validation, Loop::Open).unwrap();
+    let why = open.explanation().expect("open-loop validation of the turbine is refused");
+    println!("open loop: {why}");
+    // The CLI on `generate`d data of the same seed: `validate --closed-loop`
+    // scores the model at this VAF (within 0.1 points: the model's JSON
+    // round trip is exact, so it is equal here); plain `validate` exits 2
+    // with the one-line explanation.
+    let dir = std::env::temp_dir().join(format!("lpvsid-wt-cli-{}", std::process::id()));
+    let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().unwrap();
+    let d = dir.to_str().unwrap();
+    assert!(run(&["generate", "--case", "wind-turbine", "--seed", "1", "--out", d]).status.success());
+    let model = dir.join("identified.json");
+    id.model.save(&model).unwrap();
+    let (m, val) = (model.to_str().unwrap(), format!("{d}/validation.csv"));
+    let o = run(&["validate", "--model", m, "--data", &val, "--closed-loop", &format!("{d}/controller.json"), "--reference", &format!("{d}/validation-reference.csv"), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    let cli: Vec<f64> = j["vaf"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!(cli.iter().zip(&v).all(|(a, b)| (a - b).abs() < 0.1), "CLI {cli:?} vs study {v:?}");
+    let o = run(&["validate", "--model", m, "--data", &val]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.trim().starts_with(&format!("lpvsid: {why}: validate in closed loop with the experiment's controller")) && err.trim().lines().count() == 1, "{err}");
 }

@@ -104,10 +104,13 @@ struct GenerateArgs {
     /// SNR in dB (default: the case's; "inf" for noise-free).
     #[arg(allow_negative_numbers = true, long)]
     snr: Option<String>,
-    /// Seed.
+    /// Seed (with --run: the study's master seed).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Output folder (train.csv, validation.csv, true-model.json).
+    /// Write the data of run R of a `montecarlo` study with master seed --seed.
+    #[arg(long)]
+    run: Option<u64>,
+    /// Output folder (train.csv, validation.csv, true-model.json; for closed-loop validation also controller.json and validation-reference.csv).
     #[arg(long)]
     out: PathBuf,
 }
@@ -349,7 +352,16 @@ struct ValidateArgs {
     data: PathBuf,
     #[command(flatten)]
     columns: ColumnArgs,
-    /// Print {"vaf": [...]} instead of a table.
+    /// Validate in closed loop with this controller (JSON, u = r + F y, as `lpvsid generate` writes it for closed-loop cases).
+    #[arg(long, value_name = "CONTROLLER")]
+    closed_loop: Option<PathBuf>,
+    /// --closed-loop: the excitation r (CSV, columns r1, r2, ...); default r = u − F y from the data.
+    #[arg(long, requires = "closed_loop")]
+    reference: Option<PathBuf>,
+    /// Print the VAF even when it is not meaningful (unstable or divergent simulation), with a warning.
+    #[arg(long)]
+    score_anyway: bool,
+    /// Print {"vaf": [...], "closed_loop": …, "meaningful": …} instead of a table.
     #[arg(long)]
     json: bool,
 }
@@ -411,12 +423,32 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
 
 fn generate_cmd(a: &GenerateArgs) -> Result<()> {
     let (n0, snr0) = a.case.default_experiment();
-    let exp = a.case.generate(a.samples.unwrap_or(n0), parse_snr(&a.snr, snr0)?, a.seed)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| Error::Io { path: a.out.display().to_string(), source: e })?;
+    lpvsid::output::check_writable_dir(&a.out)?;
+    // Run R of a study draws from the stream of (master seed, R).
+    let seed = match a.run {
+        Some(r) => lpvsid::study::run_seed(a.seed, r),
+        None => a.seed,
+    };
+    let exp = a.case.generate(a.samples.unwrap_or(n0), parse_snr(&a.snr, snr0)?, seed)?;
     exp.train.write_csv(&a.out.join("train.csv"))?;
     exp.validation.write_csv(&a.out.join("validation.csv"))?;
     exp.truth.save(&a.out.join("true-model.json"))?;
-    println!("{}: {} samples written to {}", a.case.name(), exp.train.samples(), a.out.display());
+    let mut written = vec!["train.csv", "validation.csv", "true-model.json"];
+    if let Some(f) = &exp.validation_feedback {
+        // The validation run's loop: its controller and its excitation, so
+        // that `validate --closed-loop` scores models as the study does.
+        let feedback = lpvsid::validate::Feedback { gain: f.clone() };
+        let r = feedback.reference(&exp.validation)?;
+        let names = (1..=r.nrows()).map(|i| format!("r{i}")).collect();
+        Dataset::outputs_only(r, names, exp.validation.sample_time())?.write_csv(&a.out.join("validation-reference.csv"))?;
+        feedback.save(&a.out.join("controller.json"))?;
+        written.extend(["validation-reference.csv", "controller.json"]);
+    }
+    let run = a.run.map_or(String::new(), |r| format!(" (run {r} of master seed {})", a.seed));
+    println!("{}: {} samples{run} written to {}: {}", a.case.name(), exp.train.samples(), a.out.display(), written.join(", "));
+    if exp.validation_feedback.is_some() {
+        println!("the validation run is closed loop: lpvsid validate --closed-loop {0}/controller.json --reference {0}/validation-reference.csv --data {0}/validation.csv --model …", a.out.display());
+    }
     Ok(())
 }
 
@@ -478,6 +510,10 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
         println!("no runs in shard {k}/{n} of {} runs: no file written", a.runs);
         return Ok(());
     }
+    if report.kept + report.finished == 0 {
+        let first = &report.failed[0];
+        return Err(Error::AllRunsFailed { runs: total, path: a.out.display().to_string(), first_run: first.run_id, first_error: first.error.clone() });
+    }
     println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
     if !report.failed.is_empty() {
         let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, f.error)).collect();
@@ -488,6 +524,7 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
 
 fn plot_cmd(a: &PlotArgs) -> Result<()> {
     use lpvsid::plot::results as plots;
+    lpvsid::output::check_writable(&a.out)?;
     if let (PlotKind::SingularValues, Some(m)) = (a.kind, &a.model) {
         let model = LpvModel::load(m)?;
         plots::model_singular_values(&model, &a.out, a.title.as_deref().unwrap_or("singular values"))?;
@@ -616,6 +653,8 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     if !(a.memory_limit_gib.is_finite() && a.memory_limit_gib > 0.0) {
         return Err(Error::InvalidOption { option: "--memory-limit-gib".into(), message: format!("must be positive, got {}", a.memory_limit_gib) });
     }
+    // An unwritable --out is reported before any work, not after it.
+    lpvsid::output::check_writable(&a.out)?;
     let data = load(&a.data, columns)?;
     let structure = a.structure.as_deref().map(|s| {
             let base = if a.method.is_periodic() {
@@ -680,6 +719,9 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     };
     stage_bar.finish();
     let id = id?;
+    for w in &id.warnings {
+        eprintln!("warning: {w}");
+    }
     println!("singular values: {}", fmt_list(id.projection.singular_values()));
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
     if a.method.is_lpv() {
@@ -738,29 +780,64 @@ fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()>
 }
 
 fn validate_cmd(a: &ValidateArgs) -> Result<()> {
+    use lpvsid::validate::{validate, Feedback, Loop};
     let model = LpvModel::load(&a.model)?;
     let data = load(&a.data, model_columns(&model, &a.columns))?;
     check_io(&model, &data, true)?;
-    let y_hat = model.simulate(&data, None)?;
-    let scores = vaf(data.y(), y_hat.as_ref())?;
+    let feedback = a.closed_loop.as_deref().map(Feedback::load).transpose()?;
+    let reference = match &a.reference {
+        None => None,
+        Some(path) => {
+            let columns = CsvColumns { inputs: Some(vec![]), outputs: Some((1..=model.inputs()).map(|i| format!("r{i}")).collect()), scheduling: Some(vec![]), outputs_optional: false };
+            let r = load(path, columns)?;
+            if r.samples() != data.samples() {
+                return Err(Error::DimensionMismatch { what: format!("{}: reference samples", path.display()), expected: format!("{} (as {})", data.samples(), a.data.display()), found: r.samples().to_string() });
+            }
+            Some(r)
+        }
+    };
+    let how = match &feedback {
+        None => Loop::Open,
+        Some(f) => Loop::Closed { feedback: f, reference: reference.as_ref().map(|r| r.y()) },
+    };
+    let v = validate(&model, &data, how)?;
+    if let Some(why) = v.explanation() {
+        let fix = if v.closed_loop {
+            "the model does not stabilise with this controller".to_string()
+        } else {
+            "validate in closed loop with the experiment's controller (--closed-loop controller.json, which `lpvsid generate` writes for closed-loop cases)".to_string()
+        };
+        if !a.score_anyway {
+            return Err(Error::NotScorable(format!("{why}: {fix}, or pass --score-anyway to print it regardless")));
+        }
+        eprintln!("warning: {why}: {fix}");
+    }
     if a.json {
-        println!("{}", serde_json::json!({ "vaf": scores }));
+        println!("{}", serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty() }));
     } else {
         println!("{:<12} {:>9}", "output", "VAF [%]");
-        for (name, v) in data.output_names().iter().zip(&scores) {
-            println!("{name:<12} {v:>9.3}");
+        for (name, x) in data.output_names().iter().zip(&v.vaf) {
+            println!("{name:<12} {x:>9.3}");
         }
     }
     Ok(())
 }
 
 fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
+    lpvsid::output::check_writable(&a.out)?;
     let model = LpvModel::load(&a.model)?;
     let mut columns = model_columns(&model, &a.columns);
     columns.outputs_optional = true; // a file with inputs only must work
     let data = load(&a.data, columns)?;
     check_io(&model, &data, false)?;
     let y_hat = model.simulate(&data, None)?;
+    if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
+        return Err(Error::SimulationDiverged { sample: k }).map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
+    }
+    let (radius, at) = lpvsid::validate::frozen_spectral_radius(&model, data.mu())?;
+    if radius > 1.0 + lpvsid::validate::STABILITY_TOLERANCE {
+        eprintln!("warning: the model is unstable in open loop on these data (frozen max |λ| = {} at sample {at}): the simulated outputs grow without bound (largest |ŷ| = {:.3e})", lpvsid::validate::radius(radius), y_hat.norm_max());
+    }
     let names = (1..=model.outputs()).map(|i| format!("y{i}")).collect();
     Dataset::outputs_only(y_hat, names, data.sample_time())?.write_csv(&a.out)?;
     println!("{} samples of {} outputs written to {}", data.samples(), model.outputs(), a.out.display());
@@ -874,6 +951,9 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     let gemm = lpvsid::bench::gemm_rate();
     println!("LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s", gemm / 1e9);
     println!("{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]", "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank");
+    if let Some(path) = &a.json {
+        lpvsid::output::check_writable(path)?;
+    }
     let mut json = match &a.json {
         Some(path) => Some(std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?)),
         None => None,

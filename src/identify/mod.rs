@@ -648,6 +648,10 @@ pub struct Identified {
     /// For the periodic methods, what the common-basis step found (also in
     /// the model's `method["periodic"]`); `None` for the other methods.
     pub periodic: Option<PeriodicReport>,
+    /// Warnings about the result, one line each: a regression that is
+    /// underdetermined by a wide margin (more parameters than equations),
+    /// whose model fits the noise of these data and little else.
+    pub warnings: Vec<String>,
 }
 
 /// Step 1 of every method: the projection Γ·K·Z0 and its SVD, with kernels
@@ -695,7 +699,37 @@ pub fn identify_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBack
         Order::LargestGap => projection.largest_gap_order(),
     };
     let (model, periodic) = projection.realise_reporting(data, order, opts)?;
-    Ok(Identified { model, projection, order, periodic })
+    let warnings = underdetermined(plan, opts, &model);
+    Ok(Identified { model, projection, order, periodic, warnings })
+}
+
+/// How far past its equations a regression may have parameters before
+/// identify warns: twice as many is no longer a near-square problem that
+/// the numerical rank rescues, but a minimum-norm solution that fits noise.
+pub const UNDERDETERMINED_RATIO: f64 = 2.0;
+
+/// The warnings of [`Identified::warnings`]: the predictor regression
+/// (unregularised, q > [`UNDERDETERMINED_RATIO`]·Ñ; a regularised one is
+/// the kernel form's design and is left to its λ) and the realisation's
+/// state and output equations (more parameters per row than equations).
+fn underdetermined(plan: &Plan, opts: &Options, model: &LpvModel) -> Vec<String> {
+    let mut out = Vec::new();
+    let eq = plan.equations;
+    if let (Some(q), crate::solve::Regularisation::None) = (plan.parameters, &opts.regularisation) {
+        if q as f64 > UNDERDETERMINED_RATIO * eq as f64 {
+            out.push(format!("the predictor regression is underdetermined: {q} parameters per output against {eq} equations ({:.1}× as many), with no regularisation; its minimum-norm solution fits the noise: use more samples, a smaller past window, or Tikhonov regularisation", q as f64 / eq as f64));
+        }
+    }
+    let (n, r, l) = (model.order(), model.inputs(), model.outputs());
+    let count = |list: usize, size: usize| list * size;
+    let state = count(model.a().len().min(if opts.constant_a { 1 } else { usize::MAX }), n) + count(model.b().len(), r) + count(model.k().len(), l);
+    let output = count(model.c().len(), n) + if opts.feedthrough { count(model.d().len(), r) } else { 0 };
+    for (what, p, e) in [("state equation", state, eq.saturating_sub(1)), ("output equation", output, eq)] {
+        if p > e {
+            out.push(format!("the realisation's {what} is underdetermined: {p} parameters per row against {e} equations: the model is not determined by these data; use more samples or a lower order"));
+        }
+    }
+    out
 }
 
 impl Projection {

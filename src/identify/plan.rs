@@ -131,6 +131,13 @@ pub struct Plan {
     pub candidates: Vec<RouteEstimate>,
     /// The memory limit in force.
     pub limit: u64,
+    /// Parameters per output of the widest predictor regression (q rows of
+    /// its regressor), where the method has one over all samples (LTI and
+    /// LPV; `None` for the periodic methods, whose per-phase regressions
+    /// are checked when the options are validated, or when q overflows).
+    pub parameters: Option<usize>,
+    /// Equations of each regression: the Ñ = N − p − f + 1 windowed samples.
+    pub equations: usize,
 }
 
 impl Plan {
@@ -214,7 +221,7 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
     // streamed Gram only for records too long to store.
     let preferred = candidates.iter().find(|c| c.fits && c.route == Route::LeastSquares);
     match preferred.or_else(|| candidates.iter().find(|c| c.fits)) {
-        Some(chosen) => Ok(Plan { chosen: chosen.clone(), candidates, limit }),
+        Some(chosen) => Ok(Plan { chosen: chosen.clone(), candidates, limit, parameters: regression_rows(&d, opts, &work), equations: d.nt }),
         None => {
             let cheapest = candidates.iter().min_by_key(|c| c.bytes).expect("every method has a route").clone();
             Err(Error::TooBig {
@@ -223,6 +230,18 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
                 limit,
                 hint: what_would_fit(&d, opts),
             })
+        }
+    }
+}
+
+/// Rows q of the widest predictor regression (see [`Plan::parameters`]).
+fn regression_rows(d: &Dims, opts: &Options, work: &Dataset) -> Option<usize> {
+    match opts.method {
+        Method::LtiPbsid | Method::LtiPbsidOpt => Some(super::lti::regressors(work, opts)),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => None,
+        Method::LpvPbsid | Method::LpvPbsidOpt => {
+            let parts = Parts::new(opts);
+            lpv::windows(opts).into_iter().map(|w| primal_rows(d.r, d.l, d.m, &parts.primal(w, true))).try_fold(0, |acc, q| q.map(|q| acc.max(q)))
         }
     }
 }

@@ -98,7 +98,7 @@ impl LpvModel {
             gemv_acc(kk, &ek, &mut xn);
             std::mem::swap(&mut x, &mut xn);
             if x.iter().any(|v| !v.is_finite()) {
-                return Err(Error::Numerical(format!("simulation diverged at sample {k}: the model is unstable on these data")));
+                return Err(Error::SimulationDiverged { sample: k });
             }
         }
         Ok((y, states))
