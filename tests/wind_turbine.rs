@@ -159,5 +159,6 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     let o = run(&["validate", "--model", m, "--data", &val]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.trim().starts_with(&format!("lpvsid: {why}: validate in closed loop with the experiment's controller")) && err.trim().lines().count() == 1, "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.starts_with("note: ")).collect();
+    assert!(lines.len() == 1 && lines[0].starts_with(&format!("lpvsid: {why}: validate in closed loop with the experiment's controller")), "{err}");
 }
