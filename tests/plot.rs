@@ -123,3 +123,117 @@ fn bad_plot_requests_are_one_line_errors() {
     let err = failure(lpvsid(&["plot", "bode", old_file.to_str().unwrap(), "--out", temp_file("plot-b.svg", "").to_str().unwrap()]));
     assert!(err.contains("no identified models"), "{err}");
 }
+
+/// The polylines of an SVG: (stroke colour, stroke width, points).
+fn polylines(doc: &roxmltree::Document<'_>) -> Vec<(String, String, Vec<(f64, f64)>)> {
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "polyline")
+        .map(|n| {
+            let pts = n.attribute("points").unwrap_or("").split_whitespace().filter_map(|p| p.split_once(',')).map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap())).collect();
+            (n.attribute("stroke").unwrap_or("").to_string(), n.attribute("stroke-width").unwrap_or("").to_string(), pts)
+        })
+        .collect()
+}
+
+/// The texts of an SVG: (text, anchor, rotated).
+fn texts(doc: &roxmltree::Document<'_>) -> Vec<(String, String, bool)> {
+    doc.descendants().filter(|n| n.tag_name().name() == "text").map(|n| (n.text().unwrap_or("").trim().to_string(), n.attribute("text-anchor").unwrap_or("").to_string(), n.attribute("transform").is_some())).collect()
+}
+
+/// Tick labels of the x axis (centred, not rotated, numeric) and the y axis
+/// (right-aligned, numeric).
+fn ticks(doc: &roxmltree::Document<'_>) -> (Vec<String>, Vec<String>) {
+    let numeric = |t: &str| t.parse::<f64>().is_ok();
+    let all = texts(doc);
+    let x = all.iter().filter(|t| t.1 == "middle" && !t.2 && numeric(&t.0)).map(|t| t.0.clone()).collect();
+    let y = all.iter().filter(|t| t.1 == "end" && numeric(&t.0)).map(|t| t.0.clone()).collect();
+    (x, y)
+}
+
+fn svg(args: &[&str], name: &str) -> String {
+    let path = temp_file(name, "");
+    let mut a = args.to_vec();
+    a.extend(["--out", path.to_str().unwrap()]);
+    ok(lpvsid(&a));
+    std::fs::read_to_string(&path).unwrap()
+}
+
+/// The plots as a control engineer reads them (each was also rendered as
+/// PNG and looked at): a colour per output, a round unit circle with the
+/// truth per local model, whole ticks on whole axes, a histogram fitted to
+/// the data, the truth dashed over the Bode spread, the chosen order marked,
+/// and a model's GCV curve.
+#[test]
+fn plots_read_as_a_control_engineer_reads_them() {
+    let (p3, p2) = results();
+    let (p3, p2) = (p3.to_str().unwrap(), p2.to_str().unwrap());
+
+    // vaf-vs-past, 3 outputs: the three means in three colours; p ticks whole.
+    let text = svg(&["plot", "vaf-vs-past", p3, p2], "read-vafp.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let mut means: Vec<String> = polylines(&doc).into_iter().filter(|l| l.1 == "2").map(|l| l.0).collect();
+    means.sort();
+    means.dedup();
+    assert_eq!(means.len(), 3, "one colour per output: {means:?}");
+    let (x, _) = ticks(&doc);
+    assert!(!x.is_empty() && x.iter().all(|t| !t.contains('.')), "whole p ticks: {x:?}");
+
+    // Eigenvalues: the unit circle is round (1:1 axes), the truth is per A_i.
+    let text = svg(&["plot", "eigenvalues", p3], "read-eig.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let circle = polylines(&doc).into_iter().find(|l| l.2.len() > 300).expect("the unit circle");
+    let (xs, ys): (Vec<f64>, Vec<f64>) = circle.2.iter().copied().unzip();
+    let span = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!((span(&xs) - span(&ys)).abs() <= 2.0, "circle {} × {} px", span(&xs), span(&ys));
+    let labels: Vec<String> = texts(&doc).into_iter().map(|t| t.0).collect();
+    for i in 1..=4 {
+        assert!(labels.contains(&format!("A{i} true")) && labels.contains(&format!("A{i} identified")), "{labels:?}");
+    }
+
+    // Histogram: fitted to runs at 99.6–100 % (not 0–100), whole counts.
+    let text = svg(&["plot", "histogram", p3], "read-hist.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let (x, y) = ticks(&doc);
+    let x: Vec<f64> = x.iter().map(|t| t.parse().unwrap()).collect();
+    let runs = lpvsid::study::read_results(&[p3.into()]).unwrap().runs;
+    let lowest = runs.iter().flat_map(|r| r.vaf.iter().copied()).fold(f64::INFINITY, f64::min);
+    assert!(lowest > 99.0, "the study is accurate: {lowest}");
+    assert!(x.iter().all(|&t| t >= lowest - 1.0), "fitted range, ticks {x:?} for VAF ≥ {lowest}");
+    assert!(y.iter().all(|t| !t.contains('.')), "whole counts: {y:?}");
+    // The thesis's layout on request: 2 % bins over 0–100 %.
+    let text = svg(&["plot", "histogram", p3, "--bins", "thesis"], "read-hist-thesis.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let (x, _) = ticks(&doc);
+    assert!(x.contains(&"0".to_string()) && x.contains(&"100".to_string()), "{x:?}");
+    assert!(texts(&doc).iter().any(|t| t.0 == "VAF (%), bins of 2 %"));
+
+    // Bode: the truth is dashed (many short black segments), over the runs.
+    let text = svg(&["plot", "bode", p3], "read-bode.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let dashes = polylines(&doc).into_iter().filter(|l| l.0 == "#000000" && l.1 == "2").count();
+    assert!(dashes > 20, "{dashes} black segments");
+    assert!(texts(&doc).iter().any(|t| t.0 == "true (dashed)"));
+
+    // Singular values: the chosen order marked, whole index ticks.
+    let text = svg(&["plot", "singular-values", p3], "read-sv.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    assert!(texts(&doc).iter().any(|t| t.0 == "order n = 4"));
+    let (x, _) = ticks(&doc);
+    assert!(!x.is_empty() && x.iter().all(|t| !t.contains('.')), "{x:?}");
+
+    // plot gcv: a model identified with Tikhonov + GCV records its curve.
+    let dir = temp_file("plot-gcv", "");
+    std::fs::remove_file(&dir).ok();
+    ok(lpvsid(&["generate", "--case", "verdult", "--samples", "600", "--out", dir.to_str().unwrap()]));
+    let model = dir.join("m.json");
+    ok(lpvsid(&["identify", "--data", dir.join("train.csv").to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--reg", "tikhonov:gcv", "--out", model.to_str().unwrap()]));
+    let text = svg(&["plot", "gcv", "--model", model.to_str().unwrap()], "read-gcv.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let m = lpvsid::LpvModel::load(&model).unwrap();
+    let lambda = m.method["solves"][0]["lambda"].as_f64().unwrap();
+    assert!(texts(&doc).iter().any(|t| t.0 == format!("regression 1: chosen λ = {lambda:.3e}")), "{:?}", texts(&doc));
+    let err = failure(lpvsid(&["plot", "gcv", "--model", dir.join("true-model.json").to_str().unwrap(), "--out", temp_file("g.svg", "").to_str().unwrap()]));
+    assert!(err.contains("records no GCV curve"), "{err}");
+    let err = failure(lpvsid(&["plot", "gcv", p3, "--out", temp_file("g.svg", "").to_str().unwrap()]));
+    assert!(err.contains("give --model"), "{err}");
+}

@@ -48,7 +48,7 @@ enum Command {
 /// The plots of `lpvsid plot`.
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum PlotKind {
-    /// Validation VAF histogram per output, 2 % bins (Fig. 3.4, 3.9).
+    /// Validation VAF histogram per output, range fitted to the data (--bins thesis: Fig. 3.4, 3.9's 2 % bins over 0–100 %).
     Histogram,
     /// Eigenvalues of the local A_i of every run against the true ones (Fig. 3.3, 4.3).
     Eigenvalues,
@@ -56,8 +56,10 @@ enum PlotKind {
     Bode,
     /// Mean VAF against the past window p, over studies with different --past (Fig. 4.4).
     VafVsPast,
-    /// Singular values for the order choice (median and range over runs, or of --model).
+    /// Singular values for the order choice, the chosen order marked (median and range over runs, or of --model).
     SingularValues,
+    /// A model's GCV curves (--model; one per regression, the chosen λ or rank marked).
+    Gcv,
 }
 
 #[derive(Args)]
@@ -67,9 +69,12 @@ struct PlotArgs {
     kind: PlotKind,
     /// Results files (JSON lines from `montecarlo`), e.g. one per shard.
     files: Vec<PathBuf>,
-    /// singular-values: plot this model's singular values instead of results.
+    /// singular-values: plot this model's singular values instead of results; gcv: the model.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// histogram: "fitted" (about 20 bins over the data's range), "thesis" (2 % bins over 0–100 %), or a bin width in %.
+    #[arg(long, default_value = "fitted", value_parser = parse_bins)]
+    bins: lpvsid::plot::results::Bins,
     /// The true model (JSON); default: the results' case's true system.
     #[arg(long)]
     truth: Option<PathBuf>,
@@ -401,6 +406,18 @@ struct DemoArgs {
     no_plots: bool,
 }
 
+fn parse_bins(s: &str) -> std::result::Result<lpvsid::plot::results::Bins, String> {
+    use lpvsid::plot::results::Bins;
+    match s {
+        "fitted" => Ok(Bins::Fitted),
+        "thesis" => Ok(Bins::Thesis),
+        w => match w.parse::<f64>() {
+            Ok(x) if x > 0.0 && x <= 100.0 => Ok(Bins::Width(x)),
+            _ => Err(format!("'{w}': expected fitted, thesis, or a bin width in (0, 100] %")),
+        },
+    }
+}
+
 fn parse_method(s: &str) -> std::result::Result<Method, String> {
     s.parse::<Method>().map_err(|e| e.to_string())
 }
@@ -525,11 +542,21 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
 fn plot_cmd(a: &PlotArgs) -> Result<()> {
     use lpvsid::plot::results as plots;
     lpvsid::output::check_writable(&a.out)?;
-    if let (PlotKind::SingularValues, Some(m)) = (a.kind, &a.model) {
-        let model = LpvModel::load(m)?;
-        plots::model_singular_values(&model, &a.out, a.title.as_deref().unwrap_or("singular values"))?;
-        println!("plot written to {}", a.out.display());
-        return Ok(());
+    match (a.kind, &a.model) {
+        (PlotKind::SingularValues, Some(m)) => {
+            let model = LpvModel::load(m)?;
+            plots::model_singular_values(&model, &a.out, a.title.as_deref().unwrap_or("singular values"))?;
+            println!("plot written to {}", a.out.display());
+            return Ok(());
+        }
+        (PlotKind::Gcv, Some(m)) => {
+            let model = LpvModel::load(m)?;
+            plots::gcv(&model, &a.out, a.title.as_deref().unwrap_or("GCV against the regularisation"))?;
+            println!("plot written to {}", a.out.display());
+            return Ok(());
+        }
+        (PlotKind::Gcv, None) => return Err(Error::InvalidOption { option: "--model".into(), message: "plot gcv draws a model's GCV curves: give --model M.json".into() }),
+        _ => {}
     }
     if a.files.is_empty() {
         return Err(Error::InvalidOption { option: "files".into(), message: "give one or more results files (from `lpvsid montecarlo`)".into() });
@@ -560,7 +587,7 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
     let n = results.len();
     let title = |what: &str| a.title.clone().unwrap_or_else(|| format!("{case}: {what} ({n} runs)"));
     match a.kind {
-        PlotKind::Histogram => plots::vaf_histogram(&results, &a.out, &title("validation VAF"))?,
+        PlotKind::Histogram => plots::vaf_histogram(&results, &a.out, &title("validation VAF"), a.bins)?,
         PlotKind::Eigenvalues => plots::eigenvalues(&results, truth()?.as_ref(), &a.out, &title("eigenvalues"))?,
         PlotKind::Bode => {
             let one = |what: &str, v: usize| if v == 0 { Err(Error::InvalidOption { option: what.into(), message: "channels count from 1".into() }) } else { Ok(v - 1) };
@@ -579,6 +606,7 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
         }
         PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
         PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
+        PlotKind::Gcv => return Err(Error::InvalidOption { option: "--model".into(), message: "plot gcv draws a model's GCV curves: give --model M.json".into() }),
     }
     println!("plot written to {}", a.out.display());
     Ok(())
@@ -921,7 +949,7 @@ study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov
     let truth = case.truth()?;
     let dir = &a.plots;
     let title = |what: &str| format!("§4.8.1 Verdult benchmark: {what} (20 runs, 40 dB)");
-    plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"))?;
+    plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"), plots::Bins::Fitted)?;
     plots::eigenvalues(&runs, Some(&truth), &dir.join("verdult-eigenvalues.svg"), &title("eigenvalues of A_i"))?;
     plots::bode(&runs, &|mu| truth.frozen(mu).map(Some), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
     plots::singular_values(&runs, &dir.join("verdult-singular-values.svg"), &title("singular values"))?;

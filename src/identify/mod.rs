@@ -775,7 +775,18 @@ impl Projection {
         if let Some(r) = self.route() {
             method["route"] = r.into();
         }
-        method["solves"] = serde_json::json!(self.reports().iter().map(|r| serde_json::json!({"lambda": r.lambda, "rank": r.rank})).collect::<Vec<_>>());
+        method["solves"] = serde_json::json!(self
+            .reports()
+            .iter()
+            .map(|r| {
+                let mut s = serde_json::json!({"lambda": r.lambda, "rank": r.rank});
+                if !r.gcv_curve.is_empty() {
+                    // For `lpvsid plot gcv`: (λ or rank, GCV) over the grid searched.
+                    s["gcv"] = serde_json::json!(r.gcv_curve.iter().map(|&(x, g)| [x, g]).collect::<Vec<_>>());
+                }
+                s
+            })
+            .collect::<Vec<_>>());
         if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {
             method["basis_chosen"] = b.clone().into();
             r.chosen = b;

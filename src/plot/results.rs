@@ -2,7 +2,7 @@
 //! results ([`crate::study::RunResult`]) and, where the plot compares with
 //! the truth, the case's true system.
 
-use super::{BodeSpread, EigenScatter, Histogram, Lines};
+use super::{BodeSpread, EigenScatter, Histogram, Lines, Style};
 use crate::error::{Error, Result};
 use crate::study::RunResult;
 use crate::LpvModel;
@@ -19,12 +19,30 @@ fn outputs(results: &[RunResult]) -> usize {
     results.iter().map(|r| r.vaf.len()).max().unwrap_or(0)
 }
 
-/// Histogram of the validation VAF, one bar series per output, 2 % bins
-/// (thesis Fig. 3.4 and 3.9).
-pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str) -> Result<()> {
+/// The bins of [`vaf_histogram`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Bins {
+    /// About 20 bins of a 1-2-5 width over the range of the data.
+    #[default]
+    Fitted,
+    /// The thesis's figures (Fig. 3.4, 3.9): 2 % bins over 0–100 %.
+    Thesis,
+    /// Bins of this width (percentage points) over the range of the data.
+    Width(f64),
+}
+
+/// Histogram of the validation VAF, one bar series per output (thesis
+/// Fig. 3.4 and 3.9), with the range fitted to the data unless `bins` asks
+/// for the thesis's layout.
+pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str, bins: Bins) -> Result<()> {
     need(results)?;
     let series: Vec<(String, Vec<f64>)> = (0..outputs(results)).map(|o| (format!("y{}", o + 1), results.iter().filter_map(|r| r.vaf.get(o).copied()).collect())).collect();
-    super::histogram(path, &Histogram { title, series: &series, bin: 2.0 })
+    let (bin, range) = match bins {
+        Bins::Fitted => (None, None),
+        Bins::Thesis => (Some(2.0), Some((0.0, 100.0))),
+        Bins::Width(w) => (Some(w), None),
+    };
+    super::histogram(path, &Histogram { title, series: &series, bin, range })
 }
 
 /// Eigenvalues of every run's local A_i (one colour per i) against the
@@ -33,8 +51,8 @@ pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path,
     need(results)?;
     let m = results.iter().map(|r| r.eigenvalues.len()).max().unwrap_or(0);
     let estimated: Vec<(String, Vec<[f64; 2]>)> = (0..m).map(|i| (format!("A{} identified", i + 1), results.iter().filter_map(|r| r.eigenvalues.get(i)).flatten().copied().collect())).collect();
-    let truth: Vec<[f64; 2]> = match truth {
-        Some(t) => t.local_eigenvalues()?.into_iter().flatten().map(|z| [z.re, z.im]).collect(),
+    let truth: Vec<(String, Vec<[f64; 2]>)> = match truth {
+        Some(t) => t.local_eigenvalues()?.into_iter().enumerate().map(|(i, ev)| (format!("A{} true", i + 1), ev.into_iter().map(|z| [z.re, z.im]).collect())).collect(),
         None => Vec::new(),
     };
     super::eigen_scatter(path, &EigenScatter { title, estimated: &estimated, truth: &truth })
@@ -85,14 +103,17 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
         return Err(Error::option("results", "these results do not record the past window (written before it was recorded): rerun the studies"));
     }
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut styles = Vec::new();
     for o in 0..outputs(results) {
+        // One colour per output; the mean solid with markers, the range dashed.
+        styles.extend([Style::solid(o), Style::dashed(o), Style::dashed(o)]);
         let at = |p: usize| -> Vec<f64> { results.iter().filter(|r| r.past == p).filter_map(|r| r.vaf.get(o).copied()).collect() };
         let stat = |f: &dyn Fn(&[f64]) -> f64| -> Vec<(f64, f64)> { pasts.iter().map(|&p| (p as f64, f(&at(p)))).collect() };
         series.push((format!("y{} mean", o + 1), stat(&|v| v.iter().sum::<f64>() / v.len().max(1) as f64)));
         series.push((format!("y{} min", o + 1), stat(&|v| v.iter().copied().fold(f64::INFINITY, f64::min))));
         series.push((format!("y{} max", o + 1), stat(&|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max))));
     }
-    super::lines(path, &Lines { title, x_label: "past window p", y_label: "VAF (%)", series: &series, log_x: false, log_y: false, markers: true })
+    super::lines(path, &Lines { title, x_label: "past window p", y_label: "VAF (%)", series: &series, styles: &styles, log_x: false, log_y: false, markers: true, integer_x: true, mark_x: None })
 }
 
 /// Singular values (log scale) against their index for the order choice:
@@ -117,7 +138,13 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
         ("smallest".to_string(), stat(|v| v[0])),
         ("largest".to_string(), stat(|v| v[v.len() - 1])),
     ];
-    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &series, log_x: false, log_y: true, markers: true })
+    // The order the runs' models were realised with (the most common one).
+    let mut orders: Vec<u64> = results.iter().filter_map(|r| r.model.get("n").and_then(|n| n.as_u64())).collect();
+    orders.sort_unstable();
+    let chosen = orders.chunk_by(|a, b| a == b).max_by_key(|c| c.len()).map(|c| c[0]);
+    let mark_x = chosen.map(|n| (n as f64 + 0.5, format!("order n = {n}")));
+    let styles = [Style::solid(0), Style::dashed(0), Style::dashed(0)];
+    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &series, styles: &styles, log_x: false, log_y: true, markers: true, integer_x: true, mark_x })
 }
 
 /// The singular values of one model (its `singular_values`), log scale.
@@ -126,5 +153,43 @@ pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Resu
         return Err(Error::option("--model", "the model records no singular values (it was not identified by lpvsid)"));
     }
     let pts: Vec<(f64, f64)> = model.singular_values.iter().enumerate().map(|(i, &s)| ((i + 1) as f64, s)).collect();
-    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &[("singular values".to_string(), pts)], log_x: false, log_y: true, markers: true })
+    let n = model.order();
+    let mark_x = Some((n as f64 + 0.5, format!("order n = {n}")));
+    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &[("singular values".to_string(), pts)], styles: &[], log_x: false, log_y: true, markers: true, integer_x: true, mark_x })
+}
+
+/// The GCV curves a model records (`method.solves[i].gcv`, one per
+/// regression: GCV against λ for Tikhonov, against the rank kept for
+/// TSVD), each with its minimum marked: the value the identification chose.
+pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
+    let solves = model.method.get("solves").and_then(|s| s.as_array()).cloned().unwrap_or_default();
+    let curves: Vec<(usize, Vec<(f64, f64)>)> = solves
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let pts: Vec<(f64, f64)> = s.get("gcv")?.as_array()?.iter().filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?))).collect();
+            (!pts.is_empty()).then_some((i, pts))
+        })
+        .collect();
+    if curves.is_empty() {
+        return Err(Error::option("model", "the model records no GCV curve: it was identified without GCV (tikhonov:gcv or tsvd:gcv), or before the curves were recorded"));
+    }
+    let by_rank = model.method.get("regularisation").and_then(|r| r.as_str()).is_some_and(|r| r.starts_with("tsvd"));
+    let mut series = Vec::new();
+    let mut styles = Vec::new();
+    for (k, (i, pts)) in curves.iter().enumerate() {
+        // The value the identification used (λ or rank), at its grid point;
+        // the grid's minimum where the model does not record it.
+        let used = solves[*i].get(if by_rank { "rank" } else { "lambda" }).and_then(|v| v.as_f64());
+        let nearest = |x: f64| pts.iter().copied().min_by(|a, b| (a.0.ln() - x.ln()).abs().total_cmp(&(b.0.ln() - x.ln()).abs())).map(|p| (x, p.1));
+        let best = used.filter(|x| *x > 0.0).and_then(nearest).or_else(|| pts.iter().copied().filter(|p| p.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)));
+        series.push((format!("regression {}", i + 1), pts.clone()));
+        styles.push(Style { colour: k, dashed: false, width: 2, markers: false });
+        if let Some(b) = best {
+            series.push((format!("regression {}: chosen {} = {}", i + 1, if by_rank { "rank" } else { "λ" }, if by_rank { format!("{}", b.0) } else { format!("{:.3e}", b.0) }), vec![b]));
+            styles.push(Style { colour: k, dashed: false, width: 0, markers: true });
+        }
+    }
+    let x_label = if by_rank { "rank kept" } else { "λ" };
+    super::lines(path, &Lines { title, x_label, y_label: "GCV", series: &series, styles: &styles, log_x: !by_rank, log_y: true, markers: false, integer_x: by_rank, mark_x: None })
 }
