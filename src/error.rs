@@ -256,6 +256,14 @@ pub enum Error {
         /// Its error.
         first_error: String,
     },
+    /// An error about the data of a file, with the file's name.
+    #[error("{source_name}: {source}")]
+    InFile {
+        /// The file.
+        source_name: String,
+        /// The error.
+        source: Box<Error>,
+    },
     /// A simulation's state stopped being finite.
     #[error("simulation diverged at sample {sample}: the model is unstable on these data")]
     SimulationDiverged {
@@ -272,6 +280,25 @@ pub enum Error {
 }
 
 impl Error {
+    /// This error with the file it is about named in front (`train.csv:
+    /// too few samples …`), unless the message already starts with it.
+    pub fn in_file(self, source_name: &str) -> Error {
+        if self.to_string().starts_with(source_name) {
+            self
+        } else {
+            Error::InFile { source_name: source_name.to_string(), source: Box::new(self) }
+        }
+    }
+
+    /// Whether this error is about the data themselves (their size, values
+    /// or scheduling) rather than an option, a model or the machine.
+    pub fn is_data_error(&self) -> bool {
+        matches!(
+            self,
+            Error::TooFewSamples { .. } | Error::SchedulingNotAffine { .. } | Error::SchedulingRankDeficient { .. } | Error::DataTooLarge { .. } | Error::NoOutputs | Error::NonFinite { .. } | Error::MissingColumn { .. } | Error::DuplicateColumn { .. }
+        )
+    }
+
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
         Error::Io { path: path.display().to_string(), source }
     }

@@ -165,7 +165,10 @@ impl Validation {
         let first = self.problems.first()?;
         let reason = match first {
             Problem::Unstable { max_abs, sample } => format!("the model is unstable {what} on these data (frozen max |λ| = {} at sample {sample})", radius(*max_abs)),
-            Problem::Diverged { ratio, output, max_abs } => format!("the model's {} simulation diverges (|ŷ{}| reaches {max_abs:.3e}, {ratio:.0} times the data's largest |y{}|)", if self.closed_loop { "closed-loop" } else { "open-loop" }, output + 1, output + 1),
+            Problem::Diverged { ratio, output, max_abs } => {
+                let frozen = if self.spectral_radius.0.is_finite() { format!("; frozen max |λ| = {}", radius(self.spectral_radius.0)) } else { String::new() };
+                format!("the model's {} simulation diverges (|ŷ{}| reaches {max_abs:.3e}, {ratio:.0} times the data's largest |y{}|{frozen})", if self.closed_loop { "closed-loop" } else { "open-loop" }, output + 1, output + 1)
+            }
             Problem::NonFinite { sample } => format!("the model's simulation {what} stops being finite at sample {sample}"),
         };
         Some(format!("{reason}; this VAF is not meaningful"))
@@ -206,6 +209,24 @@ pub fn frozen_spectral_radius(model: &LpvModel, mu: MatRef<'_, f64>) -> Result<(
     Ok(best)
 }
 
+/// The spectral radius of A and the sample where it is reached, when the
+/// model is unstable and A(µ_k) is one matrix on these data (so the
+/// eigenvalues decide); `None` otherwise.
+pub fn decisively_unstable(model: &LpvModel, mu: MatRef<'_, f64>) -> Result<Option<(f64, usize)>> {
+    if !a_is_constant(model, mu) {
+        return Ok(None);
+    }
+    let r = frozen_spectral_radius(model, mu)?;
+    Ok((r.0 > 1.0 + STABILITY_TOLERANCE).then_some(r))
+}
+
+/// Whether A(µ_k) = Σ_i µ_k^(i) A_i is one matrix over the samples: m = 1,
+/// or every A_i but the first is zero and µ^(1) is constant.
+fn a_is_constant(model: &LpvModel, mu: MatRef<'_, f64>) -> bool {
+    let a = model.a();
+    a.len() == 1 || (a[1..].iter().all(|ai| ai.norm_max() == 0.0) && (mu.ncols() == 0 || (0..mu.ncols()).all(|k| mu[(0, k)] == mu[(0, 0)])))
+}
+
 /// Simulates `model` on `data` (open or closed loop), scores it by the VAF,
 /// and reports what would make that score meaningless.
 pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Validation> {
@@ -237,7 +258,12 @@ pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Valid
     };
     let mut problems = Vec::new();
     let spectral_radius = if closed_loop { (f64::NAN, 0) } else { frozen_spectral_radius(model, data.mu())? };
-    if spectral_radius.0 > 1.0 + STABILITY_TOLERANCE {
+    // Frozen instability decides only where A(µ_k) is one matrix on these
+    // data (an LTI model, or a constant A): an LPV system whose frozen
+    // models are unstable at some µ can be stable along the scheduling it
+    // runs on (Verdult's benchmark is), and is then judged by its
+    // simulation.
+    if spectral_radius.0 > 1.0 + STABILITY_TOLERANCE && a_is_constant(model, data.mu()) {
         problems.push(Problem::Unstable { max_abs: spectral_radius.0, sample: spectral_radius.1 });
     }
     let y_hat = match sim {

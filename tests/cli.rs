@@ -260,3 +260,27 @@ fn negative_numbers_and_a_zero_past_window() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("--past") && err.contains("p = 0") && !err.contains("f = 3 > p"), "{err}");
 }
+
+/// Every error about a data file's contents names the file: the reader's
+/// (a missing column, no outputs) and the identification's (too few
+/// samples for the windows).
+#[test]
+fn data_errors_name_the_file() {
+    let tiny = temp_file("named-tiny.csv", "u1,y1\n1,2\n3,4\n");
+    let noout = temp_file("named-noout.csv", "u1,u2\n1,2\n3,4\n");
+    let out = temp_file("named.json", "");
+    let t = tiny.to_str().unwrap();
+    let cases: [(Vec<&str>, String); 3] = [
+        (vec!["--data", t, "--past", "3", "--future", "3"], format!("lpvsid: {t}: too few samples: 2 given, but past window 3 and future window 3 need at least 12")),
+        (vec!["--data", t, "--past", "3", "--future", "3", "--outputs", "y9"], format!("lpvsid: {t}: column 'y9' (from --outputs) is not in the header; the header has: u1, y1")),
+        (vec!["--data", noout.to_str().unwrap(), "--past", "3", "--future", "3"], format!("lpvsid: {}: no output channels: name them with --outputs or call the columns y1, y2, ...", noout.display())),
+    ];
+    for (args, expected) in cases {
+        let mut all = vec!["identify", "--method", "lti-pbsid-opt", "--out", out.to_str().unwrap()];
+        all.extend(args);
+        let o = lpvsid(&all);
+        assert_eq!(o.status.code(), Some(2));
+        let err = text(&o.stderr);
+        assert!(err.trim().starts_with(&expected) && err.trim().lines().count() == 1, "{err}\nexpected: {expected}");
+    }
+}

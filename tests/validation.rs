@@ -45,7 +45,7 @@ fn unstable_and_divergent_models_are_not_scored() {
     // open-loop simulation of a constant input ramps to 499: divergent.
     let v = validate(&first_order(1.0), &data, Loop::Open).unwrap();
     assert_eq!(v.problems.len(), 1, "{:?}", v.problems);
-    assert!(v.explanation().unwrap().starts_with("the model's open-loop simulation diverges (|ŷ1| reaches 4.990e2, 499 times the data's largest |y1|)"), "{:?}", v.explanation());
+    assert!(v.explanation().unwrap().starts_with("the model's open-loop simulation diverges (|ŷ1| reaches 4.990e2, 499 times the data's largest |y1|; frozen max |λ| = 1.000000)"), "{:?}", v.explanation());
     // A stable model is scored (its VAF is poor but meaningful: no problem).
     let v = validate(&first_order(0.5), &data, Loop::Open).unwrap();
     assert!(v.problems.is_empty() && v.explanation().is_none());

@@ -645,8 +645,17 @@ fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
     s.parse::<Regularisation>().map_err(|e| e.to_string())
 }
 
+/// The data file of an identification error about the data, named in front.
+fn data_error(path: &Path) -> impl Fn(Error) -> Error + '_ {
+    move |e| if e.is_data_error() { e.in_file(&path.display().to_string()) } else { e }
+}
+
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
-    let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns)?;
+    // Every error about a file's contents names the file.
+    let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns).map_err(|e| match e {
+        Error::Io { .. } => e,
+        e => e.in_file(&path.display().to_string()),
+    })?;
     if !ignored.is_empty() {
         eprintln!("note: {}: ignoring columns {}", path.display(), ignored.join(", "));
     }
@@ -712,7 +721,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         ..Options::new(a.method, a.past, a.future)
     };
     a.periodic.apply(&mut opts)?;
-    let plan = identify::plan(&data, &opts)?;
+    let plan = identify::plan(&data, &opts).map_err(data_error(&a.data))?;
     println!("{}", plan.summary());
     let route = plan.chosen.route;
     let kernel_form = a.method.is_lpv() && route != identify::Route::Primal;
@@ -746,7 +755,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         None => identify::identify_planned(&data, &opts, &lpvsid::kernel::CpuBackend, &plan, &|s: &str| stage_bar.set(s)),
     };
     stage_bar.finish();
-    let id = id?;
+    let id = id.map_err(data_error(&a.data))?;
     for w in &id.warnings {
         eprintln!("warning: {w}");
     }
@@ -862,8 +871,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
         return Err(Error::SimulationDiverged { sample: k }).map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
     }
-    let (radius, at) = lpvsid::validate::frozen_spectral_radius(&model, data.mu())?;
-    if radius > 1.0 + lpvsid::validate::STABILITY_TOLERANCE {
+    if let Some((radius, at)) = lpvsid::validate::decisively_unstable(&model, data.mu())? {
         eprintln!("warning: the model is unstable in open loop on these data (frozen max |λ| = {} at sample {at}): the simulated outputs grow without bound (largest |ŷ| = {:.3e})", lpvsid::validate::radius(radius), y_hat.norm_max());
     }
     let names = (1..=model.outputs()).map(|i| format!("y{i}")).collect();
