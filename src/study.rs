@@ -396,29 +396,28 @@ pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
 /// Runs the given ids in parallel (rayon), in id order; the first failed
 /// run is the error.
 pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<Vec<RunResult>> {
-    run_parallel(ids, true, &|id| run_one(case, master, id, samples, snr_db, opts), &|_, _| {}).into_iter().collect()
+    run_parallel(ids, true, &|_, id| run_one(case, master, id, samples, snr_db, opts)).into_iter().collect()
 }
 
-/// Runs `run(ids[i])` for every i on the rayon pool and returns the results
-/// in index order, calling `done(i, result)` from the worker threads as each
-/// run finishes. Runs are handed out in index order as threads become free
-/// (`par_bridge`), so they finish roughly in order. With `fail_fast`, no run
-/// starts after a failure, and the skipped runs come after it in the list.
-fn run_parallel(ids: &[u64], fail_fast: bool, run: &(dyn Fn(u64) -> Result<RunResult> + Sync), done: &(dyn Fn(usize, &Result<RunResult>) + Sync)) -> Vec<Result<RunResult>> {
+/// Runs `run(i, ids[i])` for every i on the rayon pool and returns the
+/// outcomes in index order. Runs are handed out in index order as threads
+/// become free (`par_bridge`), so they finish roughly in order. With
+/// `fail_fast`, no run starts after a failure, and the outcomes stop at the
+/// first index that did not run.
+fn run_parallel<T: Send>(ids: &[u64], fail_fast: bool, run: &(dyn Fn(usize, u64) -> Result<T> + Sync)) -> Vec<Result<T>> {
     use rayon::iter::ParallelBridge;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Mutex;
     let failed = AtomicBool::new(false);
-    let slots: Vec<Mutex<Option<Result<RunResult>>>> = ids.iter().map(|_| Mutex::new(None)).collect();
+    let slots: Vec<Mutex<Option<Result<T>>>> = ids.iter().map(|_| Mutex::new(None)).collect();
     ids.iter().enumerate().par_bridge().for_each(|(i, &id)| {
         if fail_fast && failed.load(Ordering::SeqCst) {
             return;
         }
-        let r = run(id);
+        let r = run(i, id);
         if r.is_err() {
             failed.store(true, Ordering::SeqCst);
         }
-        done(i, &r);
         *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
     });
     let mut out = Vec::with_capacity(ids.len());
@@ -517,17 +516,22 @@ pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode:
     let file = std::fs::File::create(&part).map_err(|e| Error::io(&part, e))?;
     let sink = std::sync::Mutex::new(OrderedLines { out: std::io::BufWriter::new(file), next: 0, written: 0, pending, error: None });
     sink.lock().unwrap_or_else(|p| p.into_inner()).flush_ready();
-    let outcomes = run_parallel(&todo, mode.fail_fast, run, &|i, r| {
+    // Each run's line goes to the writer as soon as it is done; only its
+    // outcome is kept (not the result), so a long study holds no more
+    // than the lines waiting for an earlier run.
+    let outcomes = run_parallel(&todo, mode.fail_fast, &|i, id| {
+        let r = run(id);
         progress();
-        let line = match r {
+        let line = match &r {
             Ok(run) => serde_json::to_string(run),
-            Err(_) if mode.fail_fast => return,
+            Err(_) if mode.fail_fast => return r.map(|_| ()),
             Err(e) => serde_json::to_string(&RunFailure { case: study.case.to_string(), master_seed: study.master_seed, run_id: todo[i], error: e.to_string() }),
         };
         let line = line.unwrap_or_else(|e| format!("{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}", study.case, study.master_seed, todo[i], format!("result not serialisable: {e}")));
         let mut sink = sink.lock().unwrap_or_else(|p| p.into_inner());
         sink.pending.insert(position[&todo[i]], line);
         sink.flush_ready();
+        r.map(|_| ())
     });
     let sink = sink.into_inner().unwrap_or_else(|p| p.into_inner());
     let written = sink.written;
