@@ -29,20 +29,25 @@
 //! ```
 #![warn(missing_docs)]
 
+#[cfg(feature = "cases")]
 pub mod bench;
+#[cfg(feature = "cases")]
 pub mod cases;
 pub mod data;
-pub mod gpu;
 mod error;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod identify;
 pub mod kernel;
 pub mod linalg;
 pub mod model;
 pub mod output;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod score;
 pub mod signal;
 pub mod solve;
+#[cfg(feature = "cases")]
 pub mod study;
 pub mod validate;
 

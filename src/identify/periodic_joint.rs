@@ -564,7 +564,7 @@ impl Local<'_> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "cases"))]
 mod tests {
     use super::*;
     use faer::c64;

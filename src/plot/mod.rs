@@ -16,6 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
+#[cfg(feature = "cases")]
 pub mod results;
 
 const FONT: &[u8] = include_bytes!("DejaVuSans.ttf");
