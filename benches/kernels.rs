@@ -20,13 +20,24 @@ fn bench(c: &mut Criterion) {
         Some(ctx) => eprintln!("GPU adapter: {} (software: {}, f64: {})", ctx.adapter_name(), ctx.is_software(), ctx.supports_f64()),
         None => eprintln!("no GPU adapter: GPU rows skipped"),
     }
-    let sizes: Vec<usize> = std::env::var("LPVSID_BENCH_N").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1000, 2000, 4000, 8000]);
+    let sizes: Vec<usize> = std::env::var("LPVSID_BENCH_N")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or(vec![1000, 2000, 4000, 8000]);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     for &n in &sizes {
         let data = KernelData::new(&case.generate(n + 10, Some(40.0), 1).unwrap().train);
         for p in [3usize, 5] {
-            let spec = KernelSpec { window: p, col_shift: 0, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, size: n };
+            let spec = KernelSpec {
+                window: p,
+                col_shift: 0,
+                const_u: false,
+                const_y: false,
+                c_factor: false,
+                feedthrough: FeedThrough::Constant,
+                size: n,
+            };
             let mut g = c.benchmark_group(format!("kernel N={n} p={p}"));
             g.sample_size(10);
             g.bench_function("cpu-f64 1 thread", |b| b.iter(|| one.install(|| CpuBackend.full(black_box(&data), &spec).unwrap())));

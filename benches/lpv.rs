@@ -14,11 +14,22 @@ fn bench(c: &mut Criterion) {
     for n in [1000, 2000, 4000] {
         let exp = case.generate(n, Some(40.0), 1).unwrap();
         let data = KernelData::new(&exp.train);
-        let spec = KernelSpec { window: 3, col_shift: 0, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, size: n - 5 };
+        let spec = KernelSpec {
+            window: 3,
+            col_shift: 0,
+            const_u: false,
+            const_y: false,
+            c_factor: false,
+            feedthrough: FeedThrough::Constant,
+            size: n - 5,
+        };
         c.bench_function(&format!("kernel G0 build cpu-f64 N={n} p=3"), |b| b.iter(|| CpuBackend.full(black_box(&data), &spec).unwrap()));
         if n <= 2000 {
-            let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
-            c.bench_function(&format!("kernel lpv-pbsid-opt tikhonov:gcv N={n} p=f=3"), |b| b.iter(|| identify(black_box(&exp.train), &opts).unwrap()));
+            let opts =
+                Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+            c.bench_function(&format!("kernel lpv-pbsid-opt tikhonov:gcv N={n} p=f=3"), |b| {
+                b.iter(|| identify(black_box(&exp.train), &opts).unwrap())
+            });
         }
     }
 }

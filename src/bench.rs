@@ -87,7 +87,12 @@ impl std::str::FromStr for Route {
 
 /// The options of a bench run: p = f = `past`, order 4, Tikhonov + GCV.
 pub fn options(past: usize, route: Route) -> Options {
-    let base = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, memory_limit: 16 << 30, ..Options::new(Method::LpvPbsidOpt, past, past) };
+    let base = Options {
+        order: Order::Fixed(4),
+        regularisation: Regularisation::TikhonovGcv,
+        memory_limit: 16 << 30,
+        ..Options::new(Method::LpvPbsidOpt, past, past)
+    };
     match route {
         Route::Auto => base,
         Route::Primal => Options { form: Form::Primal, ..base },

@@ -295,7 +295,14 @@ impl Error {
     pub fn is_data_error(&self) -> bool {
         matches!(
             self,
-            Error::TooFewSamples { .. } | Error::SchedulingNotAffine { .. } | Error::SchedulingRankDeficient { .. } | Error::DataTooLarge { .. } | Error::NoOutputs | Error::NonFinite { .. } | Error::MissingColumn { .. } | Error::DuplicateColumn { .. }
+            Error::TooFewSamples { .. }
+                | Error::SchedulingNotAffine { .. }
+                | Error::SchedulingRankDeficient { .. }
+                | Error::DataTooLarge { .. }
+                | Error::NoOutputs
+                | Error::NonFinite { .. }
+                | Error::MissingColumn { .. }
+                | Error::DuplicateColumn { .. }
         )
     }
 
@@ -308,11 +315,7 @@ impl Error {
     }
 
     pub(crate) fn dims(what: impl Into<String>, expected: impl ToString, found: impl ToString) -> Self {
-        Error::DimensionMismatch {
-            what: what.into(),
-            expected: expected.to_string(),
-            found: found.to_string(),
-        }
+        Error::DimensionMismatch { what: what.into(), expected: expected.to_string(), found: found.to_string() }
     }
 }
 
@@ -325,5 +328,9 @@ pub(crate) fn human_bytes(b: u64) -> String {
         v /= 1024.0;
         i += 1;
     }
-    if i == 0 { format!("{b} B") } else { format!("{v:.1} {}", units[i]) }
+    if i == 0 {
+        format!("{b} B")
+    } else {
+        format!("{v:.1} {}", units[i])
+    }
 }

@@ -28,6 +28,9 @@
 //! # Ok::<(), lpvsid::Error>(())
 //! ```
 #![warn(missing_docs)]
+// `!(x > 0.0)` and the like are deliberate: they reject NaN along with the
+// out-of-range values, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 #[cfg(feature = "cases")]
 pub mod bench;

@@ -75,7 +75,10 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
 /// regresses on 36 rows, 288 MB each.
 pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<LeastSquares> {
     use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::householder::{apply_block_householder_sequence_transpose_on_the_left_in_place_scratch, apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj};
+    use faer::linalg::householder::{
+        apply_block_householder_sequence_transpose_on_the_left_in_place_scratch,
+        apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj,
+    };
     use faer::linalg::qr::no_pivoting::factor::{qr_in_place, qr_in_place_scratch, recommended_block_size};
     let (n, q) = at.shape();
     if b.ncols() != n {
@@ -94,7 +97,14 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     qr_in_place(at.as_mut(), coeff.as_mut(), par, MemStack::new(&mut MemBuffer::new(scratch)), Default::default());
     let mut c = b.transpose().to_owned();
     let scratch = apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n, bs, c.ncols());
-    apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(at.as_ref(), coeff.as_ref(), faer::Conj::No, c.as_mut(), par, MemStack::new(&mut MemBuffer::new(scratch)));
+    apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+        at.as_ref(),
+        coeff.as_ref(),
+        faer::Conj::No,
+        c.as_mut(),
+        par,
+        MemStack::new(&mut MemBuffer::new(scratch)),
+    );
     let r = Mat::from_fn(q, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 });
     drop(at);
     let (u, s, v) = thin_svd(r.as_ref()).map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
@@ -119,9 +129,12 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
 /// slow (half the time in the kernel) as running them in place.
 const SEQUENTIAL_BELOW: usize = 1 << 14;
 
+/// (U, singular values, V) of a thin SVD.
+pub type ThinSvd = (Mat<f64>, Vec<f64>, Mat<f64>);
+
 /// Thin SVD `A = U diag(s) Vᵀ` (singular values descending), sequential for
 /// small matrices and with faer's global parallelism otherwise.
-pub fn thin_svd(a: MatRef<'_, f64>) -> std::result::Result<(Mat<f64>, Vec<f64>, Mat<f64>), faer::linalg::svd::SvdError> {
+pub fn thin_svd(a: MatRef<'_, f64>) -> std::result::Result<ThinSvd, faer::linalg::svd::SvdError> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
     let (m, n) = a.shape();

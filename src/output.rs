@@ -30,14 +30,21 @@ pub fn check_writable(path: &Path) -> Result<()> {
         return Err(Error::Io { path: String::new(), source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "empty output path") });
     }
     if path.is_dir() {
-        return Err(Error::Io { path: path.display().to_string(), source: std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory, expected a file name") });
+        return Err(Error::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory, expected a file name"),
+        });
     }
     let dir = parent_dir(path);
     if !dir.is_dir() {
-        return Err(Error::Io { path: path.display().to_string(), source: std::io::Error::new(std::io::ErrorKind::NotFound, format!("cannot write: directory {} does not exist", dir.display())) });
+        return Err(Error::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, format!("cannot write: directory {} does not exist", dir.display())),
+        });
     }
     let probe = sibling(path, "check");
-    std::fs::File::create(&probe).map_err(|e| Error::Io { path: path.display().to_string(), source: std::io::Error::new(e.kind(), format!("cannot write: {e}")) })?;
+    std::fs::File::create(&probe)
+        .map_err(|e| Error::Io { path: path.display().to_string(), source: std::io::Error::new(e.kind(), format!("cannot write: {e}")) })?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
@@ -46,7 +53,10 @@ pub fn check_writable(path: &Path) -> Result<()> {
 /// be written (for commands that write several files into a folder).
 pub fn check_writable_dir(dir: &Path) -> Result<()> {
     if dir.exists() && !dir.is_dir() {
-        return Err(Error::Io { path: dir.display().to_string(), source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory") });
+        return Err(Error::Io {
+            path: dir.display().to_string(),
+            source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
+        });
     }
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     check_writable(&dir.join("lpvsid-check"))

@@ -17,7 +17,11 @@ pub(crate) fn row_variance(m: MatRef<'_, f64>, i: usize) -> f64 {
 /// when reproduced exactly, 0 otherwise.
 pub fn vaf(y: MatRef<'_, f64>, y_hat: MatRef<'_, f64>) -> Result<Vec<f64>> {
     if y.nrows() != y_hat.nrows() || y.ncols() != y_hat.ncols() {
-        return Err(Error::dims("VAF: simulated output", format!("{}×{}", y.nrows(), y.ncols()), format!("{}×{}", y_hat.nrows(), y_hat.ncols())));
+        return Err(Error::dims(
+            "VAF: simulated output",
+            format!("{}×{}", y.nrows(), y.ncols()),
+            format!("{}×{}", y_hat.nrows(), y_hat.ncols()),
+        ));
     }
     if y.ncols() == 0 {
         return Err(Error::dims("VAF", "at least one sample", 0));
@@ -38,7 +42,11 @@ pub fn vaf(y: MatRef<'_, f64>, y_hat: MatRef<'_, f64>) -> Result<Vec<f64>> {
 /// Signal-to-noise ratio per channel, SNR = 10 log10(var(y)/var(e)) dB.
 pub fn snr_db(signal: MatRef<'_, f64>, noise: MatRef<'_, f64>) -> Result<Vec<f64>> {
     if signal.nrows() != noise.nrows() || signal.ncols() != noise.ncols() {
-        return Err(Error::dims("SNR: noise", format!("{}×{}", signal.nrows(), signal.ncols()), format!("{}×{}", noise.nrows(), noise.ncols())));
+        return Err(Error::dims(
+            "SNR: noise",
+            format!("{}×{}", signal.nrows(), signal.ncols()),
+            format!("{}×{}", noise.nrows(), noise.ncols()),
+        ));
     }
     Ok((0..signal.nrows()).map(|i| 10.0 * (row_variance(signal, i) / row_variance(noise, i)).log10()).collect())
 }

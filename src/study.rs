@@ -3,7 +3,7 @@
 //! study gives identical results however its runs are sharded. Results are
 //! JSON lines; [`summarize`] merges shards.
 
-use crate::cases::{Bilinear, Experiment, FlappingClosedLoop, Flapping, Mimo3, Mimo3Scheduling, SmartAirfoil, Verdult, WindTurbine};
+use crate::cases::{Bilinear, Experiment, Flapping, FlappingClosedLoop, Mimo3, Mimo3Scheduling, SmartAirfoil, Verdult, WindTurbine};
 use crate::error::{Error, Result};
 use crate::identify::{identify, Method, Options, Order, Selection};
 use crate::score::vaf;
@@ -36,7 +36,15 @@ pub enum Case {
 
 impl Case {
     /// Every case, in the order `lpvsid cases` lists them.
-    pub const ALL: [Case; 7] = [Case::FlappingPeriodic, Case::Mimo3Periodic, Case::WindTurbine, Case::Verdult, Case::FlappingClosedLoop, Case::Bilinear, Case::SmartAirfoil];
+    pub const ALL: [Case; 7] = [
+        Case::FlappingPeriodic,
+        Case::Mimo3Periodic,
+        Case::WindTurbine,
+        Case::Verdult,
+        Case::FlappingClosedLoop,
+        Case::Bilinear,
+        Case::SmartAirfoil,
+    ];
 
     /// The case's CLI name.
     pub fn name(self) -> &'static str {
@@ -80,11 +88,22 @@ impl Case {
     /// The default identification options.
     pub fn default_options(self) -> Options {
         match self {
-            Case::Verdult => Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) },
+            Case::Verdult => {
+                Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) }
+            }
             Case::Bilinear => Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, 5, 2) },
-            Case::FlappingClosedLoop => Options { order: Order::Fixed(2), selection: Selection::Count(100), feedthrough: false, ..Options::new(Method::LpvPbsidOpt, 8, 8) },
-            Case::FlappingPeriodic => Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) },
-            Case::Mimo3Periodic => Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) },
+            Case::FlappingClosedLoop => Options {
+                order: Order::Fixed(2),
+                selection: Selection::Count(100),
+                feedthrough: false,
+                ..Options::new(Method::LpvPbsidOpt, 8, 8)
+            },
+            Case::FlappingPeriodic => {
+                Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) }
+            }
+            Case::Mimo3Periodic => {
+                Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) }
+            }
             // The thesis's method and windows (§3.9.3). The model A is
             // constant (eq. 3.24) and the innovation gain turns with the
             // azimuth (the wind enters through F(φ)), so A is held constant
@@ -101,7 +120,12 @@ impl Case {
             },
             Case::SmartAirfoil => Options {
                 order: Order::Fixed(4),
-                structure: Some(crate::Structure { b: crate::model::Dependence::Varying, c: crate::model::Dependence::Varying, d: crate::model::Dependence::Varying, k: crate::model::Dependence::Varying }),
+                structure: Some(crate::Structure {
+                    b: crate::model::Dependence::Varying,
+                    c: crate::model::Dependence::Varying,
+                    d: crate::model::Dependence::Varying,
+                    k: crate::model::Dependence::Varying,
+                }),
                 regularisation: Regularisation::TikhonovGcv,
                 scale: true,
                 ..Options::new(Method::LpvPbsidOpt, 3, 3)
@@ -157,7 +181,10 @@ impl std::str::FromStr for Case {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         Case::ALL.iter().copied().find(|c| c.name() == s).ok_or_else(|| {
-            Error::option("--case", format!("unknown case '{s}'; expected one of: {}", Case::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")))
+            Error::option(
+                "--case",
+                format!("unknown case '{s}'; expected one of: {}", Case::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")),
+            )
         })
     }
 }
@@ -277,10 +304,17 @@ impl Results {
     /// lines of the same case, method, windows, master seed and run id.
     pub fn check_unique(&self) -> Result<()> {
         let mut seen = std::collections::HashSet::new();
-        let keys = self.runs.iter().map(|r| (r.case.as_str(), r.method.as_str(), r.past, r.future, r.master_seed, r.run_id)).chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
+        let keys = self
+            .runs
+            .iter()
+            .map(|r| (r.case.as_str(), r.method.as_str(), r.past, r.future, r.master_seed, r.run_id))
+            .chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
         for k in keys {
             if !seen.insert(k) {
-                return Err(Error::option("results", format!("run {} of master seed {} ({}) appears twice: was a file or shard given twice?", k.5, k.4, k.0)));
+                return Err(Error::option(
+                    "results",
+                    format!("run {} of master seed {} ({}) appears twice: was a file or shard given twice?", k.5, k.4, k.0),
+                ));
             }
         }
         Ok(())
@@ -295,7 +329,12 @@ impl Results {
         let first: Vec<String> = self.failed.iter().take(3).map(|f| format!("run {} ({})", f.run_id, f.error)).collect();
         let more = if self.failed.len() > 3 { format!(", and {} more", self.failed.len() - 3) } else { String::new() };
         let n = self.failed.len();
-        Some(format!("{n} run{} failed and {} not counted: {}{more}", if n == 1 { "" } else { "s" }, if n == 1 { "is" } else { "are" }, first.join(", ")))
+        Some(format!(
+            "{n} run{} failed and {} not counted: {}{more}",
+            if n == 1 { "" } else { "s" },
+            if n == 1 { "is" } else { "are" },
+            first.join(", ")
+        ))
     }
 }
 
@@ -485,7 +524,14 @@ pub struct StudyId<'a> {
 ///   missing ids run, so the result is the file an uninterrupted study
 ///   writes (up to the timings, which differ between any two runs).
 /// - A study that writes no line leaves no file.
-pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode: StudyFile, run: &(dyn Fn(u64) -> Result<RunResult> + Sync), progress: &(dyn Fn() + Sync)) -> Result<StudyReport> {
+pub fn write_study(
+    out: &std::path::Path,
+    study: StudyId<'_>,
+    ids: &[u64],
+    mode: StudyFile,
+    run: &(dyn Fn(u64) -> Result<RunResult> + Sync),
+    progress: &(dyn Fn() + Sync),
+) -> Result<StudyReport> {
     use std::collections::BTreeMap;
     crate::output::check_writable(out)?;
     let part = partial_path(out);
@@ -500,16 +546,28 @@ pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode:
             for (raw, line) in parse_lines(&name, &String::from_utf8_lossy(&bytes), &mut report.warnings)? {
                 let (case, seed, id) = line.id();
                 if case != study.case || seed != study.master_seed {
-                    return Err(Error::option("resume", format!("{name} holds runs of case {case}, master seed {seed}; this study is case {}, master seed {}", study.case, study.master_seed)));
+                    return Err(Error::option(
+                        "resume",
+                        format!(
+                            "{name} holds runs of case {case}, master seed {seed}; this study is case {}, master seed {}",
+                            study.case, study.master_seed
+                        ),
+                    ));
                 }
-                let i = *position.get(&id).ok_or_else(|| Error::option("resume", format!("{name} holds run {id}, which is not in this study (its runs or shard)")))?;
+                let i = *position.get(&id).ok_or_else(|| {
+                    Error::option("resume", format!("{name} holds run {id}, which is not in this study (its runs or shard)"))
+                })?;
                 if pending.insert(i, raw).is_some() {
                     return Err(Error::option("resume", format!("{name} holds run {id} twice")));
                 }
             }
             report.kept = pending.len();
         } else {
-            report.warnings.push(format!("nothing to resume: neither {} nor {} exists; running the whole study", part.display(), out.display()));
+            report.warnings.push(format!(
+                "nothing to resume: neither {} nor {} exists; running the whole study",
+                part.display(),
+                out.display()
+            ));
         }
     }
     let todo: Vec<u64> = ids.iter().enumerate().filter(|(i, _)| !pending.contains_key(i)).map(|(_, &id)| id).collect();
@@ -525,9 +583,22 @@ pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode:
         let line = match &r {
             Ok(run) => serde_json::to_string(run),
             Err(_) if mode.fail_fast => return r.map(|_| ()),
-            Err(e) => serde_json::to_string(&RunFailure { case: study.case.to_string(), master_seed: study.master_seed, run_id: todo[i], error: e.to_string() }),
+            Err(e) => serde_json::to_string(&RunFailure {
+                case: study.case.to_string(),
+                master_seed: study.master_seed,
+                run_id: todo[i],
+                error: e.to_string(),
+            }),
         };
-        let line = line.unwrap_or_else(|e| format!("{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}", study.case, study.master_seed, todo[i], format!("result not serialisable: {e}")));
+        let line = line.unwrap_or_else(|e| {
+            format!(
+                "{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}",
+                study.case,
+                study.master_seed,
+                todo[i],
+                format!("result not serialisable: {e}")
+            )
+        });
         let mut sink = sink.lock().unwrap_or_else(|p| p.into_inner());
         sink.pending.insert(position[&todo[i]], line);
         sink.flush_ready();
@@ -549,7 +620,12 @@ pub fn write_study(out: &std::path::Path, study: StudyId<'_>, ids: &[u64], mode:
                 }
                 return Err(Error::StudyStopped { run_id: todo[i], kept: written, partial, source: Box::new(e) });
             }
-            Err(e) => report.failed.push(RunFailure { case: study.case.to_string(), master_seed: study.master_seed, run_id: todo[i], error: e.to_string() }),
+            Err(e) => report.failed.push(RunFailure {
+                case: study.case.to_string(),
+                master_seed: study.master_seed,
+                run_id: todo[i],
+                error: e.to_string(),
+            }),
         }
     }
     if written == 0 {
@@ -612,7 +688,8 @@ pub struct Summary {
 /// duplicate if its id appears twice.
 pub fn summarize_results(results: &Results) -> Result<Summary> {
     let mut ids = std::collections::HashSet::new();
-    for (seed, id) in results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id))) {
+    for (seed, id) in results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id)))
+    {
         if !ids.insert((seed, id)) {
             return Err(Error::option("results", format!("run {id} of master seed {seed} appears twice")));
         }

@@ -39,7 +39,13 @@ const CONTROLLER_FORMAT: &str = "lpvsid-controller-1";
 impl Feedback {
     /// The controller as JSON.
     pub fn to_json(&self) -> String {
-        let file = FeedbackFile { format: CONTROLLER_FORMAT.into(), law: "u = r + F y".into(), f: mat_to_rows(self.gain.as_ref()), inputs: self.gain.nrows(), outputs: self.gain.ncols() };
+        let file = FeedbackFile {
+            format: CONTROLLER_FORMAT.into(),
+            law: "u = r + F y".into(),
+            f: mat_to_rows(self.gain.as_ref()),
+            inputs: self.gain.nrows(),
+            outputs: self.gain.ncols(),
+        };
         serde_json::to_string_pretty(&file).expect("controller serialises")
     }
 
@@ -51,7 +57,13 @@ impl Feedback {
         }
         let gain = mat_from_rows(&f.f, f.outputs, "controller F")?;
         if gain.nrows() != f.inputs || gain.ncols() != f.outputs {
-            return Err(Error::ModelFormat(format!("controller: F is {}×{}, the file says {} inputs × {} outputs", gain.nrows(), gain.ncols(), f.inputs, f.outputs)));
+            return Err(Error::ModelFormat(format!(
+                "controller: F is {}×{}, the file says {} inputs × {} outputs",
+                gain.nrows(),
+                gain.ncols(),
+                f.inputs,
+                f.outputs
+            )));
         }
         if let Some(v) = f.f.iter().flatten().find(|v| !v.is_finite()) {
             return Err(Error::ModelFormat(format!("controller: F holds a non-finite value {v}")));
@@ -78,7 +90,11 @@ impl Feedback {
     /// controller.
     pub fn reference(&self, data: &Dataset) -> Result<Mat<f64>> {
         if self.gain.nrows() != data.inputs() || self.gain.ncols() != data.outputs() {
-            return Err(Error::dims("controller F", format!("{}×{} (data inputs × outputs)", data.inputs(), data.outputs()), format!("{}×{}", self.gain.nrows(), self.gain.ncols())));
+            return Err(Error::dims(
+                "controller F",
+                format!("{}×{} (data inputs × outputs)", data.inputs(), data.outputs()),
+                format!("{}×{}", self.gain.nrows(), self.gain.ncols()),
+            ));
         }
         Ok(data.u() - &self.gain * data.y())
     }
@@ -164,10 +180,21 @@ impl Validation {
         let what = if self.closed_loop { "in closed loop" } else { "in open loop" };
         let first = self.problems.first()?;
         let reason = match first {
-            Problem::Unstable { max_abs, sample } => format!("the model is unstable {what} on these data (frozen max |λ| = {} at sample {sample})", radius(*max_abs)),
+            Problem::Unstable { max_abs, sample } => {
+                format!("the model is unstable {what} on these data (frozen max |λ| = {} at sample {sample})", radius(*max_abs))
+            }
             Problem::Diverged { ratio, output, max_abs } => {
-                let frozen = if self.spectral_radius.0.is_finite() { format!("; frozen max |λ| = {}", radius(self.spectral_radius.0)) } else { String::new() };
-                format!("the model's {} simulation diverges (|ŷ{}| reaches {max_abs:.3e}, {ratio:.0} times the data's largest |y{}|{frozen})", if self.closed_loop { "closed-loop" } else { "open-loop" }, output + 1, output + 1)
+                let frozen = if self.spectral_radius.0.is_finite() {
+                    format!("; frozen max |λ| = {}", radius(self.spectral_radius.0))
+                } else {
+                    String::new()
+                };
+                format!(
+                    "the model's {} simulation diverges (|ŷ{}| reaches {max_abs:.3e}, {ratio:.0} times the data's largest |y{}|{frozen})",
+                    if self.closed_loop { "closed-loop" } else { "open-loop" },
+                    output + 1,
+                    output + 1
+                )
             }
             Problem::NonFinite { sample } => format!("the model's simulation {what} stops being finite at sample {sample}"),
         };
@@ -244,7 +271,11 @@ pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Valid
             let r = match reference {
                 Some(r) => {
                     if r.nrows() != data.inputs() || r.ncols() != data.samples() {
-                        return Err(Error::dims("reference signal", format!("{}×{} (inputs × samples of the data)", data.inputs(), data.samples()), format!("{}×{}", r.nrows(), r.ncols())));
+                        return Err(Error::dims(
+                            "reference signal",
+                            format!("{}×{} (inputs × samples of the data)", data.inputs(), data.samples()),
+                            format!("{}×{}", r.nrows(), r.ncols()),
+                        ));
                     }
                     r
                 }

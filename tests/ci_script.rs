@@ -7,7 +7,8 @@
 fn ci_script_never_calls_apt_get_when_everything_is_installed() {
     let root = env!("CARGO_MANIFEST_DIR");
     let installed = std::process::Command::new("dpkg").args(["-s", "libvulkan1"]).output().is_ok_and(|o| o.status.success())
-        && std::fs::read_dir("/usr/share/vulkan/icd.d").is_ok_and(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name().to_string_lossy().starts_with("lvp_icd")));
+        && std::fs::read_dir("/usr/share/vulkan/icd.d")
+            .is_ok_and(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name().to_string_lossy().starts_with("lvp_icd")));
     if !installed {
         eprintln!("skipped: libvulkan1 or lavapipe is not installed here, so .ci/run would rightly install them");
         return;

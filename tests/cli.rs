@@ -25,7 +25,19 @@ fn identify_validate_simulate_workflow() {
     exp.train.write_csv(&train).unwrap();
     exp.validation.write_csv(&val).unwrap();
     let model = temp_file("cli-model.json", "");
-    let out = lpvsid(&["identify", "--data", train.to_str().unwrap(), "--method", "lti-pbsid-opt", "--past", "10", "--future", "10", "--out", model.to_str().unwrap()]);
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lti-pbsid-opt",
+        "--past",
+        "10",
+        "--future",
+        "10",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("singular values:") && stdout.contains("order: 4 (largest gap)"), "{stdout}");
@@ -47,7 +59,8 @@ fn identify_validate_simulate_workflow() {
 
     // A file with inputs only simulates too.
     let inputs_only = temp_file("cli-inputs.csv", "u1,u2\n1,0\n0,1\n0.5,0.5\n");
-    let out = lpvsid(&["simulate", "--model", model.to_str().unwrap(), "--data", inputs_only.to_str().unwrap(), "--out", sim.to_str().unwrap()]);
+    let out =
+        lpvsid(&["simulate", "--model", model.to_str().unwrap(), "--data", inputs_only.to_str().unwrap(), "--out", sim.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
 }
 
@@ -65,9 +78,15 @@ fn bad_input_exits_2_with_one_line() {
     let out = temp_file("cli-out.json", "");
     let o = out.to_str().unwrap();
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["identify", "--data", "/nonexistent.csv", "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "/nonexistent.csv"),
+        (
+            vec!["identify", "--data", "/nonexistent.csv", "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o],
+            "/nonexistent.csv",
+        ),
         (vec!["identify", "--data", t, "--method", "moesp", "--past", "5", "--future", "5", "--out", o], "unknown method 'moesp'"),
-        (vec!["identify", "--data", ragged.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "line 3"),
+        (
+            vec!["identify", "--data", ragged.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o],
+            "line 3",
+        ),
         (vec!["identify", "--data", nan.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o], "y1"),
         (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "100", "--future", "100", "--out", o], "too few samples"),
         (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "5", "--future", "2", "--order", "9", "--out", o], "order 9"),
@@ -78,7 +97,10 @@ fn bad_input_exits_2_with_one_line() {
         (vec!["identify", "--data", t, "--method", "lti-pbsid", "--past", "abc", "--future", "5", "--out", o], "--past"),
         (vec!["validate", "--model", garbage.to_str().unwrap(), "--data", t], "model"),
         (vec!["frobnicate"], "frobnicate"),
-        (vec!["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "600", "--out", "/nonexistent-dir/r.jsonl"], "/nonexistent-dir/r.jsonl"),
+        (
+            vec!["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "600", "--out", "/nonexistent-dir/r.jsonl"],
+            "/nonexistent-dir/r.jsonl",
+        ),
     ];
     for (args, needle) in cases {
         let out = lpvsid(&args);
@@ -108,8 +130,21 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
     exp.validation.write_csv(&val).unwrap();
     let model = temp_file("cli-lpv-model.json", "");
     let out = lpvsid(&[
-        "identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4",
-        "--reg", "tikhonov:gcv", "--out", model.to_str().unwrap(),
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--reg",
+        "tikhonov:gcv",
+        "--out",
+        model.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let s = text(&out.stdout);
@@ -127,7 +162,22 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
     let bil = lpvsid::cases::Bilinear::builtin().generate(600, None, 2).unwrap();
     let btrain = temp_file("cli-bil.csv", "");
     bil.train.without_scheduling().write_csv(&btrain).unwrap();
-    let out = lpvsid(&["identify", "--data", btrain.to_str().unwrap(), "--method", "lpv-pbsid", "--past", "4", "--future", "2", "--order", "2", "--bilinear", "--out", model.to_str().unwrap()]);
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        btrain.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid",
+        "--past",
+        "4",
+        "--future",
+        "2",
+        "--order",
+        "2",
+        "--bilinear",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert_eq!(LpvModel::load(&model).unwrap().scheduling(), 2);
 }
@@ -141,7 +191,10 @@ fn lpv_bad_options_exit_2_with_one_line() {
     let o = temp_file("cli-lpv-bad.json", "");
     let o = o.to_str().unwrap();
     let base = |extra: &[&'static str]| {
-        let mut v: Vec<String> = ["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--out", o].iter().map(|s| s.to_string()).collect();
+        let mut v: Vec<String> = ["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--out", o]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
@@ -151,9 +204,32 @@ fn lpv_bad_options_exit_2_with_one_line() {
         (base(&["--structure", "C=pv"]), "appendix C"),
         (base(&["--form", "dual"]), "--form"),
         (base(&["--constant-a"]), "--constant-a"),
-        (["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "9", "--future", "3", "--form", "primal", "--out", o].iter().map(|s| s.to_string()).collect(), "--form kernel"),
+        (
+            ["identify", "--data", t, "--method", "lpv-pbsid-opt", "--past", "9", "--future", "3", "--form", "primal", "--out", o]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            "--form kernel",
+        ),
         (base(&["--order", "12"]), "order 12"),
-        (vec!["identify".into(), "--data".into(), t.into(), "--method".into(), "lti-pbsid".into(), "--past".into(), "3".into(), "--future".into(), "3".into(), "--form".into(), "primal".into(), "--out".into(), o.into()], "--form"),
+        (
+            vec![
+                "identify".into(),
+                "--data".into(),
+                t.into(),
+                "--method".into(),
+                "lti-pbsid".into(),
+                "--past".into(),
+                "3".into(),
+                "--future".into(),
+                "3".into(),
+                "--form".into(),
+                "primal".into(),
+                "--out".into(),
+                o.into(),
+            ],
+            "--form",
+        ),
     ];
     for (args, needle) in cases {
         let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
@@ -175,7 +251,19 @@ fn backend_gpu_without_adapter_is_a_clear_error() {
     let model = temp_file("cli-backend.json", "");
     let run = |backend: &str| {
         Command::new(env!("CARGO_BIN_EXE_lpvsid"))
-            .args(["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "2", "--future", "2", "--order", "4"])
+            .args([
+                "identify",
+                "--data",
+                train.to_str().unwrap(),
+                "--method",
+                "lpv-pbsid-opt",
+                "--past",
+                "2",
+                "--future",
+                "2",
+                "--order",
+                "4",
+            ])
             .args(["--backend", backend, "--out", model.to_str().unwrap()])
             .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
             .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
@@ -247,7 +335,17 @@ fn negative_numbers_and_a_zero_past_window() {
     let train = dir.join("train.csv");
     let model = temp_file("cli-negative.json", "");
     let run = |extra: &[&str]| {
-        let mut args = vec!["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--order", "2", "--out", model.to_str().unwrap()];
+        let mut args = vec![
+            "identify",
+            "--data",
+            train.to_str().unwrap(),
+            "--method",
+            "lpv-pbsid-opt",
+            "--order",
+            "2",
+            "--out",
+            model.to_str().unwrap(),
+        ];
         args.extend_from_slice(extra);
         lpvsid(&args)
     };
@@ -271,9 +369,18 @@ fn data_errors_name_the_file() {
     let out = temp_file("named.json", "");
     let t = tiny.to_str().unwrap();
     let cases: [(Vec<&str>, String); 3] = [
-        (vec!["--data", t, "--past", "3", "--future", "3"], format!("lpvsid: {t}: too few samples: 2 given, but past window 3 and future window 3 need at least 12")),
-        (vec!["--data", t, "--past", "3", "--future", "3", "--outputs", "y9"], format!("lpvsid: {t}: column 'y9' (from --outputs) is not in the header; the header has: u1, y1")),
-        (vec!["--data", noout.to_str().unwrap(), "--past", "3", "--future", "3"], format!("lpvsid: {}: no output channels: name them with --outputs or call the columns y1, y2, ...", noout.display())),
+        (
+            vec!["--data", t, "--past", "3", "--future", "3"],
+            format!("lpvsid: {t}: too few samples: 2 given, but past window 3 and future window 3 need at least 12"),
+        ),
+        (
+            vec!["--data", t, "--past", "3", "--future", "3", "--outputs", "y9"],
+            format!("lpvsid: {t}: column 'y9' (from --outputs) is not in the header; the header has: u1, y1"),
+        ),
+        (
+            vec!["--data", noout.to_str().unwrap(), "--past", "3", "--future", "3"],
+            format!("lpvsid: {}: no output channels: name them with --outputs or call the columns y1, y2, ...", noout.display()),
+        ),
     ];
     for (args, expected) in cases {
         let mut all = vec!["identify", "--method", "lti-pbsid-opt", "--out", out.to_str().unwrap()];
@@ -282,5 +389,28 @@ fn data_errors_name_the_file() {
         assert_eq!(o.status.code(), Some(2));
         let err = text(&o.stderr);
         assert!(err.trim().starts_with(&expected) && err.trim().lines().count() == 1, "{err}\nexpected: {expected}");
+    }
+}
+
+/// The help texts state the library's defaults (checked against the
+/// constants and `Options::new`, so a changed default breaks this test
+/// until the help says it).
+#[test]
+fn help_texts_state_the_code_defaults() {
+    use lpvsid::identify::{Basis, CcaForm, Form, LowRank, Method, Options, DEFAULT_NU1, DEFAULT_NU2};
+    let help = text(&lpvsid(&["identify", "--help"]).stdout).split_whitespace().collect::<Vec<_>>().join(" ");
+    let o = Options::new(Method::PeriodicPbsid, 3, 3);
+    assert_eq!((o.basis, o.cca, o.form, o.low_rank), (Basis::Auto, CcaForm::Kernel, Form::Auto, LowRank::Auto));
+    for needle in [
+        format!("§3.4.2) [default: {DEFAULT_NU1:e}]"),
+        format!("ΘᵀΘ (§3.4.2) [default: {DEFAULT_NU2:e}]"),
+        "or auto (default: both".to_string(),
+        "(Theorem 3.2, default)".to_string(),
+        "auto (default: the route planner".to_string(),
+        "auto (default: when the planner".to_string(),
+        format!("[default: {}]", o.memory_limit / (1 << 30)),
+        "none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv [default: none]".to_string(),
+    ] {
+        assert!(help.contains(&needle), "identify --help lacks '{needle}': {help}");
     }
 }

@@ -63,7 +63,8 @@ fn missing_and_duplicate_columns() {
 
 #[test]
 fn default_columns_in_numeric_order_and_others_ignored() {
-    let load = Dataset::parse_csv("y2,u10,label,u2,y1,mu1,t\n1,2,a,3,4,1,0\n5,6,b,7,8,1,0.5\n".as_bytes(), "x.csv", &CsvColumns::default()).unwrap();
+    let load = Dataset::parse_csv("y2,u10,label,u2,y1,mu1,t\n1,2,a,3,4,1,0\n5,6,b,7,8,1,0.5\n".as_bytes(), "x.csv", &CsvColumns::default())
+        .unwrap();
     let d = &load.data;
     assert_eq!(d.input_names(), ["u2", "u10"]);
     assert_eq!(d.output_names(), ["y1", "y2"]);

@@ -38,7 +38,7 @@ fn shared() -> Option<Arc<GpuContext>> {
 
 fn f64_backend(ctx: &Arc<GpuContext>) -> Option<GpuBackend> {
     if !ctx.supports_f64() {
-        assert!(!required() || ctx.is_software() == false, "lavapipe exposes SHADER_F64; '{}' does not", ctx.adapter_name());
+        assert!(!required() || !ctx.is_software(), "lavapipe exposes SHADER_F64; '{}' does not", ctx.adapter_name());
         eprintln!("skipping f64 GPU test: '{}' has no SHADER_F64", ctx.adapter_name());
         return None;
     }
@@ -271,7 +271,12 @@ fn gpu_primal_route_matches_cpu() {
     let Some(ctx) = shared() else { return };
     let Some(b) = f64_backend(&ctx) else { return };
     let exp = Verdult::builtin().generate(3000, Some(40.0), 8).unwrap();
-    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, form: Form::Primal, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let opts = Options {
+        order: Order::Fixed(4),
+        regularisation: Regularisation::TikhonovGcv,
+        form: Form::Primal,
+        ..Options::new(Method::LpvPbsidOpt, 3, 3)
+    };
     let cpu = project_with(&exp.train, &opts, &CpuBackend).unwrap();
     let gpu = project_with(&exp.train, &opts, &b).unwrap();
     assert_eq!(gpu.route(), Some("primal"));

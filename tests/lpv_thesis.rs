@@ -89,7 +89,12 @@ fn regularisation_beats_minimum_norm_at_p5() {
         assert!(wins > runs as usize / 2, "output {}: GCV better in only {wins} of {runs} runs", i + 1);
         let (mn, mg) = (median(&none[i]), median(&gcv[i]));
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        eprintln!("output {}: GCV better in {wins}/{runs} runs; median {mg:.3} vs {mn:.3} unregularised; mean {:.3} vs {:.3}", i + 1, mean(&gcv[i]), mean(&none[i]));
+        eprintln!(
+            "output {}: GCV better in {wins}/{runs} runs; median {mg:.3} vs {mn:.3} unregularised; mean {:.3} vs {:.3}",
+            i + 1,
+            mean(&gcv[i]),
+            mean(&none[i])
+        );
         assert!(mg > mn, "output {}: median VAF with GCV {mg} ≤ unregularised {mn}", i + 1);
     }
 }

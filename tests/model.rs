@@ -62,7 +62,10 @@ fn json_round_trip_simulates_bit_identically() {
 fn json_schema_fields_are_as_documented() {
     let v: serde_json::Value = serde_json::from_str(&lpv_model().to_json()).unwrap();
     assert_eq!(v["format"], "lpvsid-model-1");
-    assert_eq!((v["n"].as_u64(), v["inputs"].as_u64(), v["outputs"].as_u64(), v["scheduling"].as_u64()), (Some(2), Some(1), Some(1), Some(2)));
+    assert_eq!(
+        (v["n"].as_u64(), v["inputs"].as_u64(), v["outputs"].as_u64(), v["scheduling"].as_u64()),
+        (Some(2), Some(1), Some(1), Some(2))
+    );
     assert_eq!(v["A"].as_array().unwrap().len(), 2);
     assert_eq!(v["A"][1][1][1], -0.2, "A[1] row 1 column 1: arrays of rows");
     assert!(v["sample_time"].is_null());

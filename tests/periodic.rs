@@ -12,7 +12,11 @@ use lpvsid::{Dataset, Error, LpvModel};
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -35,7 +39,13 @@ fn mean_abs_eig_error(model: &LpvModel, truth: &LpvModel) -> f64 {
     for (e, t) in est.iter().zip(&tru) {
         let mut used = vec![false; t.len()];
         for z in e {
-            let (j, d) = t.iter().enumerate().filter(|(j, _)| !used[*j]).map(|(j, w)| (j, (z - w).norm())).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+            let (j, d) = t
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !used[*j])
+                .map(|(j, w)| (j, (z - w).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
             used[j] = true;
             errs.push(d);
         }
@@ -93,7 +103,10 @@ fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     let opts = Options { basis: Basis::Refined, ..flapping_opts(Method::PeriodicPbsidOpt) };
     let proj = project(&exp.train, &opts).unwrap();
     let report = proj.periodic_report(2).unwrap().unwrap();
-    println!("noise-free: canonical correlations {:?}, misfit CCA {:.3e}, refined {:.3e}", report.canonical_correlations, report.misfit_cca, report.misfit_refined);
+    println!(
+        "noise-free: canonical correlations {:?}, misfit CCA {:.3e}, refined {:.3e}",
+        report.canonical_correlations, report.misfit_cca, report.misfit_refined
+    );
     assert!(report.canonical_correlations[2] > 1.0 - 1e-5, "third correlation {}", report.canonical_correlations[2]);
     assert!(report.misfit_refined < 1e-3 * report.misfit_cca, "{report:?}");
     let model = proj.realise(&exp.train, 2, &opts).unwrap();
@@ -154,7 +167,8 @@ fn printed_mu1_is_periodically_unstable() {
         }
         lpvsid::linalg::eigenvalues(phi.as_ref()).unwrap().iter().map(|e| e.norm()).fold(0.0, f64::max)
     };
-    let (mu1, mu2, centred) = (rho_over_period(Mimo3Scheduling::Mu1), rho_over_period(Mimo3Scheduling::Mu2), rho_over_period(Mimo3Scheduling::Mu1Centred));
+    let (mu1, mu2, centred) =
+        (rho_over_period(Mimo3Scheduling::Mu1), rho_over_period(Mimo3Scheduling::Mu2), rho_over_period(Mimo3Scheduling::Mu1Centred));
     println!("spectral radius of the one-period transition: µ_k,1 {mu1:.4}, µ_k,2 {mu2:.3e}, µ_k,1 centred {centred:.3e}");
     assert!(mu1 > 1.0, "µ_k,1: {mu1}");
     assert!(mu2 < 1.0 && centred < 1.0, "µ_k,2: {mu2}, centred: {centred}");
@@ -180,7 +194,10 @@ fn mimo3_small_amplitude_needs_a_larger_nu2() {
     let wide_hi = mimo3_study(Mimo3Scheduling::Mu2, &cca(1e-1), 20);
     println!("mean VAF, amplitude 0.2: {small_lo:?} at ν2 = 1e-4, {small_hi:?} at 1e-1; µ_k,2: {wide_lo:?} at 1e-4, {wide_hi:?} at 1e-1");
     for o in 0..2 {
-        assert!(small_hi[o] > 90.0 && small_hi[o] > small_lo[o] + 30.0, "amplitude 0.2, output {o}: {small_hi:?} (1e-1) vs {small_lo:?} (1e-4)");
+        assert!(
+            small_hi[o] > 90.0 && small_hi[o] > small_lo[o] + 30.0,
+            "amplitude 0.2, output {o}: {small_hi:?} (1e-1) vs {small_lo:?} (1e-4)"
+        );
         assert!(wide_lo[o] > wide_hi[o] + 20.0, "µ_k,2, output {o}: {wide_lo:?} (1e-4) vs {wide_hi:?} (1e-1)");
     }
 }
@@ -196,7 +213,16 @@ fn mimo3_small_amplitude_needs_a_larger_nu2() {
 fn explicit_m_and_kernel_theta_agree() {
     let exp = Flapping::builtin().generate(5000, Some(20.0), 5).unwrap();
     for constant_a in [false, true] {
-        let report = |cca| project(&exp.train, &Options { cca, constant_a, basis: Basis::Cca, nu1: 1e-12, nu2: 1e-9, ..flapping_opts(Method::PeriodicPbsidOpt) }).unwrap().periodic_report(2).unwrap().unwrap();
+        let report = |cca| {
+            project(
+                &exp.train,
+                &Options { cca, constant_a, basis: Basis::Cca, nu1: 1e-12, nu2: 1e-9, ..flapping_opts(Method::PeriodicPbsidOpt) },
+            )
+            .unwrap()
+            .periodic_report(2)
+            .unwrap()
+            .unwrap()
+        };
         let (k, e) = (report(CcaForm::Kernel), report(CcaForm::Explicit));
         println!("constant A {constant_a}: kernel {:?}\nexplicit {:?}", k.canonical_correlations, e.canonical_correlations);
         for (a, b) in k.canonical_correlations.iter().zip(&e.canonical_correlations) {
@@ -266,4 +292,3 @@ fn periodic_bad_input() {
     let err = identify(&swapped, &Options { constant_a: true, ..opts }).unwrap_err().to_string();
     assert!(err.contains("--constant-a") && err.contains("first scheduling column"), "{err}");
 }
-

@@ -51,8 +51,13 @@ fn every_route_matches_the_dense_kernel() {
         let dense_opts = Options { form: Form::Kernel, low_rank: LowRank::Off, ..base.clone() };
         let dense = project(&exp.train, &dense_opts).unwrap();
         assert_eq!(dense.route(), Some("dense kernel"));
-        let dense_vaf = vaf(exp.validation.y(), identify(&exp.train, &dense_opts).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
-        for (o, route) in [(Options { form: Form::Primal, ..base.clone() }, "primal"), (Options { form: Form::Kernel, low_rank: LowRank::Always, ..base.clone() }, "low-rank kernel")] {
+        let dense_vaf =
+            vaf(exp.validation.y(), identify(&exp.train, &dense_opts).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref())
+                .unwrap();
+        for (o, route) in [
+            (Options { form: Form::Primal, ..base.clone() }, "primal"),
+            (Options { form: Form::Kernel, low_rank: LowRank::Always, ..base.clone() }, "low-rank kernel"),
+        ] {
             let other = project(&exp.train, &o).unwrap();
             assert_eq!(other.route(), Some(route));
             let d = (dense.gamma_k_z0() - other.gamma_k_z0()).norm_l2() / dense.gamma_k_z0().norm_l2();
@@ -62,7 +67,8 @@ fn every_route_matches_the_dense_kernel() {
                 let (a, b) = (a.lambda.unwrap(), b.lambda.unwrap());
                 assert!((a - b).abs() <= 1e-5 * a, "{method} {route}: λ {a} vs {b}");
             }
-            let v = vaf(exp.validation.y(), identify(&exp.train, &o).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+            let v =
+                vaf(exp.validation.y(), identify(&exp.train, &o).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
             for (x, y) in dense_vaf.iter().zip(&v) {
                 assert!((x - y).abs() < 0.01, "{method} {route}: VAF {x} vs {y}");
             }
@@ -86,7 +92,12 @@ fn over_the_limit_is_refused_before_work_naming_what_fits() {
     assert!(msg.contains("low-rank kernel") && msg.contains("rank ≤ 422") && msg.contains("MiB"), "{msg}");
     assert!(msg.contains("--select") && msg.contains("--past"), "{msg}");
     // The same problem with what the message offers fits.
-    let p = msg.split("--past ").nth(1).and_then(|s| s.split(')').next()).and_then(|s| s.parse::<usize>().ok()).expect("a past window is offered");
+    let p = msg
+        .split("--past ")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .and_then(|s| s.parse::<usize>().ok())
+        .expect("a past window is offered");
     let smaller = Options { past: p, future: p, ..o.clone() };
     plan(&exp.train, &smaller).unwrap();
 }

@@ -30,7 +30,21 @@ fn results() -> (PathBuf, PathBuf) {
     R.get_or_init(|| {
         let files = (temp_file("plot-p3.jsonl", ""), temp_file("plot-p2.jsonl", ""));
         for (p, f) in [("3", &files.0), ("2", &files.1)] {
-            ok(lpvsid(&["montecarlo", "--case", "verdult", "--runs", "4", "--samples", "600", "--past", p, "--future", p, "--out", f.to_str().unwrap()]));
+            ok(lpvsid(&[
+                "montecarlo",
+                "--case",
+                "verdult",
+                "--runs",
+                "4",
+                "--samples",
+                "600",
+                "--past",
+                p,
+                "--future",
+                p,
+                "--out",
+                f.to_str().unwrap(),
+            ]));
         }
         files
     })
@@ -88,12 +102,33 @@ fn png_output_and_a_models_singular_values() {
     std::fs::remove_file(&dir).ok();
     ok(lpvsid(&["generate", "--case", "verdult", "--samples", "600", "--out", dir.to_str().unwrap()]));
     let model = dir.join("model.json");
-    ok(lpvsid(&["identify", "--data", dir.join("train.csv").to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--out", model.to_str().unwrap()]));
+    ok(lpvsid(&[
+        "identify",
+        "--data",
+        dir.join("train.csv").to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--out",
+        model.to_str().unwrap(),
+    ]));
     let svg = dir.join("sv.svg");
     ok(lpvsid(&["plot", "singular-values", "--model", model.to_str().unwrap(), "--out", svg.to_str().unwrap()]));
     check_svg(&svg, "singular values", 1);
     // The true model was not identified: no singular values to plot.
-    let err = failure(lpvsid(&["plot", "singular-values", "--model", dir.join("true-model.json").to_str().unwrap(), "--out", svg.to_str().unwrap()]));
+    let err = failure(lpvsid(&[
+        "plot",
+        "singular-values",
+        "--model",
+        dir.join("true-model.json").to_str().unwrap(),
+        "--out",
+        svg.to_str().unwrap(),
+    ]));
     assert!(err.contains("--model") && err.contains("no singular values"), "{err}");
 }
 
@@ -125,11 +160,19 @@ fn bad_plot_requests_are_one_line_errors() {
 }
 
 /// The polylines of an SVG: (stroke colour, stroke width, points).
-fn polylines(doc: &roxmltree::Document<'_>) -> Vec<(String, String, Vec<(f64, f64)>)> {
+type Polyline = (String, String, Vec<(f64, f64)>);
+
+fn polylines(doc: &roxmltree::Document<'_>) -> Vec<Polyline> {
     doc.descendants()
         .filter(|n| n.tag_name().name() == "polyline")
         .map(|n| {
-            let pts = n.attribute("points").unwrap_or("").split_whitespace().filter_map(|p| p.split_once(',')).map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap())).collect();
+            let pts = n
+                .attribute("points")
+                .unwrap_or("")
+                .split_whitespace()
+                .filter_map(|p| p.split_once(','))
+                .map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap()))
+                .collect();
             (n.attribute("stroke").unwrap_or("").to_string(), n.attribute("stroke-width").unwrap_or("").to_string(), pts)
         })
         .collect()
@@ -137,7 +180,16 @@ fn polylines(doc: &roxmltree::Document<'_>) -> Vec<(String, String, Vec<(f64, f6
 
 /// The texts of an SVG: (text, anchor, rotated).
 fn texts(doc: &roxmltree::Document<'_>) -> Vec<(String, String, bool)> {
-    doc.descendants().filter(|n| n.tag_name().name() == "text").map(|n| (n.text().unwrap_or("").trim().to_string(), n.attribute("text-anchor").unwrap_or("").to_string(), n.attribute("transform").is_some())).collect()
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "text")
+        .map(|n| {
+            (
+                n.text().unwrap_or("").trim().to_string(),
+                n.attribute("text-anchor").unwrap_or("").to_string(),
+                n.attribute("transform").is_some(),
+            )
+        })
+        .collect()
 }
 
 /// Tick labels of the x axis (centred, not rotated, numeric) and the y axis
@@ -226,13 +278,36 @@ fn plots_read_as_a_control_engineer_reads_them() {
     std::fs::remove_file(&dir).ok();
     ok(lpvsid(&["generate", "--case", "verdult", "--samples", "600", "--out", dir.to_str().unwrap()]));
     let model = dir.join("m.json");
-    ok(lpvsid(&["identify", "--data", dir.join("train.csv").to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--reg", "tikhonov:gcv", "--out", model.to_str().unwrap()]));
+    ok(lpvsid(&[
+        "identify",
+        "--data",
+        dir.join("train.csv").to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--reg",
+        "tikhonov:gcv",
+        "--out",
+        model.to_str().unwrap(),
+    ]));
     let text = svg(&["plot", "gcv", "--model", model.to_str().unwrap()], "read-gcv.svg");
     let doc = roxmltree::Document::parse(&text).unwrap();
     let m = lpvsid::LpvModel::load(&model).unwrap();
     let lambda = m.method["solves"][0]["lambda"].as_f64().unwrap();
     assert!(texts(&doc).iter().any(|t| t.0 == format!("regression 1: chosen λ = {lambda:.3e}")), "{:?}", texts(&doc));
-    let err = failure(lpvsid(&["plot", "gcv", "--model", dir.join("true-model.json").to_str().unwrap(), "--out", temp_file("g.svg", "").to_str().unwrap()]));
+    let err = failure(lpvsid(&[
+        "plot",
+        "gcv",
+        "--model",
+        dir.join("true-model.json").to_str().unwrap(),
+        "--out",
+        temp_file("g.svg", "").to_str().unwrap(),
+    ]));
     assert!(err.contains("records no GCV curve"), "{err}");
     let err = failure(lpvsid(&["plot", "gcv", p3, "--out", temp_file("g.svg", "").to_str().unwrap()]));
     assert!(err.contains("give --model"), "{err}");

@@ -92,7 +92,12 @@ fn primal_route_estimate_within_2x() {
 #[test]
 fn primal_route_estimate_within_2x_pbsid() {
     // PBSID with p = f = 2: two regressions, windows 2 and 3 (q = 422).
-    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, form: Form::Primal, ..Options::new(Method::LpvPbsid, 2, 2) };
+    let opts = Options {
+        order: Order::Fixed(4),
+        regularisation: Regularisation::TikhonovGcv,
+        form: Form::Primal,
+        ..Options::new(Method::LpvPbsid, 2, 2)
+    };
     check(40_000, opts, "primal");
 }
 
@@ -116,4 +121,3 @@ fn least_squares_estimate_within_2x() {
     let opts = Options { order: Order::Fixed(4), ..Options::new(Method::LtiPbsidOpt, 10, 10) };
     check(40_000, opts, "least squares");
 }
-

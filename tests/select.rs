@@ -44,7 +44,9 @@ fn bad_selection_options() {
     let exp = Flapping::builtin().generate(300, Some(10.0), 3).unwrap();
     let bad = |o: Options| project(&exp.train, &o).unwrap_err();
     assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Count(0))), Error::InvalidOption { option, .. } if option == "--select"));
-    assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidOption { option, .. } if option == "--select-tol"));
+    assert!(
+        matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidOption { option, .. } if option == "--select-tol")
+    );
     assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(0.0))), Error::InvalidOption { .. }));
     let primal = Options { form: lpvsid::identify::Form::Primal, ..opts(Method::LpvPbsidOpt, Selection::Count(5)) };
     assert!(matches!(bad(primal), Error::InvalidOption { .. }));

@@ -54,7 +54,9 @@ fn bode_error(model: &lpvsid::LpvModel, af: &SmartAirfoil, v: f64) -> [f64; 2] {
     let truth = af.frozen(v).unwrap().frequency_response(&omega).unwrap();
     let mu: &[f64] = if model.scheduling() == 1 { &[1.0] } else { &[1.0, v, v * v] };
     let est = model.frozen(mu).unwrap().frequency_response(&omega).unwrap();
-    let err = |o: usize| truth.iter().zip(&est).map(|(a, b)| (20.0 * (b[(o, 0)].norm() / a[(o, 0)].norm()).log10()).abs()).sum::<f64>() / omega.len() as f64;
+    let err = |o: usize| {
+        truth.iter().zip(&est).map(|(a, b)| (20.0 * (b[(o, 0)].norm() / a[(o, 0)].norm()).log10()).abs()).sum::<f64>() / omega.len() as f64
+    };
     [err(0), err(1)]
 }
 
@@ -94,8 +96,19 @@ fn frozen_bode_follows_the_truth() {
         assert!(med(0) < bound && med(1) < bound, "V = {v}: {:.2} / {:.2} dB (bound {bound})", med(0), med(1));
     }
     let exp = case.generate(samples, snr, run_seed(49, 0)).unwrap();
-    let lti = identify(&exp.train, &lpvsid::identify::Options { order: lpvsid::identify::Order::Fixed(4), scale: true, ..lpvsid::identify::Options::new(lpvsid::identify::Method::LtiPbsidOpt, 3, 3) }).unwrap();
+    let lti = identify(
+        &exp.train,
+        &lpvsid::identify::Options {
+            order: lpvsid::identify::Order::Fixed(4),
+            scale: true,
+            ..lpvsid::identify::Options::new(lpvsid::identify::Method::LtiPbsidOpt, 3, 3)
+        },
+    )
+    .unwrap();
     let (lo, hi) = (bode_error(&lti.model, &af, 2.0), bode_error(&lti.model, &af, 14.0));
     println!("LTI model: {lo:?} dB at V = 2, {hi:?} at V = 14");
-    assert!(lo.iter().all(|&e| e > 4.0), "the LTI model must miss the V = 2 response by far more than the LPV bound, or the test means little: {lo:?} {hi:?}");
+    assert!(
+        lo.iter().all(|&e| e > 4.0),
+        "the LTI model must miss the V = 2 response by far more than the LPV bound, or the test means little: {lo:?} {hi:?}"
+    );
 }

@@ -42,7 +42,10 @@ fn gcv_lambda_minimises_the_direct_gcv() {
         let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TikhonovGcv).unwrap();
         let lambda = sol.report.lambda.unwrap();
         let at = gcv_direct(&g, &y, lambda);
-        assert!(at <= gcv_direct(&g, &y, lambda * 1.01) && at <= gcv_direct(&g, &y, lambda / 1.01), "q={q}: λ = {lambda} is not a local minimum");
+        assert!(
+            at <= gcv_direct(&g, &y, lambda * 1.01) && at <= gcv_direct(&g, &y, lambda / 1.01),
+            "q={q}: λ = {lambda} is not a local minimum"
+        );
         // The curve's values are the same function.
         let (l0, g0) = sol.report.gcv_curve[40];
         let rel = (g0 - gcv_direct(&g, &y, l0)).abs() / g0;
@@ -59,7 +62,13 @@ fn gcv_lambda_minimises_the_direct_gcv() {
 fn dual_and_primal_agree() {
     let (phi, y) = problem(20, 70, 3);
     let g = phi.transpose() * &phi;
-    for reg in [Regularisation::None, Regularisation::Tikhonov(0.5), Regularisation::TikhonovGcv, Regularisation::Tsvd(12), Regularisation::TsvdGcv] {
+    for reg in [
+        Regularisation::None,
+        Regularisation::Tikhonov(0.5),
+        Regularisation::TikhonovGcv,
+        Regularisation::Tsvd(12),
+        Regularisation::TsvdGcv,
+    ] {
         let d = solve_dual(g.as_ref(), y.as_ref(), &reg).unwrap();
         let p = solve_primal(phi.as_ref(), y.as_ref(), &reg).unwrap();
         let fit_d = &d.coefficients * &g;

@@ -12,7 +12,8 @@ fn strip(mut r: RunResult) -> RunResult {
 fn sharded_study_equals_one_shard() {
     let case = Case::Verdult;
     let opts = case.default_options();
-    let all: Vec<RunResult> = run_study(case, 42, &shard_ids(6, 0, 1).unwrap(), 600, Some(40.0), &opts).unwrap().into_iter().map(strip).collect();
+    let all: Vec<RunResult> =
+        run_study(case, 42, &shard_ids(6, 0, 1).unwrap(), 600, Some(40.0), &opts).unwrap().into_iter().map(strip).collect();
     let mut merged: Vec<RunResult> = Vec::new();
     for k in 0..3 {
         let ids = shard_ids(6, k, 3).unwrap();
@@ -45,7 +46,19 @@ fn cli_study_is_identical_on_any_thread_count_and_sharding() {
     let run = |threads: &str, shard: Option<&str>, name: &str| -> Vec<RunResult> {
         let out = dir.join(name);
         let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid"));
-        cmd.env("RAYON_NUM_THREADS", threads).args(["montecarlo", "--case", "verdult", "--runs", "6", "--samples", "600", "--seed", "9", "--out", out.to_str().unwrap()]);
+        cmd.env("RAYON_NUM_THREADS", threads).args([
+            "montecarlo",
+            "--case",
+            "verdult",
+            "--runs",
+            "6",
+            "--samples",
+            "600",
+            "--seed",
+            "9",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         if let Some(s) = shard {
             cmd.args(["--shard", s]);
         }
@@ -94,7 +107,13 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
     let case = Case::Verdult;
     let opts = case.default_options();
     let ids: Vec<u64> = (0..100).collect();
-    let run = |id: u64| if id == 40 { Err(lpvsid::Error::Numerical("injected failure".into())) } else { run_one(case, 5, id, 500, Some(40.0), &opts) };
+    let run = |id: u64| {
+        if id == 40 {
+            Err(lpvsid::Error::Numerical("injected failure".into()))
+        } else {
+            run_one(case, 5, id, 500, Some(40.0), &opts)
+        }
+    };
     let out = dir.join("runs.jsonl");
     let study = StudyId { case: case.name(), master_seed: 5 };
     let report = write_study(&out, study, &ids, StudyFile::default(), &run, &|| {}).unwrap();
@@ -102,9 +121,13 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 100);
-    assert!(lines[40].contains("\"run_id\":40") && lines[40].contains("\"error\":\"numerical failure in injected failure\""), "{}", lines[40]);
+    assert!(
+        lines[40].contains("\"run_id\":40") && lines[40].contains("\"error\":\"numerical failure in injected failure\""),
+        "{}",
+        lines[40]
+    );
     assert!(!lpvsid::study::partial_path(&out).exists(), "the partial file is renamed when complete");
-    let r = read_results(&[out.clone()]).unwrap();
+    let r = read_results(std::slice::from_ref(&out)).unwrap();
     assert_eq!((r.runs.len(), r.failed.len()), (99, 1));
     assert_eq!(r.runs.iter().map(|x| x.run_id).collect::<Vec<_>>(), ids.iter().copied().filter(|&i| i != 40).collect::<Vec<_>>());
     let s = summarize_results(&r).unwrap();
@@ -126,7 +149,10 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
     assert_eq!((report.kept, report.finished), (40, 60));
     let whole = write_study(&dir.join("whole.jsonl"), study, &ids, StudyFile::default(), &fixed, &|| {}).unwrap();
     assert_eq!(whole.finished, 100);
-    assert_eq!(without_timings(&std::fs::read_to_string(&ff).unwrap()), without_timings(&std::fs::read_to_string(dir.join("whole.jsonl")).unwrap()));
+    assert_eq!(
+        without_timings(&std::fs::read_to_string(&ff).unwrap()),
+        without_timings(&std::fs::read_to_string(dir.join("whole.jsonl")).unwrap())
+    );
     // A resumed file of another study is refused.
     let other = StudyId { case: case.name(), master_seed: 6 };
     let e = write_study(&ff, other, &ids, StudyFile { fail_fast: false, resume: true }, &fixed, &|| {}).unwrap_err().to_string();
@@ -143,7 +169,11 @@ fn lpvsid_cmd() -> std::process::Command {
 #[test]
 fn a_killed_study_resumes_to_the_uninterrupted_file() {
     let dir = tmp("resume");
-    let args = |out: &std::path::Path| -> Vec<String> { ["montecarlo", "--case", "verdult", "--runs", "60", "--samples", "800", "--seed", "3", "--out", out.to_str().unwrap()].map(String::from).to_vec() };
+    let args = |out: &std::path::Path| -> Vec<String> {
+        ["montecarlo", "--case", "verdult", "--runs", "60", "--samples", "800", "--seed", "3", "--out", out.to_str().unwrap()]
+            .map(String::from)
+            .to_vec()
+    };
     let whole = dir.join("whole.jsonl");
     let o = lpvsid_cmd().args(args(&whole)).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -153,7 +183,13 @@ fn a_killed_study_resumes_to_the_uninterrupted_file() {
     // A real kill: one thread, killed once a few lines are out.
     let out = dir.join("killed.jsonl");
     let part = lpvsid::study::partial_path(&out);
-    let mut child = lpvsid_cmd().env("RAYON_NUM_THREADS", "1").args(args(&out)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = lpvsid_cmd()
+        .env("RAYON_NUM_THREADS", "1")
+        .args(args(&out))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let t0 = std::time::Instant::now();
     while std::fs::read_to_string(&part).map_or(0, |t| t.lines().count()) < 5 && t0.elapsed().as_secs() < 60 && !out.exists() {
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -185,11 +221,21 @@ fn a_killed_study_resumes_to_the_uninterrupted_file() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("17 runs\n"));
-    assert_eq!(err.trim(), format!("warning: {} line 18: the last line is cut (a study stopped while writing it); it is skipped", dir.join("cut-copy.jsonl").display()));
+    assert_eq!(
+        err.trim(),
+        format!(
+            "warning: {} line 18: the last line is cut (a study stopped while writing it); it is skipped",
+            dir.join("cut-copy.jsonl").display()
+        )
+    );
     let o = lpvsid_cmd().args(args(&out)).arg("--resume").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("line 18: the last line is cut"));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("60 runs of verdult (shard 0/1) written to"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("60 runs of verdult (shard 0/1) written to"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert!(String::from_utf8_lossy(&o.stdout).contains("(17 kept from the earlier study)"));
     assert_eq!(without_timings(&std::fs::read_to_string(&out).unwrap()), expected);
 
@@ -198,7 +244,11 @@ fn a_killed_study_resumes_to_the_uninterrupted_file() {
     std::fs::write(dir.join("mid.jsonl"), mid).unwrap();
     let o = lpvsid_cmd().args(["summarize", dir.join("mid.jsonl").to_str().unwrap()]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).starts_with(&format!("lpvsid: invalid results: {} line 18: ", dir.join("mid.jsonl").display())), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).starts_with(&format!("lpvsid: invalid results: {} line 18: ", dir.join("mid.jsonl").display())),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 /// Every run of a study failing leaves error lines, not an empty file, and
@@ -208,33 +258,63 @@ fn a_killed_study_resumes_to_the_uninterrupted_file() {
 fn failing_studies_leave_no_empty_file_and_plots_refuse_duplicates() {
     let dir = tmp("fail");
     let out = dir.join("runs.jsonl");
-    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--out", out.to_str().unwrap()]).output().unwrap();
+    let o = lpvsid_cmd()
+        .args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2), "a study of which every run failed is an error");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.starts_with(&format!("lpvsid: all 3 runs failed (recorded as error lines in {}); the first, run 0: too few samples", out.display())), "{err}");
+    assert!(
+        err.starts_with(&format!(
+            "lpvsid: all 3 runs failed (recorded as error lines in {}); the first, run 0: too few samples",
+            out.display()
+        )),
+        "{err}"
+    );
     let text = std::fs::read_to_string(&out).unwrap();
     assert_eq!(text.lines().count(), 3);
     let o = lpvsid_cmd().args(["summarize", out.to_str().unwrap()]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).starts_with("lpvsid: invalid results: no finished run: 3 runs failed and are not counted: run 0 (too few samples"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .starts_with("lpvsid: invalid results: no finished run: 3 runs failed and are not counted: run 0 (too few samples"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 
     let ff = dir.join("ff.jsonl");
-    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--fail-fast", "--out", ff.to_str().unwrap()]).output().unwrap();
+    let o = lpvsid_cmd()
+        .args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--fail-fast", "--out", ff.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no run had finished, so no results file was written"), "{err}");
     assert!(!ff.exists() && !lpvsid::study::partial_path(&ff).exists());
 
     let good = dir.join("good.jsonl");
-    let o = lpvsid_cmd().args(["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "500", "--out", good.to_str().unwrap()]).output().unwrap();
+    let o = lpvsid_cmd()
+        .args(["montecarlo", "--case", "verdult", "--runs", "2", "--samples", "500", "--out", good.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let png = dir.join("h.svg");
-    let o = lpvsid_cmd().args(["plot", "histogram", good.to_str().unwrap(), good.to_str().unwrap(), "--out", png.to_str().unwrap()]).output().unwrap();
+    let o = lpvsid_cmd()
+        .args(["plot", "histogram", good.to_str().unwrap(), good.to_str().unwrap(), "--out", png.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("appears twice: was a file or shard given twice?"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("appears twice: was a file or shard given twice?"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(!png.exists());
     // Failed runs are reported apart by plot, and the plot is drawn.
-    let o = lpvsid_cmd().args(["plot", "histogram", good.to_str().unwrap(), out.to_str().unwrap(), "--out", png.to_str().unwrap()]).output().unwrap();
+    let o = lpvsid_cmd()
+        .args(["plot", "histogram", good.to_str().unwrap(), out.to_str().unwrap(), "--out", png.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).starts_with("note: 3 runs failed and are not counted"));
 }

@@ -40,7 +40,10 @@ fn unstable_and_divergent_models_are_not_scored() {
     // |λ| = 1.02: unstable; its simulation grows as 1.02^k (to ~4e5 here).
     let v = validate(&first_order(1.02), &data, Loop::Open).unwrap();
     assert!(matches!(v.problems[0], Problem::Unstable { max_abs, sample: 0 } if (max_abs - 1.02).abs() < 1e-12), "{:?}", v.problems);
-    assert_eq!(v.explanation().unwrap(), "the model is unstable in open loop on these data (frozen max |λ| = 1.020000 at sample 0); this VAF is not meaningful");
+    assert_eq!(
+        v.explanation().unwrap(),
+        "the model is unstable in open loop on these data (frozen max |λ| = 1.020000 at sample 0); this VAF is not meaningful"
+    );
     // An integrator (|λ| = 1 exactly) passes the frozen check, but its
     // open-loop simulation of a constant input ramps to 499: divergent.
     let v = validate(&first_order(1.0), &data, Loop::Open).unwrap();
@@ -85,7 +88,11 @@ fn unstable_and_divergent_models_are_not_scored() {
     assert!(!sim.exists(), "nothing is written");
     let o = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", csv.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o.stderr).starts_with("lpvsid: the model is unstable in open loop on these data (frozen max |λ| = 1.000e200"), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).starts_with("lpvsid: the model is unstable in open loop on these data (frozen max |λ| = 1.000e200"),
+        "{}",
+        text(&o.stderr)
+    );
 }
 
 /// `generate` writes the closed-loop validation run's controller and
@@ -105,7 +112,12 @@ fn generate_writes_the_closed_loop_and_validate_uses_it() {
     assert_eq!(read("validation.csv").y(), exp.validation.y(), "the data of run 5 of the study");
     let feedback = lpvsid::validate::Feedback::load(&dir.join("controller.json")).unwrap();
     assert_eq!(&feedback.gain, exp.validation_feedback.as_ref().unwrap());
-    let (model, val, ctl, refr) = (format!("{d}/true-model.json"), format!("{d}/validation.csv"), format!("{d}/controller.json"), format!("{d}/validation-reference.csv"));
+    let (model, val, ctl, refr) = (
+        format!("{d}/true-model.json"),
+        format!("{d}/validation.csv"),
+        format!("{d}/controller.json"),
+        format!("{d}/validation-reference.csv"),
+    );
     for extra in [vec!["--reference", refr.as_str()], vec![]] {
         let mut args = vec!["validate", "--model", &model, "--data", &val, "--closed-loop", &ctl, "--json"];
         args.extend(extra);
@@ -136,7 +148,21 @@ fn identify_warns_when_underdetermined_and_checks_out_first() {
     let train = temp_file("val-30.csv", "");
     exp.train.write_csv(&train).unwrap();
     let out = temp_file("val-30.json", "");
-    let o = lpvsid(&["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--out", out.to_str().unwrap()]);
+    let o = lpvsid(&[
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let err = text(&o.stderr);
     let lines: Vec<&str> = err.lines().collect();
@@ -147,9 +173,37 @@ fn identify_warns_when_underdetermined_and_checks_out_first() {
     // 1000 samples: no warning.
     let exp = lpvsid::cases::Verdult::builtin().generate(1000, Some(40.0), 2).unwrap();
     exp.train.write_csv(&train).unwrap();
-    let o = lpvsid(&["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--out", out.to_str().unwrap()]);
+    let o = lpvsid(&[
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success() && o.stderr.is_empty(), "{}", text(&o.stderr));
-    let o = lpvsid(&["identify", "--data", train.to_str().unwrap(), "--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--out", "/nonexistent-dir/m.json"]);
+    let o = lpvsid(&[
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--out",
+        "/nonexistent-dir/m.json",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(o.stdout.is_empty(), "nothing ran: {}", text(&o.stdout));
     assert_eq!(text(&o.stderr).trim(), "lpvsid: /nonexistent-dir/m.json: cannot write: directory /nonexistent-dir does not exist");

@@ -124,7 +124,9 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     let w: Vec<f64> = (0..60).map(|i| 10f64.powf(-2.0 + 2.5 * i as f64 / 59.0)).filter(|&x| x < 3.1).collect();
     let hi = id.model.frozen(&mu).unwrap().frequency_response(&w).unwrap();
     let ht = exp.truth.frozen(&mu).unwrap().frequency_response(&w).unwrap();
-    let mean_db = |input: usize| hi.iter().zip(&ht).map(|(a, b)| (20.0 * (a[(0, input)].norm() / b[(0, input)].norm()).log10()).abs()).sum::<f64>() / w.len() as f64;
+    let mean_db = |input: usize| {
+        hi.iter().zip(&ht).map(|(a, b)| (20.0 * (a[(0, input)].norm() / b[(0, input)].norm()).log10()).abs()).sum::<f64>() / w.len() as f64
+    };
     println!("frozen Bode mean |Δ dB| to the generator speed: pitch 1 {:.2}, generator torque {:.2}", mean_db(0), mean_db(3));
     assert!(mean_db(0) < 3.0, "pitch → generator speed {:.2} dB", mean_db(0));
     assert!(id.model.a()[1..].iter().all(|a| a.norm_max() == 0.0), "A is held constant");
@@ -151,7 +153,18 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     let model = dir.join("identified.json");
     id.model.save(&model).unwrap();
     let (m, val) = (model.to_str().unwrap(), format!("{d}/validation.csv"));
-    let o = run(&["validate", "--model", m, "--data", &val, "--closed-loop", &format!("{d}/controller.json"), "--reference", &format!("{d}/validation-reference.csv"), "--json"]);
+    let o = run(&[
+        "validate",
+        "--model",
+        m,
+        "--data",
+        &val,
+        "--closed-loop",
+        &format!("{d}/controller.json"),
+        "--reference",
+        &format!("{d}/validation-reference.csv"),
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
     let cli: Vec<f64> = j["vaf"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
@@ -160,5 +173,8 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     let lines: Vec<&str> = err.lines().filter(|l| !l.starts_with("note: ")).collect();
-    assert!(lines.len() == 1 && lines[0].starts_with(&format!("lpvsid: {why}: validate in closed loop with the experiment's controller")), "{err}");
+    assert!(
+        lines.len() == 1 && lines[0].starts_with(&format!("lpvsid: {why}: validate in closed loop with the experiment's controller")),
+        "{err}"
+    );
 }

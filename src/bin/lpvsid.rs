@@ -4,11 +4,11 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{self, Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
 use lpvsid::gpu::{select_backend, select_backend_for, BackendChoice};
+use lpvsid::identify::{self, Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
+use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;
-use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::{Dataset, Error, LpvModel, Result};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -222,8 +222,14 @@ struct ColumnArgs {
 
 impl ColumnArgs {
     fn to_columns(&self) -> CsvColumns {
-        let clean = |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
-        CsvColumns { inputs: clean(&self.inputs), outputs: clean(&self.outputs), scheduling: clean(&self.scheduling), outputs_optional: false }
+        let clean =
+            |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
+        CsvColumns {
+            inputs: clean(&self.inputs),
+            outputs: clean(&self.outputs),
+            scheduling: clean(&self.scheduling),
+            outputs_optional: false,
+        }
     }
 }
 
@@ -233,17 +239,17 @@ struct PeriodicArgs {
     /// Periodic methods: the scheduling period π in samples.
     #[arg(long)]
     period: Option<usize>,
-    /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2).
+    /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2) [default: 1e-10].
     #[arg(allow_negative_numbers = true, long)]
     nu1: Option<f64>,
-    /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2).
+    /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2) [default: 1e-4].
     #[arg(allow_negative_numbers = true, long)]
     nu2: Option<f64>,
     /// Periodic methods: group samples whose scheduling windows (p + f long)
     /// match a phase of the first period within TOL (max-abs), §3.7.1.
     #[arg(allow_negative_numbers = true, long)]
     almost_periodic: Option<f64>,
-    /// Periodic methods: common basis by cca (the thesis) or refined (default).
+    /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: both, keeping the higher simulation VAF on the identification data).
     #[arg(long, value_parser = parse_basis)]
     basis: Option<Basis>,
     /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
@@ -259,9 +265,17 @@ impl PeriodicArgs {
     /// Applies the flags to `opts`; refuses them for the other methods.
     fn apply(&self, opts: &mut Options) -> Result<()> {
         if !opts.method.is_periodic() {
-            for (set, flag) in [(self.nu1.is_some(), "--nu1"), (self.nu2.is_some(), "--nu2"), (self.basis.is_some(), "--basis"), (self.cca.is_some(), "--cca")] {
+            for (set, flag) in [
+                (self.nu1.is_some(), "--nu1"),
+                (self.nu2.is_some(), "--nu2"),
+                (self.basis.is_some(), "--basis"),
+                (self.cca.is_some(), "--cca"),
+            ] {
                 if set {
-                    return Err(Error::InvalidOption { option: flag.into(), message: format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", opts.method) });
+                    return Err(Error::InvalidOption {
+                        option: flag.into(),
+                        message: format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", opts.method),
+                    });
                 }
             }
         }
@@ -303,8 +317,9 @@ struct IdentifyArgs {
     /// LPV methods: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
     #[arg(long = "reg", value_parser = parse_reg, default_value = "none")]
     regularisation: Regularisation,
-    /// LPV methods: which of B, C, D, K vary, e.g. B=pv,C=const,D=const,K=pv
-    /// (keys not given keep the chapter-4 default: B, K pv; C, D const).
+    /// LPV and periodic methods: which of B, C, D, K vary, e.g. B=pv,C=const,D=const,K=pv
+    /// (keys not given keep the method's default: LPV B, K pv and C, D const (chapter 4);
+    /// bilinear all const; periodic B, C, D pv and K const (model 3.1)).
     #[arg(long)]
     structure: Option<String>,
     /// LPV methods: bilinear identification, scheduling mu = [1; u] from the inputs.
@@ -434,7 +449,12 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
     match s.as_deref() {
         None => Ok(default),
         Some("inf") | Some("∞") => Ok(None),
-        Some(v) => v.parse::<f64>().ok().filter(|x| x.is_finite()).map(Some).ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
+        Some(v) => v
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .map(Some)
+            .ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
     }
 }
 
@@ -515,7 +535,14 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     };
     let study = lpvsid::study::StudyId { case: a.case.name(), master_seed: a.seed };
     let mode = lpvsid::study::StudyFile { fail_fast: a.fail_fast, resume: a.resume };
-    let report = lpvsid::study::write_study(&a.out, study, &ids, mode, &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &opts), &|| bar.inc(1));
+    let report = lpvsid::study::write_study(
+        &a.out,
+        study,
+        &ids,
+        mode,
+        &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &opts),
+        &|| bar.inc(1),
+    );
     bar.finish_and_clear();
     let report = report?;
     for w in &report.warnings {
@@ -529,12 +556,22 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     }
     if report.kept + report.finished == 0 {
         let first = &report.failed[0];
-        return Err(Error::AllRunsFailed { runs: total, path: a.out.display().to_string(), first_run: first.run_id, first_error: first.error.clone() });
+        return Err(Error::AllRunsFailed {
+            runs: total,
+            path: a.out.display().to_string(),
+            first_run: first.run_id,
+            first_error: first.error.clone(),
+        });
     }
     println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
     if !report.failed.is_empty() {
         let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, f.error)).collect();
-        eprintln!("warning: {} of {total} runs failed, recorded as error lines ({}{})", report.failed.len(), list.join("; "), if report.failed.len() > 3 { "; …" } else { "" });
+        eprintln!(
+            "warning: {} of {total} runs failed, recorded as error lines ({}{})",
+            report.failed.len(),
+            list.join("; "),
+            if report.failed.len() > 3 { "; …" } else { "" }
+        );
     }
     Ok(())
 }
@@ -555,11 +592,19 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
             println!("plot written to {}", a.out.display());
             return Ok(());
         }
-        (PlotKind::Gcv, None) => return Err(Error::InvalidOption { option: "--model".into(), message: "plot gcv draws a model's GCV curves: give --model M.json".into() }),
+        (PlotKind::Gcv, None) => {
+            return Err(Error::InvalidOption {
+                option: "--model".into(),
+                message: "plot gcv draws a model's GCV curves: give --model M.json".into(),
+            })
+        }
         _ => {}
     }
     if a.files.is_empty() {
-        return Err(Error::InvalidOption { option: "files".into(), message: "give one or more results files (from `lpvsid montecarlo`)".into() });
+        return Err(Error::InvalidOption {
+            option: "files".into(),
+            message: "give one or more results files (from `lpvsid montecarlo`)".into(),
+        });
     }
     let all = lpvsid::study::read_results(&a.files)?;
     all.check_unique()?;
@@ -590,7 +635,13 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
         PlotKind::Histogram => plots::vaf_histogram(&results, &a.out, &title("validation VAF"), a.bins)?,
         PlotKind::Eigenvalues => plots::eigenvalues(&results, truth()?.as_ref(), &a.out, &title("eigenvalues"))?,
         PlotKind::Bode => {
-            let one = |what: &str, v: usize| if v == 0 { Err(Error::InvalidOption { option: what.into(), message: "channels count from 1".into() }) } else { Ok(v - 1) };
+            let one = |what: &str, v: usize| {
+                if v == 0 {
+                    Err(Error::InvalidOption { option: what.into(), message: "channels count from 1".into() })
+                } else {
+                    Ok(v - 1)
+                }
+            };
             let (i, o) = (one("--input", a.input)?, one("--output", a.output)?);
             let m = results.iter().find_map(|r| r.identified_model().ok().flatten()).map_or(1, |m| m.scheduling());
             let mu = a.mu.clone().unwrap_or_else(|| (0..m).map(|j| if j == 0 { 1.0 } else { 0.0 }).collect());
@@ -606,7 +657,12 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
         }
         PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
         PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
-        PlotKind::Gcv => return Err(Error::InvalidOption { option: "--model".into(), message: "plot gcv draws a model's GCV curves: give --model M.json".into() }),
+        PlotKind::Gcv => {
+            return Err(Error::InvalidOption {
+                option: "--model".into(),
+                message: "plot gcv draws a model's GCV curves: give --model M.json".into(),
+            })
+        }
     }
     println!("plot written to {}", a.out.display());
     Ok(())
@@ -627,7 +683,15 @@ fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
         }
         println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
         for i in 0..s.mean.len() {
-            println!("{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}", format!("y{}", i + 1), s.mean[i], s.median[i], s.std[i], s.min[i], s.max[i]);
+            println!(
+                "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+                format!("y{}", i + 1),
+                s.mean[i],
+                s.median[i],
+                s.std[i],
+                s.min[i],
+                s.max[i]
+            );
         }
     }
     Ok(())
@@ -685,15 +749,24 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         columns.scheduling = Some(vec![]); // these methods use no scheduling columns
     }
     if !a.method.is_lpv() && a.form.is_some() {
-        return Err(Error::InvalidOption { option: "--form".into(), message: format!("applies to the LPV methods; {} is the plain least-squares LTI method", a.method) });
+        return Err(Error::InvalidOption {
+            option: "--form".into(),
+            message: format!("applies to the LPV methods; {} is the plain least-squares LTI method", a.method),
+        });
     }
     if !(a.memory_limit_gib.is_finite() && a.memory_limit_gib > 0.0) {
-        return Err(Error::InvalidOption { option: "--memory-limit-gib".into(), message: format!("must be positive, got {}", a.memory_limit_gib) });
+        return Err(Error::InvalidOption {
+            option: "--memory-limit-gib".into(),
+            message: format!("must be positive, got {}", a.memory_limit_gib),
+        });
     }
     // An unwritable --out is reported before any work, not after it.
     lpvsid::output::check_writable(&a.out)?;
     let data = load(&a.data, columns)?;
-    let structure = a.structure.as_deref().map(|s| {
+    let structure = a
+        .structure
+        .as_deref()
+        .map(|s| {
             let base = if a.method.is_periodic() {
                 lpvsid::identify::PERIODIC_STRUCTURE
             } else if a.bilinear {
@@ -702,7 +775,8 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
                 Structure::CHAPTER4
             };
             Structure::parse(s, base)
-        }).transpose()?;
+        })
+        .transpose()?;
     let mut opts = Options {
         order: a.order.map_or(Order::LargestGap, Order::Fixed),
         feedthrough: !a.no_feedthrough,
@@ -732,7 +806,10 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         }
     }
     if !a.method.is_lpv() && !a.method.is_periodic() && a.backend.is_some() {
-        return Err(Error::InvalidOption { option: "--backend".into(), message: "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones".into() });
+        return Err(Error::InvalidOption {
+            option: "--backend".into(),
+            message: "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones".into(),
+        });
     }
     let choice = a.backend.unwrap_or(BackendChoice::Auto);
     let chosen = if a.method.is_periodic() {
@@ -767,8 +844,16 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     if let Some(report) = &id.periodic {
         let note = if opts.structure.is_none() { " (model 3.1)" } else { "" };
         println!("structure: {}{note}", opts.resolved_structure());
-        println!("phase groups: {} window starts per phase ({} unassigned)", report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "), report.unassigned);
-        println!("canonical correlations (first {} of 2n): {}", id.order, report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" "));
+        println!(
+            "phase groups: {} window starts per phase ({} unassigned)",
+            report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "),
+            report.unassigned
+        );
+        println!(
+            "canonical correlations (first {} of 2n): {}",
+            id.order,
+            report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" ")
+        );
         println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, report.chosen);
     }
     let reports = id.projection.reports();
@@ -808,10 +893,18 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
 
 fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()> {
     if data.inputs() != model.inputs() {
-        return Err(Error::DimensionMismatch { what: "data inputs".into(), expected: format!("{} (as the model)", model.inputs()), found: data.inputs().to_string() });
+        return Err(Error::DimensionMismatch {
+            what: "data inputs".into(),
+            expected: format!("{} (as the model)", model.inputs()),
+            found: data.inputs().to_string(),
+        });
     }
     if needs_outputs && data.outputs() != model.outputs() {
-        return Err(Error::DimensionMismatch { what: "data outputs".into(), expected: format!("{} (as the model)", model.outputs()), found: data.outputs().to_string() });
+        return Err(Error::DimensionMismatch {
+            what: "data outputs".into(),
+            expected: format!("{} (as the model)", model.outputs()),
+            found: data.outputs().to_string(),
+        });
     }
     Ok(())
 }
@@ -825,10 +918,19 @@ fn validate_cmd(a: &ValidateArgs) -> Result<()> {
     let reference = match &a.reference {
         None => None,
         Some(path) => {
-            let columns = CsvColumns { inputs: Some(vec![]), outputs: Some((1..=model.inputs()).map(|i| format!("r{i}")).collect()), scheduling: Some(vec![]), outputs_optional: false };
+            let columns = CsvColumns {
+                inputs: Some(vec![]),
+                outputs: Some((1..=model.inputs()).map(|i| format!("r{i}")).collect()),
+                scheduling: Some(vec![]),
+                outputs_optional: false,
+            };
             let r = load(path, columns)?;
             if r.samples() != data.samples() {
-                return Err(Error::DimensionMismatch { what: format!("{}: reference samples", path.display()), expected: format!("{} (as {})", data.samples(), a.data.display()), found: r.samples().to_string() });
+                return Err(Error::DimensionMismatch {
+                    what: format!("{}: reference samples", path.display()),
+                    expected: format!("{} (as {})", data.samples(), a.data.display()),
+                    found: r.samples().to_string(),
+                });
             }
             Some(r)
         }
@@ -869,7 +971,8 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     check_io(&model, &data, false)?;
     let y_hat = model.simulate(&data, None)?;
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
-        return Err(Error::SimulationDiverged { sample: k }).map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
+        return Err(Error::SimulationDiverged { sample: k })
+            .map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
     }
     if let Some((radius, at)) = lpvsid::validate::decisively_unstable(&model, data.mu())? {
         eprintln!("warning: the model is unstable in open loop on these data (frozen max |λ| = {} at sample {at}): the simulated outputs grow without bound (largest |ŷ| = {:.3e})", lpvsid::validate::radius(radius), y_hat.norm_max());
@@ -882,7 +985,10 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
 
 fn demo_cmd(a: &DemoArgs) -> Result<()> {
     println!("lpvsid demo (seed {}): identify built-in systems, validate on fresh data (VAF of the simulated model output)\n", a.seed);
-    println!("{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}  route", "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time");
+    println!(
+        "{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}  route",
+        "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time"
+    );
     let row = |case: &str, exp: &Experiment, opts: &Options, snr: Option<f64>| -> Result<()> {
         let t0 = Instant::now();
         let id = identify::identify(&exp.train, opts)?;
@@ -899,7 +1005,13 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
         let snr_s = snr.map_or("∞".to_string(), |s| format!("{s}dB"));
         let pf = format!("{}/{}", opts.past, opts.future);
         let route = id.projection.route().unwrap_or("-");
-        println!("{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms  {route}", opts.method.name(), opts.regularisation.to_string(), id.order, secs * 1e3);
+        println!(
+            "{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms  {route}",
+            opts.method.name(),
+            opts.regularisation.to_string(),
+            id.order,
+            secs * 1e3
+        );
         Ok(())
     };
     let lti = ClosedLoopLti::builtin();
@@ -929,7 +1041,9 @@ fn demo_cmd(a: &DemoArgs) -> Result<()> {
         let opts = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
         row("bilinear §4.8.3, N=1000", &exp, &opts, None)?;
     }
-    println!("\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: the planner's route, order given");
+    println!(
+        "\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: the planner's route, order given"
+    );
     println!("Table 4.3 (thesis, 100 runs, p = 3, N = 1000): 100.0 (noise-free), 98.0 (40 dB), 98.4 (40 dB, Tikhonov+GCV)");
     if let Some(dir) = &a.out {
         println!("LTI 20 dB data and its true model written to {}", dir.display());
@@ -952,14 +1066,27 @@ fn demo_study(a: &DemoArgs) -> Result<()> {
     let runs = run_study(case, a.seed, &ids, samples, snr, &case.default_options())?;
     let s = lpvsid::study::summarize(&runs)?;
     let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" / ");
-    println!("
-study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv: mean VAF {} (median {}, min {})", fmt(&s.mean), fmt(&s.median), fmt(&s.min));
+    println!(
+        "
+study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv: mean VAF {} (median {}, min {})",
+        fmt(&s.mean),
+        fmt(&s.median),
+        fmt(&s.min)
+    );
     let truth = case.truth()?;
     let dir = &a.plots;
     let title = |what: &str| format!("§4.8.1 Verdult benchmark: {what} (20 runs, 40 dB)");
     plots::vaf_histogram(&runs, &dir.join("verdult-vaf-histogram.svg"), &title("validation VAF"), plots::Bins::Fitted)?;
     plots::eigenvalues(&runs, Some(&truth), &dir.join("verdult-eigenvalues.svg"), &title("eigenvalues of A_i"))?;
-    plots::bode(&runs, &|mu| truth.frozen(mu).map(Some), &[1.0, 0.0, 0.0, 0.0], 0, 0, &dir.join("verdult-bode-u1-y1.svg"), &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"))?;
+    plots::bode(
+        &runs,
+        &|mu| truth.frozen(mu).map(Some),
+        &[1.0, 0.0, 0.0, 0.0],
+        0,
+        0,
+        &dir.join("verdult-bode-u1-y1.svg"),
+        &title("|H| u1 → y1 at µ = [1, 0, 0, 0]"),
+    )?;
     plots::singular_values(&runs, &dir.join("verdult-singular-values.svg"), &title("singular values"))?;
     // §4.8.3 (Fig. 4.4): the bilinear example's VAF against the past window, 10 runs per p at 20 dB.
     let bilinear = Case::Bilinear;
@@ -969,7 +1096,11 @@ study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov
         let ids: Vec<u64> = (0..10).collect();
         over_p.extend(run_study(bilinear, a.seed, &ids, 1000, Some(20.0), &opts)?);
     }
-    plots::vaf_against_past(&over_p, &dir.join("bilinear-vaf-vs-p.svg"), "§4.8.3 bilinear: VAF against p (10 runs per p, N = 1000, 20 dB)")?;
+    plots::vaf_against_past(
+        &over_p,
+        &dir.join("bilinear-vaf-vs-p.svg"),
+        "§4.8.3 bilinear: VAF against p (10 runs per p, N = 1000, 20 dB)",
+    )?;
     println!("plots (SVG) written to {}/ in {:.1} s: verdult-vaf-histogram, verdult-eigenvalues, verdult-bode-u1-y1, verdult-singular-values, bilinear-vaf-vs-p", dir.display(), t0.elapsed().as_secs_f64());
     Ok(())
 }
@@ -985,13 +1116,21 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     }
     let routes = a.routes.iter().map(|r| r.parse::<lpvsid::bench::Route>()).collect::<Result<Vec<_>>>()?;
     let gemm = lpvsid::bench::gemm_rate();
-    println!("LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s", gemm / 1e9);
-    println!("{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]", "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank");
+    println!(
+        "LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s",
+        gemm / 1e9
+    );
+    println!(
+        "{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]",
+        "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank"
+    );
     if let Some(path) = &a.json {
         lpvsid::output::check_writable(path)?;
     }
     let mut json = match &a.json {
-        Some(path) => Some(std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?)),
+        Some(path) => Some(std::io::BufWriter::new(
+            std::fs::File::create(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?,
+        )),
         None => None,
     };
     for &p in &a.past {
@@ -1031,7 +1170,10 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
                     if let Some(w) = json.as_mut() {
                         use std::io::Write;
                         let line = serde_json::to_string(&r).map_err(|e| Error::Numerical(format!("bench row to JSON: {e}")))?;
-                        writeln!(w, "{line}").map_err(|e| Error::Io { path: a.json.as_ref().map(|p| p.display().to_string()).unwrap_or_default(), source: e })?;
+                        writeln!(w, "{line}").map_err(|e| Error::Io {
+                            path: a.json.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+                            source: e,
+                        })?;
                     }
                 }
             }
@@ -1039,7 +1181,12 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     }
     if a.montecarlo > 0 {
         let secs = lpvsid::bench::montecarlo_seconds(a.montecarlo)?;
-        println!("Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {:.0} runs/s on {} threads", a.montecarlo, a.montecarlo as f64 / secs, rayon::current_num_threads());
+        println!(
+            "Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {:.0} runs/s on {} threads",
+            a.montecarlo,
+            a.montecarlo as f64 / secs,
+            rayon::current_num_threads()
+        );
     }
     Ok(())
 }
@@ -1066,7 +1213,12 @@ fn run(cli: Cli) -> Result<()> {
 
 fn main() -> ExitCode {
     std::panic::set_hook(Box::new(|info| {
-        let msg = info.payload().downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| info.payload().downcast_ref::<String>().cloned()).unwrap_or_default();
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_default();
         if msg.contains("Broken pipe") {
             // The reader went away (`lpvsid … | head`): stop quietly, as a
             // SIGPIPE would.
@@ -1078,7 +1230,8 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;
-            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand) {
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand)
+            {
                 let _ = e.print();
                 return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { ExitCode::from(2) } else { ExitCode::SUCCESS };
             }

@@ -98,7 +98,8 @@ struct ClosedLoopFile {
 impl ClosedLoopLti {
     /// The built-in system of `reference/lti-closed-loop.json`.
     pub fn builtin() -> Self {
-        let file: ClosedLoopFile = serde_json::from_str(include_str!("../../reference/lti-closed-loop.json")).expect("reference/lti-closed-loop.json is valid JSON");
+        let file: ClosedLoopFile = serde_json::from_str(include_str!("../../reference/lti-closed-loop.json"))
+            .expect("reference/lti-closed-loop.json is valid JSON");
         let plant = LpvModel::from_json(&file.plant.to_string()).expect("the built-in plant follows lpvsid-model-1");
         let feedback = mat_from_rows(&file.feedback, plant.outputs(), "feedback").expect("the built-in feedback is finite");
         ClosedLoopLti { plant, feedback }
@@ -136,9 +137,7 @@ impl ClosedLoopLti {
         let (_, y_clean) = self.simulate(r.as_ref(), Mat::zeros(ny, samples).as_ref())?;
         let noise_std: Vec<f64> = match snr_db {
             None => vec![0.0; ny],
-            Some(snr) => (0..ny)
-                .map(|i| (row_variance(y_clean.as_ref(), i) / 10f64.powf(snr / 10.0)).sqrt())
-                .collect(),
+            Some(snr) => (0..ny).map(|i| (row_variance(y_clean.as_ref(), i) / 10f64.powf(snr / 10.0)).sqrt()).collect(),
         };
         let e = Mat::from_fn(ny, samples, |i, k| noise_std[i] * w[(i, k)]);
         let (u, y) = self.simulate(r.as_ref(), e.as_ref())?;
@@ -146,17 +145,23 @@ impl ClosedLoopLti {
 
         let mut vrng = stream(seed, 1);
         let uv = white_noise(&mut vrng, nu, samples);
-        let (yv, _) = self.plant.simulate_with_noise(uv.as_ref(), Mat::zeros(0, samples).as_ref(), Mat::zeros(ny, samples).as_ref(), None)?;
+        let (yv, _) =
+            self.plant.simulate_with_noise(uv.as_ref(), Mat::zeros(0, samples).as_ref(), Mat::zeros(ny, samples).as_ref(), None)?;
         let validation = Dataset::new(uv, yv, None)?;
         Ok(Experiment { train, validation, truth: self.plant.clone(), noise_std, validation_feedback: None })
     }
 }
 
-
 /// Simulates `system` for inputs `u` and scheduling `mu`, with innovation
 /// noise scaled per output so that 10 log10(var(y_clean)/var(e)) = `snr_db`
 /// (y_clean: the noise-free output; `None`: no noise). Returns (y, noise std).
-pub fn simulate_at_snr(system: &LpvModel, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, snr_db: Option<f64>, rng: &mut ChaCha8Rng) -> Result<(Mat<f64>, Vec<f64>)> {
+pub fn simulate_at_snr(
+    system: &LpvModel,
+    u: MatRef<'_, f64>,
+    mu: MatRef<'_, f64>,
+    snr_db: Option<f64>,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Mat<f64>, Vec<f64>)> {
     let (l, n) = (system.outputs(), u.ncols());
     let w = white_noise(rng, l, n);
     let (y_clean, _) = system.simulate_with_noise(u, mu, Mat::zeros(l, n).as_ref(), None)?;
@@ -170,7 +175,12 @@ pub fn simulate_at_snr(system: &LpvModel, u: MatRef<'_, f64>, mu: MatRef<'_, f64
 /// Identification data from stream 0 of `seed` (noise at `snr_db`) and
 /// noise-free validation data from stream 1, each from fresh signals (u, mu)
 /// drawn by `signals` before the noise.
-fn open_loop_experiment(system: &LpvModel, seed: u64, snr_db: Option<f64>, signals: impl Fn(&mut ChaCha8Rng, bool) -> (Mat<f64>, Mat<f64>)) -> Result<Experiment> {
+fn open_loop_experiment(
+    system: &LpvModel,
+    seed: u64,
+    snr_db: Option<f64>,
+    signals: impl Fn(&mut ChaCha8Rng, bool) -> (Mat<f64>, Mat<f64>),
+) -> Result<Experiment> {
     let mk = |purpose: u64, snr: Option<f64>| -> Result<(Dataset, Vec<f64>)> {
         let mut rng = stream(seed, purpose);
         let (u, mu) = signals(&mut rng, purpose == 1);
@@ -389,7 +399,11 @@ impl Mimo3 {
                 let v = white_noise(rng, 1, samples);
                 Mat::from_fn(2, samples, |i, k| {
                     let m1 = 0.5 + 0.1 * v[(0, k)];
-                    if i == 0 { m1 } else { 1.0 - m1 }
+                    if i == 0 {
+                        m1
+                    } else {
+                        1.0 - m1
+                    }
                 })
             } else {
                 Mimo3::scheduling(which, samples)
@@ -464,7 +478,9 @@ impl FlappingClosedLoop {
             let uk = r[(0, k)] - (&self.gains[k % Flapping::PERIOD] * &x)[(0, 0)];
             y.as_mut().col_mut(k).copy_from(x.col(0));
             u[(0, k)] = uk;
-            x = crate::model::combine(a, &m) * &x + faer::Scale(uk) * crate::model::combine(b, &m) + Mat::from_fn(2, 1, |i, _| std * w[(i, k)]);
+            x = crate::model::combine(a, &m) * &x
+                + faer::Scale(uk) * crate::model::combine(b, &m)
+                + Mat::from_fn(2, 1, |i, _| std * w[(i, k)]);
         }
         Dataset::new(u, y, Some(mu))
     }

@@ -20,6 +20,9 @@ struct Reference {
     experiment: AirfoilExperiment,
 }
 
+/// A discrete state-space model (A, B, C, D).
+pub type Abcd = (Mat<f64>, Mat<f64>, Mat<f64>, Mat<f64>);
+
 /// The experiment of §4.9.3 as the reference file sets it.
 #[derive(Clone, Debug, Deserialize)]
 pub struct AirfoilExperiment {
@@ -62,7 +65,8 @@ fn param(p: &BTreeMap<String, f64>, name: &str) -> f64 {
 impl SmartAirfoil {
     /// Builds the model of `reference/smart-airfoil-4-9.json`.
     pub fn builtin() -> Self {
-        let file: Reference = serde_json::from_str(include_str!("../../reference/smart-airfoil-4-9.json")).expect("reference/smart-airfoil-4-9.json is valid");
+        let file: Reference = serde_json::from_str(include_str!("../../reference/smart-airfoil-4-9.json"))
+            .expect("reference/smart-airfoil-4-9.json is valid");
         let g = |n: &str| param(&file.parameters, n);
         let (b, a) = (g("b"), g("a"));
         let (kh, ka, ch, ca) = (g("k_h"), g("k_alpha"), g("c_h"), g("c_alpha"));
@@ -111,7 +115,7 @@ impl SmartAirfoil {
     }
 
     /// The balanced Tustin model at wind speed `v` (§4.9.2): (Ad, Bd, Cd, Dd).
-    pub fn discrete(&self, v: f64) -> Result<(Mat<f64>, Mat<f64>, Mat<f64>, Mat<f64>)> {
+    pub fn discrete(&self, v: f64) -> Result<Abcd> {
         let t = self.experiment.sample_time_s;
         let (a, b) = self.continuous(v);
         let eye = Mat::<f64>::identity(4, 4);
@@ -140,12 +144,15 @@ impl SmartAirfoil {
     pub fn wind(&self, w: &[f64]) -> Vec<f64> {
         let t = self.experiment.sample_time_s;
         let pi = std::f64::consts::PI;
-        w.iter().enumerate().map(|(k, wk)| 5.0 + 3.0 * (2.0 * pi * k as f64 * t / 10.0).sin() + 2.0 * (12.0 * pi * k as f64 * t / 10.0).cos() + wk).collect()
+        w.iter()
+            .enumerate()
+            .map(|(k, wk)| 5.0 + 3.0 * (2.0 * pi * k as f64 * t / 10.0).sin() + 2.0 * (12.0 * pi * k as f64 * t / 10.0).cos() + wk)
+            .collect()
     }
 
     /// The finite-horizon LQR gains F_k of the time-varying system along
     /// the wind record (backward Riccati recursion from P_N = Q).
-    fn lqr(&self, models: &[(Mat<f64>, Mat<f64>, Mat<f64>, Mat<f64>)]) -> Vec<Mat<f64>> {
+    fn lqr(&self, models: &[Abcd]) -> Vec<Mat<f64>> {
         let (q, r) = (self.experiment.lqr_state_weight, self.experiment.lqr_input_weight);
         let qm = faer::Scale(q) * Mat::<f64>::identity(4, 4);
         let mut p = qm.clone();
@@ -161,7 +168,17 @@ impl SmartAirfoil {
     }
 
     /// One closed-loop run; noise standard deviations per state and output.
-    fn simulate(&self, models: &[(Mat<f64>, Mat<f64>, Mat<f64>, Mat<f64>)], gains: &[Mat<f64>], r: &[f64], w: &Mat<f64>, e: &Mat<f64>, sx: &[f64], sy: &[f64]) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    #[allow(clippy::too_many_arguments)] // the run's signals and settings, each named at the call
+    fn simulate(
+        &self,
+        models: &[Abcd],
+        gains: &[Mat<f64>],
+        r: &[f64],
+        w: &Mat<f64>,
+        e: &Mat<f64>,
+        sx: &[f64],
+        sy: &[f64],
+    ) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
         let n = r.len();
         let (mut u, mut y, mut xs) = (Mat::zeros(1, n), Mat::zeros(2, n), Mat::zeros(4, n));
         let mut x = Mat::<f64>::zeros(4, 1);
@@ -216,13 +233,22 @@ impl SmartAirfoil {
         let models = speeds.iter().map(|&v| self.discrete(v)).collect::<Result<Vec<_>>>()?;
         // Vandermonde least squares per entry: X(V) ≈ X0 + V X1 + V² X2.
         let vand = Mat::from_fn(3, speeds.len(), |i, j| speeds[j].powi(i as i32));
-        let fit = |pick: &dyn Fn(&(Mat<f64>, Mat<f64>, Mat<f64>, Mat<f64>)) -> Mat<f64>| -> Result<Vec<Mat<f64>>> {
-            let (rows, cols) = { let m = pick(&models[0]); (m.nrows(), m.ncols()) };
+        let fit = |pick: &dyn Fn(&Abcd) -> Mat<f64>| -> Result<Vec<Mat<f64>>> {
+            let (rows, cols) = {
+                let m = pick(&models[0]);
+                (m.nrows(), m.ncols())
+            };
             let target = Mat::from_fn(rows * cols, speeds.len(), |e, j| pick(&models[j])[(e % rows, e / rows)]);
             let theta = crate::linalg::lstsq_rows(vand.as_ref(), target.as_ref(), "affine fit of the airfoil")?.theta;
             Ok((0..3).map(|i| Mat::from_fn(rows, cols, |r, c| theta[(c * rows + r, i)])).collect())
         };
-        let mut m = LpvModel::new(fit(&|x| x.0.clone())?, fit(&|x| x.1.clone())?, fit(&|x| x.2.clone())?, fit(&|x| x.3.clone())?, vec![Mat::zeros(4, 2)])?;
+        let mut m = LpvModel::new(
+            fit(&|x| x.0.clone())?,
+            fit(&|x| x.1.clone())?,
+            fit(&|x| x.2.clone())?,
+            fit(&|x| x.3.clone())?,
+            vec![Mat::zeros(4, 2)],
+        )?;
         m.sample_time = Some(self.experiment.sample_time_s);
         Ok(m)
     }

@@ -74,7 +74,8 @@ fn param(p: &BTreeMap<String, f64>, name: &str) -> f64 {
 impl WindTurbine {
     /// Builds the model of `reference/wind-turbine-3-9.json`.
     pub fn builtin() -> Self {
-        let file: Reference = serde_json::from_str(include_str!("../../reference/wind-turbine-3-9.json")).expect("reference/wind-turbine-3-9.json is valid");
+        let file: Reference =
+            serde_json::from_str(include_str!("../../reference/wind-turbine-3-9.json")).expect("reference/wind-turbine-3-9.json is valid");
         let p = &file.parameters;
         let g = |n: &str| param(p, n);
         let (h, r) = (g("H"), g("R"));
@@ -164,13 +165,17 @@ impl WindTurbine {
     /// The scheduling µ_k = [1, φ_k,1, φ_k,2], φ_k,i = sin(2πk/35 + 2π(i−1)/3).
     pub fn scheduling(&self, samples: usize) -> Mat<f64> {
         let period = self.experiment.rotor_period_samples as f64;
-        Mat::from_fn(3, samples, |i, k| {
-            if i == 0 {
-                1.0
-            } else {
-                (2.0 * std::f64::consts::PI * (k as f64 / period + (i - 1) as f64 / 3.0)).sin()
-            }
-        })
+        Mat::from_fn(
+            3,
+            samples,
+            |i, k| {
+                if i == 0 {
+                    1.0
+                } else {
+                    (2.0 * std::f64::consts::PI * (k as f64 / period + (i - 1) as f64 / 3.0)).sin()
+                }
+            },
+        )
     }
 
     /// One closed-loop run: u = [θ_c + n_1, θ_c + n_2, θ_c + n_3, T_ge] with
@@ -194,7 +199,13 @@ impl WindTurbine {
             // the controller reads it before the inputs are set.
             let speed: f64 = (0..7).map(|j| ck[(0, j)] * x[(j, 0)]).sum();
             let pitch = ex.collective_pitch_gain_deg_per_rad_per_s * speed;
-            let uk = Mat::from_fn(4, 1, |i, _| if i < 3 { pitch + ex.pitch_noise_std_deg * excite[(i, k)] } else { ex.generator_torque_noise_std_nm * excite[(3, k)] });
+            let uk = Mat::from_fn(4, 1, |i, _| {
+                if i < 3 {
+                    pitch + ex.pitch_noise_std_deg * excite[(i, k)]
+                } else {
+                    ex.generator_torque_noise_std_nm * excite[(3, k)]
+                }
+            });
             let yk = &ck * &x + d * &uk + &self.wind_output * &vk;
             u.as_mut().col_mut(k).copy_from(uk.col(0));
             y.as_mut().col_mut(k).copy_from(yk.col(0));
@@ -215,7 +226,9 @@ impl WindTurbine {
     pub fn generate(&self, samples: usize, seed: u64) -> Result<Experiment> {
         let train = self.run(seed, 0, samples, true)?;
         let validation = self.run(seed, 1, samples, false)?;
-        let noise_std = (0..6).map(|o| (0..3).map(|i| (self.wind_output[(o, i)] * self.experiment.wind_std_m_per_s).powi(2)).sum::<f64>().sqrt()).collect();
+        let noise_std = (0..6)
+            .map(|o| (0..3).map(|i| (self.wind_output[(o, i)] * self.experiment.wind_std_m_per_s).powi(2)).sum::<f64>().sqrt())
+            .collect();
         Ok(Experiment { train, validation, truth: self.system.clone(), noise_std, validation_feedback: Some(self.feedback()) })
     }
 }

@@ -9,16 +9,25 @@ use super::Dataset;
 fn binary_format(head: &[u8]) -> Option<(&'static str, &'static str)> {
     const HDF5: &[u8] = b"\x89HDF\r\n\x1a\n";
     if head.starts_with(b"\x93NUMPY") {
-        return Some(("a NumPy .npy file", "write it as CSV, e.g. numpy.savetxt(path, np.column_stack([u, y, mu]), delimiter=',', header='u1,y1,mu1', comments='')"));
+        return Some((
+            "a NumPy .npy file",
+            "write it as CSV, e.g. numpy.savetxt(path, np.column_stack([u, y, mu]), delimiter=',', header='u1,y1,mu1', comments='')",
+        ));
     }
     if head.starts_with(b"PK\x03\x04") {
         return Some(("a zip archive (a NumPy .npz file?)", "write its arrays as CSV, e.g. with numpy.savetxt"));
     }
     if head.starts_with(b"MATLAB 5.0 MAT-file") {
-        return Some(("a MATLAB .mat (v5) file", "write it as CSV from MATLAB, e.g. writematrix([u y mu], 'data.csv') under a header line u1,…,y1,…,mu1,…"));
+        return Some((
+            "a MATLAB .mat (v5) file",
+            "write it as CSV from MATLAB, e.g. writematrix([u y mu], 'data.csv') under a header line u1,…,y1,…,mu1,…",
+        ));
     }
     if head.starts_with(HDF5) || (head.len() >= 520 && &head[512..520] == HDF5) {
-        return Some(("an HDF5 file (a MATLAB v7.3 .mat file?)", "v7.3 .mat files are HDF5; write the data as CSV from MATLAB (writematrix)"));
+        return Some((
+            "an HDF5 file (a MATLAB v7.3 .mat file?)",
+            "v7.3 .mat files are HDF5; write the data as CSV from MATLAB (writematrix)",
+        ));
     }
     let sample = &head[..head.len().min(4096)];
     let text = match std::str::from_utf8(sample) {
@@ -93,9 +102,7 @@ fn select(header: &[String], index: &HashMap<&str, usize>, chosen: &Option<Vec<S
         }
         match index.get(name.as_str()) {
             Some(&c) => out.push(c),
-            None => {
-                return Err(Error::MissingColumn { name: name.clone(), option: option.to_string(), available: header.join(", ") })
-            }
+            None => return Err(Error::MissingColumn { name: name.clone(), option: option.to_string(), available: header.join(", ") }),
         }
     }
     Ok(out)
@@ -130,7 +137,8 @@ impl Dataset {
         } else {
             b','
         };
-        let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).delimiter(delimiter).from_reader(reader);
+        let mut rdr =
+            csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).delimiter(delimiter).from_reader(reader);
         let csv_err = |e: csv::Error| Error::Csv {
             source_name: source_name.to_string(),
             line: e.position().map(|p| p.line()),
@@ -152,7 +160,9 @@ impl Dataset {
         if yi.is_empty() && !columns.outputs_optional {
             return Err(Error::NoOutputs);
         }
-        for (a, la, b, lb) in [(&ui, "--inputs", &yi, "--outputs"), (&ui, "--inputs", &mi, "--scheduling"), (&yi, "--outputs", &mi, "--scheduling")] {
+        for (a, la, b, lb) in
+            [(&ui, "--inputs", &yi, "--outputs"), (&ui, "--inputs", &mi, "--scheduling"), (&yi, "--outputs", &mi, "--scheduling")]
+        {
             if let Some(c) = a.iter().find(|c| b.contains(c)) {
                 return Err(Error::DuplicateColumn { name: header[*c].clone(), place: format!("{la} and {lb}") });
             }
@@ -164,7 +174,8 @@ impl Dataset {
         let used: Vec<usize> = ui.iter().chain(&yi).chain(&mi).copied().chain(time_col).collect();
         let ignored: Vec<String> = (0..header.len()).filter(|c| !used.contains(c)).map(|c| header[c].clone()).collect();
 
-        let (mut u, mut y, mut mu, mut t) = (vec![Vec::new(); ui.len()], vec![Vec::new(); yi.len()], vec![Vec::new(); mi.len()], Vec::new());
+        let (mut u, mut y, mut mu, mut t) =
+            (vec![Vec::new(); ui.len()], vec![Vec::new(); yi.len()], vec![Vec::new(); mi.len()], Vec::new());
         let mut lines = Vec::new();
         let mut record = csv::StringRecord::new();
         while rdr.read_record(&mut record).map_err(csv_err)? {
@@ -185,7 +196,13 @@ impl Dataset {
                     value: text.to_string(),
                 })?;
                 if !v.is_finite() {
-                    return Err(Error::NonFinite { source_name: Some(source_name.into()), field: header[c].clone(), sample, line: Some(line), value: v });
+                    return Err(Error::NonFinite {
+                        source_name: Some(source_name.into()),
+                        field: header[c].clone(),
+                        sample,
+                        line: Some(line),
+                        value: v,
+                    });
                 }
                 Ok(v)
             };
@@ -212,7 +229,13 @@ impl Dataset {
                 for k in 1..t.len() {
                     let step = t[k] - t[k - 1];
                     if !(first > 0.0) || (step - first).abs() > 1e-6 * first.abs() {
-                        return Err(Error::NonUniformTime { source_name: source_name.into(), column: header[c].clone(), line: lines[k], step, first_step: first });
+                        return Err(Error::NonUniformTime {
+                            source_name: source_name.into(),
+                            column: header[c].clone(),
+                            line: lines[k],
+                            step,
+                            first_step: first,
+                        });
                     }
                 }
                 data = data.with_sample_time(first)?;

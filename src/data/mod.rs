@@ -107,7 +107,7 @@ impl Dataset {
         if n == 0 {
             return Err(Error::dims("outputs", "at least one sample", "0 samples"));
         }
-        if u.ncols() != n && !(u.nrows() == 0) {
+        if u.ncols() != n && (u.nrows() != 0) {
             return Err(Error::dims("inputs", format!("{n} samples (as the outputs)"), format!("{} samples", u.ncols())));
         }
         if mu.ncols() != n && mu.nrows() != 0 {

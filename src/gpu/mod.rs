@@ -135,12 +135,19 @@ impl GpuContext {
     /// one such as Mesa's lavapipe), opens a device with f64 support where
     /// available, and compiles every kernel pipeline.
     pub fn new() -> Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends: wgpu::Backends::VULKAN, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: wgpu::Backends::VULKAN,
+            ..wgpu::InstanceDescriptor::new_without_display_handle()
+        });
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             ..Default::default()
         }))
-        .map_err(|e| Error::GpuUnavailable(format!("no Vulkan adapter found ({e}); install a driver, e.g. Mesa's lavapipe (apt-get install mesa-vulkan-drivers libvulkan1)")))?;
+        .map_err(|e| {
+            Error::GpuUnavailable(format!(
+                "no Vulkan adapter found ({e}); install a driver, e.g. Mesa's lavapipe (apt-get install mesa-vulkan-drivers libvulkan1)"
+            ))
+        })?;
         let info = adapter.get_info();
         let has_f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
         let limits = adapter.limits();
@@ -325,7 +332,11 @@ impl GpuBackend {
             if bytes.is_empty() {
                 bytes = vec![0; 16];
             }
-            self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: &bytes, usage: wgpu::BufferUsages::STORAGE })
+            self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: &bytes,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
         };
         [mk(&data.u, "u"), mk(&data.y, "y"), mk(&data.mu, "mu")]
     }
@@ -334,7 +345,16 @@ impl GpuBackend {
     /// runs `family` over `groups`, copies binding `out_binding`'s buffer
     /// (`out_bytes` long) back and returns its values.
     #[allow(clippy::too_many_arguments)]
-    fn run(&self, family: Family, signals: &[wgpu::Buffer; 3], params: Params, extra: &[&wgpu::Buffer], out: &wgpu::Buffer, out_bytes: u64, groups: (u32, u32)) -> Result<Vec<f64>> {
+    fn run(
+        &self,
+        family: Family,
+        signals: &[wgpu::Buffer; 3],
+        params: Params,
+        extra: &[&wgpu::Buffer],
+        out: &wgpu::Buffer,
+        out_bytes: u64,
+        groups: (u32, u32),
+    ) -> Result<Vec<f64>> {
         self.run_many(family, signals, &[params], extra, out, out_bytes, groups)
     }
 
@@ -342,7 +362,16 @@ impl GpuBackend {
     /// usage scope of its own, so each sees the writes of the one before),
     /// then copies `out` back once and returns its values.
     #[allow(clippy::too_many_arguments)]
-    fn run_many(&self, family: Family, signals: &[wgpu::Buffer; 3], params: &[Params], extra: &[&wgpu::Buffer], out: &wgpu::Buffer, out_bytes: u64, groups: (u32, u32)) -> Result<Vec<f64>> {
+    fn run_many(
+        &self,
+        family: Family,
+        signals: &[wgpu::Buffer; 3],
+        params: &[Params],
+        extra: &[&wgpu::Buffer],
+        out: &wgpu::Buffer,
+        out_bytes: u64,
+        groups: (u32, u32),
+    ) -> Result<Vec<f64>> {
         let ctx = &self.ctx;
         let (gx, gy) = groups;
         if gx > ctx.max_workgroups || gy > ctx.max_workgroups {
@@ -356,7 +385,11 @@ impl GpuBackend {
             let binds: Vec<wgpu::BindGroup> = batch
                 .iter()
                 .map(|p| {
-                    let uniform = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(p), usage: wgpu::BufferUsages::UNIFORM });
+                    let uniform = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("params"),
+                        contents: bytemuck::bytes_of(p),
+                        usage: wgpu::BufferUsages::UNIFORM,
+                    });
                     let mut entries = vec![
                         wgpu::BindGroupEntry { binding: 0, resource: signals[0].as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 1, resource: signals[1].as_entire_binding() },
@@ -366,12 +399,17 @@ impl GpuBackend {
                     for (i, b) in extra.iter().enumerate() {
                         entries.push(wgpu::BindGroupEntry { binding: 4 + i as u32, resource: b.as_entire_binding() });
                     }
-                    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("lpvsid kernel"), layout: &layout, entries: &entries })
+                    ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("lpvsid kernel"),
+                        layout: &layout,
+                        entries: &entries,
+                    })
                 })
                 .collect();
             let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("lpvsid kernel") });
             {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("lpvsid kernel"), timestamp_writes: None });
+                let mut pass =
+                    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("lpvsid kernel"), timestamp_writes: None });
                 pass.set_pipeline(pipeline);
                 for bind in &binds {
                     pass.set_bind_group(0, bind, &[]);
@@ -402,7 +440,8 @@ impl GpuBackend {
         }
         mapped.map_err(|e| Error::Gpu(format!("mapping the {family:?} result: {e}")))?;
         let values = {
-            let view = staging.slice(..out_bytes).get_mapped_range().map_err(|e| Error::Gpu(format!("reading the {family:?} result: {e}")))?;
+            let view =
+                staging.slice(..out_bytes).get_mapped_range().map_err(|e| Error::Gpu(format!("reading the {family:?} result: {e}")))?;
             from_bytes(&view, self.precision)
         };
         staging.unmap();
@@ -415,7 +454,10 @@ impl GpuBackend {
         let per_row = (ncols.max(1) as u64) * self.precision.bytes();
         let rows = self.ctx.binding_limit() / per_row;
         if rows == 0 {
-            return Err(Error::Gpu(format!("one kernel row of {ncols} columns exceeds the binding limit of {} bytes", self.ctx.binding_limit())));
+            return Err(Error::Gpu(format!(
+                "one kernel row of {ncols} columns exceeds the binding limit of {} bytes",
+                self.ctx.binding_limit()
+            )));
         }
         Ok(rows.min(u32::MAX as u64) as usize)
     }
@@ -447,7 +489,11 @@ impl GpuBackend {
                 }
                 RowSet::List(list) => {
                     let idx: Vec<u32> = list[start..start + count].iter().map(|&a| a as u32).collect();
-                    let rowbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rows"), contents: bytemuck::cast_slice(&idx), usage: wgpu::BufferUsages::STORAGE });
+                    let rowbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("rows"),
+                        contents: bytemuck::cast_slice(&idx),
+                        usage: wgpu::BufferUsages::STORAGE,
+                    });
                     self.run(Family::GramRows, &signals, p, &[&outbuf, &rowbuf], &outbuf, bytes, groups)
                 }
             };
@@ -513,13 +559,20 @@ impl KernelBackend for GpuBackend {
         let per = k as u64 * self.precision.bytes();
         let band = (self.ctx.binding_limit() / per).min(u32::MAX as u64) as usize;
         if band == 0 {
-            return Err(Error::Gpu(format!("one column of alpha ({k} rows) exceeds the binding limit of {} bytes", self.ctx.binding_limit())));
+            return Err(Error::Gpu(format!(
+                "one column of alpha ({k} rows) exceeds the binding limit of {} bytes",
+                self.ctx.binding_limit()
+            )));
         }
         let mut a0 = 0;
         while a0 < n {
             let acount = band.min(n - a0).min(APPLY_MAX_ROWS);
             let flat: Vec<f64> = (0..k).flat_map(|i| (a0..a0 + acount).map(move |a| alpha[(i, a)])).collect();
-            let alpha_buf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("alpha"), contents: &to_bytes(&flat, self.precision), usage: wgpu::BufferUsages::STORAGE });
+            let alpha_buf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("alpha"),
+                contents: &to_bytes(&flat, self.precision),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
             let mut start = 0;
             while start < n {
                 let count = band.min(n - start);
@@ -562,17 +615,42 @@ impl KernelBackend for GpuBackend {
         }
         let bytes = (rows * rows) as u64 * 8;
         if bytes > self.ctx.binding_limit() {
-            return Err(Error::Gpu(format!("the primal Gram of {rows} rows ({bytes} bytes) exceeds the binding limit of {} bytes; use the CPU backend", self.ctx.binding_limit())));
+            return Err(Error::Gpu(format!(
+                "the primal Gram of {rows} rows ({bytes} bytes) exceeds the binding limit of {} bytes; use the CPU backend",
+                self.ctx.binding_limit()
+            )));
         }
         let groups = (rows as u32).div_ceil(16);
         if groups > self.ctx.max_workgroups {
-            return Err(Error::Gpu(format!("a primal Gram of {rows} rows needs {groups} workgroups per dimension, more than the adapter's {}", self.ctx.max_workgroups)));
+            return Err(Error::Gpu(format!(
+                "a primal Gram of {rows} rows needs {groups} workgroups per dimension, more than the adapter's {}",
+                self.ctx.max_workgroups
+            )));
         }
         let signals = self.signals(data);
-        let descbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("primal rows"), contents: bytemuck::cast_slice(&layout.desc), usage: wgpu::BufferUsages::STORAGE });
-        let outbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("primal gram"), contents: &vec![0u8; bytes as usize], usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC });
-        let base = Params { r: data.r as u32, l: data.l as u32, m: data.m as u32, nrows: rows as u32, krows: layout.stride as u32, ..Default::default() };
-        let params: Vec<Params> = cols.clone().step_by(PRIMAL_CHUNK).map(|c0| Params { col0: c0 as u32, ncols: (PRIMAL_CHUNK.min(cols.end - c0)) as u32, ..base }).collect();
+        let descbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("primal rows"),
+            contents: bytemuck::cast_slice(&layout.desc),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let outbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("primal gram"),
+            contents: &vec![0u8; bytes as usize],
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
+        let base = Params {
+            r: data.r as u32,
+            l: data.l as u32,
+            m: data.m as u32,
+            nrows: rows as u32,
+            krows: layout.stride as u32,
+            ..Default::default()
+        };
+        let params: Vec<Params> = cols
+            .clone()
+            .step_by(PRIMAL_CHUNK)
+            .map(|c0| Params { col0: c0 as u32, ncols: (PRIMAL_CHUNK.min(cols.end - c0)) as u32, ..base })
+            .collect();
         let values = self.run_many(Family::PrimalGram, &signals, &params, &[&outbuf, &descbuf], &outbuf, bytes, (groups, groups))?;
         for j in 0..rows {
             for i in 0..rows {
@@ -590,13 +668,28 @@ impl KernelBackend for GpuBackend {
         }
         let bytes = (depth * k * k) as u64 * self.precision.bytes();
         if bytes > self.ctx.binding_limit() {
-            return Err(Error::Gpu(format!("Θ's {depth} blocks of {k}×{k} ({bytes} bytes) exceed the binding limit of {} bytes; use the CPU backend", self.ctx.binding_limit())));
+            return Err(Error::Gpu(format!(
+                "Θ's {depth} blocks of {k}×{k} ({bytes} bytes) exceed the binding limit of {} bytes; use the CPU backend",
+                self.ctx.binding_limit()
+            )));
         }
         let signals = self.signals(data);
         let idx: Vec<u32> = starts.iter().map(|&s| s as u32).collect();
-        let startbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("starts"), contents: bytemuck::cast_slice(&idx), usage: wgpu::BufferUsages::STORAGE });
+        let startbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("starts"),
+            contents: bytemuck::cast_slice(&idx),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         let outbuf = self.ctx.buffer(bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
-        let p = Params { window: depth as u32, m: data.m as u32, r: data.r as u32, l: data.l as u32, nrows: k as u32, ncols: k as u32, ..Default::default() };
+        let p = Params {
+            window: depth as u32,
+            m: data.m as u32,
+            r: data.r as u32,
+            l: data.l as u32,
+            nrows: k as u32,
+            ncols: k as u32,
+            ..Default::default()
+        };
         let groups = ((k as u32).div_ceil(16), (k as u32).div_ceil(16));
         let values = self.run(Family::Theta, &signals, p, &[&outbuf, &startbuf], &outbuf, bytes, groups);
         self.ctx.give_back([outbuf]);

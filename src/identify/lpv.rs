@@ -45,19 +45,43 @@ impl Parts {
 
     /// The regression kernel of window w (Z_iᵀZ_i + Q_iᵀQ_i, eq. C.2–C.4).
     fn regression(&self, w: usize, size: usize) -> KernelSpec {
-        KernelSpec { window: w, col_shift: 0, const_u: self.const_u, const_y: self.const_y, c_factor: self.c_factor, feedthrough: self.feedthrough, size }
+        KernelSpec {
+            window: w,
+            col_shift: 0,
+            const_u: self.const_u,
+            const_y: self.const_y,
+            c_factor: self.c_factor,
+            feedthrough: self.feedthrough,
+            size,
+        }
     }
 
     /// The state kernel Z0ᵀZ0 of window p: the regressor of x_{k+p}, without
     /// the output equation's factor or feed-through.
     fn state(&self, p: usize, size: usize) -> KernelSpec {
-        KernelSpec { window: p, col_shift: 0, const_u: self.const_u, const_y: self.const_y, c_factor: false, feedthrough: FeedThrough::None, size }
+        KernelSpec {
+            window: p,
+            col_shift: 0,
+            const_u: self.const_u,
+            const_y: self.const_y,
+            c_factor: false,
+            feedthrough: FeedThrough::None,
+            size,
+        }
     }
 
     /// Σ_{j=i}^{p-1} H_{i,j} of Lemma 4.2 / eq. C.1, written as a window
     /// p − i kernel with column shift i (substitute j' = j − i).
     fn shifted(&self, p: usize, i: usize, size: usize) -> KernelSpec {
-        KernelSpec { window: p - i, col_shift: i, const_u: self.const_u, const_y: self.const_y, c_factor: false, feedthrough: FeedThrough::None, size }
+        KernelSpec {
+            window: p - i,
+            col_shift: i,
+            const_u: self.const_u,
+            const_y: self.const_y,
+            c_factor: false,
+            feedthrough: FeedThrough::None,
+            size,
+        }
     }
 
     /// The primal regressor of window w (with the output equation's factor
@@ -97,7 +121,9 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     let target = |i: usize| data.y().subcols(p + i, nt);
     let (gkz, reports) = match route {
         Route::SelectedRows => selected_form(&kd, &parts, opts, nt, backend, target)?,
-        Route::DenseKernel | Route::LowRankKernel => kernel_form(&kd, &parts, opts, nt, backend, target, route == Route::LowRankKernel, stage)?,
+        Route::DenseKernel | Route::LowRankKernel => {
+            kernel_form(&kd, &parts, opts, nt, backend, target, route == Route::LowRankKernel, stage)?
+        }
         Route::Primal => primal_form(&kd, &parts, opts, nt, backend, stage)?,
         other => return Err(Error::Numerical(format!("the LPV methods have no {} route", other.name()))),
     };
@@ -298,7 +324,12 @@ fn selected_form<'a>(
         }
     }
     if max_rows == 0 {
-        return Err(Error::TooBig { what: format!("one kernel row of Ñ = {nt}"), bytes: per_row, limit: opts.memory_limit, hint: "raise the memory limit".into() });
+        return Err(Error::TooBig {
+            what: format!("one kernel row of Ñ = {nt}"),
+            bytes: per_row,
+            limit: opts.memory_limit,
+            hint: "raise the memory limit".into(),
+        });
     }
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
@@ -338,7 +369,14 @@ fn selected_form<'a>(
 /// block of lag j): the selected rows have scheduling index 1 in the i
 /// latest (and the output equation's) factors, i.e. they lead their block
 /// (latest factor outermost), and µ^(1) = 1.
-pub(super) fn primal_form(kd: &KernelData, parts: &Parts, opts: &Options, nt: usize, backend: &dyn KernelBackend, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+pub(super) fn primal_form(
+    kd: &KernelData,
+    parts: &Parts,
+    opts: &Options,
+    nt: usize,
+    backend: &dyn KernelBackend,
+    stage: Stage<'_>,
+) -> Result<(Mat<f64>, Vec<SolveReport>)> {
     let (p, f, l) = (opts.past, opts.future, kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut w = Mat::<f64>::zeros(f * l, state.regressors);

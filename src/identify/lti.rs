@@ -20,13 +20,17 @@ fn stacked_z(data: &Dataset) -> Mat<f64> {
 fn regressor(z: &Mat<f64>, u: faer::MatRef<'_, f64>, window: usize, ncols: usize, feedthrough: bool) -> Mat<f64> {
     let nz = z.nrows();
     let r = if feedthrough { u.nrows() } else { 0 };
-    Mat::from_fn(window * nz + r, ncols, |row, k| {
-        if row < window * nz {
-            z[(row % nz, k + row / nz)]
-        } else {
-            u[(row - window * nz, k + window)]
-        }
-    })
+    Mat::from_fn(
+        window * nz + r,
+        ncols,
+        |row, k| {
+            if row < window * nz {
+                z[(row % nz, k + row / nz)]
+            } else {
+                u[(row - window * nz, k + window)]
+            }
+        },
+    )
 }
 
 /// The number of regression columns Ñ needs, at least, for the largest ARX
@@ -40,7 +44,12 @@ pub(crate) fn regressors(data: &Dataset, opts: &Options) -> usize {
 /// the ARX regressors summed over blocks of samples; the LPV regressor with
 /// µ ≡ 1 is exactly (B.2c)'s, lag by lag u then y, then u_{k+w}): for
 /// records whose stored regressor would not fit the memory limit.
-pub(super) fn project_streamed(data: &Dataset, opts: &Options, backend: &dyn crate::kernel::KernelBackend, stage: super::Stage<'_>) -> Result<Projection> {
+pub(super) fn project_streamed(
+    data: &Dataset,
+    opts: &Options,
+    backend: &dyn crate::kernel::KernelBackend,
+    stage: super::Stage<'_>,
+) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     let q = regressors(data, opts);
     let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method))?;

@@ -23,9 +23,9 @@ mod projection;
 mod realise;
 mod select;
 
+pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use plan::{plan, Plan, Rates, Route, RouteEstimate};
 pub use projection::Projection;
-pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use realise::{realise, realise_at};
 
 use crate::data::Dataset;
@@ -59,9 +59,11 @@ pub enum Method {
 
 impl Method {
     /// The method names the CLI accepts, in the order of [`Method::ALL`].
-    pub const NAMES: &'static [&'static str] = &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
+    pub const NAMES: &'static [&'static str] =
+        &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
     /// Every method.
-    pub const ALL: &'static [Method] = &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
+    pub const ALL: &'static [Method] =
+        &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
 
     /// The method's CLI name.
     pub fn name(self) -> &'static str {
@@ -94,11 +96,7 @@ impl fmt::Display for Method {
 impl FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Method::NAMES
-            .iter()
-            .position(|&n| n == s)
-            .map(|i| Method::ALL[i])
-            .ok_or_else(|| Error::UnknownMethod(s.to_string()))
+        Method::NAMES.iter().position(|&n| n == s).map(|i| Method::ALL[i]).ok_or_else(|| Error::UnknownMethod(s.to_string()))
     }
 }
 
@@ -450,7 +448,10 @@ impl Options {
         if self.method.is_opt() && self.future > self.past {
             return Err(Error::option(
                 "--future",
-                format!("{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}", self.method, self.future, self.past),
+                format!(
+                    "{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}",
+                    self.method, self.future, self.past
+                ),
             ));
         }
         if let Order::Fixed(n) = self.order {
@@ -458,11 +459,18 @@ impl Options {
                 return Err(Error::option("--order", "the order must be at least 1"));
             }
             if n > self.future * data.outputs() {
-                return Err(Error::OrderTooLarge { order: n, max: self.future * data.outputs(), future: self.future, outputs: data.outputs() });
+                return Err(Error::OrderTooLarge {
+                    order: n,
+                    max: self.future * data.outputs(),
+                    future: self.future,
+                    outputs: data.outputs(),
+                });
             }
         }
         if !self.method.is_periodic() {
-            let periodic_only = |what: &str| Error::option(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method));
+            let periodic_only = |what: &str| {
+                Error::option(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method))
+            };
             if self.period.is_some() {
                 return Err(periodic_only("--period"));
             }
@@ -477,7 +485,10 @@ impl Options {
             if self.constant_a && data.scheduling() > 1 {
                 let first = data.mu()[(0, 0)];
                 if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
-                    return Err(Error::option("--constant-a", "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)"));
+                    return Err(Error::option(
+                        "--constant-a",
+                        "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)",
+                    ));
                 }
             }
             let not_here = |what: &str| Error::option(what, format!("does not apply to {} (least squares per phase)", self.method));
@@ -543,7 +554,11 @@ impl Options {
         let (su, sy, sm) = channel_scales(&work);
         let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
         let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
-        let mu = if work.scheduling() == 0 { None } else { Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i])) };
+        let mu = if work.scheduling() == 0 {
+            None
+        } else {
+            Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i]))
+        };
         let mut scaled = Dataset::new(u, y, mu)?;
         if let Some(dt) = work.sample_time() {
             scaled = scaled.with_sample_time(dt)?;
@@ -587,7 +602,11 @@ fn channel_scales(data: &Dataset) -> Scales {
             let row = Mat::from_fn(1, m.ncols(), |_, k| m[(i, k)] / big);
             s = crate::score::row_variance(row.as_ref(), 0).sqrt() * big;
         }
-        if s > 0.0 && s.is_finite() { s } else { 1.0 }
+        if s > 0.0 && s.is_finite() {
+            s
+        } else {
+            1.0
+        }
     };
     let all = |m: faer::MatRef<'_, f64>| (0..m.nrows()).map(|i| sd(m, i)).collect::<Vec<_>>();
     (all(data.u()), all(data.y()), all(data.mu()))
@@ -599,10 +618,13 @@ fn unscale(model: &LpvModel, su: &[f64], sy: &[f64], sm: &[f64]) -> Result<LpvMo
     let m = model.scheduling();
     let each = |list: &[Mat<f64>], f: &dyn Fn(usize, usize) -> f64| -> Vec<Mat<f64>> {
         let varying = list.len() == m && m == sm.len();
-        list.iter().enumerate().map(|(part, x)| {
-            let s = if varying { 1.0 / sm[part] } else { 1.0 };
-            Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] * f(i, j) * s)
-        }).collect()
+        list.iter()
+            .enumerate()
+            .map(|(part, x)| {
+                let s = if varying { 1.0 / sm[part] } else { 1.0 };
+                Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] * f(i, j) * s)
+            })
+            .collect()
     };
     let mut out = LpvModel::new(
         each(model.a(), &|_, _| 1.0),
@@ -672,10 +694,14 @@ pub fn project_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBacke
     opts.validate(data)?;
     let work = opts.working_data(data)?;
     match opts.method {
-        Method::LtiPbsid | Method::LtiPbsidOpt if plan.chosen.route == Route::Primal => Ok(lti::project_streamed(&work, opts, backend, stage)?.with_route(plan.chosen.route.name())),
+        Method::LtiPbsid | Method::LtiPbsidOpt if plan.chosen.route == Route::Primal => {
+            Ok(lti::project_streamed(&work, opts, backend, stage)?.with_route(plan.chosen.route.name()))
+        }
         Method::LtiPbsid | Method::LtiPbsidOpt => Ok(lti::project(&work, opts)?.with_route(plan.chosen.route.name())),
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend, plan.chosen.route, stage),
-        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => Ok(periodic::project(&work, opts, backend)?.with_route(plan.chosen.route.name())),
+        Method::PeriodicPbsid | Method::PeriodicPbsidOpt => {
+            Ok(periodic::project(&work, opts, backend)?.with_route(plan.chosen.route.name()))
+        }
     }
 }
 
@@ -722,7 +748,8 @@ fn underdetermined(plan: &Plan, opts: &Options, model: &LpvModel) -> Vec<String>
     }
     let (n, r, l) = (model.order(), model.inputs(), model.outputs());
     let count = |list: usize, size: usize| list * size;
-    let state = count(model.a().len().min(if opts.constant_a { 1 } else { usize::MAX }), n) + count(model.b().len(), r) + count(model.k().len(), l);
+    let state =
+        count(model.a().len().min(if opts.constant_a { 1 } else { usize::MAX }), n) + count(model.b().len(), r) + count(model.k().len(), l);
     let output = count(model.c().len(), n) + if opts.feedthrough { count(model.d().len(), r) } else { 0 };
     for (what, p, e) in [("state equation", state, eq.saturating_sub(1)), ("output equation", output, eq)] {
         if p > e {
@@ -750,14 +777,35 @@ impl Projection {
                 let ps = ps?;
                 chosen_basis = Some(ps.report.chosen.clone());
                 report = Some(ps.report.clone());
-                let model = realise::realise_periodic(&work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough, opts.constant_a)?;
+                let model = realise::realise_periodic(
+                    &work,
+                    ps.states.as_ref(),
+                    &ps.times,
+                    opts.resolved_structure(),
+                    opts.feedthrough,
+                    opts.constant_a,
+                )?;
                 // The better simulation on the identification data; a diverging model scores 0.
-                let fit = |m: &LpvModel| m.simulate(&work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok()).map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
+                let fit = |m: &LpvModel| {
+                    m.simulate(&work, None)
+                        .ok()
+                        .and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok())
+                        .map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64)
+                };
                 let mut best = (fit(&model), model);
                 for (name, alt) in self.periodic_alternatives(n) {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
-                    let Ok(other) = realise::realise_periodic(&work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough, opts.constant_a) else { continue };
+                    let Ok(other) = realise::realise_periodic(
+                        &work,
+                        alt.states.as_ref(),
+                        &alt.times,
+                        opts.resolved_structure(),
+                        opts.feedthrough,
+                        opts.constant_a,
+                    ) else {
+                        continue;
+                    };
                     let score = fit(&other);
                     if score > best.0 {
                         chosen_basis = Some(name);

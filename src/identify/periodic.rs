@@ -274,7 +274,12 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
             gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
         }
         let svd = gkz.thin_svd().map_err(|_| Error::Numerical(format!("SVD of Γ·K·Z of phase {k} (3.12)")))?;
-        phases.push(Phase { starts: cols.clone(), u: svd.U().to_owned(), s: svd.S().column_vector().iter().copied().collect(), v: svd.V().to_owned() });
+        phases.push(Phase {
+            starts: cols.clone(),
+            u: svd.U().to_owned(),
+            s: svd.S().column_vector().iter().copied().collect(),
+            v: svd.V().to_owned(),
+        });
     }
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
@@ -390,7 +395,12 @@ pub(crate) fn explicit_m(data: &Dataset, templates: &[usize], p: usize, f: usize
         q = q.saturating_add(width.saturating_mul(l));
     }
     if q > EXPLICIT_M_MAX_COLUMNS {
-        return Err(Error::option("--cca", format!("the explicit M of Theorem 3.1 would have q = {q} columns (limit {EXPLICIT_M_MAX_COLUMNS}); use --cca kernel (Theorem 3.2)")));
+        return Err(Error::option(
+            "--cca",
+            format!(
+                "the explicit M of Theorem 3.1 would have q = {q} columns (limit {EXPLICIT_M_MAX_COLUMNS}); use --cca kernel (Theorem 3.2)"
+            ),
+        ));
     }
     let pi = templates.len();
     let mut out = Mat::zeros(l * f * pi, q);
@@ -456,7 +466,15 @@ impl PeriodicParts {
                 })
                 .collect();
             if pairs.len() <= n + r + l {
-                return Err(Error::option("--almost-periodic", format!("phase {kk} has only {} transitions into phase {}; the local model needs more than {}", pairs.len(), (kk + 1) % pi, n + r + l)));
+                return Err(Error::option(
+                    "--almost-periodic",
+                    format!(
+                        "phase {kk} has only {} transitions into phase {}; the local model needs more than {}",
+                        pairs.len(),
+                        (kk + 1) % pi,
+                        n + r + l
+                    ),
+                ));
             }
             // Output equation first (y = C'_k Z_k + D_k u + e), then the state
             // equation on the innovation estimate ê, as in the realisation:
@@ -545,7 +563,17 @@ impl PeriodicParts {
         push_residual(&mut res, q_next(v.k).as_ref(), rk.as_ref())?;
         // C'_k T_k = C(µ_k).
         let parts = if v.c { m } else { 1 };
-        let qc = Mat::from_fn(pi * l, parts * l, |row, col| if row % l == col % l { if v.c { self.sched[row / l][col / l] } else { 1.0 } } else { 0.0 });
+        let qc = Mat::from_fn(pi * l, parts * l, |row, col| {
+            if row % l == col % l {
+                if v.c {
+                    self.sched[row / l][col / l]
+                } else {
+                    1.0
+                }
+            } else {
+                0.0
+            }
+        });
         let mut rc = Mat::zeros(pi * l, n);
         for k in 0..pi {
             rc.as_mut().submatrix_mut(k * l, 0, l, n).copy_from(&lm.c[k] * tk(k));
@@ -712,7 +740,9 @@ impl PeriodicParts {
             let tk = t.as_ref().subrows(kk * n, n).to_owned();
             let sv = tk.singular_values().map_err(|_| Error::Numerical("SVD of a common-basis transformation".into()))?;
             if sv.is_empty() || !(sv[sv.len() - 1] > 1e-10 * sv[0]) {
-                return Err(Error::Numerical(format!("the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger --nu2)")));
+                return Err(Error::Numerical(format!(
+                    "the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger --nu2)"
+                )));
             }
             use faer::prelude::*;
             per_phase.push(tk.partial_piv_lu().solve(zk));

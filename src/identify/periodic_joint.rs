@@ -260,7 +260,9 @@ impl Local<'_> {
             done[j] = true;
             modes.push((col(j), a));
             // Its conjugate partner takes the conjugate root.
-            if let Some(p) = (0..n).filter(|&p| !done[p]).min_by(|&x, &y| (lam[x] - lam[j].conj()).norm().total_cmp(&(lam[y] - lam[j].conj()).norm())) {
+            if let Some(p) =
+                (0..n).filter(|&p| !done[p]).min_by(|&x, &y| (lam[x] - lam[j].conj()).norm().total_cmp(&(lam[y] - lam[j].conj()).norm()))
+            {
                 done[p] = true;
                 modes.push((col(p), a.conj()));
             }
@@ -439,8 +441,15 @@ impl Local<'_> {
         for k in 1..lay.pi {
             t.push(mat(lay.t(k).expect("k > 0"), n, n));
         }
-        let parts = |off: usize, count: usize, rows: usize, cols: usize| (0..count).map(|i| mat(off + i * rows * cols, rows, cols)).collect::<Vec<_>>();
-        let x = Lpv { a: parts(lay.a(), lay.parts_a, n, n), b: parts(lay.b(), lay.parts_b, n, r), k: parts(lay.k(), lay.parts_k, n, l), c: parts(lay.c(), lay.parts_c, l, n) };
+        let parts = |off: usize, count: usize, rows: usize, cols: usize| {
+            (0..count).map(|i| mat(off + i * rows * cols, rows, cols)).collect::<Vec<_>>()
+        };
+        let x = Lpv {
+            a: parts(lay.a(), lay.parts_a, n, n),
+            b: parts(lay.b(), lay.parts_b, n, r),
+            k: parts(lay.k(), lay.parts_k, n, l),
+            c: parts(lay.c(), lay.parts_c, l, n),
+        };
         (t, x)
     }
 
@@ -460,6 +469,7 @@ impl Local<'_> {
             let w = |var: bool, i: usize| if var { mu[i] } else { 1.0 };
             let (ak, bk, kk, ck) = (combine(&x.a, mu, v.a), combine(&x.b, mu, v.b), combine(&x.k, mu, v.k), combine(&x.c, mu, v.c));
             // Residual blocks with their Jacobian pieces (column offset, block).
+            #[allow(clippy::type_complexity)] // (residuals, [(column offset, Jacobian block)])
             let mut blocks: Vec<(Vec<f64>, Vec<(usize, Mat<f64>)>)> = Vec::new();
             // A'_k T_k − T_{k+1} A_k.
             let mut jac = Vec::new();
@@ -475,7 +485,9 @@ impl Local<'_> {
             }
             blocks.push((vec_of((&self.a[k] * &t[k] - &t[k1] * &ak).as_ref()), jac));
             // B'_k − T_{k+1} B_k and K'_k − T_{k+1} K_k.
-            for (target, value, off, parts, var, cols) in [(&self.b[k], &bk, lay.b(), lay.parts_b, v.b, r), (&self.k[k], &kk, lay.k(), lay.parts_k, v.k, l)] {
+            for (target, value, off, parts, var, cols) in
+                [(&self.b[k], &bk, lay.b(), lay.parts_b, v.b, r), (&self.k[k], &kk, lay.k(), lay.parts_k, v.k, l)]
+            {
                 let mut jac = Vec::new();
                 if let Some(o) = lay.t(k1) {
                     jac.push((o, faer::Scale(-1.0) * kron(value.transpose(), eye(n).as_ref())));

@@ -85,7 +85,8 @@ pub struct Rates {
 impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner").
-    pub const DEV_2C: Rates = Rates { gemm: 5.0e10, entry: 3.0e9, eig: 2.0e10, tridiag: 1.0e10, axpy: 6.0e9, per_sample: 2.0e-6, fixed: 0.025 };
+    pub const DEV_2C: Rates =
+        Rates { gemm: 5.0e10, entry: 3.0e9, eig: 2.0e10, tridiag: 1.0e10, axpy: 6.0e9, per_sample: 2.0e-6, fixed: 0.025 };
 }
 
 /// One route's estimate.
@@ -221,11 +222,18 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
     // streamed Gram only for records too long to store.
     let preferred = candidates.iter().find(|c| c.fits && c.route == Route::LeastSquares);
     match preferred.or_else(|| candidates.iter().find(|c| c.fits)) {
-        Some(chosen) => Ok(Plan { chosen: chosen.clone(), candidates, limit, parameters: regression_rows(&d, opts, &work), equations: d.nt }),
+        Some(chosen) => {
+            Ok(Plan { chosen: chosen.clone(), candidates, limit, parameters: regression_rows(&d, opts, &work), equations: d.nt })
+        }
         None => {
             let cheapest = candidates.iter().min_by_key(|c| c.bytes).expect("every method has a route").clone();
             Err(Error::TooBig {
-                what: format!("the cheapest exact route, {} ({}, about {})", cheapest.route.name(), cheapest.detail, human_seconds(cheapest.seconds)),
+                what: format!(
+                    "the cheapest exact route, {} ({}, about {})",
+                    cheapest.route.name(),
+                    cheapest.detail,
+                    human_seconds(cheapest.seconds)
+                ),
                 bytes: cheapest.bytes,
                 limit,
                 hint: what_would_fit(&d, opts),
@@ -241,7 +249,7 @@ fn regression_rows(d: &Dims, opts: &Options, work: &Dataset) -> Option<usize> {
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => None,
         Method::LpvPbsid | Method::LpvPbsidOpt => {
             let parts = Parts::new(opts);
-            lpv::windows(opts).into_iter().map(|w| primal_rows(d.r, d.l, d.m, &parts.primal(w, true))).try_fold(0, |acc, q| q.map(|q| acc.max(q)))
+            lpv::windows(opts).map(|w| primal_rows(d.r, d.l, d.m, &parts.primal(w, true))).try_fold(0, |acc, q| q.map(|q| acc.max(q)))
         }
     }
 }
@@ -305,18 +313,34 @@ fn primal(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         // The Gram, the eigenvectors and the eigensolver's workspace, and
         // one block of the regressor.
         let block = crate::kernel::block_columns(q + d.l) as u64;
-        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64)).saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64))).saturating_add(8 * (q + d.l) as u64 * block);
+        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64))
+            .saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64)))
+            .saturating_add(8 * (q + d.l) as u64 * block);
         peak = peak.max(bytes);
     }
     if overflow {
-        return RouteEstimate { route: Route::Primal, bytes: u64::MAX, flops: f64::INFINITY, seconds: f64::INFINITY, fits: false, detail: "more than 2^64 regressor rows".into() };
+        return RouteEstimate {
+            route: Route::Primal,
+            bytes: u64::MAX,
+            flops: f64::INFINITY,
+            seconds: f64::INFINITY,
+            fits: false,
+            detail: "more than 2^64 regressor rows".into(),
+        };
     }
     let qs = primal_rows(d.r, d.l, d.m, &parts.primal(opts.past, false)).unwrap_or(usize::MAX) as f64;
     let fl = (opts.future * d.l) as f64;
     let state = qs * nt * (opts.past + 1) as f64;
     flops += state + 2.0 * fl * qs * nt;
     seconds += state / rates.entry + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
-    RouteEstimate { route: Route::Primal, bytes: peak.saturating_add(d.common_bytes(opts.future)), flops, seconds, fits: false, detail: format!("q = {widest} regressor rows") }
+    RouteEstimate {
+        route: Route::Primal,
+        bytes: peak.saturating_add(d.common_bytes(opts.future)),
+        flops,
+        seconds,
+        fits: false,
+        detail: format!("q = {widest} regressor rows"),
+    }
 }
 
 fn dense(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
@@ -328,10 +352,21 @@ fn dense(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         entries += nt * nt / 2.0 * d.entry_flops(w);
         solve += solve_flops(nt, &opts.regularisation, rates);
     }
-    let products = if opts.method.is_opt() { (0..f).map(|i| nt * nt * (d.entry_flops(p - i) + 2.0 * d.l as f64)).sum::<f64>() } else { nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64) };
+    let products = if opts.method.is_opt() {
+        (0..f).map(|i| nt * nt * (d.entry_flops(p - i) + 2.0 * d.l as f64)).sum::<f64>()
+    } else {
+        nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64)
+    };
     let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve / rates.gemm;
     let bytes = lpv::dense_bytes(opts, d.nt).saturating_add(d.common_bytes(f));
-    RouteEstimate { route: Route::DenseKernel, bytes, flops: entries + products + solve, seconds, fits: false, detail: format!("Ñ = {}, {} Ñ×Ñ matrices", d.nt, lpv::dense_copies(opts)) }
+    RouteEstimate {
+        route: Route::DenseKernel,
+        bytes,
+        flops: entries + products + solve,
+        seconds,
+        fits: false,
+        detail: format!("Ñ = {}, {} Ñ×Ñ matrices", d.nt, lpv::dense_copies(opts)),
+    }
 }
 
 fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
@@ -349,7 +384,9 @@ fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
         let updates = nt * mf * mf;
         let dense = 4.0 * nt * mf * mf + solve_flops(mf, &Regularisation::None, rates);
         // Products through the pivot rows: f kernels (PBSIDopt) or one row block (PBSID).
-        let products = if opts.method.is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) } + 2.0 * (f * d.l) as f64 * mf * nt;
+        let products =
+            if opts.method.is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) }
+                + 2.0 * (f * d.l) as f64 * mf * nt;
         flops += entries + updates + dense + products;
         seconds += (entries + products) / rates.entry + updates / rates.axpy + dense / rates.gemm;
     }
@@ -362,7 +399,9 @@ fn selected(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     // stops it (the route then says so): the bound is what fits.
     let rows = match opts.selection {
         Selection::Count(m) => m.min(d.nt),
-        _ => d.nt.min((opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / lpv::selected_bytes(d.nt, 1).max(1)) as usize).max(1),
+        _ => {
+            d.nt.min((opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / lpv::selected_bytes(d.nt, 1).max(1)) as usize).max(1)
+        }
     };
     let nt = d.nt as f64;
     let mf = rows as f64;
@@ -387,7 +426,14 @@ fn least_squares(d: &Dims, opts: &Options, work: &Dataset, rates: &Rates) -> Rou
     let regressions = lpv::windows(opts).len() as f64;
     let flops = regressions * 6.0 * nt * q * q;
     let bytes = 8 * (q as u64) * (3 * d.nt as u64 + q as u64) + 8 * (d.samples * (d.r + d.l)) as u64 + d.common_bytes(opts.future);
-    RouteEstimate { route: Route::LeastSquares, bytes, flops, seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig, fits: false, detail: format!("q = {q} regressors") }
+    RouteEstimate {
+        route: Route::LeastSquares,
+        bytes,
+        flops,
+        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig,
+        fits: false,
+        detail: format!("q = {q} regressors"),
+    }
 }
 
 fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
@@ -402,7 +448,14 @@ fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     let side = fl * pi;
     let bytes = 8 * (q * (3 * cols + q) + 3 * fl * d.nt as u64 + 4 * side * side);
     let flops = 6.0 * (d.nt as f64) * (q as f64).powi(2) * lpv::windows(opts).len() as f64 + 9.0 * (side as f64).powi(3);
-    RouteEstimate { route: Route::PerPhase, bytes, flops, seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig, fits: false, detail: format!("π = {pi} phases of q = {q} regressors") }
+    RouteEstimate {
+        route: Route::PerPhase,
+        bytes,
+        flops,
+        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig,
+        fits: false,
+        detail: format!("π = {pi} phases of q = {q} regressors"),
+    }
 }
 
 /// What would fit the limit instead: a row selection, a shorter past
@@ -410,7 +463,10 @@ fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
 fn what_would_fit(d: &Dims, opts: &Options) -> String {
     let mut ways = Vec::new();
     if opts.method.is_lpv() && opts.form == Form::Primal {
-        let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C)].into_iter().filter(|c| c.bytes <= opts.memory_limit).min_by(|a, b| a.seconds.total_cmp(&b.seconds));
+        let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C)]
+            .into_iter()
+            .filter(|c| c.bytes <= opts.memory_limit)
+            .min_by(|a, b| a.seconds.total_cmp(&b.seconds));
         if let Some(k) = kernel {
             ways.push(format!("the kernel form (--form kernel: {})", k.describe()));
         }

@@ -38,8 +38,27 @@ impl Projection {
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
     /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
     /// of the phases' singular values.
-    pub(crate) fn periodic(gamma_k_z0: Mat<f64>, s: Vec<f64>, past: usize, future: usize, outputs: usize, reports: Vec<SolveReport>, parts: super::periodic::PeriodicParts) -> Result<Self> {
-        Ok(Projection { gamma_k_z0: crate::data::Packed::from_mat(gamma_k_z0.as_ref()), v: Mat::zeros(0, 0), s, past, future, outputs, reports, backend: None, route: None, periodic: Some(Box::new(parts)) })
+    pub(crate) fn periodic(
+        gamma_k_z0: Mat<f64>,
+        s: Vec<f64>,
+        past: usize,
+        future: usize,
+        outputs: usize,
+        reports: Vec<SolveReport>,
+        parts: super::periodic::PeriodicParts,
+    ) -> Result<Self> {
+        Ok(Projection {
+            gamma_k_z0: crate::data::Packed::from_mat(gamma_k_z0.as_ref()),
+            v: Mat::zeros(0, 0),
+            s,
+            past,
+            future,
+            outputs,
+            reports,
+            backend: None,
+            route: None,
+            periodic: Some(Box::new(parts)),
+        })
     }
 
     /// For a periodic projection, what the common-basis step found at order

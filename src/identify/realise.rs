@@ -74,7 +74,14 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
 /// [`realise_at`], with A optionally held constant (the periodic methods'
 /// `constant_a`): the state equation then regresses on x_k itself instead
 /// of µ_k ⊗ x_k, and A^(i) = 0 for i > 1.
-pub(crate) fn realise_periodic(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], structure: Structure, feedthrough: bool, constant_a: bool) -> Result<LpvModel> {
+pub(crate) fn realise_periodic(
+    data: &Dataset,
+    states: MatRef<'_, f64>,
+    times: &[usize],
+    structure: Structure,
+    feedthrough: bool,
+    constant_a: bool,
+) -> Result<LpvModel> {
     let (n, nt) = (states.nrows(), states.ncols());
     let (r, l) = (data.inputs(), data.outputs());
     if times.len() != nt {

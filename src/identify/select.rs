@@ -32,7 +32,14 @@ pub(super) struct Selected {
 ///
 /// `keep_rows`: also return the kernel rows G[pivots, :] (row selection
 /// regresses on them; the low-rank route needs only the factor).
-pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn KernelBackend, selection: Selection, max_rows: usize, keep_rows: bool) -> Result<Selected> {
+pub(super) fn select_rows(
+    kd: &KernelData,
+    spec: &KernelSpec,
+    backend: &dyn KernelBackend,
+    selection: Selection,
+    max_rows: usize,
+    keep_rows: bool,
+) -> Result<Selected> {
     let n = spec.size;
     let mut d: Vec<f64> = (0..n).map(|a| kd.entry(spec, a, a)).collect();
     let dmax = d.iter().copied().fold(0.0, f64::max);
@@ -81,7 +88,10 @@ pub(super) fn select_rows(kd: &KernelData, spec: &KernelSpec, backend: &dyn Kern
     }
     // The rank floor not reached within the cap: a tolerance-based selection
     // stopped early.
-    let capped = matches!(selection, Selection::Tolerance(_)) && pivots.len() == limit && limit < n && d.iter().copied().fold(0.0, f64::max) > tol * dmax;
+    let capped = matches!(selection, Selection::Tolerance(_))
+        && pivots.len() == limit
+        && limit < n
+        && d.iter().copied().fold(0.0, f64::max) > tol * dmax;
     let m = pivots.len();
     let factor = Mat::from_fn(n, m, |a, k| l_cols[k][a]);
     drop(l_cols);

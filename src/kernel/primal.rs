@@ -113,7 +113,11 @@ impl PrimalLayout {
     pub fn new(data: &KernelData, spec: &PrimalSpec, max_rows: usize) -> Result<Self> {
         let (r, l, m, w) = (data.r, data.l, data.m, spec.window);
         let q = primal_rows(r, l, m, spec).filter(|&q| q <= max_rows).ok_or_else(|| {
-            Error::dims("primal regressor", format!("at most {max_rows} rows"), primal_rows(r, l, m, spec).map_or("more than 2^64".into(), |q| q.to_string()))
+            Error::dims(
+                "primal regressor",
+                format!("at most {max_rows} rows"),
+                primal_rows(r, l, m, spec).map_or("more than 2^64".into(), |q| q.to_string()),
+            )
         })?;
         let stride = 4 + 2 * (w + 1);
         let total = q + if spec.targets { l } else { 0 };
@@ -179,7 +183,11 @@ impl PrimalLayout {
     /// Checks that columns `cols` read inside the data.
     pub fn check(&self, data: &KernelData, cols: &Range<usize>) -> Result<()> {
         if cols.start > cols.end || cols.end + self.span > data.n + 1 {
-            return Err(Error::dims("primal regressor columns", format!("k + {} ≤ N = {}", self.span, data.n), format!("{}..{}", cols.start, cols.end)));
+            return Err(Error::dims(
+                "primal regressor columns",
+                format!("k + {} ≤ N = {}", self.span, data.n),
+                format!("{}..{}", cols.start, cols.end),
+            ));
         }
         Ok(())
     }
@@ -239,7 +247,8 @@ impl PrimalLayout {
             const CHUNK: usize = 64;
             out.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
                 for j in 0..part.ncols() {
-                    let col = part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a new matrix is contiguous").as_slice_mut();
+                    let col =
+                        part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a new matrix is contiguous").as_slice_mut();
                     self.fill_column(data, cols.start + chunk * CHUNK + j, col);
                 }
             });
@@ -269,7 +278,17 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
     while start < cols.end {
         let end = (start + step).min(cols.end);
         let blk = layout.block(data, start..end)?;
-        tri_matmul(g.as_mut(), BlockStructure::TriangularLower, Accum::Add, blk.as_ref(), BlockStructure::Rectangular, blk.transpose(), BlockStructure::Rectangular, 1.0, par);
+        tri_matmul(
+            g.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            blk.as_ref(),
+            BlockStructure::Rectangular,
+            blk.transpose(),
+            BlockStructure::Rectangular,
+            1.0,
+            par,
+        );
         start = end;
     }
     for j in 0..rows {

@@ -37,7 +37,14 @@ impl LpvModel {
     /// The core recursion. `e` (l×N) is the innovation (None: zero);
     /// `y_meas` switches to prediction: e_k = y_k − ŷ_k. Returns (outputs, states
     /// x_0..x_{N-1}).
-    fn run(&self, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, e: Option<MatRef<'_, f64>>, y_meas: Option<MatRef<'_, f64>>, x0: Option<&[f64]>) -> Result<(Mat<f64>, Mat<f64>)> {
+    fn run(
+        &self,
+        u: MatRef<'_, f64>,
+        mu: MatRef<'_, f64>,
+        e: Option<MatRef<'_, f64>>,
+        y_meas: Option<MatRef<'_, f64>>,
+        x0: Option<&[f64]>,
+    ) -> Result<(Mat<f64>, Mat<f64>)> {
         let (n, l, nsamp) = (self.order(), self.outputs(), u.ncols());
         let mut x = match x0 {
             Some(x0) if x0.len() != n => return Err(Error::dims("initial state", n, x0.len())),
@@ -114,10 +121,20 @@ impl LpvModel {
 
     /// Simulation driven by a given innovation sequence `e` (l×N): the way
     /// identification data are generated. Returns (y, x).
-    pub fn simulate_with_noise(&self, u: MatRef<'_, f64>, mu: MatRef<'_, f64>, e: MatRef<'_, f64>, x0: Option<&[f64]>) -> Result<(Mat<f64>, Mat<f64>)> {
+    pub fn simulate_with_noise(
+        &self,
+        u: MatRef<'_, f64>,
+        mu: MatRef<'_, f64>,
+        e: MatRef<'_, f64>,
+        x0: Option<&[f64]>,
+    ) -> Result<(Mat<f64>, Mat<f64>)> {
         self.check_signals(u, mu, "simulate")?;
         if e.nrows() != self.outputs() || e.ncols() != u.ncols() {
-            return Err(Error::dims("innovation sequence", format!("{}×{}", self.outputs(), u.ncols()), format!("{}×{}", e.nrows(), e.ncols())));
+            return Err(Error::dims(
+                "innovation sequence",
+                format!("{}×{}", self.outputs(), u.ncols()),
+                format!("{}×{}", e.nrows(), e.ncols()),
+            ));
         }
         self.run(u, mu, Some(e), None, x0)
     }
@@ -145,7 +162,11 @@ impl LpvModel {
         self.check_signals(r, mu, "closed-loop simulation")?;
         let (n, l, m, nsamp) = (self.order(), self.outputs(), self.inputs(), r.ncols());
         if feedback.nrows() != m || feedback.ncols() != l {
-            return Err(Error::dims("closed-loop simulation: feedback gain", format!("{m}×{l} (inputs × outputs)"), format!("{}×{}", feedback.nrows(), feedback.ncols())));
+            return Err(Error::dims(
+                "closed-loop simulation: feedback gain",
+                format!("{m}×{l} (inputs × outputs)"),
+                format!("{}×{}", feedback.nrows(), feedback.ncols()),
+            ));
         }
         let f = feedback.to_owned();
         let mut x = Mat::<f64>::zeros(n, 1);

@@ -151,7 +151,8 @@ fn emptiest_corner(points: impl Iterator<Item = (f64, f64)>) -> SeriesLabelPosit
         }
     }
     let best = (0..4).min_by_key(|&i| (count[i], [1, 0, 3, 2][i])).unwrap_or(3);
-    [SeriesLabelPosition::UpperLeft, SeriesLabelPosition::UpperRight, SeriesLabelPosition::LowerLeft, SeriesLabelPosition::LowerRight][best].clone()
+    [SeriesLabelPosition::UpperLeft, SeriesLabelPosition::UpperRight, SeriesLabelPosition::LowerLeft, SeriesLabelPosition::LowerRight][best]
+        .clone()
 }
 
 /// A "nice" step (1, 2 or 5 × 10^k) of about `span / target`.
@@ -255,7 +256,13 @@ impl Draw for Histogram<'_> {
                 .label(name.as_str())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], col.filled()));
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e2s)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
         Ok(())
     }
 }
@@ -301,9 +308,20 @@ impl Draw for EigenScatter<'_> {
             .build_cartesian_2d(-rx..rx, -ry..ry)
             .map_err(e2s)?;
         let tick = |v: &f64| format!("{:.1}", if v.abs() < 1e-9 { 0.0 } else { *v });
-        chart.configure_mesh().x_desc("real axis").y_desc("imaginary axis").x_label_formatter(&tick).y_label_formatter(&tick).draw().map_err(e2s)?;
+        chart
+            .configure_mesh()
+            .x_desc("real axis")
+            .y_desc("imaginary axis")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .draw()
+            .map_err(e2s)?;
         let circle: Vec<(f64, f64)> = (0..=360).map(|d| (d as f64).to_radians()).map(|t| (t.cos(), t.sin())).collect();
-        chart.draw_series(LineSeries::new(circle, BLACK.mix(0.4))).map_err(e2s)?.label("unit circle").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.4)));
+        chart
+            .draw_series(LineSeries::new(circle, BLACK.mix(0.4)))
+            .map_err(e2s)?
+            .label("unit circle")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.4)));
         // The truth first, as large crosses in its group's colour, and the
         // runs' small dots over it: accurate estimates sit at the crosses'
         // centres without hiding them.
@@ -321,12 +339,22 @@ impl Draw for EigenScatter<'_> {
         for (s, (name, pts)) in self.estimated.iter().enumerate() {
             let col = colour(s);
             chart
-                .draw_series(pts.iter().filter(|z| z[0].is_finite() && z[1].is_finite()).map(|z| Circle::new((z[0], z[1]), 2, col.mix(0.7).filled())))
+                .draw_series(
+                    pts.iter()
+                        .filter(|z| z[0].is_finite() && z[1].is_finite())
+                        .map(|z| Circle::new((z[0], z[1]), 2, col.mix(0.7).filled())),
+                )
                 .map_err(e2s)?
                 .label(name.as_str())
                 .legend(move |(x, y)| Circle::new((x + 5, y), 3, col.filled()));
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e2s)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
         Ok(())
     }
 }
@@ -409,7 +437,11 @@ impl Draw for Lines<'_> {
                 mesh.draw().map_err(e2s)?;
                 if let Some((x, label)) = &self.mark_x {
                     let (x, grey) = (*x, RGBColor(90, 90, 90));
-                    chart.draw_series(DashedLineSeries::new(vec![(x, y0), (x, y1)], 6, 4, grey.stroke_width(1))).map_err(e2s)?.label(label.as_str()).legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 16, py)], grey.stroke_width(1)));
+                    chart
+                        .draw_series(DashedLineSeries::new(vec![(x, y0), (x, y1)], 6, 4, grey.stroke_width(1)))
+                        .map_err(e2s)?
+                        .label(label.as_str())
+                        .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 16, py)], grey.stroke_width(1)));
                 }
                 for (s, (name, v)) in self.series.iter().enumerate() {
                     let st = style(s);
@@ -418,22 +450,46 @@ impl Draw for Lines<'_> {
                     let width = st.width;
                     let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(width.max(1)));
                     if st.width == 0 {
-                        chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, col.filled()))).map_err(e2s)?.label(name.as_str()).legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
+                        chart
+                            .draw_series(line.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                            .map_err(e2s)?
+                            .label(name.as_str())
+                            .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
                         continue;
                     }
                     if st.dashed {
-                        chart.draw_series(DashedLineSeries::new(line.clone(), 8, 5, col.stroke_width(st.width))).map_err(e2s)?.label(name.as_str()).legend(legend);
+                        chart
+                            .draw_series(DashedLineSeries::new(line.clone(), 8, 5, col.stroke_width(st.width)))
+                            .map_err(e2s)?
+                            .label(name.as_str())
+                            .legend(legend);
                     } else {
-                        chart.draw_series(LineSeries::new(line.clone(), col.stroke_width(st.width))).map_err(e2s)?.label(name.as_str()).legend(legend);
+                        chart
+                            .draw_series(LineSeries::new(line.clone(), col.stroke_width(st.width)))
+                            .map_err(e2s)?
+                            .label(name.as_str())
+                            .legend(legend);
                     }
                     if st.markers {
                         chart.draw_series(line.iter().map(|&p| Circle::new(p, 3, col.filled()))).map_err(e2s)?;
                     }
                 }
                 if self.series.len() > 1 || self.mark_x.is_some() {
-                    let frac = |v: f64, lo: f64, hi: f64, log: bool| if log { (v.ln() - lo.ln()) / (hi.ln() - lo.ln()) } else { (v - lo) / (hi - lo) };
+                    let frac = |v: f64, lo: f64, hi: f64, log: bool| {
+                        if log {
+                            (v.ln() - lo.ln()) / (hi.ln() - lo.ln())
+                        } else {
+                            (v - lo) / (hi - lo)
+                        }
+                    };
                     let corner = emptiest_corner(pts().map(|(x, y)| (frac(x, x0, x1, self.log_x), frac(y, y0, y1, self.log_y))));
-                    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e2s)?;
+                    chart
+                        .configure_series_labels()
+                        .position(corner)
+                        .background_style(WHITE.mix(0.8))
+                        .border_style(BLACK)
+                        .draw()
+                        .map_err(e2s)?;
                 }
             }};
         }
@@ -485,21 +541,34 @@ impl Draw for BodeSpread<'_> {
             .map_err(e2s)?;
         chart.configure_mesh().x_desc(self.x_label).y_desc("magnitude (dB)").draw().map_err(e2s)?;
         let est = colour(0);
-        let curve = |m: &[f64]| -> Vec<(f64, f64)> { self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).map(|(f, v)| (f, v.max(y0 - 3.0))).collect() };
+        let curve = |m: &[f64]| -> Vec<(f64, f64)> {
+            self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).map(|(f, v)| (f, v.max(y0 - 3.0))).collect()
+        };
         let mut first = true;
         for m in self.estimates {
             let s = chart.draw_series(LineSeries::new(curve(m), est.mix(0.35))).map_err(e2s)?;
             if first {
-                s.label(format!("identified ({} models)", self.estimates.len())).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], est.stroke_width(2)));
+                s.label(format!("identified ({} models)", self.estimates.len()))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], est.stroke_width(2)));
                 first = false;
             }
         }
         // The truth dashed over the runs: an accurate run shows between
         // the dashes instead of hiding under a solid line.
         if let Some(t) = self.truth {
-            chart.draw_series(DashedLineSeries::new(curve(t), 10, 6, BLACK.stroke_width(2))).map_err(e2s)?.label("true (dashed)").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], BLACK.stroke_width(2)));
+            chart
+                .draw_series(DashedLineSeries::new(curve(t), 10, 6, BLACK.stroke_width(2)))
+                .map_err(e2s)?
+                .label("true (dashed)")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], BLACK.stroke_width(2)));
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::LowerLeft).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e2s)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
         Ok(())
     }
 }

@@ -36,7 +36,8 @@ pub enum Bins {
 /// for the thesis's layout.
 pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str, bins: Bins) -> Result<()> {
     need(results)?;
-    let series: Vec<(String, Vec<f64>)> = (0..outputs(results)).map(|o| (format!("y{}", o + 1), results.iter().filter_map(|r| r.vaf.get(o).copied()).collect())).collect();
+    let series: Vec<(String, Vec<f64>)> =
+        (0..outputs(results)).map(|o| (format!("y{}", o + 1), results.iter().filter_map(|r| r.vaf.get(o).copied()).collect())).collect();
     let (bin, range) = match bins {
         Bins::Fitted => (None, None),
         Bins::Thesis => (Some(2.0), Some((0.0, 100.0))),
@@ -50,9 +51,16 @@ pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str, bins: Bins
 pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path, title: &str) -> Result<()> {
     need(results)?;
     let m = results.iter().map(|r| r.eigenvalues.len()).max().unwrap_or(0);
-    let estimated: Vec<(String, Vec<[f64; 2]>)> = (0..m).map(|i| (format!("A{} identified", i + 1), results.iter().filter_map(|r| r.eigenvalues.get(i)).flatten().copied().collect())).collect();
+    let estimated: Vec<(String, Vec<[f64; 2]>)> = (0..m)
+        .map(|i| (format!("A{} identified", i + 1), results.iter().filter_map(|r| r.eigenvalues.get(i)).flatten().copied().collect()))
+        .collect();
     let truth: Vec<(String, Vec<[f64; 2]>)> = match truth {
-        Some(t) => t.local_eigenvalues()?.into_iter().enumerate().map(|(i, ev)| (format!("A{} true", i + 1), ev.into_iter().map(|z| [z.re, z.im]).collect())).collect(),
+        Some(t) => t
+            .local_eigenvalues()?
+            .into_iter()
+            .enumerate()
+            .map(|(i, ev)| (format!("A{} true", i + 1), ev.into_iter().map(|z| [z.re, z.im]).collect()))
+            .collect(),
         None => Vec::new(),
     };
     super::eigen_scatter(path, &EigenScatter { title, estimated: &estimated, truth: &truth })
@@ -64,18 +72,32 @@ pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path,
 /// `truth(mu)` (thesis Fig. 3.10, 4.8; asked for only once the results are
 /// known to hold models). Frequencies: 200 points from 1e-3 to 0.98π rad/sample, in Hz when the
 /// models know their sample time.
-pub fn bode(results: &[RunResult], truth: &dyn Fn(&[f64]) -> Result<Option<crate::LtiModel>>, mu: &[f64], input: usize, output: usize, path: &Path, title: &str) -> Result<()> {
+pub fn bode(
+    results: &[RunResult],
+    truth: &dyn Fn(&[f64]) -> Result<Option<crate::LtiModel>>,
+    mu: &[f64],
+    input: usize,
+    output: usize,
+    path: &Path,
+    title: &str,
+) -> Result<()> {
     need(results)?;
     let models: Vec<LpvModel> = results.iter().map(|r| r.identified_model()).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     if models.is_empty() {
-        return Err(Error::option("results", "these results hold no identified models (written before models were recorded): rerun the study"));
+        return Err(Error::option(
+            "results",
+            "these results hold no identified models (written before models were recorded): rerun the study",
+        ));
     }
     let first = &models[0];
     if input >= first.inputs() {
         return Err(Error::option("--input", format!("input {} does not exist: the models have {} inputs", input + 1, first.inputs())));
     }
     if output >= first.outputs() {
-        return Err(Error::option("--output", format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs())));
+        return Err(Error::option(
+            "--output",
+            format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs()),
+        ));
     }
     let omega = super::log_grid(1e-3, 0.98 * std::f64::consts::PI, 200);
     let magnitude = |m: &crate::LtiModel| -> Result<Vec<f64>> {
@@ -100,7 +122,10 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
     pasts.sort_unstable();
     pasts.dedup();
     if pasts == [0] {
-        return Err(Error::option("results", "these results do not record the past window (written before it was recorded): rerun the studies"));
+        return Err(Error::option(
+            "results",
+            "these results do not record the past window (written before it was recorded): rerun the studies",
+        ));
     }
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     let mut styles = Vec::new();
@@ -113,7 +138,21 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
         series.push((format!("y{} min", o + 1), stat(&|v| v.iter().copied().fold(f64::INFINITY, f64::min))));
         series.push((format!("y{} max", o + 1), stat(&|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max))));
     }
-    super::lines(path, &Lines { title, x_label: "past window p", y_label: "VAF (%)", series: &series, styles: &styles, log_x: false, log_y: false, markers: true, integer_x: true, mark_x: None })
+    super::lines(
+        path,
+        &Lines {
+            title,
+            x_label: "past window p",
+            y_label: "VAF (%)",
+            series: &series,
+            styles: &styles,
+            log_x: false,
+            log_y: false,
+            markers: true,
+            integer_x: true,
+            mark_x: None,
+        },
+    )
 }
 
 /// Singular values (log scale) against their index for the order choice:
@@ -122,7 +161,10 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
     need(results)?;
     let len = results.iter().map(|r| r.singular_values.len()).min().unwrap_or(0);
     if len == 0 {
-        return Err(Error::option("results", "these results do not record singular values (written before they were recorded): rerun the study"));
+        return Err(Error::option(
+            "results",
+            "these results do not record singular values (written before they were recorded): rerun the study",
+        ));
     }
     let stat = |pick: fn(&[f64]) -> f64| -> Vec<(f64, f64)> {
         (0..len)
@@ -144,7 +186,21 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
     let chosen = orders.chunk_by(|a, b| a == b).max_by_key(|c| c.len()).map(|c| c[0]);
     let mark_x = chosen.map(|n| (n as f64 + 0.5, format!("order n = {n}")));
     let styles = [Style::solid(0), Style::dashed(0), Style::dashed(0)];
-    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &series, styles: &styles, log_x: false, log_y: true, markers: true, integer_x: true, mark_x })
+    super::lines(
+        path,
+        &Lines {
+            title,
+            x_label: "index",
+            y_label: "singular value",
+            series: &series,
+            styles: &styles,
+            log_x: false,
+            log_y: true,
+            markers: true,
+            integer_x: true,
+            mark_x,
+        },
+    )
 }
 
 /// The singular values of one model (its `singular_values`), log scale.
@@ -155,7 +211,21 @@ pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Resu
     let pts: Vec<(f64, f64)> = model.singular_values.iter().enumerate().map(|(i, &s)| ((i + 1) as f64, s)).collect();
     let n = model.order();
     let mark_x = Some((n as f64 + 0.5, format!("order n = {n}")));
-    super::lines(path, &Lines { title, x_label: "index", y_label: "singular value", series: &[("singular values".to_string(), pts)], styles: &[], log_x: false, log_y: true, markers: true, integer_x: true, mark_x })
+    super::lines(
+        path,
+        &Lines {
+            title,
+            x_label: "index",
+            y_label: "singular value",
+            series: &[("singular values".to_string(), pts)],
+            styles: &[],
+            log_x: false,
+            log_y: true,
+            markers: true,
+            integer_x: true,
+            mark_x,
+        },
+    )
 }
 
 /// The GCV curves a model records (`method.solves[i].gcv`, one per
@@ -167,12 +237,16 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
         .iter()
         .enumerate()
         .filter_map(|(i, s)| {
-            let pts: Vec<(f64, f64)> = s.get("gcv")?.as_array()?.iter().filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?))).collect();
+            let pts: Vec<(f64, f64)> =
+                s.get("gcv")?.as_array()?.iter().filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?))).collect();
             (!pts.is_empty()).then_some((i, pts))
         })
         .collect();
     if curves.is_empty() {
-        return Err(Error::option("model", "the model records no GCV curve: it was identified without GCV (tikhonov:gcv or tsvd:gcv), or before the curves were recorded"));
+        return Err(Error::option(
+            "model",
+            "the model records no GCV curve: it was identified without GCV (tikhonov:gcv or tsvd:gcv), or before the curves were recorded",
+        ));
     }
     let by_rank = model.method.get("regularisation").and_then(|r| r.as_str()).is_some_and(|r| r.starts_with("tsvd"));
     let mut series = Vec::new();
@@ -181,15 +255,41 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
         // The value the identification used (λ or rank), at its grid point;
         // the grid's minimum where the model does not record it.
         let used = solves[*i].get(if by_rank { "rank" } else { "lambda" }).and_then(|v| v.as_f64());
-        let nearest = |x: f64| pts.iter().copied().min_by(|a, b| (a.0.ln() - x.ln()).abs().total_cmp(&(b.0.ln() - x.ln()).abs())).map(|p| (x, p.1));
-        let best = used.filter(|x| *x > 0.0).and_then(nearest).or_else(|| pts.iter().copied().filter(|p| p.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)));
+        let nearest =
+            |x: f64| pts.iter().copied().min_by(|a, b| (a.0.ln() - x.ln()).abs().total_cmp(&(b.0.ln() - x.ln()).abs())).map(|p| (x, p.1));
+        let best = used
+            .filter(|x| *x > 0.0)
+            .and_then(nearest)
+            .or_else(|| pts.iter().copied().filter(|p| p.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)));
         series.push((format!("regression {}", i + 1), pts.clone()));
         styles.push(Style { colour: k, dashed: false, width: 2, markers: false });
         if let Some(b) = best {
-            series.push((format!("regression {}: chosen {} = {}", i + 1, if by_rank { "rank" } else { "λ" }, if by_rank { format!("{}", b.0) } else { format!("{:.3e}", b.0) }), vec![b]));
+            series.push((
+                format!(
+                    "regression {}: chosen {} = {}",
+                    i + 1,
+                    if by_rank { "rank" } else { "λ" },
+                    if by_rank { format!("{}", b.0) } else { format!("{:.3e}", b.0) }
+                ),
+                vec![b],
+            ));
             styles.push(Style { colour: k, dashed: false, width: 0, markers: true });
         }
     }
     let x_label = if by_rank { "rank kept" } else { "λ" };
-    super::lines(path, &Lines { title, x_label, y_label: "GCV", series: &series, styles: &styles, log_x: !by_rank, log_y: true, markers: false, integer_x: by_rank, mark_x: None })
+    super::lines(
+        path,
+        &Lines {
+            title,
+            x_label,
+            y_label: "GCV",
+            series: &series,
+            styles: &styles,
+            log_x: !by_rank,
+            log_y: true,
+            markers: false,
+            integer_x: by_rank,
+            mark_x: None,
+        },
+    )
 }

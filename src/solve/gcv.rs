@@ -92,7 +92,8 @@ impl Spectrum {
     /// filling in the report.
     pub(super) fn weights(&self, reg: &Regularisation, report: &mut SolveReport) -> Result<Vec<f64>> {
         let tol = self.rank_tol();
-        let inv_kept = |k: usize| -> Vec<f64> { self.values.iter().enumerate().map(|(j, &l)| if j < k && l > tol { 1.0 / l } else { 0.0 }).collect() };
+        let inv_kept =
+            |k: usize| -> Vec<f64> { self.values.iter().enumerate().map(|(j, &l)| if j < k && l > tol { 1.0 / l } else { 0.0 }).collect() };
         match *reg {
             Regularisation::None => {
                 let rank = self.values.iter().filter(|&&v| v > tol).count();

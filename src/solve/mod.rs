@@ -48,7 +48,8 @@ impl FromStr for Regularisation {
     type Err = Error;
     /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tsvd:RANK`, `tsvd:gcv`.
     fn from_str(s: &str) -> Result<Self> {
-        let bad = |why: &str| Error::option("--reg", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"));
+        let bad =
+            |why: &str| Error::option("--reg", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"));
         match s.split_once(':') {
             None if s == "none" => Ok(Regularisation::None),
             Some(("tikhonov", "gcv")) => Ok(Regularisation::TikhonovGcv),
@@ -86,11 +87,25 @@ pub struct SolveReport {
 impl SolveReport {
     /// The report of an unregularised least-squares solve of numerical rank `rank`.
     pub fn least_squares(rank: usize) -> Self {
-        SolveReport { regularisation: "none".into(), lambda: None, rank: Some(rank), gcv_curve: Vec::new(), selected_rows: None, low_rank: None }
+        SolveReport {
+            regularisation: "none".into(),
+            lambda: None,
+            rank: Some(rank),
+            gcv_curve: Vec::new(),
+            selected_rows: None,
+            low_rank: None,
+        }
     }
 
     fn new(reg: &Regularisation) -> Self {
-        SolveReport { regularisation: reg.to_string(), lambda: None, rank: None, gcv_curve: Vec::new(), selected_rows: None, low_rank: None }
+        SolveReport {
+            regularisation: reg.to_string(),
+            lambda: None,
+            rank: None,
+            gcv_curve: Vec::new(),
+            selected_rows: None,
+            low_rank: None,
+        }
     }
 }
 
@@ -126,7 +141,11 @@ pub(crate) fn check_tsvd_rank(k: usize, max: usize) -> Result<()> {
 pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
-        return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
+        return Err(Error::dims(
+            "dual solve",
+            format!("G {n}×{n}, Y with {n} columns"),
+            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
+        ));
     }
     let mut report = SolveReport::new(reg);
     if let Regularisation::Tikhonov(lambda) = *reg {
@@ -153,7 +172,11 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
 pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
-        return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
+        return Err(Error::dims(
+            "dual solve",
+            format!("G {n}×{n}, Y with {n} columns"),
+            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
+        ));
     }
     let mut report = SolveReport::new(reg);
     let (vals, q) = symmetric_eigen(g, "kernel matrix")?;
@@ -214,7 +237,11 @@ pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
 pub fn solve_gram_eigen(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
     let q = g.nrows();
     if g.ncols() != q || c.ncols() != q {
-        return Err(Error::dims("primal Gram solve", format!("G {q}×{q}, YΦᵀ with {q} columns"), format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols())));
+        return Err(Error::dims(
+            "primal Gram solve",
+            format!("G {q}×{q}, YΦᵀ with {q} columns"),
+            format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols()),
+        ));
     }
     let mut report = SolveReport::new(reg);
     if q == 0 {

@@ -11,7 +11,7 @@
 //! spectral formula (Q is orthogonal), so the same λ; α = (Q (T + λI)⁻¹ Ỹ)ᵀ
 //! needs no Cholesky of G + λI afterwards.
 
-use super::{SolveReport, Solution, GCV_GRID_POINTS};
+use super::{Solution, SolveReport, GCV_GRID_POINTS};
 use crate::error::{Error, Result};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::evd::tridiag;
@@ -95,7 +95,8 @@ impl Tridiagonal {
     /// level: the λ grid then matches the eigendecomposition route's.
     fn max_eigenvalue(&self) -> f64 {
         let n = self.diag.len();
-        let (mut lo, mut hi) = (self.diag.iter().copied().fold(f64::MIN, f64::max).min(self.max_eigenvalue_bound()), self.max_eigenvalue_bound());
+        let (mut lo, mut hi) =
+            (self.diag.iter().copied().fold(f64::MIN, f64::max).min(self.max_eigenvalue_bound()), self.max_eigenvalue_bound());
         lo = lo.min(hi);
         for _ in 0..200 {
             let mid = 0.5 * (lo + hi);
@@ -150,9 +151,23 @@ impl Reduced {
         let basis = self.a.as_ref().submatrix(1, 0, n - 1, n - 1);
         let rows = m.as_mut().subrows_mut(1, n - 1);
         if transpose {
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+                basis,
+                self.hh.as_ref(),
+                Conj::No,
+                rows,
+                par,
+                MemStack::new(&mut buf),
+            );
         } else {
-            householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
+            householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
+                basis,
+                self.hh.as_ref(),
+                Conj::No,
+                rows,
+                par,
+                MemStack::new(&mut buf),
+            );
         }
     }
 
@@ -182,7 +197,11 @@ impl Reduced {
 pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Result<Solution> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
-        return Err(Error::dims("dual solve", format!("G {n}×{n}, Y with {n} columns"), format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols())));
+        return Err(Error::dims(
+            "dual solve",
+            format!("G {n}×{n}, Y with {n} columns"),
+            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
+        ));
     }
     let red = Reduced::new(g);
     // Ỹ = Qᵀ Yᵀ.
@@ -193,7 +212,14 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     // αᵀ = Q W.
     let mut alpha_t = w;
     red.apply(alpha_t.as_mut(), false);
-    let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None, low_rank: None };
+    let report = SolveReport {
+        regularisation: "tikhonov:gcv".into(),
+        lambda: Some(lambda),
+        rank: None,
+        gcv_curve: curve,
+        selected_rows: None,
+        low_rank: None,
+    };
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
 }
 
@@ -221,7 +247,11 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
     let q = g.nrows();
     if g.ncols() != q || c.ncols() != q {
-        return Err(Error::dims("primal Gram solve", format!("G {q}×{q}, YΦᵀ with {q} columns"), format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols())));
+        return Err(Error::dims(
+            "primal Gram solve",
+            format!("G {q}×{q}, YΦᵀ with {q} columns"),
+            format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols()),
+        ));
     }
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
@@ -242,6 +272,13 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     let mut theta_t = w;
     red.apply(theta_t.as_mut(), false);
-    let report = SolveReport { regularisation: "tikhonov:gcv".into(), lambda: Some(lambda), rank: None, gcv_curve: curve, selected_rows: None, low_rank: None };
+    let report = SolveReport {
+        regularisation: "tikhonov:gcv".into(),
+        lambda: Some(lambda),
+        rank: None,
+        gcv_curve: curve,
+        selected_rows: None,
+        low_rank: None,
+    };
     Ok(Solution { coefficients: theta_t.transpose().to_owned(), report })
 }
