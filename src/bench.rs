@@ -80,7 +80,7 @@ impl std::str::FromStr for Route {
             "dense" => Ok(Route::Dense),
             "low-rank" => Ok(Route::LowRank),
             "selected" => Ok(Route::Selected),
-            other => Err(crate::Error::option("--routes", format!("'{other}': expected auto, primal, dense, low-rank or selected"))),
+            other => Err(crate::Error::param("routes", format!("'{other}': expected auto, primal, dense, low-rank or selected"))),
         }
     }
 }

@@ -73,7 +73,7 @@ pub enum Error {
     },
     /// Values so large that the Gram products of the identification would
     /// overflow f64.
-    #[error("the data reach {max:.3e}: their Gram products would overflow f64; scale the channels to unit variance (--scale) or rescale the data")]
+    #[error("the data reach {max:.3e}: their Gram products would overflow f64; scale the channels to unit variance (`scale`) or rescale the data")]
     DataTooLarge {
         /// The largest magnitude in the data.
         max: f64,
@@ -92,12 +92,12 @@ pub enum Error {
         /// The offending value.
         value: f64,
     },
-    /// A column asked for (by an option or by the model) is not in the header.
+    /// A column asked for (by a column selection or by the model) is not in the header.
     #[error("column '{name}' (from {option}) is not in the header; the header has: {available}")]
     MissingColumn {
         /// The column name asked for.
         name: String,
-        /// Which option asked for it, e.g. `--inputs`.
+        /// Which selection asked for it, e.g. `` `inputs` ``.
         option: String,
         /// The header's column names, comma separated.
         available: String,
@@ -111,7 +111,7 @@ pub enum Error {
         place: String,
     },
     /// The data set has no output channel.
-    #[error("no output channels: name them with --outputs or call the columns y1, y2, ...")]
+    #[error("no output channels: name them with `outputs` or call the columns y1, y2, ...")]
     NoOutputs,
     /// Two signals of one data set have different lengths, or a matrix has
     /// the wrong shape.
@@ -177,9 +177,26 @@ pub enum Error {
         last: usize,
     },
     /// An unknown identification method name.
-    #[error("unknown method '{0}'; expected one of: {names}", names = crate::identify::Method::NAMES.join(", "))]
-    UnknownMethod(String),
-    /// An option has a value that cannot be used.
+    #[error("unknown method '{name}'; expected one of: {expected}")]
+    UnknownMethod {
+        /// The name given.
+        name: String,
+        /// The method names there are, comma separated.
+        expected: String,
+    },
+    /// A parameter of the library (an option of a method, a column
+    /// selection, a setting) has a value that cannot be used. `param` is
+    /// its name as a field (`past`, `regularisation`); parameters named in
+    /// the message are in backticks, which the command line turns into its
+    /// flags.
+    #[error("invalid `{param}`: {message}")]
+    InvalidParameter {
+        /// The parameter, e.g. `past`.
+        param: String,
+        /// What is wrong and what would work.
+        message: String,
+    },
+    /// An option of the command line has a value that cannot be used.
     #[error("invalid {option}: {message}")]
     InvalidOption {
         /// The option, e.g. `--future`.
@@ -188,7 +205,7 @@ pub enum Error {
         message: String,
     },
     /// The requested model order is larger than the projection supports.
-    #[error("order {order} is larger than f·l = {max} (future window {future} × {outputs} outputs): raise --future or lower --order")]
+    #[error("order {order} is larger than f·l = {max} (future window {future} × {outputs} outputs): raise `future` or lower `order`")]
     OrderTooLarge {
         /// The order requested.
         order: usize,
@@ -274,12 +291,39 @@ pub enum Error {
     /// divergent simulation): the score is refused rather than reported.
     #[error("{0}")]
     NotScorable(String),
+    /// A dense decomposition of faer did not converge or hit a singular
+    /// matrix; faer's own report is the source.
+    #[error("numerical failure in {what}")]
+    Decomposition {
+        /// The decomposition and what it was of.
+        what: String,
+        /// faer's error.
+        source: FaerError,
+    },
     /// A dense decomposition did not converge or hit a singular matrix.
     #[error("numerical failure in {0}")]
     Numerical(String),
 }
 
+/// faer's report of a failed decomposition (its error value, as text: not
+/// every faer error type implements `std::error::Error`).
+#[derive(Debug)]
+pub struct FaerError(pub String);
+
+impl std::fmt::Display for FaerError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "faer: {}", self.0)
+    }
+}
+
+impl std::error::Error for FaerError {}
+
 impl Error {
+    /// A failed faer decomposition of `what`, keeping faer's error.
+    pub(crate) fn decomposition(what: impl Into<String>, e: impl std::fmt::Debug) -> Self {
+        Error::Decomposition { what: what.into(), source: FaerError(format!("{e:?}")) }
+    }
+
     /// This error with the file it is about named in front (`train.csv:
     /// too few samples …`), unless the message already starts with it.
     pub fn in_file(self, source_name: &str) -> Error {
@@ -310,8 +354,8 @@ impl Error {
         Error::Io { path: path.display().to_string(), source }
     }
 
-    pub(crate) fn option(option: &str, message: impl Into<String>) -> Self {
-        Error::InvalidOption { option: option.to_string(), message: message.into() }
+    pub(crate) fn param(param: &str, message: impl Into<String>) -> Self {
+        Error::InvalidParameter { param: param.to_string(), message: message.into() }
     }
 
     pub(crate) fn dims(what: impl Into<String>, expected: impl ToString, found: impl ToString) -> Self {

@@ -48,7 +48,7 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
     if q == 0 {
         return Ok(LeastSquares { theta: Mat::zeros(b.nrows(), 0), rank: 0 });
     }
-    let (u, s, v) = thin_svd(a.transpose()).map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
+    let (u, s, v) = thin_svd(a.transpose()).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
     let smax = if !s.is_empty() { s[0] } else { 0.0 };
     let tol = (q.max(n) as f64) * f64::EPSILON * smax;
     let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
@@ -107,7 +107,7 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     );
     let r = Mat::from_fn(q, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 });
     drop(at);
-    let (u, s, v) = thin_svd(r.as_ref()).map_err(|_| Error::Numerical(format!("SVD of the {what} regressor")))?;
+    let (u, s, v) = thin_svd(r.as_ref()).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
     let smax = s.first().copied().unwrap_or(0.0);
     let tol = (q.max(n) as f64) * f64::EPSILON * smax;
     let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
@@ -157,7 +157,7 @@ pub fn eigenvalues(a: MatRef<'_, f64>) -> Result<Vec<c64>> {
     if a.nrows() == 0 {
         return Ok(Vec::new());
     }
-    let mut ev = a.eigenvalues().map_err(|_| Error::Numerical("eigenvalue decomposition".into()))?;
+    let mut ev = a.eigenvalues().map_err(|e| Error::decomposition("eigenvalue decomposition", e))?;
     ev.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
     Ok(ev)
 }
@@ -172,7 +172,7 @@ pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     // GiB for a 4 × 12 000 scheduling block, measured), a tall one for
     // the short side's.
     let tall = if a.nrows() < a.ncols() { a.transpose() } else { a };
-    tall.singular_values().map_err(|_| Error::Numerical("singular value decomposition".into()))
+    tall.singular_values().map_err(|e| Error::decomposition("singular value decomposition", e))
 }
 
 /// Numerical rank of a matrix with the usual relative tolerance
@@ -219,7 +219,7 @@ pub fn expm(m: MatRef<'_, f64>) -> Result<Mat<f64>> {
 pub fn zoh(a: MatRef<'_, f64>, dt: f64) -> Result<(Mat<f64>, Mat<f64>)> {
     let n = a.nrows();
     if !(dt > 0.0 && dt.is_finite()) {
-        return Err(Error::option("sample time", format!("must be positive and finite, got {dt}")));
+        return Err(Error::param("sample time", format!("must be positive and finite, got {dt}")));
     }
     let big = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => a[(i, j)] * dt,

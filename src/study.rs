@@ -63,12 +63,12 @@ impl Case {
     pub fn description(self) -> &'static str {
         match self {
             Case::Verdult => "thesis §4.8.1, Verdult's LPV benchmark; default N = 1000, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov:gcv, n = 4",
-            Case::Bilinear => "thesis §4.8.3, bilinear system; default N = 1000, noise-free, lpv-pbsid-opt --bilinear p = 5, f = 2, n = 2",
-            Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, --select 100, D = 0, n = 2",
-            Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, periodic-pbsid-opt --period 10 p = f = 8, n = 2",
-            Case::WindTurbine => "thesis §3.9, wind-turbine rotational dynamics (7 states, 4 inputs, 6 outputs), azimuth scheduling [1, phi1, phi2] of period 35, collective-pitch feedback, wind disturbance; default N = 35000, lpv-pbsid-opt p = f = 10, B, C, D, K pv, --select 500 --scale, n = 7 (the thesis's periodic-pbsid --period 35 p = 10 f = 16 is available by --method)",
-            Case::SmartAirfoil => "thesis §4.9, 'smart' airfoil (plunge, pitch; flap input) scheduled by the wind speed, Tustin at 0.08 s, finite-horizon LQR state feedback; default N = 2500, 40 dB, lpv-pbsid-opt p = f = 3, mu = [1, V, V^2], A, B, C, D, K pv, tikhonov:gcv --scale, n = 4 (the thesis's 140 selected rows fit worse here)",
-            Case::Mimo3Periodic => "thesis §3.8.2, third-order MIMO system, periodic scheduling mu_k,2 (period 18), non-periodic validation; default N = 18000, 30 dB, periodic-pbsid-opt --period 18 p = f = 7 --nu2 1e-4, n = 3",
+            Case::Bilinear => "thesis §4.8.3, bilinear system; default N = 1000, noise-free, lpv-pbsid-opt `bilinear` p = 5, f = 2, n = 2",
+            Case::FlappingClosedLoop => "thesis §4.8.2, flapping model (C = I) under periodic LQR feedback; default N = 2000, lpv-pbsid-opt p = f = 8, `selection = 100`, D = 0, n = 2",
+            Case::FlappingPeriodic => "thesis §3.8.1, flapping model, periodic scheduling (period 10); default N = 5000, 10 dB, periodic-pbsid-opt `period = 10` p = f = 8, n = 2",
+            Case::WindTurbine => "thesis §3.9, wind-turbine rotational dynamics (7 states, 4 inputs, 6 outputs), azimuth scheduling [1, phi1, phi2] of period 35, collective-pitch feedback, wind disturbance; default N = 35000, lpv-pbsid-opt p = f = 10, B, C, D, K pv, `selection = 500` `scale`, n = 7 (the thesis's periodic-pbsid `period = 35` p = 10 f = 16 is available by `method`)",
+            Case::SmartAirfoil => "thesis §4.9, 'smart' airfoil (plunge, pitch; flap input) scheduled by the wind speed, Tustin at 0.08 s, finite-horizon LQR state feedback; default N = 2500, 40 dB, lpv-pbsid-opt p = f = 3, mu = [1, V, V^2], A, B, C, D, K pv, tikhonov:gcv `scale`, n = 4 (the thesis's 140 selected rows fit worse here)",
+            Case::Mimo3Periodic => "thesis §3.8.2, third-order MIMO system, periodic scheduling mu_k,2 (period 18), non-periodic validation; default N = 18000, 30 dB, periodic-pbsid-opt `period = 18` p = f = 7 `nu2 = 1e-4`, n = 3",
         }
     }
 
@@ -170,7 +170,7 @@ impl Case {
         match self {
             Case::SmartAirfoil => match mu {
                 [_, v, ..] => SmartAirfoil::builtin().frozen(*v),
-                _ => Err(Error::option("--mu", "the smart airfoil is scheduled by µ = [1, V, V²]: give at least [1, V]")),
+                _ => Err(Error::param("mu", "the smart airfoil is scheduled by µ = [1, V, V²]: give at least [1, V]")),
             },
             _ => self.truth()?.frozen(mu),
         }
@@ -181,8 +181,8 @@ impl std::str::FromStr for Case {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         Case::ALL.iter().copied().find(|c| c.name() == s).ok_or_else(|| {
-            Error::option(
-                "--case",
+            Error::param(
+                "case",
                 format!("unknown case '{s}'; expected one of: {}", Case::ALL.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")),
             )
         })
@@ -311,7 +311,7 @@ impl Results {
             .chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
         for k in keys {
             if !seen.insert(k) {
-                return Err(Error::option(
+                return Err(Error::param(
                     "results",
                     format!("run {} of master seed {} ({}) appears twice: was a file or shard given twice?", k.5, k.4, k.0),
                 ));
@@ -355,7 +355,7 @@ fn parse_lines(name: &str, text: &str, warnings: &mut Vec<String>) -> Result<Vec
                 warnings.push(format!("{name} line {}: the last line is cut (a study stopped while writing it); it is skipped", i + 1));
                 Ok(None)
             } else {
-                Err(Error::option("results", format!("{name} line {}: {e}", i + 1)))
+                Err(Error::param("results", format!("{name} line {}: {e}", i + 1)))
             }
         };
         let parsed = match serde_json::from_str::<serde_json::Value>(line) {
@@ -427,7 +427,7 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
 /// The run ids of shard `k` of `n` (0-based): ids ≡ k (mod n).
 pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
     if n == 0 || k >= n {
-        return Err(Error::option("--shard", format!("{k}/{n}: expected K/N with 0 ≤ K < N")));
+        return Err(Error::param("shard", format!("{k}/{n}: expected K/N with 0 ≤ K < N")));
     }
     Ok((0..runs).filter(|r| r % n == k).collect())
 }
@@ -546,7 +546,7 @@ pub fn write_study(
             for (raw, line) in parse_lines(&name, &String::from_utf8_lossy(&bytes), &mut report.warnings)? {
                 let (case, seed, id) = line.id();
                 if case != study.case || seed != study.master_seed {
-                    return Err(Error::option(
+                    return Err(Error::param(
                         "resume",
                         format!(
                             "{name} holds runs of case {case}, master seed {seed}; this study is case {}, master seed {}",
@@ -555,10 +555,10 @@ pub fn write_study(
                     ));
                 }
                 let i = *position.get(&id).ok_or_else(|| {
-                    Error::option("resume", format!("{name} holds run {id}, which is not in this study (its runs or shard)"))
+                    Error::param("resume", format!("{name} holds run {id}, which is not in this study (its runs or shard)"))
                 })?;
                 if pending.insert(i, raw).is_some() {
-                    return Err(Error::option("resume", format!("{name} holds run {id} twice")));
+                    return Err(Error::param("resume", format!("{name} holds run {id} twice")));
                 }
             }
             report.kept = pending.len();
@@ -691,11 +691,11 @@ pub fn summarize_results(results: &Results) -> Result<Summary> {
     for (seed, id) in results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id)))
     {
         if !ids.insert((seed, id)) {
-            return Err(Error::option("results", format!("run {id} of master seed {seed} appears twice")));
+            return Err(Error::param("results", format!("run {id} of master seed {seed} appears twice")));
         }
     }
     if results.runs.is_empty() && !results.failed.is_empty() {
-        return Err(Error::option("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
+        return Err(Error::param("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
     }
     let mut s = summarize(&results.runs)?;
     s.failed = results.failed.iter().map(|f| f.run_id).collect();
@@ -708,12 +708,12 @@ pub fn summarize(results: &[RunResult]) -> Result<Summary> {
     let mut seen = std::collections::HashSet::new();
     for r in results {
         if !seen.insert((r.master_seed, r.run_id)) {
-            return Err(Error::option("results", format!("run {} of master seed {} appears twice", r.run_id, r.master_seed)));
+            return Err(Error::param("results", format!("run {} of master seed {} appears twice", r.run_id, r.master_seed)));
         }
     }
     let l = results.first().map_or(0, |r| r.vaf.len());
     if results.is_empty() || results.iter().any(|r| r.vaf.len() != l) {
-        return Err(Error::option("results", "no runs, or runs with different numbers of outputs"));
+        return Err(Error::param("results", "no runs, or runs with different numbers of outputs"));
     }
     let col = |i: usize| {
         let mut v: Vec<f64> = results.iter().map(|r| r.vaf[i]).collect();

@@ -151,8 +151,9 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
     assert!(s.contains("λ =") && s.contains("GCV curve") && s.contains("structure: B=pv,C=const,D=const,K=pv"), "{s}");
     let m = LpvModel::load(&model).unwrap();
     assert_eq!(m.scheduling(), 4);
-    assert_eq!(m.method["regularisation"], "tikhonov:gcv");
-    assert!(m.method["solves"][0]["lambda"].as_f64().unwrap() > 0.0);
+    let method = m.method.as_ref().unwrap();
+    assert_eq!(method.regularisation.as_deref(), Some("tikhonov:gcv"));
+    assert!(method.solves[0].lambda.unwrap() > 0.0);
     let out = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", val.to_str().unwrap(), "--json"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();

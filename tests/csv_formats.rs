@@ -64,6 +64,6 @@ fn huge_values_point_to_scale() {
     let err = identify(&huge, &opts).unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, Error::DataTooLarge { max } if max > 1e200), "{err:?}");
-    assert!(msg.starts_with("the data reach ") && msg.contains("--scale"), "{msg}");
+    assert!(msg.starts_with("the data reach ") && msg.contains("`scale`"), "{msg}");
     identify(&huge, &Options { scale: true, ..opts }).unwrap();
 }

@@ -43,7 +43,7 @@ fn ragged_row_names_the_line() {
 fn missing_and_duplicate_columns() {
     let cols = CsvColumns { inputs: Some(vec!["u9".into()]), ..Default::default() };
     let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
-    assert!(matches!(&err, Error::MissingColumn { name, option, .. } if name == "u9" && option == "--inputs"), "{err:?}");
+    assert!(matches!(&err, Error::MissingColumn { name, option, .. } if name == "u9" && option == "`inputs`"), "{err:?}");
     assert!(err.to_string().contains("u1, y1"), "the error lists what is there: {err}");
 
     let err = parse("u1,y1,u1\n1,2,3\n", &CsvColumns::default()).unwrap_err();
@@ -51,11 +51,11 @@ fn missing_and_duplicate_columns() {
 
     let cols = CsvColumns { inputs: Some(vec!["u1".into(), "u1".into()]), ..Default::default() };
     let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
-    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place == "--inputs"), "{err:?}");
+    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place == "`inputs`"), "{err:?}");
 
     let cols = CsvColumns { inputs: Some(vec!["y1".into()]), ..Default::default() };
     let err = parse("u1,y1\n1,2\n", &cols).unwrap_err();
-    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place.contains("--inputs") && place.contains("--outputs")), "{err:?}");
+    assert!(matches!(&err, Error::DuplicateColumn { place, .. } if place.contains("`inputs`") && place.contains("`outputs`")), "{err:?}");
 
     let err = parse("u1,u2\n1,2\n", &CsvColumns::default()).unwrap_err();
     assert!(matches!(err, Error::NoOutputs), "{err:?}");
@@ -122,7 +122,7 @@ fn scheduling_not_affine_and_rank_deficient() {
 #[test]
 fn unknown_method_order_too_large_and_bad_windows() {
     let err = "lti-n4sid".parse::<Method>().unwrap_err();
-    assert!(matches!(&err, Error::UnknownMethod(s) if s == "lti-n4sid"));
+    assert!(matches!(&err, Error::UnknownMethod { name, .. } if name == "lti-n4sid"));
     assert!(err.to_string().contains("lti-pbsid-opt"), "lists the valid names: {err}");
 
     let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(500, Some(20.0), 1).unwrap();
@@ -130,11 +130,11 @@ fn unknown_method_order_too_large_and_bad_windows() {
     o.order = Order::Fixed(7);
     assert!(matches!(identify(&exp.train, &o), Err(Error::OrderTooLarge { order: 7, max: 6, .. })));
     o.order = Order::Fixed(0);
-    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { .. })));
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { .. })));
     let o = Options::new(Method::LtiPbsidOpt, 4, 6);
-    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { option, .. }) if option == "--future"));
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { param, .. }) if param == "future"));
     let o = Options::new(Method::LtiPbsid, 0, 3);
-    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidOption { option, .. }) if option == "--past"));
+    assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { param, .. }) if param == "past"));
 }
 
 #[test]
@@ -170,7 +170,7 @@ mod lpv {
         let err = identify(&verdult(1000), &o).unwrap_err();
         assert!(matches!(&err, Error::TooBig { .. }), "{err:?}");
         let msg = err.to_string();
-        assert!(msg.contains("--form kernel") && msg.contains("GiB"), "{msg}");
+        assert!(msg.contains("`form = kernel`") && msg.contains("GiB"), "{msg}");
         // q = (r + l)·Σ_{j=1..8} 4^j + r = 5·87 380 + 2 regressor rows.
         assert!(msg.contains("436902"), "{msg}");
     }
@@ -212,8 +212,41 @@ mod lpv {
         assert!(matches!(identify(&verdult(400), &o), Err(Error::UnsupportedStructure { .. })));
         let o = Options { regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LtiPbsidOpt, 3, 3) };
         let err = identify(&verdult(400), &o).unwrap_err();
-        assert!(matches!(&err, Error::InvalidOption { option, .. } if option == "--reg"), "{err:?}");
+        assert!(matches!(&err, Error::InvalidParameter { param, .. } if param == "regularisation"), "{err:?}");
         let o = Options { regularisation: Regularisation::Tsvd(5000), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
-        assert!(matches!(identify(&verdult(400), &o), Err(Error::InvalidOption { .. })));
+        assert!(matches!(identify(&verdult(400), &o), Err(Error::InvalidParameter { .. })));
     }
+}
+
+/// Library errors name parameters as fields, never command-line flags: a
+/// bad window reads "past window p = 0: must be ≥ 1"; the CLI prints the
+/// flag for the same error.
+#[test]
+fn library_errors_name_fields_and_the_cli_names_flags() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(300, None, 1).unwrap();
+    let err = identify(&exp.train, &Options::new(Method::LpvPbsidOpt, 0, 3)).unwrap_err();
+    assert!(matches!(&err, Error::InvalidParameter { param, .. } if param == "past"), "{err:?}");
+    assert_eq!(err.to_string(), "invalid `past`: past window p = 0: must be ≥ 1");
+    let o = Options { order: Order::Fixed(40), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let msg = identify(&exp.train, &o).unwrap_err().to_string();
+    assert!(msg.ends_with("raise `future` or lower `order`") && !msg.contains("--"), "{msg}");
+    let csv = common::temp_file("errors-fields.csv", "");
+    exp.train.write_csv(&csv).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid"))
+        .args([
+            "identify",
+            "--data",
+            csv.to_str().unwrap(),
+            "--method",
+            "lpv-pbsid-opt",
+            "--past",
+            "0",
+            "--future",
+            "3",
+            "--out",
+            "/tmp/x.json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "lpvsid: invalid --past: past window p = 0: must be ≥ 1");
 }

@@ -146,7 +146,7 @@ fn verdult_identified_through_the_gpu_path() {
         for i in 0..3 {
             assert!((v[i] - cpu[i]).abs() <= 0.1, "{precision:?} output {}: {} vs CPU {}", i + 1, v[i], cpu[i]);
         }
-        assert_eq!(id.model.method["backend"], gpu.name());
+        assert_eq!(id.model.method.as_ref().and_then(|m| m.backend.clone()), Some(gpu.name()));
     }
 }
 
@@ -222,7 +222,10 @@ fn periodic_identified_with_gpu_theta() {
             continue;
         }
         let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
-        let got = identify_with(&exp.train, &opts, &gpu).unwrap().periodic.unwrap().canonical_correlations;
+        let id = identify_with(&exp.train, &opts, &gpu).unwrap();
+        // The model records that Θ was built on the device.
+        assert_eq!(id.model.method.as_ref().and_then(|m| m.backend.clone()), Some(gpu.name()));
+        let got = id.periodic.unwrap().canonical_correlations;
         eprintln!("{}: canonical correlations {got:?} (CPU {cpu:?})", gpu.name());
         for (g, c) in got.iter().zip(&cpu) {
             assert!((g - c).abs() <= tol, "{precision:?}: {got:?} vs CPU {cpu:?}");
@@ -288,5 +291,40 @@ fn gpu_primal_route_matches_cpu() {
     let vg = vaf(exp.validation.y(), g.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     for (x, y) in va.iter().zip(&vg) {
         assert!((x - y).abs() < 1e-6, "VAF {x} vs {y}");
+    }
+}
+
+/// A caller can bring its own device: a context made from a device the test
+/// opens itself (through the wgpu that `lpvsid::gpu` re-exports) passes the
+/// same contract suite as `GpuContext::new`'s.
+#[test]
+fn a_context_on_the_callers_own_device() {
+    use lpvsid::gpu::wgpu;
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let adapter = match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) {
+        Ok(a) => a,
+        Err(e) if required() => panic!("LPVSID_REQUIRE_GPU=1 but no adapter: {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: no adapter ({e})");
+            return;
+        }
+    };
+    let features = adapter.features() & wgpu::Features::SHADER_F64;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("the caller's device"),
+        required_features: features,
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .unwrap();
+    let ctx = Arc::new(GpuContext::from_device(device, queue, adapter.get_info()).unwrap());
+    assert_eq!(ctx.supports_f64(), features.contains(wgpu::Features::SHADER_F64));
+    let b = GpuBackend::new(ctx.clone(), Some(Precision::F32)).unwrap();
+    suite(&b, 1e-5);
+    if let Some(b) = f64_backend(&ctx) {
+        suite(&b, 1e-13);
     }
 }

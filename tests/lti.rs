@@ -63,7 +63,7 @@ fn projection_is_reused_across_orders() {
     let o = opts(Method::LtiPbsidOpt, 8, 8, None);
     let proj = project(&exp.train, &o).unwrap();
     for n in [2, 3, 4, 5] {
-        let from_proj = proj.realise(&exp.train, n, &o).unwrap();
+        let from_proj = proj.realise_with(&exp.train, n, &o).unwrap();
         let direct = identify(&exp.train, &opts(Method::LtiPbsidOpt, 8, 8, Some(n))).unwrap().model;
         assert_eq!(from_proj.order(), n);
         let a = from_proj.local_eigenvalues().unwrap();

@@ -176,3 +176,40 @@ fn simulation_checks_its_inputs() {
     let ok = Dataset::from_rows(&[vec![0.0; 5]], &[vec![0.0; 5]], &[vec![1.0; 5], vec![0.0; 5]]).unwrap();
     assert!(model.simulate(&ok, Some(&[1.0])).is_err(), "x0 of the wrong length");
 }
+
+/// A model file written by lpvsid before the provenance was typed (schema
+/// `lpvsid-model-1`, checked in as `tests/data/model-v1-verdult.json`, with
+/// the inputs it was simulated on and the outputs `lpvsid simulate` wrote
+/// then) still loads and simulates bit for bit, and saving it again keeps
+/// every matrix entry's bits and the provenance.
+#[test]
+fn old_model_files_load_and_simulate_bit_identically() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let model = LpvModel::load(&dir.join("model-v1-verdult.json")).unwrap();
+    let cols = lpvsid::data::CsvColumns { outputs_optional: true, ..Default::default() };
+    let inputs = Dataset::read_csv(&dir.join("model-v1-inputs.csv"), &cols).unwrap().data;
+    let then = Dataset::read_csv(&dir.join("model-v1-simulated.csv"), &Default::default()).unwrap().data;
+    let now = model.simulate(&inputs, None).unwrap();
+    assert_eq!(now.as_ref(), then.y(), "the simulation of an old model file changed");
+    let again = common::temp_file("model-v1-resaved.json", "");
+    model.save(&again).unwrap();
+    let back = LpvModel::load(&again).unwrap();
+    for (a, b) in model
+        .a()
+        .iter()
+        .chain(model.b())
+        .chain(model.c())
+        .chain(model.d())
+        .chain(model.k())
+        .zip(back.a().iter().chain(back.b()).chain(back.c()).chain(back.d()).chain(back.k()))
+    {
+        assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()));
+        for j in 0..a.ncols() {
+            for i in 0..a.nrows() {
+                assert_eq!(a[(i, j)].to_bits(), b[(i, j)].to_bits());
+            }
+        }
+    }
+    assert_eq!(back.method, model.method);
+    assert_eq!(back.singular_values, model.singular_values);
+}

@@ -109,7 +109,7 @@ fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     );
     assert!(report.canonical_correlations[2] > 1.0 - 1e-5, "third correlation {}", report.canonical_correlations[2]);
     assert!(report.misfit_refined < 1e-3 * report.misfit_cca, "{report:?}");
-    let model = proj.realise(&exp.train, 2, &opts).unwrap();
+    let model = proj.realise_with(&exp.train, 2, &opts).unwrap();
     let v = validation_vaf(&model, &exp.validation)[0];
     assert!(v > 99.9, "VAF {v}");
 }
@@ -245,7 +245,7 @@ fn almost_periodic_grouping() {
     let jittered = exp.train.with_scheduling(jitter).unwrap();
     let opts = flapping_opts(Method::PeriodicPbsidOpt);
     let err = identify(&jittered, &opts).unwrap_err().to_string();
-    assert!(err.contains("--period") && err.contains("not periodic") && err.contains("sample"), "{err}");
+    assert!(err.contains("`period`") && err.contains("not periodic") && err.contains("sample"), "{err}");
     let almost = Options { almost_periodic: Some(1e-3), ..opts.clone() };
     let id = identify(&jittered, &almost).unwrap();
     let report = id.projection.periodic_report(2).unwrap().unwrap();
@@ -256,7 +256,7 @@ fn almost_periodic_grouping() {
     println!("almost-periodic VAF {a:.3} vs exact {b:.3}");
     assert!((a - b).abs() < 1.0, "{a} vs {b}");
     let err = identify(&jittered, &Options { almost_periodic: Some(1e-6), ..opts }).unwrap_err().to_string();
-    assert!(err.contains("--almost-periodic") && err.contains("phase") && err.contains("matched only"), "{err}");
+    assert!(err.contains("`almost_periodic`") && err.contains("phase") && err.contains("matched only"), "{err}");
 }
 
 /// Bad input: too few periods, ν ≤ 0, periodic options on other methods,
@@ -273,22 +273,22 @@ fn periodic_bad_input() {
         }
         other => panic!("expected TooFewSamples, got {other:?}"),
     }
-    for (nu1, nu2, name) in [(0.0, 1e-4, "--nu1"), (1e-10, -1.0, "--nu2"), (1e-10, f64::NAN, "--nu2")] {
+    for (nu1, nu2, name) in [(0.0, 1e-4, "`nu1`"), (1e-10, -1.0, "`nu2`"), (1e-10, f64::NAN, "`nu2`")] {
         let err = identify(&exp.train, &Options { nu1, nu2, ..opts.clone() }).unwrap_err().to_string();
         assert!(err.contains(name) && err.contains("positive"), "{err}");
     }
     let err = identify(&exp.train, &Options { period: None, ..opts.clone() }).unwrap_err().to_string();
-    assert!(err.contains("--period"), "{err}");
+    assert!(err.contains("`period`"), "{err}");
     let err = identify(&exp.train, &Options { period: Some(10), ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
-    assert!(err.contains("--period") && err.contains("periodic methods"), "{err}");
+    assert!(err.contains("`period`") && err.contains("periodic methods"), "{err}");
     let err = identify(&exp.train, &Options { period: Some(7), ..opts.clone() }).unwrap_err().to_string();
     assert!(err.contains("not periodic with period 7"), "{err}");
     // A constant A: the periodic methods only, and µ_1 must be constant to carry it.
     let err = identify(&exp.train, &Options { constant_a: true, ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
-    assert!(err.contains("--constant-a") && err.contains("periodic methods"), "{err}");
+    assert!(err.contains("`constant_a`") && err.contains("periodic methods"), "{err}");
     let d = &exp.train;
     let swapped = faer::Mat::from_fn(d.scheduling(), d.samples(), |i, k| d.mu()[(d.scheduling() - 1 - i, k)]);
     let swapped = lpvsid::Dataset::new(d.u().to_owned(), d.y().to_owned(), Some(swapped)).unwrap();
     let err = identify(&swapped, &Options { constant_a: true, ..opts }).unwrap_err().to_string();
-    assert!(err.contains("--constant-a") && err.contains("first scheduling column"), "{err}");
+    assert!(err.contains("`constant_a`") && err.contains("first scheduling column"), "{err}");
 }

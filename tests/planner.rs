@@ -90,12 +90,13 @@ fn over_the_limit_is_refused_before_work_naming_what_fits() {
     let msg = err.to_string();
     eprintln!("{msg} ({elapsed:?})");
     assert!(msg.contains("low-rank kernel") && msg.contains("rank ≤ 422") && msg.contains("MiB"), "{msg}");
-    assert!(msg.contains("--select") && msg.contains("--past"), "{msg}");
+    assert!(msg.contains("`selection = ") && msg.contains("`past = "), "{msg}");
+    assert!(!msg.contains("--"), "the library names no flag: {msg}");
     // The same problem with what the message offers fits.
     let p = msg
-        .split("--past ")
+        .split("`past = ")
         .nth(1)
-        .and_then(|s| s.split(')').next())
+        .and_then(|s| s.split('`').next())
         .and_then(|s| s.parse::<usize>().ok())
         .expect("a past window is offered");
     let smaller = Options { past: p, future: p, ..o.clone() };
@@ -108,7 +109,7 @@ fn primal_form_over_the_limit_points_to_the_kernel_form() {
     let exp = Verdult::builtin().generate(1000, Some(40.0), 1).unwrap();
     let err = plan(&exp.train, &Options { form: Form::Primal, ..opts(8) }).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("--form kernel") && msg.contains("primal"), "{msg}");
+    assert!(msg.contains("`form = kernel`") && msg.contains("primal"), "{msg}");
 }
 
 /// LTI PBSIDopt and PBSID: the stored least squares while it fits, the

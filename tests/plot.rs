@@ -298,7 +298,7 @@ fn plots_read_as_a_control_engineer_reads_them() {
     let text = svg(&["plot", "gcv", "--model", model.to_str().unwrap()], "read-gcv.svg");
     let doc = roxmltree::Document::parse(&text).unwrap();
     let m = lpvsid::LpvModel::load(&model).unwrap();
-    let lambda = m.method["solves"][0]["lambda"].as_f64().unwrap();
+    let lambda = m.method.as_ref().unwrap().solves[0].lambda.unwrap();
     assert!(texts(&doc).iter().any(|t| t.0 == format!("regression 1: chosen λ = {lambda:.3e}")), "{:?}", texts(&doc));
     let err = failure(lpvsid(&[
         "plot",

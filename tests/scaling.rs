@@ -63,5 +63,5 @@ fn scaled_identification_is_unit_invariant() {
     // conditioned) problem: the option is not a no-op.
     let plain = identify(&rescaled(&exp.train, &su, &sy), &Options { scale: false, ..opts.clone() }).unwrap().model;
     assert_ne!(plain.b()[0][(0, 0)], b.b()[0][(0, 0)]);
-    assert_eq!(a.method["scale"], serde_json::json!(true));
+    assert!(a.method.as_ref().unwrap().scale);
 }

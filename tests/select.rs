@@ -43,15 +43,15 @@ fn a_fixed_count_keeps_that_many_rows() {
 fn bad_selection_options() {
     let exp = Flapping::builtin().generate(300, Some(10.0), 3).unwrap();
     let bad = |o: Options| project(&exp.train, &o).unwrap_err();
-    assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Count(0))), Error::InvalidOption { option, .. } if option == "--select"));
+    assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Count(0))), Error::InvalidParameter { param, .. } if param == "selection"));
     assert!(
-        matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidOption { option, .. } if option == "--select-tol")
+        matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidParameter { param, .. } if param == "selection_tolerance")
     );
-    assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(0.0))), Error::InvalidOption { .. }));
+    assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(0.0))), Error::InvalidParameter { .. }));
     let primal = Options { form: lpvsid::identify::Form::Primal, ..opts(Method::LpvPbsidOpt, Selection::Count(5)) };
-    assert!(matches!(bad(primal), Error::InvalidOption { .. }));
+    assert!(matches!(bad(primal), Error::InvalidParameter { .. }));
     let lti = Options { selection: Selection::Count(5), ..Options::new(Method::LtiPbsidOpt, 3, 3) };
-    assert!(matches!(bad(lti), Error::InvalidOption { .. }));
+    assert!(matches!(bad(lti), Error::InvalidParameter { .. }));
     let tight = Options { memory_limit: 1 << 18, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
     assert!(matches!(bad(tight), Error::TooBig { .. }));
 }

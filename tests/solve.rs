@@ -113,7 +113,7 @@ fn regularisation_strings() {
     assert_eq!("tsvd:gcv".parse::<Regularisation>().unwrap(), Regularisation::TsvdGcv);
     for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", ""] {
         let err = bad.parse::<Regularisation>().unwrap_err().to_string();
-        assert!(err.contains("--reg"), "{bad}: {err}");
+        assert!(err.contains("`regularisation`"), "{bad}: {err}");
     }
 }
 

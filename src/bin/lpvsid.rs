@@ -546,7 +546,7 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     bar.finish_and_clear();
     let report = report?;
     for w in &report.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", cli_words(w));
     }
     let kept = if report.kept > 0 { format!(" ({} kept from the earlier study)", report.kept) } else { String::new() };
     let total = report.kept + report.finished + report.failed.len();
@@ -565,7 +565,7 @@ fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     }
     println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
     if !report.failed.is_empty() {
-        let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, f.error)).collect();
+        let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, cli_words(&f.error))).collect();
         eprintln!(
             "warning: {} of {total} runs failed, recorded as error lines ({}{})",
             report.failed.len(),
@@ -609,10 +609,10 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
     let all = lpvsid::study::read_results(&a.files)?;
     all.check_unique()?;
     for w in &all.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", cli_words(w));
     }
     if let Some(note) = all.failure_note() {
-        eprintln!("note: {note}");
+        eprintln!("note: {}", cli_words(&note));
     }
     let results = all.runs;
     if results.is_empty() {
@@ -671,7 +671,7 @@ fn plot_cmd(a: &PlotArgs) -> Result<()> {
 fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
     let results = lpvsid::study::read_results(&a.files)?;
     for w in &results.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", cli_words(w));
     }
     let s = lpvsid::study::summarize_results(&results)?;
     if a.json {
@@ -679,7 +679,7 @@ fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
     } else {
         println!("{} runs", s.runs);
         if let Some(note) = results.failure_note() {
-            println!("{note}");
+            println!("{}", cli_words(&note));
         }
         println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
         for i in 0..s.mean.len() {
@@ -834,7 +834,7 @@ fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     stage_bar.finish();
     let id = id.map_err(data_error(&a.data))?;
     for w in &id.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", cli_words(w));
     }
     println!("singular values: {}", fmt_list(id.projection.singular_values()));
     println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
@@ -1191,6 +1191,82 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// The library names its parameters as fields (`past`, `regularisation`),
+/// in backticks; the command line's messages name the flags instead. One
+/// table, field → flag.
+const FLAGS: &[(&str, &str)] = &[
+    ("past", "--past"),
+    ("future", "--future"),
+    ("order", "--order"),
+    ("method", "--method"),
+    ("form", "--form"),
+    ("low_rank", "--low-rank"),
+    ("regularisation", "--reg"),
+    ("selection", "--select"),
+    ("selection_tolerance", "--select-tol"),
+    ("bilinear", "--bilinear"),
+    ("structure", "--structure"),
+    ("scale", "--scale"),
+    ("memory_limit", "--memory-limit-gib"),
+    ("backend", "--backend"),
+    ("period", "--period"),
+    ("almost_periodic", "--almost-periodic"),
+    ("constant_a", "--constant-a"),
+    ("basis", "--basis"),
+    ("cca", "--cca"),
+    ("nu1", "--nu1"),
+    ("nu2", "--nu2"),
+    ("inputs", "--inputs"),
+    ("outputs", "--outputs"),
+    ("scheduling", "--scheduling"),
+    ("routes", "--routes"),
+    ("input", "--input"),
+    ("output", "--output"),
+    ("model", "--model"),
+    ("out", "--out"),
+    ("mu", "--mu"),
+    ("case", "--case"),
+    ("shard", "--shard"),
+    ("resume", "--resume"),
+    // Parameters with no flag of their own, named as words.
+    ("results", "results"),
+    ("sample time", "sample time"),
+    ("scheduling range", "scheduling range"),
+    ("plant", "plant"),
+    ("frequency", "frequency"),
+];
+
+/// A library message in the command line's words: `` `name` `` becomes the
+/// flag of field `name` and `` `name = value` `` becomes "flag value";
+/// backticked text that is no parameter is left as it is.
+fn cli_words(msg: &str) -> String {
+    let flag = |name: &str| FLAGS.iter().find(|(f, _)| *f == name).map(|(_, flag)| *flag);
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find('`') {
+        let Some(j) = rest[i + 1..].find('`') else { break };
+        let span = &rest[i + 1..i + 1 + j];
+        let (name, value) = match span.split_once(" = ") {
+            Some((n, v)) => (n.trim(), Some(v.trim())),
+            None => (span.trim(), None),
+        };
+        out.push_str(&rest[..i]);
+        match flag(name) {
+            Some(f) => {
+                out.push_str(f);
+                if let Some(v) = value {
+                    out.push(' ');
+                    out.push_str(v);
+                }
+            }
+            None => out.push_str(&rest[i..i + 2 + j]),
+        }
+        rest = &rest[i + 2 + j..];
+    }
+    out.push_str(rest);
+    out
+}
+
 fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Identify(a) => identify_cmd(a),
@@ -1200,7 +1276,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench_cmd(a),
         Command::Cases => {
             for c in lpvsid::study::Case::ALL {
-                println!("{:<22} {}", c.name(), c.description());
+                println!("{:<22} {}", c.name(), cli_words(c.description()));
             }
             Ok(())
         }
@@ -1251,7 +1327,7 @@ fn main() -> ExitCode {
     match std::panic::catch_unwind(|| run(cli)) {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
-            eprintln!("lpvsid: {e}");
+            eprintln!("lpvsid: {}", cli_words(&e.to_string()));
             ExitCode::from(2)
         }
         Err(_) => ExitCode::from(2),

@@ -110,7 +110,7 @@ impl ClosedLoopLti {
     pub fn simulate(&self, r: MatRef<'_, f64>, e: MatRef<'_, f64>) -> Result<(Mat<f64>, Mat<f64>)> {
         let p = self.plant.frozen(&[])?;
         if p.d.norm_max() != 0.0 {
-            return Err(Error::option("plant", "closed-loop simulation needs D = 0"));
+            return Err(Error::param("plant", "closed-loop simulation needs D = 0"));
         }
         let (n, nu, ny, ns) = (p.a.nrows(), p.b.ncols(), p.c.nrows(), r.ncols());
         let (mut u, mut y) = (Mat::zeros(nu, ns), Mat::zeros(ny, ns));

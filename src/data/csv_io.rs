@@ -154,14 +154,14 @@ impl Dataset {
                 return Err(Error::DuplicateColumn { name: h.clone(), place: "the header".into() });
             }
         }
-        let ui = select(&header, &index, &columns.inputs, "u", "--inputs")?;
-        let yi = select(&header, &index, &columns.outputs, "y", "--outputs")?;
-        let mi = select(&header, &index, &columns.scheduling, "mu", "--scheduling")?;
+        let ui = select(&header, &index, &columns.inputs, "u", "`inputs`")?;
+        let yi = select(&header, &index, &columns.outputs, "y", "`outputs`")?;
+        let mi = select(&header, &index, &columns.scheduling, "mu", "`scheduling`")?;
         if yi.is_empty() && !columns.outputs_optional {
             return Err(Error::NoOutputs);
         }
         for (a, la, b, lb) in
-            [(&ui, "--inputs", &yi, "--outputs"), (&ui, "--inputs", &mi, "--scheduling"), (&yi, "--outputs", &mi, "--scheduling")]
+            [(&ui, "`inputs`", &yi, "`outputs`"), (&ui, "`inputs`", &mi, "`scheduling`"), (&yi, "`outputs`", &mi, "`scheduling`")]
         {
             if let Some(c) = a.iter().find(|c| b.contains(c)) {
                 return Err(Error::DuplicateColumn { name: header[*c].clone(), place: format!("{la} and {lb}") });

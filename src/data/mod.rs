@@ -164,7 +164,7 @@ impl Dataset {
     /// Sets the sample time in seconds (must be positive and finite).
     pub fn with_sample_time(mut self, dt: f64) -> Result<Self> {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::option("sample time", format!("must be a positive number of seconds, got {dt}")));
+            return Err(Error::param("sample time", format!("must be a positive number of seconds, got {dt}")));
         }
         self.sample_time = Some(dt);
         Ok(self)
@@ -257,10 +257,10 @@ impl Dataset {
     /// in the error what the columns are needed for.
     pub fn check_windows(&self, past: usize, future: usize, min_columns: usize, reason: &str) -> Result<usize> {
         if past == 0 {
-            return Err(Error::option("--past", "the past window p must be at least 1"));
+            return Err(Error::param("past", "the past window p must be at least 1"));
         }
         if future == 0 {
-            return Err(Error::option("--future", "the future window f must be at least 1"));
+            return Err(Error::param("future", "the future window f must be at least 1"));
         }
         let minimum = past + future + min_columns.max(1) - 1;
         let n = self.samples();
@@ -274,7 +274,7 @@ impl Dataset {
     /// constant one (thesis eq. 4.1, mu^(1) = 1).
     pub fn check_affine(&self) -> Result<()> {
         if self.scheduling() == 0 {
-            return Err(Error::option("--scheduling", "LPV methods need scheduling columns (mu1 = 1, mu2, ...)"));
+            return Err(Error::param("scheduling", "LPV methods need scheduling columns (mu1 = 1, mu2, ...)"));
         }
         for k in 0..self.samples() {
             let v = self.mu.as_ref()[(0, k)];
@@ -291,7 +291,7 @@ impl Dataset {
     pub fn check_scheduling_rank(&self, first: usize, last: usize) -> Result<()> {
         let m = self.scheduling();
         if m == 0 || last < first || last >= self.samples() {
-            return Err(Error::option("scheduling range", format!("samples {first}..={last} are not inside 0..{}", self.samples())));
+            return Err(Error::param("scheduling range", format!("samples {first}..={last} are not inside 0..{}", self.samples())));
         }
         let block = self.mu.as_ref().subcols(first, last - first + 1);
         let rank = crate::linalg::rank(block)?;

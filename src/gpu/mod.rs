@@ -9,6 +9,10 @@
 //! bands and assembled, never truncated. Every device, validation or mapping
 //! failure is an [`Error`], never a buffer of zeros.
 
+/// The wgpu this backend is built on, for callers that open their own
+/// device ([`GpuContext::from_device`]) with the matching version.
+pub use wgpu;
+
 use crate::error::{Error, Result};
 use crate::kernel::{check_range, check_rows, primal_gram_cpu, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout};
 use faer::{Mat, MatRef};
@@ -159,6 +163,17 @@ impl GpuContext {
             ..Default::default()
         }))
         .map_err(|e| Error::GpuUnavailable(format!("adapter '{}' refused a device: {e}", info.name)))?;
+        GpuContext::from_device(device, queue, info)
+    }
+
+    /// A context on a device the caller opened (to share it with the
+    /// caller's own work, or to choose the adapter): f64 kernels where the
+    /// device was opened with `SHADER_F64`, buffer sizes within the
+    /// device's limits. `info` is the adapter's, for the backend's name and
+    /// the software-adapter check. Compiles every kernel pipeline.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Result<Self> {
+        let has_f64 = device.features().contains(wgpu::Features::SHADER_F64);
+        let limits = device.limits();
         let mut ctx = GpuContext {
             device,
             queue,
@@ -717,7 +732,7 @@ impl std::str::FromStr for BackendChoice {
             "auto" => Ok(BackendChoice::Auto),
             "cpu" => Ok(BackendChoice::Cpu),
             "gpu" => Ok(BackendChoice::Gpu),
-            other => Err(Error::option("--backend", format!("'{other}': expected auto, cpu or gpu"))),
+            other => Err(Error::param("backend", format!("'{other}': expected auto, cpu or gpu"))),
         }
     }
 }

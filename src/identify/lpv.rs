@@ -281,7 +281,7 @@ fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
             what: format!("the dense kernel route with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
             bytes,
             limit: opts.memory_limit,
-            hint: "use fewer samples, row selection (--select / --select-tol), or raise the memory limit".into(),
+            hint: "use fewer samples, row selection (`selection` / `selection_tolerance`), or raise `memory_limit`".into(),
         });
     }
     Ok(())

@@ -96,7 +96,11 @@ impl fmt::Display for Method {
 impl FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Method::NAMES.iter().position(|&n| n == s).map(|i| Method::ALL[i]).ok_or_else(|| Error::UnknownMethod(s.to_string()))
+        Method::NAMES
+            .iter()
+            .position(|&n| n == s)
+            .map(|i| Method::ALL[i])
+            .ok_or_else(|| Error::UnknownMethod { name: s.to_string(), expected: Method::NAMES.join(", ") })
     }
 }
 
@@ -121,7 +125,7 @@ impl FromStr for Form {
             "auto" => Ok(Form::Auto),
             "kernel" => Ok(Form::Kernel),
             "primal" => Ok(Form::Primal),
-            other => Err(Error::option("--form", format!("'{other}': expected auto, kernel or primal"))),
+            other => Err(Error::param("form", format!("'{other}': expected auto, kernel or primal"))),
         }
     }
 }
@@ -179,7 +183,7 @@ impl FromStr for LowRank {
             "auto" => Ok(LowRank::Auto),
             "off" => Ok(LowRank::Off),
             "always" => Ok(LowRank::Always),
-            other => Err(Error::option("--low-rank", format!("'{other}': expected auto, off or always"))),
+            other => Err(Error::param("low_rank", format!("'{other}': expected auto, off or always"))),
         }
     }
 }
@@ -207,7 +211,7 @@ impl FromStr for Basis {
             "cca" => Ok(Basis::Cca),
             "refined" => Ok(Basis::Refined),
             "auto" => Ok(Basis::Auto),
-            other => Err(Error::option("--basis", format!("'{other}': expected cca, refined or auto"))),
+            other => Err(Error::param("basis", format!("'{other}': expected cca, refined or auto"))),
         }
     }
 }
@@ -237,7 +241,7 @@ impl FromStr for CcaForm {
         match s {
             "kernel" => Ok(CcaForm::Kernel),
             "explicit" => Ok(CcaForm::Explicit),
-            other => Err(Error::option("--cca", format!("'{other}': expected kernel or explicit"))),
+            other => Err(Error::param("cca", format!("'{other}': expected kernel or explicit"))),
         }
     }
 }
@@ -389,39 +393,45 @@ impl Options {
         self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
     }
 
-    /// The options as recorded in the model's `method` field.
-    pub fn to_json(&self, order: usize) -> serde_json::Value {
-        let mut v = serde_json::json!({
-            "name": self.method.name(),
-            "past": self.past,
-            "future": self.future,
-            "order": order,
-            "order_choice": match self.order { Order::Fixed(_) => "given", Order::LargestGap => "largest-gap" },
-            "feedthrough": self.feedthrough,
-        });
+    /// The options as recorded in the model's `method` field (the route,
+    /// backend and solves are added by the realisation).
+    pub fn to_provenance(&self, order: usize) -> crate::model::Provenance {
+        let mut p = crate::model::Provenance {
+            name: self.method.name().to_string(),
+            past: self.past,
+            future: self.future,
+            order,
+            order_choice: match self.order {
+                Order::Fixed(_) => "given",
+                Order::LargestGap => "largest-gap",
+            }
+            .to_string(),
+            feedthrough: self.feedthrough,
+            scale: self.scale,
+            ..Default::default()
+        };
         if self.method.is_periodic() {
-            v["structure"] = self.resolved_structure().to_string().into();
-            v["period"] = self.period.into();
-            v["nu1"] = self.nu1.into();
-            v["nu2"] = self.nu2.into();
-            v["almost_periodic"] = self.almost_periodic.into();
-            v["basis"] = self.basis.to_string().into();
-            v["constant_a"] = self.constant_a.into();
-            v["cca"] = self.cca.to_string().into();
+            p.structure = Some(self.resolved_structure().to_string());
+            p.period = self.period;
+            p.nu1 = Some(self.nu1);
+            p.nu2 = Some(self.nu2);
+            p.almost_periodic = self.almost_periodic;
+            p.basis = Some(self.basis.to_string());
+            p.constant_a = Some(self.constant_a);
+            p.cca = Some(self.cca.to_string());
         }
-        v["scale"] = self.scale.into();
         if self.method.is_lpv() {
-            v["structure"] = self.resolved_structure().to_string().into();
-            v["form"] = self.form.to_string().into();
-            v["regularisation"] = self.regularisation.to_string().into();
-            v["bilinear"] = self.bilinear.into();
-            v["selection"] = match self.selection {
+            p.structure = Some(self.resolved_structure().to_string());
+            p.form = Some(self.form.to_string());
+            p.regularisation = Some(self.regularisation.to_string());
+            p.bilinear = Some(self.bilinear);
+            p.selection = Some(match self.selection {
                 Selection::All => "all".into(),
-                Selection::Count(m) => format!("count:{m}").into(),
-                Selection::Tolerance(e) => format!("tol:{e}").into(),
-            };
+                Selection::Count(m) => format!("count:{m}"),
+                Selection::Tolerance(e) => format!("tol:{e}"),
+            });
         }
-        v
+        p
     }
 
     fn validate(&self, data: &Dataset) -> Result<()> {
@@ -440,14 +450,14 @@ impl Options {
         // The windows themselves first: p = 0 is reported as itself, not as
         // f > p.
         if self.past == 0 {
-            return Err(Error::option("--past", "the past window p must be at least 1, got p = 0"));
+            return Err(Error::param("past", "past window p = 0: must be ≥ 1"));
         }
         if self.future == 0 {
-            return Err(Error::option("--future", "the future window f must be at least 1, got f = 0"));
+            return Err(Error::param("future", "future window f = 0: must be ≥ 1"));
         }
         if self.method.is_opt() && self.future > self.past {
-            return Err(Error::option(
-                "--future",
+            return Err(Error::param(
+                "future",
                 format!(
                     "{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}",
                     self.method, self.future, self.past
@@ -456,7 +466,7 @@ impl Options {
         }
         if let Order::Fixed(n) = self.order {
             if n == 0 {
-                return Err(Error::option("--order", "the order must be at least 1"));
+                return Err(Error::param("order", "order n = 0: must be ≥ 1"));
             }
             if n > self.future * data.outputs() {
                 return Err(Error::OrderTooLarge {
@@ -469,68 +479,71 @@ impl Options {
         }
         if !self.method.is_periodic() {
             let periodic_only = |what: &str| {
-                Error::option(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method))
+                Error::param(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method))
             };
             if self.period.is_some() {
-                return Err(periodic_only("--period"));
+                return Err(periodic_only("period"));
             }
             if self.almost_periodic.is_some() {
-                return Err(periodic_only("--almost-periodic"));
+                return Err(periodic_only("almost_periodic"));
             }
             if self.constant_a {
-                return Err(periodic_only("--constant-a"));
+                return Err(periodic_only("constant_a"));
             }
         }
         if self.method.is_periodic() {
             if self.constant_a && data.scheduling() > 1 {
                 let first = data.mu()[(0, 0)];
                 if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
-                    return Err(Error::option(
-                        "--constant-a",
+                    return Err(Error::param(
+                        "constant_a",
                         "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)",
                     ));
                 }
             }
-            let not_here = |what: &str| Error::option(what, format!("does not apply to {} (least squares per phase)", self.method));
+            let not_here = |what: &str| Error::param(what, format!("does not apply to {} (least squares per phase)", self.method));
             if self.regularisation != Regularisation::None {
-                return Err(not_here("--reg"));
+                return Err(not_here("regularisation"));
             }
             if self.selection != Selection::All {
-                return Err(not_here("--select"));
+                return Err(not_here("selection"));
             }
             if self.bilinear {
-                return Err(not_here("--bilinear"));
+                return Err(not_here("bilinear"));
             }
         } else if !self.method.is_lpv() {
             let lpv_only = |what: &str| {
-                Error::option(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
+                Error::param(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
             };
             if self.regularisation != Regularisation::None {
-                return Err(lpv_only("--reg"));
+                return Err(lpv_only("regularisation"));
             }
             if self.structure.is_some() {
-                return Err(lpv_only("--structure"));
+                return Err(lpv_only("structure"));
             }
             if self.bilinear {
-                return Err(lpv_only("--bilinear"));
+                return Err(lpv_only("bilinear"));
             }
             if self.selection != Selection::All {
-                return Err(lpv_only("--select"));
+                return Err(lpv_only("selection"));
             }
         } else {
             self.resolved_structure().check_table()?;
             match self.selection {
-                Selection::Count(0) => return Err(Error::option("--select", "keep at least one kernel row")),
+                Selection::Count(0) => return Err(Error::param("selection", "keep at least one kernel row")),
                 Selection::Tolerance(e) if !(e > 0.0 && e < 1.0) => {
-                    return Err(Error::option("--select-tol", format!("must lie strictly between 0 and 1, got {e}")))
+                    return Err(Error::param(
+                        "selection_tolerance",
+                        format!("the row-selection tolerance must lie strictly between 0 and 1, got {e}"),
+                    ))
                 }
                 Selection::All => {}
-                _ if self.form == Form::Primal => return Err(Error::option("--select", "row selection applies to the kernel form")),
+                _ if self.form == Form::Primal => return Err(Error::param("selection", "row selection applies to the kernel form")),
                 _ => {}
             }
             if let Regularisation::Tsvd(k) = self.regularisation {
                 if k == 0 {
-                    return Err(Error::option("--reg", "the TSVD rank must be at least 1"));
+                    return Err(Error::param("regularisation", "the TSVD rank must be at least 1"));
                 }
             }
         }
@@ -576,7 +589,7 @@ impl Options {
         }
         if self.bilinear {
             if data.inputs() == 0 {
-                return Err(Error::option("--bilinear", "bilinear identification schedules on the inputs; the data have none"));
+                return Err(Error::param("bilinear", "bilinear identification schedules on the inputs; the data have none"));
             }
             let u = data.u();
             let mu = Mat::from_fn(u.nrows() + 1, data.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] });
@@ -668,7 +681,7 @@ pub struct Identified {
     /// The order used.
     pub order: usize,
     /// For the periodic methods, what the common-basis step found (also in
-    /// the model's `method["periodic"]`); `None` for the other methods.
+    /// the model's `method.periodic`); `None` for the other methods.
     pub periodic: Option<PeriodicReport>,
     /// Warnings about the result, one line each: a regression that is
     /// underdetermined by a wide margin (more parameters than equations),
@@ -693,14 +706,25 @@ pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend)
 pub fn project_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
     opts.validate(data)?;
     let work = opts.working_data(data)?;
+    project_work(&work, opts, backend, plan, stage)
+}
+
+/// [`project_planned`] on the working (shaped and scaled) data.
+fn project_work(work: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
     match opts.method {
+        // Every projection records the backend that did its work: the
+        // given one where it built Gram matrices or Θ, the CPU where the
+        // stored least squares or the explicit M ran on faer alone.
         Method::LtiPbsid | Method::LtiPbsidOpt if plan.chosen.route == Route::Primal => {
-            Ok(lti::project_streamed(&work, opts, backend, stage)?.with_route(plan.chosen.route.name()))
+            Ok(lti::project_streamed(work, opts, backend, stage)?.with_route(plan.chosen.route.name()).with_backend(backend.name()))
         }
-        Method::LtiPbsid | Method::LtiPbsidOpt => Ok(lti::project(&work, opts)?.with_route(plan.chosen.route.name())),
-        Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(&work, opts, backend, plan.chosen.route, stage),
+        Method::LtiPbsid | Method::LtiPbsidOpt => {
+            Ok(lti::project(work, opts)?.with_route(plan.chosen.route.name()).with_backend(crate::kernel::CpuBackend.name()))
+        }
+        Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(work, opts, backend, plan.chosen.route, stage),
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => {
-            Ok(periodic::project(&work, opts, backend)?.with_route(plan.chosen.route.name()))
+            let used = if opts.cca == CcaForm::Kernel { backend.name() } else { crate::kernel::CpuBackend.name() };
+            Ok(periodic::project(work, opts, backend)?.with_route(plan.chosen.route.name()).with_backend(used))
         }
     }
 }
@@ -759,17 +783,76 @@ fn underdetermined(plan: &Plan, opts: &Options, model: &LpvModel) -> Vec<String>
     out
 }
 
+/// What a projection made by [`fit`] keeps to realise models by itself:
+/// the working (shaped and scaled) data, the scales to undo, the data's
+/// sample time and the options.
+#[derive(Clone, Debug)]
+pub(crate) struct Bound {
+    work: Dataset,
+    scales: Option<Scales>,
+    sample_time: Option<f64>,
+    opts: Options,
+}
+
+/// Step 1 of every method, bound to its data: the projection Γ·K·Z0 and its
+/// SVD (CPU f64 backend), keeping the working data, scales and options, so
+/// that [`Projection::realise`] needs only the order. Validates and plans
+/// first, as [`identify`] does.
+///
+/// ```
+/// # use lpvsid::{cases::Verdult, identify::{Method, Options}};
+/// let exp = Verdult::builtin().generate(600, Some(40.0), 1)?;
+/// let proj = lpvsid::fit(&exp.train, &Options::new(Method::LpvPbsidOpt, 3, 3))?;
+/// let sv = proj.singular_values();
+/// let model = proj.realise(4)?;
+/// assert_eq!((model.order(), sv.len()), (4, 9));
+/// # Ok::<(), lpvsid::Error>(())
+/// ```
+pub fn fit(data: &Dataset, opts: &Options) -> Result<Projection> {
+    fit_with(data, opts, &CpuBackend)
+}
+
+/// [`fit`] with a chosen kernel backend.
+pub fn fit_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
+    let plan = plan(data, opts)?;
+    let (work, scales) = opts.working_data_and_scales(data)?;
+    let proj = project_work(&work, opts, backend, &plan, &quiet)?;
+    Ok(proj.bind(Bound { work: work.into_owned(), scales, sample_time: data.sample_time(), opts: opts.clone() }))
+}
+
 impl Projection {
-    /// Realises the model of order `n` from this projection (step 2 of the
-    /// pipeline; call it for several orders without projecting again). Pass
-    /// the same data and options the projection was made with.
-    pub fn realise(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
+    /// Realises the model of order `n` from a projection made by [`fit`]
+    /// (step 2 of the pipeline; call it for several orders without
+    /// projecting again). A projection made by [`project`] holds no data:
+    /// use [`Projection::realise_with`] for it.
+    pub fn realise(&self, n: usize) -> Result<LpvModel> {
+        let b = self.bound().ok_or_else(|| {
+            Error::param("order", "this projection holds no data (it was made by `project`): make it with `fit`, or call `realise_with`")
+        })?;
+        Ok(self.realise_work(&b.work, b.scales.as_ref(), b.sample_time, n, &b.opts)?.0)
+    }
+
+    /// Realises the model of order `n` from the data and options this
+    /// projection was made with (for a projection made by [`project`]).
+    pub fn realise_with(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
         Ok(self.realise_reporting(data, n, opts)?.0)
     }
 
-    /// [`Projection::realise`], with the periodic methods' common-basis report.
+    /// [`Projection::realise_with`], with the periodic methods' common-basis report.
     fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Options) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let (work, scales) = opts.working_data_and_scales(data)?;
+        self.realise_work(&work, scales.as_ref(), data.sample_time(), n, opts)
+    }
+
+    /// The realisation from the working data and the scales to undo.
+    fn realise_work(
+        &self,
+        work: &Dataset,
+        scales: Option<&Scales>,
+        sample_time: Option<f64>,
+        n: usize,
+        opts: &Options,
+    ) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let mut chosen_basis: Option<String> = None;
         let mut report = None;
         let mut model = match self.periodic_states(n) {
@@ -778,7 +861,7 @@ impl Projection {
                 chosen_basis = Some(ps.report.chosen.clone());
                 report = Some(ps.report.clone());
                 let model = realise::realise_periodic(
-                    &work,
+                    work,
                     ps.states.as_ref(),
                     &ps.times,
                     opts.resolved_structure(),
@@ -787,7 +870,7 @@ impl Projection {
                 )?;
                 // The better simulation on the identification data; a diverging model scores 0.
                 let fit = |m: &LpvModel| {
-                    m.simulate(&work, None)
+                    m.simulate(work, None)
                         .ok()
                         .and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok())
                         .map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64)
@@ -797,7 +880,7 @@ impl Projection {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
                     let Ok(other) = realise::realise_periodic(
-                        &work,
+                        work,
                         alt.states.as_ref(),
                         &alt.times,
                         opts.resolved_structure(),
@@ -814,36 +897,30 @@ impl Projection {
                 }
                 best.1
             }
-            None => realise(&work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
+            None => realise(work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
         };
-        let mut method = opts.to_json(n);
-        if let Some(b) = self.backend() {
-            method["backend"] = b.into();
-        }
-        if let Some(r) = self.route() {
-            method["route"] = r.into();
-        }
-        method["solves"] = serde_json::json!(self
+        let mut method = opts.to_provenance(n);
+        method.backend = self.backend().map(String::from);
+        method.route = self.route().map(String::from);
+        method.solves = self
             .reports()
             .iter()
-            .map(|r| {
-                let mut s = serde_json::json!({"lambda": r.lambda, "rank": r.rank});
-                if !r.gcv_curve.is_empty() {
-                    // For `lpvsid plot gcv`: (λ or rank, GCV) over the grid searched.
-                    s["gcv"] = serde_json::json!(r.gcv_curve.iter().map(|&(x, g)| [x, g]).collect::<Vec<_>>());
-                }
-                s
+            .map(|r| crate::model::SolveRecord {
+                lambda: r.lambda,
+                rank: r.rank,
+                // For `lpvsid plot gcv`: (λ or rank, GCV) over the grid searched.
+                gcv: (!r.gcv_curve.is_empty()).then(|| r.gcv_curve.iter().map(|&(x, g)| [x, g]).collect()),
             })
-            .collect::<Vec<_>>());
+            .collect();
         if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {
-            method["basis_chosen"] = b.clone().into();
+            method.basis_chosen = Some(b.clone());
             r.chosen = b;
-            method["periodic"] = serde_json::to_value(&*r).map_err(|e| Error::Numerical(format!("periodic report to JSON: {e}")))?;
+            method.periodic = Some(r.clone());
         }
-        model.method = method;
+        model.method = Some(method);
         model.singular_values = self.singular_values().to_vec();
-        model.sample_time = data.sample_time();
-        if let Some((su, sy, sm)) = &scales {
+        model.sample_time = sample_time;
+        if let Some((su, sy, sm)) = scales {
             model = unscale(&model, su, sy, sm)?;
         }
         Ok((model, report))

@@ -59,28 +59,7 @@ struct Phase {
     v: Mat<f64>,
 }
 
-/// What the common-basis step found (see [`super::Identified::periodic`]).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PeriodicReport {
-    /// Samples (window starts) per phase.
-    pub groups: Vec<usize>,
-    /// Window starts that matched no phase (almost-periodic grouping only).
-    pub unassigned: usize,
-    /// The n largest canonical correlations of the CCA (near 1: that
-    /// direction of the intersection is well determined) and, after them,
-    /// the next ones up to 2n (one near 1 beyond the n-th: the intersection
-    /// is larger than n and the CCA alone cannot fix the basis).
-    pub canonical_correlations: Vec<f64>,
-    /// Relative misfit of the local models to one LPV model, in the CCA's
-    /// basis.
-    pub misfit_cca: f64,
-    /// The same after the refinement (equal to `misfit_cca` without it).
-    pub misfit_refined: f64,
-    /// The basis the model was realised in: "cca", "refined" or, with
-    /// `--basis auto`, the candidate whose model simulates the
-    /// identification data best (also "cca without canonical direction i").
-    pub chosen: String,
-}
+pub use crate::model::PeriodicReport;
 
 /// The order-independent part of a periodic identification.
 #[derive(Clone, Debug)]
@@ -141,10 +120,9 @@ fn group(data: &Dataset, period: usize, window: usize, nt: usize, tol: Option<f6
                 for i in 0..m {
                     let (w, v) = (mu[(i, t)], mu[(i, t0)]);
                     if (w - v).abs() > 1e-9 * (1.0 + v.abs()) {
-                        return Err(Error::option(
-                            "--period",
+                        return Err(Error::param("period",
                             format!(
-                                "the scheduling is not periodic with period {period}: {} is {w} at sample {t} but {v} at sample {t0} (for variable-speed data use --almost-periodic TOL)",
+                                "the scheduling is not periodic with period {period}: {} is {w} at sample {t} but {v} at sample {t0} (for variable-speed data use `almost_periodic = TOL`)",
                                 data.scheduling_names()[i]
                             ),
                         ));
@@ -184,21 +162,21 @@ fn group(data: &Dataset, period: usize, window: usize, nt: usize, tol: Option<f6
 
 pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
     let (p, f, l, r) = (opts.past, opts.future, data.outputs(), data.inputs());
-    let period = opts.period.ok_or_else(|| Error::option("--period", "the periodic methods need the scheduling period in samples"))?;
+    let period = opts.period.ok_or_else(|| Error::param("period", "the periodic methods need the scheduling period in samples"))?;
     if period == 0 {
-        return Err(Error::option("--period", "the period must be at least 1 sample"));
+        return Err(Error::param("period", "the period must be at least 1 sample"));
     }
     if data.scheduling() == 0 {
-        return Err(Error::option("--scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
+        return Err(Error::param("scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
     }
-    for (name, v) in [("--nu1", opts.nu1), ("--nu2", opts.nu2)] {
+    for (name, v) in [("nu1", opts.nu1), ("nu2", opts.nu2)] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(Error::option(name, format!("the CCA regularisation must be positive, got {v}")));
+            return Err(Error::param(name, format!("the CCA regularisation must be positive, got {v}")));
         }
     }
     if let Some(tol) = opts.almost_periodic {
         if !(tol.is_finite() && tol >= 0.0) {
-            return Err(Error::option("--almost-periodic", format!("the matching tolerance must be a finite number ≥ 0, got {tol}")));
+            return Err(Error::param("almost_periodic", format!("the matching tolerance must be a finite number ≥ 0, got {tol}")));
         }
     }
     let nz = r + l;
@@ -216,8 +194,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     let (starts, unassigned) = group(data, period, p + f, nt, opts.almost_periodic)?;
     for (k, g) in starts.iter().enumerate() {
         if g.len() < periods_needed {
-            return Err(Error::option(
-                "--almost-periodic",
+            return Err(Error::param("almost_periodic",
                 format!("phase {k} matched only {} window starts; each phase needs at least {periods_needed} (raise the tolerance, or record more data)", g.len()),
             ));
         }
@@ -273,7 +250,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
         for (c, &t) in cols.iter().enumerate() {
             gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
         }
-        let svd = gkz.thin_svd().map_err(|_| Error::Numerical(format!("SVD of Γ·K·Z of phase {k} (3.12)")))?;
+        let svd = gkz.thin_svd().map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
         phases.push(Phase {
             starts: cols.clone(),
             u: svd.U().to_owned(),
@@ -395,10 +372,9 @@ pub(crate) fn explicit_m(data: &Dataset, templates: &[usize], p: usize, f: usize
         q = q.saturating_add(width.saturating_mul(l));
     }
     if q > EXPLICIT_M_MAX_COLUMNS {
-        return Err(Error::option(
-            "--cca",
+        return Err(Error::param("cca",
             format!(
-                "the explicit M of Theorem 3.1 would have q = {q} columns (limit {EXPLICIT_M_MAX_COLUMNS}); use --cca kernel (Theorem 3.2)"
+                "the explicit M of Theorem 3.1 would have q = {q} columns (limit {EXPLICIT_M_MAX_COLUMNS}); use `cca = kernel` (Theorem 3.2)"
             ),
         ));
     }
@@ -466,8 +442,8 @@ impl PeriodicParts {
                 })
                 .collect();
             if pairs.len() <= n + r + l {
-                return Err(Error::option(
-                    "--almost-periodic",
+                return Err(Error::param(
+                    "almost_periodic",
                     format!(
                         "phase {kk} has only {} transitions into phase {}; the local model needs more than {}",
                         pairs.len(),
@@ -600,12 +576,12 @@ impl PeriodicParts {
         for i in 0..ctt.nrows() {
             ctt[(i, i)] += self.nu2;
         }
-        let lu = cuu.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of UᵀU + ν1 I (CCA)".into()))?;
-        let lt = ctt.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of ΘᵀΘ + ν2 I (CCA); raise --nu2".into()))?;
+        let lu = cuu.llt(Side::Lower).map_err(|e| Error::decomposition("Cholesky of UᵀU + ν1 I (CCA)", e))?;
+        let lt = ctt.llt(Side::Lower).map_err(|e| Error::decomposition("Cholesky of ΘᵀΘ + ν2 I (CCA); raise `nu2`", e))?;
         let cut = u.transpose() * &self.target;
         let a = lower_solve(lu.L(), cut.as_ref());
         let k = lower_solve(lt.L(), a.transpose()).transpose().to_owned();
-        let svd = k.thin_svd().map_err(|_| Error::Numerical("SVD of the whitened CCA matrix".into()))?;
+        let svd = k.thin_svd().map_err(|e| Error::decomposition("SVD of the whitened CCA matrix", e))?;
         let corr: Vec<f64> = svd.S().column_vector().iter().take(2 * n).copied().collect();
         let mut phi = Mat::from_fn(svd.U().nrows(), subset.len(), |i, j| svd.U()[(i, subset[j])]);
         faer::linalg::triangular_solve::solve_upper_triangular_in_place(lu.L().transpose(), phi.as_mut(), faer::Par::Seq);
@@ -657,7 +633,7 @@ impl PeriodicParts {
     fn states_from(&self, n: usize, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
         let pi = self.period;
         if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
-            return Err(Error::option("--order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
+            return Err(Error::param("order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
         }
         let z = self.local_states(n);
         let (phi, corr) = self.cca(n, subset)?;
@@ -738,10 +714,10 @@ impl PeriodicParts {
         let mut per_phase = Vec::with_capacity(pi);
         for (kk, zk) in z.iter().enumerate() {
             let tk = t.as_ref().subrows(kk * n, n).to_owned();
-            let sv = tk.singular_values().map_err(|_| Error::Numerical("SVD of a common-basis transformation".into()))?;
+            let sv = tk.singular_values().map_err(|e| Error::decomposition("SVD of a common-basis transformation", e))?;
             if sv.is_empty() || !(sv[sv.len() - 1] > 1e-10 * sv[0]) {
                 return Err(Error::Numerical(format!(
-                    "the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger --nu2)"
+                    "the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger `nu2`)"
                 )));
             }
             use faer::prelude::*;

@@ -190,7 +190,7 @@ impl Local<'_> {
             let next = &self.a[k] * &phis[k];
             phis.push(next);
         }
-        let eig = phis[pi].eigen().map_err(|_| Error::Numerical("eigendecomposition of the monodromy matrix".into()))?;
+        let eig = phis[pi].eigen().map_err(|e| Error::decomposition("eigendecomposition of the monodromy matrix", e))?;
         let v = eig.U().to_owned();
         let lam: Vec<c64> = (0..n).map(|j| eig.S().column_vector()[j]).collect();
         let vinv = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
@@ -214,7 +214,7 @@ impl Local<'_> {
             let parts = if varying { m } else { 1 };
             let reg = Mat::from_fn(pi, parts, |k, i| if varying { self.sched[k][i] } else { 1.0 });
             let gram = reg.transpose() * &reg;
-            let chol = gram.llt(Side::Lower).map_err(|_| Error::Numerical("the scheduling over one period is rank-deficient".into()))?;
+            let chol = gram.llt(Side::Lower).map_err(|e| Error::decomposition("the scheduling over one period is rank-deficient", e))?;
             Ok(&reg * chol.solve(reg.transpose()))
         };
         let (pc, pb, pk) = (projector(self.varying.c)?, projector(self.varying.b)?, projector(self.varying.k)?);

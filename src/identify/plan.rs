@@ -468,13 +468,13 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
             .filter(|c| c.bytes <= opts.memory_limit)
             .min_by(|a, b| a.seconds.total_cmp(&b.seconds));
         if let Some(k) = kernel {
-            ways.push(format!("the kernel form (--form kernel: {})", k.describe()));
+            ways.push(format!("the kernel form (`form = kernel`: {})", k.describe()));
         }
     }
     if opts.method.is_lpv() {
         let rows = opts.memory_limit.saturating_sub(d.common_bytes(opts.future)) / lpv::selected_bytes(d.nt, 1).max(1);
         if rows > 0 {
-            ways.push(format!("row selection of at most {} kernel rows (--select {})", rows.min(d.nt as u64), rows.min(d.nt as u64)));
+            ways.push(format!("row selection of at most {} kernel rows (`selection = {}`)", rows.min(d.nt as u64), rows.min(d.nt as u64)));
         }
         let fits = |p: usize| {
             let o = Options { past: p, future: opts.future.min(p), ..opts.clone() };
@@ -488,10 +488,10 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
             lpv_routes(&o).into_iter().any(|route| lpv_estimate(route, &dd, &o, &Rates::DEV_2C).bytes <= opts.memory_limit)
         };
         if let Some(p) = (1..opts.past).rev().find(|&p| fits(p)) {
-            ways.push(format!("a past window of p = {p} (--past {p})"));
+            ways.push(format!("a past window of p = {p} (`past = {p}`)"));
         }
     }
     ways.push("fewer samples".into());
-    ways.push("a larger --memory-limit-gib".into());
+    ways.push("a larger `memory_limit`".into());
     format!("would fit: {}", ways.join(", or "))
 }

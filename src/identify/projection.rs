@@ -18,6 +18,7 @@ pub struct Projection {
     backend: Option<String>,
     route: Option<&'static str>,
     periodic: Option<Box<super::periodic::PeriodicParts>>,
+    bound: Option<Box<super::Bound>>,
 }
 
 impl Projection {
@@ -31,8 +32,8 @@ impl Projection {
         // Packed: f·l rows without faer's padding of each column to 8
         // values (9 rows took 16·Ñ values).
         let gamma_k_z0 = crate::data::Packed::from_mat(gamma_k_z0.as_ref());
-        let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|_| Error::Numerical("SVD of Γ·K·Z0 (eq. B.6)".into()))?;
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None })
+        let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|e| Error::decomposition("SVD of Γ·K·Z0 (eq. B.6)", e))?;
+        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None, bound: None })
     }
 
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
@@ -58,6 +59,7 @@ impl Projection {
             backend: None,
             route: None,
             periodic: Some(Box::new(parts)),
+            bound: None,
         })
     }
 
@@ -101,8 +103,9 @@ impl Projection {
         &self.reports
     }
 
-    /// The kernel backend that built the kernels (kernel form only), e.g.
-    /// "cpu-f64" or "gpu-f64 (adapter name)".
+    /// The backend that did the projection's work (the kernels, the primal
+    /// Gram or Θ), e.g. "cpu-f64" or "gpu-f64 (adapter name)"; recorded by
+    /// every method.
     pub fn backend(&self) -> Option<&str> {
         self.backend.as_deref()
     }
@@ -116,6 +119,15 @@ impl Projection {
     pub(crate) fn with_route(mut self, route: &'static str) -> Self {
         self.route = Some(route);
         self
+    }
+
+    pub(crate) fn bind(mut self, bound: super::Bound) -> Self {
+        self.bound = Some(Box::new(bound));
+        self
+    }
+
+    pub(crate) fn bound(&self) -> Option<&super::Bound> {
+        self.bound.as_deref()
     }
 
     pub(crate) fn with_backend(mut self, name: String) -> Self {
@@ -162,13 +174,13 @@ impl Projection {
 
     fn check_order(&self, n: usize) -> Result<()> {
         if n == 0 {
-            return Err(Error::option("--order", "the order must be at least 1"));
+            return Err(Error::param("order", "the order must be at least 1"));
         }
         if n > self.future * self.outputs {
             return Err(Error::OrderTooLarge { order: n, max: self.future * self.outputs, future: self.future, outputs: self.outputs });
         }
         if n > self.s.len() {
-            return Err(Error::option("--order", format!("order {n} exceeds the {} regression columns", self.s.len())));
+            return Err(Error::param("order", format!("order {n} exceeds the {} regression columns", self.s.len())));
         }
         Ok(())
     }

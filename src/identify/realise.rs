@@ -166,7 +166,7 @@ pub(crate) fn realise_periodic(
         // constant A is A_1 = A / µ_1 where the first column is constant.
         let first = mu[(0, 0)];
         if !(first != 0.0 && mu.row(0).iter().all(|&v| v == first)) {
-            return Err(Error::option("--constant-a", "the first scheduling column must be constant (e.g. 1) to carry the constant A"));
+            return Err(Error::param("constant_a", "the first scheduling column must be constant (e.g. 1) to carry the constant A"));
         }
         a[0] = faer::Scale(1.0 / first) * &a[0];
         a.resize_with(m, || Mat::zeros(n, n));

@@ -40,7 +40,7 @@ struct ModelFile {
     #[serde(default)]
     sample_time: Option<f64>,
     #[serde(default)]
-    method: serde_json::Value,
+    method: Option<super::Provenance>,
     #[serde(default)]
     singular_values: Vec<f64>,
 }

@@ -38,7 +38,7 @@ impl LtiModel {
             .iter()
             .map(|&w| {
                 if !w.is_finite() {
-                    return Err(Error::option("frequency", format!("{w} is not finite")));
+                    return Err(Error::param("frequency", format!("{w} is not finite")));
                 }
                 let z = c64::new(w.cos(), w.sin());
                 let zi_a = Mat::from_fn(n, n, |i, j| {

@@ -15,9 +15,11 @@
 
 mod json;
 mod lti;
+mod provenance;
 mod simulate;
 
 pub use lti::LtiModel;
+pub use provenance::{PeriodicReport, Provenance, SolveRecord};
 
 use crate::error::{Error, Result};
 use faer::{c64, Mat};
@@ -76,7 +78,7 @@ impl Structure {
     pub fn parse(s: &str, base: Structure) -> crate::Result<Structure> {
         let mut out = base;
         let mut seen = Vec::new();
-        let bad = |why: String| Error::option("--structure", format!("'{s}': {why} (expected e.g. B=pv,C=const,D=const,K=pv)"));
+        let bad = |why: String| Error::param("structure", format!("'{s}': {why} (expected e.g. B=pv,C=const,D=const,K=pv)"));
         for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
             let (key, value) = item.split_once('=').ok_or_else(|| bad(format!("'{item}' is not KEY=VALUE")))?;
             let dep = match value.trim() {
@@ -138,8 +140,9 @@ pub struct LpvModel {
     k: Vec<Mat<f64>>,
     /// Sample time in seconds, if known.
     pub sample_time: Option<f64>,
-    /// The identification options that produced the model (free-form JSON).
-    pub method: serde_json::Value,
+    /// What produced the model (`None` for a model built by hand or a
+    /// case's true system).
+    pub method: Option<Provenance>,
     /// The singular values the order was chosen from (empty for a model
     /// that was not identified).
     pub singular_values: Vec<f64>,
@@ -187,7 +190,7 @@ impl LpvModel {
         check_list("C", &c, m, l, n)?;
         check_list("D", &d, m, l, r)?;
         check_list("K", &k, m, n, l)?;
-        Ok(LpvModel { a, b, c, d, k, sample_time: None, method: serde_json::Value::Null, singular_values: Vec::new() })
+        Ok(LpvModel { a, b, c, d, k, sample_time: None, method: None, singular_values: Vec::new() })
     }
 
     /// An LTI model (m = 1).

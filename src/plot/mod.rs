@@ -53,7 +53,7 @@ fn register_font() {
 }
 
 fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::InvalidOption { option: "--out".into(), message: format!("{}: drawing failed: {e}", path.display()) }
+    Error::param("out", format!("{}: drawing failed: {e}", path.display()))
 }
 
 /// A drawing routine generic over the two backends (plotters' backends are
@@ -78,7 +78,7 @@ fn render(path: &Path, plot: &impl Draw) -> Result<()> {
             match ext.as_deref() {
                 Some("svg") => finish(path, SVGBackend::new(path, self.0.size()).into_drawing_area(), self.0),
                 Some("png") => finish(path, BitMapBackend::new(path, self.0.size()).into_drawing_area(), self.0),
-                _ => Err(Error::option("--out", format!("{}: the plot format follows the extension, .svg or .png", path.display()))),
+                _ => Err(Error::param("out", format!("{}: the plot format follows the extension, .svg or .png", path.display()))),
             }
         }
     }

@@ -10,7 +10,7 @@ use std::path::Path;
 
 fn need(results: &[RunResult]) -> Result<()> {
     if results.is_empty() {
-        return Err(Error::option("results", "no runs to plot"));
+        return Err(Error::param("results", "no runs to plot"));
     }
     Ok(())
 }
@@ -84,20 +84,17 @@ pub fn bode(
     need(results)?;
     let models: Vec<LpvModel> = results.iter().map(|r| r.identified_model()).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     if models.is_empty() {
-        return Err(Error::option(
+        return Err(Error::param(
             "results",
             "these results hold no identified models (written before models were recorded): rerun the study",
         ));
     }
     let first = &models[0];
     if input >= first.inputs() {
-        return Err(Error::option("--input", format!("input {} does not exist: the models have {} inputs", input + 1, first.inputs())));
+        return Err(Error::param("input", format!("input {} does not exist: the models have {} inputs", input + 1, first.inputs())));
     }
     if output >= first.outputs() {
-        return Err(Error::option(
-            "--output",
-            format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs()),
-        ));
+        return Err(Error::param("output", format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs())));
     }
     let omega = super::log_grid(1e-3, 0.98 * std::f64::consts::PI, 200);
     let magnitude = |m: &crate::LtiModel| -> Result<Vec<f64>> {
@@ -122,7 +119,7 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
     pasts.sort_unstable();
     pasts.dedup();
     if pasts == [0] {
-        return Err(Error::option(
+        return Err(Error::param(
             "results",
             "these results do not record the past window (written before it was recorded): rerun the studies",
         ));
@@ -161,7 +158,7 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
     need(results)?;
     let len = results.iter().map(|r| r.singular_values.len()).min().unwrap_or(0);
     if len == 0 {
-        return Err(Error::option(
+        return Err(Error::param(
             "results",
             "these results do not record singular values (written before they were recorded): rerun the study",
         ));
@@ -206,7 +203,7 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
 /// The singular values of one model (its `singular_values`), log scale.
 pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
     if model.singular_values.is_empty() {
-        return Err(Error::option("--model", "the model records no singular values (it was not identified by lpvsid)"));
+        return Err(Error::param("model", "the model records no singular values (it was not identified by lpvsid)"));
     }
     let pts: Vec<(f64, f64)> = model.singular_values.iter().enumerate().map(|(i, &s)| ((i + 1) as f64, s)).collect();
     let n = model.order();
@@ -232,29 +229,28 @@ pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Resu
 /// regression: GCV against λ for Tikhonov, against the rank kept for
 /// TSVD), each with its minimum marked: the value the identification chose.
 pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
-    let solves = model.method.get("solves").and_then(|s| s.as_array()).cloned().unwrap_or_default();
+    let solves = model.method.as_ref().map(|m| m.solves.clone()).unwrap_or_default();
     let curves: Vec<(usize, Vec<(f64, f64)>)> = solves
         .iter()
         .enumerate()
         .filter_map(|(i, s)| {
-            let pts: Vec<(f64, f64)> =
-                s.get("gcv")?.as_array()?.iter().filter_map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?))).collect();
+            let pts: Vec<(f64, f64)> = s.gcv.as_ref()?.iter().map(|p| (p[0], p[1])).collect();
             (!pts.is_empty()).then_some((i, pts))
         })
         .collect();
     if curves.is_empty() {
-        return Err(Error::option(
+        return Err(Error::param(
             "model",
             "the model records no GCV curve: it was identified without GCV (tikhonov:gcv or tsvd:gcv), or before the curves were recorded",
         ));
     }
-    let by_rank = model.method.get("regularisation").and_then(|r| r.as_str()).is_some_and(|r| r.starts_with("tsvd"));
+    let by_rank = model.method.as_ref().and_then(|m| m.regularisation.as_deref()).is_some_and(|r| r.starts_with("tsvd"));
     let mut series = Vec::new();
     let mut styles = Vec::new();
     for (k, (i, pts)) in curves.iter().enumerate() {
         // The value the identification used (λ or rank), at its grid point;
         // the grid's minimum where the model does not record it.
-        let used = solves[*i].get(if by_rank { "rank" } else { "lambda" }).and_then(|v| v.as_f64());
+        let used = if by_rank { solves[*i].rank.map(|r| r as f64) } else { solves[*i].lambda };
         let nearest =
             |x: f64| pts.iter().copied().min_by(|a, b| (a.0.ln() - x.ln()).abs().total_cmp(&(b.0.ln() - x.ln()).abs())).map(|p| (x, p.1));
         let best = used

@@ -48,8 +48,9 @@ impl FromStr for Regularisation {
     type Err = Error;
     /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tsvd:RANK`, `tsvd:gcv`.
     fn from_str(s: &str) -> Result<Self> {
-        let bad =
-            |why: &str| Error::option("--reg", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"));
+        let bad = |why: &str| {
+            Error::param("regularisation", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"))
+        };
         match s.split_once(':') {
             None if s == "none" => Ok(Regularisation::None),
             Some(("tikhonov", "gcv")) => Ok(Regularisation::TikhonovGcv),
@@ -119,7 +120,7 @@ pub struct Solution {
 }
 
 fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>)> {
-    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|_| Error::Numerical(format!("eigendecomposition of the {what}")))?;
+    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| Error::decomposition(format!("eigendecomposition of the {what}"), e))?;
     // faer sorts ascending; we want descending (largest first).
     let n = g.nrows();
     let s = evd.S().column_vector();
@@ -131,7 +132,7 @@ fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>
 
 pub(crate) fn check_tsvd_rank(k: usize, max: usize) -> Result<()> {
     if k > max {
-        return Err(Error::option("--reg", format!("tsvd rank {k} exceeds the {max} directions available")));
+        return Err(Error::param("regularisation", format!("tsvd rank {k} exceeds the {max} directions available")));
     }
     Ok(())
 }
@@ -153,7 +154,7 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
         for i in 0..n {
             gl[(i, i)] += lambda;
         }
-        let llt = gl.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of G + λI".into()))?;
+        let llt = gl.llt(Side::Lower).map_err(|e| Error::decomposition("Cholesky of G + λI", e))?;
         // α (G + λI) = Y  ⇔  (G + λI) αᵀ = Yᵀ.
         let alpha = llt.solve(y.transpose()).transpose().to_owned();
         report.lambda = Some(lambda);
@@ -253,7 +254,7 @@ pub fn solve_gram_eigen(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, s
         for i in 0..q {
             a[(i, i)] += lambda;
         }
-        let llt = a.llt(Side::Lower).map_err(|_| Error::Numerical("Cholesky of ΦΦᵀ + λI".into()))?;
+        let llt = a.llt(Side::Lower).map_err(|e| Error::decomposition("Cholesky of ΦΦᵀ + λI", e))?;
         report.lambda = Some(lambda);
         return Ok(Solution { coefficients: llt.solve(c.transpose()).transpose().to_owned(), report });
     }

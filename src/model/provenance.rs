@@ -1,0 +1,119 @@
+//! What produced a model (its `method` field in the `lpvsid-model-1`
+//! file): the method, its windows and options, the route and the backend,
+//! each regression's λ or rank (with the GCV curve where GCV chose it), and
+//! the periodic methods' common-basis report. Files written before this
+//! type existed hold the same keys and load into it; keys it does not know
+//! are kept in [`Provenance::other`].
+
+use serde::{Deserialize, Serialize};
+
+/// One regression of the projection: the λ (Tikhonov) or rank used, and
+/// the GCV curve when GCV chose it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolveRecord {
+    /// λ used (Tikhonov), `None` otherwise.
+    pub lambda: Option<f64>,
+    /// Rank used (numerical rank, or the TSVD rank kept).
+    pub rank: Option<usize>,
+    /// (λ or rank, GCV) over the grid searched, where GCV chose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gcv: Option<Vec<[f64; 2]>>,
+}
+
+/// What the common-basis step found (see `identify::Identified::periodic`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PeriodicReport {
+    /// Samples (window starts) per phase.
+    pub groups: Vec<usize>,
+    /// Window starts that matched no phase (almost-periodic grouping only).
+    pub unassigned: usize,
+    /// The n largest canonical correlations of the CCA (near 1: that
+    /// direction of the intersection is well determined) and, after them,
+    /// the next ones up to 2n (one near 1 beyond the n-th: the intersection
+    /// is larger than n and the CCA alone cannot fix the basis).
+    pub canonical_correlations: Vec<f64>,
+    /// Relative misfit of the local models to one LPV model, in the CCA's
+    /// basis.
+    pub misfit_cca: f64,
+    /// The same after the refinement (equal to `misfit_cca` without it).
+    pub misfit_refined: f64,
+    /// The basis the model was realised in: "cca", "refined" or, with
+    /// `--basis auto`, the candidate whose model simulates the
+    /// identification data best (also "cca without canonical direction i").
+    pub chosen: String,
+}
+
+/// The provenance of an identified model. Field names are the file's keys
+/// (in alphabetical order, as the file has always listed them); options
+/// that do not apply to the method are absent.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Provenance {
+    /// Periodic methods: the almost-periodic matching tolerance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub almost_periodic: Option<f64>,
+    /// The backend that did the projection's work, e.g. "cpu-f64".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub backend: Option<String>,
+    /// Periodic methods: the common-basis choice asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub basis: Option<String>,
+    /// Periodic methods: the basis the model was realised in.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub basis_chosen: Option<String>,
+    /// LPV methods: bilinear identification (µ = [1; u]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bilinear: Option<bool>,
+    /// Periodic methods: the form of the intersection (kernel Θ or explicit M).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cca: Option<String>,
+    /// Periodic methods: A held constant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub constant_a: Option<bool>,
+    /// Whether a feed-through D was estimated.
+    pub feedthrough: bool,
+    /// LPV methods: the form asked for (auto, kernel, primal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub form: Option<String>,
+    /// Future window f.
+    pub future: usize,
+    /// The method's name, e.g. "lpv-pbsid-opt".
+    pub name: String,
+    /// Periodic methods: CCA regularisation ν1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nu1: Option<f64>,
+    /// Periodic methods: CCA regularisation ν2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nu2: Option<f64>,
+    /// The order n realised.
+    pub order: usize,
+    /// How the order was chosen: "given" or "largest-gap".
+    pub order_choice: String,
+    /// Past window p.
+    pub past: usize,
+    /// Periodic methods: the scheduling period π.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<usize>,
+    /// Periodic methods: what the common-basis step found.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub periodic: Option<PeriodicReport>,
+    /// LPV methods: the regularisation, e.g. "tikhonov:gcv".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub regularisation: Option<String>,
+    /// The route the planner chose, e.g. "primal".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub route: Option<String>,
+    /// Whether the channels were scaled to unit variance.
+    pub scale: bool,
+    /// LPV methods: the kernel row selection ("all", "count:M", "tol:EPS").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection: Option<String>,
+    /// Each regression's λ or rank.
+    pub solves: Vec<SolveRecord>,
+    /// Which matrices vary, e.g. "B=pv,C=const,D=const,K=pv".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub structure: Option<String>,
+    /// Keys this version does not know (kept, and written back).
+    #[serde(flatten)]
+    pub other: serde_json::Map<String, serde_json::Value>,
+}
