@@ -6,8 +6,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
-use lpvsid::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::identify::{identify_with, Method, Options, Order};
+use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
 use lpvsid::solve::Regularisation;
 use std::hint::black_box;

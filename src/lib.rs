@@ -38,8 +38,9 @@ pub mod bench;
 pub mod cases;
 pub mod data;
 mod error;
+/// The wgpu backend, at its old path (it lives in [`kernel::gpu`]).
 #[cfg(feature = "gpu")]
-pub mod gpu;
+pub use kernel::gpu;
 pub mod identify;
 pub mod kernel;
 pub mod linalg;

@@ -319,7 +319,10 @@ fn default_run_prints_nothing_from_the_device_probe() {
     let first = stdout.lines().next().unwrap_or("");
     assert!(first.starts_with("route: dense kernel"), "{stdout}");
     let secs: f64 = first.split("about ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap_or(0.0);
-    assert!(first.contains(" s,") && secs >= lpvsid::gpu::AUTO_GPU_MIN_SECONDS, "the estimate must be large enough to probe: {first}");
+    assert!(
+        first.contains(" s,") && secs >= lpvsid::kernel::gpu::AUTO_GPU_MIN_SECONDS,
+        "the estimate must be large enough to probe: {first}"
+    );
     assert_eq!(text(&out.stderr), "", "stderr must be empty");
     if !stdout.contains("backend: gpu") {
         assert!(!stdout.contains("backend:"), "{stdout}");

@@ -7,8 +7,8 @@ mod common;
 
 use common::backend_suite::{all_specs, data, rel, suite};
 use lpvsid::cases::Verdult;
-use lpvsid::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::identify::{identify, identify_with, Method, Options, Order};
+use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, KernelBackend};
 use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
@@ -295,11 +295,11 @@ fn gpu_primal_route_matches_cpu() {
 }
 
 /// A caller can bring its own device: a context made from a device the test
-/// opens itself (through the wgpu that `lpvsid::gpu` re-exports) passes the
+/// opens itself (through the wgpu that `lpvsid::kernel::gpu` re-exports) passes the
 /// same contract suite as `GpuContext::new`'s.
 #[test]
 fn a_context_on_the_callers_own_device() {
-    use lpvsid::gpu::wgpu;
+    use lpvsid::kernel::gpu::wgpu;
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,
         ..wgpu::InstanceDescriptor::new_without_display_handle()

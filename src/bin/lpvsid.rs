@@ -4,8 +4,8 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::gpu::{select_backend, select_backend_for, BackendChoice};
 use lpvsid::identify::{self, Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
+use lpvsid::kernel::gpu::{select_backend, select_backend_for, BackendChoice};
 use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::solve::Regularisation;
 use lpvsid::Structure;

@@ -23,6 +23,8 @@
 //! backend; it knows nothing about solving or realising.
 
 mod cpu;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 mod primal;
 
 pub use cpu::CpuBackend;

@@ -21,12 +21,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use wgpu::util::DeviceExt;
 
-const COMMON: &str = include_str!("../../shaders/kernel_common.wgsl");
-const GRAM: &str = include_str!("../../shaders/gram.wgsl");
-const GRAM_ROWS: &str = include_str!("../../shaders/gram_rows.wgsl");
-const APPLY: &str = include_str!("../../shaders/apply.wgsl");
-const THETA: &str = include_str!("../../shaders/theta.wgsl");
-const PRIMAL_GRAM: &str = include_str!("../../shaders/primal_gram.wgsl");
+const COMMON: &str = include_str!("../../../shaders/kernel_common.wgsl");
+const GRAM: &str = include_str!("../../../shaders/gram.wgsl");
+const GRAM_ROWS: &str = include_str!("../../../shaders/gram_rows.wgsl");
+const APPLY: &str = include_str!("../../../shaders/apply.wgsl");
+const THETA: &str = include_str!("../../../shaders/theta.wgsl");
+const PRIMAL_GRAM: &str = include_str!("../../../shaders/primal_gram.wgsl");
 
 /// Sample columns one primal-Gram dispatch sums over (the loop-length
 /// caution of [`APPLY_MAX_ROWS`]); the dispatches of one Gram run back to
