@@ -1,0 +1,114 @@
+//! `lpvsid bench`: timings over N, routes and backends.
+
+use super::*;
+
+#[derive(Args)]
+pub(crate) struct BenchArgs {
+    /// Sample counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1000usize, 2000, 4000])]
+    pub(crate) samples: Vec<usize>,
+    /// Past (= future) windows, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![3usize])]
+    pub(crate) past: Vec<usize>,
+    /// Routes: auto (the planner's choice), primal, dense, low-rank, selected (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["auto".to_string(), "primal".to_string(), "dense".to_string(), "low-rank".to_string()])]
+    pub(crate) routes: Vec<String>,
+    /// Backends: cpu, gpu (comma separated).
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["cpu".to_string()])]
+    pub(crate) backends: Vec<String>,
+    /// Skip runs the planner estimates above this many seconds.
+    #[arg(allow_negative_numbers = true, long, default_value_t = 120.0)]
+    pub(crate) max_seconds: f64,
+    /// Also time this many runs of the §4.8.1 Monte-Carlo study (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) montecarlo: usize,
+    /// Write the rows as JSON lines to this file as well.
+    #[arg(long)]
+    pub(crate) json: Option<PathBuf>,
+}
+
+pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
+    let mut backends: Vec<Box<dyn lpvsid::kernel::KernelBackend>> = Vec::new();
+    for b in &a.backends {
+        match b.as_str() {
+            "cpu" => backends.push(Box::new(lpvsid::kernel::CpuBackend)),
+            "gpu" => backends.push(select_backend(BackendChoice::Gpu, 0)?.backend),
+            other => return Err(Error::InvalidOption { option: "--backends".into(), message: format!("'{other}': expected cpu or gpu") }),
+        }
+    }
+    let routes = a.routes.iter().map(|r| r.parse::<lpvsid::bench::Route>()).collect::<Result<Vec<_>>>()?;
+    let gemm = lpvsid::bench::gemm_rate();
+    println!(
+        "LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s",
+        gemm / 1e9
+    );
+    println!(
+        "{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]",
+        "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank"
+    );
+    if let Some(path) = &a.json {
+        lpvsid::output::check_writable(path)?;
+    }
+    let mut json = match &a.json {
+        Some(path) => Some(std::io::BufWriter::new(
+            std::fs::File::create(path).map_err(|e| Error::Io { path: path.display().to_string(), source: e })?,
+        )),
+        None => None,
+    };
+    for &p in &a.past {
+        for &n in &a.samples {
+            let exp = lpvsid::bench::data(n)?;
+            for &route in &routes {
+                for backend in &backends {
+                    let (est, _) = match lpvsid::bench::estimate(&exp, p, route) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            println!("{n:>8} {p:>2} {:<16} refused: {e}", route.name());
+                            continue;
+                        }
+                    };
+                    if est > a.max_seconds {
+                        println!("{n:>8} {p:>2} {:<16} skipped: estimated {est:.0} s (raise --max-seconds)", route.name());
+                        continue;
+                    }
+                    let r = lpvsid::bench::run(&exp, p, route, backend.as_ref())?;
+                    let v = r.vaf.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+                    let mib = |b: u64| b as f64 / 1048576.0;
+                    let name = if r.backend.starts_with("gpu") { "gpu" } else { "cpu" };
+                    println!(
+                        "{:>8} {:>2} {:<16} {:<12} {:>9.3} {:>9.3} {:>9.3} {:>10} {:>10.1} {:>9.2} {:>5} {v}",
+                        n,
+                        p,
+                        r.route,
+                        name,
+                        r.seconds,
+                        r.estimated_seconds,
+                        r.flops / gemm,
+                        r.peak_bytes.map_or("-".into(), |b| format!("{:.1}", mib(b))),
+                        mib(r.estimated_bytes),
+                        r.flops / 1e9,
+                        r.rank.map_or("-".into(), |m| m.to_string())
+                    );
+                    if let Some(w) = json.as_mut() {
+                        use std::io::Write;
+                        let line = serde_json::to_string(&r).map_err(|e| Error::Numerical(format!("bench row to JSON: {e}")))?;
+                        writeln!(w, "{line}").map_err(|e| Error::Io {
+                            path: a.json.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+                            source: e,
+                        })?;
+                    }
+                }
+            }
+        }
+    }
+    if a.montecarlo > 0 {
+        let secs = lpvsid::bench::montecarlo_seconds(a.montecarlo)?;
+        println!(
+            "Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {:.0} runs/s on {} threads",
+            a.montecarlo,
+            a.montecarlo as f64 / secs,
+            rayon::current_num_threads()
+        );
+    }
+    Ok(())
+}

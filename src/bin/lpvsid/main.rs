@@ -1,0 +1,417 @@
+//! The `lpvsid` command line: a thin layer over the library, one file per
+//! command. Every error is one line on stderr and exit code 2.
+
+use clap::{Args, Parser, Subcommand};
+use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
+use lpvsid::data::{CsvColumns, CsvLoad};
+use lpvsid::identify::{Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
+use lpvsid::kernel::gpu::{select_backend, select_backend_for, BackendChoice};
+use lpvsid::score::{eigenvalue_errors, vaf};
+use lpvsid::solve::Regularisation;
+use lpvsid::Structure;
+use lpvsid::{Dataset, Error, LpvModel, Result};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+mod bench;
+mod demo;
+mod identify;
+mod plot;
+mod study;
+mod validate;
+
+use bench::{bench_cmd, BenchArgs};
+use demo::{demo_cmd, DemoArgs};
+use identify::{identify_cmd, IdentifyArgs};
+use plot::{plot_cmd, PlotArgs};
+use study::{generate_cmd, montecarlo_cmd, summarize_cmd, GenerateArgs, MonteCarloArgs, SummarizeArgs};
+use validate::{simulate_cmd, validate_cmd, SimulateArgs, ValidateArgs};
+
+#[derive(Parser)]
+#[command(name = "lpvsid", version, about = "Predictor-based subspace identification of LTI and LPV state-space models (PBSID / PBSIDopt)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Identify a model from a CSV data set and write it as JSON.
+    Identify(IdentifyArgs),
+    /// Score a model on a data set (VAF per output, simulated from the inputs).
+    Validate(ValidateArgs),
+    /// Simulate a model's outputs (noise-free) for the inputs of a data set.
+    Simulate(SimulateArgs),
+    /// Run the main job on built-in data: generate, identify, validate, print a table.
+    Demo(DemoArgs),
+    /// Time kernel LPV-PBSIDopt + Tikhonov/GCV on Verdult's benchmark over N, routes and backends.
+    Bench(BenchArgs),
+    /// List the built-in cases of the thesis.
+    Cases,
+    /// Write a case's identification and validation data (CSV) and true model (JSON).
+    Generate(GenerateArgs),
+    /// Run a seeded Monte-Carlo study of a case, one JSON line per run.
+    Montecarlo(MonteCarloArgs),
+    /// Merge results files (shards) and print mean / median / spread per output.
+    Summarize(SummarizeArgs),
+    /// Plot results files (or a model) as SVG or PNG, by the --out extension.
+    Plot(PlotArgs),
+}
+
+/// Column selection shared by every command that reads CSV.
+#[derive(Args, Clone, Default)]
+struct ColumnArgs {
+    /// Input columns, comma separated (default: every u<k>; "" for none).
+    #[arg(long, value_delimiter = ',')]
+    inputs: Option<Vec<String>>,
+    /// Output columns, comma separated (default: every y<k>).
+    #[arg(long, value_delimiter = ',')]
+    outputs: Option<Vec<String>>,
+    /// Scheduling columns, comma separated (default: every mu<k>; "" for none).
+    #[arg(long, value_delimiter = ',')]
+    scheduling: Option<Vec<String>>,
+}
+
+impl ColumnArgs {
+    fn to_columns(&self) -> CsvColumns {
+        let clean =
+            |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
+        CsvColumns {
+            inputs: clean(&self.inputs),
+            outputs: clean(&self.outputs),
+            scheduling: clean(&self.scheduling),
+            outputs_optional: false,
+        }
+    }
+}
+
+/// Options of the periodic methods (thesis chapter 3).
+#[derive(Args, Clone, Default)]
+struct PeriodicArgs {
+    /// Periodic methods: the scheduling period π in samples.
+    #[arg(long)]
+    period: Option<usize>,
+    /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2) [default: 1e-10].
+    #[arg(allow_negative_numbers = true, long)]
+    nu1: Option<f64>,
+    /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2) [default: 1e-4].
+    #[arg(allow_negative_numbers = true, long)]
+    nu2: Option<f64>,
+    /// Periodic methods: group samples whose scheduling windows (p + f long)
+    /// match a phase of the first period within TOL (max-abs), §3.7.1.
+    #[arg(allow_negative_numbers = true, long)]
+    almost_periodic: Option<f64>,
+    /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: both, keeping the higher simulation VAF on the identification data).
+    #[arg(long, value_parser = parse_basis)]
+    basis: Option<Basis>,
+    /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
+    #[arg(long, value_parser = parse_cca)]
+    cca: Option<CcaForm>,
+    /// Periodic methods: A does not vary with the scheduling (a rotor whose
+    /// input and output maps turn with the azimuth, §3.9).
+    #[arg(long)]
+    constant_a: bool,
+}
+
+impl PeriodicArgs {
+    /// Applies the flags to `opts`; refuses them for the other methods.
+    fn apply(&self, opts: &mut Options) -> Result<()> {
+        if !opts.method.is_periodic() {
+            for (set, flag) in [
+                (self.nu1.is_some(), "--nu1"),
+                (self.nu2.is_some(), "--nu2"),
+                (self.basis.is_some(), "--basis"),
+                (self.cca.is_some(), "--cca"),
+            ] {
+                if set {
+                    return Err(Error::InvalidOption {
+                        option: flag.into(),
+                        message: format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", opts.method),
+                    });
+                }
+            }
+        }
+        opts.period = self.period.or(opts.period);
+        opts.nu1 = self.nu1.unwrap_or(opts.nu1);
+        opts.nu2 = self.nu2.unwrap_or(opts.nu2);
+        opts.almost_periodic = self.almost_periodic.or(opts.almost_periodic);
+        opts.basis = self.basis.unwrap_or(opts.basis);
+        opts.cca = self.cca.unwrap_or(opts.cca);
+        // Validated with the rest of the options (refused for the other methods).
+        opts.constant_a |= self.constant_a;
+        Ok(())
+    }
+}
+
+fn parse_basis(s: &str) -> std::result::Result<Basis, String> {
+    s.parse::<Basis>().map_err(|e| e.to_string())
+}
+
+fn parse_cca(s: &str) -> std::result::Result<CcaForm, String> {
+    s.parse::<CcaForm>().map_err(|e| e.to_string())
+}
+
+fn parse_method(s: &str) -> std::result::Result<Method, String> {
+    s.parse::<Method>().map_err(|e| e.to_string())
+}
+
+fn parse_form(s: &str) -> std::result::Result<Form, String> {
+    s.parse::<Form>().map_err(|e| e.to_string())
+}
+
+fn parse_case(s: &str) -> std::result::Result<lpvsid::study::Case, String> {
+    s.parse::<lpvsid::study::Case>().map_err(|e| e.to_string())
+}
+
+fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
+    match s.as_deref() {
+        None => Ok(default),
+        Some("inf") | Some("∞") => Ok(None),
+        Some(v) => v
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .map(Some)
+            .ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
+    }
+}
+
+fn parse_low_rank(s: &str) -> std::result::Result<LowRank, String> {
+    s.parse::<LowRank>().map_err(|e| e.to_string())
+}
+
+fn parse_backend(s: &str) -> std::result::Result<BackendChoice, String> {
+    s.parse::<BackendChoice>().map_err(|e| e.to_string())
+}
+
+fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
+    s.parse::<Regularisation>().map_err(|e| e.to_string())
+}
+
+/// The data file of an identification error about the data, named in front.
+fn data_error(path: &Path) -> impl Fn(Error) -> Error + '_ {
+    move |e| if e.is_data_error() { e.in_file(&path.display().to_string()) } else { e }
+}
+
+fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
+    // Every error about a file's contents names the file.
+    let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns).map_err(|e| match e {
+        Error::Io { .. } => e,
+        e => e.in_file(&path.display().to_string()),
+    })?;
+    if !ignored.is_empty() {
+        eprintln!("note: {}: ignoring columns {}", path.display(), ignored.join(", "));
+    }
+    if let (Some(t), Some(dt)) = (time_column, data.sample_time()) {
+        eprintln!("note: {}: sample time {dt} s from column '{t}'", path.display());
+    }
+    Ok(data)
+}
+
+/// Columns for data a model is applied to: an LTI model (m = 1) reads no
+/// scheduling unless asked to.
+fn model_columns(model: &LpvModel, args: &ColumnArgs) -> CsvColumns {
+    let mut c = args.to_columns();
+    if model.scheduling() == 1 && c.scheduling.is_none() {
+        c.scheduling = Some(vec![]);
+    }
+    c
+}
+
+fn fmt_list(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ")
+}
+
+fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()> {
+    if data.inputs() != model.inputs() {
+        return Err(Error::DimensionMismatch {
+            what: "data inputs".into(),
+            expected: format!("{} (as the model)", model.inputs()),
+            found: data.inputs().to_string(),
+        });
+    }
+    if needs_outputs && data.outputs() != model.outputs() {
+        return Err(Error::DimensionMismatch {
+            what: "data outputs".into(),
+            expected: format!("{} (as the model)", model.outputs()),
+            found: data.outputs().to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The library names its parameters as fields (`past`, `regularisation`),
+/// in backticks; the command line's messages name the flags instead. One
+/// table, field → flag.
+const FLAGS: &[(&str, &str)] = &[
+    ("past", "--past"),
+    ("future", "--future"),
+    ("order", "--order"),
+    ("method", "--method"),
+    ("form", "--form"),
+    ("low_rank", "--low-rank"),
+    ("regularisation", "--reg"),
+    ("selection", "--select"),
+    ("selection_tolerance", "--select-tol"),
+    ("bilinear", "--bilinear"),
+    ("structure", "--structure"),
+    ("scale", "--scale"),
+    ("memory_limit", "--memory-limit-gib"),
+    ("backend", "--backend"),
+    ("period", "--period"),
+    ("almost_periodic", "--almost-periodic"),
+    ("constant_a", "--constant-a"),
+    ("basis", "--basis"),
+    ("cca", "--cca"),
+    ("nu1", "--nu1"),
+    ("nu2", "--nu2"),
+    ("inputs", "--inputs"),
+    ("outputs", "--outputs"),
+    ("scheduling", "--scheduling"),
+    ("routes", "--routes"),
+    ("input", "--input"),
+    ("output", "--output"),
+    ("model", "--model"),
+    ("out", "--out"),
+    ("mu", "--mu"),
+    ("case", "--case"),
+    ("shard", "--shard"),
+    ("resume", "--resume"),
+    // Parameters with no flag of their own, named as words.
+    ("results", "results"),
+    ("sample time", "sample time"),
+    ("scheduling range", "scheduling range"),
+    ("plant", "plant"),
+    ("frequency", "frequency"),
+];
+
+/// A library message in the command line's words: `` `name` `` becomes the
+/// flag of field `name` and `` `name = value` `` becomes "flag value";
+/// backticked text that is no parameter is left as it is.
+fn cli_words(msg: &str) -> String {
+    let flag = |name: &str| FLAGS.iter().find(|(f, _)| *f == name).map(|(_, flag)| *flag);
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find('`') {
+        let Some(j) = rest[i + 1..].find('`') else { break };
+        let span = &rest[i + 1..i + 1 + j];
+        let (name, value) = match span.split_once(" = ") {
+            Some((n, v)) => (n.trim(), Some(v.trim())),
+            None => (span.trim(), None),
+        };
+        out.push_str(&rest[..i]);
+        match flag(name) {
+            Some(f) => {
+                out.push_str(f);
+                if let Some(v) = value {
+                    out.push(' ');
+                    out.push_str(v);
+                }
+            }
+            None => out.push_str(&rest[i..i + 2 + j]),
+        }
+        rest = &rest[i + 2 + j..];
+    }
+    out.push_str(rest);
+    out
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match &cli.command {
+        Command::Identify(a) => identify_cmd(a),
+        Command::Validate(a) => validate_cmd(a),
+        Command::Simulate(a) => simulate_cmd(a),
+        Command::Demo(a) => demo_cmd(a),
+        Command::Bench(a) => bench_cmd(a),
+        Command::Cases => {
+            for c in lpvsid::study::Case::ALL {
+                println!("{:<22} {}", c.name(), cli_words(c.description()));
+            }
+            Ok(())
+        }
+        Command::Generate(a) => generate_cmd(a),
+        Command::Montecarlo(a) => montecarlo_cmd(a),
+        Command::Summarize(a) => summarize_cmd(a),
+        Command::Plot(a) => plot_cmd(a),
+    }
+}
+
+fn main() -> ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        if msg.contains("Broken pipe") {
+            // The reader went away (`lpvsid … | head`): stop quietly, as a
+            // SIGPIPE would.
+            std::process::exit(141);
+        }
+        eprintln!("lpvsid: internal error (please report): {msg}");
+    }));
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand)
+            {
+                let _ = e.print();
+                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            }
+            // clap spreads one problem over several lines (the problem, the
+            // arguments concerned, a usage line, a hint): join the first part.
+            let text = e.to_string();
+            let problem: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("lpvsid: {}", problem.join(" ").trim_start_matches("error: "));
+            return ExitCode::from(2);
+        }
+    };
+    match std::panic::catch_unwind(|| run(cli)) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
+            eprintln!("lpvsid: {}", cli_words(&e.to_string()));
+            ExitCode::from(2)
+        }
+        Err(_) => ExitCode::from(2),
+    }
+}
+
+/// The stage of a long identification on a spinner, on a terminal only:
+/// nothing is printed when stderr is not a terminal.
+struct Stage {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Stage {
+    fn new() -> Self {
+        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            return Stage { bar: None };
+        }
+        let bar = indicatif::ProgressBar::new_spinner();
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {msg} ({elapsed})") {
+            bar.set_style(style);
+        }
+        bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        Stage { bar: Some(bar) }
+    }
+
+    fn set(&self, stage: &str) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(stage.to_string());
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! `lpvsid generate`, `montecarlo` and `summarize`: data of the built-in
+//! cases, Monte-Carlo studies and their summaries.
+
+use super::*;
+
+#[derive(Args)]
+pub(crate) struct GenerateArgs {
+    /// The case (see `lpvsid cases`).
+    #[arg(long, value_parser = parse_case)]
+    pub(crate) case: lpvsid::study::Case,
+    /// Samples (default: the case's).
+    #[arg(long)]
+    pub(crate) samples: Option<usize>,
+    /// SNR in dB (default: the case's; "inf" for noise-free).
+    #[arg(allow_negative_numbers = true, long)]
+    pub(crate) snr: Option<String>,
+    /// Seed (with --run: the study's master seed).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Write the data of run R of a `montecarlo` study with master seed --seed.
+    #[arg(long)]
+    pub(crate) run: Option<u64>,
+    /// Output folder (train.csv, validation.csv, true-model.json; for closed-loop validation also controller.json and validation-reference.csv).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(Args)]
+pub(crate) struct MonteCarloArgs {
+    /// The case (see `lpvsid cases`).
+    #[arg(long, value_parser = parse_case)]
+    pub(crate) case: lpvsid::study::Case,
+    /// Number of runs in the whole study.
+    #[arg(long)]
+    pub(crate) runs: u64,
+    /// Master seed: run r uses a stream that depends only on (seed, r).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Samples per run (default: the case's).
+    #[arg(long)]
+    pub(crate) samples: Option<usize>,
+    /// SNR in dB (default: the case's; "inf" for noise-free).
+    #[arg(allow_negative_numbers = true, long)]
+    pub(crate) snr: Option<String>,
+    /// Run only shard K of N (0-based, runs with id ≡ K mod N), e.g. --shard $SLURM_ARRAY_TASK_ID/$N.
+    #[arg(long)]
+    pub(crate) shard: Option<String>,
+    /// Override the case's method.
+    #[arg(long, value_parser = parse_method)]
+    pub(crate) method: Option<Method>,
+    /// Override the past window.
+    #[arg(long)]
+    pub(crate) past: Option<usize>,
+    /// Override the future window.
+    #[arg(long)]
+    pub(crate) future: Option<usize>,
+    /// Override the order.
+    #[arg(long)]
+    pub(crate) order: Option<usize>,
+    /// Override the regularisation.
+    #[arg(long = "reg", value_parser = parse_reg)]
+    pub(crate) regularisation: Option<Regularisation>,
+    /// Scale inputs and outputs to unit variance for the identification.
+    #[arg(long)]
+    pub(crate) scale: bool,
+    #[command(flatten)]
+    pub(crate) periodic: PeriodicArgs,
+    /// Stop at the first failed run (default: record it as an error line and go on).
+    #[arg(long)]
+    pub(crate) fail_fast: bool,
+    /// Keep the complete lines of an interrupted study (OUT.part, or OUT) and run only the missing runs.
+    #[arg(long)]
+    pub(crate) resume: bool,
+    /// Results file (JSON lines), written as OUT.part while the study runs and renamed when it is complete.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(Args)]
+pub(crate) struct SummarizeArgs {
+    /// Results files (JSON lines), e.g. one per shard.
+    #[arg(required = true)]
+    pub(crate) files: Vec<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
+    let (n0, snr0) = a.case.default_experiment();
+    lpvsid::output::check_writable_dir(&a.out)?;
+    // Run R of a study draws from the stream of (master seed, R).
+    let seed = match a.run {
+        Some(r) => lpvsid::study::run_seed(a.seed, r),
+        None => a.seed,
+    };
+    let exp = a.case.generate(a.samples.unwrap_or(n0), parse_snr(&a.snr, snr0)?, seed)?;
+    exp.train.write_csv(&a.out.join("train.csv"))?;
+    exp.validation.write_csv(&a.out.join("validation.csv"))?;
+    exp.truth.save(&a.out.join("true-model.json"))?;
+    let mut written = vec!["train.csv", "validation.csv", "true-model.json"];
+    if let Some(f) = &exp.validation_feedback {
+        // The validation run's loop: its controller and its excitation, so
+        // that `validate --closed-loop` scores models as the study does.
+        let feedback = lpvsid::validate::Feedback { gain: f.clone() };
+        let r = feedback.reference(&exp.validation)?;
+        let names = (1..=r.nrows()).map(|i| format!("r{i}")).collect();
+        Dataset::outputs_only(r, names, exp.validation.sample_time())?.write_csv(&a.out.join("validation-reference.csv"))?;
+        feedback.save(&a.out.join("controller.json"))?;
+        written.extend(["validation-reference.csv", "controller.json"]);
+    }
+    let run = a.run.map_or(String::new(), |r| format!(" (run {r} of master seed {})", a.seed));
+    println!("{}: {} samples{run} written to {}: {}", a.case.name(), exp.train.samples(), a.out.display(), written.join(", "));
+    if exp.validation_feedback.is_some() {
+        println!("the validation run is closed loop: lpvsid validate --closed-loop {0}/controller.json --reference {0}/validation-reference.csv --data {0}/validation.csv --model …", a.out.display());
+    }
+    Ok(())
+}
+
+pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
+    let (n0, snr0) = a.case.default_experiment();
+    let samples = a.samples.unwrap_or(n0);
+    let snr = parse_snr(&a.snr, snr0)?;
+    let mut opts = a.case.default_options();
+    if let Some(m) = a.method {
+        opts.method = m;
+    }
+    opts.past = a.past.unwrap_or(opts.past);
+    opts.future = a.future.unwrap_or(opts.future);
+    if let Some(n) = a.order {
+        opts.order = Order::Fixed(n);
+    }
+    if let Some(r) = a.regularisation {
+        opts.regularisation = r;
+    }
+    opts.scale |= a.scale;
+    a.periodic.apply(&mut opts)?;
+    let (k, n) = match &a.shard {
+        None => (0, 1),
+        Some(s) => {
+            let bad = || Error::InvalidOption { option: "--shard".into(), message: format!("'{s}': expected K/N, e.g. 3/10") };
+            let (k, n) = s.split_once('/').ok_or_else(bad)?;
+            (k.trim().parse::<u64>().map_err(|_| bad())?, n.trim().parse::<u64>().map_err(|_| bad())?)
+        }
+    };
+    let ids = lpvsid::study::shard_ids(a.runs, k, n)?;
+    // The runs are the parallel work: each run's linear algebra runs on its
+    // own thread, so its floating-point operations happen in one order and
+    // a study's results are bit-identical on any number of cores, not only
+    // for any sharding (faer's threaded reductions otherwise differ in the
+    // last bits with the thread count).
+    faer::set_global_parallelism(faer::Par::Seq);
+    // A progress bar with ETA on stderr, only when a person is watching it.
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let bar = indicatif::ProgressBar::new(ids.len() as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ETA {eta}") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(a.case.name());
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let study = lpvsid::study::StudyId { case: a.case.name(), master_seed: a.seed };
+    let mode = lpvsid::study::StudyFile { fail_fast: a.fail_fast, resume: a.resume };
+    let report = lpvsid::study::write_study(
+        &a.out,
+        study,
+        &ids,
+        mode,
+        &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &opts),
+        &|| bar.inc(1),
+    );
+    bar.finish_and_clear();
+    let report = report?;
+    for w in &report.warnings {
+        eprintln!("warning: {}", cli_words(w));
+    }
+    let kept = if report.kept > 0 { format!(" ({} kept from the earlier study)", report.kept) } else { String::new() };
+    let total = report.kept + report.finished + report.failed.len();
+    if total == 0 {
+        println!("no runs in shard {k}/{n} of {} runs: no file written", a.runs);
+        return Ok(());
+    }
+    if report.kept + report.finished == 0 {
+        let first = &report.failed[0];
+        return Err(Error::AllRunsFailed {
+            runs: total,
+            path: a.out.display().to_string(),
+            first_run: first.run_id,
+            first_error: first.error.clone(),
+        });
+    }
+    println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
+    if !report.failed.is_empty() {
+        let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, cli_words(&f.error))).collect();
+        eprintln!(
+            "warning: {} of {total} runs failed, recorded as error lines ({}{})",
+            report.failed.len(),
+            list.join("; "),
+            if report.failed.len() > 3 { "; …" } else { "" }
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
+    let results = lpvsid::study::read_results(&a.files)?;
+    for w in &results.warnings {
+        eprintln!("warning: {}", cli_words(w));
+    }
+    let s = lpvsid::study::summarize_results(&results)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&s).expect("summary serialises"));
+    } else {
+        println!("{} runs", s.runs);
+        if let Some(note) = results.failure_note() {
+            println!("{}", cli_words(&note));
+        }
+        println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
+        for i in 0..s.mean.len() {
+            println!(
+                "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+                format!("y{}", i + 1),
+                s.mean[i],
+                s.median[i],
+                s.std[i],
+                s.min[i],
+                s.max[i]
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,116 @@
+//! `lpvsid validate` and `lpvsid simulate`: score a model, or simulate it.
+
+use super::*;
+
+#[derive(Args)]
+pub(crate) struct ValidateArgs {
+    /// The model (JSON).
+    #[arg(long)]
+    pub(crate) model: PathBuf,
+    /// Validation data (CSV).
+    #[arg(long)]
+    pub(crate) data: PathBuf,
+    #[command(flatten)]
+    pub(crate) columns: ColumnArgs,
+    /// Validate in closed loop with this controller (JSON, u = r + F y, as `lpvsid generate` writes it for closed-loop cases).
+    #[arg(long, value_name = "CONTROLLER")]
+    pub(crate) closed_loop: Option<PathBuf>,
+    /// --closed-loop: the excitation r (CSV, columns r1, r2, ...); default r = u − F y from the data.
+    #[arg(long, requires = "closed_loop")]
+    pub(crate) reference: Option<PathBuf>,
+    /// Print the VAF even when it is not meaningful (unstable or divergent simulation), with a warning.
+    #[arg(long)]
+    pub(crate) score_anyway: bool,
+    /// Print {"vaf": [...], "closed_loop": …, "meaningful": …} instead of a table.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(Args)]
+pub(crate) struct SimulateArgs {
+    /// The model (JSON).
+    #[arg(long)]
+    pub(crate) model: PathBuf,
+    /// Inputs (and scheduling) to simulate with (CSV).
+    #[arg(long)]
+    pub(crate) data: PathBuf,
+    #[command(flatten)]
+    pub(crate) columns: ColumnArgs,
+    /// Where to write the simulated outputs (CSV).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
+    use lpvsid::validate::{validate, Feedback, Loop};
+    let model = LpvModel::load(&a.model)?;
+    let data = load(&a.data, model_columns(&model, &a.columns))?;
+    check_io(&model, &data, true)?;
+    let feedback = a.closed_loop.as_deref().map(Feedback::load).transpose()?;
+    let reference = match &a.reference {
+        None => None,
+        Some(path) => {
+            let columns = CsvColumns {
+                inputs: Some(vec![]),
+                outputs: Some((1..=model.inputs()).map(|i| format!("r{i}")).collect()),
+                scheduling: Some(vec![]),
+                outputs_optional: false,
+            };
+            let r = load(path, columns)?;
+            if r.samples() != data.samples() {
+                return Err(Error::DimensionMismatch {
+                    what: format!("{}: reference samples", path.display()),
+                    expected: format!("{} (as {})", data.samples(), a.data.display()),
+                    found: r.samples().to_string(),
+                });
+            }
+            Some(r)
+        }
+    };
+    let how = match &feedback {
+        None => Loop::Open,
+        Some(f) => Loop::Closed { feedback: f, reference: reference.as_ref().map(|r| r.y()) },
+    };
+    let v = validate(&model, &data, how)?;
+    if let Some(why) = v.explanation() {
+        let fix = if v.closed_loop {
+            "the model does not stabilise with this controller".to_string()
+        } else {
+            "validate in closed loop with the experiment's controller (--closed-loop controller.json, which `lpvsid generate` writes for closed-loop cases)".to_string()
+        };
+        if !a.score_anyway {
+            return Err(Error::NotScorable(format!("{why}: {fix}, or pass --score-anyway to print it regardless")));
+        }
+        eprintln!("warning: {why}: {fix}");
+    }
+    if a.json {
+        println!("{}", serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty() }));
+    } else {
+        println!("{:<12} {:>9}", "output", "VAF [%]");
+        for (name, x) in data.output_names().iter().zip(&v.vaf) {
+            println!("{name:<12} {x:>9.3}");
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
+    lpvsid::output::check_writable(&a.out)?;
+    let model = LpvModel::load(&a.model)?;
+    let mut columns = model_columns(&model, &a.columns);
+    columns.outputs_optional = true; // a file with inputs only must work
+    let data = load(&a.data, columns)?;
+    check_io(&model, &data, false)?;
+    let y_hat = model.simulate(&data, None)?;
+    if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
+        return Err(Error::SimulationDiverged { sample: k })
+            .map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
+    }
+    if let Some((radius, at)) = lpvsid::validate::decisively_unstable(&model, data.mu())? {
+        eprintln!("warning: the model is unstable in open loop on these data (frozen max |λ| = {} at sample {at}): the simulated outputs grow without bound (largest |ŷ| = {:.3e})", lpvsid::validate::radius(radius), y_hat.norm_max());
+    }
+    let names = (1..=model.outputs()).map(|i| format!("y{i}")).collect();
+    Dataset::outputs_only(y_hat, names, data.sample_time())?.write_csv(&a.out)?;
+    println!("{} samples of {} outputs written to {}", data.samples(), model.outputs(), a.out.display());
+    Ok(())
+}
