@@ -19,7 +19,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The CSV reader itself failed (bad quoting, invalid UTF-8, ...).
-    #[error("{source_name}: malformed CSV{}: {message}", line.map(|l| format!(" at line {l}")).unwrap_or_default())]
+    #[error("{source_name}: malformed CSV{}: {}", line.map(|l| format!(" at line {l}")).unwrap_or_default(), one_line(message))]
     Csv {
         /// File name (or "<input>").
         source_name: String,
@@ -40,7 +40,7 @@ pub enum Error {
         hint: String,
     },
     /// The CSV file has no header row or no data rows.
-    #[error("{source_name}: {message}")]
+    #[error("{source_name}: {}", one_line(message))]
     EmptyData {
         /// File name (or "<input>").
         source_name: String,
@@ -60,7 +60,7 @@ pub enum Error {
         found: usize,
     },
     /// A field could not be parsed as a number.
-    #[error("{source_name}: line {line}, column '{column}': '{value}' is not a number")]
+    #[error("{source_name}: line {line}, column '{}': '{}' is not a number", one_line(column), one_line(value))]
     NotANumber {
         /// File name.
         source_name: String,
@@ -79,7 +79,7 @@ pub enum Error {
         max: f64,
     },
     /// A value is NaN or infinite.
-    #[error("{}{field}, sample {sample}{}: value {value} is not finite", source_name.as_ref().map(|s| format!("{s}: ")).unwrap_or_default(), line.map(|l| format!(" (line {l})")).unwrap_or_default())]
+    #[error("{}{}, sample {sample}{}: value {value} is not finite", source_name.as_ref().map(|s| format!("{s}: ")).unwrap_or_default(), one_line(field), line.map(|l| format!(" (line {l})")).unwrap_or_default())]
     NonFinite {
         /// The file, when read from one.
         source_name: Option<String>,
@@ -93,7 +93,7 @@ pub enum Error {
         value: f64,
     },
     /// A column asked for (by a column selection or by the model) is not in the header.
-    #[error("column '{name}' (from {option}) is not in the header; the header has: {available}")]
+    #[error("column '{}' (from {option}) is not in the header; the header has: {}", one_line(name), one_line(available))]
     MissingColumn {
         /// The column name asked for.
         name: String,
@@ -103,7 +103,7 @@ pub enum Error {
         available: String,
     },
     /// A column name occurs more than once (in the header or in an option).
-    #[error("column '{name}' occurs more than once in {place}")]
+    #[error("column '{}' occurs more than once in {place}", one_line(name))]
     DuplicateColumn {
         /// The column name.
         name: String,
@@ -125,7 +125,10 @@ pub enum Error {
         found: String,
     },
     /// The time column is not uniformly spaced.
-    #[error("{source_name}: time column '{column}' is not uniformly spaced at line {line} (step {step}, first step {first_step})")]
+    #[error(
+        "{source_name}: time column '{}' is not uniformly spaced at line {line} (step {step}, first step {first_step})",
+        one_line(column)
+    )]
     NonUniformTime {
         /// File name.
         source_name: String,
@@ -154,7 +157,10 @@ pub enum Error {
     },
     /// Affine scheduling (mu^(1) = 1) is required, but the first scheduling
     /// column is not constant one.
-    #[error("scheduling column 1 ('{column}') must be constant 1 (affine scheduling, thesis eq. 4.1); sample {sample} is {value}")]
+    #[error(
+        "scheduling column 1 ('{}') must be constant 1 (affine scheduling, thesis eq. 4.1); sample {sample} is {value}",
+        one_line(column)
+    )]
     SchedulingNotAffine {
         /// Name of the first scheduling column.
         column: String,
@@ -177,7 +183,7 @@ pub enum Error {
         last: usize,
     },
     /// An unknown identification method name.
-    #[error("unknown method '{name}'; expected one of: {expected}")]
+    #[error("unknown method '{}'; expected one of: {expected}", one_line(name))]
     UnknownMethod {
         /// The name given.
         name: String,
@@ -189,7 +195,7 @@ pub enum Error {
     /// its name as a field (`past`, `regularisation`); parameters named in
     /// the message are in backticks, which the command line turns into its
     /// flags.
-    #[error("invalid `{param}`: {message}")]
+    #[error("invalid `{param}`: {}", one_line(message))]
     InvalidParameter {
         /// The parameter, e.g. `past`.
         param: String,
@@ -197,7 +203,7 @@ pub enum Error {
         message: String,
     },
     /// An option of the command line has a value that cannot be used.
-    #[error("invalid {option}: {message}")]
+    #[error("invalid {option}: {}", one_line(message))]
     InvalidOption {
         /// The option, e.g. `--future`.
         option: String,
@@ -240,7 +246,7 @@ pub enum Error {
         why: String,
     },
     /// A model file does not follow the `lpvsid-model-1` schema.
-    #[error("model: {0}")]
+    #[error("model: {}", one_line(.0))]
     ModelFormat(String),
     /// No GPU adapter could be used (none present, or it lacks a needed feature).
     #[error("no usable GPU: {0}")]
@@ -303,6 +309,16 @@ pub enum Error {
     /// A dense decomposition did not converge or hit a singular matrix.
     #[error("numerical failure in {0}")]
     Numerical(String),
+}
+
+/// Text from the user's files (a field, a column name) with its control
+/// characters escaped, so that every message stays on one line (a quoted
+/// CSV field may hold a line break).
+fn one_line(s: &str) -> String {
+    if !s.chars().any(char::is_control) {
+        return s.to_string();
+    }
+    s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect()
 }
 
 /// faer's report of a failed decomposition (its error value, as text: not

@@ -67,3 +67,20 @@ fn huge_values_point_to_scale() {
     assert!(msg.starts_with("the data reach ") && msg.contains("`scale`"), "{msg}");
     identify(&huge, &Options { scale: true, ..opts }).unwrap();
 }
+
+/// A quoted field may hold a line break; an error quoting it stays on one
+/// line (found by the property tests: `'0.34\n-' is not a number`).
+#[test]
+fn errors_quoting_a_field_with_a_line_break_stay_on_one_line() {
+    let err = parse(b"u1,y1\n1,2\n\"3\n-\",4\n").unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, Error::NotANumber { .. }), "{err:?}");
+    assert_eq!(msg, "data.x: line 3, column 'u1': '3\\n-' is not a number");
+    let err = Dataset::parse_csv(
+        &b"u1,y1\n1,2\n"[..],
+        "data.x",
+        &lpvsid::data::CsvColumns { outputs: Some(vec!["y\n9".into()]), ..Default::default() },
+    )
+    .unwrap_err();
+    assert_eq!(err.to_string().lines().count(), 1, "{err}");
+}
