@@ -6,7 +6,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify_with, Method, Options, Order};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify_with, Order};
 use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
 use lpvsid::solve::Regularisation;
@@ -56,7 +57,7 @@ fn bench(c: &mut Criterion) {
     }
     // End to end: kernel LPV-PBSIDopt, Tikhonov + GCV, Verdult N = 2000, p = f = 3.
     let exp = case.generate(2000, Some(40.0), 1).unwrap();
-    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
     let mut g = c.benchmark_group("identify N=2000 p=f=3 tikhonov:gcv");
     g.sample_size(10);
     g.bench_function("cpu-f64", |b| b.iter(|| identify_with(black_box(&exp.train), &opts, &CpuBackend).unwrap()));

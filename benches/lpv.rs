@@ -4,7 +4,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify, Order};
 use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
 use lpvsid::solve::Regularisation;
 use std::hint::black_box;
@@ -25,8 +26,7 @@ fn bench(c: &mut Criterion) {
         };
         c.bench_function(&format!("kernel G0 build cpu-f64 N={n} p=3"), |b| b.iter(|| CpuBackend.full(black_box(&data), &spec).unwrap()));
         if n <= 2000 {
-            let opts =
-                Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+            let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
             c.bench_function(&format!("kernel lpv-pbsid-opt tikhonov:gcv N={n} p=f=3"), |b| {
                 b.iter(|| identify(black_box(&exp.train), &opts).unwrap())
             });

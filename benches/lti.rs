@@ -3,7 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::ClosedLoopLti;
-use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::identify::Params;
+use lpvsid::identify::{identify, Method, Order};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
@@ -11,7 +12,7 @@ fn bench(c: &mut Criterion) {
     for samples in [5_000, 20_000] {
         let exp = case.generate(samples, Some(20.0), 1).unwrap();
         for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
-            let opts = Options { order: Order::Fixed(4), ..Options::new(method, 10, 10) };
+            let opts = Params::new(method, 10, 10).order(Order::Fixed(4));
             c.bench_function(&format!("{method} N={samples} p=f=10"), |b| b.iter(|| identify(black_box(&exp.train), &opts).unwrap()));
         }
     }

@@ -8,7 +8,7 @@
 
 use crate::cases::Verdult;
 use crate::error::Result;
-use crate::identify::{identify_planned, plan, quiet, Form, LowRank, Method, Options, Order, Selection};
+use crate::identify::{identify_planned, plan, quiet, Form, LowRank, LpvParams, Order, Selection};
 use crate::kernel::KernelBackend;
 use crate::score::vaf;
 use crate::solve::Regularisation;
@@ -86,19 +86,14 @@ impl std::str::FromStr for Route {
 }
 
 /// The options of a bench run: p = f = `past`, order 4, Tikhonov + GCV.
-pub fn options(past: usize, route: Route) -> Options {
-    let base = Options {
-        order: Order::Fixed(4),
-        regularisation: Regularisation::TikhonovGcv,
-        memory_limit: 16 << 30,
-        ..Options::new(Method::LpvPbsidOpt, past, past)
-    };
+pub fn options(past: usize, route: Route) -> LpvParams {
+    let base = LpvParams::opt(past, past).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).memory_limit(16 << 30);
     match route {
         Route::Auto => base,
-        Route::Primal => Options { form: Form::Primal, ..base },
-        Route::Dense => Options { form: Form::Kernel, low_rank: LowRank::Off, ..base },
-        Route::LowRank => Options { form: Form::Kernel, low_rank: LowRank::Always, ..base },
-        Route::Selected => Options { form: Form::Kernel, selection: Selection::Tolerance(1e-10), ..base },
+        Route::Primal => base.form(Form::Primal),
+        Route::Dense => base.form(Form::Kernel).low_rank(LowRank::Off),
+        Route::LowRank => base.form(Form::Kernel).low_rank(LowRank::Always),
+        Route::Selected => base.form(Form::Kernel).selection(Selection::Tolerance(1e-10)),
     }
 }
 
@@ -175,6 +170,6 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
     let (samples, snr) = case.default_experiment();
     let ids: Vec<u64> = (0..runs as u64).collect();
     let t = Instant::now();
-    run_study(case, 1, &ids, samples, snr, &case.default_options())?;
+    run_study(case, 1, &ids, samples, snr, &case.default_params())?;
     Ok(t.elapsed().as_secs_f64())
 }

@@ -17,11 +17,10 @@
 //! sample (u is r×N, y is l×N, mu is m×N).
 //!
 //! ```
-//! use lpvsid::{cases::ClosedLoopLti, identify::{identify, Method, Options, Order}, score::vaf};
+//! use lpvsid::{cases::ClosedLoopLti, identify::{identify, LtiParams, Order}, score::vaf};
 //! let exp = ClosedLoopLti::builtin().generate(2000, Some(30.0), 7)?;
-//! let mut opts = Options::new(Method::LtiPbsidOpt, 10, 10);
-//! opts.order = Order::Fixed(4);
-//! let id = identify(&exp.train, &opts)?;
+//! let params = LtiParams::opt(10, 10).order(Order::Fixed(4));
+//! let id = identify(&exp.train, &params)?;
 //! let y_hat = id.model.simulate(&exp.validation, None)?;
 //! let scores = vaf(exp.validation.y(), y_hat.as_ref())?;
 //! assert!(scores.iter().all(|&v| v > 95.0));

@@ -5,7 +5,9 @@
 
 use crate::cases::{Bilinear, Experiment, Flapping, FlappingClosedLoop, Mimo3, Mimo3Scheduling, SmartAirfoil, Verdult, WindTurbine};
 use crate::error::{Error, Result};
-use crate::identify::{identify, Method, Options, Order, Selection};
+use crate::identify::{identify_with, Basis, LpvParams, Order, Params, PeriodicParams, Selection, PERIODIC_STRUCTURE};
+use crate::kernel::CpuBackend;
+use crate::model::{Dependence, Structure};
 use crate::score::vaf;
 use crate::solve::Regularisation;
 use rayon::prelude::*;
@@ -85,51 +87,33 @@ impl Case {
         }
     }
 
-    /// The default identification options.
-    pub fn default_options(self) -> Options {
+    /// The default identification parameters.
+    pub fn default_params(self) -> Params {
         match self {
-            Case::Verdult => {
-                Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) }
+            Case::Verdult => LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).into(),
+            Case::Bilinear => LpvParams::opt(5, 2).order(Order::Fixed(2)).bilinear(true).into(),
+            Case::FlappingClosedLoop => {
+                LpvParams::opt(8, 8).order(Order::Fixed(2)).selection(Selection::Count(100)).feedthrough(false).into()
             }
-            Case::Bilinear => Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, 5, 2) },
-            Case::FlappingClosedLoop => Options {
-                order: Order::Fixed(2),
-                selection: Selection::Count(100),
-                feedthrough: false,
-                ..Options::new(Method::LpvPbsidOpt, 8, 8)
-            },
-            Case::FlappingPeriodic => {
-                Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(Method::PeriodicPbsidOpt, 8, 8) }
-            }
-            Case::Mimo3Periodic => {
-                Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2: 1e-4, ..Options::new(Method::PeriodicPbsidOpt, 7, 7) }
-            }
+            Case::FlappingPeriodic => PeriodicParams::opt(8, 8, Flapping::PERIOD).order(Order::Fixed(2)).into(),
+            Case::Mimo3Periodic => PeriodicParams::opt(7, 7, Mimo3::PERIOD).order(Order::Fixed(3)).nu2(1e-4).into(),
             // The thesis's method and windows (§3.9.3). The model A is
             // constant (eq. 3.24) and the innovation gain turns with the
             // azimuth (the wind enters through F(φ)), so A is held constant
             // and K varies; channels are scaled (moments ~1e5 Nm against
             // velocities ~1e-2 m/s).
-            Case::WindTurbine => Options {
-                order: Order::Fixed(7),
-                period: Some(35),
-                constant_a: true,
-                structure: Some(crate::Structure { k: crate::model::Dependence::Varying, ..crate::identify::PERIODIC_STRUCTURE }),
-                basis: crate::identify::Basis::Refined,
-                scale: true,
-                ..Options::new(Method::PeriodicPbsid, 10, 16)
-            },
-            Case::SmartAirfoil => Options {
-                order: Order::Fixed(4),
-                structure: Some(crate::Structure {
-                    b: crate::model::Dependence::Varying,
-                    c: crate::model::Dependence::Varying,
-                    d: crate::model::Dependence::Varying,
-                    k: crate::model::Dependence::Varying,
-                }),
-                regularisation: Regularisation::TikhonovGcv,
-                scale: true,
-                ..Options::new(Method::LpvPbsidOpt, 3, 3)
-            },
+            Case::WindTurbine => PeriodicParams::pbsid(10, 16, 35)
+                .order(Order::Fixed(7))
+                .structure(Structure { a: Dependence::Constant, k: Dependence::Varying, ..PERIODIC_STRUCTURE })
+                .basis(Basis::Refined)
+                .scale(true)
+                .into(),
+            Case::SmartAirfoil => LpvParams::opt(3, 3)
+                .order(Order::Fixed(4))
+                .structure(Structure::TABLE[2])
+                .regularisation(Regularisation::TikhonovGcv)
+                .scale(true)
+                .into(),
         }
     }
 
@@ -396,11 +380,14 @@ pub fn read_results(paths: &[std::path::PathBuf]) -> Result<Results> {
 }
 
 /// Runs one identification of a study.
-pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<RunResult> {
+///
+/// Studies run on the CPU f64 backend whatever `params.backend` says, so
+/// that a study's results do not depend on the machine that ran it.
+pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Option<f64>, params: &Params) -> Result<RunResult> {
     let t0 = Instant::now();
     let exp = case.generate(samples, snr_db, run_seed(master, run_id))?;
     let t1 = Instant::now();
-    let id = identify(&exp.train, opts)?;
+    let id = identify_with(&exp.train, params, &CpuBackend)?;
     let t2 = Instant::now();
     let vaf = match exp.validate(&id.model) {
         Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref())?,
@@ -416,9 +403,9 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
         eigenvalues,
         lambda: id.projection.reports().iter().map(|r| r.lambda).collect(),
         seconds: StageSeconds { generate: (t1 - t0).as_secs_f64(), identify: (t2 - t1).as_secs_f64(), validate: (t3 - t2).as_secs_f64() },
-        method: opts.method.name().to_string(),
-        past: opts.past,
-        future: opts.future,
+        method: params.method().name().to_string(),
+        past: params.windows().past,
+        future: params.windows().future,
         singular_values: id.projection.singular_values().to_vec(),
         model: serde_json::from_str(&id.model.to_json()).map_err(|e| Error::ModelFormat(format!("model JSON of run {run_id}: {e}")))?,
     })
@@ -434,8 +421,8 @@ pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
 
 /// Runs the given ids in parallel (rayon), in id order; the first failed
 /// run is the error.
-pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, opts: &Options) -> Result<Vec<RunResult>> {
-    run_parallel(ids, true, &|_, id| run_one(case, master, id, samples, snr_db, opts)).into_iter().collect()
+pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, params: &Params) -> Result<Vec<RunResult>> {
+    run_parallel(ids, true, &|_, id| run_one(case, master, id, samples, snr_db, params)).into_iter().collect()
 }
 
 /// Runs `run(i, ids[i])` for every i on the rayon pool and returns the

@@ -6,6 +6,7 @@ mod common;
 use common::temp_file;
 use lpvsid::cases::ClosedLoopLti;
 use lpvsid::data::CsvColumns;
+use lpvsid::identify::{PeriodicParams, Variant};
 use lpvsid::{Dataset, LpvModel};
 use std::process::{Command, Output};
 
@@ -397,14 +398,15 @@ fn data_errors_name_the_file() {
 }
 
 /// The help texts state the library's defaults (checked against the
-/// constants and `Options::new`, so a changed default breaks this test
+/// constants and the parameter types' defaults, so a changed default breaks this test
 /// until the help says it).
 #[test]
 fn help_texts_state_the_code_defaults() {
-    use lpvsid::identify::{Basis, CcaForm, Form, LowRank, Method, Options, DEFAULT_NU1, DEFAULT_NU2};
+    use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, DEFAULT_NU1, DEFAULT_NU2};
     let help = text(&lpvsid(&["identify", "--help"]).stdout).split_whitespace().collect::<Vec<_>>().join(" ");
-    let o = Options::new(Method::PeriodicPbsid, 3, 3);
-    assert_eq!((o.basis, o.cca, o.form, o.low_rank), (Basis::Auto, CcaForm::Kernel, Form::Auto, LowRank::Auto));
+    let o = PeriodicParams::new(Variant::Pbsid, 3, 3);
+    let l = LpvParams::new(Variant::Pbsid, 3, 3);
+    assert_eq!((o.basis, o.cca, l.form, l.low_rank), (Basis::Auto, CcaForm::Kernel, Form::Auto, LowRank::Auto));
     for needle in [
         format!("§3.4.2) [default: {DEFAULT_NU1:e}]"),
         format!("ΘᵀΘ (§3.4.2) [default: {DEFAULT_NU2:e}]"),
@@ -412,8 +414,8 @@ fn help_texts_state_the_code_defaults() {
         "(Theorem 3.2, default)".to_string(),
         "auto (default: the route planner".to_string(),
         "auto (default: when the planner".to_string(),
-        format!("[default: {}]", o.memory_limit / (1 << 30)),
-        "none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv [default: none]".to_string(),
+        format!("[default: {}]", o.common.memory_limit / (1 << 30)),
+        "none (default), tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv".to_string(),
     ] {
         assert!(help.contains(&needle), "identify --help lacks '{needle}': {help}");
     }

@@ -4,6 +4,7 @@
 //! with one line saying how to get CSV out of them.
 
 use lpvsid::data::CsvColumns;
+use lpvsid::identify::LpvParams;
 use lpvsid::{Dataset, Error};
 
 fn parse(bytes: &[u8]) -> lpvsid::Result<Dataset> {
@@ -56,16 +57,16 @@ fn non_finite_values_name_the_file() {
 /// work, pointing to --scale; with scaling the same data identify.
 #[test]
 fn huge_values_point_to_scale() {
-    use lpvsid::identify::{identify, Method, Options, Order};
+    use lpvsid::identify::{identify, Order};
     let exp = lpvsid::cases::Verdult::builtin().generate(400, Some(40.0), 2).unwrap();
     let big = |m: faer::MatRef<'_, f64>| faer::Scale(1e200) * m;
     let huge = Dataset::new(big(exp.train.u()), big(exp.train.y()), Some(exp.train.mu().to_owned())).unwrap();
-    let opts = Options { order: Order::Fixed(4), ..Options::new(Method::LpvPbsidOpt, 2, 2) };
+    let opts = LpvParams::opt(2, 2).order(Order::Fixed(4));
     let err = identify(&huge, &opts).unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, Error::DataTooLarge { max } if max > 1e200), "{err:?}");
     assert!(msg.starts_with("the data reach ") && msg.contains("`scale`"), "{msg}");
-    identify(&huge, &Options { scale: true, ..opts }).unwrap();
+    identify(&huge, &opts.clone().scale(true)).unwrap();
 }
 
 /// A quoted field may hold a line break; an error quoting it stays on one

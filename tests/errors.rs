@@ -5,7 +5,8 @@ mod common;
 
 use common::temp_file;
 use lpvsid::data::CsvColumns;
-use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::identify::{identify, Method, Order};
+use lpvsid::identify::{LpvParams, LtiParams};
 use lpvsid::{Dataset, Error};
 
 fn parse(text: &str, cols: &CsvColumns) -> lpvsid::Result<Dataset> {
@@ -89,7 +90,7 @@ fn csv_write_read_is_bit_identical() {
 #[test]
 fn too_few_samples_states_the_minimum() {
     let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(40, None, 1).unwrap();
-    let err = identify(&exp.train, &Options::new(Method::LtiPbsidOpt, 10, 10)).unwrap_err();
+    let err = identify(&exp.train, &LtiParams::opt(10, 10)).unwrap_err();
     // The ARX regression has p(r+l) + r = 42 regressors: N ≥ 42 + p + f − 1 = 61.
     match &err {
         Error::TooFewSamples { samples: 40, past: 10, future: 10, minimum, .. } => assert_eq!(*minimum, 61),
@@ -98,8 +99,8 @@ fn too_few_samples_states_the_minimum() {
     assert!(err.to_string().contains("at least 61"), "{err}");
     // Exactly the minimum works.
     let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(61, Some(20.0), 1).unwrap();
-    let mut o = Options::new(Method::LtiPbsidOpt, 10, 10);
-    o.order = Order::Fixed(2);
+    let mut o = LtiParams::opt(10, 10);
+    o.windows.order = Order::Fixed(2);
     identify(&exp.train, &o).unwrap();
 }
 
@@ -126,14 +127,14 @@ fn unknown_method_order_too_large_and_bad_windows() {
     assert!(err.to_string().contains("lti-pbsid-opt"), "lists the valid names: {err}");
 
     let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(500, Some(20.0), 1).unwrap();
-    let mut o = Options::new(Method::LtiPbsid, 5, 3);
-    o.order = Order::Fixed(7);
+    let mut o = LtiParams::pbsid(5, 3);
+    o.windows.order = Order::Fixed(7);
     assert!(matches!(identify(&exp.train, &o), Err(Error::OrderTooLarge { order: 7, max: 6, .. })));
-    o.order = Order::Fixed(0);
+    o.windows.order = Order::Fixed(0);
     assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { .. })));
-    let o = Options::new(Method::LtiPbsidOpt, 4, 6);
+    let o = LtiParams::opt(4, 6);
     assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { param, .. }) if param == "future"));
-    let o = Options::new(Method::LtiPbsid, 0, 3);
+    let o = LtiParams::pbsid(0, 3);
     assert!(matches!(identify(&exp.train, &o), Err(Error::InvalidParameter { param, .. }) if param == "past"));
 }
 
@@ -141,14 +142,14 @@ fn unknown_method_order_too_large_and_bad_windows() {
 fn inputs_are_not_modified() {
     let exp = lpvsid::cases::ClosedLoopLti::builtin().generate(800, Some(20.0), 2).unwrap();
     let before = exp.train.clone();
-    let _ = identify(&exp.train, &Options::new(Method::LtiPbsid, 6, 6)).unwrap();
+    let _ = identify(&exp.train, &LtiParams::pbsid(6, 6)).unwrap();
     assert_eq!(before.u(), exp.train.u());
     assert_eq!(before.y(), exp.train.y());
 }
 
 mod lpv {
     use lpvsid::cases::Verdult;
-    use lpvsid::identify::{identify, Form, Method, Options, Order};
+    use lpvsid::identify::{identify, Form, LpvParams, Method, Order, Params, Setting};
     use lpvsid::model::Structure;
     use lpvsid::solve::Regularisation;
     use lpvsid::{Dataset, Error};
@@ -159,14 +160,14 @@ mod lpv {
 
     #[test]
     fn windows_too_large_for_n() {
-        let err = identify(&verdult(30), &Options::new(Method::LpvPbsidOpt, 12, 12)).unwrap_err();
+        let err = identify(&verdult(30), &LpvParams::opt(12, 12)).unwrap_err();
         // Γ·K·Z0 has f·l = 36 rows: Ñ ≥ 37, N ≥ 37 + p + f − 1 = 60.
         assert!(matches!(err, Error::TooFewSamples { samples: 30, minimum: 60, .. }), "{err:?}");
     }
 
     #[test]
     fn primal_memory_blow_up_is_refused_before_work() {
-        let o = Options { form: Form::Primal, ..Options::new(Method::LpvPbsidOpt, 8, 8) };
+        let o = LpvParams::opt(8, 8).form(Form::Primal);
         let err = identify(&verdult(1000), &o).unwrap_err();
         assert!(matches!(&err, Error::TooBig { .. }), "{err:?}");
         let msg = err.to_string();
@@ -177,14 +178,14 @@ mod lpv {
 
     #[test]
     fn kernel_memory_is_estimated_first() {
-        let o = Options { memory_limit: 1 << 20, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        let o = LpvParams::opt(3, 3).memory_limit(1 << 20);
         let err = identify(&verdult(1000), &o).unwrap_err();
         assert!(matches!(err, Error::TooBig { limit: 1048576, .. }), "{err:?}");
     }
 
     #[test]
     fn order_larger_than_f_times_l() {
-        let o = Options { order: Order::Fixed(10), ..Options::new(Method::LpvPbsid, 3, 3) };
+        let o = LpvParams::pbsid(3, 3).order(Order::Fixed(10));
         assert!(matches!(identify(&verdult(400), &o), Err(Error::OrderTooLarge { order: 10, max: 9, .. })));
     }
 
@@ -194,26 +195,26 @@ mod lpv {
         let mut mu = d.mu().to_owned();
         mu[(0, 17)] = 0.9;
         let bad = d.with_scheduling(mu).unwrap();
-        let err = identify(&bad, &Options::new(Method::LpvPbsidOpt, 3, 3)).unwrap_err();
+        let err = identify(&bad, &LpvParams::opt(3, 3)).unwrap_err();
         assert!(matches!(err, Error::SchedulingNotAffine { sample: 17, .. }), "{err:?}");
         let mut mu = d.mu().to_owned();
         for k in 0..mu.ncols() {
             mu[(3, k)] = 2.0 * mu[(1, k)];
         }
         let dependent = d.with_scheduling(mu).unwrap();
-        let err = identify(&dependent, &Options::new(Method::LpvPbsidOpt, 3, 3)).unwrap_err();
+        let err = identify(&dependent, &LpvParams::opt(3, 3)).unwrap_err();
         assert!(matches!(err, Error::SchedulingRankDeficient { rank: 3, m: 4, .. }), "{err:?}");
     }
 
     #[test]
     fn structures_outside_the_table_and_lti_misuse() {
         let s = Structure::parse("C=pv", Structure::CHAPTER4).unwrap();
-        let o = Options { structure: Some(s), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        let o = LpvParams::opt(3, 3).structure(s);
         assert!(matches!(identify(&verdult(400), &o), Err(Error::UnsupportedStructure { .. })));
-        let o = Options { regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LtiPbsidOpt, 3, 3) };
-        let err = identify(&verdult(400), &o).unwrap_err();
+        // An LTI method's parameters have no regularisation; set by name, it is refused.
+        let err = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Regularisation(Regularisation::TikhonovGcv)).unwrap_err();
         assert!(matches!(&err, Error::InvalidParameter { param, .. } if param == "regularisation"), "{err:?}");
-        let o = Options { regularisation: Regularisation::Tsvd(5000), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+        let o = LpvParams::opt(3, 3).regularisation(Regularisation::Tsvd(5000));
         assert!(matches!(identify(&verdult(400), &o), Err(Error::InvalidParameter { .. })));
     }
 }
@@ -224,10 +225,10 @@ mod lpv {
 #[test]
 fn library_errors_name_fields_and_the_cli_names_flags() {
     let exp = lpvsid::cases::Verdult::builtin().generate(300, None, 1).unwrap();
-    let err = identify(&exp.train, &Options::new(Method::LpvPbsidOpt, 0, 3)).unwrap_err();
+    let err = identify(&exp.train, &LpvParams::opt(0, 3)).unwrap_err();
     assert!(matches!(&err, Error::InvalidParameter { param, .. } if param == "past"), "{err:?}");
     assert_eq!(err.to_string(), "invalid `past`: past window p = 0: must be ≥ 1");
-    let o = Options { order: Order::Fixed(40), ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let o = LpvParams::opt(3, 3).order(Order::Fixed(40));
     let msg = identify(&exp.train, &o).unwrap_err().to_string();
     assert!(msg.ends_with("raise `future` or lower `order`") && !msg.contains("--"), "{msg}");
     let csv = common::temp_file("errors-fields.csv", "");

@@ -7,7 +7,8 @@ mod common;
 
 use common::backend_suite::{all_specs, data, rel, suite};
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, identify_with, Method, Options, Order};
+use lpvsid::identify::{identify, identify_with, Order};
+use lpvsid::identify::{LpvParams, PeriodicParams, Variant};
 use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, KernelBackend};
 use lpvsid::score::vaf;
@@ -132,7 +133,7 @@ fn injected_map_failure_is_an_error() {
 fn verdult_identified_through_the_gpu_path() {
     let Some(ctx) = shared() else { return };
     let exp = Verdult::builtin().generate(1000, Some(40.0), 8).unwrap();
-    let opts = Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
     let score = |m: &lpvsid::LpvModel| vaf(exp.validation.y(), m.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     let cpu = score(&identify(&exp.train, &opts).unwrap().model);
     for precision in [Precision::F64, Precision::F32] {
@@ -209,13 +210,7 @@ fn gpu_theta_products_match_cpu() {
 fn periodic_identified_with_gpu_theta() {
     let Some(ctx) = shared() else { return };
     let exp = lpvsid::cases::Mimo3::builtin().generate_with(lpvsid::cases::Mimo3Scheduling::Mu2, 1800, Some(30.0), 4).unwrap();
-    let opts = Options {
-        order: Order::Fixed(3),
-        period: Some(18),
-        nu2: 1e-4,
-        basis: lpvsid::identify::Basis::Cca,
-        ..Options::new(Method::PeriodicPbsid, 7, 7)
-    };
+    let opts = PeriodicParams::new(Variant::Pbsid, 7, 7).order(Order::Fixed(3)).period(18).nu2(1e-4).basis(lpvsid::identify::Basis::Cca);
     let cpu = identify(&exp.train, &opts).unwrap().periodic.unwrap().canonical_correlations;
     for (precision, tol) in [(Precision::F64, 1e-9), (Precision::F32, 1e-5)] {
         if precision == Precision::F64 && !ctx.supports_f64() {
@@ -274,12 +269,7 @@ fn gpu_primal_route_matches_cpu() {
     let Some(ctx) = shared() else { return };
     let Some(b) = f64_backend(&ctx) else { return };
     let exp = Verdult::builtin().generate(3000, Some(40.0), 8).unwrap();
-    let opts = Options {
-        order: Order::Fixed(4),
-        regularisation: Regularisation::TikhonovGcv,
-        form: Form::Primal,
-        ..Options::new(Method::LpvPbsidOpt, 3, 3)
-    };
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).form(Form::Primal);
     let cpu = project_with(&exp.train, &opts, &CpuBackend).unwrap();
     let gpu = project_with(&exp.train, &opts, &b).unwrap();
     assert_eq!(gpu.route(), Some("primal"));

@@ -2,7 +2,8 @@
 //! rounding level, solves in O(Ñ·M²)) against the dense f64 route.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{project, Form, LowRank, Method, Options};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{project, Form, LowRank, Method};
 use lpvsid::solve::Regularisation;
 
 /// Verdult's kernel at p = 3 has rank ≤ q = 422 (we find ≈ 240) for Ñ = 1595:
@@ -18,9 +19,9 @@ fn low_rank_route_matches_dense() {
     let exp = Verdult::builtin().generate(1600, Some(40.0), 6).unwrap();
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
         for reg in [Regularisation::None, Regularisation::Tikhonov(1.0), Regularisation::TikhonovGcv, Regularisation::Tsvd(100)] {
-            let base = Options { regularisation: reg, form: Form::Kernel, ..Options::new(method, 3, 3) };
-            let dense = project(&exp.train, &Options { low_rank: LowRank::Off, ..base.clone() }).unwrap();
-            let low = project(&exp.train, &Options { low_rank: LowRank::Always, ..base.clone() }).unwrap();
+            let base = LpvParams::new(method.variant(), 3, 3).regularisation(reg).form(Form::Kernel);
+            let dense = project(&exp.train, &base.clone().low_rank(LowRank::Off)).unwrap();
+            let low = project(&exp.train, &base.clone().low_rank(LowRank::Always)).unwrap();
             let m = low.reports()[0].low_rank.expect("the low-rank route reports its rank");
             assert_eq!(low.route(), Some("low-rank kernel"));
             assert!(dense.reports()[0].low_rank.is_none());

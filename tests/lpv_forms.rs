@@ -10,7 +10,8 @@
 
 use faer::Mat;
 use lpvsid::cases::{stream, white_noise};
-use lpvsid::identify::{project, Form, Method, Options};
+use lpvsid::identify::{project, Form, Method};
+use lpvsid::identify::{LpvParams, Params};
 use lpvsid::model::{Dependence, Structure};
 use lpvsid::Dataset;
 
@@ -39,9 +40,9 @@ fn kernel_equals_primal_for_every_structure_and_method() {
         for structure in Structure::TABLE {
             for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
                 for feedthrough in [true, false] {
-                    let mut o = Options::new(method, p, f);
+                    let mut o = LpvParams::new(method.variant(), p, f);
                     o.structure = Some(structure);
-                    o.feedthrough = feedthrough;
+                    o.windows.feedthrough = feedthrough;
                     o.form = Form::Kernel;
                     let kernel = project(&data, &o).unwrap();
                     o.form = Form::Primal;
@@ -64,7 +65,7 @@ fn kernel_equals_primal_for_every_structure_and_method() {
 fn bilinear_kernel_equals_primal() {
     let data = random_data(1, 2, 1, 600, 7);
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
-        let mut o = Options::new(method, 2, 2);
+        let mut o = LpvParams::new(method.variant(), 2, 2);
         o.bilinear = true;
         o.form = Form::Kernel;
         let kernel = project(&data, &o).unwrap();
@@ -81,8 +82,8 @@ fn bilinear_kernel_equals_primal() {
 fn lpv_with_m1_reproduces_lti() {
     let data = random_data(1, 2, 2, 800, 11);
     for (lpv, lti) in [(Method::LpvPbsidOpt, Method::LtiPbsidOpt), (Method::LpvPbsid, Method::LtiPbsid)] {
-        let a = project(&data, &Options::new(lpv, 5, 4)).unwrap();
-        let b = project(&data, &Options::new(lti, 5, 4)).unwrap();
+        let a = project(&data, &Params::new(lpv, 5, 4)).unwrap();
+        let b = project(&data, &Params::new(lti, 5, 4)).unwrap();
         let d = rel_diff(a.gamma_k_z0(), b.gamma_k_z0());
         assert!(d < 1e-9, "{lpv} vs {lti}: {d}");
         for (x, y) in a.singular_values().iter().zip(b.singular_values()) {
@@ -94,7 +95,16 @@ fn lpv_with_m1_reproduces_lti() {
 #[test]
 fn structure_strings_and_table() {
     let s = Structure::parse("C=pv,D=pv,K=const", Structure::CHAPTER4).unwrap();
-    assert_eq!(s, Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Constant });
+    assert_eq!(
+        s,
+        Structure {
+            a: Dependence::Varying,
+            b: Dependence::Varying,
+            c: Dependence::Varying,
+            d: Dependence::Varying,
+            k: Dependence::Constant
+        }
+    );
     s.check_table().unwrap();
     assert!(Structure::parse("B=maybe", Structure::CHAPTER4).is_err());
     assert!(Structure::parse("X=pv", Structure::CHAPTER4).is_err());

@@ -4,11 +4,12 @@
 //! the bilinear system's p = 14).
 
 use lpvsid::cases::{Bilinear, Experiment, Verdult};
-use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify, Order};
 use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
 
-fn validation_vaf(exp: &Experiment, opts: &Options) -> Vec<f64> {
+fn validation_vaf(exp: &Experiment, opts: &LpvParams) -> Vec<f64> {
     let id = identify(&exp.train, opts).unwrap();
     match id.model.simulate(&exp.validation, None) {
         Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref()).unwrap(),
@@ -17,8 +18,8 @@ fn validation_vaf(exp: &Experiment, opts: &Options) -> Vec<f64> {
     }
 }
 
-fn verdult_opts(p: usize, reg: Regularisation) -> Options {
-    Options { order: Order::Fixed(4), regularisation: reg, ..Options::new(Method::LpvPbsidOpt, p, p) }
+fn verdult_opts(p: usize, reg: Regularisation) -> LpvParams {
+    LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(reg)
 }
 
 /// Table 4.3, N = 1000, SNR = ∞, p = 3: the thesis reports 100.0 on every
@@ -112,7 +113,7 @@ fn bilinear_vaf_against_past_window_has_fig_4_4_shape() {
         (0..5)
             .map(|s| {
                 let exp = case.generate(1000, None, 300 + s).unwrap();
-                let o = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
+                let o = LpvParams::opt(p, 2).order(Order::Fixed(2)).bilinear(true);
                 validation_vaf(&exp, &o)[0]
             })
             .sum::<f64>()

@@ -4,13 +4,14 @@ mod common;
 
 use common::{max_eig_error, open_loop_noise_free};
 use lpvsid::cases::ClosedLoopLti;
-use lpvsid::identify::{identify, project, Method, Options, Order};
+use lpvsid::identify::LtiParams;
+use lpvsid::identify::{identify, project, Method, Order};
 use lpvsid::score::vaf;
 
-fn opts(method: Method, p: usize, f: usize, n: Option<usize>) -> Options {
-    let mut o = Options::new(method, p, f);
+fn opts(method: Method, p: usize, f: usize, n: Option<usize>) -> LtiParams {
+    let mut o = LtiParams::new(method.variant(), p, f);
     if let Some(n) = n {
-        o.order = Order::Fixed(n);
+        o.windows.order = Order::Fixed(n);
     }
     o
 }
@@ -89,7 +90,7 @@ fn pbsid_and_opt_agree_for_one_block_row() {
 fn no_feedthrough_gives_zero_d() {
     let exp = ClosedLoopLti::builtin().generate(2000, Some(30.0), 4).unwrap();
     let mut o = opts(Method::LtiPbsidOpt, 8, 8, Some(4));
-    o.feedthrough = false;
+    o.windows.feedthrough = false;
     let id = identify(&exp.train, &o).unwrap();
     assert_eq!(id.model.d()[0].norm_max(), 0.0);
     assert!(max_eig_error(&id.model, &exp.truth) < 0.05);

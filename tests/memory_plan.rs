@@ -3,7 +3,8 @@
 //! resident memory (VmHWM) is this problem's.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, memory_plan, Form, LowRank, Method, Options, Order};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify, memory_plan, Form, LowRank, Order};
 use lpvsid::solve::Regularisation;
 
 fn status_kib(key: &str) -> Option<u64> {
@@ -17,13 +18,8 @@ fn status_kib(key: &str) -> Option<u64> {
 #[test]
 fn planner_estimate_is_within_2x_of_the_measured_peak() {
     let exp = Verdult::builtin().generate(3000, Some(40.0), 2).unwrap();
-    let opts = Options {
-        order: Order::Fixed(4),
-        regularisation: Regularisation::TikhonovGcv,
-        low_rank: LowRank::Off,
-        form: Form::Kernel,
-        ..Options::new(Method::LpvPbsidOpt, 3, 3)
-    };
+    let opts =
+        LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).low_rank(LowRank::Off).form(Form::Kernel);
     let plan = memory_plan(&exp.train, &opts).unwrap();
     assert_eq!(plan.path, "dense kernel");
     let (Some(before), Some(_)) = (status_kib("VmRSS:"), status_kib("VmHWM:")) else {

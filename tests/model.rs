@@ -6,7 +6,8 @@ mod common;
 
 use faer::{c64, Mat};
 use lpvsid::cases::{stream, white_noise, ClosedLoopLti};
-use lpvsid::identify::{identify, realise, Method, Options, Order};
+use lpvsid::identify::LtiParams;
+use lpvsid::identify::{identify, realise, Order};
 use lpvsid::model::{Dependence, Structure};
 use lpvsid::{Dataset, LpvModel};
 
@@ -39,8 +40,8 @@ fn lpv_data(model: &LpvModel, samples: usize, seed: u64, noise: f64) -> (Dataset
 #[test]
 fn json_round_trip_simulates_bit_identically() {
     let exp = ClosedLoopLti::builtin().generate(1500, Some(20.0), 9).unwrap();
-    let mut o = Options::new(Method::LtiPbsidOpt, 8, 8);
-    o.order = Order::Fixed(4);
+    let mut o = LtiParams::opt(8, 8);
+    o.windows.order = Order::Fixed(4);
     let model = identify(&exp.train, &o).unwrap().model;
     let back = LpvModel::from_json(&model.to_json()).unwrap();
     assert_eq!(model, back, "every matrix entry, the method record and the singular values survive");
@@ -127,7 +128,13 @@ fn realise_recovers_every_structure_from_true_states() {
     let full = lpv_model();
     let dep = |v: bool| if v { Dependence::Varying } else { Dependence::Constant };
     for bits in 0..16u32 {
-        let s = Structure { b: dep(bits & 1 != 0), c: dep(bits & 2 != 0), d: dep(bits & 4 != 0), k: dep(bits & 8 != 0) };
+        let s = Structure {
+            a: Dependence::Varying,
+            b: dep(bits & 1 != 0),
+            c: dep(bits & 2 != 0),
+            d: dep(bits & 4 != 0),
+            k: dep(bits & 8 != 0),
+        };
         let truth = with_structure(&full, s);
         let (data, x, _) = lpv_data(&truth, 300, 4, 0.0);
         let est = realise(&data, x.as_ref(), 0, s, true).unwrap();

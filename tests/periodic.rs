@@ -4,7 +4,8 @@
 
 use faer::Mat;
 use lpvsid::cases::{Flapping, Mimo3, Mimo3Scheduling};
-use lpvsid::identify::{identify, project, Basis, CcaForm, Method, Options, Order};
+use lpvsid::identify::{identify, project, Basis, CcaForm, Method, Order};
+use lpvsid::identify::{Params, PeriodicParams, Setting};
 use lpvsid::score::vaf;
 use lpvsid::study::run_seed;
 use lpvsid::{Dataset, Error, LpvModel};
@@ -53,8 +54,8 @@ fn mean_abs_eig_error(model: &LpvModel, truth: &LpvModel) -> f64 {
     mean(&errs)
 }
 
-fn flapping_opts(method: Method) -> Options {
-    Options { order: Order::Fixed(2), period: Some(Flapping::PERIOD), ..Options::new(method, 8, 8) }
+fn flapping_opts(method: Method) -> PeriodicParams {
+    PeriodicParams::new(method.variant(), 8, 8).order(Order::Fixed(2)).period(Flapping::PERIOD)
 }
 
 /// §3.8.1: Π = 500 periods of 10, p = f = 8, 10 dB, 20 seeded runs per
@@ -74,7 +75,7 @@ fn flapping_3_8_1_at_10_db() {
             let id = identify(&exp.train, &flapping_opts(method)).unwrap();
             vafs.push(validation_vaf(&id.model, &exp.validation)[0]);
             eig.push(mean_abs_eig_error(&id.model, &exp.truth));
-            let cca = identify(&exp.train, &Options { basis: Basis::Cca, ..flapping_opts(method) });
+            let cca = identify(&exp.train, &flapping_opts(method).basis(Basis::Cca));
             cca_vafs.push(cca.map_or(0.0, |id| validation_vaf(&id.model, &exp.validation)[0]));
         }
         let (med, med_cca) = (median(vafs.clone()), median(cca_vafs.clone()));
@@ -100,7 +101,7 @@ fn flapping_3_8_1_at_10_db() {
 #[test]
 fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     let exp = Flapping::builtin().generate(5000, None, 3).unwrap();
-    let opts = Options { basis: Basis::Refined, ..flapping_opts(Method::PeriodicPbsidOpt) };
+    let opts = flapping_opts(Method::PeriodicPbsidOpt).basis(Basis::Refined);
     let proj = project(&exp.train, &opts).unwrap();
     let report = proj.periodic_report(2).unwrap().unwrap();
     println!(
@@ -114,13 +115,13 @@ fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     assert!(v > 99.9, "VAF {v}");
 }
 
-fn mimo3_opts(method: Method, nu2: f64) -> Options {
-    Options { order: Order::Fixed(3), period: Some(Mimo3::PERIOD), nu2, ..Options::new(method, 7, 7) }
+fn mimo3_opts(method: Method, nu2: f64) -> PeriodicParams {
+    PeriodicParams::new(method.variant(), 7, 7).order(Order::Fixed(3)).period(Mimo3::PERIOD).nu2(nu2)
 }
 
 /// Mean validation VAF per output over `runs` seeded runs (in parallel; the
 /// runs are independent and each seed fixed, so the result is too).
-fn mimo3_study(which: Mimo3Scheduling, opts: &Options, runs: u64) -> Vec<f64> {
+fn mimo3_study(which: Mimo3Scheduling, opts: &PeriodicParams, runs: u64) -> Vec<f64> {
     use rayon::prelude::*;
     let system = Mimo3::builtin();
     let vafs: Vec<Vec<f64>> = (0..runs)
@@ -187,7 +188,7 @@ fn printed_mu1_is_periodically_unstable() {
 /// (std 16–45 points).
 #[test]
 fn mimo3_small_amplitude_needs_a_larger_nu2() {
-    let cca = |nu2| Options { basis: Basis::Cca, ..mimo3_opts(Method::PeriodicPbsid, nu2) };
+    let cca = |nu2| mimo3_opts(Method::PeriodicPbsid, nu2).basis(Basis::Cca);
     let small_lo = mimo3_study(Mimo3Scheduling::Mu1Centred, &cca(1e-4), 20);
     let small_hi = mimo3_study(Mimo3Scheduling::Mu1Centred, &cca(1e-1), 20);
     let wide_lo = mimo3_study(Mimo3Scheduling::Mu2, &cca(1e-4), 20);
@@ -216,7 +217,7 @@ fn explicit_m_and_kernel_theta_agree() {
         let report = |cca| {
             project(
                 &exp.train,
-                &Options { cca, constant_a, basis: Basis::Cca, nu1: 1e-12, nu2: 1e-9, ..flapping_opts(Method::PeriodicPbsidOpt) },
+                &flapping_opts(Method::PeriodicPbsidOpt).cca(cca).constant_a(constant_a).basis(Basis::Cca).nu1(1e-12).nu2(1e-9),
             )
             .unwrap()
             .periodic_report(2)
@@ -246,7 +247,7 @@ fn almost_periodic_grouping() {
     let opts = flapping_opts(Method::PeriodicPbsidOpt);
     let err = identify(&jittered, &opts).unwrap_err().to_string();
     assert!(err.contains("`period`") && err.contains("not periodic") && err.contains("sample"), "{err}");
-    let almost = Options { almost_periodic: Some(1e-3), ..opts.clone() };
+    let almost = opts.clone().almost_periodic(1e-3);
     let id = identify(&jittered, &almost).unwrap();
     let report = id.projection.periodic_report(2).unwrap().unwrap();
     assert_eq!(report.unassigned, 0);
@@ -255,7 +256,7 @@ fn almost_periodic_grouping() {
     let (a, b) = (validation_vaf(&id.model, &exp.validation)[0], validation_vaf(&exact.model, &exp.validation)[0]);
     println!("almost-periodic VAF {a:.3} vs exact {b:.3}");
     assert!((a - b).abs() < 1.0, "{a} vs {b}");
-    let err = identify(&jittered, &Options { almost_periodic: Some(1e-6), ..opts }).unwrap_err().to_string();
+    let err = identify(&jittered, &opts.clone().almost_periodic(1e-6)).unwrap_err().to_string();
     assert!(err.contains("`almost_periodic`") && err.contains("phase") && err.contains("matched only"), "{err}");
 }
 
@@ -274,21 +275,21 @@ fn periodic_bad_input() {
         other => panic!("expected TooFewSamples, got {other:?}"),
     }
     for (nu1, nu2, name) in [(0.0, 1e-4, "`nu1`"), (1e-10, -1.0, "`nu2`"), (1e-10, f64::NAN, "`nu2`")] {
-        let err = identify(&exp.train, &Options { nu1, nu2, ..opts.clone() }).unwrap_err().to_string();
+        let err = identify(&exp.train, &opts.clone().nu1(nu1).nu2(nu2)).unwrap_err().to_string();
         assert!(err.contains(name) && err.contains("positive"), "{err}");
     }
-    let err = identify(&exp.train, &Options { period: None, ..opts.clone() }).unwrap_err().to_string();
+    let err = identify(&exp.train, &PeriodicParams { period: None, ..opts.clone() }).unwrap_err().to_string();
     assert!(err.contains("`period`"), "{err}");
-    let err = identify(&exp.train, &Options { period: Some(10), ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
+    let err = Params::new(Method::LpvPbsidOpt, 3, 3).set(Setting::Period(10)).unwrap_err().to_string();
     assert!(err.contains("`period`") && err.contains("periodic methods"), "{err}");
-    let err = identify(&exp.train, &Options { period: Some(7), ..opts.clone() }).unwrap_err().to_string();
+    let err = identify(&exp.train, &opts.clone().period(7)).unwrap_err().to_string();
     assert!(err.contains("not periodic with period 7"), "{err}");
     // A constant A: the periodic methods only, and µ_1 must be constant to carry it.
-    let err = identify(&exp.train, &Options { constant_a: true, ..Options::new(Method::LpvPbsidOpt, 3, 3) }).unwrap_err().to_string();
+    let err = Params::new(Method::LpvPbsidOpt, 3, 3).set(Setting::ConstantA(true)).unwrap_err().to_string();
     assert!(err.contains("`constant_a`") && err.contains("periodic methods"), "{err}");
     let d = &exp.train;
     let swapped = faer::Mat::from_fn(d.scheduling(), d.samples(), |i, k| d.mu()[(d.scheduling() - 1 - i, k)]);
     let swapped = lpvsid::Dataset::new(d.u().to_owned(), d.y().to_owned(), Some(swapped)).unwrap();
-    let err = identify(&swapped, &Options { constant_a: true, ..opts }).unwrap_err().to_string();
+    let err = identify(&swapped, &opts.clone().constant_a(true)).unwrap_err().to_string();
     assert!(err.contains("`constant_a`") && err.contains("first scheduling column"), "{err}");
 }

@@ -3,13 +3,14 @@
 //! refused by the estimate, before any work.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, plan, project, Form, LowRank, Method, Options, Order, Route};
+use lpvsid::identify::{identify, plan, project, Form, LowRank, Method, Order, Route};
+use lpvsid::identify::{LpvParams, LtiParams};
 use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
 use lpvsid::Error;
 
-fn opts(p: usize) -> Options {
-    Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, p, p) }
+fn opts(p: usize) -> LpvParams {
+    LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv)
 }
 
 /// Verdult p = 3: q = 422 regressor rows against Ñ = 3995 columns.
@@ -47,17 +48,16 @@ fn every_route_matches_the_dense_kernel() {
     // PBSID with p = f = 2 (windows 2 and 3, q = 422): at p = f = 3 its
     // widest regression, window 5, has q = 6822 > Ñ rows.
     for (method, p) in [(Method::LpvPbsidOpt, 3), (Method::LpvPbsid, 2)] {
-        let base = Options { method, ..opts(p) };
-        let dense_opts = Options { form: Form::Kernel, low_rank: LowRank::Off, ..base.clone() };
+        let base = LpvParams { variant: method.variant(), ..opts(p) };
+        let dense_opts = base.clone().form(Form::Kernel).low_rank(LowRank::Off);
         let dense = project(&exp.train, &dense_opts).unwrap();
         assert_eq!(dense.route(), Some("dense kernel"));
         let dense_vaf =
             vaf(exp.validation.y(), identify(&exp.train, &dense_opts).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref())
                 .unwrap();
-        for (o, route) in [
-            (Options { form: Form::Primal, ..base.clone() }, "primal"),
-            (Options { form: Form::Kernel, low_rank: LowRank::Always, ..base.clone() }, "low-rank kernel"),
-        ] {
+        for (o, route) in
+            [(base.clone().form(Form::Primal), "primal"), (base.clone().form(Form::Kernel).low_rank(LowRank::Always), "low-rank kernel")]
+        {
             let other = project(&exp.train, &o).unwrap();
             assert_eq!(other.route(), Some(route));
             let d = (dense.gamma_k_z0() - other.gamma_k_z0()).norm_l2() / dense.gamma_k_z0().norm_l2();
@@ -81,7 +81,7 @@ fn every_route_matches_the_dense_kernel() {
 #[test]
 fn over_the_limit_is_refused_before_work_naming_what_fits() {
     let exp = Verdult::builtin().generate(12_000, Some(40.0), 1).unwrap();
-    let o = Options { form: Form::Kernel, low_rank: LowRank::Always, memory_limit: 40 << 20, ..opts(3) };
+    let o = opts(3).form(Form::Kernel).low_rank(LowRank::Always).memory_limit(40 << 20);
     let t = std::time::Instant::now();
     let err = identify(&exp.train, &o).unwrap_err();
     let elapsed = t.elapsed();
@@ -99,7 +99,8 @@ fn over_the_limit_is_refused_before_work_naming_what_fits() {
         .and_then(|s| s.split('`').next())
         .and_then(|s| s.parse::<usize>().ok())
         .expect("a past window is offered");
-    let smaller = Options { past: p, future: p, ..o.clone() };
+    let mut smaller = o.clone();
+    (smaller.windows.past, smaller.windows.future) = (p, p);
     plan(&exp.train, &smaller).unwrap();
 }
 
@@ -107,7 +108,7 @@ fn over_the_limit_is_refused_before_work_naming_what_fits() {
 #[test]
 fn primal_form_over_the_limit_points_to_the_kernel_form() {
     let exp = Verdult::builtin().generate(1000, Some(40.0), 1).unwrap();
-    let err = plan(&exp.train, &Options { form: Form::Primal, ..opts(8) }).unwrap_err();
+    let err = plan(&exp.train, &opts(8).form(Form::Primal)).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("`form = kernel`") && msg.contains("primal"), "{msg}");
 }
@@ -121,10 +122,10 @@ fn lti_streams_when_the_stored_regressor_does_not_fit() {
     use lpvsid::cases::ClosedLoopLti;
     let exp = ClosedLoopLti::builtin().generate(20_000, Some(30.0), 5).unwrap();
     for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
-        let o = Options { order: Order::Fixed(4), ..Options::new(method, 10, 10) };
+        let o = LtiParams::new(method.variant(), 10, 10).order(Order::Fixed(4));
         let stored = project(&exp.train, &o).unwrap();
         assert_eq!(stored.route(), Some("least squares"));
-        let small = Options { memory_limit: 30 << 20, ..o.clone() };
+        let small = o.clone().memory_limit(30 << 20);
         let p = plan(&exp.train, &small).unwrap();
         assert_eq!(p.chosen.route, Route::Primal, "{}", p.summary());
         assert!(p.candidates.iter().any(|c| c.route == Route::LeastSquares && !c.fits));

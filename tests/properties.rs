@@ -137,7 +137,7 @@ fn results_text() -> &'static str {
     static T: OnceLock<String> = OnceLock::new();
     T.get_or_init(|| {
         let case = lpvsid::study::Case::Verdult;
-        let runs = lpvsid::study::run_study(case, 1, &[0, 1], 300, Some(40.0), &case.default_options()).unwrap();
+        let runs = lpvsid::study::run_study(case, 1, &[0, 1], 300, Some(40.0), &case.default_params()).unwrap();
         let mut s: String = runs.iter().map(|r| serde_json::to_string(r).unwrap() + "\n").collect();
         s += "{\"case\":\"verdult\",\"master_seed\":1,\"run_id\":2,\"error\":\"too few samples\"}\n";
         s
@@ -153,7 +153,7 @@ proptest! {
         match lpvsid::Dataset::parse_csv(bytes.as_slice(), "mutated.csv", &Default::default()) {
             Ok(load) => {
                 // What was read is usable: an identification of it returns.
-                let opts = lpvsid::identify::Options { order: lpvsid::identify::Order::Fixed(2), ..lpvsid::identify::Options::new(lpvsid::identify::Method::LpvPbsidOpt, 2, 2) };
+                let opts = lpvsid::identify::LpvParams::opt(2, 2).order(lpvsid::identify::Order::Fixed(2));
                 if let Err(e) = lpvsid::identify::identify(&load.data, &opts) { one_line(&e)?; }
             }
             Err(e) => one_line(&e)?,

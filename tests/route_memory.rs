@@ -11,7 +11,8 @@
 //! copies and Γ·K·Z0 that every route holds.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, plan, Form, LowRank, Method, Options, Order, Selection};
+use lpvsid::identify::{identify, plan, Form, LowRank, Order, Selection};
+use lpvsid::identify::{LpvParams, LtiParams, Params};
 use lpvsid::solve::Regularisation;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -56,12 +57,12 @@ static TURN: Mutex<()> = Mutex::new(());
 
 /// Identifies with `opts` on Verdult data of `n` samples and returns
 /// (estimated bytes, measured peak growth in bytes, route name).
-fn measure(n: usize, opts: &Options) -> (u64, f64, &'static str) {
+fn measure(n: usize, opts: &Params) -> (u64, f64, &'static str) {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     // Warm up: the first decompositions of a process allocate per-thread
     // GEMM packing buffers once (~1 GiB of allocation on this machine,
     // measured, most of it never touched); they are not the route's.
-    identify(&Verdult::builtin().generate(800, Some(40.0), 1).unwrap().train, &Options { memory_limit: u64::MAX, ..opts.clone() }).ok();
+    identify(&Verdult::builtin().generate(800, Some(40.0), 1).unwrap().train, &opts.clone().memory_limit(u64::MAX)).ok();
     let exp = Verdult::builtin().generate(n, Some(40.0), 2).unwrap();
     let p = plan(&exp.train, opts).unwrap();
     let before = CURRENT.load(Ordering::SeqCst);
@@ -72,52 +73,47 @@ fn measure(n: usize, opts: &Options) -> (u64, f64, &'static str) {
     (p.chosen.bytes, (peak - before) as f64, p.chosen.route.name())
 }
 
-fn check(n: usize, opts: Options, route: &str) {
-    let (est, used, name) = measure(n, &opts);
+fn check(n: usize, opts: impl Into<Params>, route: &str) {
+    let (est, used, name) = measure(n, &opts.into());
     assert_eq!(name, route);
     let ratio = used / est as f64;
     eprintln!("{route}, N = {n}: estimate {:.1} MiB, measured {:.1} MiB (ratio {ratio:.2})", est as f64 / 1048576.0, used / 1048576.0);
     assert!((0.5..=2.0).contains(&ratio), "{route}: estimate {est} bytes, measured {used} bytes");
 }
 
-fn base() -> Options {
-    Options { order: Order::Fixed(4), regularisation: Regularisation::TikhonovGcv, ..Options::new(Method::LpvPbsidOpt, 3, 3) }
+fn base() -> LpvParams {
+    LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv)
 }
 
 #[test]
 fn primal_route_estimate_within_2x() {
-    check(40_000, Options { form: Form::Primal, ..base() }, "primal");
+    check(40_000, base().form(Form::Primal), "primal");
 }
 
 #[test]
 fn primal_route_estimate_within_2x_pbsid() {
     // PBSID with p = f = 2: two regressions, windows 2 and 3 (q = 422).
-    let opts = Options {
-        order: Order::Fixed(4),
-        regularisation: Regularisation::TikhonovGcv,
-        form: Form::Primal,
-        ..Options::new(Method::LpvPbsid, 2, 2)
-    };
+    let opts = LpvParams::pbsid(2, 2).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).form(Form::Primal);
     check(40_000, opts, "primal");
 }
 
 #[test]
 fn dense_kernel_estimate_within_2x() {
-    check(2_000, Options { form: Form::Kernel, low_rank: LowRank::Off, ..base() }, "dense kernel");
+    check(2_000, base().form(Form::Kernel).low_rank(LowRank::Off), "dense kernel");
 }
 
 #[test]
 fn low_rank_kernel_estimate_within_2x() {
-    check(12_000, Options { form: Form::Kernel, low_rank: LowRank::Always, ..base() }, "low-rank kernel");
+    check(12_000, base().form(Form::Kernel).low_rank(LowRank::Always), "low-rank kernel");
 }
 
 #[test]
 fn selected_rows_estimate_within_2x() {
-    check(6_000, Options { form: Form::Kernel, selection: Selection::Count(300), ..base() }, "selected rows");
+    check(6_000, base().form(Form::Kernel).selection(Selection::Count(300)), "selected rows");
 }
 
 #[test]
 fn least_squares_estimate_within_2x() {
-    let opts = Options { order: Order::Fixed(4), ..Options::new(Method::LtiPbsidOpt, 10, 10) };
+    let opts = LtiParams::opt(10, 10).order(Order::Fixed(4));
     check(40_000, opts, "least squares");
 }

@@ -1,4 +1,4 @@
-//! `--scale` (Options::scale): identification on unit-variance channels,
+//! `--scale` (`Common::scale`): identification on unit-variance channels,
 //! the model returned in the data's units. Rescaling a channel of the data
 //! (input, output or scheduling) then changes nothing but the model's
 //! units: the frozen frequency responses transform as H → S_y H S_u⁻¹ at
@@ -6,7 +6,8 @@
 
 use faer::Mat;
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, Method, Options, Order};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify, Order};
 use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
 use lpvsid::Dataset;
@@ -29,12 +30,7 @@ fn rescaled(d: &Dataset, su: &[f64], sy: &[f64]) -> Dataset {
 #[test]
 fn scaled_identification_is_unit_invariant() {
     let exp = Verdult::builtin().generate(1000, Some(40.0), 5).unwrap();
-    let opts = Options {
-        order: Order::Fixed(4),
-        regularisation: Regularisation::TikhonovGcv,
-        scale: true,
-        ..Options::new(Method::LpvPbsidOpt, 3, 3)
-    };
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).scale(true);
     let (su, sy) = ([1.0, 1e-3], [1e4, 1.0, 1.0]);
     let a = identify(&exp.train, &opts).unwrap().model;
     let b = identify(&rescaled(&exp.train, &su, &sy), &opts).unwrap().model;
@@ -61,7 +57,7 @@ fn scaled_identification_is_unit_invariant() {
     }
     // Without scaling the same rescaled data give a different (worse
     // conditioned) problem: the option is not a no-op.
-    let plain = identify(&rescaled(&exp.train, &su, &sy), &Options { scale: false, ..opts.clone() }).unwrap().model;
+    let plain = identify(&rescaled(&exp.train, &su, &sy), &opts.clone().scale(false)).unwrap().model;
     assert_ne!(plain.b()[0][(0, 0)], b.b()[0][(0, 0)]);
     assert!(a.method.as_ref().unwrap().scale);
 }

@@ -2,11 +2,12 @@
 //! periodic-scheduling flapping data of §3.8.1 whose kernel is rank deficient.
 
 use lpvsid::cases::Flapping;
-use lpvsid::identify::{project, Method, Options, Order, Selection};
+use lpvsid::identify::{project, Method, Order, Selection};
+use lpvsid::identify::{LpvParams, Params, Setting};
 use lpvsid::Error;
 
-fn opts(method: Method, selection: Selection) -> Options {
-    Options { order: Order::Fixed(2), selection, ..Options::new(method, 8, 8) }
+fn opts(method: Method, selection: Selection) -> LpvParams {
+    LpvParams::new(method.variant(), 8, 8).order(Order::Fixed(2)).selection(selection)
 }
 
 /// With a tolerance at rounding level the selected rows span the kernel's
@@ -42,17 +43,18 @@ fn a_fixed_count_keeps_that_many_rows() {
 #[test]
 fn bad_selection_options() {
     let exp = Flapping::builtin().generate(300, Some(10.0), 3).unwrap();
-    let bad = |o: Options| project(&exp.train, &o).unwrap_err();
+    let bad = |o: LpvParams| project(&exp.train, &o).unwrap_err();
     assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Count(0))), Error::InvalidParameter { param, .. } if param == "selection"));
     assert!(
         matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidParameter { param, .. } if param == "selection_tolerance")
     );
     assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(0.0))), Error::InvalidParameter { .. }));
-    let primal = Options { form: lpvsid::identify::Form::Primal, ..opts(Method::LpvPbsidOpt, Selection::Count(5)) };
+    let primal = opts(Method::LpvPbsidOpt, Selection::Count(5)).form(lpvsid::identify::Form::Primal);
     assert!(matches!(bad(primal), Error::InvalidParameter { .. }));
-    let lti = Options { selection: Selection::Count(5), ..Options::new(Method::LtiPbsidOpt, 3, 3) };
-    assert!(matches!(bad(lti), Error::InvalidParameter { .. }));
-    let tight = Options { memory_limit: 1 << 18, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
+    // Row selection cannot be written into an LTI method's parameters; set by name, it is refused.
+    let lti = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Selection(Selection::Count(5)));
+    assert!(matches!(lti, Err(Error::InvalidParameter { param, .. }) if param == "selection"));
+    let tight = opts(Method::LpvPbsidOpt, Selection::Count(100)).memory_limit(1 << 18);
     assert!(matches!(bad(tight), Error::TooBig { .. }));
 }
 
@@ -70,7 +72,7 @@ fn closed_loop_periodic_feedback_with_100_selected_rows() {
     let mut mean = [0.0; 2];
     for seed in 0..runs {
         let exp = case.generate(2000, 10 + seed).unwrap();
-        let o = Options { feedthrough: false, ..opts(Method::LpvPbsidOpt, Selection::Count(100)) };
+        let o = opts(Method::LpvPbsidOpt, Selection::Count(100)).feedthrough(false);
         let id = lpvsid::identify::identify(&exp.train, &o).unwrap();
         assert_eq!(id.projection.reports()[0].selected_rows, Some(100));
         let v = lpvsid::score::vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();

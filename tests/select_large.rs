@@ -3,7 +3,8 @@
 //! stay under 1 GB. Its own test binary, so the peak is this test's alone.
 
 use lpvsid::cases::Flapping;
-use lpvsid::identify::{identify, Method, Options, Order, Selection};
+use lpvsid::identify::LpvParams;
+use lpvsid::identify::{identify, Order, Selection};
 use lpvsid::score::vaf;
 
 fn peak_rss_kib() -> Option<u64> {
@@ -14,7 +15,7 @@ fn peak_rss_kib() -> Option<u64> {
 #[test]
 fn row_selection_at_n_50000_stays_under_1_gb() {
     let exp = Flapping::builtin().generate(50_000, Some(10.0), 2).unwrap();
-    let o = Options { order: Order::Fixed(2), selection: Selection::Tolerance(1e-10), ..Options::new(Method::LpvPbsidOpt, 8, 8) };
+    let o = LpvParams::opt(8, 8).order(Order::Fixed(2)).selection(Selection::Tolerance(1e-10));
     let id = identify(&exp.train, &o).unwrap();
     let v = vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     let m = id.projection.reports()[0].selected_rows.unwrap();

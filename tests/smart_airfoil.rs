@@ -77,7 +77,7 @@ fn frozen_bode_follows_the_truth() {
     let errors: Vec<Vec<[f64; 2]>> = (0..10u64)
         .map(|run| {
             let exp = case.generate(samples, snr, run_seed(49, run)).unwrap();
-            let id = identify(&exp.train, &case.default_options()).unwrap();
+            let id = identify(&exp.train, &case.default_params()).unwrap();
             speeds.iter().map(|&v| bode_error(&id.model, &af, v)).collect()
         })
         .collect();
@@ -96,15 +96,7 @@ fn frozen_bode_follows_the_truth() {
         assert!(med(0) < bound && med(1) < bound, "V = {v}: {:.2} / {:.2} dB (bound {bound})", med(0), med(1));
     }
     let exp = case.generate(samples, snr, run_seed(49, 0)).unwrap();
-    let lti = identify(
-        &exp.train,
-        &lpvsid::identify::Options {
-            order: lpvsid::identify::Order::Fixed(4),
-            scale: true,
-            ..lpvsid::identify::Options::new(lpvsid::identify::Method::LtiPbsidOpt, 3, 3)
-        },
-    )
-    .unwrap();
+    let lti = identify(&exp.train, &lpvsid::identify::LtiParams::opt(3, 3).order(lpvsid::identify::Order::Fixed(4)).scale(true)).unwrap();
     let (lo, hi) = (bode_error(&lti.model, &af, 2.0), bode_error(&lti.model, &af, 14.0));
     println!("LTI model: {lo:?} dB at V = 2, {hi:?} at V = 14");
     assert!(

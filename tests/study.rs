@@ -11,7 +11,7 @@ fn strip(mut r: RunResult) -> RunResult {
 #[test]
 fn sharded_study_equals_one_shard() {
     let case = Case::Verdult;
-    let opts = case.default_options();
+    let opts = case.default_params();
     let all: Vec<RunResult> =
         run_study(case, 42, &shard_ids(6, 0, 1).unwrap(), 600, Some(40.0), &opts).unwrap().into_iter().map(strip).collect();
     let mut merged: Vec<RunResult> = Vec::new();
@@ -105,7 +105,7 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
     use lpvsid::study::{read_results, run_one, summarize_results, write_study, StudyFile, StudyId};
     let dir = tmp("inject");
     let case = Case::Verdult;
-    let opts = case.default_options();
+    let opts = case.default_params();
     let ids: Vec<u64> = (0..100).collect();
     let run = |id: u64| {
         if id == 40 {

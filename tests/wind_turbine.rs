@@ -96,7 +96,7 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     let case = Case::WindTurbine;
     let (samples, snr) = case.default_experiment();
     let exp = case.generate(samples, snr, 1).unwrap();
-    let id = identify(&exp.train, &case.default_options()).unwrap();
+    let id = identify(&exp.train, &case.default_params()).unwrap();
     let v = vaf(exp.validation.y(), exp.validate(&id.model).unwrap().as_ref()).unwrap();
     println!("closed-loop validation VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3]: {v:?}");
     let d = &exp.truth.d()[0];

@@ -7,40 +7,53 @@
 
 use super::plan::Route;
 use super::select::select_rows;
-use super::{Options, Projection, Selection, Stage};
+use super::{Checked, Projection, Selection, Stage};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
-use crate::model::Dependence;
+use crate::model::{Dependence, Structure};
 use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
 use rayon::prelude::*;
 
-/// The kernel-side description of the structure (eq. C.1–C.4).
+/// The structure as the kernels see it (eq. C.1–C.4): the one
+/// [`Structure`] and whether D is estimated, with the kernel flags derived
+/// from them.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Parts {
-    /// The u part drops the factor at its own time: B̃ = B − K D constant.
-    const_u: bool,
-    /// The y part drops it: K constant.
-    const_y: bool,
-    /// Parameter-varying output equation: a factor mu_{k+w}.
-    c_factor: bool,
-    feedthrough: FeedThrough,
+    structure: Structure,
+    with_d: bool,
 }
 
 impl Parts {
-    pub(super) fn new(opts: &Options) -> Self {
-        let s = opts.resolved_structure();
-        let k_const = s.k == Dependence::Constant;
-        // In predictor form the u-part matrix is B̃ = B − K D: constant only
-        // when B is, and K D is (K constant or no D).
-        let const_u = s.b == Dependence::Constant && (k_const || !opts.feedthrough);
-        let feedthrough = match (opts.feedthrough, s.d) {
+    pub(super) fn new(opts: &Checked) -> Self {
+        Parts { structure: opts.resolved_structure(), with_d: opts.feedthrough }
+    }
+
+    /// The u part drops the factor at its own time: in predictor form the
+    /// u-part matrix is B̃ = B − K D, constant only when B is and K D is (K
+    /// constant or no D).
+    fn const_u(&self) -> bool {
+        !self.structure.b.varies() && (!self.structure.k.varies() || !self.with_d)
+    }
+
+    /// The y part drops it: K constant.
+    fn const_y(&self) -> bool {
+        !self.structure.k.varies()
+    }
+
+    /// Parameter-varying output equation: a factor µ_{k+w}.
+    fn c_factor(&self) -> bool {
+        self.structure.c.varies()
+    }
+
+    /// The feed-through term.
+    fn feedthrough(&self) -> FeedThrough {
+        match (self.with_d, self.structure.d) {
             (false, _) => FeedThrough::None,
             (true, Dependence::Constant) => FeedThrough::Constant,
             (true, Dependence::Varying) => FeedThrough::Varying,
-        };
-        Parts { const_u, const_y: k_const, c_factor: s.c == Dependence::Varying, feedthrough }
+        }
     }
 
     /// The regression kernel of window w (Z_iᵀZ_i + Q_iᵀQ_i, eq. C.2–C.4).
@@ -48,10 +61,10 @@ impl Parts {
         KernelSpec {
             window: w,
             col_shift: 0,
-            const_u: self.const_u,
-            const_y: self.const_y,
-            c_factor: self.c_factor,
-            feedthrough: self.feedthrough,
+            const_u: self.const_u(),
+            const_y: self.const_y(),
+            c_factor: self.c_factor(),
+            feedthrough: self.feedthrough(),
             size,
         }
     }
@@ -62,8 +75,8 @@ impl Parts {
         KernelSpec {
             window: p,
             col_shift: 0,
-            const_u: self.const_u,
-            const_y: self.const_y,
+            const_u: self.const_u(),
+            const_y: self.const_y(),
             c_factor: false,
             feedthrough: FeedThrough::None,
             size,
@@ -76,8 +89,8 @@ impl Parts {
         KernelSpec {
             window: p - i,
             col_shift: i,
-            const_u: self.const_u,
-            const_y: self.const_y,
+            const_u: self.const_u(),
+            const_y: self.const_y(),
             c_factor: false,
             feedthrough: FeedThrough::None,
             size,
@@ -90,17 +103,17 @@ impl Parts {
     pub(super) fn primal(&self, w: usize, regression: bool) -> PrimalSpec {
         PrimalSpec {
             window: w,
-            const_u: self.const_u,
-            const_y: self.const_y,
-            c_factor: regression && self.c_factor,
-            feedthrough: if regression { self.feedthrough } else { FeedThrough::None },
+            const_u: self.const_u(),
+            const_y: self.const_y(),
+            c_factor: regression && self.c_factor(),
+            feedthrough: if regression { self.feedthrough() } else { FeedThrough::None },
             targets: regression,
         }
     }
 }
 
 /// The windows of the regressions: p (PBSIDopt) or p, …, p + f − 1 (PBSID).
-pub(super) fn windows(opts: &Options) -> std::ops::Range<usize> {
+pub(super) fn windows(opts: &Checked) -> std::ops::Range<usize> {
     if opts.method.is_opt() {
         opts.past..opts.past + 1
     } else {
@@ -108,7 +121,7 @@ pub(super) fn windows(opts: &Options) -> std::ops::Range<usize> {
     }
 }
 
-pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
+pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     if data.scheduling() > 0 {
         data.check_affine()?;
@@ -136,7 +149,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
 /// the tridiagonalisation's copy (Tikhonov + GCV), the Cholesky copy (fixed
 /// λ), or the kernel, its eigenvectors, their reordered copy and the
 /// eigensolver's tridiagonal copy (minimum norm, TSVD).
-pub(super) fn dense_copies(opts: &Options) -> u64 {
+pub(super) fn dense_copies(opts: &Checked) -> u64 {
     match opts.regularisation {
         crate::solve::Regularisation::TikhonovGcv | crate::solve::Regularisation::Tikhonov(_) => 2,
         _ => 4,
@@ -144,7 +157,7 @@ pub(super) fn dense_copies(opts: &Options) -> u64 {
 }
 
 /// Bytes of the dense route's peak (see [`dense_copies`]).
-pub(super) fn dense_bytes(opts: &Options, nt: usize) -> u64 {
+pub(super) fn dense_bytes(opts: &Checked, nt: usize) -> u64 {
     8 * (nt as u64).pow(2) * dense_copies(opts)
 }
 
@@ -176,7 +189,7 @@ type Pivoted = (Vec<usize>, Mat<f64>);
 fn kernel_form<'a>(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Options,
+    opts: &Checked,
     nt: usize,
     backend: &dyn KernelBackend,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
@@ -273,7 +286,7 @@ fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &super::select::Selecte
     Ok(bt.transpose().to_owned())
 }
 
-fn check_dense_memory(opts: &Options, nt: usize) -> Result<()> {
+fn check_dense_memory(opts: &Checked, nt: usize) -> Result<()> {
     let copies = dense_copies(opts);
     let bytes = dense_bytes(opts, nt);
     if bytes > opts.memory_limit {
@@ -304,7 +317,7 @@ const SELECTED_COPIES: u64 = 3;
 fn selected_form<'a>(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Options,
+    opts: &Checked,
     nt: usize,
     backend: &dyn KernelBackend,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
@@ -372,7 +385,7 @@ fn selected_form<'a>(
 pub(super) fn primal_form(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Options,
+    opts: &Checked,
     nt: usize,
     backend: &dyn KernelBackend,
     stage: Stage<'_>,

@@ -1,7 +1,7 @@
 //! LTI PBSID and PBSIDopt (thesis appendix B): the ARX regressions (B.3) on
 //! the stacked data matrices (B.2a–c) and Γ·K·Z0 by (B.4) or (B.5).
 
-use super::{Options, Projection};
+use super::{Checked, Projection};
 use crate::data::Dataset;
 use crate::error::Result;
 use crate::linalg::lstsq_rows;
@@ -35,7 +35,7 @@ fn regressor(z: &Mat<f64>, u: faer::MatRef<'_, f64>, window: usize, ncols: usize
 
 /// The number of regression columns Ñ needs, at least, for the largest ARX
 /// regression to be determined: (p + i_max)(r + l) + r.
-pub(crate) fn regressors(data: &Dataset, opts: &Options) -> usize {
+pub(crate) fn regressors(data: &Dataset, opts: &Checked) -> usize {
     let window = if opts.method.is_opt() { opts.past } else { opts.past + opts.future - 1 };
     window * (data.inputs() + data.outputs()) + if opts.feedthrough { data.inputs() } else { 0 }
 }
@@ -46,7 +46,7 @@ pub(crate) fn regressors(data: &Dataset, opts: &Options) -> usize {
 /// records whose stored regressor would not fit the memory limit.
 pub(super) fn project_streamed(
     data: &Dataset,
-    opts: &Options,
+    opts: &Checked,
     backend: &dyn crate::kernel::KernelBackend,
     stage: super::Stage<'_>,
 ) -> Result<Projection> {
@@ -58,7 +58,7 @@ pub(super) fn project_streamed(
     Projection::new(gkz, p, f, l, reports)
 }
 
-pub(super) fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
+pub(super) fn project(data: &Dataset, opts: &Checked) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     let q = regressors(data, opts);
     let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method))?;

@@ -16,13 +16,19 @@
 
 mod lpv;
 mod lti;
+mod params;
 mod periodic;
 mod periodic_joint;
 mod plan;
+mod prepare;
 mod projection;
 mod realise;
 mod select;
 
+pub use params::{
+    Basis, CcaForm, Checked, Common, Form, LowRank, LpvParams, LtiParams, Method, Order, ParamGuard, Params, PeriodicParams, Selection,
+    Setting, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2, HUGE_VALUE, PERIODIC_STRUCTURE,
+};
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use plan::{plan, Plan, Rates, Route, RouteEstimate};
 pub use projection::Projection;
@@ -30,115 +36,9 @@ pub use realise::{realise, realise_at};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::kernel::{CpuBackend, KernelBackend};
-use crate::model::{LpvModel, Structure};
-use crate::solve::Regularisation;
-use faer::Mat;
-use std::borrow::Cow;
-use std::fmt;
-use std::str::FromStr;
-
-/// An identification method.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Method {
-    /// LTI PBSID (Algorithm B.2): one ARX regression per future block row,
-    /// Γ·K by eq. (B.4).
-    LtiPbsid,
-    /// LTI PBSIDopt (Algorithm B.1): one ARX regression, Γ·K by the
-    /// block-triangular eq. (B.5).
-    LtiPbsidOpt,
-    /// LPV-PBSID (Algorithm 4.4 / Theorem 4.2, eq. 4.16): f regressions.
-    LpvPbsid,
-    /// LPV-PBSIDopt (Algorithm 4.3 / Theorem 4.1, eq. 4.15): one regression.
-    LpvPbsidOpt,
-    /// Periodic LPV-PBSID (Algorithm 3.2): f ARX problems per phase, (3.10).
-    PeriodicPbsid,
-    /// Periodic LPV-PBSIDopt (Algorithm 3.1): one ARX problem per phase, (3.11).
-    PeriodicPbsidOpt,
-}
-
-impl Method {
-    /// The method names the CLI accepts, in the order of [`Method::ALL`].
-    pub const NAMES: &'static [&'static str] =
-        &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
-    /// Every method.
-    pub const ALL: &'static [Method] =
-        &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
-
-    /// The method's CLI name.
-    pub fn name(self) -> &'static str {
-        Method::NAMES[Method::ALL.iter().position(|&m| m == self).expect("every method is in ALL")]
-    }
-
-    /// Whether the method builds Γ·K by the PBSIDopt (shifted, block
-    /// triangular) construction, which needs f ≤ p.
-    pub fn is_opt(self) -> bool {
-        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt | Method::PeriodicPbsidOpt)
-    }
-
-    /// Whether the method is one of chapter 3's periodic-scheduling methods.
-    pub fn is_periodic(self) -> bool {
-        matches!(self, Method::PeriodicPbsid | Method::PeriodicPbsidOpt)
-    }
-
-    /// Whether the method is one of chapter 4's arbitrary-scheduling methods.
-    pub fn is_lpv(self) -> bool {
-        matches!(self, Method::LpvPbsid | Method::LpvPbsidOpt)
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Method::NAMES
-            .iter()
-            .position(|&n| n == s)
-            .map(|i| Method::ALL[i])
-            .ok_or_else(|| Error::UnknownMethod { name: s.to_string(), expected: Method::NAMES.join(", ") })
-    }
-}
-
-/// How the LPV regressions are formed (`--form`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Form {
-    /// The route planner's choice ([`plan`]): the fastest exact route that
-    /// fits the memory limit, primal or kernel (the default).
-    Auto,
-    /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), dense or low
-    /// rank as [`LowRank`] says, any p.
-    Kernel,
-    /// Explicit Kronecker regressors (eq. 4.7c), streamed over blocks of
-    /// samples: q = (r+l)·Σ m^j rows, small p only.
-    Primal,
-}
-
-impl FromStr for Form {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(Form::Auto),
-            "kernel" => Ok(Form::Kernel),
-            "primal" => Ok(Form::Primal),
-            other => Err(Error::param("form", format!("'{other}': expected auto, kernel or primal"))),
-        }
-    }
-}
-
-impl fmt::Display for Form {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Form::Auto => "auto",
-            Form::Kernel => "kernel",
-            Form::Primal => "primal",
-        })
-    }
-}
+use crate::kernel::{CpuBackend, KernelBackend, SelectedBackend};
+use crate::model::LpvModel;
+use prepare::{unscale, Scales};
 
 /// A stage observer: called with a short description as a long
 /// identification enters each stage (the CLI shows it on a spinner).
@@ -146,511 +46,6 @@ pub type Stage<'a> = &'a (dyn Fn(&str) + Sync);
 
 /// The observer that ignores every stage.
 pub fn quiet(_: &str) {}
-
-/// Kernel row selection (thesis §4.7, Algorithm 4.5), done stably by a
-/// pivoted partial Cholesky factorisation of the kernel: only the diagonal
-/// and the pivot rows are ever evaluated (M × Ñ entries, never Ñ × Ñ).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Selection {
-    /// Use the whole kernel.
-    All,
-    /// Keep exactly this many rows (fewer if the kernel's rank is exhausted
-    /// first, at 1e-13 of its largest diagonal entry) (`--select M`).
-    Count(usize),
-    /// Keep rows until the largest residual diagonal entry falls below this
-    /// fraction of the largest diagonal entry (`--select-tol EPS`).
-    Tolerance(f64),
-}
-
-/// Whether the kernel form factors the kernel as G ≈ L Lᵀ (pivoted partial
-/// Cholesky to rounding level) and solves in O(Ñ·M²) instead of O(Ñ³), with
-/// Γ·K·Z0 from the M pivot rows in O(Ñ·M) (`--low-rank`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LowRank {
-    /// When the planner estimates it faster than the dense kernel, with the
-    /// rank bounded by min(q, Ñ) (the kernel is ΦᵀΦ with Φ of q rows).
-    Auto,
-    /// Never: always the dense kernel.
-    Off,
-    /// Always (up to rank Ñ): for testing and for known low-rank kernels.
-    Always,
-}
-
-impl FromStr for LowRank {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(LowRank::Auto),
-            "off" => Ok(LowRank::Off),
-            "always" => Ok(LowRank::Always),
-            other => Err(Error::param("low_rank", format!("'{other}': expected auto, off or always"))),
-        }
-    }
-}
-
-/// How the periodic methods fix the common state basis (`--basis`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Basis {
-    /// The thesis's regularised CCA (§3.4.2) alone.
-    Cca,
-    /// The CCA, then the misfit of the local periodic models to one LPV
-    /// model minimised over the transformations (see the periodic module's
-    /// documentation); kept only where it lowers the misfit.
-    Refined,
-    /// Both; keep the model with the higher mean simulation VAF on the
-    /// identification data (the refinement helps where the CCA is
-    /// ambiguous, e.g. §3.8.1, and can hurt where the local models are
-    /// biased by a short past window, e.g. §3.8.2).
-    Auto,
-}
-
-impl FromStr for Basis {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "cca" => Ok(Basis::Cca),
-            "refined" => Ok(Basis::Refined),
-            "auto" => Ok(Basis::Auto),
-            other => Err(Error::param("basis", format!("'{other}': expected cca, refined or auto"))),
-        }
-    }
-}
-
-impl fmt::Display for Basis {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Basis::Cca => "cca",
-            Basis::Refined => "refined",
-            Basis::Auto => "auto",
-        })
-    }
-}
-
-/// Which form of the intersection problem the periodic methods solve (`--cca`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CcaForm {
-    /// Theorem 3.2: the kernel Θ = M Mᵀ (l·f·π square).
-    Kernel,
-    /// Theorem 3.1: the explicit M (q = l Σ m^j columns; small f and m only).
-    Explicit,
-}
-
-impl FromStr for CcaForm {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "kernel" => Ok(CcaForm::Kernel),
-            "explicit" => Ok(CcaForm::Explicit),
-            other => Err(Error::param("cca", format!("'{other}': expected kernel or explicit"))),
-        }
-    }
-}
-
-impl fmt::Display for CcaForm {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            CcaForm::Kernel => "kernel",
-            CcaForm::Explicit => "explicit",
-        })
-    }
-}
-
-/// How the model order n is chosen.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Order {
-    /// Exactly this order.
-    Fixed(usize),
-    /// The largest gap (ratio) between consecutive singular values of Γ·K·Z0.
-    LargestGap,
-}
-
-/// Default ν1: the thesis found ν1 of little effect and used 0 (§3.8.2); it
-/// must be positive here, so a value far below UᵀU = I.
-pub const DEFAULT_NU1: f64 = 1e-10;
-/// Default ν2: the value the thesis chose for its well-behaved scheduling
-/// µ_{k,2} in §3.8.2.
-pub const DEFAULT_NU2: f64 = 1e-4;
-
-/// The model structure of chapter 3 (eq. 3.1): A, B, C, D varying, K constant.
-pub const PERIODIC_STRUCTURE: Structure = Structure {
-    b: crate::model::Dependence::Varying,
-    c: crate::model::Dependence::Varying,
-    d: crate::model::Dependence::Varying,
-    k: crate::model::Dependence::Constant,
-};
-
-/// Largest magnitude accepted without `scale`: products of up to ~20 such
-/// values (a window's Gram entries) stay far from f64's 1.8e308.
-pub const HUGE_VALUE: f64 = 1e15;
-
-/// Default memory limit for one identification: 8 GiB.
-pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
-
-/// Options of one identification. Validated against the data by
-/// [`project`] before any work is done.
-#[derive(Clone, Debug)]
-pub struct Options {
-    /// The method.
-    pub method: Method,
-    /// Past window p (ARX order).
-    pub past: usize,
-    /// Future window f (block rows of Γ·K·Z0; f·l bounds the order).
-    pub future: usize,
-    /// Model order.
-    pub order: Order,
-    /// Estimate the feed-through D (false: D = 0, a strictly proper model).
-    pub feedthrough: bool,
-    /// Which of B, C, D, K vary (LPV methods). `None`: the chapter-4
-    /// default (A, B, K varying), or for bilinear data B, C, D, K constant.
-    pub structure: Option<Structure>,
-    /// The planner's choice, kernel or primal form (LPV methods).
-    pub form: Form,
-    /// Regularisation of the regressions (LPV methods).
-    pub regularisation: Regularisation,
-    /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
-    /// (eq. 4.22) and any scheduling in the data is ignored.
-    pub bilinear: bool,
-    /// Scale every input and output channel to unit variance for the
-    /// identification (`--scale`) and return the model in the data's units
-    /// (B S_u⁻¹, S_y C, S_y D S_u⁻¹, K S_y⁻¹). For data whose channels
-    /// differ by orders of magnitude (Nm against m/s), where the largest
-    /// channels would otherwise decide the kernels, row selection and SVDs.
-    /// Non-constant scheduling channels are scaled too (a reparametrisation
-    /// of the same affine model: the local parts X_i are divided by the
-    /// scale of µ_i on return); the Gram products of the kernel form square
-    /// the scheduling's magnitude window by window, so µ = [1, V, V²] with V
-    /// up to 12 loses the fit without it. With `bilinear` µ = [1; u] is
-    /// built from the unscaled inputs, then scaled.
-    pub scale: bool,
-    /// Kernel row selection (kernel form of the LPV methods).
-    pub selection: Selection,
-    /// Low-rank kernel factorisation (kernel form without row selection).
-    pub low_rank: LowRank,
-    /// Scheduling period in samples (periodic methods, `--period`).
-    pub period: Option<usize>,
-    /// CCA regularisation ν1 on UᵀU (periodic methods, §3.4.2; > 0).
-    pub nu1: f64,
-    /// CCA regularisation ν2 on ΘᵀΘ (periodic methods, §3.4.2; > 0).
-    pub nu2: f64,
-    /// Almost-periodic grouping tolerance (periodic methods,
-    /// `--almost-periodic`): window starts join the phase whose template
-    /// window matches within this max-abs distance; `None`: exactly periodic.
-    pub almost_periodic: Option<f64>,
-    /// How the periodic methods fix the common basis.
-    pub basis: Basis,
-    /// Periodic methods only: A does not vary with the scheduling
-    /// (A(µ_k) = A), as in a rotor whose dynamics are time-invariant while
-    /// its input and output maps turn with the azimuth (§3.9). Θ then has
-    /// one µ factor per row block (the C(µ) at that time; eq. 3.14 with
-    /// A^(i) = 0 for i > 1), the common-basis misfit and the realisation fit
-    /// one A. On such a system the general Θ's intersection is far larger
-    /// than n, because products of one smooth periodic µ along a window span
-    /// few directions.
-    pub constant_a: bool,
-    /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
-    pub cca: CcaForm,
-    /// Refuse problems whose estimated peak memory exceeds this many bytes.
-    pub memory_limit: u64,
-}
-
-impl Options {
-    /// Options with the given method and windows: order by the largest gap,
-    /// with feed-through, default structure, the planner's form, no
-    /// regularisation.
-    pub fn new(method: Method, past: usize, future: usize) -> Self {
-        Options {
-            method,
-            past,
-            future,
-            order: Order::LargestGap,
-            feedthrough: true,
-            structure: None,
-            form: Form::Auto,
-            regularisation: Regularisation::None,
-            bilinear: false,
-            scale: false,
-            selection: Selection::All,
-            low_rank: LowRank::Auto,
-            period: None,
-            nu1: DEFAULT_NU1,
-            nu2: DEFAULT_NU2,
-            almost_periodic: None,
-            basis: Basis::Auto,
-            constant_a: false,
-            cca: CcaForm::Kernel,
-            memory_limit: DEFAULT_MEMORY_LIMIT,
-        }
-    }
-
-    /// The structure used: the one given, or the default for the data.
-    pub fn resolved_structure(&self) -> Structure {
-        if self.method.is_periodic() {
-            return self.structure.unwrap_or(PERIODIC_STRUCTURE);
-        }
-        if !self.method.is_lpv() {
-            return Structure::CONSTANT;
-        }
-        self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
-    }
-
-    /// The options as recorded in the model's `method` field (the route,
-    /// backend and solves are added by the realisation).
-    pub fn to_provenance(&self, order: usize) -> crate::model::Provenance {
-        let mut p = crate::model::Provenance {
-            name: self.method.name().to_string(),
-            past: self.past,
-            future: self.future,
-            order,
-            order_choice: match self.order {
-                Order::Fixed(_) => "given",
-                Order::LargestGap => "largest-gap",
-            }
-            .to_string(),
-            feedthrough: self.feedthrough,
-            scale: self.scale,
-            ..Default::default()
-        };
-        if self.method.is_periodic() {
-            p.structure = Some(self.resolved_structure().to_string());
-            p.period = self.period;
-            p.nu1 = Some(self.nu1);
-            p.nu2 = Some(self.nu2);
-            p.almost_periodic = self.almost_periodic;
-            p.basis = Some(self.basis.to_string());
-            p.constant_a = Some(self.constant_a);
-            p.cca = Some(self.cca.to_string());
-        }
-        if self.method.is_lpv() {
-            p.structure = Some(self.resolved_structure().to_string());
-            p.form = Some(self.form.to_string());
-            p.regularisation = Some(self.regularisation.to_string());
-            p.bilinear = Some(self.bilinear);
-            p.selection = Some(match self.selection {
-                Selection::All => "all".into(),
-                Selection::Count(m) => format!("count:{m}"),
-                Selection::Tolerance(e) => format!("tol:{e}"),
-            });
-        }
-        p
-    }
-
-    fn validate(&self, data: &Dataset) -> Result<()> {
-        if data.outputs() == 0 {
-            return Err(Error::NoOutputs);
-        }
-        // Values whose Gram products overflow f64 (a kernel entry multiplies
-        // up to w + 2 of them) fail deep inside a decomposition: say so
-        // first, with the remedy.
-        if !self.scale {
-            let big = [data.u(), data.y(), data.mu()].iter().map(|m| m.norm_max()).fold(0.0, f64::max);
-            if big > HUGE_VALUE {
-                return Err(Error::DataTooLarge { max: big });
-            }
-        }
-        // The windows themselves first: p = 0 is reported as itself, not as
-        // f > p.
-        if self.past == 0 {
-            return Err(Error::param("past", "past window p = 0: must be ≥ 1"));
-        }
-        if self.future == 0 {
-            return Err(Error::param("future", "future window f = 0: must be ≥ 1"));
-        }
-        if self.method.is_opt() && self.future > self.past {
-            return Err(Error::param(
-                "future",
-                format!(
-                    "{} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}",
-                    self.method, self.future, self.past
-                ),
-            ));
-        }
-        if let Order::Fixed(n) = self.order {
-            if n == 0 {
-                return Err(Error::param("order", "order n = 0: must be ≥ 1"));
-            }
-            if n > self.future * data.outputs() {
-                return Err(Error::OrderTooLarge {
-                    order: n,
-                    max: self.future * data.outputs(),
-                    future: self.future,
-                    outputs: data.outputs(),
-                });
-            }
-        }
-        if !self.method.is_periodic() {
-            let periodic_only = |what: &str| {
-                Error::param(what, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", self.method))
-            };
-            if self.period.is_some() {
-                return Err(periodic_only("period"));
-            }
-            if self.almost_periodic.is_some() {
-                return Err(periodic_only("almost_periodic"));
-            }
-            if self.constant_a {
-                return Err(periodic_only("constant_a"));
-            }
-        }
-        if self.method.is_periodic() {
-            if self.constant_a && data.scheduling() > 1 {
-                let first = data.mu()[(0, 0)];
-                if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
-                    return Err(Error::param(
-                        "constant_a",
-                        "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)",
-                    ));
-                }
-            }
-            let not_here = |what: &str| Error::param(what, format!("does not apply to {} (least squares per phase)", self.method));
-            if self.regularisation != Regularisation::None {
-                return Err(not_here("regularisation"));
-            }
-            if self.selection != Selection::All {
-                return Err(not_here("selection"));
-            }
-            if self.bilinear {
-                return Err(not_here("bilinear"));
-            }
-        } else if !self.method.is_lpv() {
-            let lpv_only = |what: &str| {
-                Error::param(what, format!("applies to the LPV methods; {} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)", self.method))
-            };
-            if self.regularisation != Regularisation::None {
-                return Err(lpv_only("regularisation"));
-            }
-            if self.structure.is_some() {
-                return Err(lpv_only("structure"));
-            }
-            if self.bilinear {
-                return Err(lpv_only("bilinear"));
-            }
-            if self.selection != Selection::All {
-                return Err(lpv_only("selection"));
-            }
-        } else {
-            self.resolved_structure().check_table()?;
-            match self.selection {
-                Selection::Count(0) => return Err(Error::param("selection", "keep at least one kernel row")),
-                Selection::Tolerance(e) if !(e > 0.0 && e < 1.0) => {
-                    return Err(Error::param(
-                        "selection_tolerance",
-                        format!("the row-selection tolerance must lie strictly between 0 and 1, got {e}"),
-                    ))
-                }
-                Selection::All => {}
-                _ if self.form == Form::Primal => return Err(Error::param("selection", "row selection applies to the kernel form")),
-                _ => {}
-            }
-            if let Regularisation::Tsvd(k) = self.regularisation {
-                if k == 0 {
-                    return Err(Error::param("regularisation", "the TSVD rank must be at least 1"));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The data the method works on: without scheduling for LTI methods,
-    /// with mu = [1; u] for bilinear identification, as given otherwise.
-    /// The user's data are never modified.
-    pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
-        Ok(self.working_data_and_scales(data)?.0)
-    }
-
-    /// [`Options::working_data`] with the channel scales it divided by
-    /// (`None` without `scale`), for returning the model in the data's units.
-    fn working_data_and_scales<'a>(&self, data: &'a Dataset) -> Result<(Cow<'a, Dataset>, Option<Scales>)> {
-        let work = self.shaped_data(data)?;
-        if !self.scale {
-            return Ok((work, None));
-        }
-        let (su, sy, sm) = channel_scales(&work);
-        let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
-        let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
-        let mu = if work.scheduling() == 0 {
-            None
-        } else {
-            Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i]))
-        };
-        let mut scaled = Dataset::new(u, y, mu)?;
-        if let Some(dt) = work.sample_time() {
-            scaled = scaled.with_sample_time(dt)?;
-        }
-        Ok((Cow::Owned(scaled), Some((su, sy, sm))))
-    }
-
-    /// The data as the method sees them, before any scaling.
-    fn shaped_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
-        if self.method.is_periodic() {
-            return Ok(Cow::Borrowed(data));
-        }
-        if !self.method.is_lpv() {
-            return Ok(Cow::Owned(data.without_scheduling()));
-        }
-        if self.bilinear {
-            if data.inputs() == 0 {
-                return Err(Error::param("bilinear", "bilinear identification schedules on the inputs; the data have none"));
-            }
-            let u = data.u();
-            let mu = Mat::from_fn(u.nrows() + 1, data.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] });
-            return Ok(Cow::Owned(data.with_scheduling(mu)?));
-        }
-        Ok(Cow::Borrowed(data))
-    }
-}
-
-/// Per-channel scales of the inputs, outputs and scheduling.
-type Scales = (Vec<f64>, Vec<f64>, Vec<f64>);
-
-/// Standard deviations of the input, output and scheduling channels (1 for
-/// a constant channel, such as the affine µ = 1, which scaling leaves alone).
-fn channel_scales(data: &Dataset) -> Scales {
-    // Where the variance itself overflows (data near 1e200), the standard
-    // deviation of x/max|x| times max|x|; the direct formula otherwise, so
-    // that ordinary data scale exactly as before.
-    let sd = |m: faer::MatRef<'_, f64>, i: usize| {
-        let mut s = crate::score::row_variance(m, i).sqrt();
-        if s.is_infinite() {
-            let big = m.row(i).iter().fold(0.0f64, |a, &v| a.max(v.abs()));
-            let row = Mat::from_fn(1, m.ncols(), |_, k| m[(i, k)] / big);
-            s = crate::score::row_variance(row.as_ref(), 0).sqrt() * big;
-        }
-        if s > 0.0 && s.is_finite() {
-            s
-        } else {
-            1.0
-        }
-    };
-    let all = |m: faer::MatRef<'_, f64>| (0..m.nrows()).map(|i| sd(m, i)).collect::<Vec<_>>();
-    (all(data.u()), all(data.y()), all(data.mu()))
-}
-
-/// A model identified on scaled data, in the data's units: a varying
-/// matrix's local parts X_i are divided by the scale of µ_i as well.
-fn unscale(model: &LpvModel, su: &[f64], sy: &[f64], sm: &[f64]) -> Result<LpvModel> {
-    let m = model.scheduling();
-    let each = |list: &[Mat<f64>], f: &dyn Fn(usize, usize) -> f64| -> Vec<Mat<f64>> {
-        let varying = list.len() == m && m == sm.len();
-        list.iter()
-            .enumerate()
-            .map(|(part, x)| {
-                let s = if varying { 1.0 / sm[part] } else { 1.0 };
-                Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] * f(i, j) * s)
-            })
-            .collect()
-    };
-    let mut out = LpvModel::new(
-        each(model.a(), &|_, _| 1.0),
-        each(model.b(), &|_, j| 1.0 / su[j]),
-        each(model.c(), &|i, _| sy[i]),
-        each(model.d(), &|i, j| sy[i] / su[j]),
-        each(model.k(), &|_, j| 1.0 / sy[j]),
-    )?;
-    out.sample_time = model.sample_time;
-    out.method = model.method.clone();
-    out.singular_values = model.singular_values.clone();
-    Ok(out)
-}
 
 /// The planner's estimate of an identification's peak memory: the route
 /// [`plan`] chooses and its estimated bytes.
@@ -664,10 +59,10 @@ pub struct MemoryPlan {
     pub bytes: u64,
 }
 
-/// Estimates the peak memory of `identify(data, opts)` (the chosen route of
+/// Estimates the peak memory of `identify(data, params)` (the chosen route of
 /// [`plan`]).
-pub fn memory_plan(data: &Dataset, opts: &Options) -> Result<MemoryPlan> {
-    let p = plan(data, opts)?;
+pub fn memory_plan(data: &Dataset, params: &impl ParamGuard) -> Result<MemoryPlan> {
+    let p = plan(data, params)?;
     Ok(MemoryPlan { path: p.chosen.route.name(), bytes: p.chosen.bytes })
 }
 
@@ -690,27 +85,37 @@ pub struct Identified {
 }
 
 /// Step 1 of every method: the projection Γ·K·Z0 and its SVD, with kernels
-/// from the CPU f64 backend. Validates the options against the data first.
-pub fn project(data: &Dataset, opts: &Options) -> Result<Projection> {
-    project_with(data, opts, &CpuBackend)
+/// from the CPU f64 backend. Checks the parameters against the data first.
+/// The projection holds no data: realise it with [`Projection::realise_with`],
+/// or make it with [`fit`], which keeps them.
+pub fn project(data: &Dataset, params: &impl ParamGuard) -> Result<Projection> {
+    project_with(data, params, &CpuBackend)
 }
 
 /// [`project`] with a chosen kernel backend (used by the kernel form of the
 /// LPV methods and for Θ of the periodic methods).
-pub fn project_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
-    project_planned(data, opts, backend, &plan(data, opts)?, &quiet)
+pub fn project_with(data: &Dataset, params: &impl ParamGuard, backend: &dyn KernelBackend) -> Result<Projection> {
+    let checked = params.check()?;
+    project_planned(data, &checked, backend, &plan(data, &checked)?, &quiet)
 }
 
 /// [`project_with`] along a plan made by [`plan`] for these data and
-/// options, reporting each stage to `stage`.
-pub fn project_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
-    opts.validate(data)?;
+/// parameters, reporting each stage to `stage`.
+pub fn project_planned(
+    data: &Dataset,
+    params: &impl ParamGuard,
+    backend: &dyn KernelBackend,
+    plan: &Plan,
+    stage: Stage<'_>,
+) -> Result<Projection> {
+    let opts = params.check()?;
+    opts.check_data(data)?;
     let work = opts.working_data(data)?;
-    project_work(&work, opts, backend, plan, stage)
+    project_work(&work, &opts, backend, plan, stage)
 }
 
 /// [`project_planned`] on the working (shaped and scaled) data.
-fn project_work(work: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
+fn project_work(work: &Dataset, opts: &Checked, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Projection> {
     match opts.method {
         // Every projection records the backend that did its work: the
         // given one where it built Gram matrices or Θ, the CPU where the
@@ -729,27 +134,55 @@ fn project_work(work: &Dataset, opts: &Options, backend: &dyn KernelBackend, pla
     }
 }
 
-/// The whole pipeline: project, choose the order, realise (C, D, then A, B, K).
-pub fn identify(data: &Dataset, opts: &Options) -> Result<Identified> {
-    identify_with(data, opts, &CpuBackend)
+/// The kernel backend that the parameters' `backend` asks for, sized as the
+/// plan says: by the CPU seconds of the LPV methods' Gram work, by the
+/// period for Θ of the periodic methods. The LTI methods' least squares
+/// always runs on the CPU.
+pub fn choose_backend(params: &impl ParamGuard, plan: &Plan) -> Result<SelectedBackend> {
+    let opts = params.check()?;
+    match opts.method {
+        // The periodic methods' Θ is (l f π)² entries, not Ñ²: size it so.
+        m if m.is_periodic() => crate::kernel::select_backend(opts.backend, opts.period.unwrap_or(0)),
+        m if m.is_lpv() => crate::kernel::select_backend_for(opts.backend, plan.chosen.seconds),
+        _ => Ok(SelectedBackend { backend: Box::new(CpuBackend), reason: "cpu-f64 (least squares)".into() }),
+    }
 }
 
-/// [`identify`] with a chosen kernel backend.
-pub fn identify_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Identified> {
-    identify_planned(data, opts, backend, &plan(data, opts)?, &quiet)
+/// The whole pipeline: check, plan, choose the backend the parameters ask
+/// for ([`choose_backend`]), project, choose the order, realise (C, D, then
+/// A, B, K).
+pub fn identify(data: &Dataset, params: &impl ParamGuard) -> Result<Identified> {
+    let checked = params.check()?;
+    let plan = plan(data, &checked)?;
+    let chosen = choose_backend(&checked, &plan)?;
+    identify_planned(data, &checked, chosen.backend.as_ref(), &plan, &quiet)
+}
+
+/// [`identify`] with a given kernel backend (the parameters' `backend` is
+/// not consulted).
+pub fn identify_with(data: &Dataset, params: &impl ParamGuard, backend: &dyn KernelBackend) -> Result<Identified> {
+    let checked = params.check()?;
+    identify_planned(data, &checked, backend, &plan(data, &checked)?, &quiet)
 }
 
 /// [`identify_with`] along a plan made by [`plan`] for these data and
-/// options, reporting each stage to `stage`.
-pub fn identify_planned(data: &Dataset, opts: &Options, backend: &dyn KernelBackend, plan: &Plan, stage: Stage<'_>) -> Result<Identified> {
-    let projection = project_planned(data, opts, backend, plan, stage)?;
+/// parameters, reporting each stage to `stage`.
+pub fn identify_planned(
+    data: &Dataset,
+    params: &impl ParamGuard,
+    backend: &dyn KernelBackend,
+    plan: &Plan,
+    stage: Stage<'_>,
+) -> Result<Identified> {
+    let opts = params.check()?;
+    let projection = project_planned(data, &opts, backend, plan, stage)?;
     stage("realising the model");
     let order = match opts.order {
         Order::Fixed(n) => n,
         Order::LargestGap => projection.largest_gap_order(),
     };
-    let (model, periodic) = projection.realise_reporting(data, order, opts)?;
-    let warnings = underdetermined(plan, opts, &model);
+    let (model, periodic) = projection.realise_reporting(data, order, &opts)?;
+    let warnings = underdetermined(plan, &opts, &model);
     Ok(Identified { model, projection, order, periodic, warnings })
 }
 
@@ -762,7 +195,7 @@ pub const UNDERDETERMINED_RATIO: f64 = 2.0;
 /// (unregularised, q > [`UNDERDETERMINED_RATIO`]·Ñ; a regularised one is
 /// the kernel form's design and is left to its λ) and the realisation's
 /// state and output equations (more parameters per row than equations).
-fn underdetermined(plan: &Plan, opts: &Options, model: &LpvModel) -> Vec<String> {
+fn underdetermined(plan: &Plan, opts: &Checked, model: &LpvModel) -> Vec<String> {
     let mut out = Vec::new();
     let eq = plan.equations;
     if let (Some(q), crate::solve::Regularisation::None) = (plan.parameters, &opts.regularisation) {
@@ -772,8 +205,9 @@ fn underdetermined(plan: &Plan, opts: &Options, model: &LpvModel) -> Vec<String>
     }
     let (n, r, l) = (model.order(), model.inputs(), model.outputs());
     let count = |list: usize, size: usize| list * size;
-    let state =
-        count(model.a().len().min(if opts.constant_a { 1 } else { usize::MAX }), n) + count(model.b().len(), r) + count(model.k().len(), l);
+    let state = count(model.a().len().min(if opts.constant_a() { 1 } else { usize::MAX }), n)
+        + count(model.b().len(), r)
+        + count(model.k().len(), l);
     let output = count(model.c().len(), n) + if opts.feedthrough { count(model.d().len(), r) } else { 0 };
     for (what, p, e) in [("state equation", state, eq.saturating_sub(1)), ("output equation", output, eq)] {
         if p > e {
@@ -791,7 +225,7 @@ pub(crate) struct Bound {
     work: Dataset,
     scales: Option<Scales>,
     sample_time: Option<f64>,
-    opts: Options,
+    opts: Checked,
 }
 
 /// Step 1 of every method, bound to its data: the projection Γ·K·Z0 and its
@@ -800,23 +234,33 @@ pub(crate) struct Bound {
 /// first, as [`identify`] does.
 ///
 /// ```
-/// # use lpvsid::{cases::Verdult, identify::{Method, Options}};
+/// # use lpvsid::{cases::Verdult, identify::LpvParams};
 /// let exp = Verdult::builtin().generate(600, Some(40.0), 1)?;
-/// let proj = lpvsid::fit(&exp.train, &Options::new(Method::LpvPbsidOpt, 3, 3))?;
+/// let proj = lpvsid::fit(&exp.train, &LpvParams::opt(3, 3))?;
 /// let sv = proj.singular_values();
 /// let model = proj.realise(4)?;
 /// assert_eq!((model.order(), sv.len()), (4, 9));
 /// # Ok::<(), lpvsid::Error>(())
 /// ```
-pub fn fit(data: &Dataset, opts: &Options) -> Result<Projection> {
-    fit_with(data, opts, &CpuBackend)
+pub fn fit(data: &Dataset, params: &impl ParamGuard) -> Result<Projection> {
+    let checked = params.check()?;
+    let plan = plan(data, &checked)?;
+    let chosen = choose_backend(&checked, &plan)?;
+    fit_planned(data, &checked, chosen.backend.as_ref(), &plan)
 }
 
-/// [`fit`] with a chosen kernel backend.
-pub fn fit_with(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
-    let plan = plan(data, opts)?;
+/// [`fit`] with a given kernel backend (the parameters' `backend` is not
+/// consulted).
+pub fn fit_with(data: &Dataset, params: &impl ParamGuard, backend: &dyn KernelBackend) -> Result<Projection> {
+    let checked = params.check()?;
+    let plan = plan(data, &checked)?;
+    fit_planned(data, &checked, backend, &plan)
+}
+
+/// [`fit`] along a plan (which checked the data).
+fn fit_planned(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend, plan: &Plan) -> Result<Projection> {
     let (work, scales) = opts.working_data_and_scales(data)?;
-    let proj = project_work(&work, opts, backend, &plan, &quiet)?;
+    let proj = project_work(&work, opts, backend, plan, &quiet)?;
     Ok(proj.bind(Bound { work: work.into_owned(), scales, sample_time: data.sample_time(), opts: opts.clone() }))
 }
 
@@ -834,12 +278,12 @@ impl Projection {
 
     /// Realises the model of order `n` from the data and options this
     /// projection was made with (for a projection made by [`project`]).
-    pub fn realise_with(&self, data: &Dataset, n: usize, opts: &Options) -> Result<LpvModel> {
-        Ok(self.realise_reporting(data, n, opts)?.0)
+    pub fn realise_with(&self, data: &Dataset, n: usize, params: &impl ParamGuard) -> Result<LpvModel> {
+        Ok(self.realise_reporting(data, n, &params.check()?)?.0)
     }
 
     /// [`Projection::realise_with`], with the periodic methods' common-basis report.
-    fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Options) -> Result<(LpvModel, Option<PeriodicReport>)> {
+    fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Checked) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let (work, scales) = opts.working_data_and_scales(data)?;
         self.realise_work(&work, scales.as_ref(), data.sample_time(), n, opts)
     }
@@ -851,7 +295,7 @@ impl Projection {
         scales: Option<&Scales>,
         sample_time: Option<f64>,
         n: usize,
-        opts: &Options,
+        opts: &Checked,
     ) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let mut chosen_basis: Option<String> = None;
         let mut report = None;
@@ -860,14 +304,7 @@ impl Projection {
                 let ps = ps?;
                 chosen_basis = Some(ps.report.chosen.clone());
                 report = Some(ps.report.clone());
-                let model = realise::realise_periodic(
-                    work,
-                    ps.states.as_ref(),
-                    &ps.times,
-                    opts.resolved_structure(),
-                    opts.feedthrough,
-                    opts.constant_a,
-                )?;
+                let model = realise_at(work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
                 // The better simulation on the identification data; a diverging model scores 0.
                 let fit = |m: &LpvModel| {
                     m.simulate(work, None)
@@ -879,14 +316,7 @@ impl Projection {
                 for (name, alt) in self.periodic_alternatives(n) {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
-                    let Ok(other) = realise::realise_periodic(
-                        work,
-                        alt.states.as_ref(),
-                        &alt.times,
-                        opts.resolved_structure(),
-                        opts.feedthrough,
-                        opts.constant_a,
-                    ) else {
+                    let Ok(other) = realise_at(work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else {
                         continue;
                     };
                     let score = fit(&other);

@@ -36,12 +36,12 @@
 //!    structure given (`--structure`, and `--constant-a` for a constant A),
 //!    which the misfit of step 4 then uses too.
 
-use super::periodic_joint::Varying;
-use super::{Basis, CcaForm, Options, Projection};
+use super::{Basis, CcaForm, Checked, Projection};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{KernelBackend, KernelData};
 use crate::linalg::lstsq_rows;
+use crate::model::Structure;
 use crate::solve::SolveReport;
 use faer::{Mat, MatRef, Side};
 use rayon::prelude::*;
@@ -83,7 +83,7 @@ pub(crate) struct PeriodicParts {
     outputs: usize,
     feedthrough: bool,
     /// Which of A, B, C, K the common-basis misfit lets vary (the structure realised).
-    varying: Varying,
+    varying: Structure,
 }
 
 /// The common-basis states of order n.
@@ -160,7 +160,7 @@ fn group(data: &Dataset, period: usize, window: usize, nt: usize, tol: Option<f6
     Ok((groups, unassigned))
 }
 
-pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBackend) -> Result<Projection> {
+pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend) -> Result<Projection> {
     let (p, f, l, r) = (opts.past, opts.future, data.outputs(), data.inputs());
     let period = opts.period.ok_or_else(|| Error::param("period", "the periodic methods need the scheduling period in samples"))?;
     if period == 0 {
@@ -260,9 +260,9 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
     }
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
-        CcaForm::Kernel if opts.constant_a => theta_constant_a(data, &templates, p, f),
+        CcaForm::Kernel if opts.constant_a() => theta_constant_a(data, &templates, p, f),
         CcaForm::Kernel => theta_kernel(data, backend, &templates, p, f)?,
-        CcaForm::Explicit => explicit_m(data, &templates, p, f, opts.constant_a)?,
+        CcaForm::Explicit => explicit_m(data, &templates, p, f, opts.constant_a())?,
     };
     let sched: Vec<Vec<f64>> = (0..period).map(|k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
     let z_state = Mat::from_fn(nz, nt, |i, t| z_at(data, t + p, i));
@@ -290,11 +290,7 @@ pub(super) fn project(data: &Dataset, opts: &Options, backend: &dyn KernelBacken
         inputs: r,
         outputs: l,
         feedthrough: opts.feedthrough,
-        varying: {
-            let s = opts.resolved_structure();
-            let var = |d: crate::model::Dependence| d != crate::model::Dependence::Constant;
-            Varying { a: !opts.constant_a, b: var(s.b), c: var(s.c), k: var(s.k) }
-        },
+        varying: opts.resolved_structure(),
     };
     Projection::periodic(gkz_all, mean_s, p, f, l, reports, parts)
 }
@@ -534,14 +530,14 @@ impl PeriodicParts {
             rb.as_mut().submatrix_mut(k * n, 0, n, r).copy_from(&lm.b[k]);
             rk.as_mut().submatrix_mut(k * n, 0, n, l).copy_from(&lm.k[k]);
         }
-        push_residual(&mut res, q_next(v.a).as_ref(), ra.as_ref())?;
-        push_residual(&mut res, q_next(v.b).as_ref(), rb.as_ref())?;
-        push_residual(&mut res, q_next(v.k).as_ref(), rk.as_ref())?;
+        push_residual(&mut res, q_next(v.a.varies()).as_ref(), ra.as_ref())?;
+        push_residual(&mut res, q_next(v.b.varies()).as_ref(), rb.as_ref())?;
+        push_residual(&mut res, q_next(v.k.varies()).as_ref(), rk.as_ref())?;
         // C'_k T_k = C(µ_k).
-        let parts = if v.c { m } else { 1 };
+        let parts = if v.c.varies() { m } else { 1 };
         let qc = Mat::from_fn(pi * l, parts * l, |row, col| {
             if row % l == col % l {
-                if v.c {
+                if v.c.varies() {
                     self.sched[row / l][col / l]
                 } else {
                     1.0
@@ -663,7 +659,7 @@ impl PeriodicParts {
                 starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
             }
             starts.extend(canonical_mixes(&all, n, 4));
-            if !self.varying.a {
+            if !self.varying.a.varies() {
                 if let Ok(s) = local.monodromy_start() {
                     starts.push(stack(&s));
                 }
@@ -686,7 +682,7 @@ impl PeriodicParts {
             if let Ok(s) = local.output_start() {
                 starts.push(s);
             }
-            let monodromy = if self.varying.a { None } else { local.monodromy_start().ok() };
+            let monodromy = if self.varying.a.varies() { None } else { local.monodromy_start().ok() };
             let have_monodromy = monodromy.is_some();
             starts.extend(monodromy);
             if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {

@@ -21,6 +21,7 @@
 
 use crate::error::{Error, Result};
 use crate::linalg::lstsq_rows;
+use crate::model::Structure;
 use faer::{Mat, MatRef, Side};
 
 /// The local models of every phase (in the phases' own bases).
@@ -30,18 +31,9 @@ pub(super) struct Local<'a> {
     pub k: &'a [Mat<f64>],
     pub c: &'a [Mat<f64>],
     pub sched: &'a [Vec<f64>],
-    /// Whether B, C and K vary with µ in the LPV model fitted (A always does).
-    pub varying: Varying,
-}
-
-/// Which of A, B, C, K the misfit lets vary with µ (model 3.1: A, B and C,
-/// not K).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Varying {
-    pub a: bool,
-    pub b: bool,
-    pub c: bool,
-    pub k: bool,
+    /// Which of A, B, C, K vary with µ in the LPV model fitted (model 3.1:
+    /// A, B and C, not K); D plays no part in the misfit.
+    pub varying: Structure,
 }
 
 /// LPV matrices for the misfit: one part per µ component where the matrix
@@ -110,12 +102,12 @@ impl Local<'_> {
             Ok((0..parts).map(|i| Mat::from_fn(n, cols, |a, b| x[i * rows_per + b * n + a])).collect())
         };
         let v = self.varying;
-        let a = fit_right(n, &|k| &self.a[k] * &t[k], v.a)?;
-        let b = fit_right(r, &|k| self.b[k].clone(), v.b)?;
-        let k = fit_right(l, &|k| self.k[k].clone(), v.k)?;
+        let a = fit_right(n, &|k| &self.a[k] * &t[k], v.a.varies())?;
+        let b = fit_right(r, &|k| self.b[k].clone(), v.b.varies())?;
+        let k = fit_right(l, &|k| self.k[k].clone(), v.k.varies())?;
         // Σ µ_i C_i = C'_k T_k (or one constant C): entrywise regression on µ_k.
-        let m = if v.c { m } else { 1 };
-        let reg = Mat::from_fn(m, pi, |i, k| if v.c { self.sched[k][i] } else { 1.0 });
+        let m = if v.c.varies() { m } else { 1 };
+        let reg = Mat::from_fn(m, pi, |i, k| if v.c.varies() { self.sched[k][i] } else { 1.0 });
         let tgt = Mat::from_fn(l * n, pi, |e, k| (&self.c[k] * &t[k])[(e % l, e / l)]);
         let th = lstsq_rows(reg.as_ref(), tgt.as_ref(), "common-basis refinement (C)")?.theta;
         let c = (0..m).map(|i| Mat::from_fn(l, n, |a, b| th[(b * l + a, i)])).collect();
@@ -128,10 +120,10 @@ impl Local<'_> {
         (0..pi)
             .map(|k| {
                 let (mu, t1) = (&self.sched[k], &t[(k + 1) % pi]);
-                (&self.a[k] * &t[k] - t1 * combine(&x.a, mu, v.a)).squared_norm_l2()
-                    + (&self.b[k] - t1 * combine(&x.b, mu, v.b)).squared_norm_l2()
-                    + (&self.k[k] - t1 * combine(&x.k, mu, v.k)).squared_norm_l2()
-                    + (&self.c[k] * &t[k] - combine(&x.c, mu, v.c)).squared_norm_l2()
+                (&self.a[k] * &t[k] - t1 * combine(&x.a, mu, v.a.varies())).squared_norm_l2()
+                    + (&self.b[k] - t1 * combine(&x.b, mu, v.b.varies())).squared_norm_l2()
+                    + (&self.k[k] - t1 * combine(&x.k, mu, v.k.varies())).squared_norm_l2()
+                    + (&self.c[k] * &t[k] - combine(&x.c, mu, v.c.varies())).squared_norm_l2()
             })
             .sum()
     }
@@ -159,7 +151,7 @@ impl Local<'_> {
 }
 
 impl Local<'_> {
-    /// A start for a constant A (`varying.a` false) from the monodromy
+    /// A start for a constant A (`varying.a` constant) from the monodromy
     /// matrix Φ = A'_{π−1} ⋯ A'_0 of the local models. With T_0 = I the
     /// residuals A'_k T_k − T_{k+1} A vanish exactly for T_k = Φ_k A^{−k}
     /// (Φ_k = A'_{k−1} ⋯ A'_0) and A^π = Φ, so A is a π-th root of Φ:
@@ -181,7 +173,7 @@ impl Local<'_> {
     pub fn monodromy_start(&self) -> Result<Vec<Mat<f64>>> {
         use faer::prelude::*;
         let (pi, n, r, l, m) = self.dims();
-        if self.varying.a {
+        if self.varying.a.varies() {
             return Err(Error::Numerical("the monodromy start needs a constant A".into()));
         }
         let fail = || Error::Numerical("common-basis refinement: the monodromy matrix of the local models is singular".into());
@@ -217,7 +209,7 @@ impl Local<'_> {
             let chol = gram.llt(Side::Lower).map_err(|e| Error::decomposition("the scheduling over one period is rank-deficient", e))?;
             Ok(&reg * chol.solve(reg.transpose()))
         };
-        let (pc, pb, pk) = (projector(self.varying.c)?, projector(self.varying.b)?, projector(self.varying.k)?);
+        let (pc, pb, pk) = (projector(self.varying.c.varies())?, projector(self.varying.b.varies())?, projector(self.varying.k.varies())?);
         let cx = |x: &Mat<f64>| Mat::from_fn(x.nrows(), x.ncols(), |i, j| c64::new(x[(i, j)], 0.0));
         let (pc, pb, pk) = (cx(&pc), cx(&pb), cx(&pk));
         // Fraction of a sequence (π × cols, complex) the projector misses.
@@ -422,7 +414,7 @@ impl Local<'_> {
         let (pi, n, r, l, m) = self.dims();
         let v = self.varying;
         let p = |var: bool| if var { m } else { 1 };
-        Layout { n, r, l, pi, parts_a: p(v.a), parts_b: p(v.b), parts_k: p(v.k), parts_c: p(v.c) }
+        Layout { n, r, l, pi, parts_a: p(v.a.varies()), parts_b: p(v.b.varies()), parts_k: p(v.k.varies()), parts_c: p(v.c.varies()) }
     }
 
     fn pack(&self, t: &[Mat<f64>], x: &Lpv) -> Vec<f64> {
@@ -467,7 +459,12 @@ impl Local<'_> {
         for k in 0..pi {
             let (mu, k1) = (&self.sched[k], (k + 1) % pi);
             let w = |var: bool, i: usize| if var { mu[i] } else { 1.0 };
-            let (ak, bk, kk, ck) = (combine(&x.a, mu, v.a), combine(&x.b, mu, v.b), combine(&x.k, mu, v.k), combine(&x.c, mu, v.c));
+            let (ak, bk, kk, ck) = (
+                combine(&x.a, mu, v.a.varies()),
+                combine(&x.b, mu, v.b.varies()),
+                combine(&x.k, mu, v.k.varies()),
+                combine(&x.c, mu, v.c.varies()),
+            );
             // Residual blocks with their Jacobian pieces (column offset, block).
             #[allow(clippy::type_complexity)] // (residuals, [(column offset, Jacobian block)])
             let mut blocks: Vec<(Vec<f64>, Vec<(usize, Mat<f64>)>)> = Vec::new();
@@ -481,12 +478,12 @@ impl Local<'_> {
             }
             let tk1 = kron(eye(n).as_ref(), t[k1].as_ref());
             for i in 0..lay.parts_a {
-                jac.push((lay.a() + i * n * n, faer::Scale(-w(v.a, i)) * &tk1));
+                jac.push((lay.a() + i * n * n, faer::Scale(-w(v.a.varies(), i)) * &tk1));
             }
             blocks.push((vec_of((&self.a[k] * &t[k] - &t[k1] * &ak).as_ref()), jac));
             // B'_k − T_{k+1} B_k and K'_k − T_{k+1} K_k.
             for (target, value, off, parts, var, cols) in
-                [(&self.b[k], &bk, lay.b(), lay.parts_b, v.b, r), (&self.k[k], &kk, lay.k(), lay.parts_k, v.k, l)]
+                [(&self.b[k], &bk, lay.b(), lay.parts_b, v.b.varies(), r), (&self.k[k], &kk, lay.k(), lay.parts_k, v.k.varies(), l)]
             {
                 let mut jac = Vec::new();
                 if let Some(o) = lay.t(k1) {
@@ -504,7 +501,7 @@ impl Local<'_> {
                 jac.push((o, kron(eye(n).as_ref(), self.c[k].as_ref())));
             }
             for i in 0..lay.parts_c {
-                jac.push((lay.c() + i * l * n, faer::Scale(-w(v.c, i)) * eye(l * n)));
+                jac.push((lay.c() + i * l * n, faer::Scale(-w(v.c.varies(), i)) * eye(l * n)));
             }
             blocks.push((vec_of((&self.c[k] * &t[k] - &ck).as_ref()), jac));
             for (res, jac) in &blocks {
@@ -579,6 +576,7 @@ impl Local<'_> {
 #[cfg(all(test, feature = "cases"))]
 mod tests {
     use super::*;
+    use crate::model::Dependence;
     use faer::c64;
 
     /// Local models of an exact constant-A LPV model (the §3.9 turbine's B(µ)
@@ -614,7 +612,8 @@ mod tests {
         let b: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(sys.b(), &sched[k])).collect();
         let kk: Vec<Mat<f64>> = (0..pi).map(|k| &t[(k + 1) % pi] * at(&kpart, &sched[k])).collect();
         let c: Vec<Mat<f64>> = (0..pi).map(|k| at(sys.c(), &sched[k]) * inv(&t[k])).collect();
-        let local = Local { a: &a, b: &b, k: &kk, c: &c, sched: &sched, varying: Varying { a: false, b: true, c: true, k: true } };
+        let local =
+            Local { a: &a, b: &b, k: &kk, c: &c, sched: &sched, varying: Structure { a: Dependence::Constant, ..Structure::TABLE[2] } };
         let start = local.monodromy_start().expect("monodromy start");
         let x = local.lpv_for(&start).expect("LPV fit");
         let size: f64 = a.iter().chain(&b).chain(&kk).chain(&c).map(|m| m.squared_norm_l2()).sum();

@@ -21,7 +21,7 @@
 //! BENCHMARKS.md records how well the estimates do).
 
 use super::lpv::{self, Parts};
-use super::{lti, Form, LowRank, Method, Options, Selection};
+use super::{lti, Checked, Form, LowRank, Method, ParamGuard, Selection};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
 use crate::kernel::primal_rows;
@@ -188,12 +188,14 @@ impl Dims {
     }
 }
 
-/// Plans `identify(data, opts)` (see the module documentation). Validates
+/// Plans `identify(data, params)` (see the module documentation). Validates
 /// the options first; refuses, before any work, a problem whose cheapest
 /// exact route is over `opts.memory_limit`, naming the route, its estimate
 /// and what would fit.
-pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
-    opts.validate(data)?;
+pub fn plan(data: &Dataset, params: &impl ParamGuard) -> Result<Plan> {
+    let checked = params.check()?;
+    let opts = &checked;
+    opts.check_data(data)?;
     let work = opts.working_data(data)?;
     let d = Dims {
         r: work.inputs(),
@@ -243,7 +245,7 @@ pub fn plan(data: &Dataset, opts: &Options) -> Result<Plan> {
 }
 
 /// Rows q of the widest predictor regression (see [`Plan::parameters`]).
-fn regression_rows(d: &Dims, opts: &Options, work: &Dataset) -> Option<usize> {
+fn regression_rows(d: &Dims, opts: &Checked, work: &Dataset) -> Option<usize> {
     match opts.method {
         Method::LtiPbsid | Method::LtiPbsidOpt => Some(super::lti::regressors(work, opts)),
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => None,
@@ -255,7 +257,7 @@ fn regression_rows(d: &Dims, opts: &Options, work: &Dataset) -> Option<usize> {
 }
 
 /// The estimate of one LPV route.
-fn lpv_estimate(route: Route, d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn lpv_estimate(route: Route, d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     match route {
         Route::Primal => primal(d, opts, rates),
         Route::DenseKernel => dense(d, opts, rates),
@@ -265,7 +267,7 @@ fn lpv_estimate(route: Route, d: &Dims, opts: &Options, rates: &Rates) -> RouteE
 }
 
 /// The routes the options allow for an LPV method.
-fn lpv_routes(opts: &Options) -> Vec<Route> {
+fn lpv_routes(opts: &Checked) -> Vec<Route> {
     if opts.selection != Selection::All {
         return vec![Route::SelectedRows];
     }
@@ -290,7 +292,7 @@ fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
     }
 }
 
-fn primal(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn primal(d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     let parts = Parts::new(opts);
     let (nt, l) = (d.nt as f64, d.l as f64);
     let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
@@ -343,7 +345,7 @@ fn primal(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     }
 }
 
-fn dense(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn dense(d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     let nt = d.nt as f64;
     let (p, f) = (opts.past, opts.future);
     let mut entries = 0.0;
@@ -369,7 +371,7 @@ fn dense(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     }
 }
 
-fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn low_rank(d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     let parts = Parts::new(opts);
     let nt = d.nt as f64;
     let (p, f) = (opts.past, opts.future);
@@ -394,7 +396,7 @@ fn low_rank(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }
 }
 
-fn selected(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn selected(d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     // A tolerance keeps rows until the rule is met or the memory limit
     // stops it (the route then says so): the bound is what fits.
     let rows = match opts.selection {
@@ -420,7 +422,7 @@ fn selected(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
     }
 }
 
-fn least_squares(d: &Dims, opts: &Options, work: &Dataset, rates: &Rates) -> RouteEstimate {
+fn least_squares(d: &Dims, opts: &Checked, work: &Dataset, rates: &Rates) -> RouteEstimate {
     let q = lti::regressors(work, opts) as f64;
     let nt = d.nt as f64;
     let regressions = lpv::windows(opts).len() as f64;
@@ -436,7 +438,7 @@ fn least_squares(d: &Dims, opts: &Options, work: &Dataset, rates: &Rates) -> Rou
     }
 }
 
-fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
+fn per_phase(d: &Dims, opts: &Checked, rates: &Rates) -> RouteEstimate {
     // Per phase: the ARX regressor (q × Ñ/π) and its SVD; all phases'
     // Γ_k·K_k·Z_k (f·l × Ñ) and right singular vectors; Θ or M.
     let nz = (d.r + d.l) as u64;
@@ -460,7 +462,7 @@ fn per_phase(d: &Dims, opts: &Options, rates: &Rates) -> RouteEstimate {
 
 /// What would fit the limit instead: a row selection, a shorter past
 /// window, or a larger limit.
-fn what_would_fit(d: &Dims, opts: &Options) -> String {
+fn what_would_fit(d: &Dims, opts: &Checked) -> String {
     let mut ways = Vec::new();
     if opts.method.is_lpv() && opts.form == Form::Primal {
         let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C)]
@@ -477,7 +479,7 @@ fn what_would_fit(d: &Dims, opts: &Options) -> String {
             ways.push(format!("row selection of at most {} kernel rows (`selection = {}`)", rows.min(d.nt as u64), rows.min(d.nt as u64)));
         }
         let fits = |p: usize| {
-            let o = Options { past: p, future: opts.future.min(p), ..opts.clone() };
+            let o = Checked { past: p, future: opts.future.min(p), ..opts.clone() };
             // The order must still fit the f·l rows of Γ·K·Z0.
             if let super::Order::Fixed(n) = o.order {
                 if n > o.future * d.l {

@@ -67,21 +67,13 @@ pub fn realise(data: &Dataset, states: MatRef<'_, f64>, first: usize, structure:
 /// holds x at `times[j]`. The output equation uses every column, the state
 /// equation the columns whose successor sample is also present (gaps come
 /// from almost-periodic grouping, which leaves unmatched samples out).
+///
+/// A constant A (`structure.a`, the periodic methods' §3.9 structure)
+/// regresses the state equation on x_k itself instead of µ_k ⊗ x_k, and
+/// gives A^(1) = A / µ_1 and A^(i) = 0 for i > 1, which needs a constant
+/// first scheduling column.
 pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], structure: Structure, feedthrough: bool) -> Result<LpvModel> {
-    realise_periodic(data, states, times, structure, feedthrough, false)
-}
-
-/// [`realise_at`], with A optionally held constant (the periodic methods'
-/// `constant_a`): the state equation then regresses on x_k itself instead
-/// of µ_k ⊗ x_k, and A^(i) = 0 for i > 1.
-pub(crate) fn realise_periodic(
-    data: &Dataset,
-    states: MatRef<'_, f64>,
-    times: &[usize],
-    structure: Structure,
-    feedthrough: bool,
-    constant_a: bool,
-) -> Result<LpvModel> {
+    let constant_a = structure.a == Dependence::Constant;
     let (n, nt) = (states.nrows(), states.ncols());
     let (r, l) = (data.inputs(), data.outputs());
     if times.len() != nt {

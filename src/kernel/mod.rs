@@ -35,6 +35,68 @@ use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 use std::ops::Range;
 
+/// Which kernel backend to use (`--backend`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The GPU for a real (non-software) adapter and a kernel of at least
+    /// `gpu::AUTO_GPU_MIN_SIZE` columns, the CPU otherwise.
+    Auto,
+    /// The CPU f64 reference backend.
+    Cpu,
+    /// The GPU (f64 where available); an error if there is no adapter.
+    Gpu,
+}
+
+impl std::str::FromStr for BackendChoice {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(BackendChoice::Auto),
+            "cpu" => Ok(BackendChoice::Cpu),
+            "gpu" => Ok(BackendChoice::Gpu),
+            other => Err(Error::param("backend", format!("'{other}': expected auto, cpu or gpu"))),
+        }
+    }
+}
+
+impl std::fmt::Display for BackendChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            BackendChoice::Auto => "auto",
+            BackendChoice::Cpu => "cpu",
+            BackendChoice::Gpu => "gpu",
+        })
+    }
+}
+
+/// A chosen backend and why it was chosen.
+pub struct SelectedBackend {
+    /// The backend.
+    pub backend: Box<dyn KernelBackend>,
+    /// One line for the user: the choice, adapter and precision, and the reason.
+    pub reason: String,
+}
+
+#[cfg(feature = "gpu")]
+pub use gpu::{select_backend, select_backend_for};
+
+/// Picks the kernel backend for a kernel of `kernel_size` columns: without
+/// the `gpu` feature, the CPU (and an error for `gpu`).
+#[cfg(not(feature = "gpu"))]
+pub fn select_backend(choice: BackendChoice, _kernel_size: usize) -> Result<SelectedBackend> {
+    match choice {
+        BackendChoice::Gpu => Err(Error::GpuUnavailable("this build of lpvsid has no `gpu` feature".into())),
+        _ => Ok(SelectedBackend { backend: Box::new(CpuBackend), reason: "cpu-f64 (the only backend of this build)".into() }),
+    }
+}
+
+/// Picks the kernel backend for work estimated at `estimated_seconds` on
+/// the CPU: without the `gpu` feature, the CPU (and an error for `gpu`).
+#[cfg(not(feature = "gpu"))]
+pub fn select_backend_for(choice: BackendChoice, _estimated_seconds: f64) -> Result<SelectedBackend> {
+    select_backend(choice, 0)
+}
+
 /// The feed-through term of a regression kernel (eq. C.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FeedThrough {

@@ -35,9 +35,23 @@ pub enum Dependence {
     Varying,
 }
 
-/// Which of B, C, D, K vary with the scheduling (A always does when m > 1).
+impl Dependence {
+    /// Whether the matrix varies with the scheduling.
+    pub fn varies(self) -> bool {
+        self == Dependence::Varying
+    }
+}
+
+/// Which of A, B, C, D, K vary with the scheduling: one type for every
+/// method and for the realisation. A varies in every LPV model of
+/// chapter 4 (appendix C's table); the periodic methods also take a
+/// constant A (§3.9).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Structure {
+    /// State matrix A (varying unless said otherwise, as in files written
+    /// before A could be constant).
+    #[serde(default = "varying")]
+    pub a: Dependence,
     /// Input matrix B.
     pub b: Dependence,
     /// Output matrix C.
@@ -48,13 +62,27 @@ pub struct Structure {
     pub k: Dependence,
 }
 
+fn varying() -> Dependence {
+    Dependence::Varying
+}
+
 impl Structure {
     /// Every matrix but A constant (what an LTI model has, m = 1).
-    pub const CONSTANT: Structure =
-        Structure { b: Dependence::Constant, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Constant };
+    pub const CONSTANT: Structure = Structure {
+        a: Dependence::Varying,
+        b: Dependence::Constant,
+        c: Dependence::Constant,
+        d: Dependence::Constant,
+        k: Dependence::Constant,
+    };
     /// The chapter-4 default (eq. 4.1): A, B, K parameter-varying, C, D constant.
-    pub const CHAPTER4: Structure =
-        Structure { b: Dependence::Varying, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Varying };
+    pub const CHAPTER4: Structure = Structure {
+        a: Dependence::Varying,
+        b: Dependence::Varying,
+        c: Dependence::Constant,
+        d: Dependence::Constant,
+        k: Dependence::Varying,
+    };
 }
 
 impl Structure {
@@ -64,16 +92,34 @@ impl Structure {
     /// scheduling).
     pub const TABLE: [Structure; 5] = [
         Structure::CHAPTER4,
-        Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Constant },
-        Structure { b: Dependence::Varying, c: Dependence::Varying, d: Dependence::Varying, k: Dependence::Varying },
+        Structure {
+            a: Dependence::Varying,
+            b: Dependence::Varying,
+            c: Dependence::Varying,
+            d: Dependence::Varying,
+            k: Dependence::Constant,
+        },
+        Structure {
+            a: Dependence::Varying,
+            b: Dependence::Varying,
+            c: Dependence::Varying,
+            d: Dependence::Varying,
+            k: Dependence::Varying,
+        },
         Structure::CONSTANT,
-        Structure { b: Dependence::Constant, c: Dependence::Constant, d: Dependence::Constant, k: Dependence::Varying },
+        Structure {
+            a: Dependence::Varying,
+            b: Dependence::Constant,
+            c: Dependence::Constant,
+            d: Dependence::Constant,
+            k: Dependence::Varying,
+        },
     ];
 
     /// The default structure of the bilinear model (eq. 4.22): B, K, C, D constant.
     pub const BILINEAR: Structure = Structure::CONSTANT;
 
-    /// Parses `B=pv,C=const,D=const,K=pv` (any subset, keys B, C, D, K,
+    /// Parses `B=pv,C=const,D=const,K=pv` (any subset, keys A, B, C, D, K,
     /// values `pv` or `const`), starting from `base` for the keys not given.
     pub fn parse(s: &str, base: Structure) -> crate::Result<Structure> {
         let mut out = base;
@@ -96,7 +142,7 @@ impl Structure {
                 "C" => out.c = dep,
                 "D" => out.d = dep,
                 "K" => out.k = dep,
-                "A" => return Err(bad("A always varies with the scheduling".into())),
+                "A" => out.a = dep,
                 other => return Err(bad(format!("unknown matrix '{other}'"))),
             }
         }
@@ -108,7 +154,9 @@ impl Structure {
         if Structure::TABLE.contains(self) {
             return Ok(());
         }
-        let why = if self.c != self.d {
+        let why = if self.a == Dependence::Constant {
+            "a constant A is a periodic-scheduling structure (§3.9); the LPV methods of chapter 4 vary A".to_string()
+        } else if self.c != self.d {
             "C and D vary together or not at all (eq. 4.18 / 4.20)".to_string()
         } else if self.c == Dependence::Varying && self.b == Dependence::Constant {
             "a parameter-varying output equation needs a parameter-varying B".to_string()
@@ -126,6 +174,11 @@ impl Structure {
 impl std::fmt::Display for Structure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let v = |d: Dependence| if d == Dependence::Varying { "pv" } else { "const" };
+        // A is named only when constant: the structures of chapter 4 read
+        // as they always have.
+        if self.a == Dependence::Constant {
+            write!(f, "A=const,")?;
+        }
         write!(f, "B={},C={},D={},K={}", v(self.b), v(self.c), v(self.d), v(self.k))
     }
 }
@@ -239,7 +292,7 @@ impl LpvModel {
     /// constant.
     pub fn structure(&self) -> Structure {
         let dep = |list: &[Mat<f64>]| if list.len() > 1 { Dependence::Varying } else { Dependence::Constant };
-        Structure { b: dep(&self.b), c: dep(&self.c), d: dep(&self.d), k: dep(&self.k) }
+        Structure { a: dep(&self.a), b: dep(&self.b), c: dep(&self.c), d: dep(&self.d), k: dep(&self.k) }
     }
 
     /// The LTI model obtained by freezing the scheduling at `mu` (length m):

@@ -28,9 +28,9 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
         "{:<26} {:<15} {:>6} {:>5} {:<13} {:>5} {:>12} {:<24} {:>8}  route",
         "case", "method", "SNR", "p/f", "reg", "order", "max|Δλ|/|λ|", "VAF per output [%]", "time"
     );
-    let row = |case: &str, exp: &Experiment, opts: &Options, snr: Option<f64>| -> Result<()> {
+    let row = |case: &str, exp: &Experiment, params: &Params, snr: Option<f64>| -> Result<()> {
         let t0 = Instant::now();
-        let id = lpvsid::identify::identify(&exp.train, opts)?;
+        let id = lpvsid::identify::identify_with(&exp.train, params, &lpvsid::kernel::CpuBackend)?;
         let secs = t0.elapsed().as_secs_f64();
         let y_hat = id.model.simulate(&exp.validation, None)?;
         let v = vaf(exp.validation.y(), y_hat.as_ref())?;
@@ -42,12 +42,16 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
         };
         let vs = v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
         let snr_s = snr.map_or("∞".to_string(), |s| format!("{s}dB"));
-        let pf = format!("{}/{}", opts.past, opts.future);
+        let pf = format!("{}/{}", params.windows().past, params.windows().future);
+        let reg = match params {
+            Params::Lpv(p) => p.regularisation,
+            _ => Regularisation::None,
+        };
         let route = id.projection.route().unwrap_or("-");
         println!(
             "{case:<26} {:<15} {snr_s:>6} {pf:>5} {:<13} {:>5} {eig:>12} {vs:<24} {:>6.0}ms  {route}",
-            opts.method.name(),
-            opts.regularisation.to_string(),
+            params.method().name(),
+            reg.to_string(),
             id.order,
             secs * 1e3
         );
@@ -63,22 +67,22 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
             exp.truth.save(&dir.join("true-model.json"))?;
         }
         for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
-            row("LTI closed loop (demo)", &exp, &Options::new(method, 10, 10), snr)?;
+            row("LTI closed loop (demo)", &exp, &Params::new(method, 10, 10), snr)?;
         }
     }
     let verdult = Verdult::builtin();
     for snr in [None, Some(40.0)] {
         let exp = verdult.generate(1000, snr, a.seed)?;
         for reg in [Regularisation::None, Regularisation::TikhonovGcv] {
-            let opts = Options { order: Order::Fixed(4), regularisation: reg, ..Options::new(Method::LpvPbsidOpt, 3, 3) };
-            row("Verdult §4.8.1, N=1000", &exp, &opts, snr)?;
+            let params = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(reg).into();
+            row("Verdult §4.8.1, N=1000", &exp, &params, snr)?;
         }
     }
     let bilinear = Bilinear::builtin();
     let exp = bilinear.generate(1000, None, a.seed)?;
     for p in [2, 5, 14] {
-        let opts = Options { order: Order::Fixed(2), bilinear: true, ..Options::new(Method::LpvPbsidOpt, p, 2) };
-        row("bilinear §4.8.3, N=1000", &exp, &opts, None)?;
+        let params = LpvParams::opt(p, 2).order(Order::Fixed(2)).bilinear(true).into();
+        row("bilinear §4.8.3, N=1000", &exp, &params, None)?;
     }
     println!(
         "\nLTI rows: closed-loop data u = r − F y, order from the largest singular-value gap; LPV rows: the planner's route, order given"
@@ -102,7 +106,7 @@ pub(crate) fn demo_study(a: &DemoArgs) -> Result<()> {
     let case = Case::Verdult;
     let (samples, snr) = case.default_experiment();
     let ids: Vec<u64> = (0..20).collect();
-    let runs = run_study(case, a.seed, &ids, samples, snr, &case.default_options())?;
+    let runs = run_study(case, a.seed, &ids, samples, snr, &case.default_params())?;
     let s = lpvsid::study::summarize(&runs)?;
     let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" / ");
     println!(
@@ -131,9 +135,10 @@ study: §4.8.1, 20 runs, N = {samples}, 40 dB, lpv-pbsid-opt p = f = 3, tikhonov
     let bilinear = Case::Bilinear;
     let mut over_p = Vec::new();
     for p in 2..=6 {
-        let opts = Options { past: p, ..bilinear.default_options() };
+        let mut params = bilinear.default_params();
+        params.windows_mut().past = p;
         let ids: Vec<u64> = (0..10).collect();
-        over_p.extend(run_study(bilinear, a.seed, &ids, 1000, Some(20.0), &opts)?);
+        over_p.extend(run_study(bilinear, a.seed, &ids, 1000, Some(20.0), &params)?);
     }
     plots::vaf_against_past(
         &over_p,

@@ -17,9 +17,9 @@ pub(crate) struct IdentifyArgs {
     /// route that fits --memory-limit-gib), kernel or primal.
     #[arg(long, value_parser = parse_form)]
     pub(crate) form: Option<Form>,
-    /// LPV methods: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
-    #[arg(long = "reg", value_parser = parse_reg, default_value = "none")]
-    pub(crate) regularisation: Regularisation,
+    /// LPV methods: none (default), tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
+    #[arg(long = "reg", value_parser = parse_reg)]
+    pub(crate) regularisation: Option<Regularisation>,
     /// LPV and periodic methods: which of B, C, D, K vary, e.g. B=pv,C=const,D=const,K=pv
     /// (keys not given keep the method's default: LPV B, K pv and C, D const (chapter 4);
     /// bilinear all const; periodic B, C, D pv and K const (model 3.1)).
@@ -66,93 +66,65 @@ pub(crate) struct IdentifyArgs {
 }
 
 pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
-    let mut columns = a.columns.to_columns();
-    if columns.scheduling.is_none() && ((!a.method.is_lpv() && !a.method.is_periodic()) || a.bilinear) {
-        columns.scheduling = Some(vec![]); // these methods use no scheduling columns
-    }
-    if !a.method.is_lpv() && a.form.is_some() {
-        return Err(Error::InvalidOption {
-            option: "--form".into(),
-            message: format!("applies to the LPV methods; {} is the plain least-squares LTI method", a.method),
-        });
-    }
     if !(a.memory_limit_gib.is_finite() && a.memory_limit_gib > 0.0) {
         return Err(Error::InvalidOption {
             option: "--memory-limit-gib".into(),
             message: format!("must be positive, got {}", a.memory_limit_gib),
         });
     }
+    // The flags given, as the library's settings: the library refuses, by
+    // name, those that the method does not have.
+    let mut params = Params::new(a.method, a.past, a.future);
+    let selection = match (a.select, a.select_tol) {
+        (Some(m), _) => Some(Selection::Count(m)),
+        (None, Some(e)) => Some(Selection::Tolerance(e)),
+        (None, None) => None,
+    };
+    let given = [
+        a.order.map(|n| Setting::Order(Order::Fixed(n))),
+        a.no_feedthrough.then_some(Setting::Feedthrough(false)),
+        a.form.map(Setting::Form),
+        a.regularisation.map(Setting::Regularisation),
+        a.bilinear.then_some(Setting::Bilinear(true)),
+        a.scale.then_some(Setting::Scale(true)),
+        a.low_rank.map(Setting::LowRank),
+        selection.map(Setting::Selection),
+        a.backend.map(Setting::Backend),
+        Some(Setting::MemoryLimit((a.memory_limit_gib * (1u64 << 30) as f64) as u64)),
+    ];
+    for setting in given.into_iter().flatten() {
+        params.set(setting)?;
+    }
+    // The structure after bilinear: its keys not given keep that default.
+    if let Some(s) = &a.structure {
+        params.set(Setting::Structure(s.clone()))?;
+    }
+    a.periodic.apply(&mut params)?;
+    let opts = lpvsid::identify::ParamGuard::check(&params)?;
     // An unwritable --out is reported before any work, not after it.
     lpvsid::output::check_writable(&a.out)?;
+    let mut columns = a.columns.to_columns();
+    if columns.scheduling.is_none() && ((!a.method.is_lpv() && !a.method.is_periodic()) || a.bilinear) {
+        columns.scheduling = Some(vec![]); // these methods use no scheduling columns
+    }
     let data = load(&a.data, columns)?;
-    let structure = a
-        .structure
-        .as_deref()
-        .map(|s| {
-            let base = if a.method.is_periodic() {
-                lpvsid::identify::PERIODIC_STRUCTURE
-            } else if a.bilinear {
-                Structure::BILINEAR
-            } else {
-                Structure::CHAPTER4
-            };
-            Structure::parse(s, base)
-        })
-        .transpose()?;
-    let mut opts = Options {
-        order: a.order.map_or(Order::LargestGap, Order::Fixed),
-        feedthrough: !a.no_feedthrough,
-        structure,
-        form: a.form.unwrap_or(Form::Auto),
-        regularisation: a.regularisation,
-        bilinear: a.bilinear,
-        scale: a.scale,
-        low_rank: a.low_rank.unwrap_or(LowRank::Auto),
-        selection: match (a.select, a.select_tol) {
-            (Some(m), _) => Selection::Count(m),
-            (None, Some(e)) => Selection::Tolerance(e),
-            (None, None) => Selection::All,
-        },
-        memory_limit: (a.memory_limit_gib * (1u64 << 30) as f64) as u64,
-        ..Options::new(a.method, a.past, a.future)
-    };
-    a.periodic.apply(&mut opts)?;
     let plan = lpvsid::identify::plan(&data, &opts).map_err(data_error(&a.data))?;
     println!("{}", plan.summary());
     let route = plan.chosen.route;
     let kernel_form = a.method.is_lpv() && route != lpvsid::identify::Route::Primal;
-    if kernel_form && !opts.scale && data.scheduling() > 0 {
+    if kernel_form && !opts.scale() && data.scheduling() > 0 {
         let big = data.mu().norm_max();
         if big > 10.0 {
             eprintln!("note: the scheduling reaches {big:.3e}; the kernel's Gram products square its scale window by window and can lose the fit: consider --scale");
         }
     }
-    if !a.method.is_lpv() && !a.method.is_periodic() && a.backend.is_some() {
-        return Err(Error::InvalidOption {
-            option: "--backend".into(),
-            message: "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones".into(),
-        });
+    let chosen = lpvsid::identify::choose_backend(&opts, &plan)?;
+    // The adapter only when it is used (or the user asked).
+    if a.backend.is_some() || chosen.backend.name().starts_with("gpu") {
+        println!("backend: {}", chosen.reason);
     }
-    let choice = a.backend.unwrap_or(BackendChoice::Auto);
-    let chosen = if a.method.is_periodic() {
-        // The periodic methods' Θ is (l f π)² entries, not Ñ²: size it so.
-        Some(select_backend(choice, opts.period.unwrap_or(0))?)
-    } else if a.method.is_lpv() {
-        Some(select_backend_for(choice, plan.chosen.seconds)?)
-    } else {
-        None
-    };
     let stage_bar = Stage::new();
-    let id = match &chosen {
-        Some(chosen) => {
-            // The adapter only when it is used (or the user asked).
-            if a.backend.is_some() || chosen.backend.name().starts_with("gpu") {
-                println!("backend: {}", chosen.reason);
-            }
-            lpvsid::identify::identify_planned(&data, &opts, chosen.backend.as_ref(), &plan, &|s: &str| stage_bar.set(s))
-        }
-        None => lpvsid::identify::identify_planned(&data, &opts, &lpvsid::kernel::CpuBackend, &plan, &|s: &str| stage_bar.set(s)),
-    };
+    let id = lpvsid::identify::identify_planned(&data, &opts, chosen.backend.as_ref(), &plan, &|s: &str| stage_bar.set(s));
     stage_bar.finish();
     let id = id.map_err(data_error(&a.data))?;
     for w in &id.warnings {
@@ -164,7 +136,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         println!("structure: {}, route: {}", opts.resolved_structure(), route.name());
     }
     if let Some(report) = &id.periodic {
-        let note = if opts.structure.is_none() { " (model 3.1)" } else { "" };
+        let note = if opts.structure_given() { "" } else { " (model 3.1)" };
         println!("structure: {}{note}", opts.resolved_structure());
         println!(
             "phase groups: {} window starts per phase ({} unassigned)",
@@ -176,7 +148,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
             id.order,
             report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" ")
         );
-        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis, report.misfit_cca, report.misfit_refined, report.chosen);
+        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis(), report.misfit_cca, report.misfit_refined, report.chosen);
     }
     let reports = id.projection.reports();
     // The periodic methods solve π·f regressions (126 for §3.8.2): list a few.

@@ -4,11 +4,10 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{Basis, CcaForm, Form, LowRank, Method, Options, Order, Selection};
-use lpvsid::kernel::gpu::{select_backend, select_backend_for, BackendChoice};
+use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Params, Selection, Setting};
+use lpvsid::kernel::gpu::{select_backend, BackendChoice};
 use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::solve::Regularisation;
-use lpvsid::Structure;
 use lpvsid::{Dataset, Error, LpvModel, Result};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -115,31 +114,21 @@ struct PeriodicArgs {
 }
 
 impl PeriodicArgs {
-    /// Applies the flags to `opts`; refuses them for the other methods.
-    fn apply(&self, opts: &mut Options) -> Result<()> {
-        if !opts.method.is_periodic() {
-            for (set, flag) in [
-                (self.nu1.is_some(), "--nu1"),
-                (self.nu2.is_some(), "--nu2"),
-                (self.basis.is_some(), "--basis"),
-                (self.cca.is_some(), "--cca"),
-            ] {
-                if set {
-                    return Err(Error::InvalidOption {
-                        option: flag.into(),
-                        message: format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {}", opts.method),
-                    });
-                }
-            }
+    /// Applies the flags given to `params`; the library refuses those the
+    /// method does not have.
+    fn apply(&self, params: &mut Params) -> Result<()> {
+        let given = [
+            self.period.map(Setting::Period),
+            self.nu1.map(Setting::Nu1),
+            self.nu2.map(Setting::Nu2),
+            self.almost_periodic.map(Setting::AlmostPeriodic),
+            self.basis.map(Setting::Basis),
+            self.cca.map(Setting::Cca),
+            self.constant_a.then_some(Setting::ConstantA(true)),
+        ];
+        for setting in given.into_iter().flatten() {
+            params.set(setting)?;
         }
-        opts.period = self.period.or(opts.period);
-        opts.nu1 = self.nu1.unwrap_or(opts.nu1);
-        opts.nu2 = self.nu2.unwrap_or(opts.nu2);
-        opts.almost_periodic = self.almost_periodic.or(opts.almost_periodic);
-        opts.basis = self.basis.unwrap_or(opts.basis);
-        opts.cca = self.cca.unwrap_or(opts.cca);
-        // Validated with the rest of the options (refused for the other methods).
-        opts.constant_a |= self.constant_a;
         Ok(())
     }
 }

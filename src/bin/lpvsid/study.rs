@@ -121,20 +121,25 @@ pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
     let (n0, snr0) = a.case.default_experiment();
     let samples = a.samples.unwrap_or(n0);
     let snr = parse_snr(&a.snr, snr0)?;
-    let mut opts = a.case.default_options();
+    let mut params = a.case.default_params();
     if let Some(m) = a.method {
-        opts.method = m;
+        params = params.with_method(m);
     }
-    opts.past = a.past.unwrap_or(opts.past);
-    opts.future = a.future.unwrap_or(opts.future);
+    let w = params.windows_mut();
+    w.past = a.past.unwrap_or(w.past);
+    w.future = a.future.unwrap_or(w.future);
     if let Some(n) = a.order {
-        opts.order = Order::Fixed(n);
+        params.set(Setting::Order(Order::Fixed(n)))?;
     }
     if let Some(r) = a.regularisation {
-        opts.regularisation = r;
+        params.set(Setting::Regularisation(r))?;
     }
-    opts.scale |= a.scale;
-    a.periodic.apply(&mut opts)?;
+    if a.scale {
+        params.set(Setting::Scale(true))?;
+    }
+    a.periodic.apply(&mut params)?;
+    // Every parameter is checked before the first run starts.
+    lpvsid::identify::ParamGuard::check(&params)?;
     let (k, n) = match &a.shard {
         None => (0, 1),
         Some(s) => {
@@ -168,7 +173,7 @@ pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
         study,
         &ids,
         mode,
-        &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &opts),
+        &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &params),
         &|| bar.inc(1),
     );
     bar.finish_and_clear();

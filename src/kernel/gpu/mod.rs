@@ -713,42 +713,12 @@ impl KernelBackend for GpuBackend {
     }
 }
 
-/// Which kernel backend to use (`--backend`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BackendChoice {
-    /// The GPU for a real (non-software) adapter and a kernel of at least
-    /// [`AUTO_GPU_MIN_SIZE`] columns, the CPU otherwise.
-    Auto,
-    /// The CPU f64 reference backend.
-    Cpu,
-    /// The GPU (f64 where available); an error if there is no adapter.
-    Gpu,
-}
-
-impl std::str::FromStr for BackendChoice {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(BackendChoice::Auto),
-            "cpu" => Ok(BackendChoice::Cpu),
-            "gpu" => Ok(BackendChoice::Gpu),
-            other => Err(Error::param("backend", format!("'{other}': expected auto, cpu or gpu"))),
-        }
-    }
-}
+pub use crate::kernel::{BackendChoice, SelectedBackend};
 
 /// Smallest kernel (Ñ) for which `auto` tries the GPU: below it the CPU
 /// builds the kernel in well under 0.3 s (BENCHMARKS.md), less than opening a
 /// device and moving the data costs.
 pub const AUTO_GPU_MIN_SIZE: usize = 4000;
-
-/// A chosen backend and why it was chosen.
-pub struct SelectedBackend {
-    /// The backend.
-    pub backend: Box<dyn KernelBackend>,
-    /// One line for the user: the choice, adapter and precision, and the reason.
-    pub reason: String,
-}
 
 /// Runs `f` with the process's standard error sent to /dev/null: Vulkan
 /// loaders and drivers print to it while they are probed (Mesa's

@@ -1,0 +1,1257 @@
+//! The parameters of every method, typed and checked before any work.
+//!
+//! [`LtiParams`], [`LpvParams`] and [`PeriodicParams`] hold only what their
+//! methods use, with builder setters and the defaults of the command line;
+//! [`Params`] is any of them, built from a method name. [`ParamGuard::check`]
+//! turns each into [`Checked`] parameters, the one record the pipeline's
+//! stages read. A parameter that does not apply to a method cannot be
+//! written into its type, and [`Params::set`] refuses it by name.
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::kernel::BackendChoice;
+use crate::model::{Dependence, Structure};
+use crate::solve::Regularisation;
+use std::fmt;
+use std::str::FromStr;
+
+/// An identification method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// LTI PBSID (Algorithm B.2): one ARX regression per future block row,
+    /// Γ·K by eq. (B.4).
+    LtiPbsid,
+    /// LTI PBSIDopt (Algorithm B.1): one ARX regression, Γ·K by the
+    /// block-triangular eq. (B.5).
+    LtiPbsidOpt,
+    /// LPV-PBSID (Algorithm 4.4 / Theorem 4.2, eq. 4.16): f regressions.
+    LpvPbsid,
+    /// LPV-PBSIDopt (Algorithm 4.3 / Theorem 4.1, eq. 4.15): one regression.
+    LpvPbsidOpt,
+    /// Periodic LPV-PBSID (Algorithm 3.2): f ARX problems per phase, (3.10).
+    PeriodicPbsid,
+    /// Periodic LPV-PBSIDopt (Algorithm 3.1): one ARX problem per phase, (3.11).
+    PeriodicPbsidOpt,
+}
+
+impl Method {
+    /// The method names the CLI accepts, in the order of [`Method::ALL`].
+    pub const NAMES: &'static [&'static str] =
+        &["lti-pbsid", "lti-pbsid-opt", "lpv-pbsid", "lpv-pbsid-opt", "periodic-pbsid", "periodic-pbsid-opt"];
+    /// Every method.
+    pub const ALL: &'static [Method] =
+        &[Method::LtiPbsid, Method::LtiPbsidOpt, Method::LpvPbsid, Method::LpvPbsidOpt, Method::PeriodicPbsid, Method::PeriodicPbsidOpt];
+
+    /// The method's CLI name.
+    pub fn name(self) -> &'static str {
+        Method::NAMES[Method::ALL.iter().position(|&m| m == self).expect("every method is in ALL")]
+    }
+
+    /// Whether the method builds Γ·K by the PBSIDopt (shifted, block
+    /// triangular) construction, which needs f ≤ p.
+    pub fn is_opt(self) -> bool {
+        matches!(self, Method::LtiPbsidOpt | Method::LpvPbsidOpt | Method::PeriodicPbsidOpt)
+    }
+
+    /// The method's construction of Γ·K: PBSID or PBSIDopt.
+    pub fn variant(self) -> Variant {
+        if self.is_opt() {
+            Variant::Opt
+        } else {
+            Variant::Pbsid
+        }
+    }
+
+    /// Whether the method is one of chapter 3's periodic-scheduling methods.
+    pub fn is_periodic(self) -> bool {
+        matches!(self, Method::PeriodicPbsid | Method::PeriodicPbsidOpt)
+    }
+
+    /// Whether the method is one of chapter 4's arbitrary-scheduling methods.
+    pub fn is_lpv(self) -> bool {
+        matches!(self, Method::LpvPbsid | Method::LpvPbsidOpt)
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Method::NAMES
+            .iter()
+            .position(|&n| n == s)
+            .map(|i| Method::ALL[i])
+            .ok_or_else(|| Error::UnknownMethod { name: s.to_string(), expected: Method::NAMES.join(", ") })
+    }
+}
+
+/// How the LPV regressions are formed (`--form`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Form {
+    /// The route planner's choice ([`plan`]): the fastest exact route that
+    /// fits the memory limit, primal or kernel (the default).
+    Auto,
+    /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), dense or low
+    /// rank as [`LowRank`] says, any p.
+    Kernel,
+    /// Explicit Kronecker regressors (eq. 4.7c), streamed over blocks of
+    /// samples: q = (r+l)·Σ m^j rows, small p only.
+    Primal,
+}
+
+impl FromStr for Form {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(Form::Auto),
+            "kernel" => Ok(Form::Kernel),
+            "primal" => Ok(Form::Primal),
+            other => Err(Error::param("form", format!("'{other}': expected auto, kernel or primal"))),
+        }
+    }
+}
+
+impl fmt::Display for Form {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Form::Auto => "auto",
+            Form::Kernel => "kernel",
+            Form::Primal => "primal",
+        })
+    }
+}
+
+/// Kernel row selection (thesis §4.7, Algorithm 4.5), done stably by a
+/// pivoted partial Cholesky factorisation of the kernel: only the diagonal
+/// and the pivot rows are ever evaluated (M × Ñ entries, never Ñ × Ñ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Selection {
+    /// Use the whole kernel.
+    All,
+    /// Keep exactly this many rows (fewer if the kernel's rank is exhausted
+    /// first, at 1e-13 of its largest diagonal entry) (`--select M`).
+    Count(usize),
+    /// Keep rows until the largest residual diagonal entry falls below this
+    /// fraction of the largest diagonal entry (`--select-tol EPS`).
+    Tolerance(f64),
+}
+
+/// Whether the kernel form factors the kernel as G ≈ L Lᵀ (pivoted partial
+/// Cholesky to rounding level) and solves in O(Ñ·M²) instead of O(Ñ³), with
+/// Γ·K·Z0 from the M pivot rows in O(Ñ·M) (`--low-rank`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LowRank {
+    /// When the planner estimates it faster than the dense kernel, with the
+    /// rank bounded by min(q, Ñ) (the kernel is ΦᵀΦ with Φ of q rows).
+    Auto,
+    /// Never: always the dense kernel.
+    Off,
+    /// Always (up to rank Ñ): for testing and for known low-rank kernels.
+    Always,
+}
+
+impl FromStr for LowRank {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(LowRank::Auto),
+            "off" => Ok(LowRank::Off),
+            "always" => Ok(LowRank::Always),
+            other => Err(Error::param("low_rank", format!("'{other}': expected auto, off or always"))),
+        }
+    }
+}
+
+/// How the periodic methods fix the common state basis (`--basis`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Basis {
+    /// The thesis's regularised CCA (§3.4.2) alone.
+    Cca,
+    /// The CCA, then the misfit of the local periodic models to one LPV
+    /// model minimised over the transformations (see the periodic module's
+    /// documentation); kept only where it lowers the misfit.
+    Refined,
+    /// Both; keep the model with the higher mean simulation VAF on the
+    /// identification data (the refinement helps where the CCA is
+    /// ambiguous, e.g. §3.8.1, and can hurt where the local models are
+    /// biased by a short past window, e.g. §3.8.2).
+    Auto,
+}
+
+impl FromStr for Basis {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "cca" => Ok(Basis::Cca),
+            "refined" => Ok(Basis::Refined),
+            "auto" => Ok(Basis::Auto),
+            other => Err(Error::param("basis", format!("'{other}': expected cca, refined or auto"))),
+        }
+    }
+}
+
+impl fmt::Display for Basis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Basis::Cca => "cca",
+            Basis::Refined => "refined",
+            Basis::Auto => "auto",
+        })
+    }
+}
+
+/// Which form of the intersection problem the periodic methods solve (`--cca`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CcaForm {
+    /// Theorem 3.2: the kernel Θ = M Mᵀ (l·f·π square).
+    Kernel,
+    /// Theorem 3.1: the explicit M (q = l Σ m^j columns; small f and m only).
+    Explicit,
+}
+
+impl FromStr for CcaForm {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "kernel" => Ok(CcaForm::Kernel),
+            "explicit" => Ok(CcaForm::Explicit),
+            other => Err(Error::param("cca", format!("'{other}': expected kernel or explicit"))),
+        }
+    }
+}
+
+impl fmt::Display for CcaForm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CcaForm::Kernel => "kernel",
+            CcaForm::Explicit => "explicit",
+        })
+    }
+}
+
+/// How the model order n is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Order {
+    /// Exactly this order.
+    Fixed(usize),
+    /// The largest gap (ratio) between consecutive singular values of Γ·K·Z0.
+    LargestGap,
+}
+
+/// Default ν1: the thesis found ν1 of little effect and used 0 (§3.8.2); it
+/// must be positive here, so a value far below UᵀU = I.
+pub const DEFAULT_NU1: f64 = 1e-10;
+/// Default ν2: the value the thesis chose for its well-behaved scheduling
+/// µ_{k,2} in §3.8.2.
+pub const DEFAULT_NU2: f64 = 1e-4;
+
+/// The model structure of chapter 3 (eq. 3.1): A, B, C, D varying, K constant.
+pub const PERIODIC_STRUCTURE: Structure = Structure {
+    a: crate::model::Dependence::Varying,
+    b: crate::model::Dependence::Varying,
+    c: crate::model::Dependence::Varying,
+    d: crate::model::Dependence::Varying,
+    k: crate::model::Dependence::Constant,
+};
+
+/// Largest magnitude accepted without `scale`: products of up to ~20 such
+/// values (a window's Gram entries) stay far from f64's 1.8e308.
+pub const HUGE_VALUE: f64 = 1e15;
+
+/// Default memory limit for one identification: 8 GiB.
+pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
+
+/// Which construction of Γ·K a method uses: PBSID (one regression per
+/// future block row, any f) or PBSIDopt (one regression, the shifted
+/// block-triangular construction, f ≤ p).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    /// PBSID (Algorithms B.2, 4.4, 3.2).
+    Pbsid,
+    /// PBSIDopt (Algorithms B.1, 4.3, 3.1).
+    Opt,
+}
+
+/// The windows every method shares: the past window p (ARX order), the
+/// future window f (block rows of Γ·K·Z0; f·l bounds the order), how the
+/// order is chosen, and whether the feed-through D is estimated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Windows {
+    /// Past window p (≥ 1).
+    pub past: usize,
+    /// Future window f (≥ 1; ≤ p for the PBSIDopt variants).
+    pub future: usize,
+    /// Model order (default: the largest gap in the singular values).
+    pub order: Order,
+    /// Estimate the feed-through D (default; false: D = 0, strictly proper).
+    pub feedthrough: bool,
+}
+
+impl Windows {
+    /// Windows p, f, the order by the largest gap, with feed-through.
+    pub fn new(past: usize, future: usize) -> Self {
+        Windows { past, future, order: Order::LargestGap, feedthrough: true }
+    }
+
+    /// The checks that need no data: p, f ≥ 1, f ≤ p for PBSIDopt, n ≥ 1.
+    fn check(&self, variant: Variant, method: Method) -> Result<()> {
+        // The windows themselves first: p = 0 is reported as itself, not as f > p.
+        if self.past == 0 {
+            return Err(Error::param("past", "past window p = 0: must be ≥ 1"));
+        }
+        if self.future == 0 {
+            return Err(Error::param("future", "future window f = 0: must be ≥ 1"));
+        }
+        if variant == Variant::Opt && self.future > self.past {
+            return Err(Error::param(
+                "future",
+                format!(
+                    "{method} needs f ≤ p (block rows i ≥ p vanish under the PBSIDopt approximation); got f = {} > p = {}",
+                    self.future, self.past
+                ),
+            ));
+        }
+        if self.order == Order::Fixed(0) {
+            return Err(Error::param("order", "order n = 0: must be ≥ 1"));
+        }
+        Ok(())
+    }
+}
+
+/// What every method's parameters share besides the windows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Common {
+    /// Scale every channel to unit variance for the identification and
+    /// return the model in the data's units (see [`Checked`]'s `scale`).
+    pub scale: bool,
+    /// Refuse problems whose estimated peak memory exceeds this many bytes
+    /// (default [`DEFAULT_MEMORY_LIMIT`]).
+    pub memory_limit: u64,
+}
+
+impl Default for Common {
+    fn default() -> Self {
+        Common { scale: false, memory_limit: DEFAULT_MEMORY_LIMIT }
+    }
+}
+
+impl Common {
+    fn check(&self) -> Result<()> {
+        if self.memory_limit == 0 {
+            return Err(Error::param("memory_limit", "the memory limit must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of the LTI methods (appendix B: plain least squares).
+///
+/// ```
+/// use lpvsid::identify::{LtiParams, Order};
+/// let params = LtiParams::opt(10, 10).order(Order::Fixed(4));
+/// assert_eq!(params.windows.past, 10);
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct LtiParams {
+    /// PBSID or PBSIDopt.
+    pub variant: Variant,
+    /// Windows, order and feed-through.
+    pub windows: Windows,
+    /// Scaling and the memory limit.
+    pub common: Common,
+}
+
+/// Parameters of the LPV methods for arbitrary scheduling (chapter 4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LpvParams {
+    /// LPV-PBSID or LPV-PBSIDopt.
+    pub variant: Variant,
+    /// Windows, order and feed-through.
+    pub windows: Windows,
+    /// Scaling and the memory limit.
+    pub common: Common,
+    /// Which of B, C, D, K vary (A always does). `None`: the chapter-4
+    /// default (A, B, K varying), or for bilinear data every matrix but A
+    /// constant.
+    pub structure: Option<Structure>,
+    /// The planner's choice, kernel or primal form.
+    pub form: Form,
+    /// Regularisation of the regressions.
+    pub regularisation: Regularisation,
+    /// Bilinear identification: the scheduling is built as µ_k = [1; u_k]
+    /// (eq. 4.22) and any scheduling in the data is ignored.
+    pub bilinear: bool,
+    /// Kernel row selection (kernel form).
+    pub selection: Selection,
+    /// Low-rank kernel factorisation (kernel form without row selection).
+    pub low_rank: LowRank,
+    /// The backend of the kernel and primal Gram matrices.
+    pub backend: BackendChoice,
+}
+
+/// Parameters of the periodic-scheduling methods (chapter 3).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PeriodicParams {
+    /// Periodic PBSID or PBSIDopt.
+    pub variant: Variant,
+    /// Windows, order and feed-through.
+    pub windows: Windows,
+    /// Scaling and the memory limit.
+    pub common: Common,
+    /// The scheduling period π in samples (required).
+    pub period: Option<usize>,
+    /// Which matrices vary. `None`: model 3.1 ([`PERIODIC_STRUCTURE`]: A,
+    /// B, C, D varying, K constant). A constant A (`Structure::a`) fits a
+    /// rotor whose dynamics are time-invariant while its input and output
+    /// maps turn with the azimuth (§3.9).
+    pub structure: Option<Structure>,
+    /// CCA regularisation ν1 > 0 on UᵀU (§3.4.2).
+    pub nu1: f64,
+    /// CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2).
+    pub nu2: f64,
+    /// Almost-periodic grouping tolerance (§3.7.1): window starts join the
+    /// phase whose template window matches within this max-abs distance;
+    /// `None`: exactly periodic.
+    pub almost_periodic: Option<f64>,
+    /// How the common state basis is fixed.
+    pub basis: Basis,
+    /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
+    pub cca: CcaForm,
+    /// The backend of Θ.
+    pub backend: BackendChoice,
+}
+
+/// The parameters of any method: what the command line and the study
+/// runner build from a method name.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Params {
+    /// An LTI method.
+    Lti(LtiParams),
+    /// An LPV method.
+    Lpv(LpvParams),
+    /// A periodic method.
+    Periodic(PeriodicParams),
+}
+
+/// Builder setters shared by every parameter type.
+macro_rules! common_setters {
+    () => {
+        /// Sets the model order.
+        pub fn order(mut self, order: Order) -> Self {
+            self.windows.order = order;
+            self
+        }
+        /// Sets whether the feed-through D is estimated.
+        pub fn feedthrough(mut self, on: bool) -> Self {
+            self.windows.feedthrough = on;
+            self
+        }
+        /// Sets channel scaling.
+        pub fn scale(mut self, on: bool) -> Self {
+            self.common.scale = on;
+            self
+        }
+        /// Sets the memory limit in bytes.
+        pub fn memory_limit(mut self, bytes: u64) -> Self {
+            self.common.memory_limit = bytes;
+            self
+        }
+    };
+}
+
+impl LtiParams {
+    /// LTI parameters of the given variant and windows, with defaults.
+    pub fn new(variant: Variant, past: usize, future: usize) -> Self {
+        LtiParams { variant, windows: Windows::new(past, future), common: Common::default() }
+    }
+    /// LTI PBSID (Algorithm B.2).
+    pub fn pbsid(past: usize, future: usize) -> Self {
+        Self::new(Variant::Pbsid, past, future)
+    }
+    /// LTI PBSIDopt (Algorithm B.1).
+    pub fn opt(past: usize, future: usize) -> Self {
+        Self::new(Variant::Opt, past, future)
+    }
+    /// The method these parameters run.
+    pub fn method(&self) -> Method {
+        match self.variant {
+            Variant::Pbsid => Method::LtiPbsid,
+            Variant::Opt => Method::LtiPbsidOpt,
+        }
+    }
+    common_setters!();
+}
+
+impl LpvParams {
+    /// LPV parameters of the given variant and windows, with defaults: the
+    /// planner's form, no regularisation, the whole kernel, the chapter-4
+    /// structure, the automatic backend.
+    pub fn new(variant: Variant, past: usize, future: usize) -> Self {
+        LpvParams {
+            variant,
+            windows: Windows::new(past, future),
+            common: Common::default(),
+            structure: None,
+            form: Form::Auto,
+            regularisation: Regularisation::None,
+            bilinear: false,
+            selection: Selection::All,
+            low_rank: LowRank::Auto,
+            backend: BackendChoice::Auto,
+        }
+    }
+    /// LPV-PBSID (Algorithm 4.4).
+    pub fn pbsid(past: usize, future: usize) -> Self {
+        Self::new(Variant::Pbsid, past, future)
+    }
+    /// LPV-PBSIDopt (Algorithm 4.3).
+    pub fn opt(past: usize, future: usize) -> Self {
+        Self::new(Variant::Opt, past, future)
+    }
+    /// The method these parameters run.
+    pub fn method(&self) -> Method {
+        match self.variant {
+            Variant::Pbsid => Method::LpvPbsid,
+            Variant::Opt => Method::LpvPbsidOpt,
+        }
+    }
+    /// The structure used: the one given, or the default for bilinear or
+    /// chapter-4 data.
+    pub fn resolved_structure(&self) -> Structure {
+        self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
+    }
+    common_setters!();
+    /// Sets the structure.
+    pub fn structure(mut self, s: Structure) -> Self {
+        self.structure = Some(s);
+        self
+    }
+    /// Sets the form.
+    pub fn form(mut self, form: Form) -> Self {
+        self.form = form;
+        self
+    }
+    /// Sets the regularisation.
+    pub fn regularisation(mut self, reg: Regularisation) -> Self {
+        self.regularisation = reg;
+        self
+    }
+    /// Sets bilinear identification.
+    pub fn bilinear(mut self, on: bool) -> Self {
+        self.bilinear = on;
+        self
+    }
+    /// Sets the kernel row selection.
+    pub fn selection(mut self, s: Selection) -> Self {
+        self.selection = s;
+        self
+    }
+    /// Sets the low-rank policy.
+    pub fn low_rank(mut self, l: LowRank) -> Self {
+        self.low_rank = l;
+        self
+    }
+    /// Sets the backend.
+    pub fn backend(mut self, b: BackendChoice) -> Self {
+        self.backend = b;
+        self
+    }
+
+    fn check(&self) -> Result<()> {
+        let method = self.method();
+        self.windows.check(self.variant, method)?;
+        self.common.check()?;
+        self.resolved_structure().check_table()?;
+        match self.selection {
+            Selection::Count(0) => return Err(Error::param("selection", "keep at least one kernel row")),
+            Selection::Tolerance(e) if !(e > 0.0 && e < 1.0) => {
+                return Err(Error::param(
+                    "selection_tolerance",
+                    format!("the row-selection tolerance must lie strictly between 0 and 1, got {e}"),
+                ))
+            }
+            Selection::All => {}
+            _ if self.form == Form::Primal => return Err(Error::param("selection", "row selection applies to the kernel form")),
+            _ => {}
+        }
+        if let Regularisation::Tsvd(0) = self.regularisation {
+            return Err(Error::param("regularisation", "the TSVD rank must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+impl PeriodicParams {
+    /// Periodic parameters of the given variant and windows, with defaults
+    /// (ν1 = [`DEFAULT_NU1`], ν2 = [`DEFAULT_NU2`], `--basis auto`, kernel
+    /// Θ, model 3.1); the period must be set.
+    pub fn new(variant: Variant, past: usize, future: usize) -> Self {
+        PeriodicParams {
+            variant,
+            windows: Windows::new(past, future),
+            common: Common::default(),
+            period: None,
+            structure: None,
+            nu1: DEFAULT_NU1,
+            nu2: DEFAULT_NU2,
+            almost_periodic: None,
+            basis: Basis::Auto,
+            cca: CcaForm::Kernel,
+            backend: BackendChoice::Auto,
+        }
+    }
+    /// Periodic PBSID (Algorithm 3.2) with period π.
+    pub fn pbsid(past: usize, future: usize, period: usize) -> Self {
+        Self::new(Variant::Pbsid, past, future).period(period)
+    }
+    /// Periodic PBSIDopt (Algorithm 3.1) with period π.
+    pub fn opt(past: usize, future: usize, period: usize) -> Self {
+        Self::new(Variant::Opt, past, future).period(period)
+    }
+    /// The method these parameters run.
+    pub fn method(&self) -> Method {
+        match self.variant {
+            Variant::Pbsid => Method::PeriodicPbsid,
+            Variant::Opt => Method::PeriodicPbsidOpt,
+        }
+    }
+    /// The structure used: the one given, or model 3.1.
+    pub fn resolved_structure(&self) -> Structure {
+        self.structure.unwrap_or(PERIODIC_STRUCTURE)
+    }
+    common_setters!();
+    /// Sets the period.
+    pub fn period(mut self, period: usize) -> Self {
+        self.period = Some(period);
+        self
+    }
+    /// Sets the structure.
+    pub fn structure(mut self, s: Structure) -> Self {
+        self.structure = Some(s);
+        self
+    }
+    /// Holds A constant (`Structure::a`), or lets it vary (model 3.1).
+    pub fn constant_a(mut self, on: bool) -> Self {
+        let mut s = self.resolved_structure();
+        s.a = if on { Dependence::Constant } else { Dependence::Varying };
+        self.structure = Some(s);
+        self
+    }
+    /// Sets ν1.
+    pub fn nu1(mut self, v: f64) -> Self {
+        self.nu1 = v;
+        self
+    }
+    /// Sets ν2.
+    pub fn nu2(mut self, v: f64) -> Self {
+        self.nu2 = v;
+        self
+    }
+    /// Sets the almost-periodic grouping tolerance.
+    pub fn almost_periodic(mut self, tol: f64) -> Self {
+        self.almost_periodic = Some(tol);
+        self
+    }
+    /// Sets the common-basis choice.
+    pub fn basis(mut self, b: Basis) -> Self {
+        self.basis = b;
+        self
+    }
+    /// Sets the CCA form.
+    pub fn cca(mut self, c: CcaForm) -> Self {
+        self.cca = c;
+        self
+    }
+    /// Sets the backend of Θ.
+    pub fn backend(mut self, b: BackendChoice) -> Self {
+        self.backend = b;
+        self
+    }
+
+    fn check(&self) -> Result<()> {
+        self.windows.check(self.variant, self.method())?;
+        self.common.check()?;
+        match self.period {
+            None => return Err(Error::param("period", "the periodic methods need the scheduling period in samples")),
+            Some(0) => return Err(Error::param("period", "the period must be at least 1 sample")),
+            Some(_) => {}
+        }
+        for (name, v) in [("nu1", self.nu1), ("nu2", self.nu2)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::param(name, format!("the CCA regularisation must be positive, got {v}")));
+            }
+        }
+        if let Some(tol) = self.almost_periodic {
+            if !(tol.is_finite() && tol >= 0.0) {
+                return Err(Error::param("almost_periodic", format!("the matching tolerance must be a finite number ≥ 0, got {tol}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One parameter, for setting by name where the method is known only at
+/// run time (the command line, a study, the Python package): each variant
+/// is a field of [`LtiParams`], [`LpvParams`] or [`PeriodicParams`], and
+/// [`Params::set`] refuses one that the method does not have.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Setting {
+    /// [`Windows::order`].
+    Order(Order),
+    /// [`Windows::feedthrough`].
+    Feedthrough(bool),
+    /// [`Common::scale`].
+    Scale(bool),
+    /// [`Common::memory_limit`] in bytes.
+    MemoryLimit(u64),
+    /// The backend (LPV and periodic methods).
+    Backend(BackendChoice),
+    /// The structure as `B=pv,C=const,…` ([`Structure::parse`]), the keys
+    /// not given keeping the method's default (LPV and periodic methods).
+    Structure(String),
+    /// [`LpvParams::form`].
+    Form(Form),
+    /// [`LpvParams::regularisation`].
+    Regularisation(Regularisation),
+    /// [`LpvParams::bilinear`].
+    Bilinear(bool),
+    /// [`LpvParams::selection`].
+    Selection(Selection),
+    /// [`LpvParams::low_rank`].
+    LowRank(LowRank),
+    /// [`PeriodicParams::period`].
+    Period(usize),
+    /// [`PeriodicParams::nu1`].
+    Nu1(f64),
+    /// [`PeriodicParams::nu2`].
+    Nu2(f64),
+    /// [`PeriodicParams::almost_periodic`].
+    AlmostPeriodic(f64),
+    /// [`PeriodicParams::basis`].
+    Basis(Basis),
+    /// [`PeriodicParams::cca`].
+    Cca(CcaForm),
+    /// A constant A (periodic methods): `Structure::a` constant.
+    ConstantA(bool),
+}
+
+impl Setting {
+    /// The field the setting sets, as the library's errors name it.
+    pub fn field(&self) -> &'static str {
+        match self {
+            Setting::Order(_) => "order",
+            Setting::Feedthrough(_) => "feedthrough",
+            Setting::Scale(_) => "scale",
+            Setting::MemoryLimit(_) => "memory_limit",
+            Setting::Backend(_) => "backend",
+            Setting::Structure(_) => "structure",
+            Setting::Form(_) => "form",
+            Setting::Regularisation(_) => "regularisation",
+            Setting::Bilinear(_) => "bilinear",
+            Setting::Selection(Selection::Tolerance(_)) => "selection_tolerance",
+            Setting::Selection(_) => "selection",
+            Setting::LowRank(_) => "low_rank",
+            Setting::Period(_) => "period",
+            Setting::Nu1(_) => "nu1",
+            Setting::Nu2(_) => "nu2",
+            Setting::AlmostPeriodic(_) => "almost_periodic",
+            Setting::Basis(_) => "basis",
+            Setting::Cca(_) => "cca",
+            Setting::ConstantA(_) => "constant_a",
+        }
+    }
+}
+
+impl Params {
+    /// The default parameters of `method` with windows p, f.
+    pub fn new(method: Method, past: usize, future: usize) -> Self {
+        let variant = method.variant();
+        if method.is_lpv() {
+            Params::Lpv(LpvParams::new(variant, past, future))
+        } else if method.is_periodic() {
+            Params::Periodic(PeriodicParams::new(variant, past, future))
+        } else {
+            Params::Lti(LtiParams::new(variant, past, future))
+        }
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        match self {
+            Params::Lti(p) => p.method(),
+            Params::Lpv(p) => p.method(),
+            Params::Periodic(p) => p.method(),
+        }
+    }
+
+    /// The windows.
+    pub fn windows(&self) -> &Windows {
+        match self {
+            Params::Lti(p) => &p.windows,
+            Params::Lpv(p) => &p.windows,
+            Params::Periodic(p) => &p.windows,
+        }
+    }
+
+    /// Sets the model order (every method has one).
+    pub fn order(mut self, order: Order) -> Self {
+        self.windows_mut().order = order;
+        self
+    }
+
+    /// Sets whether the feed-through D is estimated.
+    pub fn feedthrough(mut self, on: bool) -> Self {
+        self.windows_mut().feedthrough = on;
+        self
+    }
+
+    /// Sets channel scaling.
+    pub fn scale(mut self, on: bool) -> Self {
+        self.common_mut().scale = on;
+        self
+    }
+
+    /// Sets the memory limit in bytes.
+    pub fn memory_limit(mut self, bytes: u64) -> Self {
+        self.common_mut().memory_limit = bytes;
+        self
+    }
+
+    /// The same parameters for another method: within a family (LTI, LPV,
+    /// periodic) only the variant changes; across families the windows and
+    /// the common parameters are kept and the rest take their defaults.
+    pub fn with_method(&self, method: Method) -> Params {
+        let variant = method.variant();
+        match (self.clone(), Params::new(method, 0, 0)) {
+            (Params::Lti(mut p), Params::Lti(_)) => {
+                p.variant = variant;
+                Params::Lti(p)
+            }
+            (Params::Lpv(mut p), Params::Lpv(_)) => {
+                p.variant = variant;
+                Params::Lpv(p)
+            }
+            (Params::Periodic(mut p), Params::Periodic(_)) => {
+                p.variant = variant;
+                Params::Periodic(p)
+            }
+            (old, mut new) => {
+                *new.windows_mut() = *old.windows();
+                *new.common_mut() = *old.common();
+                new
+            }
+        }
+    }
+
+    /// The parameters every method shares besides the windows.
+    pub fn common(&self) -> &Common {
+        match self {
+            Params::Lti(p) => &p.common,
+            Params::Lpv(p) => &p.common,
+            Params::Periodic(p) => &p.common,
+        }
+    }
+
+    /// The windows, to change (every method has them).
+    pub fn windows_mut(&mut self) -> &mut Windows {
+        match self {
+            Params::Lti(p) => &mut p.windows,
+            Params::Lpv(p) => &mut p.windows,
+            Params::Periodic(p) => &mut p.windows,
+        }
+    }
+
+    fn common_mut(&mut self) -> &mut Common {
+        match self {
+            Params::Lti(p) => &mut p.common,
+            Params::Lpv(p) => &mut p.common,
+            Params::Periodic(p) => &mut p.common,
+        }
+    }
+
+    /// Sets one parameter, or refuses it, naming the field, when the
+    /// method has no such parameter.
+    pub fn set(&mut self, setting: Setting) -> Result<()> {
+        let method = self.method();
+        let field = setting.field();
+        let lpv_only = || {
+            Error::param(field, format!("applies to the LPV methods; {method} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)"))
+        };
+        let not_periodic = || Error::param(field, format!("does not apply to {method} (least squares per phase)"));
+        let periodic_only =
+            || Error::param(field, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {method}"));
+        let kernels_only =
+            || Error::param(field, "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones");
+        match setting {
+            Setting::Order(o) => self.windows_mut().order = o,
+            Setting::Feedthrough(on) => self.windows_mut().feedthrough = on,
+            Setting::Scale(on) => self.common_mut().scale = on,
+            Setting::MemoryLimit(b) => self.common_mut().memory_limit = b,
+            Setting::Backend(b) => match self {
+                Params::Lpv(p) => p.backend = b,
+                Params::Periodic(p) => p.backend = b,
+                Params::Lti(_) => return Err(kernels_only()),
+            },
+            Setting::Structure(s) => match self {
+                Params::Lpv(p) => p.structure = Some(Structure::parse(&s, p.resolved_structure())?),
+                Params::Periodic(p) => p.structure = Some(Structure::parse(&s, p.resolved_structure())?),
+                Params::Lti(_) => return Err(lpv_only()),
+            },
+            Setting::Form(_) | Setting::Regularisation(_) | Setting::Bilinear(_) | Setting::Selection(_) | Setting::LowRank(_) => {
+                let p = match self {
+                    Params::Lpv(p) => p,
+                    Params::Lti(_) => return Err(lpv_only()),
+                    Params::Periodic(_) => return Err(not_periodic()),
+                };
+                match setting {
+                    Setting::Form(f) => p.form = f,
+                    Setting::Regularisation(r) => p.regularisation = r,
+                    Setting::Bilinear(on) => p.bilinear = on,
+                    Setting::Selection(s) => p.selection = s,
+                    Setting::LowRank(l) => p.low_rank = l,
+                    _ => unreachable!("matched above"),
+                }
+            }
+            _ => {
+                let Params::Periodic(p) = self else { return Err(periodic_only()) };
+                match setting {
+                    Setting::Period(v) => p.period = Some(v),
+                    Setting::Nu1(v) => p.nu1 = v,
+                    Setting::Nu2(v) => p.nu2 = v,
+                    Setting::AlmostPeriodic(v) => p.almost_periodic = Some(v),
+                    Setting::Basis(b) => p.basis = b,
+                    Setting::Cca(c) => p.cca = c,
+                    Setting::ConstantA(on) => *p = p.clone().constant_a(on),
+                    _ => unreachable!("every other setting is matched above"),
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl From<LtiParams> for Params {
+    fn from(p: LtiParams) -> Self {
+        Params::Lti(p)
+    }
+}
+
+impl From<LpvParams> for Params {
+    fn from(p: LpvParams) -> Self {
+        Params::Lpv(p)
+    }
+}
+
+impl From<PeriodicParams> for Params {
+    fn from(p: PeriodicParams) -> Self {
+        Params::Periodic(p)
+    }
+}
+
+/// Parameters that check themselves before any work, as linfa's
+/// `ParamGuard` does: [`ParamGuard::check`] turns them into [`Checked`]
+/// parameters, which every entry point of the pipeline takes. The checks
+/// that need no data run here; those that do (the order against f·l, the
+/// scheduling a constant A needs) run when the data arrive.
+pub trait ParamGuard {
+    /// The checked parameters, or the first problem, naming its field.
+    fn check(&self) -> Result<Checked>;
+}
+
+impl ParamGuard for LtiParams {
+    fn check(&self) -> Result<Checked> {
+        self.windows.check(self.variant, self.method())?;
+        self.common.check()?;
+        Ok(Checked::from_parts(self.method(), &self.windows, &self.common))
+    }
+}
+
+impl ParamGuard for LpvParams {
+    fn check(&self) -> Result<Checked> {
+        LpvParams::check(self)?;
+        let mut c = Checked::from_parts(self.method(), &self.windows, &self.common);
+        c.structure = self.structure;
+        c.form = self.form;
+        c.regularisation = self.regularisation;
+        c.bilinear = self.bilinear;
+        c.selection = self.selection;
+        c.low_rank = self.low_rank;
+        c.backend = self.backend;
+        Ok(c)
+    }
+}
+
+impl ParamGuard for PeriodicParams {
+    fn check(&self) -> Result<Checked> {
+        PeriodicParams::check(self)?;
+        let mut c = Checked::from_parts(self.method(), &self.windows, &self.common);
+        c.structure = self.structure;
+        c.period = self.period;
+        c.nu1 = self.nu1;
+        c.nu2 = self.nu2;
+        c.almost_periodic = self.almost_periodic;
+        c.basis = self.basis;
+        c.cca = self.cca;
+        c.backend = self.backend;
+        Ok(c)
+    }
+}
+
+impl ParamGuard for Params {
+    fn check(&self) -> Result<Checked> {
+        match self {
+            Params::Lti(p) => p.check(),
+            Params::Lpv(p) => ParamGuard::check(p),
+            Params::Periodic(p) => ParamGuard::check(p),
+        }
+    }
+}
+
+impl ParamGuard for Checked {
+    fn check(&self) -> Result<Checked> {
+        Ok(self.clone())
+    }
+}
+
+/// Checked parameters of one identification, made by
+/// [`ParamGuard::check`] from [`LtiParams`], [`LpvParams`],
+/// [`PeriodicParams`] or [`Params`]: one flat record the pipeline's stages
+/// read, which a caller cannot write (its fields are the crate's), so a
+/// parameter that does not apply to the method cannot reach it. The checks
+/// that need the data run when [`fit`](super::fit) or
+/// [`identify`](super::identify) receive them.
+#[derive(Clone, Debug)]
+pub struct Checked {
+    /// The method.
+    pub(crate) method: Method,
+    /// Past window p (ARX order).
+    pub(crate) past: usize,
+    /// Future window f (block rows of Γ·K·Z0; f·l bounds the order).
+    pub(crate) future: usize,
+    /// Model order.
+    pub(crate) order: Order,
+    /// Estimate the feed-through D (false: D = 0, a strictly proper model).
+    pub(crate) feedthrough: bool,
+    /// Which of B, C, D, K vary (LPV methods). `None`: the chapter-4
+    /// default (A, B, K varying), or for bilinear data B, C, D, K constant.
+    pub(crate) structure: Option<Structure>,
+    /// The planner's choice, kernel or primal form (LPV methods).
+    pub(crate) form: Form,
+    /// Regularisation of the regressions (LPV methods).
+    pub(crate) regularisation: Regularisation,
+    /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
+    /// (eq. 4.22) and any scheduling in the data is ignored.
+    pub(crate) bilinear: bool,
+    /// Scale every input and output channel to unit variance for the
+    /// identification (`--scale`) and return the model in the data's units
+    /// (B S_u⁻¹, S_y C, S_y D S_u⁻¹, K S_y⁻¹). For data whose channels
+    /// differ by orders of magnitude (Nm against m/s), where the largest
+    /// channels would otherwise decide the kernels, row selection and SVDs.
+    /// Non-constant scheduling channels are scaled too (a reparametrisation
+    /// of the same affine model: the local parts X_i are divided by the
+    /// scale of µ_i on return); the Gram products of the kernel form square
+    /// the scheduling's magnitude window by window, so µ = [1, V, V²] with V
+    /// up to 12 loses the fit without it. With `bilinear` µ = [1; u] is
+    /// built from the unscaled inputs, then scaled.
+    pub(crate) scale: bool,
+    /// Kernel row selection (kernel form of the LPV methods).
+    pub(crate) selection: Selection,
+    /// Low-rank kernel factorisation (kernel form without row selection).
+    pub(crate) low_rank: LowRank,
+    /// Scheduling period in samples (periodic methods, `--period`).
+    pub(crate) period: Option<usize>,
+    /// CCA regularisation ν1 on UᵀU (periodic methods, §3.4.2; > 0).
+    pub(crate) nu1: f64,
+    /// CCA regularisation ν2 on ΘᵀΘ (periodic methods, §3.4.2; > 0).
+    pub(crate) nu2: f64,
+    /// Almost-periodic grouping tolerance (periodic methods,
+    /// `--almost-periodic`): window starts join the phase whose template
+    /// window matches within this max-abs distance; `None`: exactly periodic.
+    pub(crate) almost_periodic: Option<f64>,
+    /// How the periodic methods fix the common basis.
+    pub(crate) basis: Basis,
+    /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
+    pub(crate) cca: CcaForm,
+    /// Refuse problems whose estimated peak memory exceeds this many bytes.
+    pub(crate) memory_limit: u64,
+    /// The kernel backend of the LPV methods and of Θ.
+    pub(crate) backend: BackendChoice,
+}
+
+impl Checked {
+    /// The defaults of every field, with the method, windows and common parameters.
+    pub(crate) fn from_parts(method: Method, w: &Windows, common: &Common) -> Self {
+        Checked {
+            method,
+            past: w.past,
+            future: w.future,
+            order: w.order,
+            feedthrough: w.feedthrough,
+            structure: None,
+            form: Form::Auto,
+            regularisation: Regularisation::None,
+            bilinear: false,
+            scale: common.scale,
+            selection: Selection::All,
+            low_rank: LowRank::Auto,
+            period: None,
+            nu1: DEFAULT_NU1,
+            nu2: DEFAULT_NU2,
+            almost_periodic: None,
+            basis: Basis::Auto,
+            cca: CcaForm::Kernel,
+            memory_limit: common.memory_limit,
+            backend: BackendChoice::Auto,
+        }
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Past window p.
+    pub fn past(&self) -> usize {
+        self.past
+    }
+
+    /// Future window f.
+    pub fn future(&self) -> usize {
+        self.future
+    }
+
+    /// How the order is chosen.
+    pub fn order(&self) -> Order {
+        self.order
+    }
+
+    /// Whether the feed-through D is estimated.
+    pub fn feedthrough(&self) -> bool {
+        self.feedthrough
+    }
+
+    /// Whether the channels are scaled for the identification.
+    pub fn scale(&self) -> bool {
+        self.scale
+    }
+
+    /// The period of a periodic method.
+    pub fn period(&self) -> Option<usize> {
+        self.period
+    }
+
+    /// The common-basis choice of a periodic method.
+    pub fn basis(&self) -> Basis {
+        self.basis
+    }
+
+    /// The backend choice.
+    pub fn backend(&self) -> BackendChoice {
+        self.backend
+    }
+
+    /// Whether a structure was given (not the method's default).
+    pub fn structure_given(&self) -> bool {
+        self.structure.is_some()
+    }
+
+    /// Whether A is constant (a periodic method's [`Structure::a`]).
+    pub fn constant_a(&self) -> bool {
+        self.method.is_periodic() && self.resolved_structure().a == Dependence::Constant
+    }
+
+    /// The structure used: the one given, or the default for the data.
+    pub fn resolved_structure(&self) -> Structure {
+        if self.method.is_periodic() {
+            return self.structure.unwrap_or(PERIODIC_STRUCTURE);
+        }
+        if !self.method.is_lpv() {
+            return Structure::CONSTANT;
+        }
+        self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
+    }
+
+    /// The options as recorded in the model's `method` field (the route,
+    /// backend and solves are added by the realisation).
+    pub fn to_provenance(&self, order: usize) -> crate::model::Provenance {
+        let mut p = crate::model::Provenance {
+            name: self.method.name().to_string(),
+            past: self.past,
+            future: self.future,
+            order,
+            order_choice: match self.order {
+                Order::Fixed(_) => "given",
+                Order::LargestGap => "largest-gap",
+            }
+            .to_string(),
+            feedthrough: self.feedthrough,
+            scale: self.scale,
+            ..Default::default()
+        };
+        if self.method.is_periodic() {
+            p.structure = Some(self.resolved_structure().to_string());
+            p.period = self.period;
+            p.nu1 = Some(self.nu1);
+            p.nu2 = Some(self.nu2);
+            p.almost_periodic = self.almost_periodic;
+            p.basis = Some(self.basis.to_string());
+            p.constant_a = Some(self.constant_a());
+            p.cca = Some(self.cca.to_string());
+        }
+        if self.method.is_lpv() {
+            p.structure = Some(self.resolved_structure().to_string());
+            p.form = Some(self.form.to_string());
+            p.regularisation = Some(self.regularisation.to_string());
+            p.bilinear = Some(self.bilinear);
+            p.selection = Some(match self.selection {
+                Selection::All => "all".into(),
+                Selection::Count(m) => format!("count:{m}"),
+                Selection::Tolerance(e) => format!("tol:{e}"),
+            });
+        }
+        p
+    }
+
+    /// The checks that need the data (the rest ran in [`ParamGuard::check`]):
+    /// outputs present, magnitudes that the Gram products cannot overflow,
+    /// the order against f·l, and the scheduling column a constant A needs.
+    pub(crate) fn check_data(&self, data: &Dataset) -> Result<()> {
+        if data.outputs() == 0 {
+            return Err(Error::NoOutputs);
+        }
+        // Values whose Gram products overflow f64 (a kernel entry multiplies
+        // up to w + 2 of them) fail deep inside a decomposition: say so
+        // first, with the remedy.
+        if !self.scale {
+            let big = [data.u(), data.y(), data.mu()].iter().map(|m| m.norm_max()).fold(0.0, f64::max);
+            if big > HUGE_VALUE {
+                return Err(Error::DataTooLarge { max: big });
+            }
+        }
+        if let Order::Fixed(n) = self.order {
+            if n > self.future * data.outputs() {
+                return Err(Error::OrderTooLarge {
+                    order: n,
+                    max: self.future * data.outputs(),
+                    future: self.future,
+                    outputs: data.outputs(),
+                });
+            }
+        }
+        if self.constant_a() && data.scheduling() > 1 {
+            let first = data.mu()[(0, 0)];
+            if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
+                return Err(Error::param(
+                    "constant_a",
+                    "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
