@@ -1,7 +1,8 @@
 //! LTI PBSID and PBSIDopt (thesis appendix B): the ARX regressions (B.3) on
 //! the stacked data matrices (B.2a–c) and Γ·K·Z0 by (B.4) or (B.5).
 
-use super::{Checked, Projection};
+use super::params::Checked;
+use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::Result;
 use crate::linalg::lstsq_rows;

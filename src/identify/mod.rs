@@ -18,34 +18,25 @@ mod lpv;
 mod lti;
 mod params;
 mod periodic;
-mod periodic_joint;
 mod plan;
 mod prepare;
 mod projection;
 mod realise;
-mod select;
 
 pub use params::{
-    Basis, CcaForm, Checked, Common, Form, LowRank, LpvParams, LtiParams, Method, Order, ParamGuard, Params, PeriodicParams, Selection,
-    Setting, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2, HUGE_VALUE, PERIODIC_STRUCTURE,
+    quiet, Basis, CcaForm, Checked, Common, Form, LowRank, LpvParams, LtiParams, Method, Order, ParamGuard, Params, PeriodicParams, Route,
+    Selection, Setting, Stage, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2, HUGE_VALUE, PERIODIC_STRUCTURE,
 };
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
-pub use plan::{plan, Plan, Rates, Route, RouteEstimate};
+pub use plan::{plan, Plan, Rates, RouteEstimate};
 pub use projection::Projection;
 pub use realise::{realise, realise_at};
 
 use crate::data::Dataset;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::kernel::{CpuBackend, KernelBackend, SelectedBackend};
 use crate::model::LpvModel;
-use prepare::{unscale, Scales};
-
-/// A stage observer: called with a short description as a long
-/// identification enters each stage (the CLI shows it on a spinner).
-pub type Stage<'a> = &'a (dyn Fn(&str) + Sync);
-
-/// The observer that ignores every stage.
-pub fn quiet(_: &str) {}
+use projection::Bound;
 
 /// The planner's estimate of an identification's peak memory: the route
 /// [`plan`] chooses and its estimated bytes.
@@ -129,7 +120,9 @@ fn project_work(work: &Dataset, opts: &Checked, backend: &dyn KernelBackend, pla
         Method::LpvPbsid | Method::LpvPbsidOpt => lpv::project(work, opts, backend, plan.chosen.route, stage),
         Method::PeriodicPbsid | Method::PeriodicPbsidOpt => {
             let used = if opts.cca == CcaForm::Kernel { backend.name() } else { crate::kernel::CpuBackend.name() };
-            Ok(periodic::project(work, opts, backend)?.with_route(plan.chosen.route.name()).with_backend(used))
+            Ok(Projection::periodic(periodic::project(work, opts, backend)?, opts.past, opts.future, work.outputs())
+                .with_route(plan.chosen.route.name())
+                .with_backend(used))
         }
     }
 }
@@ -217,17 +210,6 @@ fn underdetermined(plan: &Plan, opts: &Checked, model: &LpvModel) -> Vec<String>
     out
 }
 
-/// What a projection made by [`fit`] keeps to realise models by itself:
-/// the working (shaped and scaled) data, the scales to undo, the data's
-/// sample time and the options.
-#[derive(Clone, Debug)]
-pub(crate) struct Bound {
-    work: Dataset,
-    scales: Option<Scales>,
-    sample_time: Option<f64>,
-    opts: Checked,
-}
-
 /// Step 1 of every method, bound to its data: the projection Γ·K·Z0 and its
 /// SVD (CPU f64 backend), keeping the working data, scales and options, so
 /// that [`Projection::realise`] needs only the order. Validates and plans
@@ -262,97 +244,4 @@ fn fit_planned(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend, plan
     let (work, scales) = opts.working_data_and_scales(data)?;
     let proj = project_work(&work, opts, backend, plan, &quiet)?;
     Ok(proj.bind(Bound { work: work.into_owned(), scales, sample_time: data.sample_time(), opts: opts.clone() }))
-}
-
-impl Projection {
-    /// Realises the model of order `n` from a projection made by [`fit`]
-    /// (step 2 of the pipeline; call it for several orders without
-    /// projecting again). A projection made by [`project`] holds no data:
-    /// use [`Projection::realise_with`] for it.
-    pub fn realise(&self, n: usize) -> Result<LpvModel> {
-        let b = self.bound().ok_or_else(|| {
-            Error::param("order", "this projection holds no data (it was made by `project`): make it with `fit`, or call `realise_with`")
-        })?;
-        Ok(self.realise_work(&b.work, b.scales.as_ref(), b.sample_time, n, &b.opts)?.0)
-    }
-
-    /// Realises the model of order `n` from the data and options this
-    /// projection was made with (for a projection made by [`project`]).
-    pub fn realise_with(&self, data: &Dataset, n: usize, params: &impl ParamGuard) -> Result<LpvModel> {
-        Ok(self.realise_reporting(data, n, &params.check()?)?.0)
-    }
-
-    /// [`Projection::realise_with`], with the periodic methods' common-basis report.
-    fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Checked) -> Result<(LpvModel, Option<PeriodicReport>)> {
-        let (work, scales) = opts.working_data_and_scales(data)?;
-        self.realise_work(&work, scales.as_ref(), data.sample_time(), n, opts)
-    }
-
-    /// The realisation from the working data and the scales to undo.
-    fn realise_work(
-        &self,
-        work: &Dataset,
-        scales: Option<&Scales>,
-        sample_time: Option<f64>,
-        n: usize,
-        opts: &Checked,
-    ) -> Result<(LpvModel, Option<PeriodicReport>)> {
-        let mut chosen_basis: Option<String> = None;
-        let mut report = None;
-        let mut model = match self.periodic_states(n) {
-            Some(ps) => {
-                let ps = ps?;
-                chosen_basis = Some(ps.report.chosen.clone());
-                report = Some(ps.report.clone());
-                let model = realise_at(work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
-                // The better simulation on the identification data; a diverging model scores 0.
-                let fit = |m: &LpvModel| {
-                    m.simulate(work, None)
-                        .ok()
-                        .and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok())
-                        .map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64)
-                };
-                let mut best = (fit(&model), model);
-                for (name, alt) in self.periodic_alternatives(n) {
-                    // A candidate whose basis is singular is skipped, not fatal.
-                    let Ok(alt) = alt else { continue };
-                    let Ok(other) = realise_at(work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else {
-                        continue;
-                    };
-                    let score = fit(&other);
-                    if score > best.0 {
-                        chosen_basis = Some(name);
-                        best = (score, other);
-                    }
-                }
-                best.1
-            }
-            None => realise(work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
-        };
-        let mut method = opts.to_provenance(n);
-        method.backend = self.backend().map(String::from);
-        method.route = self.route().map(String::from);
-        method.solves = self
-            .reports()
-            .iter()
-            .map(|r| crate::model::SolveRecord {
-                lambda: r.lambda,
-                rank: r.rank,
-                // For `lpvsid plot gcv`: (λ or rank, GCV) over the grid searched.
-                gcv: (!r.gcv_curve.is_empty()).then(|| r.gcv_curve.iter().map(|&(x, g)| [x, g]).collect()),
-            })
-            .collect();
-        if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {
-            method.basis_chosen = Some(b.clone());
-            r.chosen = b;
-            method.periodic = Some(r.clone());
-        }
-        model.method = Some(method);
-        model.singular_values = self.singular_values().to_vec();
-        model.sample_time = sample_time;
-        if let Some((su, sy, sm)) = scales {
-            model = unscale(&model, su, sy, sm)?;
-        }
-        Ok((model, report))
-    }
 }

@@ -266,6 +266,46 @@ pub const HUGE_VALUE: f64 = 1e15;
 /// Default memory limit for one identification: 8 GiB.
 pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
 
+/// How an identification's regressions are computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Route {
+    /// The primal form, streamed: Gram matrices of the Kronecker regressors
+    /// summed over blocks of samples (LPV methods).
+    Primal,
+    /// The dense Ñ×Ñ kernel (LPV methods, dual form).
+    DenseKernel,
+    /// The kernel through its pivoted Cholesky factor G = L Lᵀ to rounding
+    /// level, with every product through the pivot rows (LPV methods).
+    LowRankKernel,
+    /// Kernel row selection (§4.7): approximate, explicit only.
+    SelectedRows,
+    /// The stored ARX regressors by an SVD least squares (LTI methods).
+    LeastSquares,
+    /// One stored least-squares regression per phase (periodic methods).
+    PerPhase,
+}
+
+impl Route {
+    /// The route's name in messages and model records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Route::Primal => "primal",
+            Route::DenseKernel => "dense kernel",
+            Route::LowRankKernel => "low-rank kernel",
+            Route::SelectedRows => "selected rows",
+            Route::LeastSquares => "least squares",
+            Route::PerPhase => "per-phase least squares",
+        }
+    }
+}
+
+/// A stage observer: called with a short description as a long
+/// identification enters each stage (the CLI shows it on a spinner).
+pub type Stage<'a> = &'a (dyn Fn(&str) + Sync);
+
+/// The observer that ignores every stage.
+pub fn quiet(_: &str) {}
+
 /// Which construction of Γ·K a method uses: PBSID (one regression per
 /// future block row, any f) or PBSIDopt (one regression, the shifted
 /// block-triangular construction, f ≤ p).

@@ -21,44 +21,12 @@
 //! BENCHMARKS.md records how well the estimates do).
 
 use super::lpv::{self, Parts};
-use super::{lti, Checked, Form, LowRank, Method, ParamGuard, Selection};
+use super::lti;
+use super::params::{Checked, Form, LowRank, Method, ParamGuard, Route, Selection};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
 use crate::kernel::primal_rows;
 use crate::solve::Regularisation;
-
-/// How an identification's regressions are computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-pub enum Route {
-    /// The primal form, streamed: Gram matrices of the Kronecker regressors
-    /// summed over blocks of samples (LPV methods).
-    Primal,
-    /// The dense Ñ×Ñ kernel (LPV methods, dual form).
-    DenseKernel,
-    /// The kernel through its pivoted Cholesky factor G = L Lᵀ to rounding
-    /// level, with every product through the pivot rows (LPV methods).
-    LowRankKernel,
-    /// Kernel row selection (§4.7): approximate, explicit only.
-    SelectedRows,
-    /// The stored ARX regressors by an SVD least squares (LTI methods).
-    LeastSquares,
-    /// One stored least-squares regression per phase (periodic methods).
-    PerPhase,
-}
-
-impl Route {
-    /// The route's name in messages and model records.
-    pub fn name(self) -> &'static str {
-        match self {
-            Route::Primal => "primal",
-            Route::DenseKernel => "dense kernel",
-            Route::LowRankKernel => "low-rank kernel",
-            Route::SelectedRows => "selected rows",
-            Route::LeastSquares => "least squares",
-            Route::PerPhase => "per-phase least squares",
-        }
-    }
-}
 
 /// Sustained rates of the kinds of work the routes do, in flop/s.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -3,7 +3,7 @@
 //! per-channel scaling, with its inverse for the identified model. The
 //! user's data are never modified.
 
-use super::Checked;
+use super::params::Checked;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::model::LpvModel;

@@ -1,15 +1,40 @@
 //! [`Projection`]: Γ·K·Z0 (f·l × Ñ), its thin SVD (eq. B.6 / 4.11), order
 //! selection and the state sequence X = Σ_n V_nᵀ (eq. B.7 / 4.12).
 
+use super::params::Checked;
+use super::periodic::{PeriodicParts, PeriodicReport, PeriodicStates, Projected};
+use super::prepare::Scales;
 use crate::error::{Error, Result};
 use crate::solve::SolveReport;
 use faer::{Mat, MatRef};
+
+/// What a projection made by [`fit`](super::fit) keeps to realise models by itself:
+/// the working (shaped and scaled) data, the scales to undo, the data's
+/// sample time and the options.
+#[derive(Clone, Debug)]
+pub(crate) struct Bound {
+    pub(crate) work: crate::data::Dataset,
+    pub(crate) scales: Option<Scales>,
+    pub(crate) sample_time: Option<f64>,
+    pub(crate) opts: Checked,
+}
+
+/// What a projection keeps beyond Γ·K·Z0 and its singular values, by method.
+#[derive(Clone, Debug)]
+enum Parts {
+    /// LTI and LPV methods: the right singular vectors V of Γ·K·Z0
+    /// (Ñ × min(f·l, Ñ)), which give the states X = Σ_n V_nᵀ.
+    Subspace { v: Mat<f64> },
+    /// Periodic methods: the phases' SVDs, Θ (or M) and what the common
+    /// basis needs.
+    Periodic(Box<PeriodicParts>),
+}
 
 /// The expensive, order-independent part of an identification.
 #[derive(Clone, Debug)]
 pub struct Projection {
     gamma_k_z0: crate::data::Packed,
-    v: Mat<f64>,
+    parts: Parts,
     s: Vec<f64>,
     past: usize,
     future: usize,
@@ -17,8 +42,7 @@ pub struct Projection {
     reports: Vec<SolveReport>,
     backend: Option<String>,
     route: Option<&'static str>,
-    periodic: Option<Box<super::periodic::PeriodicParts>>,
-    bound: Option<Box<super::Bound>>,
+    bound: Option<Box<Bound>>,
 }
 
 impl Projection {
@@ -33,24 +57,18 @@ impl Projection {
         // values (9 rows took 16·Ñ values).
         let gamma_k_z0 = crate::data::Packed::from_mat(gamma_k_z0.as_ref());
         let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|e| Error::decomposition("SVD of Γ·K·Z0 (eq. B.6)", e))?;
-        Ok(Projection { gamma_k_z0, v, s, past, future, outputs, reports, backend: None, route: None, periodic: None, bound: None })
+        let parts = Parts::Subspace { v };
+        Ok(Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None })
     }
 
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
     /// Γ_k·K_k·Z_k in time (each column in its phase's basis), `s` is the mean
     /// of the phases' singular values.
-    pub(crate) fn periodic(
-        gamma_k_z0: Mat<f64>,
-        s: Vec<f64>,
-        past: usize,
-        future: usize,
-        outputs: usize,
-        reports: Vec<SolveReport>,
-        parts: super::periodic::PeriodicParts,
-    ) -> Result<Self> {
-        Ok(Projection {
+    pub(crate) fn periodic(projected: Projected, past: usize, future: usize, outputs: usize) -> Self {
+        let Projected { gamma_k_z0, s, reports, parts } = projected;
+        Projection {
             gamma_k_z0: crate::data::Packed::from_mat(gamma_k_z0.as_ref()),
-            v: Mat::zeros(0, 0),
+            parts: Parts::Periodic(Box::new(parts)),
             s,
             past,
             future,
@@ -58,26 +76,32 @@ impl Projection {
             reports,
             backend: None,
             route: None,
-            periodic: Some(Box::new(parts)),
             bound: None,
-        })
+        }
+    }
+
+    fn periodic_parts(&self) -> Option<&PeriodicParts> {
+        match &self.parts {
+            Parts::Periodic(p) => Some(p),
+            Parts::Subspace { .. } => None,
+        }
     }
 
     /// For a periodic projection, what the common-basis step found at order
     /// n (phase group sizes, canonical correlations, the misfit before and
     /// after refinement); `None` for the other methods.
-    pub fn periodic_report(&self, n: usize) -> Option<Result<super::PeriodicReport>> {
+    pub fn periodic_report(&self, n: usize) -> Option<Result<PeriodicReport>> {
         self.periodic_states(n).map(|r| r.map(|s| s.report))
     }
 
     /// With `--basis auto`: the CCA-only candidates, to compare with
     /// [`Projection::periodic_states`]' refined ones.
-    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<(String, Result<super::periodic::PeriodicStates>)> {
-        self.periodic.as_ref().filter(|p| p.compare_bases()).map_or_else(Vec::new, |p| p.alternatives(n))
+    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
+        self.periodic_parts().filter(|p| p.compare_bases()).map_or_else(Vec::new, |p| p.alternatives(n))
     }
 
-    pub(crate) fn periodic_states(&self, n: usize) -> Option<Result<super::periodic::PeriodicStates>> {
-        self.periodic.as_ref().map(|p| {
+    pub(crate) fn periodic_states(&self, n: usize) -> Option<Result<PeriodicStates>> {
+        self.periodic_parts().map(|p| {
             self.check_order(n)?;
             p.states(n)
         })
@@ -111,7 +135,7 @@ impl Projection {
     }
 
     /// The route the planner chose for the regressions, e.g. "primal" or
-    /// "low-rank kernel" (see [`super::Route`]).
+    /// "low-rank kernel" (see [`Route`](super::Route)).
     pub fn route(&self) -> Option<&'static str> {
         self.route
     }
@@ -121,12 +145,12 @@ impl Projection {
         self
     }
 
-    pub(crate) fn bind(mut self, bound: super::Bound) -> Self {
+    pub(crate) fn bind(mut self, bound: Bound) -> Self {
         self.bound = Some(Box::new(bound));
         self
     }
 
-    pub(crate) fn bound(&self) -> Option<&super::Bound> {
+    pub(crate) fn bound(&self) -> Option<&Bound> {
         self.bound.as_deref()
     }
 
@@ -166,10 +190,10 @@ impl Projection {
     /// Ñ unless almost-periodic grouping left samples out).
     pub fn states(&self, n: usize) -> Result<Mat<f64>> {
         self.check_order(n)?;
-        if let Some(p) = &self.periodic {
-            return Ok(p.states(n)?.states);
+        match &self.parts {
+            Parts::Periodic(p) => Ok(p.states(n)?.states),
+            Parts::Subspace { v } => Ok(Mat::from_fn(n, v.nrows(), |i, k| self.s[i] * v[(k, i)])),
         }
-        Ok(Mat::from_fn(n, self.v.nrows(), |i, k| self.s[i] * self.v[(k, i)]))
     }
 
     fn check_order(&self, n: usize) -> Result<()> {

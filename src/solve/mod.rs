@@ -5,6 +5,7 @@
 //! Θ = Y Φᵀ (ΦΦᵀ + λI)⁻¹, the same predictor), and targets Y.
 
 mod gcv;
+pub mod lm;
 mod tridiag;
 
 pub use tridiag::{tikhonov_gcv_gram_tridiagonal, tikhonov_gcv_tridiagonal};

@@ -5,9 +5,10 @@
 //! Both forms produce the same Γ·K·Z0 (f·l × Ñ); the primal form is the
 //! independent oracle of the kernel algebra on small problems.
 
-use super::plan::Route;
-use super::select::select_rows;
-use super::{Checked, Projection, Selection, Stage};
+mod select;
+
+use super::params::{Checked, Route, Selection, Stage};
+use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
@@ -15,6 +16,7 @@ use crate::model::{Dependence, Structure};
 use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
 use rayon::prelude::*;
+use select::select_rows;
 
 /// The structure as the kernels see it (eq. C.1–C.4): the one
 /// [`Structure`] and whether D is estimated, with the kernel flags derived
@@ -274,7 +276,7 @@ fn kernel_form<'a>(
 /// columns of the regressor Φ span its columns (the factorisation reached
 /// rounding level), Φ = Φ_P C with Cᵀ = G[:, P] G_PP⁻¹ = L L11⁻¹, so
 /// α Φᵀ = β Φ_Pᵀ and α·K = β·K[P, :] for K = Φᵀ S Ψ.
-fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &super::select::Selected) -> Result<Mat<f64>> {
+fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &select::Selected) -> Result<Mat<f64>> {
     let m = sel.pivots.len();
     let l11 = Mat::from_fn(m, m, |i, k| if k <= i { sel.factor[(sel.pivots[i], k)] } else { 0.0 });
     // β L11 = α L  ⇔  L11ᵀ βᵀ = (α L)ᵀ.

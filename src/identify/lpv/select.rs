@@ -5,8 +5,8 @@
 //! entries and the memory O(M·Ñ), never Ñ × Ñ. Periodic or piecewise-constant
 //! scheduling makes G rank deficient, and a few rows then carry it all.
 
-use super::Selection;
 use crate::error::Result;
+use crate::identify::params::Selection;
 use crate::kernel::{KernelBackend, KernelData, KernelSpec};
 use faer::Mat;
 

@@ -1,0 +1,314 @@
+//! Step 4 of the periodic methods: the common-basis candidates (the CCA
+//! basis, the CCA without one canonical direction, the refined bases) and
+//! the refinement of the transformations by Levenberg–Marquardt on T alone
+//! (forward-difference Jacobian) or jointly with the LPV matrices
+//! (`joint.rs`), from several starts.
+
+use super::joint::Local;
+use super::{PeriodicParts, PeriodicReport, PeriodicStates};
+use crate::error::{Error, Result};
+use crate::identify::params::Basis;
+use crate::solve::lm::{LmProblem, LmSettings};
+use faer::{Mat, MatRef};
+use rayon::prelude::*;
+
+impl PeriodicParts {
+    /// The common-basis states for order n: the CCA basis (`--basis cca`),
+    /// or the refined one — by Levenberg–Marquardt on T alone where n²π is
+    /// small enough, jointly on T and the LPV matrices beyond.
+    pub(crate) fn states(&self, n: usize) -> Result<PeriodicStates> {
+        let refine = match self.basis {
+            Basis::Cca => Refine::No,
+            _ if n * n * self.period <= LM_MAX_UNKNOWNS => Refine::Lm,
+            _ => Refine::Joint,
+        };
+        self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
+    }
+
+    /// Whether [`Basis::Auto`] asks for both bases to be realised and compared.
+    pub(crate) fn compare_bases(&self) -> bool {
+        self.basis == Basis::Auto
+    }
+
+    /// With `--basis auto`, the other candidates, each with its name: the
+    /// CCA basis from n of the n + 1 leading canonical directions (each of
+    /// the n leading ones left out in turn; where the intersection is larger
+    /// than n the n-th and (n+1)-th correlations are both near 1 and the
+    /// leading n need not be the right ones), unrefined; and, where the
+    /// primary refinement was Levenberg–Marquardt on T alone, the joint one
+    /// (the two minimise the misfit in different gauges and reach different
+    /// minima: on §3.8.2 the joint gauge T_0 = I gave mean VAF 99.8 % where
+    /// LM on the orthonormalised T gave 95 %, on §3.8.1 the reverse).
+    pub(crate) fn alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
+        let leading: Vec<usize> = (0..n).collect();
+        let mut out = vec![("cca".to_string(), self.states_from(n, Refine::No, &leading))];
+        let dirs = self.phases[0].u.ncols().min(self.target.ncols()).min(n * self.period);
+        if dirs > n {
+            for skip in 0..n {
+                let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+                out.push((format!("cca without canonical direction {}", skip + 1), self.states_from(n, Refine::No, &subset)));
+            }
+        }
+        if n * n * self.period <= LM_MAX_UNKNOWNS {
+            out.push((JOINT_NAME.to_string(), self.states_from(n, Refine::Joint, &leading)));
+        }
+        out
+    }
+
+    fn states_from(&self, n: usize, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
+        let pi = self.period;
+        if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
+            return Err(Error::param("order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
+        }
+        let z = self.local_states(n);
+        let (phi, corr) = self.cca(n, subset)?;
+        let lm = self.local_models(&z)?;
+        let scale = {
+            let norm = |v: &[Mat<f64>]| v.iter().map(|x| x.squared_norm_l2()).sum::<f64>();
+            // The misfit's natural size: the local models themselves.
+            (norm(&lm.a) + norm(&lm.b) + norm(&lm.k) + norm(&lm.c)).sqrt().max(f64::MIN_POSITIVE)
+        };
+        let cost = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(&lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
+        let misfit_cca = cost(phi.as_ref())?;
+        let mut t = orthonormal(phi.as_ref());
+        let mut misfit_refined = misfit_cca;
+        let local = Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
+        // Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
+        let stack = |t: &[Mat<f64>]| Mat::from_fn(n * pi, n, |i, j| t[i / n][(i % n, j)]);
+        if refine == Refine::Lm {
+            // Several starts, as the misfit has local minima: the CCA basis,
+            // and fixed combinations of the 2n leading canonical directions
+            // (each n of the n + 1 leading ones; then a deterministic
+            // pseudo-random mix of all 2n). The lowest misfit wins.
+            let wide: Vec<usize> = (0..(2 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+            let (all, _) = self.cca(n, &wide)?;
+            let mut starts = vec![phi.clone()];
+            for skip in 0..n.min(wide.len().saturating_sub(n)) {
+                let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+                starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
+            }
+            starts.extend(canonical_mixes(&all, n, 4));
+            if !self.varying.a.varies() {
+                if let Ok(s) = local.monodromy_start() {
+                    starts.push(stack(&s));
+                }
+            }
+            for start in starts {
+                let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
+                let c = cost(refined.as_ref())?;
+                if c < misfit_refined {
+                    t = orthonormal(refined.as_ref());
+                    misfit_refined = c;
+                }
+            }
+        }
+        if refine == Refine::Joint {
+            // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
+            // from the start that takes C and K as nearly constant and, for a
+            // constant A, from the monodromy matrix's π-th root.
+            let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
+            let mut starts = vec![split(&phi)];
+            if let Ok(s) = local.output_start() {
+                starts.push(s);
+            }
+            let monodromy = if self.varying.a.varies() { None } else { local.monodromy_start().ok() };
+            let have_monodromy = monodromy.is_some();
+            starts.extend(monodromy);
+            if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {
+                // As the primary refinement without the monodromy start: also
+                // fixed pseudo-random mixes of the 3n leading canonical
+                // directions. On the §3.9 turbine (solved with a constant A,
+                // where the monodromy start is the one that reaches the noise
+                // floor) the CCA and output starts ended in a wrong basin in
+                // about half the runs, and two of four mixes fixed run 1.
+                let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+                let (all, _) = self.cca(n, &wide)?;
+                starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
+            }
+            for start in starts {
+                let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
+                let stacked = stack(&refined);
+                let c = cost(stacked.as_ref())?;
+                if c < misfit_refined {
+                    t = orthonormal(stacked.as_ref());
+                    misfit_refined = c;
+                }
+            }
+        }
+        let mut states = Mat::zeros(n, 0);
+        let mut per_phase = Vec::with_capacity(pi);
+        for (kk, zk) in z.iter().enumerate() {
+            let tk = t.as_ref().subrows(kk * n, n).to_owned();
+            let sv = tk.singular_values().map_err(|e| Error::decomposition("SVD of a common-basis transformation", e))?;
+            if sv.is_empty() || !(sv[sv.len() - 1] > 1e-10 * sv[0]) {
+                return Err(Error::Numerical(format!(
+                    "the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger `nu2`)"
+                )));
+            }
+            use faer::prelude::*;
+            per_phase.push(tk.partial_piv_lu().solve(zk));
+        }
+        let times: Vec<usize> = (0..self.slot.len()).filter(|&t| self.slot[t].is_some()).collect();
+        states.resize_with(n, times.len(), |_, _| 0.0);
+        for (j, &t) in times.iter().enumerate() {
+            let (k, c) = self.slot[t].expect("filtered");
+            states.as_mut().col_mut(j).copy_from(per_phase[k].col(c));
+        }
+        let report = PeriodicReport {
+            groups: self.phases.iter().map(|ph| ph.starts.len()).collect(),
+            unassigned: self.unassigned,
+            canonical_correlations: corr,
+            misfit_cca,
+            misfit_refined,
+            chosen: match refine {
+                _ if misfit_refined >= misfit_cca => "cca",
+                Refine::Joint => JOINT_NAME,
+                _ => "refined",
+            }
+            .to_string(),
+        };
+        Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report })
+    }
+}
+
+/// `count` fixed pseudo-random mixes (I + uniform(−½, ½), xorshift from a
+/// fixed seed, so every run gets the same ones) of the canonical directions
+/// `all` (n π × d), n columns each: refinement starts beyond the CCA basis.
+fn canonical_mixes(all: &Mat<f64>, n: usize, count: usize) -> Vec<Mat<f64>> {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    (0..count)
+        .map(|_| {
+            let mix = Mat::from_fn(all.ncols(), n, |i, j| if i == j { 1.0 } else { 0.0 } + next());
+            all * &mix
+        })
+        .collect()
+}
+
+/// Which refinement of the CCA basis a candidate gets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Refine {
+    No,
+    Lm,
+    Joint,
+}
+
+/// The name of the joint refinement's basis in reports and `basis_chosen`.
+const JOINT_NAME: &str = "refined (joint Levenberg-Marquardt)";
+
+/// Q of a thin QR: an orthonormal basis of the columns (the misfit is
+/// invariant to T → T S, so only the column space matters; this fixes scale).
+pub(super) fn orthonormal(t: MatRef<'_, f64>) -> Mat<f64> {
+    t.qr().compute_thin_Q()
+}
+
+/// Levenberg–Marquardt stops when one accepted step lowers the squared
+/// misfit by less than this fraction: the misfit is a statistic of noisy
+/// local models, and on the §3.8.1/§3.8.2 data the seventh digit is reached
+/// after 20–40 iterations while the 1e-12 criterion used before ran a
+/// further 100+ iterations without changing the chosen model.
+const LM_RELATIVE_DECREASE: f64 = 1e-8;
+
+/// Iteration cap of the Levenberg–Marquardt refinement.
+const LM_MAX_ITERATIONS: usize = 150;
+
+/// Beyond this many unknowns (n²π) the refinement is the joint one instead
+/// of Levenberg–Marquardt on T alone, whose forward-difference
+/// Jacobian costs n²π misfit evaluations per iteration (§3.8.1: 40, §3.8.2:
+/// 162, the §3.9 wind turbine: 1715).
+const LM_MAX_UNKNOWNS: usize = 500;
+
+/// The joint Levenberg–Marquardt stops when an accepted step lowers the
+/// squared misfit by less than this fraction.
+const JOINT_RELATIVE_DECREASE: f64 = 1e-10;
+/// Iteration cap of the joint refinement: each iteration assembles and
+/// factors the normal equations of (π − 1) n² + LPV unknowns (§3.9: 1 936,
+/// ~0.3 s); on the §3.9 turbine the misfit is within 1 % of its floor
+/// after ~60 iterations.
+const JOINT_MAX_ITERATIONS: usize = 100;
+
+/// Extra starts of the joint refinement where it is the primary one.
+const JOINT_EXTRA_STARTS: usize = 4;
+
+/// The refinement on the stacked transformations alone: the misfit's
+/// residual as a function of the nπ × n matrix T, with a forward-difference
+/// Jacobian (n²π unknowns, a few hundred at most: one residual per unknown,
+/// in parallel), and T orthonormalised after every accepted step.
+struct OnTransformations<F> {
+    residual: F,
+    rows: usize,
+    cols: usize,
+}
+
+impl<F: Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync> OnTransformations<F> {
+    fn mat(&self, theta: &[f64]) -> Mat<f64> {
+        Mat::from_fn(self.rows, self.cols, |i, j| theta[j * self.rows + i])
+    }
+}
+
+/// The entries of `g` in column-major order.
+fn column_major(g: MatRef<'_, f64>) -> Vec<f64> {
+    g.col_iter().flat_map(|c| c.iter().copied().collect::<Vec<_>>()).collect()
+}
+
+fn sum_of_squares(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>()
+}
+
+impl<F: Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync> LmProblem for OnTransformations<F> {
+    fn cost(&self, theta: &[f64]) -> Result<f64> {
+        Ok(sum_of_squares(&(self.residual)(self.mat(theta).as_ref())?))
+    }
+
+    fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)> {
+        let (rows, np) = (self.rows, theta.len());
+        let g = self.mat(theta);
+        let r = (self.residual)(g.as_ref())?;
+        // The forward differences are independent: one per unknown, in parallel.
+        let columns: Vec<Vec<f64>> = (0..np)
+            .into_par_iter()
+            .map(|p| {
+                let (i, j) = (p % rows, p / rows);
+                let h = 1e-7 * (1.0 + g[(i, j)].abs());
+                let mut gp = g.clone();
+                gp[(i, j)] += h;
+                Ok((self.residual)(gp.as_ref())?.iter().zip(&r).map(|(a, b)| (a - b) / h).collect())
+            })
+            .collect::<Result<_>>()?;
+        let jac = Mat::from_fn(r.len(), np, |row, p| columns[p][row]);
+        let jtj = jac.transpose() * &jac;
+        let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
+        let jtr = jac.transpose() * &rv;
+        Ok((jtj, jtr))
+    }
+
+    fn accept(&self, theta: Vec<f64>, _cost: f64) -> Result<(Vec<f64>, f64)> {
+        // The misfit is invariant to T → T S: keep T orthonormal.
+        let g = orthonormal(self.mat(&theta).as_ref());
+        let cost = sum_of_squares(&(self.residual)(g.as_ref())?);
+        Ok((column_major(g.as_ref()), cost))
+    }
+}
+
+/// The damping schedule of the refinement on T alone.
+const ON_TRANSFORMATIONS: LmSettings = LmSettings {
+    initial_lambda: 1e-3,
+    shrink: 3.0,
+    min_lambda: 1e-12,
+    max_tries: usize::MAX,
+    max_lambda: 1e12,
+    relative_decrease: LM_RELATIVE_DECREASE,
+    max_iterations: LM_MAX_ITERATIONS,
+};
+
+/// Levenberg–Marquardt on the stacked transformations from `start`.
+fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let problem = OnTransformations { residual, rows: start.nrows(), cols: start.ncols() };
+    let theta = crate::solve::lm::levenberg_marquardt(&problem, column_major(start), &ON_TRANSFORMATIONS)?;
+    Ok(problem.mat(&theta))
+}

@@ -1,0 +1,165 @@
+//! The local periodic models in the phases' own bases, and their misfit to
+//! one LPV model for given transformations (the cost of the refinement).
+
+use super::basis::orthonormal;
+use super::PeriodicParts;
+use crate::error::{Error, Result};
+use crate::linalg::lstsq_rows;
+use faer::{Mat, MatRef};
+
+/// The local periodic models in the phases' own bases: for phase k,
+/// y ≈ C'_k Z_k (+ D_k u) + ê and Z_{k+1} ≈ A'_k Z_k + B'_k u + K'_k ê.
+pub(super) struct LocalModels {
+    pub(super) a: Vec<Mat<f64>>,
+    pub(super) b: Vec<Mat<f64>>,
+    pub(super) k: Vec<Mat<f64>>,
+    pub(super) c: Vec<Mat<f64>>,
+}
+
+/// R − Q Q⁺ R (the least-squares residual of fitting R by Q·X), appended
+/// column by column to `out`.
+fn push_residual(out: &mut Vec<f64>, q: MatRef<'_, f64>, r: MatRef<'_, f64>) -> Result<()> {
+    let ls = lstsq_rows(q.transpose(), r.transpose(), "common-basis refinement")?;
+    let res = r.transpose() - &ls.theta * q.transpose();
+    out.extend(res.col_iter().flat_map(|c| c.iter().copied().collect::<Vec<_>>()));
+    Ok(())
+}
+
+impl PeriodicParts {
+    pub(super) fn local_states(&self, n: usize) -> Vec<Mat<f64>> {
+        self.phases.iter().map(|ph| Mat::from_fn(n, ph.v.nrows(), |i, c| ph.s[i] * ph.v[(c, i)])).collect()
+    }
+
+    pub(super) fn local_models(&self, z: &[Mat<f64>]) -> Result<LocalModels> {
+        let (n, r, l, pi) = (z[0].nrows(), self.inputs, self.outputs, self.period);
+        let mut out = LocalModels { a: vec![], b: vec![], k: vec![], c: vec![] };
+        let mut e_power = vec![0.0; l];
+        let mut e_count = 0usize;
+        for (kk, ph) in self.phases.iter().enumerate() {
+            // Transitions t → t + 1 with t + 1 grouped in phase k + 1.
+            let pairs: Vec<(usize, usize)> = ph
+                .starts
+                .iter()
+                .enumerate()
+                .filter_map(|(c, &t)| match self.slot.get(t + 1).copied().flatten() {
+                    Some((k1, c1)) if k1 == (kk + 1) % pi => Some((c, c1)),
+                    _ => None,
+                })
+                .collect();
+            if pairs.len() <= n + r + l {
+                return Err(Error::param(
+                    "almost_periodic",
+                    format!(
+                        "phase {kk} has only {} transitions into phase {}; the local model needs more than {}",
+                        pairs.len(),
+                        (kk + 1) % pi,
+                        n + r + l
+                    ),
+                ));
+            }
+            // Output equation first (y = C'_k Z_k + D_k u + e), then the state
+            // equation on the innovation estimate ê, as in the realisation:
+            // regressing on y itself would be rank deficient on noise-free
+            // data (y a linear function of Z_k and u) and leave A'_k undetermined.
+            let cols = ph.starts.len();
+            let rows = n + if self.feedthrough { r } else { 0 };
+            let reg = Mat::from_fn(rows, cols, |i, c| if i < n { z[kk][(i, c)] } else { self.z_state[(i - n, ph.starts[c])] });
+            let y = Mat::from_fn(l, cols, |o, c| self.z_state[(r + o, ph.starts[c])]);
+            let cd = lstsq_rows(reg.as_ref(), y.as_ref(), &format!("local output equation of phase {kk}"))?.theta;
+            let mut e_hat = &y - &cd * &reg;
+            if e_hat.norm_l2() <= 1e-10 * y.norm_l2() {
+                e_hat.fill(0.0);
+            }
+            for (o, p) in e_power.iter_mut().enumerate() {
+                *p += e_hat.row(o).squared_norm_l2();
+            }
+            e_count += cols;
+            let next = &z[(kk + 1) % pi];
+            let reg = Mat::from_fn(n + r + l, pairs.len(), |i, j| {
+                let (c, _) = pairs[j];
+                if i < n {
+                    z[kk][(i, c)]
+                } else if i < n + r {
+                    self.z_state[(i - n, ph.starts[c])]
+                } else {
+                    e_hat[(i - n - r, c)]
+                }
+            });
+            let tgt = Mat::from_fn(n, pairs.len(), |i, j| next[(i, pairs[j].1)]);
+            let abk = lstsq_rows(reg.as_ref(), tgt.as_ref(), &format!("local state equation of phase {kk}"))?.theta;
+            out.a.push(abk.subcols(0, n).to_owned());
+            out.b.push(abk.subcols(n, r).to_owned());
+            out.k.push(abk.subcols(n + r, l).to_owned());
+            out.c.push(cd.subcols(0, n).to_owned());
+        }
+        // K'_k's columns weighted by each innovation channel's RMS relative
+        // to their mean: the misfit then measures K ê, the state change the
+        // innovations cause, instead of gains on channels whose innovation
+        // is (nearly) zero — noise-free outputs, where the gain is neither
+        // determined nor of any effect (§3.9: generator speed and tower
+        // velocities are measured without noise).
+        let mean = e_power.iter().sum::<f64>() / (l * e_count.max(1)) as f64;
+        if mean > 0.0 {
+            let w: Vec<f64> = e_power.iter().map(|p| (p / e_count as f64 / mean).sqrt()).collect();
+            for k in &mut out.k {
+                for (j, wj) in w.iter().enumerate() {
+                    k.as_mut().col_mut(j).iter_mut().for_each(|x| *x *= wj);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Residual of the local models against one LPV model for the stacked
+    /// transformations `t` (n π × n, orthonormalised first), the LPV
+    /// matrices eliminated by least squares.
+    pub(super) fn misfit(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        let (pi, n) = (self.period, t.ncols());
+        let (r, l, m) = (self.inputs, self.outputs, self.sched[0].len());
+        let t = orthonormal(t);
+        let tk = |k: usize| t.as_ref().subrows((k % pi) * n, n);
+        let mut res = Vec::new();
+        let v = self.varying;
+        // T_{k+1} Σ µ X^(i) (or T_{k+1} X for a constant X) as rows k·n …
+        // of a regression on the stacked X parts.
+        let q_next = |varying: bool| {
+            let parts = if varying { m } else { 1 };
+            Mat::from_fn(pi * n, parts * n, |row, col| {
+                let (k, a) = (row / n, row % n);
+                let (i, b) = (col / n, col % n);
+                (if varying { self.sched[k][i] } else { 1.0 }) * tk(k + 1)[(a, b)]
+            })
+        };
+        // A'_k T_k = T_{k+1} Σ µ A^(i);  B'_k = T_{k+1} B(µ_k);  K'_k = T_{k+1} K(µ_k).
+        let mut ra = Mat::zeros(pi * n, n);
+        let mut rb = Mat::zeros(pi * n, r);
+        let mut rk = Mat::zeros(pi * n, l);
+        for k in 0..pi {
+            ra.as_mut().submatrix_mut(k * n, 0, n, n).copy_from(&lm.a[k] * tk(k));
+            rb.as_mut().submatrix_mut(k * n, 0, n, r).copy_from(&lm.b[k]);
+            rk.as_mut().submatrix_mut(k * n, 0, n, l).copy_from(&lm.k[k]);
+        }
+        push_residual(&mut res, q_next(v.a.varies()).as_ref(), ra.as_ref())?;
+        push_residual(&mut res, q_next(v.b.varies()).as_ref(), rb.as_ref())?;
+        push_residual(&mut res, q_next(v.k.varies()).as_ref(), rk.as_ref())?;
+        // C'_k T_k = C(µ_k).
+        let parts = if v.c.varies() { m } else { 1 };
+        let qc = Mat::from_fn(pi * l, parts * l, |row, col| {
+            if row % l == col % l {
+                if v.c.varies() {
+                    self.sched[row / l][col / l]
+                } else {
+                    1.0
+                }
+            } else {
+                0.0
+            }
+        });
+        let mut rc = Mat::zeros(pi * l, n);
+        for k in 0..pi {
+            rc.as_mut().submatrix_mut(k * l, 0, l, n).copy_from(&lm.c[k] * tk(k));
+        }
+        push_residual(&mut res, qc.as_ref(), rc.as_ref())?;
+        Ok(res)
+    }
+}

@@ -1,0 +1,265 @@
+//! Periodic-scheduling LPV identification (thesis chapter 3, Algorithms 3.1
+//! and 3.2). This file holds the projection; the steps below live in
+//! `grouping.rs` (1), `theta.rs` (Θ and M of step 3), `cca.rs` (3),
+//! `local.rs` (the local models and their misfit, step 4), `basis.rs` (the
+//! candidates and the refinement on T, step 4), `joint.rs` (the joint
+//! refinement) and `monodromy.rs` (the constant-A start).
+//!
+//! 1. The window starts t (regressor z_t … z_{t+p-1}, state x_{t+p}) are
+//!    grouped by phase (eq. 3.7–3.8): t mod π for periodic scheduling, or —
+//!    for almost-periodic scheduling (§3.7.1) — the phase k whose template
+//!    window µ_k … µ_{k+p+f-1} (taken from the first period) matches
+//!    µ_t … µ_{t+p+f-1} within a tolerance.
+//! 2. Each phase is an LTI ARX problem (3.9); Γ_k·K_k·Z_k is built by (3.10)
+//!    (PBSID) or (3.11) (PBSIDopt, reusing the i = 0 solutions of phases
+//!    k+1, k+2, …), and its SVD (3.12) gives the phase's states Z_k in the
+//!    phase's own basis.
+//! 3. Common basis: the regularised canonical-correlation problem of §3.4.2
+//!    between U = blockdiag(U_k) and Θ = M Mᵀ (Theorem 3.2) or M itself
+//!    (Theorem 3.1), with ν1, ν2 > 0.
+//! 4. Optional refinement (`--basis refined`, or `auto`: the CCA candidates
+//!    and both refinements are realised and the model that simulates the
+//!    identification data best is kept): the intersection of Theorem 3.1 is not
+//!    always n-dimensional (condition 3.19 fails for the §3.8.1 flapping
+//!    system: with the exact observability matrices rank Θ = 60 and
+//!    rank [Γ, Θ] = 76 for n π = 20, a 4-dimensional intersection), and then
+//!    the canonical directions mix the phases' bases. The refinement starts
+//!    from the CCA's transformations T_k and minimises, by Levenberg–Marquardt
+//!    with variable projection, the misfit of the local periodic models
+//!    (C'_k, D_k: y on Z_k, u; A'_k, B'_k, K'_k: Z_{k+1} on Z_k, u, ê) to
+//!    model 3.1 in one basis: A'_k T_k = T_{k+1} A(µ_k), B'_k = T_{k+1} B(µ_k),
+//!    K'_k = T_{k+1} K, C'_k T_k = C(µ_k) — the LPV matrices eliminated by
+//!    least squares for every T. On exact data the true bases are the only
+//!    zero of this misfit where the CCA alone is ambiguous. Beyond
+//!    n²π = 500 unknowns (and as a further candidate below it) the same
+//!    misfit is minimised jointly over T_1 … T_{π−1} (T_0 = I) and the LPV
+//!    matrices by Levenberg–Marquardt with the analytic Jacobian of the
+//!    bilinear residuals (`joint.rs`).
+//! 5. The states, put in the common basis and interleaved in time, are
+//!    realised with model (3.1): A, B, C, D varying, K constant — or the
+//!    structure given (`--structure`, and `--constant-a` for a constant A),
+//!    which the misfit of step 4 then uses too.
+
+mod basis;
+mod cca;
+mod grouping;
+mod joint;
+mod local;
+mod monodromy;
+mod theta;
+
+use super::params::{Basis, CcaForm, Checked};
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::kernel::KernelBackend;
+use crate::linalg::lstsq_rows;
+use crate::model::Structure;
+use crate::solve::SolveReport;
+use faer::Mat;
+use grouping::group;
+use theta::{explicit_m, theta_constant_a, theta_kernel};
+
+/// Largest q = l Σ_j m^j for which the explicit M of Theorem 3.1 is built.
+pub const EXPLICIT_M_MAX_COLUMNS: usize = 20_000;
+
+/// One phase: its window starts, the SVD of Γ_k·K_k·Z_k (f·l × columns),
+/// and the inputs and outputs at its state times t + p.
+#[derive(Clone, Debug)]
+struct Phase {
+    starts: Vec<usize>,
+    u: Mat<f64>,
+    s: Vec<f64>,
+    v: Mat<f64>,
+}
+
+pub use crate::model::PeriodicReport;
+
+/// The order-independent part of a periodic identification.
+#[derive(Clone, Debug)]
+pub(crate) struct PeriodicParts {
+    period: usize,
+    past: usize,
+    phases: Vec<Phase>,
+    /// Θ = M Mᵀ (Theorem 3.2) or M (Theorem 3.1), l·f·π rows.
+    target: Mat<f64>,
+    /// Scheduling at the state time of each phase's template: µ_{k+p}.
+    sched: Vec<Vec<f64>>,
+    /// Inputs and outputs (r + l rows) at each window start's state time.
+    z_state: Mat<f64>,
+    /// (phase, column) of each window start, if grouped.
+    slot: Vec<Option<(usize, usize)>>,
+    unassigned: usize,
+    nu1: f64,
+    nu2: f64,
+    basis: Basis,
+    inputs: usize,
+    outputs: usize,
+    feedthrough: bool,
+    /// Which of A, B, C, K the common-basis misfit lets vary (the structure realised).
+    varying: Structure,
+}
+
+/// The common-basis states of order n.
+pub(crate) struct PeriodicStates {
+    /// n × (assigned window starts): x_{t+p} in the common basis, in time order.
+    pub states: Mat<f64>,
+    /// The state time t + p of each column.
+    pub times: Vec<usize>,
+    pub report: PeriodicReport,
+}
+
+/// z_k = [u_k; y_k] at sample t.
+fn z_at(data: &Dataset, t: usize, i: usize) -> f64 {
+    let r = data.inputs();
+    if i < r {
+        data.u()[(i, t)]
+    } else {
+        data.y()[(i - r, t)]
+    }
+}
+
+/// What the periodic projection hands the pipeline: Γ·K·Z0 with the
+/// phases interleaved in time (each column in its phase's basis), the mean
+/// of the phases' singular values, the regressions' reports and the
+/// order-independent parts the common basis needs.
+pub(crate) struct Projected {
+    pub gamma_k_z0: Mat<f64>,
+    pub s: Vec<f64>,
+    pub reports: Vec<SolveReport>,
+    pub parts: PeriodicParts,
+}
+
+pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend) -> Result<Projected> {
+    let (p, f, l, r) = (opts.past, opts.future, data.outputs(), data.inputs());
+    let period = opts.period.ok_or_else(|| Error::param("period", "the periodic methods need the scheduling period in samples"))?;
+    if period == 0 {
+        return Err(Error::param("period", "the period must be at least 1 sample"));
+    }
+    if data.scheduling() == 0 {
+        return Err(Error::param("scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
+    }
+    for (name, v) in [("nu1", opts.nu1), ("nu2", opts.nu2)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::param(name, format!("the CCA regularisation must be positive, got {v}")));
+        }
+    }
+    if let Some(tol) = opts.almost_periodic {
+        if !(tol.is_finite() && tol >= 0.0) {
+            return Err(Error::param("almost_periodic", format!("the matching tolerance must be a finite number ≥ 0, got {tol}")));
+        }
+    }
+    let nz = r + l;
+    let widest = if opts.method.is_opt() { p } else { p + f - 1 };
+    let q = widest * nz + if opts.feedthrough { r } else { 0 };
+    // Every phase needs more columns than regressors (its ARX problem
+    // overdetermined), and the data at least p + f + 1 periods.
+    let periods_needed = (p + f + 1).max(q + 1);
+    let nt = data.check_windows(
+        p,
+        f,
+        periods_needed * period,
+        &format!("the periodic methods need at least {periods_needed} periods of {period} samples (p + f + 1 = {}, and more than the {q} regressors of each phase's ARX problem)", p + f + 1),
+    )?;
+    let (starts, unassigned) = group(data, period, p + f, nt, opts.almost_periodic)?;
+    for (k, g) in starts.iter().enumerate() {
+        if g.len() < periods_needed {
+            return Err(Error::param("almost_periodic",
+                format!("phase {k} matched only {} window starts; each phase needs at least {periods_needed} (raise the tolerance, or record more data)", g.len()),
+            ));
+        }
+    }
+
+    // θ_{k,i} of (3.9) for phase k and regression i.
+    let regress = |k: usize, i: usize| -> Result<(Mat<f64>, usize)> {
+        let cols = &starts[k];
+        let w = p + i;
+        let rows = w * nz + if opts.feedthrough { r } else { 0 };
+        let reg = Mat::from_fn(rows, cols.len(), |row, c| {
+            let t = cols[c];
+            if row < w * nz {
+                z_at(data, t + row / nz, row % nz)
+            } else {
+                data.u()[(row - w * nz, t + w)]
+            }
+        });
+        let y = Mat::from_fn(l, cols.len(), |o, c| data.y()[(o, cols[c] + w)]);
+        let ls = lstsq_rows(reg.as_ref(), y.as_ref(), &format!("periodic ARX (3.9) of phase {k}"))?;
+        Ok((ls.theta, ls.rank))
+    };
+    let mut reports = Vec::new();
+    let first_rows: Vec<Mat<f64>> = if opts.method.is_opt() {
+        (0..period)
+            .map(|k| {
+                let (theta, rank) = regress(k, 0)?;
+                reports.push(SolveReport::least_squares(rank));
+                Ok(theta)
+            })
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    let mut phases = Vec::with_capacity(period);
+    let mut gkz_all = Mat::zeros(f * l, nt);
+    for (k, cols) in starts.iter().enumerate() {
+        // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
+        let mut gk = Mat::zeros(f * l, p * nz);
+        for i in 0..f {
+            if opts.method.is_opt() {
+                // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
+                let theta = &first_rows[(k + i) % period];
+                gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
+            } else {
+                let (theta, rank) = regress(k, i)?;
+                reports.push(SolveReport::least_squares(rank));
+                gk.as_mut().submatrix_mut(i * l, 0, l, p * nz).copy_from(theta.as_ref().subcols(0, p * nz));
+            }
+        }
+        let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
+        let gkz = &gk * &zk;
+        for (c, &t) in cols.iter().enumerate() {
+            gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
+        }
+        let svd = gkz.thin_svd().map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
+        phases.push(Phase {
+            starts: cols.clone(),
+            u: svd.U().to_owned(),
+            s: svd.S().column_vector().iter().copied().collect(),
+            v: svd.V().to_owned(),
+        });
+    }
+    let templates: Vec<usize> = (0..period).collect();
+    let target = match opts.cca {
+        CcaForm::Kernel if opts.constant_a() => theta_constant_a(data, &templates, p, f),
+        CcaForm::Kernel => theta_kernel(data, backend, &templates, p, f)?,
+        CcaForm::Explicit => explicit_m(data, &templates, p, f, opts.constant_a())?,
+    };
+    let sched: Vec<Vec<f64>> = (0..period).map(|k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
+    let z_state = Mat::from_fn(nz, nt, |i, t| z_at(data, t + p, i));
+    let mut slot = vec![None; nt];
+    for (k, cols) in starts.iter().enumerate() {
+        for (c, &t) in cols.iter().enumerate() {
+            slot[t] = Some((k, c));
+        }
+    }
+    // Singular values for order selection: the mean over the phases.
+    let count = phases.iter().map(|ph| ph.s.len()).min().unwrap_or(0);
+    let mean_s: Vec<f64> = (0..count).map(|j| phases.iter().map(|ph| ph.s[j]).sum::<f64>() / period as f64).collect();
+    let parts = PeriodicParts {
+        period,
+        past: p,
+        phases,
+        target,
+        sched,
+        z_state,
+        slot,
+        unassigned,
+        nu1: opts.nu1,
+        nu2: opts.nu2,
+        basis: opts.basis,
+        inputs: r,
+        outputs: l,
+        feedthrough: opts.feedthrough,
+        varying: opts.resolved_structure(),
+    };
+    Ok(Projected { gamma_k_z0: gkz_all, s: mean_s, reports, parts })
+}

@@ -1,0 +1,95 @@
+//! Levenberg–Marquardt for nonlinear least squares: the one damped
+//! Gauss–Newton loop behind both refinements of the periodic methods'
+//! common basis (on the transformations alone, with a forward-difference
+//! Jacobian, and jointly with the LPV matrices, with the analytic one).
+//!
+//! Each iteration solves (JᵀJ + λ·diag(JᵀJ)) s = Jᵀr by Cholesky (a
+//! diagonal entry below 1e-12 counts as 1e-12) and tries θ − s. A step
+//! that lowers the cost is accepted and λ shrinks; a failed Cholesky
+//! multiplies λ by 10 and a step that does not lower the cost by 4. The
+//! loop stops when an accepted step lowers the cost by less than
+//! [`LmSettings::relative_decrease`] of it, when no step is accepted, or
+//! after [`LmSettings::max_iterations`].
+
+use crate::error::Result;
+use faer::{Mat, Side};
+
+/// A nonlinear least-squares problem in the unknowns θ.
+pub trait LmProblem {
+    /// The cost ‖r(θ)‖² (or any sum of squares the normal equations belong to).
+    fn cost(&self, theta: &[f64]) -> Result<f64>;
+    /// The cost at the start, where the problem knows it more exactly than
+    /// from θ (the default evaluates [`LmProblem::cost`]).
+    fn start_cost(&self, theta: &[f64]) -> Result<f64> {
+        self.cost(theta)
+    }
+    /// The Gauss–Newton normal equations at θ: JᵀJ and Jᵀr (one column).
+    fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)>;
+    /// An accepted step's θ and cost, normalised where the problem has a
+    /// gauge freedom (the default keeps them).
+    fn accept(&self, theta: Vec<f64>, cost: f64) -> Result<(Vec<f64>, f64)> {
+        Ok((theta, cost))
+    }
+}
+
+/// The damping schedule and stopping rule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LmSettings {
+    /// λ at the start.
+    pub initial_lambda: f64,
+    /// λ is divided by this after an accepted step ...
+    pub shrink: f64,
+    /// ... but not below this.
+    pub min_lambda: f64,
+    /// At most this many damped steps are tried per iteration ...
+    pub max_tries: usize,
+    /// ... while λ stays below this.
+    pub max_lambda: f64,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub relative_decrease: f64,
+    /// Iteration cap.
+    pub max_iterations: usize,
+}
+
+/// Minimises the problem's cost from `start`; returns the last accepted θ.
+pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSettings) -> Result<Vec<f64>> {
+    use faer::prelude::*;
+    let mut theta = start;
+    let mut cost = problem.start_cost(&theta)?;
+    let mut lambda = s.initial_lambda;
+    for _ in 0..s.max_iterations {
+        if cost == 0.0 {
+            break;
+        }
+        let (normal, grad) = problem.normal_equations(&theta)?;
+        let mut accepted = false;
+        for _ in 0..s.max_tries {
+            if !(lambda < s.max_lambda) {
+                break;
+            }
+            let mut damped = normal.clone();
+            for i in 0..damped.nrows() {
+                damped[(i, i)] += lambda * normal[(i, i)].max(1e-12);
+            }
+            let Ok(chol) = damped.llt(Side::Lower) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = chol.solve(&grad);
+            let trial: Vec<f64> = theta.iter().enumerate().map(|(i, v)| v - step[(i, 0)]).collect();
+            let c = problem.cost(&trial)?;
+            if c.is_finite() && c < cost {
+                let rel = (cost - c) / cost;
+                (theta, cost) = problem.accept(trial, c)?;
+                lambda = (lambda / s.shrink).max(s.min_lambda);
+                accepted = rel >= s.relative_decrease;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    Ok(theta)
+}
