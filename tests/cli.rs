@@ -83,7 +83,10 @@ fn bad_input_exits_2_with_one_line() {
             vec!["identify", "--data", "/nonexistent.csv", "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o],
             "/nonexistent.csv",
         ),
-        (vec!["identify", "--data", t, "--method", "moesp", "--past", "5", "--future", "5", "--out", o], "unknown method 'moesp'"),
+        (
+            vec!["identify", "--data", t, "--method", "moesp", "--past", "5", "--future", "5", "--out", o],
+            "invalid value 'moesp' for '--method <METHOD>' [possible values: lti-pbsid, lti-pbsid-opt",
+        ),
         (
             vec!["identify", "--data", ragged.to_str().unwrap(), "--method", "lti-pbsid", "--past", "5", "--future", "5", "--out", o],
             "line 3",

@@ -112,19 +112,53 @@ fn banding_assembles_the_whole_matrix() {
     }
 }
 
-/// A failed mapping is an error, never a buffer of zeros; the context
-/// keeps working afterwards.
+/// The caller's own device (through the wgpu that `lpvsid::kernel::gpu`
+/// re-exports), or `None` with the reason printed when there is none.
+fn own_device() -> Option<(lpvsid::kernel::gpu::wgpu::Device, lpvsid::kernel::gpu::wgpu::Queue, lpvsid::kernel::gpu::wgpu::AdapterInfo)> {
+    use lpvsid::kernel::gpu::wgpu;
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let adapter = match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) {
+        Ok(a) => a,
+        Err(e) if required() => panic!("LPVSID_REQUIRE_GPU=1 but no adapter: {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: no adapter ({e})");
+            return None;
+        }
+    };
+    let features = adapter.features() & wgpu::Features::SHADER_F64;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("the caller's device"),
+        required_features: features,
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .unwrap();
+    Some((device, queue, adapter.get_info()))
+}
+
+/// A device that fails under the backend (here: destroyed by its owner, as
+/// a lost device is) gives an error, never a buffer of zeros and never a
+/// panic; a context on a working device is unaffected. The failure comes
+/// from the device itself, through a context made on it, not from a hook
+/// in the backend.
 #[test]
-fn injected_map_failure_is_an_error() {
-    let Some(ctx) = new_context() else { return };
+fn a_failing_device_is_an_error() {
+    let Some((device, queue, info)) = own_device() else { return };
+    let ctx = Arc::new(GpuContext::from_device(device.clone(), queue, info).unwrap());
     let gpu = GpuBackend::new(ctx.clone(), None).unwrap();
     let d = data(260);
     let spec = all_specs(200)[0];
-    ctx.inject_map_failure();
+    let good = gpu.full(&d, &spec).unwrap();
+    assert!(good.norm_max() > 0.0);
+    device.destroy();
     let err = gpu.full(&d, &spec).unwrap_err();
-    assert!(matches!(err, lpvsid::Error::Gpu(_)), "{err:?}");
-    assert!(err.to_string().contains("mapping"), "{err}");
-    assert!(gpu.full(&d, &spec).is_ok(), "the next call works again");
+    eprintln!("{err}");
+    assert!(matches!(err, lpvsid::Error::Gpu(_)) && err.to_string().contains("kernel"), "{err:?}");
+    let Some(other) = shared() else { return };
+    assert!(GpuBackend::new(other, None).unwrap().full(&d, &spec).is_ok(), "another context still works");
 }
 
 /// §4.8.1 through the GPU path gives the CPU path's model: VAF equal to

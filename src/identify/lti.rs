@@ -1,7 +1,7 @@
 //! LTI PBSID and PBSIDopt (thesis appendix B): the ARX regressions (B.3) on
 //! the stacked data matrices (B.2a–c) and Γ·K·Z0 by (B.4) or (B.5).
 
-use super::params::Checked;
+use super::params::{Checked, Stage};
 use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::Result;
@@ -49,7 +49,7 @@ pub(super) fn project_streamed(
     data: &Dataset,
     opts: &Checked,
     backend: &dyn crate::kernel::KernelBackend,
-    stage: super::Stage<'_>,
+    stage: Stage<'_>,
 ) -> Result<Projection> {
     let (p, f, l) = (opts.past, opts.future, data.outputs());
     let q = regressors(data, opts);

@@ -73,6 +73,63 @@ pub struct Identified {
     /// underdetermined by a wide margin (more parameters than equations),
     /// whose model fits the noise of these data and little else.
     pub warnings: Vec<String>,
+    /// The checked parameters it was identified with.
+    pub params: Checked,
+}
+
+/// How many regression reports [`Identified::summary`] lists (the periodic
+/// methods solve π·f regressions, 126 for §3.8.2).
+pub const SUMMARY_REGRESSIONS: usize = 12;
+
+impl Identified {
+    /// What the identification found, one line each, as `lpvsid identify`
+    /// prints it: the singular values, the order and how it was chosen, the
+    /// structure and route (LPV) or the common-basis report (periodic), and
+    /// what each regression chose (the first [`SUMMARY_REGRESSIONS`]).
+    pub fn summary(&self) -> Vec<String> {
+        let fmt_list = |v: &[f64]| v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ");
+        let p = &self.params;
+        let mut out = vec![
+            format!("singular values: {}", fmt_list(self.projection.singular_values())),
+            format!("order: {} ({})", self.order, if matches!(p.order, Order::Fixed(_)) { "given" } else { "largest gap" }),
+        ];
+        if p.method.is_lpv() {
+            out.push(format!("structure: {}, route: {}", p.resolved_structure(), self.projection.route().unwrap_or("-")));
+        }
+        if let Some(report) = &self.periodic {
+            let note = if p.structure_given() { "" } else { " (model 3.1)" };
+            out.push(format!("structure: {}{note}", p.resolved_structure()));
+            out.push(format!(
+                "phase groups: {} window starts per phase ({} unassigned)",
+                report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "),
+                report.unassigned
+            ));
+            out.push(format!(
+                "canonical correlations (first {} of 2n): {}",
+                self.order,
+                report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" ")
+            ));
+            out.push(format!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", p.basis, report.misfit_cca, report.misfit_refined, report.chosen));
+        }
+        let reports = self.projection.reports();
+        if reports.len() > SUMMARY_REGRESSIONS {
+            let ranks: Vec<usize> = reports.iter().filter_map(|r| r.rank).collect();
+            if let (Some(lo), Some(hi)) = (ranks.iter().min(), ranks.iter().max()) {
+                out.push(format!(
+                    "{} regressions: {}, ranks {lo}–{hi}; the first {SUMMARY_REGRESSIONS}:",
+                    reports.len(),
+                    reports[0].regularisation
+                ));
+            }
+        }
+        for (i, r) in reports.iter().enumerate().take(SUMMARY_REGRESSIONS) {
+            out.push(format!("regression {i}: {}", r.summary()));
+            if let Some(curve) = r.gcv_summary() {
+                out.push(format!("  {curve}"));
+            }
+        }
+        out
+    }
 }
 
 /// Step 1 of every method: the projection Γ·K·Z0 and its SVD, with kernels
@@ -176,7 +233,7 @@ pub fn identify_planned(
     };
     let (model, periodic) = projection.realise_reporting(data, order, &opts)?;
     let warnings = underdetermined(plan, &opts, &model);
-    Ok(Identified { model, projection, order, periodic, warnings })
+    Ok(Identified { model, projection, order, periodic, warnings, params: opts })
 }
 
 /// How far past its equations a regression may have parameters before

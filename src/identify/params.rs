@@ -17,6 +17,7 @@ use std::str::FromStr;
 
 /// An identification method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Method {
     /// LTI PBSID (Algorithm B.2): one ARX regression per future block row,
     /// Γ·K by eq. (B.4).
@@ -92,6 +93,7 @@ impl FromStr for Method {
 
 /// How the LPV regressions are formed (`--form`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Form {
     /// The route planner's choice ([`plan`]): the fastest exact route that
     /// fits the memory limit, primal or kernel (the default).
@@ -145,6 +147,7 @@ pub enum Selection {
 /// Cholesky to rounding level) and solves in O(Ñ·M²) instead of O(Ñ³), with
 /// Γ·K·Z0 from the M pivot rows in O(Ñ·M) (`--low-rank`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum LowRank {
     /// When the planner estimates it faster than the dense kernel, with the
     /// rank bounded by min(q, Ñ) (the kernel is ΦᵀΦ with Φ of q rows).
@@ -169,6 +172,7 @@ impl FromStr for LowRank {
 
 /// How the periodic methods fix the common state basis (`--basis`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Basis {
     /// The thesis's regularised CCA (§3.4.2) alone.
     Cca,
@@ -207,6 +211,7 @@ impl fmt::Display for Basis {
 
 /// Which form of the intersection problem the periodic methods solve (`--cca`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum CcaForm {
     /// Theorem 3.2: the kernel Θ = M Mᵀ (l·f·π square).
     Kernel,

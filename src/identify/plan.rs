@@ -22,7 +22,7 @@
 
 use super::lpv::{self, Parts};
 use super::lti;
-use super::params::{Checked, Form, LowRank, Method, ParamGuard, Route, Selection};
+use super::params::{Checked, Form, LowRank, Method, Order, ParamGuard, Route, Selection};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
 use crate::kernel::primal_rows;
@@ -172,8 +172,8 @@ pub fn plan(data: &Dataset, params: &impl ParamGuard) -> Result<Plan> {
         samples: work.samples(),
         nt: (work.samples() + 1).saturating_sub(opts.past + opts.future).max(1),
         order: match opts.order {
-            super::Order::Fixed(n) => n,
-            super::Order::LargestGap => opts.future * work.outputs(),
+            Order::Fixed(n) => n,
+            Order::LargestGap => opts.future * work.outputs(),
         },
     };
     let rates = Rates::DEV_2C;
@@ -449,7 +449,7 @@ fn what_would_fit(d: &Dims, opts: &Checked) -> String {
         let fits = |p: usize| {
             let o = Checked { past: p, future: opts.future.min(p), ..opts.clone() };
             // The order must still fit the f·l rows of Γ·K·Z0.
-            if let super::Order::Fixed(n) = o.order {
+            if let Order::Fixed(n) = o.order {
                 if n > o.future * d.l {
                     return false;
                 }

@@ -87,6 +87,35 @@ pub struct SolveReport {
 }
 
 impl SolveReport {
+    /// One line: the regularisation, and the λ, rank, selected rows and
+    /// low-rank factor where they apply (e.g. "tikhonov:gcv, λ = 1.2e-3").
+    pub fn summary(&self) -> String {
+        let mut line = self.regularisation.clone();
+        if let Some(l) = self.lambda {
+            line += &format!(", λ = {l:.4e}");
+        }
+        if let Some(k) = self.rank {
+            line += &format!(", rank {k}");
+        }
+        if let Some(m) = self.selected_rows {
+            line += &format!(", {m} kernel rows selected");
+        }
+        if let Some(m) = self.low_rank {
+            line += &format!(", low-rank kernel of rank {m}");
+        }
+        line
+    }
+
+    /// The GCV curve as one line, "λ:GCV" (or "rank:GCV") pairs; `None`
+    /// where no curve was searched.
+    pub fn gcv_summary(&self) -> Option<String> {
+        if self.gcv_curve.is_empty() {
+            return None;
+        }
+        let pts: Vec<String> = self.gcv_curve.iter().map(|(x, g)| format!("{x:.3e}:{g:.4e}")).collect();
+        Some(format!("GCV curve ({}): {}", if self.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" ")))
+    }
+
     /// The report of an unregularised least-squares solve of numerical rank `rank`.
     pub fn least_squares(rank: usize) -> Self {
         SolveReport {

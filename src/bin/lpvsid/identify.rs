@@ -7,15 +7,14 @@ pub(crate) struct IdentifyArgs {
     /// Identification data (CSV with a header row).
     #[arg(long)]
     pub(crate) data: PathBuf,
-    /// Method: lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
-    /// periodic-pbsid or periodic-pbsid-opt.
-    #[arg(long, value_parser = parse_method)]
+    /// The identification method.
+    #[arg(long, value_enum)]
     pub(crate) method: Method,
     #[command(flatten)]
     pub(crate) periodic: PeriodicArgs,
     /// LPV methods: auto (default: the route planner takes the fastest exact
     /// route that fits --memory-limit-gib), kernel or primal.
-    #[arg(long, value_parser = parse_form)]
+    #[arg(long, value_enum)]
     pub(crate) form: Option<Form>,
     /// LPV methods: none (default), tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv.
     #[arg(long = "reg", value_parser = parse_reg)]
@@ -38,10 +37,10 @@ pub(crate) struct IdentifyArgs {
     #[arg(allow_negative_numbers = true, long)]
     pub(crate) select_tol: Option<f64>,
     /// Kernel routes: low-rank factorisation G ≈ L Lᵀ: auto (default: when the planner estimates it faster), off or always.
-    #[arg(long, value_parser = parse_low_rank)]
+    #[arg(long, value_enum)]
     pub(crate) low_rank: Option<LowRank>,
     /// Backend of the kernel and primal Gram matrices (LPV methods) and of Θ (periodic methods): auto (default: a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
-    #[arg(long, value_parser = parse_backend)]
+    #[arg(long, value_enum)]
     pub(crate) backend: Option<BackendChoice>,
     /// Refuse problems estimated to need more memory than this many GiB.
     #[arg(allow_negative_numbers = true, long, default_value_t = 8.0)]
@@ -130,55 +129,8 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     for w in &id.warnings {
         eprintln!("warning: {}", cli_words(w));
     }
-    println!("singular values: {}", fmt_list(id.projection.singular_values()));
-    println!("order: {} ({})", id.order, if a.order.is_some() { "given" } else { "largest gap" });
-    if a.method.is_lpv() {
-        println!("structure: {}, route: {}", opts.resolved_structure(), route.name());
-    }
-    if let Some(report) = &id.periodic {
-        let note = if opts.structure_given() { "" } else { " (model 3.1)" };
-        println!("structure: {}{note}", opts.resolved_structure());
-        println!(
-            "phase groups: {} window starts per phase ({} unassigned)",
-            report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "),
-            report.unassigned
-        );
-        println!(
-            "canonical correlations (first {} of 2n): {}",
-            id.order,
-            report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" ")
-        );
-        println!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", opts.basis(), report.misfit_cca, report.misfit_refined, report.chosen);
-    }
-    let reports = id.projection.reports();
-    // The periodic methods solve π·f regressions (126 for §3.8.2): list a few.
-    const LISTED: usize = 12;
-    if reports.len() > LISTED {
-        let ranks: Vec<usize> = reports.iter().filter_map(|r| r.rank).collect();
-        let (lo, hi) = (ranks.iter().min(), ranks.iter().max());
-        if let (Some(lo), Some(hi)) = (lo, hi) {
-            println!("{} regressions: {}, ranks {lo}–{hi}; the first {LISTED}:", reports.len(), reports[0].regularisation);
-        }
-    }
-    for (i, r) in reports.iter().enumerate().take(LISTED) {
-        let mut line = format!("regression {i}: {}", r.regularisation);
-        if let Some(l) = r.lambda {
-            line += &format!(", λ = {l:.4e}");
-        }
-        if let Some(k) = r.rank {
-            line += &format!(", rank {k}");
-        }
-        if let Some(m) = r.selected_rows {
-            line += &format!(", {m} kernel rows selected");
-        }
-        if let Some(m) = r.low_rank {
-            line += &format!(", low-rank kernel of rank {m}");
-        }
+    for line in id.summary() {
         println!("{line}");
-        if !r.gcv_curve.is_empty() {
-            let pts: Vec<String> = r.gcv_curve.iter().map(|(x, g)| format!("{x:.3e}:{g:.4e}")).collect();
-            println!("  GCV curve ({}): {}", if r.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" "));
-        }
     }
     id.model.save(&a.out)?;
     println!("model written to {}", a.out.display());

@@ -102,10 +102,10 @@ struct PeriodicArgs {
     #[arg(allow_negative_numbers = true, long)]
     almost_periodic: Option<f64>,
     /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: both, keeping the higher simulation VAF on the identification data).
-    #[arg(long, value_parser = parse_basis)]
+    #[arg(long, value_enum)]
     basis: Option<Basis>,
     /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
-    #[arg(long, value_parser = parse_cca)]
+    #[arg(long, value_enum)]
     cca: Option<CcaForm>,
     /// Periodic methods: A does not vary with the scheduling (a rotor whose
     /// input and output maps turn with the azimuth, §3.9).
@@ -133,22 +133,6 @@ impl PeriodicArgs {
     }
 }
 
-fn parse_basis(s: &str) -> std::result::Result<Basis, String> {
-    s.parse::<Basis>().map_err(|e| e.to_string())
-}
-
-fn parse_cca(s: &str) -> std::result::Result<CcaForm, String> {
-    s.parse::<CcaForm>().map_err(|e| e.to_string())
-}
-
-fn parse_method(s: &str) -> std::result::Result<Method, String> {
-    s.parse::<Method>().map_err(|e| e.to_string())
-}
-
-fn parse_form(s: &str) -> std::result::Result<Form, String> {
-    s.parse::<Form>().map_err(|e| e.to_string())
-}
-
 fn parse_case(s: &str) -> std::result::Result<lpvsid::study::Case, String> {
     s.parse::<lpvsid::study::Case>().map_err(|e| e.to_string())
 }
@@ -164,14 +148,6 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
             .map(Some)
             .ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
     }
-}
-
-fn parse_low_rank(s: &str) -> std::result::Result<LowRank, String> {
-    s.parse::<LowRank>().map_err(|e| e.to_string())
-}
-
-fn parse_backend(s: &str) -> std::result::Result<BackendChoice, String> {
-    s.parse::<BackendChoice>().map_err(|e| e.to_string())
 }
 
 fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
@@ -206,10 +182,6 @@ fn model_columns(model: &LpvModel, args: &ColumnArgs) -> CsvColumns {
         c.scheduling = Some(vec![]);
     }
     c
-}
-
-fn fmt_list(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ")
 }
 
 fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()> {

@@ -46,7 +46,7 @@ pub(crate) struct MonteCarloArgs {
     #[arg(long)]
     pub(crate) shard: Option<String>,
     /// Override the case's method.
-    #[arg(long, value_parser = parse_method)]
+    #[arg(long, value_enum)]
     pub(crate) method: Option<Method>,
     /// Override the past window.
     #[arg(long)]

@@ -57,10 +57,8 @@ use crate::model::Structure;
 use crate::solve::SolveReport;
 use faer::Mat;
 use grouping::group;
+pub use theta::EXPLICIT_M_MAX_COLUMNS;
 use theta::{explicit_m, theta_constant_a, theta_kernel};
-
-/// Largest q = l Σ_j m^j for which the explicit M of Theorem 3.1 is built.
-pub const EXPLICIT_M_MAX_COLUMNS: usize = 20_000;
 
 /// One phase: its window starts, the SVD of Γ_k·K_k·Z_k (f·l × columns),
 /// and the inputs and outputs at its state times t + p.

@@ -1,11 +1,13 @@
 //! The intersection's other side: Θ = M Mᵀ of Theorem 3.2 (general and
 //! constant A) and the explicit M of Theorem 3.1 / eq. (3.14).
 
-use super::EXPLICIT_M_MAX_COLUMNS;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{KernelBackend, KernelData};
 use faer::Mat;
+
+/// Largest q = l Σ_j m^j for which the explicit M of Theorem 3.1 is built.
+pub const EXPLICIT_M_MAX_COLUMNS: usize = 20_000;
 
 /// Θ = M Mᵀ of Theorem 3.2 for the template windows starting at `templates`:
 /// block (k, k'), row block j = 0..f-1: Π_{t=0}^{j} (µ_{k+p+t}ᵀ µ_{k'+p+t}) · I_l.

@@ -17,9 +17,8 @@ use crate::error::{Error, Result};
 use crate::kernel::{check_range, check_rows, primal_gram_cpu, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout};
 use faer::{Mat, MatRef};
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use wgpu::util::DeviceExt;
 
 const COMMON: &str = include_str!("../../../shaders/kernel_common.wgsl");
 const GRAM: &str = include_str!("../../../shaders/gram.wgsl");
@@ -114,7 +113,10 @@ pub struct GpuContext {
     max_workgroups: u32,
     pipelines: Vec<((Family, Precision), wgpu::ComputePipeline)>,
     pool: Mutex<Vec<wgpu::Buffer>>,
-    fail_next_map: AtomicBool,
+    /// The first device error that no error scope caught (a lost or
+    /// destroyed device, a failed buffer creation): wgpu's default handler
+    /// would panic; the next kernel reports it as an error instead.
+    uncaptured: Arc<Mutex<Option<String>>>,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -172,6 +174,13 @@ impl GpuContext {
     /// device's limits. `info` is the adapter's, for the backend's name and
     /// the software-adapter check. Compiles every kernel pipeline.
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Result<Self> {
+        let uncaptured = Arc::new(Mutex::new(None::<String>));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut first) = sink.lock() {
+                first.get_or_insert_with(|| e.to_string());
+            }
+        }));
         let has_f64 = device.features().contains(wgpu::Features::SHADER_F64);
         let limits = device.limits();
         let mut ctx = GpuContext {
@@ -183,7 +192,7 @@ impl GpuContext {
             max_workgroups: limits.max_compute_workgroups_per_dimension,
             pipelines: Vec::new(),
             pool: Mutex::new(Vec::new()),
-            fail_next_map: AtomicBool::new(false),
+            uncaptured,
         };
         let precisions: &[Precision] = if has_f64 { &[Precision::F32, Precision::F64] } else { &[Precision::F32] };
         for &precision in precisions {
@@ -243,11 +252,30 @@ impl GpuContext {
         self.binding_limit.store(bytes.clamp(64, current.max(64)), Ordering::Relaxed);
     }
 
-    /// Test hook: makes the next buffer mapping report a failure, to check
-    /// that a failed device step surfaces as an error.
-    #[doc(hidden)]
-    pub fn inject_map_failure(&self) {
-        self.fail_next_map.store(true, Ordering::SeqCst);
+    /// A buffer holding `contents` (padded to 4 bytes), for `usage`. Not
+    /// wgpu's `create_buffer_init`, which panics when the device is lost:
+    /// here the failure is recorded and reported by the kernel that follows.
+    fn upload(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        let size = (contents.len() as u64).max(4).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        if contents.len() as u64 == size {
+            self.queue.write_buffer(&buffer, 0, contents);
+        } else {
+            let mut padded = contents.to_vec();
+            padded.resize(size as usize, 0);
+            self.queue.write_buffer(&buffer, 0, &padded);
+        }
+        buffer
+    }
+
+    /// The device error no scope caught since the last call, if any.
+    fn take_uncaptured(&self) -> Option<String> {
+        self.uncaptured.lock().ok().and_then(|mut e| e.take())
     }
 
     fn pipeline(&self, family: Family, precision: Precision) -> &wgpu::ComputePipeline {
@@ -347,11 +375,7 @@ impl GpuBackend {
             if bytes.is_empty() {
                 bytes = vec![0; 16];
             }
-            self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents: &bytes,
-                usage: wgpu::BufferUsages::STORAGE,
-            })
+            self.ctx.upload(label, &bytes, wgpu::BufferUsages::STORAGE)
         };
         [mk(&data.u, "u"), mk(&data.y, "y"), mk(&data.mu, "mu")]
     }
@@ -400,11 +424,7 @@ impl GpuBackend {
             let binds: Vec<wgpu::BindGroup> = batch
                 .iter()
                 .map(|p| {
-                    let uniform = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some("params"),
-                        contents: bytemuck::bytes_of(p),
-                        usage: wgpu::BufferUsages::UNIFORM,
-                    });
+                    let uniform = ctx.upload("params", bytemuck::bytes_of(p), wgpu::BufferUsages::UNIFORM);
                     let mut entries = vec![
                         wgpu::BindGroupEntry { binding: 0, resource: signals[0].as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 1, resource: signals[1].as_entire_binding() },
@@ -449,9 +469,8 @@ impl GpuBackend {
             return Err(Error::Gpu(format!("{family:?} kernel: {e}")));
         }
         let mapped = rx.recv().map_err(|_| Error::Gpu(format!("{family:?} kernel: the mapping callback never ran")))?;
-        if ctx.fail_next_map.swap(false, Ordering::SeqCst) {
-            staging.unmap();
-            return Err(Error::Gpu(format!("mapping the {family:?} result: injected failure")));
+        if let Some(e) = ctx.take_uncaptured() {
+            return Err(Error::Gpu(format!("{family:?} kernel: the device failed: {e}")));
         }
         mapped.map_err(|e| Error::Gpu(format!("mapping the {family:?} result: {e}")))?;
         let values = {
@@ -504,11 +523,7 @@ impl GpuBackend {
                 }
                 RowSet::List(list) => {
                     let idx: Vec<u32> = list[start..start + count].iter().map(|&a| a as u32).collect();
-                    let rowbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some("rows"),
-                        contents: bytemuck::cast_slice(&idx),
-                        usage: wgpu::BufferUsages::STORAGE,
-                    });
+                    let rowbuf = self.ctx.upload("rows", bytemuck::cast_slice(&idx), wgpu::BufferUsages::STORAGE);
                     self.run(Family::GramRows, &signals, p, &[&outbuf, &rowbuf], &outbuf, bytes, groups)
                 }
             };
@@ -583,11 +598,7 @@ impl KernelBackend for GpuBackend {
         while a0 < n {
             let acount = band.min(n - a0).min(APPLY_MAX_ROWS);
             let flat: Vec<f64> = (0..k).flat_map(|i| (a0..a0 + acount).map(move |a| alpha[(i, a)])).collect();
-            let alpha_buf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("alpha"),
-                contents: &to_bytes(&flat, self.precision),
-                usage: wgpu::BufferUsages::STORAGE,
-            });
+            let alpha_buf = self.ctx.upload("alpha", &to_bytes(&flat, self.precision), wgpu::BufferUsages::STORAGE);
             let mut start = 0;
             while start < n {
                 let count = band.min(n - start);
@@ -643,16 +654,8 @@ impl KernelBackend for GpuBackend {
             )));
         }
         let signals = self.signals(data);
-        let descbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("primal rows"),
-            contents: bytemuck::cast_slice(&layout.desc),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let outbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("primal gram"),
-            contents: &vec![0u8; bytes as usize],
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        });
+        let descbuf = self.ctx.upload("primal rows", bytemuck::cast_slice(&layout.desc), wgpu::BufferUsages::STORAGE);
+        let outbuf = self.ctx.upload("primal gram", &vec![0u8; bytes as usize], wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
         let base = Params {
             r: data.r as u32,
             l: data.l as u32,
@@ -690,11 +693,7 @@ impl KernelBackend for GpuBackend {
         }
         let signals = self.signals(data);
         let idx: Vec<u32> = starts.iter().map(|&s| s as u32).collect();
-        let startbuf = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("starts"),
-            contents: bytemuck::cast_slice(&idx),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
+        let startbuf = self.ctx.upload("starts", bytemuck::cast_slice(&idx), wgpu::BufferUsages::STORAGE);
         let outbuf = self.ctx.buffer(bytes, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
         let p = Params {
             window: depth as u32,
