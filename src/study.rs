@@ -419,6 +419,37 @@ pub fn shard_ids(runs: u64, k: u64, n: u64) -> Result<Vec<u64>> {
     Ok((0..runs).filter(|r| r % n == k).collect())
 }
 
+/// One line of a results file: the run's result, or its failure record.
+fn result_line(study: StudyId<'_>, run_id: u64, r: &Result<RunResult>) -> String {
+    let line = match r {
+        Ok(run) => serde_json::to_string(run),
+        Err(e) => serde_json::to_string(&RunFailure {
+            case: study.case.to_string(),
+            master_seed: study.master_seed,
+            run_id,
+            error: e.to_string(),
+        }),
+    };
+    line.unwrap_or_else(|e| {
+        format!(
+            "{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}",
+            study.case,
+            study.master_seed,
+            run_id,
+            format!("result not serialisable: {e}")
+        )
+    })
+}
+
+/// The lines of a results file for runs `ids`, in id order, as
+/// [`write_study`] writes them (a failed run is its failure record), held
+/// in memory instead of written: for callers that collect the records
+/// themselves (the Python package).
+pub fn run_lines(study: StudyId<'_>, ids: &[u64], run: &(dyn Fn(u64) -> Result<RunResult> + Sync)) -> Vec<String> {
+    let outcomes = run_parallel(ids, false, &|_, id| Ok(run(id)));
+    outcomes.into_iter().zip(ids).map(|(o, &id)| result_line(study, id, &o.and_then(|r| r))).collect()
+}
+
 /// Runs the given ids in parallel (rayon), in id order; the first failed
 /// run is the error.
 pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, params: &Params) -> Result<Vec<RunResult>> {
@@ -567,25 +598,10 @@ pub fn write_study(
     let outcomes = run_parallel(&todo, mode.fail_fast, &|i, id| {
         let r = run(id);
         progress();
-        let line = match &r {
-            Ok(run) => serde_json::to_string(run),
-            Err(_) if mode.fail_fast => return r.map(|_| ()),
-            Err(e) => serde_json::to_string(&RunFailure {
-                case: study.case.to_string(),
-                master_seed: study.master_seed,
-                run_id: todo[i],
-                error: e.to_string(),
-            }),
-        };
-        let line = line.unwrap_or_else(|e| {
-            format!(
-                "{{\"case\":{:?},\"master_seed\":{},\"run_id\":{},\"error\":{:?}}}",
-                study.case,
-                study.master_seed,
-                todo[i],
-                format!("result not serialisable: {e}")
-            )
-        });
+        if r.is_err() && mode.fail_fast {
+            return r.map(|_| ());
+        }
+        let line = result_line(study, todo[i], &r);
         let mut sink = sink.lock().unwrap_or_else(|p| p.into_inner());
         sink.pending.insert(position[&todo[i]], line);
         sink.flush_ready();

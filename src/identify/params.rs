@@ -812,6 +812,68 @@ impl Setting {
     }
 }
 
+impl Setting {
+    /// The names [`Setting::parse`] accepts.
+    pub const NAMES: &'static [&'static str] = &[
+        "order",
+        "feedthrough",
+        "scale",
+        "memory_limit",
+        "backend",
+        "structure",
+        "form",
+        "regularisation",
+        "bilinear",
+        "selection",
+        "selection_tolerance",
+        "low_rank",
+        "period",
+        "nu1",
+        "nu2",
+        "almost_periodic",
+        "basis",
+        "cca",
+        "constant_a",
+    ];
+
+    /// A setting from its field name and a value as text, for callers that
+    /// name parameters at run time (the Python package's keyword arguments):
+    /// numbers as Rust parses them, booleans as true/false, the enums by
+    /// their command-line names (`tikhonov:gcv`, `kernel`, `B=pv,K=const`).
+    pub fn parse(name: &str, value: &str) -> Result<Setting> {
+        let bad = |what: &str| Error::param(name, format!("'{value}': expected {what}"));
+        let count = || value.trim().parse::<usize>().map_err(|_| bad("a whole number"));
+        let real = || value.trim().parse::<f64>().map_err(|_| bad("a number"));
+        let flag = || match value.trim() {
+            "true" | "True" | "1" => Ok(true),
+            "false" | "False" | "0" => Ok(false),
+            _ => Err(bad("true or false")),
+        };
+        Ok(match name {
+            "order" => Setting::Order(Order::Fixed(count()?)),
+            "feedthrough" => Setting::Feedthrough(flag()?),
+            "scale" => Setting::Scale(flag()?),
+            "memory_limit" => Setting::MemoryLimit(value.trim().parse::<u64>().map_err(|_| bad("a number of bytes"))?),
+            "backend" => Setting::Backend(value.trim().parse()?),
+            "structure" => Setting::Structure(value.to_string()),
+            "form" => Setting::Form(value.trim().parse()?),
+            "regularisation" => Setting::Regularisation(value.trim().parse()?),
+            "bilinear" => Setting::Bilinear(flag()?),
+            "selection" => Setting::Selection(Selection::Count(count()?)),
+            "selection_tolerance" => Setting::Selection(Selection::Tolerance(real()?)),
+            "low_rank" => Setting::LowRank(value.trim().parse()?),
+            "period" => Setting::Period(count()?),
+            "nu1" => Setting::Nu1(real()?),
+            "nu2" => Setting::Nu2(real()?),
+            "almost_periodic" => Setting::AlmostPeriodic(real()?),
+            "basis" => Setting::Basis(value.trim().parse()?),
+            "cca" => Setting::Cca(value.trim().parse()?),
+            "constant_a" => Setting::ConstantA(flag()?),
+            other => return Err(Error::param(other, format!("unknown parameter; expected one of: {}", Setting::NAMES.join(", ")))),
+        })
+    }
+}
+
 impl Params {
     /// The default parameters of `method` with windows p, f.
     pub fn new(method: Method, past: usize, future: usize) -> Self {

@@ -1,0 +1,152 @@
+"""lpvsid: predictor-based subspace identification of LTI and LPV
+state-space models (PBSID and PBSIDopt; J.W. van Wingerden's thesis, TU
+Delft 2008), from Python.
+
+Arrays are samples x channels (python-control's time-series convention);
+pass ``layout="channels"`` for channels x samples. 1-D arrays are one
+channel. Every identification runs with the GIL released.
+
+>>> import lpvsid
+>>> d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
+>>> model = lpvsid.identify(d["train"]["u"], d["train"]["y"], d["train"]["mu"],
+...                         method="lpv-pbsid-opt", past=3, future=3, order=4)
+>>> y_hat = model.simulate(d["validation"]["u"], d["validation"]["mu"])
+>>> all(v > 99 for v in lpvsid.vaf(d["validation"]["y"], y_hat))
+True
+"""
+
+import json as _json
+
+import numpy as _np
+
+from . import _lpvsid
+from ._lpvsid import Model, Projection
+
+__all__ = ["identify", "fit", "vaf", "montecarlo", "cases", "Model", "Projection"]
+
+_LAYOUTS = ("samples", "channels")
+
+
+def _array(x, name, layout, n=None):
+    """x as a C-contiguous float64 samples x channels array (None stays None)."""
+    if x is None:
+        return None
+    if layout not in _LAYOUTS:
+        raise ValueError(f"invalid `layout`: '{layout}': expected samples or channels")
+    a = _np.asarray(x)
+    if _np.iscomplexobj(a):
+        raise ValueError(f"invalid `{name}`: complex values; lpvsid identifies real models")
+    if a.dtype.kind not in "fiub":
+        raise ValueError(f"invalid `{name}`: an array of numbers, got dtype {a.dtype}")
+    a = a.astype(_np.float64, copy=False)
+    if a.ndim == 1:
+        a = a.reshape(-1, 1)
+    elif a.ndim != 2:
+        raise ValueError(f"invalid `{name}`: a 1-D or 2-D array, got {a.ndim} dimensions")
+    elif layout == "channels":
+        a = a.T
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"invalid `{name}`: {a.shape[0]} samples, against {n} in `y`")
+    return _np.ascontiguousarray(a)
+
+
+def _text(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _settings(params):
+    return [(k, _text(v)) for k, v in params.items() if v is not None]
+
+
+def _data(u, y, mu, layout):
+    y = _array(y, "y", layout)
+    if y is None:
+        raise ValueError("invalid `y`: the outputs are required")
+    return _array(u, "u", layout, y.shape[0]), y, _array(mu, "mu", layout, y.shape[0])
+
+
+def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None, layout="samples", **params):
+    """Identifies a model from inputs u, outputs y and scheduling mu.
+
+    ``method`` is one of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
+    periodic-pbsid, periodic-pbsid-opt. ``order=None`` takes the largest gap
+    in the singular values. Further parameters by name, as the command line
+    has them: regularisation ("none", "tikhonov:gcv", "tsvd:4", ...), form,
+    structure ("B=pv,C=const,D=const,K=pv"), bilinear, scale, selection,
+    selection_tolerance, low_rank, backend, memory_limit (bytes),
+    feedthrough, and for the periodic methods period, nu1, nu2,
+    almost_periodic, basis, cca, constant_a. A parameter the method does not
+    have is a ValueError naming it.
+    """
+    u, y, mu = _data(u, y, mu, layout)
+    return _lpvsid.identify(u, y, mu, method, past, future, order, _settings(params))
+
+
+def fit(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, layout="samples", **params):
+    """The projection of an identification: ``.singular_values`` and
+    ``.realise(n)`` for any order n, without projecting again."""
+    u, y, mu = _data(u, y, mu, layout)
+    return _lpvsid.fit(u, y, mu, method, past, future, _settings(params))
+
+
+def vaf(y, y_hat, layout="samples"):
+    """Variance accounted for per output, in percent (max(0, ...) is not taken)."""
+    return _lpvsid.vaf(_array(y, "y", layout), _array(y_hat, "y_hat", layout))
+
+
+def _snr(snr):
+    if snr is None:
+        return None
+    if isinstance(snr, str) or snr == float("inf"):
+        return "inf" if snr in ("inf", float("inf")) else str(snr)
+    return repr(float(snr))
+
+
+def montecarlo(case, runs, seed=1, samples=None, snr=None, method=None, past=None, future=None, order=None, frame=False, **params):
+    """A seeded Monte-Carlo study of a built-in case, as ``lpvsid
+    montecarlo`` runs it: runs 0 .. runs-1, each run's data a function of
+    (seed, run) only. Returns one record (dict) per run, in run order, with
+    the same fields and values as the command line's results file (a
+    failed run is a record with an ``error``); ``frame=True`` returns a
+    pandas DataFrame instead. ``snr=None`` keeps the case's default, "inf"
+    is noise-free."""
+    lines = _lpvsid.montecarlo_lines(case, runs, seed, samples, _snr(snr), method, past, future, order, _settings(params))
+    records = [_json.loads(line) for line in lines]
+    if frame:
+        import pandas as pd
+
+        return pd.DataFrame.from_records(records)
+    return records
+
+
+class _Cases:
+    """The thesis's example systems: ``lpvsid.cases.names()``,
+    ``lpvsid.cases.generate(name, samples, snr, seed)``."""
+
+    @staticmethod
+    def names():
+        return list(_lpvsid.case_names())
+
+    @staticmethod
+    def generate(name, samples=None, snr=None, seed=1):
+        """The identification and validation data of a case: a dict with
+        "train" and "validation", each a dict of "u", "y", "mu" arrays
+        (samples x channels); ``snr=None`` keeps the case's default."""
+        arrays = dict(_lpvsid.generate(name, samples, _snr(snr), seed))
+        out = {}
+        for key, a in arrays.items():
+            part, signal = key.split(".")
+            out.setdefault(part, {})[signal] = a
+        return out
+
+    @staticmethod
+    def truth(name):
+        """The case's true model."""
+        return Model.from_json(_lpvsid.case_truth(name))
+
+
+cases = _Cases()

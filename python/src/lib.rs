@@ -1,0 +1,404 @@
+//! The Python module `lpvsid._lpvsid`: thin bindings of the lpvsid library.
+//! The Python package `lpvsid` (python/lpvsid/__init__.py) wraps it: it
+//! turns arrays into float64 samples × channels, keyword parameters into
+//! `(name, text)` pairs, and results into dicts or DataFrames.
+//!
+//! Every identification runs with the GIL released. Library errors become
+//! Python exceptions with the library's one-line message: `ValueError` for
+//! bad input and parameters, `MemoryError` for a problem the planner
+//! refuses, `OSError` for files, `RuntimeError` for numerical and device
+//! failures.
+
+use lpvsid::identify::{Method, Params, Setting};
+use lpvsid::{Dataset, Error, LpvModel};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use pyo3::exceptions::{PyMemoryError, PyOSError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+/// A library error as the Python exception a caller expects.
+fn py_err(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::TooBig { .. } => PyMemoryError::new_err(msg),
+        Error::Io { .. } => PyOSError::new_err(msg),
+        Error::Numerical(_) | Error::Decomposition { .. } | Error::Gpu(_) | Error::GpuUnavailable(_) => PyRuntimeError::new_err(msg),
+        _ => PyValueError::new_err(msg),
+    }
+}
+
+/// A samples × channels array as the library's channels × samples matrix.
+fn channels(a: &PyReadonlyArray2<'_, f64>) -> faer::Mat<f64> {
+    let v = a.as_array();
+    faer::Mat::from_fn(v.ncols(), v.nrows(), |i, k| v[[k, i]])
+}
+
+/// A channels × samples matrix as a samples × channels array.
+fn samples<'py>(py: Python<'py>, m: faer::MatRef<'_, f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.ncols(), m.nrows()), |(k, i)| m[(i, k)]).into_pyarray(py)
+}
+
+fn matrix<'py>(py: Python<'py>, m: faer::MatRef<'_, f64>) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+}
+
+/// The data set of u (samples × r, or None), y and µ (or None).
+fn dataset(
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: &PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+) -> PyResult<Dataset> {
+    let n = y.as_array().nrows();
+    let u = u.map_or_else(|| faer::Mat::zeros(0, n), |u| channels(&u));
+    Dataset::new(u, channels(y), mu.map(|m| channels(&m))).map_err(py_err)
+}
+
+/// Parameters from a method name, windows, an order and `(name, text)` settings.
+fn params(method: &str, past: usize, future: usize, order: Option<usize>, settings: Vec<(String, String)>) -> PyResult<Params> {
+    let method: Method = method.parse().map_err(py_err)?;
+    let mut p = Params::new(method, past, future);
+    if let Some(n) = order {
+        p.set(Setting::Order(lpvsid::identify::Order::Fixed(n))).map_err(py_err)?;
+    }
+    // The structure after bilinear: its keys not given keep that default.
+    let (structure, rest): (Vec<_>, Vec<_>) = settings.into_iter().partition(|(k, _)| k == "structure");
+    for (key, value) in rest.into_iter().chain(structure) {
+        p.set(Setting::parse(&key, &value).map_err(py_err)?).map_err(py_err)?;
+    }
+    Ok(p)
+}
+
+/// An identified LPV (or LTI) model.
+#[pyclass(name = "Model", module = "lpvsid")]
+#[derive(Clone)]
+struct PyModel {
+    inner: LpvModel,
+}
+
+fn parts<'py>(py: Python<'py>, list: &[faer::Mat<f64>]) -> Bound<'py, PyArray3<f64>> {
+    let (r, c) = (list[0].nrows(), list[0].ncols());
+    numpy::ndarray::Array3::from_shape_fn((list.len(), r, c), |(p, i, j)| list[p][(i, j)]).into_pyarray(py)
+}
+
+#[pymethods]
+impl PyModel {
+    /// The model from its JSON (schema lpvsid-model-1).
+    #[staticmethod]
+    fn from_json(text: &str) -> PyResult<Self> {
+        LpvModel::from_json(text).map(|inner| PyModel { inner }).map_err(py_err)
+    }
+
+    /// The model as JSON (schema lpvsid-model-1), as `lpvsid identify` writes it.
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    /// Order n.
+    #[getter]
+    fn order(&self) -> usize {
+        self.inner.order()
+    }
+
+    /// Inputs r.
+    #[getter]
+    fn inputs(&self) -> usize {
+        self.inner.inputs()
+    }
+
+    /// Outputs l.
+    #[getter]
+    fn outputs(&self) -> usize {
+        self.inner.outputs()
+    }
+
+    /// Scheduling channels m (1 for an LTI model).
+    #[getter]
+    fn scheduling(&self) -> usize {
+        self.inner.scheduling()
+    }
+
+    /// The local matrices A_i, stacked: m × n × n.
+    #[getter(A)]
+    fn a<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        parts(py, self.inner.a())
+    }
+
+    /// B_i stacked (1 × n × r when constant).
+    #[getter(B)]
+    fn b<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        parts(py, self.inner.b())
+    }
+
+    /// C_i stacked (1 × l × n when constant).
+    #[getter(C)]
+    fn c<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        parts(py, self.inner.c())
+    }
+
+    /// D_i stacked (1 × l × r when constant).
+    #[getter(D)]
+    fn d<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        parts(py, self.inner.d())
+    }
+
+    /// K_i stacked (1 × n × l when constant).
+    #[getter(K)]
+    fn k<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        parts(py, self.inner.k())
+    }
+
+    /// The singular values the order was chosen from.
+    #[getter]
+    fn singular_values<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.singular_values.clone())
+    }
+
+    /// Noise-free outputs (samples × l) for inputs u and scheduling µ.
+    #[pyo3(signature = (u, mu=None, x0=None))]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        u: PyReadonlyArray2<'py, f64>,
+        mu: Option<PyReadonlyArray2<'py, f64>>,
+        x0: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        // No outputs are measured: zeros stand in for them.
+        let u = channels(&u);
+        let y = faer::Mat::zeros(self.inner.outputs(), u.ncols());
+        let data = Dataset::new(u, y, mu.map(|m| channels(&m))).map_err(py_err)?;
+        let model = &self.inner;
+        let out = py.detach(|| model.simulate(&data, x0.as_deref())).map_err(py_err)?;
+        Ok(samples(py, out.as_ref()))
+    }
+
+    /// One-step-ahead predicted outputs (samples × l) from measured u, y, µ.
+    #[pyo3(signature = (u, y, mu=None, x0=None))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        u: PyReadonlyArray2<'py, f64>,
+        y: PyReadonlyArray2<'py, f64>,
+        mu: Option<PyReadonlyArray2<'py, f64>>,
+        x0: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let data = dataset(Some(u), &y, mu)?;
+        let model = &self.inner;
+        let out = py.detach(|| model.predict(&data, x0.as_deref())).map_err(py_err)?;
+        Ok(samples(py, out.as_ref()))
+    }
+
+    /// The LTI model frozen at scheduling point µ: (A, B, C, D, K).
+    fn frozen<'py>(&self, py: Python<'py>, mu: Vec<f64>) -> PyResult<Vec<Bound<'py, PyArray2<f64>>>> {
+        let f = self.inner.frozen(&mu).map_err(py_err)?;
+        Ok([&f.a, &f.b, &f.c, &f.d, &f.k].into_iter().map(|m| matrix(py, m.as_ref())).collect())
+    }
+
+    /// The eigenvalues of A(µ), sorted by real then imaginary part.
+    fn eigenvalues(&self, mu: Vec<f64>) -> PyResult<Vec<(f64, f64)>> {
+        let f = self.inner.frozen(&mu).map_err(py_err)?;
+        Ok(f.eigenvalues().map_err(py_err)?.into_iter().map(|z| (z.re, z.im)).collect())
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "lpvsid.Model(order={}, inputs={}, outputs={}, scheduling={})",
+            self.inner.order(),
+            self.inner.inputs(),
+            self.inner.outputs(),
+            self.inner.scheduling()
+        )
+    }
+}
+
+/// Step 1 of an identification, bound to its data: the singular values of
+/// Γ·K·Z0, and models of any order from them.
+#[pyclass(name = "Projection", module = "lpvsid")]
+struct PyProjection {
+    inner: lpvsid::identify::Projection,
+}
+
+#[pymethods]
+impl PyProjection {
+    /// The singular values of Γ·K·Z0, largest first.
+    #[getter]
+    fn singular_values<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.singular_values().to_vec())
+    }
+
+    /// The model of order n.
+    fn realise(&self, py: Python<'_>, n: usize) -> PyResult<PyModel> {
+        let proj = &self.inner;
+        py.detach(|| proj.realise(n)).map(|inner| PyModel { inner }).map_err(py_err)
+    }
+}
+
+#[pyfunction]
+#[pyo3(signature = (u, y, mu, method, past, future, order, settings))]
+#[allow(clippy::too_many_arguments)]
+fn identify(
+    py: Python<'_>,
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    method: &str,
+    past: usize,
+    future: usize,
+    order: Option<usize>,
+    settings: Vec<(String, String)>,
+) -> PyResult<PyModel> {
+    let p = params(method, past, future, order, settings)?;
+    let data = dataset(u, &y, mu)?;
+    let id = py.detach(|| lpvsid::identify::identify(&data, &p)).map_err(py_err)?;
+    Ok(PyModel { inner: id.model })
+}
+
+#[pyfunction]
+#[pyo3(signature = (u, y, mu, method, past, future, settings))]
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    py: Python<'_>,
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    method: &str,
+    past: usize,
+    future: usize,
+    settings: Vec<(String, String)>,
+) -> PyResult<PyProjection> {
+    let p = params(method, past, future, None, settings)?;
+    let data = dataset(u, &y, mu)?;
+    let proj = py.detach(|| lpvsid::fit(&data, &p)).map_err(py_err)?;
+    Ok(PyProjection { inner: proj })
+}
+
+/// VAF per output (thesis eq. 2.5), in percent.
+#[pyfunction]
+fn vaf(y: PyReadonlyArray2<'_, f64>, y_hat: PyReadonlyArray2<'_, f64>) -> PyResult<Vec<f64>> {
+    lpvsid::score::vaf(channels(&y).as_ref(), channels(&y_hat).as_ref()).map_err(py_err)
+}
+
+/// The results-file lines of a Monte-Carlo study, as `lpvsid montecarlo`
+/// writes them: runs `0..runs` of `case` with master seed `seed`.
+#[pyfunction]
+#[pyo3(signature = (case, runs, seed, samples, snr, method, past, future, order, settings))]
+#[allow(clippy::too_many_arguments)]
+fn montecarlo_lines(
+    py: Python<'_>,
+    case: &str,
+    runs: u64,
+    seed: u64,
+    samples: Option<usize>,
+    snr: Option<String>,
+    method: Option<&str>,
+    past: Option<usize>,
+    future: Option<usize>,
+    order: Option<usize>,
+    settings: Vec<(String, String)>,
+) -> PyResult<Vec<String>> {
+    use lpvsid::study::Case;
+    let case: Case = case.parse().map_err(py_err)?;
+    let (n0, snr0) = case.default_experiment();
+    let snr = match snr.as_deref() {
+        None => snr0,
+        Some("inf") => None,
+        Some(v) => Some(
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| PyValueError::new_err(format!("invalid `snr`: '{v}': a number of dB or 'inf'")))?,
+        ),
+    };
+    let mut p = case.default_params();
+    if let Some(m) = method {
+        p = p.with_method(m.parse().map_err(py_err)?);
+    }
+    let w = p.windows_mut();
+    w.past = past.unwrap_or(w.past);
+    w.future = future.unwrap_or(w.future);
+    if let Some(n) = order {
+        p.set(Setting::Order(lpvsid::identify::Order::Fixed(n))).map_err(py_err)?;
+    }
+    for (key, value) in settings {
+        p.set(Setting::parse(&key, &value).map_err(py_err)?).map_err(py_err)?;
+    }
+    lpvsid::identify::ParamGuard::check(&p).map_err(py_err)?;
+    let samples = samples.unwrap_or(n0);
+    let ids: Vec<u64> = (0..runs).collect();
+    let study = lpvsid::study::StudyId { case: case.name(), master_seed: seed };
+    // As `lpvsid montecarlo`: the runs are the parallel work, each run's
+    // linear algebra sequential, so the results do not depend on the core count.
+    let lines = py.detach(|| {
+        let before = faer::get_global_parallelism();
+        faer::set_global_parallelism(faer::Par::Seq);
+        let lines = lpvsid::study::run_lines(study, &ids, &|id| lpvsid::study::run_one(case, seed, id, samples, snr, &p));
+        faer::set_global_parallelism(before);
+        lines
+    });
+    Ok(lines)
+}
+
+/// A built-in case's experiment: identification and validation arrays and
+/// the true model's JSON.
+#[pyfunction]
+#[pyo3(signature = (name, samples, snr, seed))]
+fn generate<'py>(
+    py: Python<'py>,
+    name: &str,
+    samples: Option<usize>,
+    snr: Option<String>,
+    seed: u64,
+) -> PyResult<Vec<(String, Bound<'py, PyArray2<f64>>)>> {
+    use lpvsid::study::Case;
+    let case: Case = name.parse().map_err(py_err)?;
+    let (n0, snr0) = case.default_experiment();
+    let snr = match snr.as_deref() {
+        None => snr0,
+        Some("inf") => None,
+        Some(v) => Some(
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| PyValueError::new_err(format!("invalid `snr`: '{v}': a number of dB or 'inf'")))?,
+        ),
+    };
+    let exp = py.detach(|| case.generate(samples.unwrap_or(n0), snr, seed)).map_err(py_err)?;
+    let mut out = Vec::new();
+    for (set, d) in [("train", &exp.train), ("validation", &exp.validation)] {
+        out.push((format!("{set}.u"), samples_of(py, d.u())));
+        out.push((format!("{set}.y"), samples_of(py, d.y())));
+        out.push((format!("{set}.mu"), samples_of(py, d.mu())));
+    }
+    Ok(out)
+}
+
+fn samples_of<'py>(py: Python<'py>, m: faer::MatRef<'_, f64>) -> Bound<'py, PyArray2<f64>> {
+    samples(py, m)
+}
+
+/// The true model of a built-in case, as JSON.
+#[pyfunction]
+fn case_truth(name: &str) -> PyResult<String> {
+    let case: lpvsid::study::Case = name.parse().map_err(py_err)?;
+    let exp = case.generate(case.default_experiment().0.min(2000), None, 1).map_err(py_err)?;
+    Ok(exp.truth.to_json())
+}
+
+/// The names of the built-in cases.
+#[pyfunction]
+fn case_names() -> Vec<&'static str> {
+    lpvsid::study::Case::ALL.iter().map(|c| c.name()).collect()
+}
+
+#[pymodule]
+fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyModel>()?;
+    m.add_class::<PyProjection>()?;
+    m.add_function(wrap_pyfunction!(identify, m)?)?;
+    m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add_function(wrap_pyfunction!(vaf, m)?)?;
+    m.add_function(wrap_pyfunction!(montecarlo_lines, m)?)?;
+    m.add_function(wrap_pyfunction!(generate, m)?)?;
+    m.add_function(wrap_pyfunction!(case_truth, m)?)?;
+    m.add_function(wrap_pyfunction!(case_names, m)?)?;
+    Ok(())
+}
