@@ -39,6 +39,15 @@ pub enum Error {
         /// How to get CSV from it.
         hint: String,
     },
+    /// A NumPy or MATLAB data file that cannot be used: not readable, a
+    /// missing array, an array of the wrong kind or shape.
+    #[error("{source_name}: {}", one_line(message))]
+    DataFile {
+        /// File name.
+        source_name: String,
+        /// What is wrong and what would work.
+        message: String,
+    },
     /// The CSV file has no header row or no data rows.
     #[error("{source_name}: {}", one_line(message))]
     EmptyData {

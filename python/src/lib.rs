@@ -199,6 +199,21 @@ impl PyModel {
         Ok(f.eigenvalues().map_err(py_err)?.into_iter().map(|z| (z.re, z.im)).collect())
     }
 
+    /// The model as a MATLAB level-5 MAT-file's bytes (A = [A1 … Am], as the PBSID toolbox lays it out).
+    fn to_mat<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.to_mat())
+    }
+
+    /// The model as a NumPy .npz archive's bytes (the same arrays).
+    fn to_npz<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        Ok(pyo3::types::PyBytes::new(py, &self.inner.to_npz().map_err(py_err)?))
+    }
+
+    /// A Python module's text with frozen(mu) and frozen_statespace(mu) for python-control.
+    fn to_python_control(&self) -> String {
+        self.inner.to_python_control()
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "lpvsid.Model(order={}, inputs={}, outputs={}, scheduling={})",
@@ -250,6 +265,32 @@ fn identify(
     let data = dataset(u, &y, mu)?;
     let id = py.detach(|| lpvsid::identify::identify(&data, &p)).map_err(py_err)?;
     Ok(PyModel { inner: id.model })
+}
+
+/// [`identify`] with the seconds the library spent inside it (the GIL
+/// released), for measuring what the binding adds.
+#[pyfunction]
+#[pyo3(signature = (u, y, mu, method, past, future, order, settings))]
+#[allow(clippy::too_many_arguments)]
+fn identify_timed(
+    py: Python<'_>,
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    method: &str,
+    past: usize,
+    future: usize,
+    order: Option<usize>,
+    settings: Vec<(String, String)>,
+) -> PyResult<(PyModel, f64)> {
+    let p = params(method, past, future, order, settings)?;
+    let data = dataset(u, &y, mu)?;
+    let (id, secs) = py.detach(|| {
+        let t = std::time::Instant::now();
+        let id = lpvsid::identify::identify(&data, &p);
+        (id, t.elapsed().as_secs_f64())
+    });
+    Ok((PyModel { inner: id.map_err(py_err)?.model }, secs))
 }
 
 #[pyfunction]
@@ -383,6 +424,23 @@ fn case_truth(name: &str) -> PyResult<String> {
     Ok(exp.truth.to_json())
 }
 
+/// A data file (CSV, NumPy .npz, MATLAB .mat) as (name, samples × channels
+/// array) pairs and the note on how arrays were read.
+#[pyfunction]
+#[pyo3(signature = (path, inputs, outputs, scheduling))]
+fn read_data<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    inputs: Option<Vec<String>>,
+    outputs: Option<Vec<String>>,
+    scheduling: Option<Vec<String>>,
+) -> PyResult<(Vec<(String, Bound<'py, PyArray2<f64>>)>, Option<String>)> {
+    let columns = lpvsid::data::CsvColumns { inputs, outputs, scheduling, outputs_optional: false };
+    let (load, note) = py.detach(|| Dataset::read_file(&path, &columns)).map_err(py_err)?;
+    let d = &load.data;
+    Ok((vec![("u".into(), samples(py, d.u())), ("y".into(), samples(py, d.y())), ("mu".into(), samples(py, d.mu()))], note))
+}
+
 /// The names of the built-in cases.
 #[pyfunction]
 fn case_names() -> Vec<&'static str> {
@@ -395,10 +453,12 @@ fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyProjection>()?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_timed, m)?)?;
     m.add_function(wrap_pyfunction!(vaf, m)?)?;
     m.add_function(wrap_pyfunction!(montecarlo_lines, m)?)?;
     m.add_function(wrap_pyfunction!(generate, m)?)?;
     m.add_function(wrap_pyfunction!(case_truth, m)?)?;
     m.add_function(wrap_pyfunction!(case_names, m)?)?;
+    m.add_function(wrap_pyfunction!(read_data, m)?)?;
     Ok(())
 }

@@ -143,3 +143,130 @@ def test_errors_are_python_exceptions_with_the_librarys_message():
         lpvsid.identify(t["u"], bad, t["mu"])
     with pytest.raises(MemoryError):
         lpvsid.identify(t["u"], t["y"], t["mu"], memory_limit=1024)
+
+
+def _train(tmp_path):
+    cli("generate", "--case", "verdult", "--samples", 800, "--snr", 40, "--seed", 4, "--out", tmp_path)
+    return read_csv(tmp_path / "train.csv")
+
+
+def test_npz_and_mat_identify_to_the_csv_model(tmp_path):
+    import scipy.io
+
+    u, y, mu = _train(tmp_path)
+    want = lpvsid.identify(u, y, mu, order=4).to_json()
+    np.savez(tmp_path / "d.npz", u=u, y=y, mu=mu)
+    scipy.io.savemat(tmp_path / "d.mat", {"u": u.T, "y": y.T, "mu": mu.T})
+    scipy.io.savemat(tmp_path / "dc.mat", {"u": u, "y": y, "mu": mu}, do_compression=True)
+    for name, orient in [("d.npz", "samples × channels"), ("d.mat", "channels × samples"), ("dc.mat", "samples × channels")]:
+        d = lpvsid.read_data(tmp_path / name)
+        assert orient in d["note"]
+        assert lpvsid.identify(d["u"], d["y"], d["mu"], order=4).to_json() == want, name
+        # The command line reads the same file to the same model.
+        cli("identify", "--data", tmp_path / name, "--method", "lpv-pbsid-opt", "--past", 3, "--future", 3, "--order", 4,
+            "--out", tmp_path / (name + ".json"))
+        assert json.loads((tmp_path / (name + ".json")).read_text()) == json.loads(want)
+
+
+def test_npz_table_with_column_names(tmp_path):
+    u, y, mu = _train(tmp_path)
+    table = np.column_stack([u, y, mu])
+    names = np.array(["u1", "u2", "y1", "y2", "y3", "mu1", "mu2", "mu3", "mu4"])
+    np.savez(tmp_path / "t.npz", data=table, names=names)
+    d = lpvsid.read_data(tmp_path / "t.npz")
+    assert "table" in d["note"]
+    assert np.array_equal(d["u"], u) and np.array_equal(d["y"], y) and np.array_equal(d["mu"], mu)
+
+
+def test_exported_model_loads_in_scipy_with_the_toolbox_layout(tmp_path):
+    import scipy.io
+
+    u, y, mu = _train(tmp_path)
+    m = lpvsid.identify(u, y, mu, order=4)
+    m.save(tmp_path / "m.mat")
+    got = scipy.io.loadmat(tmp_path / "m.mat")
+    n, parts = m.order, m.scheduling
+    assert got["A"].shape == (n, n * parts)
+    # A = [A1 ... Am]: A(mu) = A (mu kron I_n).
+    point = np.array([1.0, 0.3, -0.2, 0.1])
+    a_mu = got["A"] @ np.kron(point.reshape(-1, 1), np.eye(n))
+    assert np.array_equal(got["A"], np.hstack(list(m.A)))
+    assert np.allclose(a_mu, m.frozen(point)[0], rtol=0, atol=1e-12)  # one sum in another order: f64 rounding
+    assert int(got["m"][0, 0]) == parts and "A = [A_1 ... A_m]" in str(got["info"][0])
+    m.save(tmp_path / "m.npz")
+    z = np.load(tmp_path / "m.npz")
+    for name in "ABCDK":
+        assert np.array_equal(z[name], got[name]), name
+    # The command line writes the same bytes.
+    m.save(tmp_path / "m.json")
+    cli("export", "--model", tmp_path / "m.json", "--to", "mat", "--out", tmp_path / "cli.mat")
+    assert (tmp_path / "cli.mat").read_bytes() == (tmp_path / "m.mat").read_bytes()
+
+
+def test_python_control_export(tmp_path):
+    u, y, mu = _train(tmp_path)
+    m = lpvsid.identify(u, y, mu, order=4)
+    m.save(tmp_path / "pc_model.py")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pc_model", tmp_path / "pc_model.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    point = [1.0, 0.1, 0.2, -0.3]
+    for got, want in zip(mod.frozen(point), m.frozen(point)):
+        assert np.allclose(got, want, rtol=0, atol=1e-12)
+    control = pytest.importorskip("control")
+    ss = m.frozen_statespace(point)
+    assert isinstance(ss, control.StateSpace)
+    assert np.allclose(sorted(np.abs(ss.poles())), sorted(np.abs(np.linalg.eigvals(m.frozen(point)[0]))))
+
+
+def test_the_bad_file_catalogue(tmp_path):
+    import scipy.io
+
+    y = np.arange(8.0).reshape(8, 1)
+    cases = {
+        "missing.npz": (lambda p: np.savez(p, u=y), "no array named 'y' (the outputs); the file holds: u"),
+        "shape.npz": (lambda p: np.savez(p, u=np.zeros((3, 2)), y=y), "has no side of 8 samples"),
+        "complex.npz": (lambda p: np.savez(p, u=y * 1j, y=y), "is a complex array"),
+        "integer.npz": (lambda p: np.savez(p, u=np.arange(8).reshape(8, 1), y=y), "is an integer array"),
+        "threed.npz": (lambda p: np.savez(p, u=np.zeros((8, 1, 1)), y=y), "3 dimensions"),
+        "one.npy": (lambda p: np.save(p, y), "numpy.savez(path, u=u, y=y, mu=mu)"),
+        "complex.mat": (lambda p: scipy.io.savemat(p, {"u": y * 1j, "y": y}), "is a complex matrix"),
+        "integer.mat": (lambda p: scipy.io.savemat(p, {"u": np.arange(8, dtype=np.int32).reshape(8, 1), "y": y}), "is an int32 matrix"),
+        "missing.mat": (lambda p: scipy.io.savemat(p, {"u": y}), "no array named 'y'"),
+        "v73.mat": (lambda p: p.write_bytes(b"MATLAB 7.3 MAT-file, Platform: GLNXA64".ljust(512, b" ") + b"\x89HDF\r\n\x1a\n" + b"\0" * 64),
+                    "v7.3 (HDF5)"),
+    }
+    for name, (write, needle) in cases.items():
+        path = tmp_path / name
+        write(path)
+        with pytest.raises(ValueError) as err:
+            lpvsid.read_data(path)
+        assert needle in str(err.value) and "\n" not in str(err.value), (name, str(err.value))
+        # The command line says the same on one line, naming the file.
+        out = subprocess.run([BIN, "identify", "--data", path, "--method", "lpv-pbsid-opt", "--past", "2", "--future", "2",
+                              "--out", tmp_path / "x.json"], capture_output=True, text=True)
+        assert out.returncode == 2 and needle in out.stderr and out.stderr.count("\n") == 1, (name, out.stderr)
+
+
+def test_the_gil_is_released_during_identification():
+    import threading
+
+    d = lpvsid.cases.generate("verdult", samples=3000, snr=40, seed=1)
+    t = d["train"]
+    done = threading.Event()
+    ticks = 0
+
+    def work():
+        lpvsid.identify(t["u"], t["y"], t["mu"], past=4, future=4, order=4, regularisation="tikhonov:gcv")
+        done.set()
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    while not done.is_set():
+        ticks += 1  # pure-Python work: runs only while the identification holds no GIL
+    worker.join()
+    # With the GIL held, this loop would run only between the switch interval's
+    # slices of the worker's bytecode, a few hundred times at most.
+    assert ticks > 100_000, ticks

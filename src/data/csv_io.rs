@@ -109,6 +109,14 @@ fn select(header: &[String], index: &HashMap<&str, usize>, chosen: &Option<Vec<S
 }
 
 impl Dataset {
+    /// Reads any data file the command line accepts. Built without the
+    /// `formats` feature: CSV alone (a NumPy or MATLAB file is refused as
+    /// what it is). The note says how named arrays were read (never here).
+    #[cfg(not(feature = "formats"))]
+    pub fn read_file(path: &Path, columns: &CsvColumns) -> Result<(CsvLoad, Option<String>)> {
+        Ok((Dataset::read_csv(path, columns)?, None))
+    }
+
     /// Reads a data set from a CSV file (see [`Dataset::parse_csv`]).
     pub fn read_csv(path: &Path, columns: &CsvColumns) -> Result<CsvLoad> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;

@@ -4,9 +4,21 @@
 //! Nothing downstream re-checks raw values: a `Dataset` that exists is finite
 //! and consistently shaped.
 
+#[cfg(feature = "formats")]
+mod arrays;
 mod csv_io;
+#[cfg(feature = "formats")]
+pub mod mat;
+#[cfg(feature = "formats")]
+pub mod npy;
 
+#[cfg(feature = "formats")]
+pub use arrays::ArraysLoad;
+#[cfg(feature = "nalgebra")]
+mod interop;
 pub use csv_io::{CsvColumns, CsvLoad};
+#[cfg(feature = "nalgebra")]
+pub use interop::{from_nalgebra, to_nalgebra, NalgebraParts};
 
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};

@@ -13,6 +13,7 @@
 //! A matrix that does not vary is stored once and taken outside the sum.
 //! With m = 1 the model is LTI and the scheduling is taken as mu ≡ 1.
 
+mod export;
 mod json;
 mod lti;
 mod provenance;

@@ -22,7 +22,7 @@ import numpy as _np
 from . import _lpvsid
 from ._lpvsid import Model, Projection
 
-__all__ = ["identify", "fit", "vaf", "montecarlo", "cases", "Model", "Projection"]
+__all__ = ["identify", "fit", "vaf", "montecarlo", "read_data", "cases", "Model", "Projection"]
 
 _LAYOUTS = ("samples", "channels")
 
@@ -96,6 +96,52 @@ def fit(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, layout="samples
 def vaf(y, y_hat, layout="samples"):
     """Variance accounted for per output, in percent (max(0, ...) is not taken)."""
     return _lpvsid.vaf(_array(y, "y", layout), _array(y_hat, "y_hat", layout))
+
+
+def read_data(path, inputs=None, outputs=None, scheduling=None):
+    """A data file as the command line reads it: CSV (columns u1.., y1..,
+    mu1..), a NumPy .npz archive or a MATLAB .mat (level 5) file with arrays
+    u, y, mu (samples x channels or channels x samples, told from the sizes).
+    Returns a dict of "u", "y", "mu" arrays (samples x channels) and "note",
+    how the arrays were read (None for CSV). ``inputs``, ``outputs`` and
+    ``scheduling`` name the CSV columns or the arrays ([] for none)."""
+    arrays, note = _lpvsid.read_data(str(path), inputs, outputs, scheduling)
+    out = dict(arrays)
+    out["note"] = note
+    return out
+
+
+def _frozen_statespace(self, mu):
+    """The control.StateSpace of the model frozen at scheduling point mu
+    (needs python-control; the sample time is the model's, or True)."""
+    import control
+
+    a, b, c, d, _ = self.frozen(list(mu))
+    dt = _json.loads(self.to_json()).get("sample_time") or True
+    return control.ss(a, b, c, d, dt)
+
+
+def _save(self, path):
+    """Writes the model by the file's extension: .mat (MATLAB, the PBSID
+    toolbox's layout A = [A1 ... Am]), .npz (NumPy, the same arrays), .py
+    (a python-control module) or .json (lpvsid-model-1)."""
+    path = str(path)
+    if path.endswith(".mat"):
+        data = self.to_mat()
+    elif path.endswith(".npz"):
+        data = self.to_npz()
+    elif path.endswith(".py"):
+        data = self.to_python_control().encode()
+    elif path.endswith(".json"):
+        data = self.to_json().encode()
+    else:
+        raise ValueError(f"invalid `path`: '{path}': expected a .mat, .npz, .py or .json file")
+    with open(path, "wb") as f:
+        f.write(data)
+
+
+Model.frozen_statespace = _frozen_statespace
+Model.save = _save
 
 
 def _snr(snr):

@@ -15,6 +15,7 @@ use std::time::Instant;
 
 mod bench;
 mod demo;
+mod export;
 mod identify;
 mod plot;
 mod study;
@@ -22,6 +23,7 @@ mod validate;
 
 use bench::{bench_cmd, BenchArgs};
 use demo::{demo_cmd, DemoArgs};
+use export::{export_cmd, ExportArgs};
 use identify::{identify_cmd, IdentifyArgs};
 use plot::{plot_cmd, PlotArgs};
 use study::{generate_cmd, montecarlo_cmd, summarize_cmd, GenerateArgs, MonteCarloArgs, SummarizeArgs};
@@ -56,6 +58,8 @@ enum Command {
     Summarize(SummarizeArgs),
     /// Plot results files (or a model) as SVG or PNG, by the --out extension.
     Plot(PlotArgs),
+    /// Write a model for MATLAB (.mat), NumPy (.npz) or python-control (.py).
+    Export(ExportArgs),
 }
 
 /// Column selection shared by every command that reads CSV.
@@ -161,10 +165,14 @@ fn data_error(path: &Path) -> impl Fn(Error) -> Error + '_ {
 
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
     // Every error about a file's contents names the file.
-    let CsvLoad { data, ignored, time_column } = Dataset::read_csv(path, &columns).map_err(|e| match e {
-        Error::Io { .. } => e,
+    // CSV, NumPy .npz or MATLAB .mat, told apart by the first bytes.
+    let (CsvLoad { data, ignored, time_column }, orientation) = Dataset::read_file(path, &columns).map_err(|e| match e {
+        Error::Io { .. } | Error::DataFile { .. } => e,
         e => e.in_file(&path.display().to_string()),
     })?;
+    if let Some(note) = orientation {
+        eprintln!("note: {}: {}", path.display(), cli_words(&note));
+    }
     if !ignored.is_empty() {
         eprintln!("note: {}: ignoring columns {}", path.display(), ignored.join(", "));
     }
@@ -295,6 +303,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Montecarlo(a) => montecarlo_cmd(a),
         Command::Summarize(a) => summarize_cmd(a),
         Command::Plot(a) => plot_cmd(a),
+        Command::Export(a) => export_cmd(a),
     }
 }
 
