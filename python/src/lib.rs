@@ -187,14 +187,25 @@ impl PyModel {
         Ok(samples(py, out.as_ref()))
     }
 
-    /// The LTI model frozen at scheduling point µ: (A, B, C, D, K).
-    fn frozen<'py>(&self, py: Python<'py>, mu: Vec<f64>) -> PyResult<Vec<Bound<'py, PyArray2<f64>>>> {
+    /// The LTI model frozen at scheduling point µ: (A, B, C, D).
+    #[allow(clippy::type_complexity)]
+    fn frozen<'py>(
+        &self,
+        py: Python<'py>,
+        mu: Vec<f64>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
         let f = self.inner.frozen(&mu).map_err(py_err)?;
-        Ok([&f.a, &f.b, &f.c, &f.d, &f.k].into_iter().map(|m| matrix(py, m.as_ref())).collect())
+        Ok((matrix(py, f.a.as_ref()), matrix(py, f.b.as_ref()), matrix(py, f.c.as_ref()), matrix(py, f.d.as_ref())))
     }
 
-    /// The eigenvalues of A(µ), sorted by real then imaginary part.
-    fn eigenvalues(&self, mu: Vec<f64>) -> PyResult<Vec<(f64, f64)>> {
+    /// The innovation gain K(µ) at scheduling point µ.
+    fn frozen_gain<'py>(&self, py: Python<'py>, mu: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        Ok(matrix(py, self.inner.frozen(&mu).map_err(py_err)?.k.as_ref()))
+    }
+
+    /// The eigenvalues of A(µ) as (re, im) pairs, sorted by real then
+    /// imaginary part (`Model.eigenvalues` returns them as a complex array).
+    fn _eigenvalues(&self, mu: Vec<f64>) -> PyResult<Vec<(f64, f64)>> {
         let f = self.inner.frozen(&mu).map_err(py_err)?;
         Ok(f.eigenvalues().map_err(py_err)?.into_iter().map(|z| (z.re, z.im)).collect())
     }

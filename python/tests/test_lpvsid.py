@@ -103,11 +103,13 @@ def test_model_api():
     assert min(lpvsid.vaf(v["y"], y_hat)) > 99.0  # the thesis's §4.8.1 figure
     one_step = m.predict(v["u"], v["y"], v["mu"])
     assert one_step.shape == v["y"].shape
-    a, b, c, dd, k = m.frozen([1.0, 0.0, 0.0, 0.0])
-    assert a.shape == (4, 4) and b.shape == (4, 2) and c.shape == (3, 4) and dd.shape == (3, 2) and k.shape == (4, 3)
+    a, b, c, dd = m.frozen([1.0, 0.0, 0.0, 0.0])
+    assert a.shape == (4, 4) and b.shape == (4, 2) and c.shape == (3, 4) and dd.shape == (3, 2)
+    assert m.frozen_gain([1.0, 0.0, 0.0, 0.0]).shape == (4, 3)
     # Eigenvalues are basis-free: those of the frozen A.
     key = lambda z: (z.real, z.imag)
-    ev = sorted((complex(*z) for z in m.eigenvalues([1.0, 0.0, 0.0, 0.0])), key=key)
+    ev = m.eigenvalues([1.0, 0.0, 0.0, 0.0])
+    assert ev.dtype == complex and list(ev) == sorted(ev, key=key)
     want = sorted(np.linalg.eigvals(a), key=key)
     assert max(abs(x - y) for x, y in zip(ev, want)) < 1e-10
     back = lpvsid.Model.from_json(m.to_json())
@@ -214,7 +216,8 @@ def test_python_control_export(tmp_path):
     spec.loader.exec_module(mod)
     point = [1.0, 0.1, 0.2, -0.3]
     for got, want in zip(mod.frozen(point), m.frozen(point)):
-        assert np.allclose(got, want, rtol=0, atol=1e-12)
+        assert np.allclose(got, want, rtol=0, atol=1e-12)  # one sum in another order: f64 rounding
+    assert np.allclose(mod.gain(point), m.frozen_gain(point), rtol=0, atol=1e-12)
     control = pytest.importorskip("control")
     ss = m.frozen_statespace(point)
     assert isinstance(ss, control.StateSpace)

@@ -1,23 +1,24 @@
 //! nalgebra at the API's edge (the `nalgebra` feature): data sets from
 //! `DMatrix` and a model's matrices as `DMatrix`. The algorithms never see
-//! nalgebra; these are exact element copies (faer's own nalgebra interop
-//! lives in a separate crate, `faer-ext`, whose releases follow faer's and
-//! nalgebra's own; a copy ties lpvsid to neither).
+//! nalgebra. The conversions go through faer's published interop,
+//! `faer-ext` 0.8 (the release for faer 0.24 and nalgebra 0.34): views of
+//! the same numbers, copied once into owned matrices.
 
 use super::Dataset;
 use crate::error::Result;
 use crate::model::LpvModel;
 use faer::{Mat, MatRef};
+use faer_ext::{IntoFaer, IntoNalgebra};
 use nalgebra::DMatrix;
 
 /// A nalgebra matrix as a faer one (an exact copy).
 pub fn from_nalgebra(m: &DMatrix<f64>) -> Mat<f64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
+    m.as_view::<nalgebra::Dyn, nalgebra::Dyn, nalgebra::U1, nalgebra::Dyn>().into_faer().to_owned()
 }
 
 /// A faer matrix as a nalgebra one (an exact copy).
 pub fn to_nalgebra(m: MatRef<'_, f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
+    m.into_nalgebra().into_owned()
 }
 
 impl Dataset {

@@ -92,8 +92,8 @@ impl LpvModel {
     /// A Python module that builds the model for python-control: the local
     /// matrices as lists and `frozen_statespace(mu)`, which returns
     /// `control.ss(A(µ), B(µ), C(µ), D(µ), dt)` at a frozen scheduling point
-    /// (`dt = True` when the sample time is unknown), and `frozen(mu)`,
-    /// which returns the NumPy matrices (A, B, C, D, K).
+    /// (`dt = True` when the sample time is unknown), `frozen(mu)`, which
+    /// returns the NumPy matrices (A, B, C, D), and `gain(mu)`, K(µ).
     pub fn to_python_control(&self) -> String {
         let lit = |list: &[Mat<f64>]| -> String {
             let mats: Vec<String> = list
@@ -116,9 +116,9 @@ impl LpvModel {
 
 {info}
 
-frozen(mu) returns (A, B, C, D, K) at the scheduling point mu (a sequence of
-m values; [1.0] for an LTI model); frozen_statespace(mu) returns the
-control.StateSpace (A, B, C, D) there.
+frozen(mu) returns (A, B, C, D) at the scheduling point mu (a sequence of m
+values; [1.0] for an LTI model), gain(mu) the innovation gain K there, and
+frozen_statespace(mu) the control.StateSpace (A, B, C, D).
 """
 
 import numpy as np
@@ -133,18 +133,24 @@ PARTS = {{
 }}
 
 
-def frozen(mu):
+def _combine(name, mu):
     mu = np.asarray(mu, dtype=float).ravel()
-    def combine(name):
-        parts = np.asarray(PARTS[name], dtype=float)
-        return parts[0] if len(parts) == 1 else np.tensordot(mu, parts, axes=1)
-    return tuple(combine(name) for name in "ABCDK")
+    parts = np.asarray(PARTS[name], dtype=float)
+    return parts[0] if len(parts) == 1 else np.tensordot(mu, parts, axes=1)
+
+
+def frozen(mu):
+    return tuple(_combine(name, mu) for name in "ABCD")
+
+
+def gain(mu):
+    return _combine("K", mu)
 
 
 def frozen_statespace(mu):
     import control
 
-    a, b, c, d, _ = frozen(mu)
+    a, b, c, d = frozen(mu)
     return control.ss(a, b, c, d, DT)
 "#,
             info = self.export_info(),

@@ -116,7 +116,7 @@ def _frozen_statespace(self, mu):
     (needs python-control; the sample time is the model's, or True)."""
     import control
 
-    a, b, c, d, _ = self.frozen(list(mu))
+    a, b, c, d = self.frozen(list(mu))
     dt = _json.loads(self.to_json()).get("sample_time") or True
     return control.ss(a, b, c, d, dt)
 
@@ -140,6 +140,13 @@ def _save(self, path):
         f.write(data)
 
 
+def _eigenvalues(self, mu):
+    """The eigenvalues of A(mu), a complex array sorted by real then
+    imaginary part."""
+    return _np.array([complex(re, im) for re, im in self._eigenvalues(list(mu))])
+
+
+Model.eigenvalues = _eigenvalues
 Model.frozen_statespace = _frozen_statespace
 Model.save = _save
 
