@@ -323,29 +323,10 @@ fn gpu_primal_route_matches_cpu() {
 /// same contract suite as `GpuContext::new`'s.
 #[test]
 fn a_context_on_the_callers_own_device() {
-    use lpvsid::kernel::gpu::wgpu;
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
-        ..wgpu::InstanceDescriptor::new_without_display_handle()
-    });
-    let adapter = match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())) {
-        Ok(a) => a,
-        Err(e) if required() => panic!("LPVSID_REQUIRE_GPU=1 but no adapter: {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: no adapter ({e})");
-            return;
-        }
-    };
-    let features = adapter.features() & wgpu::Features::SHADER_F64;
-    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-        label: Some("the caller's device"),
-        required_features: features,
-        required_limits: adapter.limits(),
-        ..Default::default()
-    }))
-    .unwrap();
-    let ctx = Arc::new(GpuContext::from_device(device, queue, adapter.get_info()).unwrap());
-    assert_eq!(ctx.supports_f64(), features.contains(wgpu::Features::SHADER_F64));
+    let Some((device, queue, info)) = own_device() else { return };
+    let features = device.features() & lpvsid::kernel::gpu::wgpu::Features::SHADER_F64;
+    let ctx = Arc::new(GpuContext::from_device(device, queue, info).unwrap());
+    assert_eq!(ctx.supports_f64(), features.contains(lpvsid::kernel::gpu::wgpu::Features::SHADER_F64));
     let b = GpuBackend::new(ctx.clone(), Some(Precision::F32)).unwrap();
     suite(&b, 1e-5);
     if let Some(b) = f64_backend(&ctx) {

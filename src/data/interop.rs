@@ -6,7 +6,6 @@
 
 use super::Dataset;
 use crate::error::Result;
-use crate::model::LpvModel;
 use faer::{Mat, MatRef};
 use faer_ext::{IntoFaer, IntoNalgebra};
 use nalgebra::DMatrix;
@@ -27,28 +26,5 @@ impl Dataset {
     /// m × N). The checks of [`Dataset::new`] apply.
     pub fn from_nalgebra(u: &DMatrix<f64>, y: &DMatrix<f64>, mu: Option<&DMatrix<f64>>) -> Result<Dataset> {
         Dataset::new(from_nalgebra(u), from_nalgebra(y), mu.map(from_nalgebra))
-    }
-}
-
-/// A model's local matrices as nalgebra matrices.
-#[derive(Clone, Debug, PartialEq)]
-pub struct NalgebraParts {
-    /// A_1 … A_m.
-    pub a: Vec<DMatrix<f64>>,
-    /// B_i (one when constant).
-    pub b: Vec<DMatrix<f64>>,
-    /// C_i.
-    pub c: Vec<DMatrix<f64>>,
-    /// D_i.
-    pub d: Vec<DMatrix<f64>>,
-    /// K_i.
-    pub k: Vec<DMatrix<f64>>,
-}
-
-impl LpvModel {
-    /// The local matrices as nalgebra `DMatrix`es.
-    pub fn to_nalgebra(&self) -> NalgebraParts {
-        let all = |list: &[Mat<f64>]| list.iter().map(|m| to_nalgebra(m.as_ref())).collect();
-        NalgebraParts { a: all(self.a()), b: all(self.b()), c: all(self.c()), d: all(self.d()), k: all(self.k()) }
     }
 }

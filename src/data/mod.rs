@@ -18,7 +18,7 @@ pub use arrays::ArraysLoad;
 mod interop;
 pub use csv_io::{CsvColumns, CsvLoad};
 #[cfg(feature = "nalgebra")]
-pub use interop::{from_nalgebra, to_nalgebra, NalgebraParts};
+pub use interop::{from_nalgebra, to_nalgebra};
 
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};

@@ -166,12 +166,14 @@ mod tests {
     #[test]
     fn npy_round_trip_and_fortran_order() {
         let bytes = write_npy(&[2, 3], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
-        assert_eq!(bytes.len(), 64 + 48); // a 64-byte header and 6 values
+        // The header (preamble included) is padded to a multiple of 64 bytes; 6 values follow.
+        let header = bytes.len() - 48;
+        assert_eq!(header % 64, 0);
         let a = read_npy(&bytes, "t.npy").unwrap();
         assert_eq!(a, NpyArray { shape: vec![2, 3], values: Ok(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), strings: None });
         // The same matrix stored column-major.
-        let text = String::from_utf8_lossy(&bytes).replace("'fortran_order': False", "'fortran_order': True ");
-        let mut f = text.as_bytes()[..64].to_vec();
+        let at = bytes.windows(5).position(|w| w == b"False").unwrap();
+        let mut f = [&bytes[..at], b"True ", &bytes[at + 5..header]].concat();
         for v in [1.0f64, 4.0, 2.0, 5.0, 3.0, 6.0] {
             f.extend_from_slice(&v.to_le_bytes());
         }

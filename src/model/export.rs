@@ -162,3 +162,28 @@ def frozen_statespace(mu):
         )
     }
 }
+
+/// A model's local matrices as nalgebra matrices.
+#[derive(Clone, Debug, PartialEq)]
+#[cfg(feature = "nalgebra")]
+pub struct NalgebraParts {
+    /// A_1 … A_m.
+    pub a: Vec<nalgebra::DMatrix<f64>>,
+    /// B_i (one when constant).
+    pub b: Vec<nalgebra::DMatrix<f64>>,
+    /// C_i.
+    pub c: Vec<nalgebra::DMatrix<f64>>,
+    /// D_i.
+    pub d: Vec<nalgebra::DMatrix<f64>>,
+    /// K_i.
+    pub k: Vec<nalgebra::DMatrix<f64>>,
+}
+
+#[cfg(feature = "nalgebra")]
+impl LpvModel {
+    /// The local matrices as nalgebra `DMatrix`es (feature `nalgebra`).
+    pub fn to_nalgebra(&self) -> NalgebraParts {
+        let all = |list: &[Mat<f64>]| list.iter().map(|m| crate::data::to_nalgebra(m.as_ref())).collect();
+        NalgebraParts { a: all(self.a()), b: all(self.b()), c: all(self.c()), d: all(self.d()), k: all(self.k()) }
+    }
+}

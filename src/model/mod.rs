@@ -19,6 +19,8 @@ mod lti;
 mod provenance;
 mod simulate;
 
+#[cfg(feature = "nalgebra")]
+pub use export::NalgebraParts;
 pub use lti::LtiModel;
 pub use provenance::{PeriodicReport, Provenance, SolveRecord};
 
