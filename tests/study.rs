@@ -318,3 +318,28 @@ fn failing_studies_leave_no_empty_file_and_plots_refuse_duplicates() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).starts_with("note: 3 runs failed and are not counted"));
 }
+
+/// Each case's description (printed by `lpvsid cases`) states the method and
+/// windows that `Case::default_params` really uses: a changed default
+/// breaks this test until the description says it.
+#[test]
+fn case_descriptions_state_the_default_method_and_windows() {
+    for case in lpvsid::study::Case::ALL {
+        let p = case.default_params();
+        let w = p.windows();
+        let windows = if w.past == w.future {
+            vec![format!("p = f = {}", w.past)]
+        } else {
+            vec![format!("p = {} f = {}", w.past, w.future), format!("p = {}, f = {}", w.past, w.future)]
+        };
+        let text = case.description();
+        let method = format!("{} ", p.method().name());
+        assert!(
+            text.contains(&method) && windows.iter().any(|w| text.contains(w)),
+            "{}: '{text}' should state {method}and {}",
+            case.name(),
+            windows[0]
+        );
+        assert!(text.contains(&format!("N = {}", case.default_experiment().0)), "{}: '{text}'", case.name());
+    }
+}
