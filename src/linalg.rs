@@ -123,6 +123,180 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     Ok(LeastSquares { theta, rank })
 }
 
+/// A diagonal entry of R, or a dependent column's residual, between the
+/// rank tolerance τ and this multiple of it leaves a nested problem's rank
+/// in doubt: [`nested_lstsq`] then hands the problems to the SVD of
+/// [`lstsq_rows`].
+const NESTED_CLEAR_MARGIN: f64 = 1e6;
+
+/// A Householder QR in place: `at` holds R above its diagonal and the
+/// reflectors below; the block coefficients are returned.
+fn householder_qr(at: &mut Mat<f64>) -> Mat<f64> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::qr::no_pivoting::factor::{qr_in_place, qr_in_place_scratch, recommended_block_size};
+    let (n, q) = at.shape();
+    let par = if n * q < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let bs = recommended_block_size::<f64>(n, q);
+    let mut coeff = Mat::zeros(bs, q.min(n));
+    let scratch = qr_in_place_scratch::<f64>(n, q, bs, par, Default::default());
+    qr_in_place(at.as_mut(), coeff.as_mut(), par, MemStack::new(&mut MemBuffer::new(scratch)), Default::default());
+    coeff
+}
+
+/// Qᵀ C in place for the Q of [`householder_qr`].
+fn apply_qt(factors: MatRef<'_, f64>, coeff: MatRef<'_, f64>, c: &mut Mat<f64>) {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::householder::{
+        apply_block_householder_sequence_transpose_on_the_left_in_place_scratch,
+        apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj,
+    };
+    let n = factors.nrows();
+    let par = if n * c.ncols() < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let scratch = apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n, coeff.nrows(), c.ncols());
+    apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+        factors,
+        coeff,
+        faer::Conj::No,
+        c.as_mut(),
+        par,
+        MemStack::new(&mut MemBuffer::new(scratch)),
+    );
+}
+
+/// Several least-squares problems that share one set of regressor columns,
+/// each with the minimum-norm solution of [`lstsq_rows`]: problem
+/// `(p, targets)` regresses columns `targets` of `at` (N × q, one row per
+/// sample) on its leading `p` columns. The periodic methods' f nested ARX
+/// regressions per phase (3.9) are these: one QR of the phase's window
+/// columns instead of f SVDs of N × q regressors.
+///
+/// 1. Columns that depend exactly on the ones before them (noise-free
+///    outputs make them: §3.9 has 23 of 104 in its first regression) are
+///    found by a Cholesky of the Gram matrix that skips a column whose
+///    pivot is below 1e-12 of its squared norm.
+/// 2. One Householder QR of the independent columns, Q₁ R₁₁, and Qᵀ applied
+///    to the dependent ones. Both findings are checked: every diagonal entry
+///    of R₁₁ must exceed [`NESTED_CLEAR_MARGIN`]·τ, and every dependent
+///    column's residual on the independent columns before it must stay
+///    below τ, with τ = max(N, q)·ε·‖at‖_F (the tolerance of
+///    [`lstsq_rows`], the Frobenius norm for σ_max). Otherwise every
+///    problem goes to [`lstsq_rows`].
+/// 3. For a prefix with r_p independent columns, the projection of any
+///    column c on them is Q₁[.., ..r_p] R[..r_p, c] (the QR is nested), which
+///    gives one least-squares solution by a triangular solve; the
+///    minimum-norm one is that minus its projection on the prefix's null
+///    space, spanned by e_j − (x_j's coefficients) for its dependent columns
+///    j. The rank is r_p.
+pub fn nested_lstsq(at: MatRef<'_, f64>, problems: &[(usize, std::ops::Range<usize>)], what: &str) -> Result<Vec<LeastSquares>> {
+    let (n, q) = at.shape();
+    for (p, t) in problems {
+        if *p > q || t.end > q || t.start > t.end {
+            return Err(Error::dims(
+                format!("{what}: nested problem"),
+                format!("columns within {q}"),
+                format!("{p} regressors, targets {t:?}"),
+            ));
+        }
+    }
+    let fallback = || -> Result<Vec<LeastSquares>> {
+        problems.iter().map(|(p, t)| lstsq_rows(at.subcols(0, *p).transpose(), at.subcols(t.start, t.len()).transpose(), what)).collect()
+    };
+    if n < q || q == 0 || !at.is_all_finite() {
+        return fallback();
+    }
+    // 1. Dependent columns, by a skipping Cholesky of the Gram matrix.
+    let gram = at.transpose() * at;
+    let mut l = Mat::<f64>::zeros(q, q);
+    let mut dependent = vec![false; q];
+    for j in 0..q {
+        let d = gram[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+        if !(d > 1e-12 * gram[(j, j)]) {
+            dependent[j] = true;
+            continue;
+        }
+        let ljj = d.sqrt();
+        l[(j, j)] = ljj;
+        for i in j + 1..q {
+            l[(i, j)] = (gram[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>()) / ljj;
+        }
+    }
+    let ind_all: Vec<usize> = (0..q).filter(|&j| !dependent[j]).collect();
+    let dep_all: Vec<usize> = (0..q).filter(|&j| dependent[j]).collect();
+    let ri = ind_all.len();
+    // 2. QR of the independent columns; Qᵀ on the dependent ones.
+    let mut factors = Mat::from_fn(n, ri, |i, c| at[(i, ind_all[c])]);
+    let coeff = householder_qr(&mut factors);
+    let mut qt_dep = Mat::from_fn(n, dep_all.len(), |i, c| at[(i, dep_all[c])]);
+    if !dep_all.is_empty() {
+        apply_qt(factors.as_ref(), coeff.as_ref(), &mut qt_dep);
+    }
+    let tau = (n.max(q) as f64) * f64::EPSILON * at.norm_l2();
+    if (0..ri).any(|i| !(factors[(i, i)].abs() >= NESTED_CLEAR_MARGIN * tau)) {
+        return fallback();
+    }
+    // Coefficients on the independent columns (rows ..ri) of every column.
+    let mut rank_before = vec![0; q];
+    let mut coef = Mat::zeros(ri, q);
+    let (mut a, mut b) = (0, 0);
+    for j in 0..q {
+        rank_before[j] = a;
+        if dependent[j] {
+            // Its residual on the independent columns before it.
+            let residual = qt_dep.as_ref().col(b).subrows(a, n - a).norm_l2();
+            if !(residual <= tau) {
+                return fallback();
+            }
+            coef.as_mut().col_mut(j).copy_from(qt_dep.as_ref().col(b).subrows(0, ri));
+            b += 1;
+        } else {
+            for i in 0..=a {
+                coef[(i, j)] = factors[(i, a)];
+            }
+            a += 1;
+        }
+    }
+    let r11 = Mat::from_fn(ri, ri, |i, c| if i <= c { factors[(i, c)] } else { 0.0 });
+    problems
+        .iter()
+        .map(|(p, t)| {
+            let p = *p;
+            let ind: Vec<usize> = (0..p).filter(|&j| !dependent[j]).collect();
+            let dep: Vec<usize> = (0..p).filter(|&j| dependent[j]).collect();
+            let rp = ind.len();
+            let rhs: Vec<usize> = t.clone().chain(dep.iter().copied()).collect();
+            let mut x = Mat::from_fn(rp, rhs.len(), |i, c| coef[(i, rhs[c])]);
+            faer::linalg::triangular_solve::solve_upper_triangular_in_place(r11.submatrix(0, 0, rp, rp), x.as_mut(), faer::Par::Seq);
+            let l = t.len();
+            let mut theta = Mat::zeros(l, p);
+            for (a, &j) in ind.iter().enumerate() {
+                for o in 0..l {
+                    theta[(o, j)] = x[(a, o)];
+                }
+            }
+            if !dep.is_empty() {
+                // The prefix's null space: column b is e_j − x_j's coefficients.
+                let v = Mat::from_fn(p, dep.len(), |row, b| {
+                    if row == dep[b] {
+                        1.0
+                    } else if dependent[row] {
+                        0.0
+                    } else {
+                        -x[(rank_before[row], l + b)]
+                    }
+                });
+                let vtv = v.transpose() * &v;
+                let chol = vtv
+                    .llt(faer::Side::Lower)
+                    .map_err(|e| Error::decomposition(format!("{what}: null space of a nested regression"), e))?;
+                use faer::prelude::Solve;
+                let along = chol.solve((&theta * &v).transpose()); // d × l
+                theta -= (&v * along).transpose();
+            }
+            Ok(LeastSquares { theta, rank: rp })
+        })
+        .collect()
+}
+
 /// Below this many entries a decomposition runs on the calling thread: the
 /// refinement of the periodic common basis does tens of thousands of SVDs of
 /// 50 × 6 matrices, and handing each to the thread pool made it twice as
@@ -228,4 +402,48 @@ pub fn zoh(a: MatRef<'_, f64>, dt: f64) -> Result<(Mat<f64>, Mat<f64>)> {
     });
     let e = expm(big.as_ref())?;
     Ok((e.as_ref().submatrix(0, 0, n, n).to_owned(), e.as_ref().submatrix(0, n, n, n).to_owned()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random matrix (xorshift), entries in (−1, 1).
+    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        Mat::from_fn(rows, cols, |_, _| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+    }
+
+    /// The nested solver agrees with the minimum-norm SVD solve of every
+    /// prefix, with and without exact column dependencies (a noise-free
+    /// channel's): 1e-9 relative is far above f64 rounding of these
+    /// well-conditioned 200 × 24 problems and far below any real disagreement
+    /// (a wrong null-space component is O(1)).
+    #[test]
+    fn nested_lstsq_matches_the_minimum_norm_solve() {
+        for dependent in [false, true] {
+            let mut at = noise(200, 24, 7);
+            if dependent {
+                // Column 5 = col 0 + 2 col 3, column 13 = col 2 − col 7, column 20 = 0.5 col 13 (a dependent on a dependent).
+                for i in 0..200 {
+                    at[(i, 5)] = at[(i, 0)] + 2.0 * at[(i, 3)];
+                    at[(i, 13)] = at[(i, 2)] - at[(i, 7)];
+                    at[(i, 20)] = 0.5 * at[(i, 13)];
+                }
+            }
+            let problems = vec![(4, 4..6), (8, 8..10), (14, 15..17), (21, 21..24), (18, 5..6)];
+            let nested = nested_lstsq(at.as_ref(), &problems, "test").unwrap();
+            for ((p, t), ls) in problems.iter().zip(&nested) {
+                let svd = lstsq_rows(at.subcols(0, *p).transpose(), at.subcols(t.start, t.len()).transpose(), "test").unwrap();
+                assert_eq!(ls.rank, svd.rank, "prefix {p}, dependent {dependent}");
+                let err = (&ls.theta - &svd.theta).norm_max();
+                assert!(err < 1e-9 * (1.0 + svd.theta.norm_max()), "prefix {p}, dependent {dependent}: {err}");
+            }
+        }
+    }
 }

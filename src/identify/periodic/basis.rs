@@ -42,7 +42,7 @@ impl PeriodicParts {
     pub(crate) fn alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
         let leading: Vec<usize> = (0..n).collect();
         let mut out = vec![("cca".to_string(), self.states_from(n, Refine::No, &leading))];
-        let dirs = self.phases[0].u.ncols().min(self.target.ncols()).min(n * self.period);
+        let dirs = self.phases[0].u.ncols().min(self.target_cols).min(n * self.period);
         if dirs > n {
             for skip in 0..n {
                 let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();

@@ -52,11 +52,12 @@ use super::params::{Basis, CcaForm, Checked};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::KernelBackend;
-use crate::linalg::lstsq_rows;
+use crate::linalg::nested_lstsq;
 use crate::model::Structure;
 use crate::solve::SolveReport;
 use faer::Mat;
 use grouping::group;
+use rayon::prelude::*;
 pub use theta::EXPLICIT_M_MAX_COLUMNS;
 use theta::{explicit_m, theta_constant_a, theta_kernel};
 
@@ -78,8 +79,10 @@ pub(crate) struct PeriodicParts {
     period: usize,
     past: usize,
     phases: Vec<Phase>,
-    /// Θ = M Mᵀ (Theorem 3.2) or M (Theorem 3.1), l·f·π rows.
-    target: Mat<f64>,
+    /// Θ = M Mᵀ (Theorem 3.2) or M (Theorem 3.1), whitened on the right
+    /// for the CCA (`cca.rs`), and its number of columns.
+    whitened: cca::Whitened,
+    target_cols: usize,
     /// Scheduling at the state time of each phase's template: µ_{k+p}.
     sched: Vec<Vec<f64>>,
     /// Inputs and outputs (r + l rows) at each window start's state time.
@@ -88,7 +91,6 @@ pub(crate) struct PeriodicParts {
     slot: Vec<Option<(usize, usize)>>,
     unassigned: usize,
     nu1: f64,
-    nu2: f64,
     basis: Basis,
     inputs: usize,
     outputs: usize,
@@ -167,64 +169,60 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
         }
     }
 
-    // θ_{k,i} of (3.9) for phase k and regression i.
-    let regress = |k: usize, i: usize| -> Result<(Mat<f64>, usize)> {
+    // θ_{k,i} of (3.9) for phase k, all i at once: regression i regresses
+    // y_{t+p+i} on z_t … z_{t+p+i-1} (and u_{t+p+i} with feed-through), a
+    // prefix of the phase's window rows z_t … z_{t+p+f-1} followed by its
+    // target, so one QR of those rows serves the f regressions
+    // (`nested_lstsq`). PBSIDopt needs i = 0 only.
+    let count = if opts.method.is_opt() { 1 } else { f };
+    let fd = if opts.feedthrough { r } else { 0 };
+    let regress = |k: usize| -> Result<Vec<(Mat<f64>, usize)>> {
         let cols = &starts[k];
-        let w = p + i;
-        let rows = w * nz + if opts.feedthrough { r } else { 0 };
-        let reg = Mat::from_fn(rows, cols.len(), |row, c| {
-            let t = cols[c];
-            if row < w * nz {
-                z_at(data, t + row / nz, row % nz)
-            } else {
-                data.u()[(row - w * nz, t + w)]
-            }
-        });
-        let y = Mat::from_fn(l, cols.len(), |o, c| data.y()[(o, cols[c] + w)]);
-        let ls = lstsq_rows(reg.as_ref(), y.as_ref(), &format!("periodic ARX (3.9) of phase {k}"))?;
-        Ok((ls.theta, ls.rank))
+        let at = Mat::from_fn(cols.len(), (p + count) * nz, |c, row| z_at(data, cols[c] + row / nz, row % nz));
+        let problems: Vec<_> = (0..count).map(|i| ((p + i) * nz + fd, (p + i) * nz + r..(p + i) * nz + r + l)).collect();
+        let ls = nested_lstsq(at.as_ref(), &problems, &format!("periodic ARX (3.9) of phase {k}"))?;
+        Ok(ls.into_iter().map(|ls| (ls.theta, ls.rank)).collect())
     };
-    let mut reports = Vec::new();
-    let first_rows: Vec<Mat<f64>> = if opts.method.is_opt() {
-        (0..period)
-            .map(|k| {
-                let (theta, rank) = regress(k, 0)?;
-                reports.push(SolveReport::least_squares(rank));
-                Ok(theta)
-            })
-            .collect::<Result<_>>()?
-    } else {
-        Vec::new()
-    };
-    let mut phases = Vec::with_capacity(period);
+    // The phases are independent: in parallel, collected in phase order (so
+    // the result does not depend on the number of threads).
+    let thetas: Vec<Vec<(Mat<f64>, usize)>> = (0..period).into_par_iter().map(regress).collect::<Result<_>>()?;
+    let reports: Vec<SolveReport> = thetas.iter().flat_map(|th| th.iter().map(|(_, rank)| SolveReport::least_squares(*rank))).collect();
     let mut gkz_all = Mat::zeros(f * l, nt);
-    for (k, cols) in starts.iter().enumerate() {
-        // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
-        let mut gk = Mat::zeros(f * l, p * nz);
-        for i in 0..f {
-            if opts.method.is_opt() {
-                // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
-                let theta = &first_rows[(k + i) % period];
-                gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
-            } else {
-                let (theta, rank) = regress(k, i)?;
-                reports.push(SolveReport::least_squares(rank));
-                gk.as_mut().submatrix_mut(i * l, 0, l, p * nz).copy_from(theta.as_ref().subcols(0, p * nz));
+    let phases: Vec<Phase> = (0..period)
+        .into_par_iter()
+        .map(|k| {
+            let cols = &starts[k];
+            // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
+            let mut gk = Mat::zeros(f * l, p * nz);
+            for i in 0..f {
+                if opts.method.is_opt() {
+                    // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
+                    let theta = &thetas[(k + i) % period][0].0;
+                    gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
+                } else {
+                    gk.as_mut().submatrix_mut(i * l, 0, l, p * nz).copy_from(thetas[k][i].0.as_ref().subcols(0, p * nz));
+                }
             }
-        }
-        let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
-        let gkz = &gk * &zk;
-        for (c, &t) in cols.iter().enumerate() {
-            gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
-        }
-        let svd = gkz.thin_svd().map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
-        phases.push(Phase {
-            starts: cols.clone(),
-            u: svd.U().to_owned(),
-            s: svd.S().column_vector().iter().copied().collect(),
-            v: svd.V().to_owned(),
-        });
-    }
+            let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
+            let gkz = &gk * &zk;
+            let svd = gkz.thin_svd().map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
+            Ok((gkz, svd))
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .zip(&starts)
+        .map(|((gkz, svd), cols)| {
+            for (c, &t) in cols.iter().enumerate() {
+                gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
+            }
+            Phase {
+                starts: cols.clone(),
+                u: svd.U().to_owned(),
+                s: svd.S().column_vector().iter().copied().collect(),
+                v: svd.V().to_owned(),
+            }
+        })
+        .collect();
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
         CcaForm::Kernel if opts.constant_a() => theta_constant_a(data, &templates, p, f),
@@ -246,13 +244,13 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
         period,
         past: p,
         phases,
-        target,
+        whitened: cca::Whitened::new(&target, opts.nu2)?,
+        target_cols: target.ncols(),
         sched,
         z_state,
         slot,
         unassigned,
         nu1: opts.nu1,
-        nu2: opts.nu2,
         basis: opts.basis,
         inputs: r,
         outputs: l,
