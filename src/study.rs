@@ -226,6 +226,13 @@ pub struct RunResult {
     /// spread; null in files written before it was recorded.
     #[serde(default)]
     pub model: serde_json::Value,
+    /// Periodic methods: whether the quality checks found the common basis
+    /// doubtful (absent for the other methods and in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub basis_doubtful: Option<bool>,
+    /// What the checks found doubtful, one phrase each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub basis_doubts: Vec<String>,
 }
 
 impl RunResult {
@@ -408,6 +415,8 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
         future: params.windows().future,
         singular_values: id.projection.singular_values().to_vec(),
         model: serde_json::from_str(&id.model.to_json()).map_err(|e| Error::ModelFormat(format!("model JSON of run {run_id}: {e}")))?,
+        basis_doubtful: id.periodic.as_ref().and_then(|p| p.quality.as_ref()).map(|q| !q.doubts.is_empty()),
+        basis_doubts: id.periodic.as_ref().and_then(|p| p.quality.as_ref()).map_or_else(Vec::new, |q| q.doubts.clone()),
     })
 }
 
@@ -684,6 +693,11 @@ pub struct Summary {
     pub max: Vec<f64>,
     /// Run ids of the failed runs, not counted in the statistics.
     pub failed: Vec<u64>,
+    /// Run ids whose periodic basis the quality checks found doubtful
+    /// (counted in the statistics).
+    pub flagged: Vec<u64>,
+    /// Per output, the number of runs below 90 % VAF.
+    pub below_90: Vec<usize>,
 }
 
 /// [`summarize`] of the finished runs of [`read_results`], with the failed
@@ -734,5 +748,7 @@ pub fn summarize(results: &[RunResult]) -> Result<Summary> {
         min.push(v[0]);
         max.push(v[v.len() - 1]);
     }
-    Ok(Summary { runs: results.len(), mean, median, std, min, max, failed: Vec::new() })
+    let flagged = results.iter().filter(|r| r.basis_doubtful == Some(true)).map(|r| r.run_id).collect();
+    let below_90 = (0..l).map(|i| results.iter().filter(|r| r.vaf[i] < 90.0).count()).collect();
+    Ok(Summary { runs: results.len(), mean, median, std, min, max, failed: Vec::new(), flagged, below_90 })
 }

@@ -82,6 +82,42 @@ pub struct Identified {
 pub const SUMMARY_REGRESSIONS: usize = 12;
 
 impl Identified {
+    /// The one-line verdict on a periodic model's common basis: `Some` when
+    /// the quality checks found it doubtful, naming what failed and what to
+    /// try (`lpvsid identify` prints it last, on stderr).
+    pub fn basis_doubt(&self) -> Option<String> {
+        let q = self.periodic.as_ref()?.quality.as_ref()?;
+        let other_basis = if self.params.basis() == Basis::Auto { "" } else { "--basis auto, " };
+        (!q.doubts.is_empty())
+            .then(|| format!("basis doubtful: {}; try {other_basis}another --nu2, a larger --past, or more data", q.doubts.join("; ")))
+    }
+
+    /// The quality report of a periodic model's basis, as `lpvsid identify`
+    /// prints it on stderr (empty for the other methods).
+    pub fn quality_summary(&self) -> Vec<String> {
+        let Some(report) = &self.periodic else { return Vec::new() };
+        let Some(q) = &report.quality else { return Vec::new() };
+        let misfit = report.misfit_refined;
+        let list = |v: &[f64], digits: usize| v.iter().map(|x| format!("{x:.digits$}")).collect::<Vec<_>>().join(" ");
+        vec![
+            format!(
+                "basis quality: misfit {misfit:.3e} = {:.1}× its noise floor {:.3e}; starts tried {} (misfits {}), {} skipped at the floor",
+                misfit / q.noise_floor,
+                q.noise_floor,
+                q.start_misfits.len(),
+                q.start_misfits.iter().map(|m| format!("{m:.3e}")).collect::<Vec<_>>().join(" "),
+                q.starts_skipped
+            ),
+            format!(
+            "basis quality: one-period transition radius {:.4} (model) vs {:.4} (local models); identification fit {} % of attainable {} %",
+            q.model_transition_radius,
+            q.local_transition_radius,
+            list(&q.identification_fit, 1),
+            list(&q.attainable_fit, 1)
+        ),
+        ]
+    }
+
     /// What the identification found, one line each, as `lpvsid identify`
     /// prints it: the singular values, the order and how it was chosen, the
     /// structure and route (LPV) or the common-basis report (periodic), and

@@ -80,7 +80,7 @@ impl Projection {
         }
     }
 
-    fn periodic_parts(&self) -> Option<&PeriodicParts> {
+    pub(crate) fn periodic_parts(&self) -> Option<&PeriodicParts> {
         match &self.parts {
             Parts::Periodic(p) => Some(p),
             Parts::Subspace { .. } => None,

@@ -22,11 +22,16 @@ mod simulate;
 #[cfg(feature = "nalgebra")]
 pub use export::NalgebraParts;
 pub use lti::LtiModel;
-pub use provenance::{PeriodicReport, Provenance, SolveRecord};
+pub use provenance::{BasisQuality, PeriodicReport, Provenance, SolveRecord};
 
 use crate::error::{Error, Result};
 use faer::{c64, Mat};
 use serde::{Deserialize, Serialize};
+
+/// The largest eigenvalue modulus of a square matrix.
+pub fn spectral_radius(a: faer::MatRef<'_, f64>) -> Result<f64> {
+    Ok(crate::linalg::eigenvalues(a)?.iter().map(|e| e.norm()).fold(0.0, f64::max))
+}
 
 /// Whether a matrix of the model depends on the scheduling.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -309,6 +314,19 @@ impl LpvModel {
             d: combine(&self.d, &mu),
             k: combine(&self.k, &mu),
         })
+    }
+
+    /// Spectral radius of the transition over the scheduling points `mus`
+    /// in order, A(µ_last) ⋯ A(µ_first): over one period of periodic
+    /// scheduling, whether the model is stable along it (below 1) or grows.
+    pub fn transition_radius(&self, mus: &[Vec<f64>]) -> Result<f64> {
+        let n = self.order();
+        let mut phi = Mat::<f64>::identity(n, n);
+        for mu in mus {
+            let mu = self.scheduling_point(mu)?;
+            phi = combine(&self.a, &mu) * &phi;
+        }
+        spectral_radius(phi.as_ref())
     }
 
     /// Eigenvalues of each local matrix A_i.

@@ -37,10 +37,50 @@ pub struct PeriodicReport {
     pub misfit_cca: f64,
     /// The same after the refinement (equal to `misfit_cca` without it).
     pub misfit_refined: f64,
+    /// The checks of the common basis (absent in files written before them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<BasisQuality>,
     /// The basis the model was realised in: "cca", "refined" or, with
     /// `--basis auto`, the candidate whose model simulates the
     /// identification data best (also "cca without canonical direction i").
     pub chosen: String,
+}
+
+/// The checks of a periodic model's common basis: whether the refinement
+/// reached what the noise allows, how the starts fared, whether the model's
+/// one-period transition agrees with the data's, and how the model fits the
+/// data it was identified from. `doubts` lists what failed; empty, the basis
+/// passed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BasisQuality {
+    /// The misfit the local models' estimation error alone accounts for in
+    /// the chosen basis: the misfit of half the difference of the local
+    /// models fitted on alternate periods.
+    pub noise_floor: f64,
+    /// The misfit reached from each refinement start tried, in order (NaN:
+    /// the start failed).
+    pub start_misfits: Vec<f64>,
+    /// Starts not tried because an earlier one reached the noise floor.
+    pub starts_skipped: usize,
+    /// Spectral radius of the local models' one-period transition
+    /// A'_{π−1} ⋯ A'_0 (basis-free: the data's own).
+    pub local_transition_radius: f64,
+    /// Spectral radius of the identified model's one-period transition
+    /// A(µ_{π−1}) ⋯ A(µ_0).
+    pub model_transition_radius: f64,
+    /// Per output, the variance of the local output equations' residuals
+    /// (working, i.e. scaled, units).
+    pub innovation_variance: Vec<f64>,
+    /// Simulation VAF [%] per output on the identification data.
+    pub identification_fit: Vec<f64>,
+    /// Per output, the VAF [%] that the innovation alone leaves possible on
+    /// the identification data: 100 (1 − σ̂²_e / var y), with σ̂²_e the
+    /// local output equations' residual variance (an upper bound: coloured
+    /// noise lowers the attainable simulation fit further).
+    pub attainable_fit: Vec<f64>,
+    /// What failed, one phrase each; empty: no doubt.
+    pub doubts: Vec<String>,
 }
 
 /// The provenance of an identified model. Field names are the file's keys

@@ -25,6 +25,18 @@ pub trait LmProblem {
     }
     /// The Gauss–Newton normal equations at θ: JᵀJ and Jᵀr (one column).
     fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)>;
+    /// The step s of (JᵀJ + λ·diag(JᵀJ)) s = Jᵀr (a diagonal entry below
+    /// 1e-12 counts as 1e-12), or `None` where the damped matrix is not
+    /// positive definite. The default factors it whole by Cholesky; a
+    /// problem with a sparse JᵀJ solves it by its structure.
+    fn damped_step(&self, normal: &Mat<f64>, grad: &Mat<f64>, lambda: f64) -> Option<Mat<f64>> {
+        use faer::prelude::*;
+        let mut damped = normal.clone();
+        for i in 0..damped.nrows() {
+            damped[(i, i)] += lambda * normal[(i, i)].max(1e-12);
+        }
+        damped.llt(Side::Lower).ok().map(|chol| chol.solve(grad))
+    }
     /// An accepted step's θ and cost, normalised where the problem has a
     /// gauge freedom (the default keeps them).
     fn accept(&self, theta: Vec<f64>, cost: f64) -> Result<(Vec<f64>, f64)> {
@@ -53,7 +65,6 @@ pub struct LmSettings {
 
 /// Minimises the problem's cost from `start`; returns the last accepted θ.
 pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSettings) -> Result<Vec<f64>> {
-    use faer::prelude::*;
     let mut theta = start;
     let mut cost = problem.start_cost(&theta)?;
     let mut lambda = s.initial_lambda;
@@ -67,15 +78,10 @@ pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSett
             if !(lambda < s.max_lambda) {
                 break;
             }
-            let mut damped = normal.clone();
-            for i in 0..damped.nrows() {
-                damped[(i, i)] += lambda * normal[(i, i)].max(1e-12);
-            }
-            let Ok(chol) = damped.llt(Side::Lower) else {
+            let Some(step) = problem.damped_step(&normal, &grad, lambda) else {
                 lambda *= 10.0;
                 continue;
             };
-            let step = chol.solve(&grad);
             let trial: Vec<f64> = theta.iter().enumerate().map(|(i, v)| v - step[(i, 0)]).collect();
             let c = problem.cost(&trial)?;
             if c.is_finite() && c < cost {

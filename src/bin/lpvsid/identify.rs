@@ -132,6 +132,12 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     for line in id.summary() {
         println!("{line}");
     }
+    for line in id.quality_summary() {
+        eprintln!("{line}");
+    }
+    if let Some(doubt) = id.basis_doubt() {
+        eprintln!("warning: {doubt}");
+    }
     id.model.save(&a.out)?;
     println!("model written to {}", a.out.display());
     Ok(())

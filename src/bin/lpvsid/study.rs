@@ -222,16 +222,26 @@ pub(crate) fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
         if let Some(note) = results.failure_note() {
             println!("{}", cli_words(&note));
         }
-        println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max");
+        println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max", "< 90 %");
         for i in 0..s.mean.len() {
             println!(
-                "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+                "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9}",
                 format!("y{}", i + 1),
                 s.mean[i],
                 s.median[i],
                 s.std[i],
                 s.min[i],
-                s.max[i]
+                s.max[i],
+                s.below_90[i]
+            );
+        }
+        if results.runs.iter().any(|r| r.basis_doubtful.is_some()) {
+            let ids = s.flagged.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(" ");
+            println!(
+                "basis doubtful (flagged): {} of {} runs{}",
+                s.flagged.len(),
+                s.runs,
+                if ids.is_empty() { String::new() } else { format!(": {ids}") }
             );
         }
     }

@@ -8,6 +8,7 @@ use super::joint::Local;
 use super::{PeriodicParts, PeriodicReport, PeriodicStates};
 use crate::error::{Error, Result};
 use crate::identify::params::Basis;
+use crate::model::BasisQuality;
 use crate::solve::lm::{LmProblem, LmSettings};
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -62,16 +63,24 @@ impl PeriodicParts {
         }
         let z = self.local_states(n);
         let (phi, corr) = self.cca(n, subset)?;
-        let lm = self.local_models(&z)?;
+        let (lm, error) = self.local_models_and_error(&z)?;
         let scale = {
             let norm = |v: &[Mat<f64>]| v.iter().map(|x| x.squared_norm_l2()).sum::<f64>();
             // The misfit's natural size: the local models themselves.
             (norm(&lm.a) + norm(&lm.b) + norm(&lm.k) + norm(&lm.c)).sqrt().max(f64::MIN_POSITIVE)
         };
         let cost = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(&lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
+        // The noise floor in a basis: the misfit of the local models' error estimate.
+        let floor = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(&error, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
         let misfit_cca = cost(phi.as_ref())?;
         let mut t = orthonormal(phi.as_ref());
         let mut misfit_refined = misfit_cca;
+        let mut start_misfits = Vec::new();
+        let mut starts_total = 0;
+        // A start whose misfit is within FLOOR_FACTOR of its noise floor
+        // ends the search: no basis can fit the local models much better
+        // than their own estimation error allows.
+        let at_floor = |c: f64, t: MatRef<'_, f64>| -> Result<bool> { Ok(c <= FLOOR_FACTOR * floor(t)?) };
         let local = Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
         // Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
         let stack = |t: &[Mat<f64>]| Mat::from_fn(n * pi, n, |i, j| t[i / n][(i % n, j)]);
@@ -93,12 +102,17 @@ impl PeriodicParts {
                     starts.push(stack(&s));
                 }
             }
+            starts_total = starts.len();
             for start in starts {
                 let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
                 let c = cost(refined.as_ref())?;
+                start_misfits.push(c);
                 if c < misfit_refined {
                     t = orthonormal(refined.as_ref());
                     misfit_refined = c;
+                }
+                if at_floor(misfit_refined, t.as_ref())? {
+                    break;
                 }
             }
         }
@@ -106,14 +120,17 @@ impl PeriodicParts {
             // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
             // from the start that takes C and K as nearly constant and, for a
             // constant A, from the monodromy matrix's π-th root.
+            // The monodromy start first: where it exists (a constant A) it
+            // is the one that needs no luck, and reaching the floor from it
+            // saves the others (§3.9: 9 iterations against 100 each).
             let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
-            let mut starts = vec![split(&phi)];
+            let monodromy = if self.varying.a.varies() { None } else { local.monodromy_start().ok() };
+            let have_monodromy = monodromy.is_some();
+            let mut starts: Vec<Vec<Mat<f64>>> = monodromy.into_iter().collect();
+            starts.push(split(&phi));
             if let Ok(s) = local.output_start() {
                 starts.push(s);
             }
-            let monodromy = if self.varying.a.varies() { None } else { local.monodromy_start().ok() };
-            let have_monodromy = monodromy.is_some();
-            starts.extend(monodromy);
             if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {
                 // As the primary refinement without the monodromy start: also
                 // fixed pseudo-random mixes of the 3n leading canonical
@@ -125,13 +142,21 @@ impl PeriodicParts {
                 let (all, _) = self.cca(n, &wide)?;
                 starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
             }
+            starts_total = starts.len();
             for start in starts {
-                let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else { continue };
+                let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else {
+                    start_misfits.push(f64::NAN);
+                    continue;
+                };
                 let stacked = stack(&refined);
                 let c = cost(stacked.as_ref())?;
+                start_misfits.push(c);
                 if c < misfit_refined {
                     t = orthonormal(stacked.as_ref());
                     misfit_refined = c;
+                }
+                if at_floor(misfit_refined, t.as_ref())? {
+                    break;
                 }
             }
         }
@@ -160,6 +185,14 @@ impl PeriodicParts {
             canonical_correlations: corr,
             misfit_cca,
             misfit_refined,
+            quality: Some(BasisQuality {
+                noise_floor: floor(t.as_ref())?,
+                start_misfits: start_misfits.clone(),
+                starts_skipped: starts_total - start_misfits.len(),
+                local_transition_radius: local.transition_radius().unwrap_or(f64::NAN),
+                innovation_variance: lm.innovation_variance.clone(),
+                ..BasisQuality::default()
+            }),
             chosen: match refine {
                 _ if misfit_refined >= misfit_cca => "cca",
                 Refine::Joint => JOINT_NAME,
@@ -231,6 +264,15 @@ const JOINT_RELATIVE_DECREASE: f64 = 1e-10;
 /// ~0.3 s); on the §3.9 turbine the misfit is within 1 % of its floor
 /// after ~60 iterations.
 const JOINT_MAX_ITERATIONS: usize = 100;
+
+/// A refinement start whose misfit is at most this multiple of its noise
+/// floor (the misfit of the local models' own error estimate) ends the
+/// search over starts. The floor leaves out the error of the phases' state
+/// estimates, so a right basis sits above it: 1.7× on the §3.9 turbine
+/// (seed 1: 0.0144 against 0.0084, where the wrong basins of the other
+/// starts sit at 7–8×), 5–12× on §3.8.1 at 10 dB and 14–21× on §3.8.2,
+/// where every start is therefore still run.
+const FLOOR_FACTOR: f64 = 3.0;
 
 /// Extra starts of the joint refinement where it is the primary one.
 const JOINT_EXTRA_STARTS: usize = 4;

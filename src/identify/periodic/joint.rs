@@ -223,7 +223,10 @@ impl Local<'_> {
 
     /// Gauss–Newton normal equations JᵀJ and Jᵀr of the joint problem at
     /// (t, x), assembled phase by phase: every residual block of phase k
-    /// depends only on T_k, T_{k+1} and the LPV parts.
+    /// depends only on T_k, T_{k+1} and the LPV parts, and every Jacobian
+    /// piece is a scaled Kronecker product s (P ⊗ Q), so a block of JᵀJ is
+    /// s s' (PᵀP') ⊗ (QᵀQ') and a block of Jᵀr is vec(Qᵀ R P): n × n products
+    /// instead of n² × n² ones.
     fn normal_equations(&self, t: &[Mat<f64>], x: &Lpv) -> (Mat<f64>, Vec<f64>) {
         let lay = self.layout();
         let (pi, n, r, l) = (lay.pi, lay.n, lay.r, lay.l);
@@ -231,7 +234,6 @@ impl Local<'_> {
         let total = lay.len();
         let mut normal = Mat::<f64>::zeros(total, total);
         let mut grad = vec![0.0; total];
-        let eye = |s: usize| Mat::<f64>::identity(s, s);
         for k in 0..pi {
             let (mu, k1) = (&self.sched[k], (k + 1) % pi);
             let w = |var: bool, i: usize| if var { mu[i] } else { 1.0 };
@@ -241,58 +243,143 @@ impl Local<'_> {
                 combine(&x.k, mu, v.k.varies()),
                 combine(&x.c, mu, v.c.varies()),
             );
-            // Residual blocks with their Jacobian pieces (column offset, block).
-            #[allow(clippy::type_complexity)] // (residuals, [(column offset, Jacobian block)])
-            let mut blocks: Vec<(Vec<f64>, Vec<(usize, Mat<f64>)>)> = Vec::new();
+            // Residual blocks (as matrices) with their Jacobian pieces.
+            let mut blocks: Vec<(Mat<f64>, Vec<Piece>)> = Vec::new();
             // A'_k T_k − T_{k+1} A_k.
             let mut jac = Vec::new();
             if let Some(o) = lay.t(k) {
-                jac.push((o, kron(eye(n).as_ref(), self.a[k].as_ref())));
+                jac.push(Piece { off: o, s: 1.0, p: Factor::Eye(n), q: Factor::M(self.a[k].clone()) });
             }
             if let Some(o) = lay.t(k1) {
-                jac.push((o, faer::Scale(-1.0) * kron(ak.transpose(), eye(n).as_ref())));
+                jac.push(Piece { off: o, s: -1.0, p: Factor::M(ak.transpose().to_owned()), q: Factor::Eye(n) });
             }
-            let tk1 = kron(eye(n).as_ref(), t[k1].as_ref());
             for i in 0..lay.parts_a {
-                jac.push((lay.a() + i * n * n, faer::Scale(-w(v.a.varies(), i)) * &tk1));
+                jac.push(Piece { off: lay.a() + i * n * n, s: -w(v.a.varies(), i), p: Factor::Eye(n), q: Factor::M(t[k1].clone()) });
             }
-            blocks.push((vec_of((&self.a[k] * &t[k] - &t[k1] * &ak).as_ref()), jac));
+            blocks.push((&self.a[k] * &t[k] - &t[k1] * &ak, jac));
             // B'_k − T_{k+1} B_k and K'_k − T_{k+1} K_k.
             for (target, value, off, parts, var, cols) in
                 [(&self.b[k], &bk, lay.b(), lay.parts_b, v.b.varies(), r), (&self.k[k], &kk, lay.k(), lay.parts_k, v.k.varies(), l)]
             {
                 let mut jac = Vec::new();
                 if let Some(o) = lay.t(k1) {
-                    jac.push((o, faer::Scale(-1.0) * kron(value.transpose(), eye(n).as_ref())));
+                    jac.push(Piece { off: o, s: -1.0, p: Factor::M(value.transpose().to_owned()), q: Factor::Eye(n) });
                 }
-                let big = kron(eye(cols).as_ref(), t[k1].as_ref());
                 for i in 0..parts {
-                    jac.push((off + i * n * cols, faer::Scale(-w(var, i)) * &big));
+                    jac.push(Piece { off: off + i * n * cols, s: -w(var, i), p: Factor::Eye(cols), q: Factor::M(t[k1].clone()) });
                 }
-                blocks.push((vec_of((target - &t[k1] * value).as_ref()), jac));
+                blocks.push((target - &t[k1] * value, jac));
             }
             // C'_k T_k − C_k.
             let mut jac = Vec::new();
             if let Some(o) = lay.t(k) {
-                jac.push((o, kron(eye(n).as_ref(), self.c[k].as_ref())));
+                jac.push(Piece { off: o, s: 1.0, p: Factor::Eye(n), q: Factor::M(self.c[k].clone()) });
             }
             for i in 0..lay.parts_c {
-                jac.push((lay.c() + i * l * n, faer::Scale(-w(v.c.varies(), i)) * eye(l * n)));
+                jac.push(Piece { off: lay.c() + i * l * n, s: -w(v.c.varies(), i), p: Factor::Eye(n), q: Factor::Eye(l) });
             }
-            blocks.push((vec_of((&self.c[k] * &t[k] - &ck).as_ref()), jac));
+            blocks.push((&self.c[k] * &t[k] - &ck, jac));
             for (res, jac) in &blocks {
-                for (oa, ja) in jac {
-                    for (ob, jb) in jac {
-                        let mut dst = normal.as_mut().submatrix_mut(*oa, *ob, ja.ncols(), jb.ncols());
-                        dst += ja.transpose() * jb;
+                for a in jac {
+                    for b in jac {
+                        let (pp, qq) = (a.p.tmul(&b.p), a.q.tmul(&b.q));
+                        let rows = a.p.cols() * a.q.cols();
+                        let cols = b.p.cols() * b.q.cols();
+                        add_kron(normal.as_mut().submatrix_mut(a.off, b.off, rows, cols), a.s * b.s, &pp, &qq);
                     }
-                    for c in 0..ja.ncols() {
-                        grad[oa + c] += (0..res.len()).map(|i| ja[(i, c)] * res[i]).sum::<f64>();
+                    // (P ⊗ Q)ᵀ vec(R) = vec(Qᵀ R P).
+                    let g = a.p.apply_right(&a.q.apply_left_t(res));
+                    for c in 0..g.ncols() {
+                        for i in 0..g.nrows() {
+                            grad[a.off + c * g.nrows() + i] += a.s * g[(i, c)];
+                        }
                     }
                 }
             }
         }
         (normal, grad)
+    }
+
+    /// The damped Gauss–Newton step by the structure of JᵀJ: the T unknowns
+    /// T_1 … T_{π−1} (n² each) couple only with their neighbours (phase k's
+    /// A residual holds T_k and T_{k+1}; T_0 = I is fixed), so their block
+    /// is block tridiagonal, bordered by the dense LPV unknowns. A block
+    /// Cholesky of the tridiagonal part, the border's Schur complement and
+    /// its Cholesky: (π−1)(n²)³ + c²(π−1)n² flops for c LPV unknowns instead
+    /// of ((π−1)n² + c)³/3 (§3.9: 0.5 against 2.4 Gflop). `None` where a
+    /// pivot block is not positive definite.
+    fn block_arrow_step(&self, normal: &Mat<f64>, grad: &Mat<f64>, lambda: f64) -> Option<Mat<f64>> {
+        use faer::linalg::triangular_solve::{solve_lower_triangular_in_place as lower, solve_upper_triangular_in_place as upper};
+        use faer::Par::Seq;
+        let lay = self.layout();
+        let (s, b) = (lay.n * lay.n, lay.pi - 1);
+        let total = normal.nrows();
+        let c = total - b * s;
+        let damp = |m: &mut Mat<f64>, at: usize| {
+            for i in 0..m.nrows() {
+                m[(i, i)] += lambda * normal[(at + i, at + i)].max(1e-12);
+            }
+        };
+        let mut lkk: Vec<Mat<f64>> = Vec::with_capacity(b); // L_kk
+        let mut lsub: Vec<Mat<f64>> = Vec::with_capacity(b); // L_{k+1,k}
+        let mut gk: Vec<Mat<f64>> = Vec::with_capacity(b); // G_k = (E_k − G_{k−1} L_{k,k−1}ᵀ) L_kk⁻ᵀ
+        for k in 0..b {
+            let mut d = normal.as_ref().submatrix(k * s, k * s, s, s).to_owned();
+            damp(&mut d, k * s);
+            let mut e = normal.as_ref().submatrix(b * s, k * s, c, s).to_owned();
+            if k > 0 {
+                d -= &lsub[k - 1] * lsub[k - 1].transpose();
+                e -= &gk[k - 1] * lsub[k - 1].transpose();
+            }
+            let l = d.llt(faer::Side::Lower).ok()?.L().to_owned();
+            // X L⁻ᵀ = (L⁻¹ Xᵀ)ᵀ.
+            let right = |x: Mat<f64>| {
+                let mut xt = x.transpose().to_owned();
+                lower(l.as_ref(), xt.as_mut(), Seq);
+                xt.transpose().to_owned()
+            };
+            if k + 1 < b {
+                lsub.push(right(normal.as_ref().submatrix((k + 1) * s, k * s, s, s).to_owned()));
+            }
+            gk.push(right(e));
+            lkk.push(l);
+        }
+        let mut schur = normal.as_ref().submatrix(b * s, b * s, c, c).to_owned();
+        damp(&mut schur, b * s);
+        for g in &gk {
+            schur -= g * g.transpose();
+        }
+        let ls = schur.llt(faer::Side::Lower).ok()?.L().to_owned();
+        // Forward: y_k = L_kk⁻¹ (g_k − L_{k,k−1} y_{k−1}); y_F = L_S⁻¹ (g_F − Σ G_k y_k).
+        let mut y: Vec<Mat<f64>> = Vec::with_capacity(b);
+        for k in 0..b {
+            let mut yk = grad.as_ref().subrows(k * s, s).to_owned();
+            if k > 0 {
+                yk -= &lsub[k - 1] * &y[k - 1];
+            }
+            lower(lkk[k].as_ref(), yk.as_mut(), Seq);
+            y.push(yk);
+        }
+        let mut yf = grad.as_ref().subrows(b * s, c).to_owned();
+        for (g, yk) in gk.iter().zip(&y) {
+            yf -= g * yk;
+        }
+        lower(ls.as_ref(), yf.as_mut(), Seq);
+        // Backward: x_F = L_S⁻ᵀ y_F; x_k = L_kk⁻ᵀ (y_k − L_{k+1,k}ᵀ x_{k+1} − G_kᵀ x_F).
+        upper(ls.transpose(), yf.as_mut(), Seq);
+        let mut step = Mat::zeros(total, 1);
+        step.as_mut().subrows_mut(b * s, c).copy_from(&yf);
+        let mut next: Option<Mat<f64>> = None;
+        for k in (0..b).rev() {
+            let mut xk = y[k].clone() - gk[k].transpose() * &yf;
+            if let Some(xn) = &next {
+                xk -= lsub[k].transpose() * xn;
+            }
+            upper(lkk[k].transpose(), xk.as_mut(), Seq);
+            step.as_mut().subrows_mut(k * s, s).copy_from(&xk);
+            next = Some(xk);
+        }
+        Some(step)
     }
 
     /// Levenberg–Marquardt on T_1 … T_{π−1} and the LPV matrices jointly
@@ -327,6 +414,97 @@ impl Local<'_> {
     }
 }
 
+/// One factor of a Kronecker product in the joint Jacobian.
+enum Factor {
+    /// The identity of this size.
+    Eye(usize),
+    M(Mat<f64>),
+}
+
+impl Factor {
+    fn cols(&self) -> usize {
+        match self {
+            Factor::Eye(k) => *k,
+            Factor::M(m) => m.ncols(),
+        }
+    }
+
+    /// selfᵀ · other.
+    fn tmul(&self, other: &Factor) -> Factor {
+        match (self, other) {
+            (Factor::Eye(k), Factor::Eye(_)) => Factor::Eye(*k),
+            (Factor::Eye(_), Factor::M(m)) => Factor::M(m.clone()),
+            (Factor::M(m), Factor::Eye(_)) => Factor::M(m.transpose().to_owned()),
+            (Factor::M(a), Factor::M(b)) => Factor::M(a.transpose() * b),
+        }
+    }
+
+    /// selfᵀ · r.
+    fn apply_left_t(&self, r: &Mat<f64>) -> Mat<f64> {
+        match self {
+            Factor::Eye(_) => r.clone(),
+            Factor::M(m) => m.transpose() * r,
+        }
+    }
+
+    /// r · self.
+    fn apply_right(&self, r: &Mat<f64>) -> Mat<f64> {
+        match self {
+            Factor::Eye(_) => r.clone(),
+            Factor::M(m) => r * m,
+        }
+    }
+
+    fn at(&self, i: usize, j: usize) -> f64 {
+        match self {
+            Factor::Eye(_) => f64::from(u8::from(i == j)),
+            Factor::M(m) => m[(i, j)],
+        }
+    }
+
+    fn rows(&self) -> usize {
+        match self {
+            Factor::Eye(k) => *k,
+            Factor::M(m) => m.nrows(),
+        }
+    }
+}
+
+/// A Jacobian piece s (P ⊗ Q) on the unknowns from `off`.
+struct Piece {
+    off: usize,
+    s: f64,
+    p: Factor,
+    q: Factor,
+}
+
+/// dst += s (P ⊗ Q), skipping the zeros of identity factors.
+fn add_kron(mut dst: faer::MatMut<'_, f64>, s: f64, p: &Factor, q: &Factor) {
+    let (qr, qc) = (q.rows(), q.cols());
+    for pj in 0..p.cols() {
+        for pi in 0..p.rows() {
+            let w = s * p.at(pi, pj);
+            if w == 0.0 {
+                continue;
+            }
+            match q {
+                Factor::Eye(_) => {
+                    for d in 0..qr {
+                        dst[(pi * qr + d, pj * qc + d)] += w;
+                    }
+                }
+                Factor::M(m) => {
+                    for qj in 0..qc {
+                        for qi in 0..qr {
+                            dst[(pi * qr + qi, pj * qc + qj)] += w * m[(qi, qj)];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// The joint problem as a [`LmProblem`]: θ packs T_1 … T_{π−1} and the LPV
 /// parts.
 struct Joint<'a, 'b> {
@@ -348,5 +526,9 @@ impl LmProblem for Joint<'_, '_> {
         let (t, x) = self.local.unpack(theta);
         let (normal, grad) = self.local.normal_equations(&t, &x);
         Ok((normal, Mat::from_fn(grad.len(), 1, |i, _| grad[i])))
+    }
+
+    fn damped_step(&self, normal: &Mat<f64>, grad: &Mat<f64>, lambda: f64) -> Option<Mat<f64>> {
+        self.local.block_arrow_step(normal, grad, lambda)
     }
 }

@@ -108,6 +108,42 @@ pub(crate) struct PeriodicStates {
     pub report: PeriodicReport,
 }
 
+impl PeriodicParts {
+    /// The identified model's one-period transition radius along the
+    /// phases' scheduling µ_{k+p}, k = 0 … π − 1.
+    pub(crate) fn model_transition_radius(&self, model: &crate::model::LpvModel) -> Result<f64> {
+        model.transition_radius(&self.sched)
+    }
+}
+
+/// A stable model whose simulation on the identification data reaches less
+/// than this share of the attainable fit on some output makes the basis
+/// doubtful. The share is roughly the validation VAF to expect: on §3.8.1
+/// at 10 dB (100 runs, seed 5) the runs below 90 % validation VAF fit the
+/// identification data at 84–90 % of the attainable fit, the others at
+/// 92 % and more; a wrong basis fits at 0–60 %.
+pub(crate) const DOUBT_FIT_SHARE: f64 = 0.92;
+
+/// What the quality checks find doubtful about a periodic model's basis,
+/// one phrase each (empty: nothing). The misfit's ratio to its noise floor
+/// is reported but not judged: the floor leaves out the phases' state
+/// errors, and right bases sit at 1.7× (§3.9) to 21× (§3.8.2) of it.
+pub(crate) fn doubts(q: &crate::model::BasisQuality) -> Vec<String> {
+    let mut out = Vec::new();
+    let (rm, rl) = (q.model_transition_radius, q.local_transition_radius);
+    if rm >= 1.0 && rl < 1.0 {
+        out.push(format!("the model is unstable over one period (spectral radius {rm:.3}) where the local models are stable ({rl:.3})"));
+    }
+    if rm < 1.0 {
+        for (o, (fit, att)) in q.identification_fit.iter().zip(&q.attainable_fit).enumerate() {
+            if !(*fit >= DOUBT_FIT_SHARE * att) {
+                out.push(format!("output {} simulates the identification data at {fit:.1} % VAF of an attainable {att:.1} %", o + 1));
+            }
+        }
+    }
+    out
+}
+
 /// z_k = [u_k; y_k] at sample t.
 fn z_at(data: &Dataset, t: usize, i: usize) -> f64 {
     let r = data.inputs();

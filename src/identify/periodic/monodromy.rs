@@ -25,6 +25,19 @@ impl Local<'_> {
     /// its own. On the §3.9 turbine the tower modes turn 9.8 rad and the
     /// blade mode 41 rad per revolution, so the principal root is wrong for
     /// every complex pair.
+    /// The spectral radius of the local models' one-period transition
+    /// A'_{π−1} ⋯ A'_0: each A'_k maps phase k's basis to phase k + 1's, so
+    /// the product's eigenvalues are those of the system's monodromy matrix
+    /// whatever the bases (the data's own, for checking a model against).
+    pub fn transition_radius(&self) -> Result<f64> {
+        let n = self.a[0].nrows();
+        let mut phi = Mat::<f64>::identity(n, n);
+        for a in self.a {
+            phi = a * &phi;
+        }
+        crate::model::spectral_radius(phi.as_ref())
+    }
+
     pub fn monodromy_start(&self) -> Result<Vec<Mat<f64>>> {
         use faer::prelude::*;
         let (pi, n, r, l, m) = self.dims();
