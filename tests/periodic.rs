@@ -70,14 +70,30 @@ fn flapping_3_8_1_at_10_db() {
     let system = Flapping::builtin();
     for method in [Method::PeriodicPbsid, Method::PeriodicPbsidOpt] {
         let (mut vafs, mut eig, mut cca_vafs) = (Vec::new(), Vec::new(), Vec::new());
+        let mut cca_flagged = 0;
         for run in 0..20 {
             let exp = system.generate(5000, Some(10.0), run_seed(381, run)).unwrap();
             let id = identify(&exp.train, &flapping_opts(method)).unwrap();
-            vafs.push(validation_vaf(&id.model, &exp.validation)[0]);
+            let v = validation_vaf(&id.model, &exp.validation)[0];
+            // Issue #17: a run below 90 % must say so; a good one (≥ 95 %)
+            // must not. Between the two the check may go either way: it
+            // judges the fit on noisy identification data (attainable 91 %
+            // at 10 dB) against a share of 0.92, with run-to-run spread.
+            let doubt = id.basis_doubt();
+            assert!(v >= 90.0 || doubt.is_some(), "{method}, run {run} (seed 381): VAF {v:.2} % and not flagged");
+            assert!(v < 95.0 || doubt.is_none(), "{method}, run {run} (seed 381): VAF {v:.2} % but flagged: {doubt:?}");
+            vafs.push(v);
             eig.push(mean_abs_eig_error(&id.model, &exp.truth));
             let cca = identify(&exp.train, &flapping_opts(method).basis(Basis::Cca));
+            // The CCA basis alone is the deliberately wrong one here (≈ 0 %): the flag must fire.
+            if let Ok(cca) = &cca {
+                let vc = validation_vaf(&cca.model, &exp.validation)[0];
+                assert!(vc >= 90.0 || cca.basis_doubt().is_some(), "{method}, run {run}: CCA basis at {vc:.2} % not flagged");
+                cca_flagged += usize::from(cca.basis_doubt().is_some());
+            }
             cca_vafs.push(cca.map_or(0.0, |id| validation_vaf(&id.model, &exp.validation)[0]));
         }
+        println!("{method}: CCA basis flagged in {cca_flagged} of 20 runs");
         let (med, med_cca) = (median(vafs.clone()), median(cca_vafs.clone()));
         println!(
             "{method}: validation VAF median {med:.2} %, mean {:.2} %, min {:.2} %, max {:.2} %; mean abs eigenvalue error {:.4} (median {:.4}); CCA only: median VAF {med_cca:.2} %",

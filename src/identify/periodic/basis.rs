@@ -268,11 +268,15 @@ const JOINT_MAX_ITERATIONS: usize = 100;
 /// A refinement start whose misfit is at most this multiple of its noise
 /// floor (the misfit of the local models' own error estimate) ends the
 /// search over starts. The floor leaves out the error of the phases' state
-/// estimates, so a right basis sits above it: 1.7× on the §3.9 turbine
-/// (seed 1: 0.0144 against 0.0084, where the wrong basins of the other
-/// starts sit at 7–8×), 5–12× on §3.8.1 at 10 dB and 14–21× on §3.8.2,
-/// where every start is therefore still run.
-const FLOOR_FACTOR: f64 = 3.0;
+/// estimates, so a right basis sits above it: 1.7–1.8× on the §3.9 turbine,
+/// 5–12× on §3.8.1 at 10 dB and 14–21× on §3.8.2. At 3× the §3.9 search
+/// ended after the monodromy start in every run of a 100-run study (1.4 s
+/// per identification instead of ~25 s), but on the data of
+/// `tests/wind_turbine.rs` that start ends at 1.81× with a wrong π-th root
+/// of the blade mode, where the output start reaches 1.79× with the right
+/// one: the floor cannot tell them apart, so the search is cut only below
+/// 1.5×, which none of these cases reaches.
+const FLOOR_FACTOR: f64 = 1.5;
 
 /// Extra starts of the joint refinement where it is the primary one.
 const JOINT_EXTRA_STARTS: usize = 4;

@@ -124,17 +124,29 @@ impl PeriodicParts {
 /// 92 % and more; a wrong basis fits at 0–60 %.
 pub(crate) const DOUBT_FIT_SHARE: f64 = 0.92;
 
+/// The one-period transition radius below which open-loop simulation is a
+/// fair test of a model (§3.8.1: 0.02, §3.8.2: 0.001).
+pub(crate) const CONTRACTING_RADIUS: f64 = 0.95;
+
 /// What the quality checks find doubtful about a periodic model's basis,
 /// one phrase each (empty: nothing). The misfit's ratio to its noise floor
 /// is reported but not judged: the floor leaves out the phases' state
 /// errors, and right bases sit at 1.7× (§3.9) to 21× (§3.8.2) of it.
+///
+/// Both judged checks need the data's one-period transition to contract
+/// clearly (radius of the local models' ≤ [`CONTRACTING_RADIUS`]): with a
+/// (near) integrator, as the §3.9 rotor's (radius 1.00–1.01), open-loop
+/// simulation of closed-loop data says nothing about the basis.
 pub(crate) fn doubts(q: &crate::model::BasisQuality) -> Vec<String> {
     let mut out = Vec::new();
     let (rm, rl) = (q.model_transition_radius, q.local_transition_radius);
-    if rm >= 1.0 && rl < 1.0 {
+    if !(rl <= CONTRACTING_RADIUS) {
+        return out;
+    }
+    if !(rm < 1.0) {
         out.push(format!("the model is unstable over one period (spectral radius {rm:.3}) where the local models are stable ({rl:.3})"));
     }
-    if rm < 1.0 {
+    if rm <= CONTRACTING_RADIUS {
         for (o, (fit, att)) in q.identification_fit.iter().zip(&q.attainable_fit).enumerate() {
             if !(*fit >= DOUBT_FIT_SHARE * att) {
                 out.push(format!("output {} simulates the identification data at {fit:.1} % VAF of an attainable {att:.1} %", o + 1));
