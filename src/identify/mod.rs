@@ -105,13 +105,13 @@ impl Identified {
                 misfit / q.noise_floor,
                 q.noise_floor,
                 q.start_misfits.len(),
-                q.start_misfits.iter().map(|m| format!("{m:.3e}")).collect::<Vec<_>>().join(" "),
+                q.start_misfits.iter().map(|m| m.map_or("failed".to_string(), |m| format!("{m:.3e}"))).collect::<Vec<_>>().join(" "),
                 q.starts_skipped
             ),
             format!(
             "basis quality: one-period transition radius {:.4} (model) vs {:.4} (local models); identification fit {} % of attainable {} %",
-            q.model_transition_radius,
-            q.local_transition_radius,
+            q.model_transition_radius.unwrap_or(f64::NAN),
+            q.local_transition_radius.unwrap_or(f64::NAN),
             list(&q.identification_fit, 1),
             list(&q.attainable_fit, 1)
         ),

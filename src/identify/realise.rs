@@ -233,7 +233,7 @@ impl Projection {
                 }
                 let (_, model, mut rep, fit) = best;
                 if let (Some(q), Some(parts)) = (rep.quality.as_mut(), self.periodic_parts()) {
-                    q.model_transition_radius = parts.model_transition_radius(&model).unwrap_or(f64::NAN);
+                    q.model_transition_radius = parts.model_transition_radius(&model).ok();
                     q.identification_fit = fit.unwrap_or_else(|| vec![0.0; work.outputs()]);
                     q.attainable_fit = (0..work.outputs())
                         .map(|o| {

@@ -58,17 +58,17 @@ pub struct BasisQuality {
     /// the chosen basis: the misfit of half the difference of the local
     /// models fitted on alternate periods.
     pub noise_floor: f64,
-    /// The misfit reached from each refinement start tried, in order (NaN:
+    /// The misfit reached from each refinement start tried, in order (null:
     /// the start failed).
-    pub start_misfits: Vec<f64>,
+    pub start_misfits: Vec<Option<f64>>,
     /// Starts not tried because an earlier one reached the noise floor.
     pub starts_skipped: usize,
     /// Spectral radius of the local models' one-period transition
     /// A'_{π−1} ⋯ A'_0 (basis-free: the data's own).
-    pub local_transition_radius: f64,
+    pub local_transition_radius: Option<f64>,
     /// Spectral radius of the identified model's one-period transition
     /// A(µ_{π−1}) ⋯ A(µ_0).
-    pub model_transition_radius: f64,
+    pub model_transition_radius: Option<f64>,
     /// Per output, the variance of the local output equations' residuals
     /// (working, i.e. scaled, units).
     pub innovation_variance: Vec<f64>,

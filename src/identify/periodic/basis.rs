@@ -106,7 +106,7 @@ impl PeriodicParts {
             for start in starts {
                 let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
                 let c = cost(refined.as_ref())?;
-                start_misfits.push(c);
+                start_misfits.push(Some(c));
                 if c < misfit_refined {
                     t = orthonormal(refined.as_ref());
                     misfit_refined = c;
@@ -145,12 +145,12 @@ impl PeriodicParts {
             starts_total = starts.len();
             for start in starts {
                 let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else {
-                    start_misfits.push(f64::NAN);
+                    start_misfits.push(None);
                     continue;
                 };
                 let stacked = stack(&refined);
                 let c = cost(stacked.as_ref())?;
-                start_misfits.push(c);
+                start_misfits.push(Some(c));
                 if c < misfit_refined {
                     t = orthonormal(stacked.as_ref());
                     misfit_refined = c;
@@ -189,7 +189,7 @@ impl PeriodicParts {
                 noise_floor: floor(t.as_ref())?,
                 start_misfits: start_misfits.clone(),
                 starts_skipped: starts_total - start_misfits.len(),
-                local_transition_radius: local.transition_radius().unwrap_or(f64::NAN),
+                local_transition_radius: local.transition_radius().ok(),
                 innovation_variance: lm.innovation_variance.clone(),
                 ..BasisQuality::default()
             }),

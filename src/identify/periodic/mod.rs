@@ -139,7 +139,7 @@ pub(crate) const CONTRACTING_RADIUS: f64 = 0.95;
 /// simulation of closed-loop data says nothing about the basis.
 pub(crate) fn doubts(q: &crate::model::BasisQuality) -> Vec<String> {
     let mut out = Vec::new();
-    let (rm, rl) = (q.model_transition_radius, q.local_transition_radius);
+    let (rm, rl) = (q.model_transition_radius.unwrap_or(f64::NAN), q.local_transition_radius.unwrap_or(f64::NAN));
     if !(rl <= CONTRACTING_RADIUS) {
         return out;
     }
