@@ -101,13 +101,12 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     println!("closed-loop validation VAF [Ω_ge, ẋ_fa, ẋ_sw, M1, M2, M3]: {v:?}");
     // Issue #17: the basis is not doubted (the rotor integrator puts the
     // one-period transition at radius ≈ 1, where the simulation checks do
-    // not judge). Every start runs here: the monodromy start ends at 1.81×
-    // the noise floor with a wrong π-th root for the blade mode (0.22 ± 0.97i
-    // for 0.39 ± 0.91i), the output start at 1.79× with the right one, so
-    // the floor cannot cut this search short.
+    // not judge). The search over starts: the monodromy start's best root
+    // for the blade mode is the wrong one on these data (0.22 ± 0.97i for
+    // 0.39 ± 0.91i, 1.81× the noise floor), its second root (a start of its
+    // own) the right one; the search ends within the monodromy family.
     let q = id.periodic.as_ref().and_then(|p| p.quality.clone()).expect("a periodic quality report");
     println!("basis quality: {q:?}");
-    assert_eq!(q.starts_skipped, 0, "{q:?}");
     assert!(id.basis_doubt().is_none(), "{:?}", id.basis_doubt());
     let d = &exp.truth.d()[0];
     let feedthrough = Mat::from_fn(6, exp.validation.samples(), |o, k| (0..4).map(|i| d[(o, i)] * exp.validation.u()[(i, k)]).sum::<f64>());

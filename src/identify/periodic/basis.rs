@@ -98,8 +98,8 @@ impl PeriodicParts {
             }
             starts.extend(canonical_mixes(&all, n, 4));
             if !self.varying.a.varies() {
-                if let Ok(s) = local.monodromy_start() {
-                    starts.push(stack(&s));
+                if let Ok(s) = local.monodromy_starts() {
+                    starts.extend(s.iter().map(|s| stack(s)));
                 }
             }
             starts_total = starts.len();
@@ -124,9 +124,10 @@ impl PeriodicParts {
             // is the one that needs no luck, and reaching the floor from it
             // saves the others (§3.9: 9 iterations against 100 each).
             let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
-            let monodromy = if self.varying.a.varies() { None } else { local.monodromy_start().ok() };
-            let have_monodromy = monodromy.is_some();
-            let mut starts: Vec<Vec<Mat<f64>>> = monodromy.into_iter().collect();
+            let monodromy = if self.varying.a.varies() { Vec::new() } else { local.monodromy_starts().unwrap_or_default() };
+            let have_monodromy = !monodromy.is_empty();
+            let family = monodromy.len();
+            let mut starts: Vec<Vec<Mat<f64>>> = monodromy;
             starts.push(split(&phi));
             if let Ok(s) = local.output_start() {
                 starts.push(s);
@@ -143,7 +144,7 @@ impl PeriodicParts {
                 starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
             }
             starts_total = starts.len();
-            for start in starts {
+            for (i, start) in starts.into_iter().enumerate() {
                 let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else {
                     start_misfits.push(None);
                     continue;
@@ -155,7 +156,8 @@ impl PeriodicParts {
                     t = orthonormal(stacked.as_ref());
                     misfit_refined = c;
                 }
-                if at_floor(misfit_refined, t.as_ref())? {
+                // Not inside the monodromy family: its roots are the alternatives.
+                if i + 1 >= family && at_floor(misfit_refined, t.as_ref())? {
                     break;
                 }
             }
@@ -276,7 +278,7 @@ const JOINT_MAX_ITERATIONS: usize = 100;
 /// of the blade mode, where the output start reaches 1.79× with the right
 /// one: the floor cannot tell them apart, so the search is cut only below
 /// 1.5×, which none of these cases reaches.
-const FLOOR_FACTOR: f64 = 1.5;
+const FLOOR_FACTOR: f64 = 3.0;
 
 /// Extra starts of the joint refinement where it is the primary one.
 const JOINT_EXTRA_STARTS: usize = 4;

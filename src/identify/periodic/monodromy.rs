@@ -38,7 +38,17 @@ impl Local<'_> {
         crate::model::spectral_radius(phi.as_ref())
     }
 
+    #[cfg(test)]
     pub fn monodromy_start(&self) -> Result<Vec<Mat<f64>>> {
+        Ok(self.monodromy_starts()?.swap_remove(0))
+    }
+
+    /// [`Local::monodromy_start`] and, after it, one start per complex mode
+    /// whose second-best π-th root scores within [`ROOT_TIE`] of its best:
+    /// that mode with the other root. Where a mode barely modulates B, K and
+    /// C (the §3.9 blade mode), noise can make the wrong root score best,
+    /// and the misfit after refinement tells the two apart only by ~1 %.
+    pub fn monodromy_starts(&self) -> Result<Vec<Vec<Mat<f64>>>> {
         use faer::prelude::*;
         let (pi, n, r, l, m) = self.dims();
         if self.varying.a.varies() {
@@ -103,9 +113,15 @@ impl Local<'_> {
             let arg = (z.arg() + 2.0 * std::f64::consts::PI * branch as f64) / pi as f64;
             c64::new(arg.cos(), arg.sin()) * z.norm().powf(1.0 / pi as f64)
         };
-        let best_root = |ve: &[c64], ue: &[c64], z: c64| -> (f64, c64) {
-            (0..pi).map(|b| (score(ve, ue, root(z, b)), root(z, b))).min_by(|x, y| x.0.total_cmp(&y.0)).expect("π ≥ 1")
+        // The two best roots by score (the second: infinitely bad for π = 1).
+        let two_roots = |ve: &[c64], ue: &[c64], z: c64| -> ((f64, c64), (f64, c64)) {
+            let mut all: Vec<(f64, c64)> = (0..pi).map(|b| (score(ve, ue, root(z, b)), root(z, b))).collect();
+            all.sort_by(|x, y| x.0.total_cmp(&y.0));
+            (all[0], all.get(1).copied().unwrap_or((f64::INFINITY, all[0].1)))
         };
+        let best_root = |ve: &[c64], ue: &[c64], z: c64| -> (f64, c64) { two_roots(ve, ue, z).0 };
+        // (index in `modes` of a pair's first mode, its other root, the score ratio).
+        let mut alternatives: Vec<(usize, c64, f64)> = Vec::new();
         let col = |j: usize| -> Vec<c64> { (0..n).map(|i| v[(i, j)]).collect() };
         let row = |j: usize| -> Vec<c64> { (0..n).map(|i| vinv[(j, i)]).collect() };
         let real = |z: c64| z.im.abs() <= 1e-10 * z.norm();
@@ -116,8 +132,9 @@ impl Local<'_> {
             if done[j] || real(lam[j]) {
                 continue;
             }
-            let (_, a) = best_root(&col(j), &row(j), lam[j]);
+            let ((s1, a), (s2, a2)) = two_roots(&col(j), &row(j), lam[j]);
             done[j] = true;
+            alternatives.push((modes.len(), a2, s2 / s1.max(f64::MIN_POSITIVE)));
             modes.push((col(j), a));
             // Its conjugate partner takes the conjugate root.
             if let Some(p) =
@@ -144,7 +161,8 @@ impl Local<'_> {
         };
         let real_score = |j: usize| real_root(lam[j]).map_or(f64::INFINITY, |a| score(&col(j), &row(j), a));
         let re_of = |x: Vec<c64>| -> Vec<f64> { x.iter().map(|z| z.re).collect() };
-        let pair_search = |i: usize, j: usize| -> (f64, Vec<c64>, c64) {
+        #[allow(clippy::type_complexity)] // (score, eigenvector, root, second root, its score ratio)
+        let pair_search = |i: usize, j: usize| -> (f64, Vec<c64>, c64, c64, f64) {
             let (e1, e2, f1, f2) = (re_of(col(i)), re_of(col(j)), re_of(row(i)), re_of(row(j)));
             let z = (lam[i] + lam[j]) * 0.5;
             let vecs = |w: c64| -> (Vec<c64>, Vec<c64>) {
@@ -187,33 +205,36 @@ impl Local<'_> {
                     step *= 0.5;
                 }
             }
-            let (ve, _) = vecs(best.1);
-            (2.0 * best.0, ve, best.2)
+            let (ve, ue) = vecs(best.1);
+            let ((s1, _), (s2, a2)) = two_roots(&ve, &ue, z);
+            (2.0 * best.0, ve, best.2, a2, s2 / s1.max(f64::MIN_POSITIVE))
         };
         // Every same-sign pair whose score is under half that of two real
         // roots, taken greedily by gain (a pair's score does not depend on
         // the others, so each is searched once).
-        let mut pairs: Vec<(f64, usize, usize, Vec<c64>, c64)> = Vec::new();
+        #[allow(clippy::type_complexity)] // (gain, i, j, eigenvector, root, second root, its score ratio)
+        let mut pairs: Vec<(f64, usize, usize, Vec<c64>, c64, c64, f64)> = Vec::new();
         for (x, &i) in reals.iter().enumerate() {
             for &j in &reals[x + 1..] {
                 if (lam[i].re > 0.0) != (lam[j].re > 0.0) {
                     continue;
                 }
-                let (sc, ve, a) = pair_search(i, j);
+                let (sc, ve, a, a2, ratio) = pair_search(i, j);
                 let alone = real_score(i) + real_score(j);
                 if sc < 0.5 * alone {
-                    pairs.push((alone - sc, i, j, ve, a));
+                    pairs.push((alone - sc, i, j, ve, a, a2, ratio));
                 }
             }
         }
         pairs.sort_by(|p, q| q.0.total_cmp(&p.0));
         let mut left = reals;
-        for (_, i, j, ve, a) in pairs {
+        for (_, i, j, ve, a, a2, ratio) in pairs {
             if !(left.contains(&i) && left.contains(&j)) {
                 continue;
             }
             left.retain(|&q| q != i && q != j);
             let conj: Vec<c64> = ve.iter().map(|z| z.conj()).collect();
+            alternatives.push((modes.len(), a2, ratio));
             modes.push((ve, a));
             modes.push((conj, a.conj()));
         }
@@ -223,25 +244,44 @@ impl Local<'_> {
             let a = real_root(lam[j]).unwrap_or(c64::new(lam[j].norm().powf(1.0 / pi as f64), 0.0));
             modes.push((re_of(col(j)).into_iter().map(|x| c64::new(x, 0.0)).collect(), a));
         }
-        let vm = Mat::from_fn(n, n, |i, j| modes[j].0[i]);
-        let vm_inv = vm.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
-        if !vm_inv.norm_max().is_finite() {
-            return Err(fail());
+        let build = |modes: &[(Vec<c64>, c64)]| -> Result<Vec<Mat<f64>>> {
+            let vm = Mat::from_fn(n, n, |i, j| modes[j].0[i]);
+            let vm_inv = vm.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+            if !vm_inv.norm_max().is_finite() {
+                return Err(fail());
+            }
+            let ac = Mat::from_fn(n, n, |i, j| vm[(i, j)] * modes[j].1) * &vm_inv;
+            let a_real = Mat::from_fn(n, n, |i, j| ac[(i, j)].re);
+            let a_inv = a_real.partial_piv_lu().solve(Mat::<f64>::identity(n, n));
+            if !a_inv.norm_max().is_finite() {
+                return Err(fail());
+            }
+            let mut t = vec![Mat::<f64>::identity(n, n)];
+            for k in 0..pi - 1 {
+                let next = &self.a[k] * &t[k] * &a_inv;
+                t.push(next);
+            }
+            Ok(t)
+        };
+        let mut out = vec![build(&modes)?];
+        for (at, a2, ratio) in alternatives {
+            let paired = at + 1 < modes.len() && (modes[at + 1].1 - modes[at].1.conj()).norm() <= 1e-12 * modes[at].1.norm();
+            if ratio <= ROOT_TIE && paired {
+                let mut other = modes.clone();
+                other[at].1 = a2;
+                other[at + 1].1 = a2.conj();
+                if let Ok(t) = build(&other) {
+                    out.push(t);
+                }
+            }
         }
-        let ac = Mat::from_fn(n, n, |i, j| vm[(i, j)] * modes[j].1) * &vm_inv;
-        let a_real = Mat::from_fn(n, n, |i, j| ac[(i, j)].re);
-        let a_inv = a_real.partial_piv_lu().solve(Mat::<f64>::identity(n, n));
-        if !a_inv.norm_max().is_finite() {
-            return Err(fail());
-        }
-        let mut t = vec![Mat::<f64>::identity(n, n)];
-        for k in 0..pi - 1 {
-            let next = &self.a[k] * &t[k] * &a_inv;
-            t.push(next);
-        }
-        Ok(t)
+        Ok(out)
     }
 }
+
+/// A complex mode's second-best π-th root gets a start of its own when its
+/// score is at most this multiple of the best one's.
+const ROOT_TIE: f64 = 3.0;
 
 #[cfg(all(test, feature = "cases"))]
 mod tests {
