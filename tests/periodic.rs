@@ -309,3 +309,24 @@ fn periodic_bad_input() {
     let err = identify(&swapped, &opts.clone().constant_a(true)).unwrap_err().to_string();
     assert!(err.contains("`constant_a`") && err.contains("first scheduling column"), "{err}");
 }
+
+/// Issue #17: run 0 of `lpvsid montecarlo --case mimo3-periodic --seed 382`
+/// (the case's defaults: periodic PBSIDopt, p = f = 7, ν2 = 1e-4) validated
+/// at 59.8 / 40.8 % before the issue. Its refined bases have a near-singular
+/// T_1 and T_8 (condition 190–900 where the other phases' stay near 10), so
+/// the states T_k⁻¹ Z_k of those two phases carry amplified noise; they are
+/// now left out of the realisation and the run validates at 99.7 / 99.7 %.
+/// The bound is the issue's §3.8.2 acceptance, min ≥ 95 %.
+#[test]
+fn mimo3_seed_382_run_0_no_longer_fails() {
+    let case = lpvsid::study::Case::Mimo3Periodic;
+    let (samples, snr) = case.default_experiment();
+    let exp = case.generate(samples, snr, run_seed(382, 0)).unwrap();
+    let id = lpvsid::identify::identify(&exp.train, &case.default_params()).unwrap();
+    let v = validation_vaf(&id.model, &exp.validation);
+    let q = id.periodic.as_ref().and_then(|p| p.quality.clone()).expect("quality report");
+    println!("validation VAF {v:?}; phases left out {:?}, largest T_k condition {:.1}", q.phases_left_out, q.transformation_condition);
+    assert!(v.iter().all(|&x| x >= 95.0), "{v:?}");
+    assert!(!q.phases_left_out.is_empty(), "{q:?}");
+    assert!(id.basis_doubt().is_none(), "{:?}", id.basis_doubt());
+}

@@ -109,9 +109,10 @@ impl Identified {
                 q.starts_skipped
             ),
             format!(
-            "basis quality: one-period transition radius {:.4} (model) vs {:.4} (local models); identification fit {} % of attainable {} %",
+            "basis quality: one-period transition radius {:.4} (model) vs {:.4} (local models); largest condition of a T_k {:.1}; identification fit {} % of attainable {} %",
             q.model_transition_radius.unwrap_or(f64::NAN),
             q.local_transition_radius.unwrap_or(f64::NAN),
+            q.transformation_condition,
             list(&q.identification_fit, 1),
             list(&q.attainable_fit, 1)
         ),

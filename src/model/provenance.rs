@@ -61,6 +61,14 @@ pub struct BasisQuality {
     /// The misfit reached from each refinement start tried, in order (null:
     /// the start failed).
     pub start_misfits: Vec<Option<f64>>,
+    /// The largest condition number of the per-phase transformations T_k
+    /// (reported, not judged: on §3.8.2 the runs that fail have a
+    /// near-singular T_1, condition 50–200, where a good run's stay near
+    /// 10–40).
+    pub transformation_condition: f64,
+    /// Phases left out of the realisation because their T_k is far worse
+    /// conditioned than the others'.
+    pub phases_left_out: Vec<usize>,
     /// Starts not tried because an earlier one reached the noise floor.
     pub starts_skipped: usize,
     /// Spectral radius of the local models' one-period transition

@@ -164,6 +164,7 @@ impl PeriodicParts {
         }
         let mut states = Mat::zeros(n, 0);
         let mut per_phase = Vec::with_capacity(pi);
+        let mut conditions = Vec::with_capacity(pi);
         for (kk, zk) in z.iter().enumerate() {
             let tk = t.as_ref().subrows(kk * n, n).to_owned();
             let sv = tk.singular_values().map_err(|e| Error::decomposition("SVD of a common-basis transformation", e))?;
@@ -172,10 +173,28 @@ impl PeriodicParts {
                     "the common-basis transformation of phase {kk} is singular: the intersection is not determined (try a larger `nu2`)"
                 )));
             }
+            conditions.push(sv[0] / sv[sv.len() - 1]);
             use faer::prelude::*;
             per_phase.push(tk.partial_piv_lu().solve(zk));
         }
-        let times: Vec<usize> = (0..self.slot.len()).filter(|&t| self.slot[t].is_some()).collect();
+        // A phase whose transformation is far worse conditioned than the
+        // others' has states T_k⁻¹ Z_k with its noise amplified by that
+        // condition; the realisation leaves such phases out (the others
+        // still hold every µ the model needs when π > m + 2). Refined bases
+        // only: `--basis cca` stays the thesis's algorithm (Fig. 3.5's ν2
+        // study is about it).
+        let condition = conditions.iter().copied().fold(1.0, f64::max);
+        let median = {
+            let mut c = conditions.clone();
+            c.sort_by(|a, b| a.total_cmp(b));
+            c[c.len() / 2]
+        };
+        let left_out: Vec<usize> = if refine != Refine::No && pi > self.sched[0].len() + 2 {
+            (0..pi).filter(|&k| conditions[k] > CONDITION_LEAVE_OUT * median).collect()
+        } else {
+            Vec::new()
+        };
+        let times: Vec<usize> = (0..self.slot.len()).filter(|&t| self.slot[t].is_some_and(|(k, _)| !left_out.contains(&k))).collect();
         states.resize_with(n, times.len(), |_, _| 0.0);
         for (j, &t) in times.iter().enumerate() {
             let (k, c) = self.slot[t].expect("filtered");
@@ -193,6 +212,8 @@ impl PeriodicParts {
                 starts_skipped: starts_total - start_misfits.len(),
                 local_transition_radius: local.transition_radius().ok(),
                 innovation_variance: lm.innovation_variance.clone(),
+                transformation_condition: condition,
+                phases_left_out: left_out.clone(),
                 ..BasisQuality::default()
             }),
             chosen: match refine {
@@ -279,6 +300,10 @@ const JOINT_MAX_ITERATIONS: usize = 100;
 /// one: the floor cannot tell them apart, so the search is cut only below
 /// 1.5×, which none of these cases reaches.
 const FLOOR_FACTOR: f64 = 3.0;
+
+/// A phase whose transformation T_k has a condition number above this
+/// multiple of the median over the phases is left out of the realisation.
+const CONDITION_LEAVE_OUT: f64 = 5.0;
 
 /// Extra starts of the joint refinement where it is the primary one.
 const JOINT_EXTRA_STARTS: usize = 4;
