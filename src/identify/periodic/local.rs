@@ -19,12 +19,41 @@ pub(super) struct LocalModels {
     pub(super) innovation_variance: Vec<f64>,
 }
 
+/// The Cholesky factor of QᵀQ where Q is well conditioned (every pivot
+/// above 1e-10 of the largest diagonal entry of QᵀQ, so cond(Q) below 1e5
+/// and the normal equations lose at most 10 of f64's 16 digits), or None
+/// (then [`push_residual`] takes the minimum-norm SVD solve). The misfit is
+/// evaluated tens of thousands of times per identification (the refinement
+/// on T alone differentiates it numerically) on Q of a few dozen rows and
+/// a handful of columns, where the SVD cost 40 % of §3.8.2's time.
+fn gram_factor(q: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    if q.ncols() == 0 || q.nrows() < q.ncols() {
+        return None;
+    }
+    let g = q.transpose() * q;
+    let max = (0..g.ncols()).map(|i| g[(i, i)]).fold(0.0, f64::max);
+    let l = g.llt(faer::Side::Lower).ok()?.L().to_owned();
+    (0..l.ncols()).all(|i| l[(i, i)] * l[(i, i)] > 1e-10 * max).then_some(l)
+}
+
 /// R − Q Q⁺ R (the least-squares residual of fitting R by Q·X), appended
-/// column by column to `out`.
-fn push_residual(out: &mut Vec<f64>, q: MatRef<'_, f64>, r: MatRef<'_, f64>) -> Result<()> {
-    let ls = lstsq_rows(q.transpose(), r.transpose(), "common-basis refinement")?;
-    let res = r.transpose() - &ls.theta * q.transpose();
-    out.extend(res.col_iter().flat_map(|c| c.iter().copied().collect::<Vec<_>>()));
+/// column by column to `out`; `factor` is [`gram_factor`] of Q.
+fn push_residual(out: &mut Vec<f64>, q: MatRef<'_, f64>, factor: Option<&Mat<f64>>, r: MatRef<'_, f64>) -> Result<()> {
+    let res = match factor {
+        Some(l) => {
+            use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+            let mut x = q.transpose() * r;
+            solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), faer::Par::Seq);
+            solve_upper_triangular_in_place(l.transpose(), x.as_mut(), faer::Par::Seq);
+            r - q * x
+        }
+        None => {
+            let ls = lstsq_rows(q.transpose(), r.transpose(), "common-basis refinement")?;
+            (r.transpose() - &ls.theta * q.transpose()).transpose().to_owned()
+        }
+    };
+    // Column by column of the residual's transpose, as before: row by row of `res`.
+    out.extend((0..res.nrows()).flat_map(|i| (0..res.ncols()).map(move |j| (i, j))).map(|(i, j)| res[(i, j)]));
     Ok(())
 }
 
@@ -176,9 +205,19 @@ impl PeriodicParts {
             rb.as_mut().submatrix_mut(k * n, 0, n, r).copy_from(&lm.b[k]);
             rk.as_mut().submatrix_mut(k * n, 0, n, l).copy_from(&lm.k[k]);
         }
-        push_residual(&mut res, q_next(v.a.varies()).as_ref(), ra.as_ref())?;
-        push_residual(&mut res, q_next(v.b.varies()).as_ref(), rb.as_ref())?;
-        push_residual(&mut res, q_next(v.k.varies()).as_ref(), rk.as_ref())?;
+        // One regression matrix (and its range basis) per dependence.
+        let qs: Vec<(Mat<f64>, Option<Mat<f64>>)> = [false, true]
+            .iter()
+            .map(|&varying| {
+                let q = q_next(varying);
+                let basis = gram_factor(q.as_ref());
+                (q, basis)
+            })
+            .collect();
+        for (dep, r) in [(v.a.varies(), ra.as_ref()), (v.b.varies(), rb.as_ref()), (v.k.varies(), rk.as_ref())] {
+            let (q, basis) = &qs[usize::from(dep)];
+            push_residual(&mut res, q.as_ref(), basis.as_ref(), r)?;
+        }
         // C'_k T_k = C(µ_k).
         let parts = if v.c.varies() { m } else { 1 };
         let qc = Mat::from_fn(pi * l, parts * l, |row, col| {
@@ -196,7 +235,7 @@ impl PeriodicParts {
         for k in 0..pi {
             rc.as_mut().submatrix_mut(k * l, 0, l, n).copy_from(&lm.c[k] * tk(k));
         }
-        push_residual(&mut res, qc.as_ref(), rc.as_ref())?;
+        push_residual(&mut res, qc.as_ref(), gram_factor(qc.as_ref()).as_ref(), rc.as_ref())?;
         Ok(res)
     }
 }
