@@ -272,10 +272,7 @@ fn identify(
     order: Option<usize>,
     settings: Vec<(String, String)>,
 ) -> PyResult<PyModel> {
-    let p = params(method, past, future, order, settings)?;
-    let data = dataset(u, &y, mu)?;
-    let id = py.detach(|| lpvsid::identify::identify(&data, &p)).map_err(py_err)?;
-    Ok(PyModel { inner: id.model })
+    identify_timed(py, u, y, mu, method, past, future, order, settings).map(|(model, _)| model)
 }
 
 /// [`identify`] with the seconds the library spent inside it (the GIL
@@ -435,6 +432,9 @@ fn case_truth(name: &str) -> PyResult<String> {
     Ok(exp.truth.to_json())
 }
 
+/// Named arrays, as a data file's columns come back to Python.
+type NamedArrays<'py> = Vec<(String, Bound<'py, PyArray2<f64>>)>;
+
 /// A data file (CSV, NumPy .npz, MATLAB .mat) as (name, samples × channels
 /// array) pairs and the note on how arrays were read.
 #[pyfunction]
@@ -445,7 +445,7 @@ fn read_data<'py>(
     inputs: Option<Vec<String>>,
     outputs: Option<Vec<String>>,
     scheduling: Option<Vec<String>>,
-) -> PyResult<(Vec<(String, Bound<'py, PyArray2<f64>>)>, Option<String>)> {
+) -> PyResult<(NamedArrays<'py>, Option<String>)> {
     let columns = lpvsid::data::CsvColumns { inputs, outputs, scheduling, outputs_optional: false };
     let (load, note) = py.detach(|| Dataset::read_file(&path, &columns)).map_err(py_err)?;
     let d = &load.data;
