@@ -404,6 +404,34 @@ pub fn zoh(a: MatRef<'_, f64>, dt: f64) -> Result<(Mat<f64>, Mat<f64>)> {
     Ok((e.as_ref().submatrix(0, 0, n, n).to_owned(), e.as_ref().submatrix(0, n, n, n).to_owned()))
 }
 
+/// A·B on the calling thread. The refinement of the periodic common basis
+/// forms thousands of products of a few hundred rows and columns
+/// (JᵀJ of 432 × 162 on §3.8.2); handing each to the thread pool spent
+/// more time waking threads than multiplying.
+pub(crate) fn mul_seq(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
+    let mut out = Mat::zeros(a.nrows(), b.ncols());
+    faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, a, b, 1.0, faer::Par::Seq);
+    out
+}
+
+/// The solution of A x = b by Cholesky on the calling thread (A symmetric
+/// positive definite, its lower triangle read), or None where A is not
+/// positive definite. For the Levenberg–Marquardt steps of a few hundred
+/// unknowns, where the thread pool cost more than the factorisation.
+pub(crate) fn cholesky_solve_seq(mut a: Mat<f64>, b: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+    use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+    let n = a.nrows();
+    let par = faer::Par::Seq;
+    let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+    cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).ok()?;
+    let mut x = b.to_owned();
+    solve_lower_triangular_in_place(a.as_ref(), x.as_mut(), par);
+    solve_upper_triangular_in_place(a.as_ref().transpose(), x.as_mut(), par);
+    Some(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

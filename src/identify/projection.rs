@@ -2,7 +2,7 @@
 //! selection and the state sequence X = Σ_n V_nᵀ (eq. B.7 / 4.12).
 
 use super::params::Checked;
-use super::periodic::{PeriodicParts, PeriodicReport, PeriodicStates, Projected};
+use super::periodic::{PeriodicCandidates, PeriodicParts, PeriodicReport, PeriodicStates, Projected};
 use super::prepare::Scales;
 use crate::error::{Error, Result};
 use crate::solve::SolveReport;
@@ -94,16 +94,23 @@ impl Projection {
         self.periodic_states(n).map(|r| r.map(|s| s.report))
     }
 
-    /// With `--basis auto`: the CCA-only candidates, to compare with
-    /// [`Projection::periodic_states`]' refined ones.
-    pub(crate) fn periodic_alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
-        self.periodic_parts().filter(|p| p.compare_bases()).map_or_else(Vec::new, |p| p.alternatives(n))
-    }
-
-    pub(crate) fn periodic_states(&self, n: usize) -> Option<Result<PeriodicStates>> {
+    /// The primary common-basis states of order n and, with `--basis auto`,
+    /// the other candidates (named) to compare them with; the candidates
+    /// share the order's local models and CCA ([`PeriodicParts::order`]).
+    pub(crate) fn periodic_candidates(&self, n: usize) -> Option<Result<PeriodicCandidates>> {
         self.periodic_parts().map(|p| {
             self.check_order(n)?;
-            p.states(n)
+            let order = p.order(n)?;
+            let primary = p.states(&order)?;
+            let others = if p.compare_bases() { p.alternatives(&order) } else { Vec::new() };
+            Ok((primary, others))
+        })
+    }
+
+    fn periodic_states(&self, n: usize) -> Option<Result<PeriodicStates>> {
+        self.periodic_parts().map(|p| {
+            self.check_order(n)?;
+            p.states(&p.order(n)?)
         })
     }
 
@@ -191,7 +198,7 @@ impl Projection {
     pub fn states(&self, n: usize) -> Result<Mat<f64>> {
         self.check_order(n)?;
         match &self.parts {
-            Parts::Periodic(p) => Ok(p.states(n)?.states),
+            Parts::Periodic(p) => Ok(p.states(&p.order(n)?)?.states),
             Parts::Subspace { v } => Ok(Mat::from_fn(n, v.nrows(), |i, k| self.s[i] * v[(k, i)])),
         }
     }

@@ -209,17 +209,17 @@ impl Projection {
     ) -> Result<(LpvModel, Option<PeriodicReport>)> {
         let mut chosen_basis: Option<String> = None;
         let mut report = None;
-        let mut model = match self.periodic_states(n) {
-            Some(ps) => {
-                let ps = ps?;
+        let mut model = match self.periodic_candidates(n) {
+            Some(candidates) => {
+                let (ps, others) = candidates?;
                 chosen_basis = Some(ps.report.chosen.clone());
                 let model = realise_at(work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
                 // The better simulation on the identification data; a diverging model scores 0.
                 let vafs = |m: &LpvModel| m.simulate(work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok());
                 let mean = |v: &Option<Vec<f64>>| v.as_ref().map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
                 let fit = vafs(&model);
-                let mut best = (mean(&fit), model, ps.report, fit);
-                for (name, alt) in self.periodic_alternatives(n) {
+                let mut best = (mean(&fit), model, ps, fit);
+                for (name, alt) in others {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
                     let Ok(other) = realise_at(work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else {
@@ -228,28 +228,15 @@ impl Projection {
                     let fit = vafs(&other);
                     if mean(&fit) > best.0 {
                         chosen_basis = Some(name);
-                        best = (mean(&fit), other, alt.report, fit);
+                        best = (mean(&fit), other, alt, fit);
                     }
                 }
-                let (_, model, mut rep, fit) = best;
-                if let (Some(q), Some(parts)) = (rep.quality.as_mut(), self.periodic_parts()) {
-                    q.model_transition_radius = parts.model_transition_radius(&model).ok();
-                    q.identification_fit = fit.unwrap_or_else(|| vec![0.0; work.outputs()]);
-                    q.attainable_fit = (0..work.outputs())
-                        .map(|o| {
-                            let row = work.y().row(o);
-                            let mean = row.iter().sum::<f64>() / row.ncols().max(1) as f64;
-                            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / row.ncols().max(1) as f64;
-                            let e = q.innovation_variance.get(o).copied().unwrap_or(0.0);
-                            if var > 0.0 {
-                                100.0 * (1.0 - e / var).max(0.0)
-                            } else {
-                                0.0
-                            }
-                        })
-                        .collect();
-                    q.doubts = super::periodic::doubts(q);
-                }
+                let (_, model, chosen, fit) = best;
+                let mut rep = chosen.report;
+                let findings = chosen.findings;
+                let model_radius = self.periodic_parts().and_then(|parts| parts.model_transition_radius(&model).ok());
+                let attainable = super::periodic::attainable_fit(work.y(), &findings.innovation_variance);
+                rep.quality = Some(findings.into_quality(model_radius, fit.unwrap_or_else(|| vec![0.0; work.outputs()]), attainable));
                 report = Some(rep);
                 model
             }

@@ -2,7 +2,7 @@
 //! simulation with a given innovation sequence (how data are generated), and
 //! one-step-ahead prediction through the innovation form.
 
-use super::{combine, LpvModel};
+use super::LpvModel;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
@@ -16,6 +16,21 @@ fn gemv_acc(m: &Mat<f64>, x: &[f64], out: &mut [f64]) {
             for i in 0..m.nrows() {
                 out[i] += m[(i, j)] * xj;
             }
+        }
+    }
+}
+
+/// Σ_i µ_i M_i into `out` (of the matrices' shape), in place: the
+/// simulation's per-sample matrices, without an allocation per sample.
+/// A constant matrix (one in the list) stays as it was filled.
+#[inline]
+fn combine_into(out: &mut Mat<f64>, list: &[Mat<f64>], mu: &[f64]) {
+    if list.len() == 1 {
+        return;
+    }
+    for j in 0..out.ncols() {
+        for i in 0..out.nrows() {
+            out[(i, j)] = list.iter().zip(mu).map(|(m, &w)| w * m[(i, j)]).sum();
         }
     }
 }
@@ -69,11 +84,11 @@ impl LpvModel {
                 }
             }
             if !lti {
-                cur.a = combine(&self.a, &muk);
-                cur.b = combine(&self.b, &muk);
-                cur.c = combine(&self.c, &muk);
-                cur.d = combine(&self.d, &muk);
-                cur.k = combine(&self.k, &muk);
+                combine_into(&mut cur.a, &self.a, &muk);
+                combine_into(&mut cur.b, &self.b, &muk);
+                combine_into(&mut cur.c, &self.c, &muk);
+                combine_into(&mut cur.d, &self.d, &muk);
+                combine_into(&mut cur.k, &self.k, &muk);
             }
             let (a, b, c, d, kk) = (&cur.a, &cur.b, &cur.c, &cur.d, &cur.k);
             yk.iter_mut().for_each(|v| *v = 0.0);

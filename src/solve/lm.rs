@@ -14,6 +14,11 @@
 use crate::error::Result;
 use faer::{Mat, Side};
 
+/// Up to this many unknowns the damped step is factored on the calling
+/// thread (the refinement on T of §3.8.2: 162; the thread pool's wake-ups
+/// cost more than the 1.4 Mflop of such a Cholesky).
+const SEQUENTIAL_UP_TO: usize = 512;
+
 /// A nonlinear least-squares problem in the unknowns θ.
 pub trait LmProblem {
     /// The cost ‖r(θ)‖² (or any sum of squares the normal equations belong to).
@@ -30,11 +35,14 @@ pub trait LmProblem {
     /// positive definite. The default factors it whole by Cholesky; a
     /// problem with a sparse JᵀJ solves it by its structure.
     fn damped_step(&self, normal: &Mat<f64>, grad: &Mat<f64>, lambda: f64) -> Option<Mat<f64>> {
-        use faer::prelude::*;
         let mut damped = normal.clone();
         for i in 0..damped.nrows() {
             damped[(i, i)] += lambda * normal[(i, i)].max(1e-12);
         }
+        if damped.nrows() <= SEQUENTIAL_UP_TO {
+            return crate::linalg::cholesky_solve_seq(damped, grad.as_ref());
+        }
+        use faer::prelude::*;
         damped.llt(Side::Lower).ok().map(|chol| chol.solve(grad))
     }
     /// An accepted step's θ and cost, normalised where the problem has a

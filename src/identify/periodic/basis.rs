@@ -5,25 +5,74 @@
 //! (`joint.rs`), from several starts.
 
 use super::joint::Local;
-use super::{PeriodicParts, PeriodicReport, PeriodicStates};
+use super::local::LocalModels;
+use super::misfit::{orthonormal, Misfit};
+use super::{BasisFindings, PeriodicParts, PeriodicReport, PeriodicStates};
 use crate::error::{Error, Result};
 use crate::identify::params::Basis;
-use crate::model::BasisQuality;
+use crate::linalg::mul_seq;
 use crate::solve::lm::{LmProblem, LmSettings};
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
 
+/// What every common-basis candidate of one order shares, computed once
+/// per identification and order: the phases' states, the CCA's canonical
+/// directions, the local models (full, and their error estimate from
+/// alternate periods) and the local models' one-period transition radius.
+pub(crate) struct OrderParts {
+    n: usize,
+    /// Z_k = Σ_k V_kᵀ (n rows), phase by phase.
+    z: Vec<Mat<f64>>,
+    /// Every canonical direction of the CCA (n π rows, T_0 … T_{π−1}
+    /// stacked), best first, and the 2n largest correlations.
+    directions: Mat<f64>,
+    correlations: Vec<f64>,
+    lm: LocalModels,
+    error: LocalModels,
+    /// The misfit's natural size: the local models themselves.
+    scale: f64,
+    local_radius: Option<f64>,
+}
+
+impl OrderParts {
+    /// The canonical directions `subset` (columns of [`OrderParts::directions`]).
+    fn pick(&self, subset: &[usize]) -> Mat<f64> {
+        Mat::from_fn(self.directions.nrows(), subset.len(), |i, j| self.directions[(i, subset[j])])
+    }
+
+    fn local<'a>(&'a self, parts: &'a PeriodicParts) -> Local<'a> {
+        let lm = &self.lm;
+        Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &parts.sched, varying: parts.varying }
+    }
+}
+
 impl PeriodicParts {
+    /// The parts every candidate basis of order n shares.
+    pub(crate) fn order(&self, n: usize) -> Result<OrderParts> {
+        if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
+            return Err(Error::param("order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
+        }
+        let z = self.local_states(n);
+        let (directions, correlations) = self.cca(n)?;
+        let (lm, error) = self.local_models_and_error(&z)?;
+        let norm = |v: &[Mat<f64>]| v.iter().map(|x| x.squared_norm_l2()).sum::<f64>();
+        let scale = (norm(&lm.a) + norm(&lm.b) + norm(&lm.k) + norm(&lm.c)).sqrt().max(f64::MIN_POSITIVE);
+        let mut out = OrderParts { n, z, directions, correlations, lm, error, scale, local_radius: None };
+        out.local_radius = out.local(self).transition_radius().ok();
+        Ok(out)
+    }
+
     /// The common-basis states for order n: the CCA basis (`--basis cca`),
     /// or the refined one — by Levenberg–Marquardt on T alone where n²π is
     /// small enough, jointly on T and the LPV matrices beyond.
-    pub(crate) fn states(&self, n: usize) -> Result<PeriodicStates> {
+    pub(crate) fn states(&self, o: &OrderParts) -> Result<PeriodicStates> {
+        let n = o.n;
         let refine = match self.basis {
             Basis::Cca => Refine::No,
             _ if n * n * self.period <= LM_MAX_UNKNOWNS => Refine::Lm,
             _ => Refine::Joint,
         };
-        self.states_from(n, refine, &(0..n).collect::<Vec<_>>())
+        self.states_from(o, refine, &(0..n).collect::<Vec<_>>())
     }
 
     /// Whether [`Basis::Auto`] asks for both bases to be realised and compared.
@@ -40,38 +89,30 @@ impl PeriodicParts {
     /// (the two minimise the misfit in different gauges and reach different
     /// minima: on §3.8.2 the joint gauge T_0 = I gave mean VAF 99.8 % where
     /// LM on the orthonormalised T gave 95 %, on §3.8.1 the reverse).
-    pub(crate) fn alternatives(&self, n: usize) -> Vec<(String, Result<PeriodicStates>)> {
+    pub(crate) fn alternatives(&self, o: &OrderParts) -> Vec<(String, Result<PeriodicStates>)> {
+        let n = o.n;
         let leading: Vec<usize> = (0..n).collect();
-        let mut out = vec![("cca".to_string(), self.states_from(n, Refine::No, &leading))];
+        let mut out = vec![("cca".to_string(), self.states_from(o, Refine::No, &leading))];
         let dirs = self.phases[0].u.ncols().min(self.target_cols).min(n * self.period);
         if dirs > n {
             for skip in 0..n {
                 let subset: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
-                out.push((format!("cca without canonical direction {}", skip + 1), self.states_from(n, Refine::No, &subset)));
+                out.push((format!("cca without canonical direction {}", skip + 1), self.states_from(o, Refine::No, &subset)));
             }
         }
         if n * n * self.period <= LM_MAX_UNKNOWNS {
-            out.push((JOINT_NAME.to_string(), self.states_from(n, Refine::Joint, &leading)));
+            out.push((JOINT_NAME.to_string(), self.states_from(o, Refine::Joint, &leading)));
         }
         out
     }
 
-    fn states_from(&self, n: usize, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
-        let pi = self.period;
-        if let Some((k, ph)) = self.phases.iter().enumerate().find(|(_, ph)| ph.s.len() < n) {
-            return Err(Error::param("order", format!("order {n} exceeds the {} singular values of phase {k}", ph.s.len())));
-        }
-        let z = self.local_states(n);
-        let (phi, corr) = self.cca(n, subset)?;
-        let (lm, error) = self.local_models_and_error(&z)?;
-        let scale = {
-            let norm = |v: &[Mat<f64>]| v.iter().map(|x| x.squared_norm_l2()).sum::<f64>();
-            // The misfit's natural size: the local models themselves.
-            (norm(&lm.a) + norm(&lm.b) + norm(&lm.k) + norm(&lm.c)).sqrt().max(f64::MIN_POSITIVE)
-        };
-        let cost = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(&lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
+    fn states_from(&self, o: &OrderParts, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
+        let (pi, n) = (self.period, o.n);
+        let (z, lm, error, scale) = (&o.z, &o.lm, &o.error, o.scale);
+        let phi = o.pick(subset);
+        let cost = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
         // The noise floor in a basis: the misfit of the local models' error estimate.
-        let floor = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(&error, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
+        let floor = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(error, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
         let misfit_cca = cost(phi.as_ref())?;
         let mut t = orthonormal(phi.as_ref());
         let mut misfit_refined = misfit_cca;
@@ -81,7 +122,7 @@ impl PeriodicParts {
         // ends the search: no basis can fit the local models much better
         // than their own estimation error allows.
         let at_floor = |c: f64, t: MatRef<'_, f64>| -> Result<bool> { Ok(c <= FLOOR_FACTOR * floor(t)?) };
-        let local = Local { a: &lm.a, b: &lm.b, k: &lm.k, c: &lm.c, sched: &self.sched, varying: self.varying };
+        let local = o.local(self);
         // Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
         let stack = |t: &[Mat<f64>]| Mat::from_fn(n * pi, n, |i, j| t[i / n][(i % n, j)]);
         if refine == Refine::Lm {
@@ -90,7 +131,7 @@ impl PeriodicParts {
             // (each n of the n + 1 leading ones; then a deterministic
             // pseudo-random mix of all 2n). The lowest misfit wins.
             let wide: Vec<usize> = (0..(2 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
-            let (all, _) = self.cca(n, &wide)?;
+            let all = o.pick(&wide);
             let mut starts = vec![phi.clone()];
             for skip in 0..n.min(wide.len().saturating_sub(n)) {
                 let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
@@ -104,7 +145,7 @@ impl PeriodicParts {
             }
             starts_total = starts.len();
             for start in starts {
-                let refined = levenberg_marquardt(|g| self.misfit(&lm, g), orthonormal(start.as_ref()).as_ref())?;
+                let refined = levenberg_marquardt(&self.misfit_of(), lm, orthonormal(start.as_ref()).as_ref())?;
                 let c = cost(refined.as_ref())?;
                 start_misfits.push(Some(c));
                 if c < misfit_refined {
@@ -140,7 +181,7 @@ impl PeriodicParts {
                 // floor) the CCA and output starts ended in a wrong basin in
                 // about half the runs, and two of four mixes fixed run 1.
                 let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
-                let (all, _) = self.cca(n, &wide)?;
+                let all = o.pick(&wide);
                 starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
             }
             starts_total = starts.len();
@@ -203,19 +244,11 @@ impl PeriodicParts {
         let report = PeriodicReport {
             groups: self.phases.iter().map(|ph| ph.starts.len()).collect(),
             unassigned: self.unassigned,
-            canonical_correlations: corr,
+            canonical_correlations: o.correlations.clone(),
             misfit_cca,
             misfit_refined,
-            quality: Some(BasisQuality {
-                noise_floor: floor(t.as_ref())?,
-                start_misfits: start_misfits.clone(),
-                starts_skipped: starts_total - start_misfits.len(),
-                local_transition_radius: local.transition_radius().ok(),
-                innovation_variance: lm.innovation_variance.clone(),
-                transformation_condition: condition,
-                phases_left_out: left_out.clone(),
-                ..BasisQuality::default()
-            }),
+            // The model's half: `BasisFindings::into_quality`, once realised.
+            quality: None,
             chosen: match refine {
                 _ if misfit_refined >= misfit_cca => "cca",
                 Refine::Joint => JOINT_NAME,
@@ -223,7 +256,16 @@ impl PeriodicParts {
             }
             .to_string(),
         };
-        Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report })
+        let findings = BasisFindings {
+            noise_floor: floor(t.as_ref())?,
+            starts_skipped: starts_total - start_misfits.len(),
+            start_misfits,
+            local_transition_radius: o.local_radius,
+            innovation_variance: lm.innovation_variance.clone(),
+            transformation_condition: condition,
+            phases_left_out: left_out,
+        };
+        Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report, findings })
     }
 }
 
@@ -256,12 +298,6 @@ enum Refine {
 
 /// The name of the joint refinement's basis in reports and `basis_chosen`.
 const JOINT_NAME: &str = "refined (joint Levenberg-Marquardt)";
-
-/// Q of a thin QR: an orthonormal basis of the columns (the misfit is
-/// invariant to T → T S, so only the column space matters; this fixes scale).
-pub(super) fn orthonormal(t: MatRef<'_, f64>) -> Mat<f64> {
-    t.qr().compute_thin_Q()
-}
 
 /// Levenberg–Marquardt stops when one accepted step lowers the squared
 /// misfit by less than this fraction: the misfit is a statistic of noisy
@@ -309,18 +345,25 @@ const CONDITION_LEAVE_OUT: f64 = 5.0;
 const JOINT_EXTRA_STARTS: usize = 4;
 
 /// The refinement on the stacked transformations alone: the misfit's
-/// residual as a function of the nπ × n matrix T, with a forward-difference
-/// Jacobian (n²π unknowns, a few hundred at most: one residual per unknown,
-/// in parallel), and T orthonormalised after every accepted step.
-struct OnTransformations<F> {
-    residual: F,
+/// residual as a function of the nπ × n matrix T, with its analytic
+/// Jacobian (`misfit.rs`; n²π unknowns, a few hundred at most) or, where a
+/// regression matrix of the misfit is too ill conditioned for it, forward
+/// differences (one residual per unknown, in parallel), and T
+/// orthonormalised after every accepted step.
+struct OnTransformations<'a> {
+    misfit: &'a Misfit<'a>,
+    local: &'a LocalModels,
     rows: usize,
     cols: usize,
 }
 
-impl<F: Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync> OnTransformations<F> {
+impl OnTransformations<'_> {
     fn mat(&self, theta: &[f64]) -> Mat<f64> {
         Mat::from_fn(self.rows, self.cols, |i, j| theta[j * self.rows + i])
+    }
+
+    fn residual(&self, g: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        self.misfit.residual(self.local, g)
     }
 }
 
@@ -333,37 +376,42 @@ fn sum_of_squares(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>()
 }
 
-impl<F: Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync> LmProblem for OnTransformations<F> {
+impl LmProblem for OnTransformations<'_> {
     fn cost(&self, theta: &[f64]) -> Result<f64> {
-        Ok(sum_of_squares(&(self.residual)(self.mat(theta).as_ref())?))
+        Ok(sum_of_squares(&self.residual(self.mat(theta).as_ref())?))
     }
 
     fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)> {
         let (rows, np) = (self.rows, theta.len());
         let g = self.mat(theta);
-        let r = (self.residual)(g.as_ref())?;
-        // The forward differences are independent: one per unknown, in parallel.
-        let columns: Vec<Vec<f64>> = (0..np)
-            .into_par_iter()
-            .map(|p| {
-                let (i, j) = (p % rows, p / rows);
-                let h = 1e-7 * (1.0 + g[(i, j)].abs());
-                let mut gp = g.clone();
-                gp[(i, j)] += h;
-                Ok((self.residual)(gp.as_ref())?.iter().zip(&r).map(|(a, b)| (a - b) / h).collect())
-            })
-            .collect::<Result<_>>()?;
-        let jac = Mat::from_fn(r.len(), np, |row, p| columns[p][row]);
-        let jtj = jac.transpose() * &jac;
+        let (r, jac) = match self.misfit.residual_and_jacobian(self.local, g.as_ref()) {
+            Some(rj) => rj,
+            None => {
+                let r = self.residual(g.as_ref())?;
+                // The forward differences are independent: one per unknown, in parallel.
+                let columns: Vec<Vec<f64>> = (0..np)
+                    .into_par_iter()
+                    .map(|p| {
+                        let (i, j) = (p % rows, p / rows);
+                        let h = 1e-7 * (1.0 + g[(i, j)].abs());
+                        let mut gp = g.clone();
+                        gp[(i, j)] += h;
+                        Ok(self.residual(gp.as_ref())?.iter().zip(&r).map(|(a, b)| (a - b) / h).collect())
+                    })
+                    .collect::<Result<_>>()?;
+                let jac = Mat::from_fn(r.len(), np, |row, p| columns[p][row]);
+                (r, jac)
+            }
+        };
         let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
-        let jtr = jac.transpose() * &rv;
+        let (jtj, jtr) = (mul_seq(jac.transpose(), jac.as_ref()), mul_seq(jac.transpose(), rv.as_ref()));
         Ok((jtj, jtr))
     }
 
     fn accept(&self, theta: Vec<f64>, _cost: f64) -> Result<(Vec<f64>, f64)> {
         // The misfit is invariant to T → T S: keep T orthonormal.
         let g = orthonormal(self.mat(&theta).as_ref());
-        let cost = sum_of_squares(&(self.residual)(g.as_ref())?);
+        let cost = sum_of_squares(&self.residual(g.as_ref())?);
         Ok((column_major(g.as_ref()), cost))
     }
 }
@@ -380,8 +428,8 @@ const ON_TRANSFORMATIONS: LmSettings = LmSettings {
 };
 
 /// Levenberg–Marquardt on the stacked transformations from `start`.
-fn levenberg_marquardt(residual: impl Fn(MatRef<'_, f64>) -> Result<Vec<f64>> + Sync, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
-    let problem = OnTransformations { residual, rows: start.nrows(), cols: start.ncols() };
+fn levenberg_marquardt(misfit: &Misfit<'_>, local: &LocalModels, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
+    let problem = OnTransformations { misfit, local, rows: start.nrows(), cols: start.ncols() };
     let theta = crate::solve::lm::levenberg_marquardt(&problem, column_major(start), &ON_TRANSFORMATIONS)?;
     Ok(problem.mat(&theta))
 }

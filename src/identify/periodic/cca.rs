@@ -55,10 +55,10 @@ impl Whitened {
 }
 
 impl PeriodicParts {
-    /// The regularised CCA of §3.4.2 for order n. Returns φ (n π × |subset|,
-    /// stacking T_0 … T_{π-1}; the canonical directions `subset`) and the 2n
-    /// largest correlations.
-    pub(super) fn cca(&self, n: usize, subset: &[usize]) -> Result<(Mat<f64>, Vec<f64>)> {
+    /// The regularised CCA of §3.4.2 for order n. Returns φ (n π rows,
+    /// stacking T_0 … T_{π-1}; every canonical direction, best first) and
+    /// the 2n largest correlations.
+    pub(super) fn cca(&self, n: usize) -> Result<(Mat<f64>, Vec<f64>)> {
         let pi = self.period;
         // L_U: UᵀU + ν1 I is block diagonal, one n × n block per phase.
         let lu: Vec<Mat<f64>> = self
@@ -99,7 +99,7 @@ impl PeriodicParts {
         }
         let svd = k.thin_svd().map_err(|e| Error::decomposition("SVD of the whitened CCA matrix", e))?;
         let corr: Vec<f64> = svd.S().column_vector().iter().take(2 * n).copied().collect();
-        let mut phi = Mat::from_fn(svd.U().nrows(), subset.len(), |i, j| svd.U()[(i, subset[j])]);
+        let mut phi = svd.U().to_owned();
         for (kk, l) in lu.iter().enumerate() {
             faer::linalg::triangular_solve::solve_upper_triangular_in_place(
                 l.transpose(),

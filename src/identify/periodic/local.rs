@@ -1,11 +1,10 @@
-//! The local periodic models in the phases' own bases, and their misfit to
-//! one LPV model for given transformations (the cost of the refinement).
+//! The local periodic models in the phases' own bases (their misfit to one
+//! LPV model, the refinement's cost, is in `misfit.rs`).
 
-use super::basis::orthonormal;
 use super::PeriodicParts;
 use crate::error::{Error, Result};
 use crate::linalg::lstsq_rows;
-use faer::{Mat, MatRef};
+use faer::Mat;
 
 /// The local periodic models in the phases' own bases: for phase k,
 /// y ≈ C'_k Z_k (+ D_k u) + ê and Z_{k+1} ≈ A'_k Z_k + B'_k u + K'_k ê.
@@ -17,44 +16,6 @@ pub(super) struct LocalModels {
     /// Per output: the variance of the output equations' residuals over
     /// all phases (the innovation variance, as the local models see it).
     pub(super) innovation_variance: Vec<f64>,
-}
-
-/// The Cholesky factor of QᵀQ where Q is well conditioned (every pivot
-/// above 1e-10 of the largest diagonal entry of QᵀQ, so cond(Q) below 1e5
-/// and the normal equations lose at most 10 of f64's 16 digits), or None
-/// (then [`push_residual`] takes the minimum-norm SVD solve). The misfit is
-/// evaluated tens of thousands of times per identification (the refinement
-/// on T alone differentiates it numerically) on Q of a few dozen rows and
-/// a handful of columns, where the SVD cost 40 % of §3.8.2's time.
-fn gram_factor(q: MatRef<'_, f64>) -> Option<Mat<f64>> {
-    if q.ncols() == 0 || q.nrows() < q.ncols() {
-        return None;
-    }
-    let g = q.transpose() * q;
-    let max = (0..g.ncols()).map(|i| g[(i, i)]).fold(0.0, f64::max);
-    let l = g.llt(faer::Side::Lower).ok()?.L().to_owned();
-    (0..l.ncols()).all(|i| l[(i, i)] * l[(i, i)] > 1e-10 * max).then_some(l)
-}
-
-/// R − Q Q⁺ R (the least-squares residual of fitting R by Q·X), appended
-/// column by column to `out`; `factor` is [`gram_factor`] of Q.
-fn push_residual(out: &mut Vec<f64>, q: MatRef<'_, f64>, factor: Option<&Mat<f64>>, r: MatRef<'_, f64>) -> Result<()> {
-    let res = match factor {
-        Some(l) => {
-            use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
-            let mut x = q.transpose() * r;
-            solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), faer::Par::Seq);
-            solve_upper_triangular_in_place(l.transpose(), x.as_mut(), faer::Par::Seq);
-            r - q * x
-        }
-        None => {
-            let ls = lstsq_rows(q.transpose(), r.transpose(), "common-basis refinement")?;
-            (r.transpose() - &ls.theta * q.transpose()).transpose().to_owned()
-        }
-    };
-    // Column by column of the residual's transpose, as before: row by row of `res`.
-    out.extend((0..res.nrows()).flat_map(|i| (0..res.ncols()).map(move |j| (i, j))).map(|(i, j)| res[(i, j)]));
-    Ok(())
 }
 
 impl PeriodicParts {
@@ -174,68 +135,5 @@ impl PeriodicParts {
             }
         }
         Ok((out, w))
-    }
-
-    /// Residual of the local models against one LPV model for the stacked
-    /// transformations `t` (n π × n, orthonormalised first), the LPV
-    /// matrices eliminated by least squares.
-    pub(super) fn misfit(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Result<Vec<f64>> {
-        let (pi, n) = (self.period, t.ncols());
-        let (r, l, m) = (self.inputs, self.outputs, self.sched[0].len());
-        let t = orthonormal(t);
-        let tk = |k: usize| t.as_ref().subrows((k % pi) * n, n);
-        let mut res = Vec::new();
-        let v = self.varying;
-        // T_{k+1} Σ µ X^(i) (or T_{k+1} X for a constant X) as rows k·n …
-        // of a regression on the stacked X parts.
-        let q_next = |varying: bool| {
-            let parts = if varying { m } else { 1 };
-            Mat::from_fn(pi * n, parts * n, |row, col| {
-                let (k, a) = (row / n, row % n);
-                let (i, b) = (col / n, col % n);
-                (if varying { self.sched[k][i] } else { 1.0 }) * tk(k + 1)[(a, b)]
-            })
-        };
-        // A'_k T_k = T_{k+1} Σ µ A^(i);  B'_k = T_{k+1} B(µ_k);  K'_k = T_{k+1} K(µ_k).
-        let mut ra = Mat::zeros(pi * n, n);
-        let mut rb = Mat::zeros(pi * n, r);
-        let mut rk = Mat::zeros(pi * n, l);
-        for k in 0..pi {
-            ra.as_mut().submatrix_mut(k * n, 0, n, n).copy_from(&lm.a[k] * tk(k));
-            rb.as_mut().submatrix_mut(k * n, 0, n, r).copy_from(&lm.b[k]);
-            rk.as_mut().submatrix_mut(k * n, 0, n, l).copy_from(&lm.k[k]);
-        }
-        // One regression matrix (and its range basis) per dependence.
-        let qs: Vec<(Mat<f64>, Option<Mat<f64>>)> = [false, true]
-            .iter()
-            .map(|&varying| {
-                let q = q_next(varying);
-                let basis = gram_factor(q.as_ref());
-                (q, basis)
-            })
-            .collect();
-        for (dep, r) in [(v.a.varies(), ra.as_ref()), (v.b.varies(), rb.as_ref()), (v.k.varies(), rk.as_ref())] {
-            let (q, basis) = &qs[usize::from(dep)];
-            push_residual(&mut res, q.as_ref(), basis.as_ref(), r)?;
-        }
-        // C'_k T_k = C(µ_k).
-        let parts = if v.c.varies() { m } else { 1 };
-        let qc = Mat::from_fn(pi * l, parts * l, |row, col| {
-            if row % l == col % l {
-                if v.c.varies() {
-                    self.sched[row / l][col / l]
-                } else {
-                    1.0
-                }
-            } else {
-                0.0
-            }
-        });
-        let mut rc = Mat::zeros(pi * l, n);
-        for k in 0..pi {
-            rc.as_mut().submatrix_mut(k * l, 0, l, n).copy_from(&lm.c[k] * tk(k));
-        }
-        push_residual(&mut res, qc.as_ref(), gram_factor(qc.as_ref()).as_ref(), rc.as_ref())?;
-        Ok(res)
     }
 }

@@ -45,6 +45,7 @@ mod cca;
 mod grouping;
 mod joint;
 mod local;
+mod misfit;
 mod monodromy;
 mod theta;
 
@@ -53,7 +54,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::KernelBackend;
 use crate::linalg::nested_lstsq;
-use crate::model::Structure;
+use crate::model::{BasisQuality, Structure};
 use crate::solve::SolveReport;
 use faer::Mat;
 use grouping::group;
@@ -105,7 +106,31 @@ pub(crate) struct PeriodicStates {
     pub states: Mat<f64>,
     /// The state time t + p of each column.
     pub times: Vec<usize>,
+    /// The report, its quality still `None` (the realisation completes it
+    /// from `findings`).
     pub report: PeriodicReport,
+    pub findings: BasisFindings,
+}
+
+/// The primary candidate basis's states and the other candidates, named.
+pub(crate) type PeriodicCandidates = (PeriodicStates, Vec<(String, Result<PeriodicStates>)>);
+
+/// Per output, the VAF [%] the innovation alone leaves attainable on the
+/// data y: 100 (1 − σ̂²_e / var y), 0 for a constant output.
+pub(crate) fn attainable_fit(y: faer::MatRef<'_, f64>, innovation_variance: &[f64]) -> Vec<f64> {
+    (0..y.nrows())
+        .map(|o| {
+            let row = y.row(o);
+            let mean = row.iter().sum::<f64>() / row.ncols().max(1) as f64;
+            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / row.ncols().max(1) as f64;
+            let e = innovation_variance.get(o).copied().unwrap_or(0.0);
+            if var > 0.0 {
+                100.0 * (1.0 - e / var).max(0.0)
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 impl PeriodicParts {
@@ -154,6 +179,48 @@ pub(crate) fn doubts(q: &crate::model::BasisQuality) -> Vec<String> {
         }
     }
     out
+}
+
+/// What the search for a basis finds, before the model is realised: the
+/// half of [`BasisQuality`] that does not need the model
+/// ([`BasisFindings::into_quality`] adds the other).
+#[derive(Clone, Debug)]
+pub(crate) struct BasisFindings {
+    pub(super) noise_floor: f64,
+    pub(super) start_misfits: Vec<Option<f64>>,
+    pub(super) starts_skipped: usize,
+    pub(super) local_transition_radius: Option<f64>,
+    pub(crate) innovation_variance: Vec<f64>,
+    pub(super) transformation_condition: f64,
+    pub(super) phases_left_out: Vec<usize>,
+}
+
+impl BasisFindings {
+    /// The quality report of the model realised in this basis: its
+    /// one-period transition radius, its simulation fit on the
+    /// identification data and the fit attainable there; the doubts follow.
+    pub(crate) fn into_quality(
+        self,
+        model_transition_radius: Option<f64>,
+        identification_fit: Vec<f64>,
+        attainable_fit: Vec<f64>,
+    ) -> BasisQuality {
+        let mut q = BasisQuality {
+            noise_floor: self.noise_floor,
+            start_misfits: self.start_misfits,
+            transformation_condition: self.transformation_condition,
+            phases_left_out: self.phases_left_out,
+            starts_skipped: self.starts_skipped,
+            local_transition_radius: self.local_transition_radius,
+            model_transition_radius,
+            innovation_variance: self.innovation_variance,
+            identification_fit,
+            attainable_fit,
+            doubts: Vec::new(),
+        };
+        q.doubts = doubts(&q);
+        q
+    }
 }
 
 /// z_k = [u_k; y_k] at sample t.

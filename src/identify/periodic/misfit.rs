@@ -1,0 +1,349 @@
+//! The common-basis misfit (the cost of step 4's refinement) and its exact
+//! Jacobian with respect to the stacked transformations.
+//!
+//! For the stacked transformations T (n π × n, used through Q, the Q of
+//! its thin QR) the misfit fits four targets R by least squares on a
+//! regression matrix Φ, the LPV matrices eliminated (variable projection):
+//!
+//! | piece | block row k of R | block row k of Φ (one column block per part i) |
+//! |---|---|---|
+//! | A | A'_k Q_k | µ_{k,i} Q_{k+1}, or Q_{k+1} for a constant A |
+//! | B | B'_k     | as for A, by B's dependence |
+//! | K | K'_k     | as for A, by K's dependence |
+//! | C | C'_k Q_k | µ_{k,i} I_l, or I_l for a constant C |
+//!
+//! and the residual of each piece is r = R − Φ W with W = Φ⁺ R, taken row
+//! by row, A, B, K, C in turn.
+//!
+//! **Jacobian.** Along a change dQ of Q (Golub and Pereyra's derivative of
+//! a variable projection; Φ of full column rank, G = ΦᵀΦ):
+//!
+//! dr = P⊥ (dR − dΦ W) − Φ G⁻¹ dΦᵀ r = v − Φ G⁻¹ (Φᵀ v + dΦᵀ r),  v = dR − dΦ W.
+//!
+//! For a unit change of one entry (ρ, b) of Q, ρ = k n + a, dR has one
+//! column (b) of block row k nonzero (A'_k's or C'_k's column a), dΦ one
+//! row (row a of block row k − 1, the one built from Q_k), so v and dΦᵀ r
+//! are sparse and all n²π directions share one factor of G, one product
+//! Φᵀ V and one product Φ X. That gives J_Q, the Jacobian with respect to
+//! Q. The thin QR T = Q R_T moves by dQ = (I − QQᵀ) E R_T⁻¹ + Q Ω for a
+//! change E of T, with Ω the skew-symmetric matrix whose strictly lower
+//! part is that of Qᵀ E R_T⁻¹. For E the unit change of entry (ρ, c) of T,
+//! with q = row ρ of Q and w = row c of R_T⁻¹, this gives the chain rule
+//!
+//! J_T e_(ρ,c) = Σ_b w_b [ G_b e_ρ − Σ_a q_a H_ab + Σ_{a>b} q_a (H_ab − H_ba) ],
+//!
+//! where G_b holds the columns (·, b) of J_Q and H_ab = G_b Q e_a. A
+//! forward-difference Jacobian costs one misfit per unknown (n²π: 162 on
+//! §3.8.2); this one costs about three.
+
+use super::local::LocalModels;
+use super::PeriodicParts;
+use crate::error::Result;
+use crate::linalg::{lstsq_rows, mul_seq};
+use crate::model::Structure;
+use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::{Mat, MatRef, Par};
+
+/// Q of a thin QR: an orthonormal basis of the columns (the misfit is
+/// invariant to T → T S, so only the column space matters; this fixes scale).
+pub(super) fn orthonormal(t: MatRef<'_, f64>) -> Mat<f64> {
+    t.qr().compute_thin_Q()
+}
+
+/// The Cholesky factor of ΦᵀΦ where Φ is well conditioned (every pivot
+/// above 1e-10 of the largest diagonal entry of ΦᵀΦ, so cond(Φ) below 1e5
+/// and the normal equations lose at most 10 of f64's 16 digits), or None
+/// (then [`push_residual`] takes the minimum-norm SVD solve, and the
+/// refinement differentiates numerically). The misfit is evaluated
+/// thousands of times per identification on Φ of a few dozen rows and a
+/// handful of columns, where an SVD per evaluation cost 40 % of §3.8.2's time.
+fn gram_factor(phi: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    if phi.ncols() == 0 || phi.nrows() < phi.ncols() {
+        return None;
+    }
+    let g = phi.transpose() * phi;
+    let max = (0..g.ncols()).map(|i| g[(i, i)]).fold(0.0, f64::max);
+    let l = g.llt(faer::Side::Lower).ok()?.L().to_owned();
+    (0..l.ncols()).all(|i| l[(i, i)] * l[(i, i)] > 1e-10 * max).then_some(l)
+}
+
+/// G⁻¹ X in place, for G = L Lᵀ.
+fn solve_gram(l: MatRef<'_, f64>, x: faer::MatMut<'_, f64>) {
+    let mut x = x;
+    solve_lower_triangular_in_place(l, x.as_mut(), Par::Seq);
+    solve_upper_triangular_in_place(l.transpose(), x, Par::Seq);
+}
+
+/// The least-squares solution W = Φ⁺ R through the factor of ΦᵀΦ.
+fn solve_with(phi: MatRef<'_, f64>, l: MatRef<'_, f64>, target: MatRef<'_, f64>) -> Mat<f64> {
+    let mut w = mul_seq(phi.transpose(), target);
+    solve_gram(l, w.as_mut());
+    w
+}
+
+/// Appends `m` row by row.
+fn extend_rows(out: &mut Vec<f64>, m: MatRef<'_, f64>) {
+    out.extend((0..m.nrows()).flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)])));
+}
+
+/// R − Φ Φ⁺ R (the least-squares residual of fitting R by Φ·W), appended
+/// row by row to `out`; `factor` is [`gram_factor`] of Φ.
+fn push_residual(out: &mut Vec<f64>, phi: MatRef<'_, f64>, factor: Option<&Mat<f64>>, r: MatRef<'_, f64>) -> Result<()> {
+    let res = match factor {
+        Some(l) => r - mul_seq(phi, solve_with(phi, l.as_ref(), r).as_ref()),
+        None => {
+            let ls = lstsq_rows(phi.transpose(), r.transpose(), "common-basis refinement")?;
+            (r.transpose() - &ls.theta * phi.transpose()).transpose().to_owned()
+        }
+    };
+    extend_rows(out, res.as_ref());
+    Ok(())
+}
+
+/// What the misfit needs of a periodic identification.
+pub(super) struct Misfit<'a> {
+    /// µ at each phase's state time (π rows of m).
+    pub(super) sched: &'a [Vec<f64>],
+    /// Which of A, B, C, K vary with the scheduling.
+    pub(super) varying: Structure,
+    pub(super) inputs: usize,
+    pub(super) outputs: usize,
+}
+
+/// The regression matrices Φ (the state equation's for a constant and a
+/// varying matrix, the output equation's), their factors, and the four
+/// pieces' targets at one orthonormal Q.
+struct Setup<'a> {
+    phi: [Mat<f64>; 3],
+    factor: [Option<Mat<f64>>; 3],
+    pieces: Vec<Piece<'a>>,
+}
+
+/// One piece of the misfit: its target R, the index of its Φ, and for A
+/// and C the local matrices whose product with Q_k is R's block row k.
+struct Piece<'a> {
+    phi: usize,
+    target: Mat<f64>,
+    times_q: Option<&'a [Mat<f64>]>,
+}
+
+impl PeriodicParts {
+    /// The misfit's view of these parts.
+    pub(super) fn misfit_of(&self) -> Misfit<'_> {
+        Misfit { sched: &self.sched, varying: self.varying, inputs: self.inputs, outputs: self.outputs }
+    }
+
+    /// Residual of the local models against one LPV model for the stacked
+    /// transformations `t` (n π × n, orthonormalised first), the LPV
+    /// matrices eliminated by least squares.
+    pub(super) fn misfit(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        self.misfit_of().residual(lm, t)
+    }
+}
+
+impl Misfit<'_> {
+    fn period(&self) -> usize {
+        self.sched.len()
+    }
+
+    /// µ_{k,i} of part i of a regression (1 for the one part of a constant matrix).
+    fn mu(&self, varying: bool, k: usize, i: usize) -> f64 {
+        if varying {
+            self.sched[k][i]
+        } else {
+            1.0
+        }
+    }
+
+    fn setup<'l>(&self, lm: &'l LocalModels, q: MatRef<'_, f64>) -> Setup<'l> {
+        let (pi, n) = (self.period(), q.ncols());
+        let (r, l, m) = (self.inputs, self.outputs, self.sched[0].len());
+        let qk = |k: usize| q.subrows((k % pi) * n, n);
+        let v = self.varying;
+        // Block row k: [µ_{k,1} Q_{k+1}, …] (or Q_{k+1}).
+        let state_phi = |varying: bool| {
+            let parts = if varying { m } else { 1 };
+            Mat::from_fn(pi * n, parts * n, |row, col| self.mu(varying, row / n, col / n) * qk(row / n + 1)[(row % n, col % n)])
+        };
+        let parts_c = if v.c.varies() { m } else { 1 };
+        let output_phi =
+            Mat::from_fn(pi * l, parts_c * l, |row, col| if row % l == col % l { self.mu(v.c.varies(), row / l, col / l) } else { 0.0 });
+        let phi = [state_phi(false), state_phi(true), output_phi];
+        let factor = [gram_factor(phi[0].as_ref()), gram_factor(phi[1].as_ref()), gram_factor(phi[2].as_ref())];
+        let stacked = |blocks: &[Mat<f64>], times_q: bool, height: usize, cols: usize| {
+            let mut out = Mat::zeros(pi * height, cols);
+            for (k, b) in blocks.iter().enumerate() {
+                let block = if times_q { mul_seq(b.as_ref(), qk(k)) } else { b.clone() };
+                out.as_mut().submatrix_mut(k * height, 0, height, cols).copy_from(&block);
+            }
+            out
+        };
+        let pieces = vec![
+            Piece { phi: usize::from(v.a.varies()), target: stacked(&lm.a, true, n, n), times_q: Some(&lm.a) },
+            Piece { phi: usize::from(v.b.varies()), target: stacked(&lm.b, false, n, r), times_q: None },
+            Piece { phi: usize::from(v.k.varies()), target: stacked(&lm.k, false, n, l), times_q: None },
+            Piece { phi: 2, target: stacked(&lm.c, true, l, n), times_q: Some(&lm.c) },
+        ];
+        Setup { phi, factor, pieces }
+    }
+
+    /// The residual (see the module's table) at the stacked transformations `t`.
+    pub(super) fn residual(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Result<Vec<f64>> {
+        let q = orthonormal(t);
+        let s = self.setup(lm, q.as_ref());
+        let mut res = Vec::new();
+        for p in &s.pieces {
+            push_residual(&mut res, s.phi[p.phi].as_ref(), s.factor[p.phi].as_ref(), p.target.as_ref())?;
+        }
+        Ok(res)
+    }
+
+    /// The residual at `t` and its Jacobian with respect to t's entries in
+    /// column-major order (the module's chain rule), or None where some Φ
+    /// is too ill conditioned for its normal equations or t is rank
+    /// deficient (the caller then differentiates numerically).
+    pub(super) fn residual_and_jacobian(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Option<(Vec<f64>, Mat<f64>)> {
+        let (pi, n) = (self.period(), t.ncols());
+        let rows = pi * n;
+        let dirs = rows * n;
+        let qr = t.qr();
+        let q = qr.compute_thin_Q();
+        let rt = qr.thin_R().to_owned();
+        let diag_max = (0..n).map(|i| rt[(i, i)].abs()).fold(0.0, f64::max);
+        if !(0..n).all(|i| rt[(i, i)].abs() > 1e-12 * diag_max) {
+            return None;
+        }
+        let mut rinv = Mat::<f64>::identity(n, n);
+        solve_upper_triangular_in_place(rt.as_ref(), rinv.as_mut(), Par::Seq);
+        let s = self.setup(lm, q.as_ref());
+        let mut residual = Vec::new();
+        // J_Q, piece by piece (rows: the piece's residual entries).
+        let mut jq_parts = Vec::with_capacity(s.pieces.len());
+        for piece in &s.pieces {
+            let (phi, l) = (&s.phi[piece.phi], s.factor[piece.phi].as_ref()?);
+            let (height, cx) = (piece.target.nrows(), piece.target.ncols());
+            let w = solve_with(phi.as_ref(), l.as_ref(), piece.target.as_ref());
+            let r = &piece.target - mul_seq(phi.as_ref(), w.as_ref());
+            extend_rows(&mut residual, r.as_ref());
+            let state = piece.phi < 2;
+            let varying = piece.phi == 1;
+            let parts = phi.ncols() / if state { n } else { self.outputs };
+            // V: the directions' v side by side (direction p in columns p·cx …).
+            let mut vv = Mat::<f64>::zeros(height, dirs * cx);
+            let mut extra = Mat::<f64>::zeros(phi.ncols(), dirs * cx);
+            for p in 0..dirs {
+                let (rho, b) = (p % rows, p / rows);
+                let (k, a) = (rho / n, rho % n);
+                if let Some(mats) = piece.times_q {
+                    let h = mats[k].nrows();
+                    for i in 0..h {
+                        vv[(k * h + i, p * cx + b)] += mats[k][(i, a)];
+                    }
+                }
+                if state {
+                    // Row a of Φ's block row j = k − 1, built from Q_k.
+                    let j = (k + pi - 1) % pi;
+                    for c in 0..cx {
+                        let dphi_w: f64 = (0..parts).map(|i| self.mu(varying, j, i) * w[(i * n + b, c)]).sum();
+                        vv[(j * n + a, p * cx + c)] -= dphi_w;
+                        for i in 0..parts {
+                            extra[(i * n + b, p * cx + c)] += self.mu(varying, j, i) * r[(j * n + a, c)];
+                        }
+                    }
+                }
+            }
+            let mut x = mul_seq(phi.transpose(), vv.as_ref()) + &extra;
+            solve_gram(l.as_ref(), x.as_mut());
+            let d = &vv - mul_seq(phi.as_ref(), x.as_ref());
+            jq_parts.push(Mat::from_fn(height * cx, dirs, |e, p| d[(e / cx, p * cx + e % cx)]));
+        }
+        let len = residual.len();
+        let mut jq = Mat::<f64>::zeros(len, dirs);
+        let mut off = 0;
+        for part in &jq_parts {
+            jq.as_mut().subrows_mut(off, part.nrows()).copy_from(part);
+            off += part.nrows();
+        }
+        // The chain rule through the QR: F_b = G_b + (Δ_b − H_b) Qᵀ, J_T's
+        // columns (·, c) = Σ_b R_T⁻¹[c, b] F_b.
+        let g = |b: usize| jq.as_ref().subcols(b * rows, rows);
+        let h: Vec<Mat<f64>> = (0..n).map(|b| mul_seq(g(b), q.as_ref())).collect();
+        let f: Vec<Mat<f64>> = (0..n)
+            .map(|b| {
+                let mut delta = Mat::from_fn(len, n, |e, a| if a > b { h[b][(e, a)] - h[a][(e, b)] } else { 0.0 }) - &h[b];
+                delta = g(b).to_owned() + mul_seq(delta.as_ref(), q.transpose());
+                delta
+            })
+            .collect();
+        let mut jt = Mat::<f64>::zeros(len, dirs);
+        for c in 0..n {
+            let mut block = jt.as_mut().subcols_mut(c * rows, rows);
+            for (b, fb) in f.iter().enumerate().skip(c) {
+                block += faer::Scale(rinv[(c, b)]) * fb;
+            }
+        }
+        Some((residual, jt))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Dependence;
+
+    /// Deterministic test entries in (−1, 1).
+    fn entries(rows: usize, cols: usize, seed: usize) -> Mat<f64> {
+        Mat::from_fn(rows, cols, |i, j| (((i * 31 + j * 17 + seed * 7) as f64) * 0.618).sin())
+    }
+
+    fn local(pi: usize, n: usize, r: usize, l: usize) -> LocalModels {
+        LocalModels {
+            a: (0..pi).map(|k| entries(n, n, k)).collect(),
+            b: (0..pi).map(|k| entries(n, r, 100 + k)).collect(),
+            k: (0..pi).map(|k| entries(n, l, 200 + k)).collect(),
+            c: (0..pi).map(|k| entries(l, n, 300 + k)).collect(),
+            innovation_variance: vec![1.0; l],
+        }
+    }
+
+    /// The analytic Jacobian against central differences of the residual,
+    /// at a T that is not orthonormal (so the chain rule's R_T⁻¹ and Ω
+    /// both matter), for model 3.1's structure and for a constant A. The
+    /// central differences' truncation error is O(h²) ≈ 1e-10 relative to
+    /// the residual's curvature and their rounding O(ε/h) ≈ 1e-10; 1e-6
+    /// relative to the Jacobian's largest entry leaves room for both.
+    #[test]
+    fn jacobian_matches_central_differences() {
+        let (pi, n, r, l) = (5, 3, 1, 2);
+        let sched: Vec<Vec<f64>> = (0..pi).map(|k| vec![1.0, (2.0 * std::f64::consts::PI * k as f64 / pi as f64).sin()]).collect();
+        let lm = local(pi, n, r, l);
+        // Model 3.1 (A, B, C, D varying, K constant), and a constant A with
+        // B and K varying and C constant: every Φ and both kinds of target.
+        let constant_a = Structure { a: Dependence::Constant, ..Structure::CHAPTER4 };
+        for varying in [Structure::TABLE[1], constant_a] {
+            let constant_a = !varying.a.varies();
+            let m = Misfit { sched: &sched, varying, inputs: r, outputs: l };
+            let t = entries(pi * n, n, 7) + Mat::from_fn(pi * n, n, |i, j| if i % n == j { 2.0 } else { 0.0 });
+            let (res, jac) = m.residual_and_jacobian(&lm, t.as_ref()).expect("well conditioned");
+            assert_eq!(res, m.residual(&lm, t.as_ref()).unwrap(), "the same residual as the misfit's");
+            let h = 1e-5;
+            let scale = jac.norm_max();
+            for p in 0..pi * n * n {
+                let (i, j) = (p % (pi * n), p / (pi * n));
+                let mut plus = t.clone();
+                plus[(i, j)] += h;
+                let mut minus = t.clone();
+                minus[(i, j)] -= h;
+                let (rp, rm) = (m.residual(&lm, plus.as_ref()).unwrap(), m.residual(&lm, minus.as_ref()).unwrap());
+                for e in 0..res.len() {
+                    let fd = (rp[e] - rm[e]) / (2.0 * h);
+                    assert!(
+                        (fd - jac[(e, p)]).abs() <= 1e-6 * scale,
+                        "constant A {constant_a}: entry ({e}, {p}): analytic {} vs differences {fd}",
+                        jac[(e, p)]
+                    );
+                }
+            }
+        }
+    }
+}
