@@ -309,6 +309,37 @@ pub type ThinSvd = (Mat<f64>, Vec<f64>, Mat<f64>);
 /// Thin SVD `A = U diag(s) Vᵀ` (singular values descending), sequential for
 /// small matrices and with faer's global parallelism otherwise.
 pub fn thin_svd(a: MatRef<'_, f64>) -> std::result::Result<ThinSvd, faer::linalg::svd::SvdError> {
+    let out = faer_thin_svd(a)?;
+    if svd_is_finite(&out) || !a.is_all_finite() {
+        return Ok(out);
+    }
+    // faer's SVD can return Ok with NaN in it for a finite matrix (seen on
+    // a 259 × 174 ARX regressor of the §3.9 turbine with 9 100 samples).
+    // The same factorisation by another road: A = Q R, R = U_R S Vᵀ, so
+    // A = (Q U_R) S Vᵀ; or of Aᵀ, with U and V swapped.
+    let (m, n) = a.shape();
+    if m >= n {
+        let qr = a.qr();
+        let (ur, s, v) = faer_thin_svd(qr.thin_R())?;
+        let out = (qr.compute_thin_Q() * &ur, s, v);
+        if svd_is_finite(&out) {
+            return Ok(out);
+        }
+    }
+    let (v, s, u) = faer_thin_svd(a.transpose())?;
+    let out = (u, s, v);
+    if svd_is_finite(&out) {
+        Ok(out)
+    } else {
+        Err(faer::linalg::svd::SvdError::NoConvergence)
+    }
+}
+
+fn svd_is_finite((u, s, v): &ThinSvd) -> bool {
+    u.is_all_finite() && v.is_all_finite() && s.iter().all(|x| x.is_finite())
+}
+
+fn faer_thin_svd(a: MatRef<'_, f64>) -> std::result::Result<ThinSvd, faer::linalg::svd::SvdError> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
     let (m, n) = a.shape();

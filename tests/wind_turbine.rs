@@ -187,3 +187,24 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
         "{err}"
     );
 }
+
+/// With 9 100 samples (260 periods) each phase's ARX problems of PBSID are
+/// nearly square (259 window starts for up to 254 regressors), and faer's
+/// SVD of one such regressor (259 × 174, phase 30 of seed 1 run 0)
+/// returned NaN without an error, so `identify` failed with "SVD of Γ·K·Z
+/// of phase 30". `linalg::thin_svd` now checks the factors and takes the
+/// same SVD through a QR, so the identification completes. Its model is
+/// poor (the generator speed and tower velocities validate at 0 %: too
+/// few periods for the thesis's p = 10, f = 16), and the quality checks
+/// say so: the model's one-period transition radius (≈ 0) is far from the
+/// local models' (≈ 0.985).
+#[test]
+fn too_few_periods_give_a_doubted_model_not_a_failure() {
+    let case = Case::WindTurbine;
+    let exp = case.generate(9100, None, lpvsid::study::run_seed(1, 0)).unwrap();
+    let id = identify(&exp.train, &case.default_params()).expect("the identification completes");
+    let v = vaf(exp.validation.y(), exp.validate(&id.model).unwrap().as_ref()).unwrap();
+    println!("closed-loop validation VAF: {v:?}; {:?}", id.basis_doubt());
+    let doubt = id.basis_doubt().expect("the basis is doubted");
+    assert!(doubt.contains("transition radius"), "{doubt}");
+}

@@ -153,22 +153,37 @@ pub(crate) const DOUBT_FIT_SHARE: f64 = 0.92;
 /// fair test of a model (§3.8.1: 0.02, §3.8.2: 0.001).
 pub(crate) const CONTRACTING_RADIUS: f64 = 0.95;
 
+/// The largest difference between the model's one-period transition
+/// radius and the local models' that passes: the two estimate the same
+/// spectral radius, from the realised model and from the phases' own fits.
+pub(crate) const RADIUS_MISMATCH: f64 = 0.1;
+
 /// What the quality checks find doubtful about a periodic model's basis,
 /// one phrase each (empty: nothing). The misfit's ratio to its noise floor
 /// is reported but not judged: the floor leaves out the phases' state
 /// errors, and right bases sit at 1.7× (§3.9) to 21× (§3.8.2) of it.
 ///
-/// Both judged checks need the data's one-period transition to contract
-/// clearly (radius of the local models' ≤ [`CONTRACTING_RADIUS`]): with a
-/// (near) integrator, as the §3.9 rotor's (radius 1.00–1.01), open-loop
-/// simulation of closed-loop data says nothing about the basis.
+/// Three checks are judged. The model's one-period transition radius must
+/// agree with the local models' within [`RADIUS_MISMATCH`], at any radius.
+/// The other two need the data's one-period transition to contract clearly
+/// (radius of the local models' ≤ [`CONTRACTING_RADIUS`]): the model must
+/// be stable over one period, and its simulation must fit the
+/// identification data. With a (near) integrator, as the §3.9 rotor's
+/// (radius 1.00–1.01), open-loop simulation of closed-loop data says
+/// nothing about the basis.
 pub(crate) fn doubts(q: &crate::model::BasisQuality) -> Vec<String> {
     let mut out = Vec::new();
     let (rm, rl) = (q.model_transition_radius.unwrap_or(f64::NAN), q.local_transition_radius.unwrap_or(f64::NAN));
+    // The model's one-period transition against the data's own (the local
+    // models', basis-free), judged at any radius: a right basis reproduces
+    // it (§3.9: 1.011 against 1.012, §3.8.2: 0.0010 against 0.0010).
+    if (rm - rl).abs() > RADIUS_MISMATCH {
+        out.push(format!("the model's one-period transition radius {rm:.3} differs from the local models' {rl:.3}"));
+    }
     if !(rl <= CONTRACTING_RADIUS) {
         return out;
     }
-    if !(rm < 1.0) {
+    if !(rm < 1.0) && out.is_empty() {
         out.push(format!("the model is unstable over one period (spectral radius {rm:.3}) where the local models are stable ({rl:.3})"));
     }
     if rm <= CONTRACTING_RADIUS {
