@@ -208,3 +208,29 @@ fn too_few_periods_give_a_doubted_model_not_a_failure() {
     let doubt = id.basis_doubt().expect("the basis is doubted");
     assert!(doubt.contains("transition radius"), "{doubt}");
 }
+
+/// `--basis auto` (the command line's default) on the §3.9 data: the
+/// candidates' open-loop simulations of the closed-loop identification
+/// data fit the generator speed and tower velocities at 0 % whatever the
+/// basis (the rotor integrator), so ranking them by that fit chose, on
+/// seed 1 run 0, the CCA basis without canonical direction 5, whose model
+/// has a one-period transition radius of 0.000 against the data's 1.012
+/// and validates at 0 % on those three outputs. Where the data's transition
+/// does not contract, the candidates are now ranked by the misfit, after
+/// the radius check: the refined basis is chosen, as with `--basis
+/// refined`, and the blade root moments validate ≥ 98 % (Fig. 3.9).
+#[test]
+fn basis_auto_is_not_fooled_by_open_loop_simulation_of_closed_loop_data() {
+    use lpvsid::identify::{Basis, Params};
+    let case = Case::WindTurbine;
+    let (samples, snr) = case.default_experiment();
+    let exp = case.generate(samples, snr, lpvsid::study::run_seed(1, 0)).unwrap();
+    let Params::Periodic(p) = case.default_params() else { panic!("the turbine is a periodic case") };
+    let id = identify(&exp.train, &Params::Periodic(p.basis(Basis::Auto))).unwrap();
+    let v = vaf(exp.validation.y(), exp.validate(&id.model).unwrap().as_ref()).unwrap();
+    let chosen = id.periodic.as_ref().map(|p| p.chosen.clone()).unwrap_or_default();
+    println!("basis auto chose {chosen}; closed-loop VAF {v:?}");
+    assert!(chosen.starts_with("refined"), "{chosen}");
+    assert!(id.basis_doubt().is_none(), "{:?}", id.basis_doubt());
+    assert!(v[3..].iter().all(|&m| m >= 98.0), "{v:?}");
+}

@@ -5,7 +5,7 @@
 //! among the periodic methods' common-basis candidates.
 
 use super::params::{Checked, ParamGuard};
-use super::periodic::PeriodicReport;
+use super::periodic::{PeriodicReport, PeriodicStates};
 use super::prepare::{unscale, Scales};
 use super::projection::Projection;
 use crate::data::Dataset;
@@ -214,11 +214,23 @@ impl Projection {
                 let (ps, others) = candidates?;
                 chosen_basis = Some(ps.report.chosen.clone());
                 let model = realise_at(work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
-                // The better simulation on the identification data; a diverging model scores 0.
+                // The candidates ranked by `periodic::candidate_rank`: the
+                // simulation on the identification data (a diverging model
+                // scores 0) where that is a fair test, the misfit where not,
+                // and a transition radius unlike the data's last.
                 let vafs = |m: &LpvModel| m.simulate(work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok());
                 let mean = |v: &Option<Vec<f64>>| v.as_ref().map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
+                let parts = self.periodic_parts().expect("periodic candidates come from periodic parts");
+                let rank = |m: &LpvModel, st: &PeriodicStates, fit: &Option<Vec<f64>>| {
+                    super::periodic::candidate_rank(
+                        st.findings.local_transition_radius,
+                        parts.model_transition_radius(m).ok(),
+                        mean(fit),
+                        st.report.misfit_refined,
+                    )
+                };
                 let fit = vafs(&model);
-                let mut best = (mean(&fit), model, ps, fit);
+                let mut best = (rank(&model, &ps, &fit), model, ps, fit);
                 for (name, alt) in others {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
@@ -226,15 +238,16 @@ impl Projection {
                         continue;
                     };
                     let fit = vafs(&other);
-                    if mean(&fit) > best.0 {
+                    let r = rank(&other, &alt, &fit);
+                    if r > best.0 {
                         chosen_basis = Some(name);
-                        best = (mean(&fit), other, alt, fit);
+                        best = (r, other, alt, fit);
                     }
                 }
                 let (_, model, chosen, fit) = best;
                 let mut rep = chosen.report;
                 let findings = chosen.findings;
-                let model_radius = self.periodic_parts().and_then(|parts| parts.model_transition_radius(&model).ok());
+                let model_radius = parts.model_transition_radius(&model).ok();
                 let attainable = super::periodic::attainable_fit(work.y(), &findings.innovation_variance);
                 rep.quality = Some(findings.into_quality(model_radius, fit.unwrap_or_else(|| vec![0.0; work.outputs()]), attainable));
                 report = Some(rep);

@@ -105,7 +105,7 @@ struct PeriodicArgs {
     /// match a phase of the first period within TOL (max-abs), §3.7.1.
     #[arg(allow_negative_numbers = true, long)]
     almost_periodic: Option<f64>,
-    /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: both, keeping the higher simulation VAF on the identification data).
+    /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: the CCA candidates and both refinements, keeping the model whose one-period transition radius agrees with the local models' and, among those, that simulates the identification data best where the data's transition contracts (radius ≤ 0.95), or has the lowest misfit where it does not).
     #[arg(long, value_enum)]
     basis: Option<Basis>,
     /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).

@@ -158,6 +158,24 @@ pub(crate) const CONTRACTING_RADIUS: f64 = 0.95;
 /// spectral radius, from the realised model and from the phases' own fits.
 pub(crate) const RADIUS_MISMATCH: f64 = 0.1;
 
+/// How `--basis auto` ranks a candidate basis's model (higher is better,
+/// compared as a pair). First whether its one-period transition radius
+/// agrees with the local models' (within [`RADIUS_MISMATCH`]). Then, where
+/// the data's transition contracts clearly (local radius ≤
+/// [`CONTRACTING_RADIUS`]), the mean simulation VAF on the identification
+/// data; where it does not (the §3.9 rotor integrator, closed loop), open-
+/// loop simulation says nothing about the model (every candidate fits the
+/// tower velocities at 0 %), so the lower misfit of the local models wins.
+/// Ranking by simulation alone there chose a CCA candidate with radius
+/// 0.000 against the data's 1.012 on §3.9 seed 1 run 0 (0 % VAF in closed
+/// loop on three outputs).
+pub(crate) fn candidate_rank(local_radius: Option<f64>, model_radius: Option<f64>, mean_fit: f64, misfit: f64) -> (bool, f64) {
+    let (rl, rm) = (local_radius.unwrap_or(f64::NAN), model_radius.unwrap_or(f64::NAN));
+    let consistent = (rm - rl).abs() <= RADIUS_MISMATCH;
+    let score = if rl <= CONTRACTING_RADIUS { mean_fit } else { -misfit };
+    (consistent, if score.is_nan() { f64::NEG_INFINITY } else { score })
+}
+
 /// What the quality checks find doubtful about a periodic model's basis,
 /// one phrase each (empty: nothing). The misfit's ratio to its noise floor
 /// is reported but not judged: the floor leaves out the phases' state
@@ -204,7 +222,7 @@ pub(crate) struct BasisFindings {
     pub(super) noise_floor: f64,
     pub(super) start_misfits: Vec<Option<f64>>,
     pub(super) starts_skipped: usize,
-    pub(super) local_transition_radius: Option<f64>,
+    pub(crate) local_transition_radius: Option<f64>,
     pub(crate) innovation_variance: Vec<f64>,
     pub(super) transformation_condition: f64,
     pub(super) phases_left_out: Vec<usize>,
