@@ -1,7 +1,7 @@
 //! Levenberg–Marquardt for nonlinear least squares: the one damped
 //! Gauss–Newton loop behind both refinements of the periodic methods'
-//! common basis (on the transformations alone, with a forward-difference
-//! Jacobian, and jointly with the LPV matrices, with the analytic one).
+//! common basis (on the transformations alone and jointly with the LPV
+//! matrices, each with its analytic Jacobian).
 //!
 //! Each iteration solves (JᵀJ + λ·diag(JᵀJ)) s = Jᵀr by Cholesky (a
 //! diagonal entry below 1e-12 counts as 1e-12) and tries θ − s. A step

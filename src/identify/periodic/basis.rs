@@ -1,8 +1,8 @@
 //! Step 4 of the periodic methods: the common-basis candidates (the CCA
 //! basis, the CCA without one canonical direction, the refined bases) and
 //! the refinement of the transformations by Levenberg–Marquardt on T alone
-//! (forward-difference Jacobian) or jointly with the LPV matrices
-//! (`joint.rs`), from several starts.
+//! (the misfit's analytic Jacobian, `misfit.rs`) or jointly with the LPV
+//! matrices (`joint.rs`), from several starts.
 
 use super::joint::Local;
 use super::local::LocalModels;
@@ -310,9 +310,10 @@ const LM_RELATIVE_DECREASE: f64 = 1e-8;
 const LM_MAX_ITERATIONS: usize = 150;
 
 /// Beyond this many unknowns (n²π) the refinement is the joint one instead
-/// of Levenberg–Marquardt on T alone, whose forward-difference
-/// Jacobian costs n²π misfit evaluations per iteration (§3.8.1: 40, §3.8.2:
-/// 162, the §3.9 wind turbine: 1715).
+/// of Levenberg–Marquardt on T alone, whose dense normal equations cost
+/// (n²π)² per residual row and (n²π)³/3 per damped step (§3.8.1: 40
+/// unknowns, §3.8.2: 162, the §3.9 wind turbine: 1715, where the joint
+/// refinement's block-arrow structure is what makes it affordable).
 const LM_MAX_UNKNOWNS: usize = 500;
 
 /// The joint Levenberg–Marquardt stops when an accepted step lowers the
