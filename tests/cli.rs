@@ -413,7 +413,7 @@ fn help_texts_state_the_code_defaults() {
     for needle in [
         format!("§3.4.2) [default: {DEFAULT_NU1:e}]"),
         format!("ΘᵀΘ (§3.4.2) [default: {DEFAULT_NU2:e}]"),
-        "or auto (default: both".to_string(),
+        "or auto (default: the CCA candidates and both refinements".to_string(),
         "(Theorem 3.2, default)".to_string(),
         "auto (default: the route planner".to_string(),
         "auto (default: when the planner".to_string(),

@@ -180,10 +180,13 @@ pub enum Basis {
     /// model minimised over the transformations (see the periodic module's
     /// documentation); kept only where it lowers the misfit.
     Refined,
-    /// Both; keep the model with the higher mean simulation VAF on the
-    /// identification data (the refinement helps where the CCA is
-    /// ambiguous, e.g. §3.8.1, and can hurt where the local models are
-    /// biased by a short past window, e.g. §3.8.2).
+    /// Both, and the other CCA candidates; keep the model whose one-period
+    /// transition radius agrees with the local models' and, among those,
+    /// that simulates the identification data best where the data's
+    /// transition contracts (radius ≤ 0.95), or has the lowest misfit where
+    /// it does not (the refinement helps where the CCA is ambiguous, e.g.
+    /// §3.8.1, and can hurt where the local models are biased by a short
+    /// past window, e.g. §3.8.2).
     Auto,
 }
 
