@@ -335,6 +335,19 @@ pub fn thin_svd(a: MatRef<'_, f64>) -> std::result::Result<ThinSvd, faer::linalg
     }
 }
 
+/// faer's `Mat::thin_svd` (its own parallelism and blocking, so the
+/// factors are bit for bit what they were), with [`thin_svd`]'s check: a
+/// result with NaN in it is retaken by [`thin_svd`]'s other roads.
+pub(crate) fn thin_svd_checked(a: MatRef<'_, f64>) -> std::result::Result<ThinSvd, faer::linalg::svd::SvdError> {
+    let svd = a.thin_svd()?;
+    let out = (svd.U().to_owned(), svd.S().column_vector().iter().copied().collect(), svd.V().to_owned());
+    if svd_is_finite(&out) || !a.is_all_finite() {
+        Ok(out)
+    } else {
+        thin_svd(a)
+    }
+}
+
 fn svd_is_finite((u, s, v): &ThinSvd) -> bool {
     u.is_all_finite() && v.is_all_finite() && s.iter().all(|x| x.is_finite())
 }

@@ -353,7 +353,7 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
             }
             let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
             let gkz = &gk * &zk;
-            let svd = gkz.thin_svd().map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
+            let svd = crate::linalg::thin_svd_checked(gkz.as_ref()).map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
             Ok((gkz, svd))
         })
         .collect::<Result<Vec<_>>>()?
@@ -363,12 +363,8 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
             for (c, &t) in cols.iter().enumerate() {
                 gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
             }
-            Phase {
-                starts: cols.clone(),
-                u: svd.U().to_owned(),
-                s: svd.S().column_vector().iter().copied().collect(),
-                v: svd.V().to_owned(),
-            }
+            let (u, s, v) = svd;
+            Phase { starts: cols.clone(), u, s, v }
         })
         .collect();
     let templates: Vec<usize> = (0..period).collect();
