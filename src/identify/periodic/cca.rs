@@ -97,7 +97,8 @@ impl PeriodicParts {
             faer::linalg::triangular_solve::solve_lower_triangular_in_place(lu[kk].as_ref(), block.as_mut(), faer::Par::Seq);
             k.as_mut().subrows_mut(kk * n, n).copy_from(&block);
         }
-        let (mut phi, s, _) = crate::linalg::thin_svd_checked(k.as_ref()).map_err(|e| Error::decomposition("SVD of the whitened CCA matrix", e))?;
+        let (mut phi, s, _) =
+            crate::linalg::thin_svd_checked(k.as_ref()).map_err(|e| Error::decomposition("SVD of the whitened CCA matrix", e))?;
         let corr: Vec<f64> = s.iter().take(2 * n).copied().collect();
         for (kk, l) in lu.iter().enumerate() {
             faer::linalg::triangular_solve::solve_upper_triangular_in_place(

@@ -353,7 +353,8 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
             }
             let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
             let gkz = &gk * &zk;
-            let svd = crate::linalg::thin_svd_checked(gkz.as_ref()).map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
+            let svd = crate::linalg::thin_svd_checked(gkz.as_ref())
+                .map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
             Ok((gkz, svd))
         })
         .collect::<Result<Vec<_>>>()?
