@@ -221,35 +221,29 @@ impl Projection {
                 let vafs = |m: &LpvModel| m.simulate(work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok());
                 let mean = |v: &Option<Vec<f64>>| v.as_ref().map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
                 let parts = self.periodic_parts().expect("periodic candidates come from periodic parts");
-                let rank = |m: &LpvModel, st: &PeriodicStates, fit: &Option<Vec<f64>>| {
-                    super::periodic::candidate_rank(
-                        st.findings.local_transition_radius,
-                        parts.model_transition_radius(m).ok(),
-                        mean(fit),
-                        st.report.misfit_refined,
-                    )
+                // (rank, model, states, fit, the model's transition radius).
+                let score = |m: LpvModel, st: PeriodicStates| {
+                    let (fit, radius) = (vafs(&m), parts.model_transition_radius(&m).ok());
+                    let rank =
+                        super::periodic::candidate_rank(st.findings.local_transition_radius, radius, mean(&fit), st.report.misfit_refined);
+                    (rank, m, st, fit, radius)
                 };
-                let fit = vafs(&model);
-                let mut best = (rank(&model, &ps, &fit), model, ps, fit);
+                let mut best = score(model, ps);
                 for (name, alt) in others {
                     // A candidate whose basis is singular is skipped, not fatal.
                     let Ok(alt) = alt else { continue };
                     let Ok(other) = realise_at(work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else {
                         continue;
                     };
-                    let fit = vafs(&other);
-                    let r = rank(&other, &alt, &fit);
-                    if r > best.0 {
+                    let scored = score(other, alt);
+                    if scored.0 > best.0 {
                         chosen_basis = Some(name);
-                        best = (r, other, alt, fit);
+                        best = scored;
                     }
                 }
-                let (_, model, chosen, fit) = best;
+                let (_, model, chosen, fit, radius) = best;
                 let mut rep = chosen.report;
-                let findings = chosen.findings;
-                let model_radius = parts.model_transition_radius(&model).ok();
-                let attainable = super::periodic::attainable_fit(work.y(), &findings.innovation_variance);
-                rep.quality = Some(findings.into_quality(model_radius, fit.unwrap_or_else(|| vec![0.0; work.outputs()]), attainable));
+                rep.quality = Some(chosen.findings.into_quality(radius, fit.unwrap_or_else(|| vec![0.0; work.outputs()]), work.y()));
                 report = Some(rep);
                 model
             }

@@ -168,7 +168,13 @@ impl Misfit<'_> {
         let parts_c = if v.c.varies() { m } else { 1 };
         let output_phi =
             Mat::from_fn(pi * l, parts_c * l, |row, col| if row % l == col % l { self.mu(v.c.varies(), row / l, col / l) } else { 0.0 });
-        let phi = [state_phi(false), state_phi(true), output_phi];
+        // Only the state Φ that some dependence uses is built and factored.
+        let used = |varying: bool| [v.a, v.b, v.k].iter().any(|d| d.varies() == varying);
+        let phi = [
+            if used(false) { state_phi(false) } else { Mat::zeros(0, 0) },
+            if used(true) { state_phi(true) } else { Mat::zeros(0, 0) },
+            output_phi,
+        ];
         let factor = [gram_factor(phi[0].as_ref()), gram_factor(phi[1].as_ref()), gram_factor(phi[2].as_ref())];
         let stacked = |blocks: &[Mat<f64>], times_q: bool, height: usize, cols: usize| {
             let mut out = Mat::zeros(pi * height, cols);
@@ -216,10 +222,12 @@ impl Misfit<'_> {
         let mut rinv = Mat::<f64>::identity(n, n);
         solve_upper_triangular_in_place(rt.as_ref(), rinv.as_mut(), Par::Seq);
         let s = self.setup(lm, q.as_ref());
-        let mut residual = Vec::new();
-        // J_Q, piece by piece (rows: the piece's residual entries).
-        let mut jq_parts = Vec::with_capacity(s.pieces.len());
+        let len: usize = s.pieces.iter().map(|p| p.target.nrows() * p.target.ncols()).sum();
+        let mut residual = Vec::with_capacity(len);
+        // J_Q, piece by piece (rows: the piece's residual entries, from `off`).
+        let mut jq = Mat::<f64>::zeros(len, dirs);
         for piece in &s.pieces {
+            let off = residual.len();
             let (phi, l) = (&s.phi[piece.phi], s.factor[piece.phi].as_ref()?);
             let (height, cx) = (piece.target.nrows(), piece.target.ncols());
             let w = solve_with(phi.as_ref(), l.as_ref(), piece.target.as_ref());
@@ -255,14 +263,11 @@ impl Misfit<'_> {
             let mut x = mul_seq(phi.transpose(), vv.as_ref()) + &extra;
             solve_gram(l.as_ref(), x.as_mut());
             let d = &vv - mul_seq(phi.as_ref(), x.as_ref());
-            jq_parts.push(Mat::from_fn(height * cx, dirs, |e, p| d[(e / cx, p * cx + e % cx)]));
-        }
-        let len = residual.len();
-        let mut jq = Mat::<f64>::zeros(len, dirs);
-        let mut off = 0;
-        for part in &jq_parts {
-            jq.as_mut().subrows_mut(off, part.nrows()).copy_from(part);
-            off += part.nrows();
+            for p in 0..dirs {
+                for e in 0..height * cx {
+                    jq[(off + e, p)] = d[(e / cx, p * cx + e % cx)];
+                }
+            }
         }
         // The chain rule through the QR: F_b = G_b + (Δ_b − H_b) Qᵀ, J_T's
         // columns (·, c) = Σ_b R_T⁻¹[c, b] F_b.
@@ -270,9 +275,8 @@ impl Misfit<'_> {
         let h: Vec<Mat<f64>> = (0..n).map(|b| mul_seq(g(b), q.as_ref())).collect();
         let f: Vec<Mat<f64>> = (0..n)
             .map(|b| {
-                let mut delta = Mat::from_fn(len, n, |e, a| if a > b { h[b][(e, a)] - h[a][(e, b)] } else { 0.0 }) - &h[b];
-                delta = g(b).to_owned() + mul_seq(delta.as_ref(), q.transpose());
-                delta
+                let delta_minus_h = Mat::from_fn(len, n, |e, a| if a > b { h[b][(e, a)] - h[a][(e, b)] } else { 0.0 }) - &h[b];
+                g(b).to_owned() + mul_seq(delta_minus_h.as_ref(), q.transpose())
             })
             .collect();
         let mut jt = Mat::<f64>::zeros(len, dirs);

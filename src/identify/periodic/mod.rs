@@ -117,7 +117,7 @@ pub(crate) type PeriodicCandidates = (PeriodicStates, Vec<(String, Result<Period
 
 /// Per output, the VAF [%] the innovation alone leaves attainable on the
 /// data y: 100 (1 − σ̂²_e / var y), 0 for a constant output.
-pub(crate) fn attainable_fit(y: faer::MatRef<'_, f64>, innovation_variance: &[f64]) -> Vec<f64> {
+fn attainable_fit(y: faer::MatRef<'_, f64>, innovation_variance: &[f64]) -> Vec<f64> {
     (0..y.nrows())
         .map(|o| {
             let row = y.row(o);
@@ -223,21 +223,23 @@ pub(crate) struct BasisFindings {
     pub(super) start_misfits: Vec<Option<f64>>,
     pub(super) starts_skipped: usize,
     pub(crate) local_transition_radius: Option<f64>,
-    pub(crate) innovation_variance: Vec<f64>,
+    pub(super) innovation_variance: Vec<f64>,
     pub(super) transformation_condition: f64,
     pub(super) phases_left_out: Vec<usize>,
 }
 
 impl BasisFindings {
     /// The quality report of the model realised in this basis: its
-    /// one-period transition radius, its simulation fit on the
-    /// identification data and the fit attainable there; the doubts follow.
+    /// one-period transition radius and its simulation fit on the
+    /// identification data `y`, against the fit attainable there; the
+    /// doubts follow.
     pub(crate) fn into_quality(
         self,
         model_transition_radius: Option<f64>,
         identification_fit: Vec<f64>,
-        attainable_fit: Vec<f64>,
+        y: faer::MatRef<'_, f64>,
     ) -> BasisQuality {
+        let attainable_fit = attainable_fit(y, &self.innovation_variance);
         let mut q = BasisQuality {
             noise_floor: self.noise_floor,
             start_misfits: self.start_misfits,
