@@ -61,8 +61,16 @@ fn measure(n: usize, opts: &Params) -> (u64, f64, &'static str) {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     // Warm up: the first decompositions of a process allocate per-thread
     // GEMM packing buffers once (~1 GiB of allocation on this machine,
-    // measured, most of it never touched); they are not the route's.
-    identify(&Verdult::builtin().generate(800, Some(40.0), 1).unwrap().train, &opts.clone().memory_limit(u64::MAX)).ok();
+    // measured, most of it never touched); they are not the route's. Every
+    // worker of the pool warms up, not only those one identification
+    // happens to use: under load, work is stolen by a worker whose buffers
+    // are not there yet (this test once measured 1 GiB that way).
+    let warm = Verdult::builtin().generate(800, Some(40.0), 1).unwrap().train;
+    let warm_opts = opts.clone().memory_limit(u64::MAX);
+    identify(&warm, &warm_opts).ok();
+    rayon::broadcast(|_| {
+        identify(&warm, &warm_opts).ok();
+    });
     let exp = Verdult::builtin().generate(n, Some(40.0), 2).unwrap();
     let p = plan(&exp.train, opts).unwrap();
     let before = CURRENT.load(Ordering::SeqCst);

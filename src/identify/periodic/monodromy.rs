@@ -3,7 +3,7 @@
 
 use super::joint::Local;
 use crate::error::{Error, Result};
-use faer::{Mat, Side};
+use faer::{c64, Mat, Side};
 
 impl Local<'_> {
     /// A start for a constant A (`varying.a` constant) from the monodromy
@@ -161,8 +161,7 @@ impl Local<'_> {
         };
         let real_score = |j: usize| real_root(lam[j]).map_or(f64::INFINITY, |a| score(&col(j), &row(j), a));
         let re_of = |x: Vec<c64>| -> Vec<f64> { x.iter().map(|z| z.re).collect() };
-        #[allow(clippy::type_complexity)] // (score, eigenvector, root, second root, its score ratio)
-        let pair_search = |i: usize, j: usize| -> (f64, Vec<c64>, c64, c64, f64) {
+        let pair_search = |i: usize, j: usize| -> PairFit {
             let (e1, e2, f1, f2) = (re_of(col(i)), re_of(col(j)), re_of(row(i)), re_of(row(j)));
             let z = (lam[i] + lam[j]) * 0.5;
             let vecs = |w: c64| -> (Vec<c64>, Vec<c64>) {
@@ -207,36 +206,36 @@ impl Local<'_> {
             }
             let (ve, ue) = vecs(best.1);
             let ((s1, _), (s2, a2)) = two_roots(&ve, &ue, z);
-            (2.0 * best.0, ve, best.2, a2, s2 / s1.max(f64::MIN_POSITIVE))
+            PairFit { score: 2.0 * best.0, vector: ve, root: best.2, second_root: a2, ratio: s2 / s1.max(f64::MIN_POSITIVE) }
         };
         // Every same-sign pair whose score is under half that of two real
         // roots, taken greedily by gain (a pair's score does not depend on
         // the others, so each is searched once).
-        #[allow(clippy::type_complexity)] // (gain, i, j, eigenvector, root, second root, its score ratio)
-        let mut pairs: Vec<(f64, usize, usize, Vec<c64>, c64, c64, f64)> = Vec::new();
+        // (gain over two real roots, i, j, the pair's fit)
+        let mut pairs: Vec<(f64, usize, usize, PairFit)> = Vec::new();
         for (x, &i) in reals.iter().enumerate() {
             for &j in &reals[x + 1..] {
                 if (lam[i].re > 0.0) != (lam[j].re > 0.0) {
                     continue;
                 }
-                let (sc, ve, a, a2, ratio) = pair_search(i, j);
+                let fit = pair_search(i, j);
                 let alone = real_score(i) + real_score(j);
-                if sc < 0.5 * alone {
-                    pairs.push((alone - sc, i, j, ve, a, a2, ratio));
+                if fit.score < 0.5 * alone {
+                    pairs.push((alone - fit.score, i, j, fit));
                 }
             }
         }
         pairs.sort_by(|p, q| q.0.total_cmp(&p.0));
         let mut left = reals;
-        for (_, i, j, ve, a, a2, ratio) in pairs {
+        for (_, i, j, fit) in pairs {
             if !(left.contains(&i) && left.contains(&j)) {
                 continue;
             }
             left.retain(|&q| q != i && q != j);
-            let conj: Vec<c64> = ve.iter().map(|z| z.conj()).collect();
-            alternatives.push((modes.len(), a2, ratio));
-            modes.push((ve, a));
-            modes.push((conj, a.conj()));
+            let conj: Vec<c64> = fit.vector.iter().map(|z| z.conj()).collect();
+            alternatives.push((modes.len(), fit.second_root, fit.ratio));
+            modes.push((fit.vector, fit.root));
+            modes.push((conj, fit.root.conj()));
         }
         for j in left {
             // Without a real root (π even, λ < 0) the magnitude is kept and
@@ -277,6 +276,21 @@ impl Local<'_> {
         }
         Ok(out)
     }
+}
+
+/// The best fit of a complex mode to two real eigenvalues of the monodromy
+/// (noise split the pair): A's eigenvector in their plane and its π-th roots.
+struct PairFit {
+    /// Twice the best root's score (comparable with two real roots' scores).
+    score: f64,
+    /// A's eigenvector of the mode (its conjugate is the pair's other).
+    vector: Vec<c64>,
+    /// The best-scoring π-th root.
+    root: c64,
+    /// The second-best π-th root ...
+    second_root: c64,
+    /// ... and its score over the best one's.
+    ratio: f64,
 }
 
 /// A complex mode's second-best π-th root gets a start of its own when its
