@@ -354,8 +354,21 @@ pub(crate) fn combine(list: &[Mat<f64>], mu: &[f64]) -> Mat<f64> {
         return list[0].clone();
     }
     let mut out = Mat::zeros(list[0].nrows(), list[0].ncols());
-    for (m, &w) in list.iter().zip(mu) {
-        out += faer::Scale(w) * m;
-    }
+    combine_into(&mut out, list, mu);
     out
+}
+
+/// [`combine`] into `out` (of the matrices' shape), in place: the
+/// simulation's per-sample matrices, without an allocation per sample.
+/// A constant matrix (one in the list) leaves `out` as it was filled.
+#[inline]
+pub(crate) fn combine_into(out: &mut Mat<f64>, list: &[Mat<f64>], mu: &[f64]) {
+    if list.len() == 1 {
+        return;
+    }
+    for j in 0..out.ncols() {
+        for i in 0..out.nrows() {
+            out[(i, j)] = list.iter().zip(mu).map(|(m, &w)| w * m[(i, j)]).sum();
+        }
+    }
 }

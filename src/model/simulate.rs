@@ -2,7 +2,7 @@
 //! simulation with a given innovation sequence (how data are generated), and
 //! one-step-ahead prediction through the innovation form.
 
-use super::LpvModel;
+use super::{combine_into, LpvModel};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
@@ -16,21 +16,6 @@ fn gemv_acc(m: &Mat<f64>, x: &[f64], out: &mut [f64]) {
             for i in 0..m.nrows() {
                 out[i] += m[(i, j)] * xj;
             }
-        }
-    }
-}
-
-/// Σ_i µ_i M_i into `out` (of the matrices' shape), in place: the
-/// simulation's per-sample matrices, without an allocation per sample.
-/// A constant matrix (one in the list) stays as it was filled.
-#[inline]
-fn combine_into(out: &mut Mat<f64>, list: &[Mat<f64>], mu: &[f64]) {
-    if list.len() == 1 {
-        return;
-    }
-    for j in 0..out.ncols() {
-        for i in 0..out.nrows() {
-            out[(i, j)] = list.iter().zip(mu).map(|(m, &w)| w * m[(i, j)]).sum();
         }
     }
 }
