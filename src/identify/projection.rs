@@ -89,7 +89,9 @@ impl Projection {
 
     /// For a periodic projection, what the common-basis step found at order
     /// n (phase group sizes, canonical correlations, the misfit before and
-    /// after refinement); `None` for the other methods.
+    /// after refinement); `None` for the other methods. Its `quality` is
+    /// `None`: the checks need the realised model, so only the
+    /// identification's own report (`Identified::periodic`) has them.
     pub fn periodic_report(&self, n: usize) -> Option<Result<PeriodicReport>> {
         self.periodic_states(n).map(|r| r.map(|s| s.report))
     }

@@ -37,7 +37,8 @@ pub struct PeriodicReport {
     pub misfit_cca: f64,
     /// The same after the refinement (equal to `misfit_cca` without it).
     pub misfit_refined: f64,
-    /// The checks of the common basis (absent in files written before them).
+    /// The checks of the common basis (absent in files written before them,
+    /// and in `Projection::periodic_report`, which has no model to check).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<BasisQuality>,
     /// The basis the model was realised in: "cca", "refined" or, with
