@@ -176,7 +176,7 @@ fn apply_qt(factors: MatRef<'_, f64>, coeff: MatRef<'_, f64>, c: &mut Mat<f64>) 
 ///    pivot is below 1e-12 of its squared norm.
 /// 2. One Householder QR of the independent columns, Q₁ R₁₁, and Qᵀ applied
 ///    to the dependent ones. Both findings are checked: every diagonal entry
-///    of R₁₁ must exceed [`NESTED_CLEAR_MARGIN`]·τ, and every dependent
+///    of R₁₁ must exceed 10⁶·τ (`NESTED_CLEAR_MARGIN`), and every dependent
 ///    column's residual on the independent columns before it must stay
 ///    below τ, with τ = max(N, q)·ε·‖at‖_F (the tolerance of
 ///    [`lstsq_rows`], the Frobenius norm for σ_max). Otherwise every

@@ -1,7 +1,7 @@
 //! Identification methods. Each method turns a [`Dataset`] into a
 //! [`Projection`] (Γ·K·Z0, its singular values and the states); the order
 //! is then chosen (given, or the largest gap) and [`realise`] regresses the
-//! system matrices for the chosen [`Structure`]. The pipeline is split
+//! system matrices for the chosen [`Structure`](crate::Structure). The pipeline is split
 //! where users stop and look: project once, inspect the singular values,
 //! realise for one or several orders.
 //!

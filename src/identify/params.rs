@@ -95,7 +95,7 @@ impl FromStr for Method {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Form {
-    /// The route planner's choice ([`plan`]): the fastest exact route that
+    /// The route planner's choice ([`plan`](super::plan())): the fastest exact route that
     /// fits the memory limit, primal or kernel (the default).
     Auto,
     /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), dense or low

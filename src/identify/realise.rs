@@ -175,9 +175,9 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
 }
 
 impl Projection {
-    /// Realises the model of order `n` from a projection made by [`fit`]
+    /// Realises the model of order `n` from a projection made by [`fit`](super::fit())
     /// (step 2 of the pipeline; call it for several orders without
-    /// projecting again). A projection made by [`project`] holds no data:
+    /// projecting again). A projection made by [`project`](super::project()) holds no data:
     /// use [`Projection::realise_with`] for it.
     pub fn realise(&self, n: usize) -> Result<LpvModel> {
         let b = self.bound().ok_or_else(|| {
@@ -187,7 +187,7 @@ impl Projection {
     }
 
     /// Realises the model of order `n` from the data and options this
-    /// projection was made with (for a projection made by [`project`]).
+    /// projection was made with (for a projection made by [`project`](super::project())).
     pub fn realise_with(&self, data: &Dataset, n: usize, params: &impl ParamGuard) -> Result<LpvModel> {
         Ok(self.realise_reporting(data, n, &params.check()?)?.0)
     }
