@@ -458,6 +458,27 @@ pub(crate) fn mul_seq(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     out
 }
 
+/// The lower triangle (with the diagonal) of AᵀA on the calling thread;
+/// the strict upper triangle is left zero. Half the flops of [`mul_seq`]
+/// for the normal equations of a Cholesky that reads only the lower
+/// triangle ([`cholesky_solve_seq`], faer's `llt(Side::Lower)`).
+pub(crate) fn gram_lower_seq(a: MatRef<'_, f64>) -> Mat<f64> {
+    use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+    let mut out = Mat::zeros(a.ncols(), a.ncols());
+    matmul(
+        out.as_mut(),
+        BlockStructure::TriangularLower,
+        faer::Accum::Replace,
+        a.transpose(),
+        BlockStructure::Rectangular,
+        a,
+        BlockStructure::Rectangular,
+        1.0,
+        faer::Par::Seq,
+    );
+    out
+}
+
 /// The solution of A x = b by Cholesky on the calling thread (A symmetric
 /// positive definite, its lower triangle read), or None where A is not
 /// positive definite. For the Levenberg–Marquardt steps of a few hundred

@@ -129,8 +129,12 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
         let len = BLOCK.min(nt - start);
         let sub: Vec<Part<'_>> = parts.iter().map(|p| Part { s: p.s.subcols(start, len), dep: p.dep }).collect();
         let reg = regressor_cols(&sub, mu, &times[start..start + len]);
+        // (reg · cdᵀ)ᵀ: the product in its column-major shape (len × l).
+        // Written as cd · regᵀ (l × len, a row-major right side) this step
+        // took ~15 ms of a §3.8.2 realisation's ~28, against ~4 ms now.
+        let fitted = crate::linalg::mul_seq(reg.as_ref(), cd.transpose());
         let mut dst = e_hat.as_mut().subcols_mut(start, len);
-        dst -= &cd * reg.transpose();
+        dst -= fitted.transpose();
     }
     // Noise-free data leave a residual at rounding level; regressing on it
     // would turn rounding noise into an arbitrary K. Below 1e-10 of the

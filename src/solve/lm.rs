@@ -8,8 +8,9 @@
 //! that lowers the cost is accepted and λ shrinks; a failed Cholesky
 //! multiplies λ by 10 and a step that does not lower the cost by 4. The
 //! loop stops when an accepted step lowers the cost by less than
-//! [`LmSettings::relative_decrease`] of it, when no step is accepted, or
-//! after [`LmSettings::max_iterations`].
+//! [`LmSettings::relative_decrease`] of it, when the problem says it is done
+//! ([`LmProblem::done`]), when no step is accepted, or after
+//! [`LmSettings::max_iterations`].
 
 use crate::error::Result;
 use faer::{Mat, Side};
@@ -29,6 +30,8 @@ pub trait LmProblem {
         self.cost(theta)
     }
     /// The Gauss–Newton normal equations at θ: JᵀJ and Jᵀr (one column).
+    /// Only JᵀJ's lower triangle (with the diagonal) needs to be filled
+    /// where the problem keeps the default [`LmProblem::damped_step`].
     fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)>;
     /// The step s of (JᵀJ + λ·diag(JᵀJ)) s = Jᵀr (a diagonal entry below
     /// 1e-12 counts as 1e-12), or `None` where the damped matrix is not
@@ -49,6 +52,11 @@ pub trait LmProblem {
     /// gauge freedom (the default keeps them).
     fn accept(&self, theta: Vec<f64>, cost: f64) -> Result<(Vec<f64>, f64)> {
         Ok((theta, cost))
+    }
+    /// Whether the search may end at the accepted θ before it converges
+    /// (the default never ends early).
+    fn done(&self, _theta: &[f64]) -> bool {
+        false
     }
 }
 
@@ -96,7 +104,7 @@ pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSett
                 let rel = (cost - c) / cost;
                 (theta, cost) = problem.accept(trial, c)?;
                 lambda = (lambda / s.shrink).max(s.min_lambda);
-                accepted = rel >= s.relative_decrease;
+                accepted = rel >= s.relative_decrease && !problem.done(&theta);
                 break;
             }
             lambda *= 4.0;

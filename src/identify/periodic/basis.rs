@@ -144,8 +144,15 @@ impl PeriodicParts {
                 }
             }
             starts_total = starts.len();
+            // The minima reached so far (orthonormal): a later start that
+            // comes within BASIN_JOIN of one ends there (`OnTransformations::done`).
+            let mut minima: Vec<Mat<f64>> = Vec::new();
             for start in starts {
-                let refined = levenberg_marquardt(&self.misfit_of(), lm, orthonormal(start.as_ref()).as_ref())?;
+                let refined = levenberg_marquardt(&self.misfit_of(), lm, orthonormal(start.as_ref()).as_ref(), &minima)?;
+                let q = orthonormal(refined.as_ref());
+                if !joins(&minima, q.as_ref()) {
+                    minima.push(q);
+                }
                 let c = cost(refined.as_ref())?;
                 start_misfits.push(Some(c));
                 if c < misfit_refined {
@@ -356,6 +363,23 @@ struct OnTransformations<'a> {
     local: &'a LocalModels,
     rows: usize,
     cols: usize,
+    /// The minima earlier starts reached (orthonormal).
+    minima: &'a [Mat<f64>],
+}
+
+/// A start whose orthonormal T comes this close to a minimum an earlier
+/// start reached (‖Q − M Mᵀ Q‖_F, the distance between the column spaces)
+/// ends there: it is in that minimum's basin, and the rest of its descent
+/// would only reach the same misfit. On §3.8.2 (162 unknowns, 8 starts) six
+/// starts end in one minimum; each comes within 3e-2 of it after 8–14 of
+/// its 30–43 iterations, and two converged copies of that minimum differ by
+/// 2e-5 to 4e-4 (the stopping rule's slack). Half the refinement's time
+/// went to those descents.
+const BASIN_JOIN: f64 = 3e-2;
+
+/// Whether the orthonormal `q` lies within [`BASIN_JOIN`] of one of `minima`.
+fn joins(minima: &[Mat<f64>], q: MatRef<'_, f64>) -> bool {
+    minima.iter().any(|m| (q - m * mul_seq(m.transpose(), q)).norm_l2() < BASIN_JOIN)
 }
 
 impl OnTransformations<'_> {
@@ -405,7 +429,8 @@ impl LmProblem for OnTransformations<'_> {
             }
         };
         let rv = Mat::from_fn(r.len(), 1, |i, _| r[i]);
-        let (jtj, jtr) = (mul_seq(jac.transpose(), jac.as_ref()), mul_seq(jac.transpose(), rv.as_ref()));
+        // The lower triangle is all the damped step reads (`LmProblem::damped_step`).
+        let (jtj, jtr) = (crate::linalg::gram_lower_seq(jac.as_ref()), mul_seq(jac.transpose(), rv.as_ref()));
         Ok((jtj, jtr))
     }
 
@@ -414,6 +439,11 @@ impl LmProblem for OnTransformations<'_> {
         let g = orthonormal(self.mat(&theta).as_ref());
         let cost = sum_of_squares(&self.residual(g.as_ref())?);
         Ok((column_major(g.as_ref()), cost))
+    }
+
+    fn done(&self, theta: &[f64]) -> bool {
+        // θ is accepted, so already orthonormal.
+        joins(self.minima, self.mat(theta).as_ref())
     }
 }
 
@@ -428,9 +458,10 @@ const ON_TRANSFORMATIONS: LmSettings = LmSettings {
     max_iterations: LM_MAX_ITERATIONS,
 };
 
-/// Levenberg–Marquardt on the stacked transformations from `start`.
-fn levenberg_marquardt(misfit: &Misfit<'_>, local: &LocalModels, start: MatRef<'_, f64>) -> Result<Mat<f64>> {
-    let problem = OnTransformations { misfit, local, rows: start.nrows(), cols: start.ncols() };
+/// Levenberg–Marquardt on the stacked transformations from `start`, ending
+/// early where it joins one of `minima` (earlier starts' ends).
+fn levenberg_marquardt(misfit: &Misfit<'_>, local: &LocalModels, start: MatRef<'_, f64>, minima: &[Mat<f64>]) -> Result<Mat<f64>> {
+    let problem = OnTransformations { misfit, local, rows: start.nrows(), cols: start.ncols(), minima };
     let theta = crate::solve::lm::levenberg_marquardt(&problem, column_major(start), &ON_TRANSFORMATIONS)?;
     Ok(problem.mat(&theta))
 }

@@ -12,8 +12,8 @@
 //! | K | K'_k     | as for A, by K's dependence |
 //! | C | C'_k Q_k | µ_{k,i} I_l, or I_l for a constant C |
 //!
-//! and the residual of each piece is r = R − Φ W with W = Φ⁺ R, taken row
-//! by row, A, B, K, C in turn.
+//! and the residual of each piece is r = R − Φ W with W = Φ⁺ R, taken column
+//! by column, A, B, K, C in turn.
 //!
 //! **Jacobian.** Along a change dQ of Q (Golub and Pereyra's derivative of
 //! a variable projection; Φ of full column rank, G = ΦᵀΦ):
@@ -23,9 +23,10 @@
 //! For a unit change of one entry (ρ, b) of Q, ρ = k n + a, dR has one
 //! column (b) of block row k nonzero (A'_k's or C'_k's column a), dΦ one
 //! row (row a of block row k − 1, the one built from Q_k), so v and dΦᵀ r
-//! are sparse and all n²π directions share one factor of G, one product
-//! Φᵀ V and one product Φ X. That gives J_Q, the Jacobian with respect to
-//! Q. The thin QR T = Q R_T moves by dQ = (I − QQᵀ) E R_T⁻¹ + Q Ω for a
+//! are sparse and all n²π directions share one factor of G (or one SVD of
+//! an ill-conditioned Φ) and, per column of R, one product Φᵀ V and one
+//! product Φ X, made in place in the Jacobian. That gives J_Q, the Jacobian
+//! with respect to Q. The thin QR T = Q R_T moves by dQ = (I − QQᵀ) E R_T⁻¹ + Q Ω for a
 //! change E of T, with Ω the skew-symmetric matrix whose strictly lower
 //! part is that of Qᵀ E R_T⁻¹. For E the unit change of entry (ρ, c) of T,
 //! with q = row ρ of Q and w = row c of R_T⁻¹, this gives the chain rule
@@ -54,7 +55,7 @@ pub(super) fn orthonormal(t: MatRef<'_, f64>) -> Mat<f64> {
 /// above 1e-10 of the largest diagonal entry of ΦᵀΦ, so cond(Φ) below 1e5
 /// and the normal equations lose at most 10 of f64's 16 digits), or None
 /// (then [`push_residual`] takes the minimum-norm SVD solve, and the
-/// refinement differentiates numerically). The misfit is evaluated
+/// Jacobian projects through Φ's SVD, [`Projector`]). The misfit is evaluated
 /// thousands of times per identification on Φ of a few dozen rows and a
 /// handful of columns, where an SVD per evaluation cost 40 % of §3.8.2's time.
 fn gram_factor(phi: MatRef<'_, f64>) -> Option<Mat<f64>> {
@@ -81,13 +82,13 @@ fn solve_with(phi: MatRef<'_, f64>, l: MatRef<'_, f64>, target: MatRef<'_, f64>)
     w
 }
 
-/// Appends `m` row by row.
-fn extend_rows(out: &mut Vec<f64>, m: MatRef<'_, f64>) {
-    out.extend((0..m.nrows()).flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)])));
+/// Appends `m` column by column.
+fn extend_cols(out: &mut Vec<f64>, m: MatRef<'_, f64>) {
+    out.extend(m.col_iter().flat_map(|c| c.iter().copied()));
 }
 
 /// R − Φ Φ⁺ R (the least-squares residual of fitting R by Φ·W), appended
-/// row by row to `out`; `factor` is [`gram_factor`] of Φ.
+/// column by column to `out`; `factor` is [`gram_factor`] of Φ.
 fn push_residual(out: &mut Vec<f64>, phi: MatRef<'_, f64>, factor: Option<&Mat<f64>>, r: MatRef<'_, f64>) -> Result<()> {
     let res = match factor {
         Some(l) => r - mul_seq(phi, solve_with(phi, l.as_ref(), r).as_ref()),
@@ -96,8 +97,62 @@ fn push_residual(out: &mut Vec<f64>, phi: MatRef<'_, f64>, factor: Option<&Mat<f
             (r.transpose() - &ls.theta * phi.transpose()).transpose().to_owned()
         }
     };
-    extend_rows(out, res.as_ref());
+    extend_cols(out, res.as_ref());
     Ok(())
+}
+
+/// How the Jacobian projects a piece's directions onto Φ's orthogonal
+/// complement: through the Cholesky factor of ΦᵀΦ where Φ is well
+/// conditioned ([`gram_factor`]), else through Φ's thin SVD (the same
+/// least-squares solution as [`push_residual`]'s SVD solve, accurate to
+/// cond(Φ)·ε instead of cond(Φ)²·ε).
+enum Projector<'a> {
+    Gram(MatRef<'a, f64>),
+    Svd { u: Mat<f64>, s: Vec<f64>, v: Mat<f64> },
+}
+
+impl Projector<'_> {
+    /// The SVD form, or None where Φ is rank deficient by [`lstsq_rows`]'s
+    /// tolerance (its minimum-norm solution's derivative is not this one).
+    fn svd(phi: MatRef<'_, f64>) -> Option<Self> {
+        let (u, s, v) = crate::linalg::thin_svd(phi).ok()?;
+        let tol = (phi.nrows().max(phi.ncols()) as f64) * f64::EPSILON * s.first().copied().unwrap_or(0.0);
+        (s.len() == phi.ncols() && s.iter().all(|&x| x > tol && x > 0.0)).then_some(Projector::Svd { u, s, v })
+    }
+
+    /// W = Φ⁺ R.
+    fn solve(&self, phi: MatRef<'_, f64>, target: MatRef<'_, f64>) -> Mat<f64> {
+        match self {
+            Projector::Gram(l) => solve_with(phi, *l, target),
+            Projector::Svd { u, s, v } => {
+                let mut y = mul_seq(u.transpose(), target);
+                for (i, si) in s.iter().enumerate() {
+                    y.as_mut().row_mut(i).iter_mut().for_each(|x| *x /= si);
+                }
+                mul_seq(v.as_ref(), y.as_ref())
+            }
+        }
+    }
+
+    /// V ← V − Φ G⁻¹ (Φᵀ V + E), G = ΦᵀΦ.
+    fn project_out(&self, phi: MatRef<'_, f64>, vc: faer::MatMut<'_, f64>, e: Mat<f64>) {
+        match self {
+            Projector::Gram(l) => {
+                let mut x = mul_seq(phi.transpose(), vc.as_ref()) + e;
+                solve_gram(*l, x.as_mut());
+                faer::linalg::matmul::matmul(vc, faer::Accum::Add, phi, x.as_ref(), -1.0, Par::Seq);
+            }
+            Projector::Svd { u, s, v } => {
+                // Φ G⁻¹ (Φᵀ V + E) = U (Uᵀ V + S⁻¹ Vᵀ E).
+                let mut y = mul_seq(v.transpose(), e.as_ref());
+                for (i, si) in s.iter().enumerate() {
+                    y.as_mut().row_mut(i).iter_mut().for_each(|x| *x /= si);
+                }
+                faer::linalg::matmul::matmul(y.as_mut(), faer::Accum::Add, u.transpose(), vc.as_ref(), 1.0, Par::Seq);
+                faer::linalg::matmul::matmul(vc, faer::Accum::Add, u.as_ref(), y.as_ref(), -1.0, Par::Seq);
+            }
+        }
+    }
 }
 
 /// What the misfit needs of a periodic identification.
@@ -206,8 +261,17 @@ impl Misfit<'_> {
 
     /// The residual at `t` and its Jacobian with respect to t's entries in
     /// column-major order (the module's chain rule), or None where some Φ
-    /// is too ill conditioned for its normal equations or t is rank
-    /// deficient (the caller then differentiates numerically).
+    /// or t is rank deficient (the caller then differentiates numerically).
+    /// A Φ too ill conditioned for its normal equations (on §3.8.2 some
+    /// starts pass through cond(Φ) ≈ 4e5, where forward differences made
+    /// two of eight starts cost four times the others) goes through its SVD.
+    ///
+    /// Everything is built in place in the Jacobian: a piece's residual is
+    /// laid out column by column, so the rows of its column c form one
+    /// height × n²π block whose columns are the directions' v (column c),
+    /// and Φᵀ V and Φ X are one product per column c; the chain rule then
+    /// overwrites J_Q's column blocks in order (block c of J_T reads the
+    /// blocks b ≥ c of J_Q).
     pub(super) fn residual_and_jacobian(&self, lm: &LocalModels, t: MatRef<'_, f64>) -> Option<(Vec<f64>, Mat<f64>)> {
         let (pi, n) = (self.period(), t.ncols());
         let rows = pi * n;
@@ -225,27 +289,31 @@ impl Misfit<'_> {
         let len: usize = s.pieces.iter().map(|p| p.target.nrows() * p.target.ncols()).sum();
         let mut residual = Vec::with_capacity(len);
         // J_Q, piece by piece (rows: the piece's residual entries, from `off`).
-        let mut jq = Mat::<f64>::zeros(len, dirs);
+        let mut jac = Mat::<f64>::zeros(len, dirs);
         for piece in &s.pieces {
             let off = residual.len();
-            let (phi, l) = (&s.phi[piece.phi], s.factor[piece.phi].as_ref()?);
+            let phi = &s.phi[piece.phi];
+            let projector = match s.factor[piece.phi].as_ref() {
+                Some(l) => Projector::Gram(l.as_ref()),
+                None => Projector::svd(phi.as_ref())?,
+            };
             let (height, cx) = (piece.target.nrows(), piece.target.ncols());
-            let w = solve_with(phi.as_ref(), l.as_ref(), piece.target.as_ref());
+            let w = projector.solve(phi.as_ref(), piece.target.as_ref());
             let r = &piece.target - mul_seq(phi.as_ref(), w.as_ref());
-            extend_rows(&mut residual, r.as_ref());
+            extend_cols(&mut residual, r.as_ref());
             let state = piece.phi < 2;
             let varying = piece.phi == 1;
             let parts = phi.ncols() / if state { n } else { self.outputs };
-            // V: the directions' v side by side (direction p in columns p·cx …).
-            let mut vv = Mat::<f64>::zeros(height, dirs * cx);
-            let mut extra = Mat::<f64>::zeros(phi.ncols(), dirs * cx);
+            let mut block = jac.as_mut().subrows_mut(off, height * cx);
+            // V: direction p's v in column p, entry (i, c) in row c·height + i.
             for p in 0..dirs {
                 let (rho, b) = (p % rows, p / rows);
                 let (k, a) = (rho / n, rho % n);
+                let mut col = block.as_mut().col_mut(p);
                 if let Some(mats) = piece.times_q {
                     let h = mats[k].nrows();
                     for i in 0..h {
-                        vv[(k * h + i, p * cx + b)] += mats[k][(i, a)];
+                        col[b * height + k * h + i] += mats[k][(i, a)];
                     }
                 }
                 if state {
@@ -253,40 +321,47 @@ impl Misfit<'_> {
                     let j = (k + pi - 1) % pi;
                     for c in 0..cx {
                         let dphi_w: f64 = (0..parts).map(|i| self.mu(varying, j, i) * w[(i * n + b, c)]).sum();
-                        vv[(j * n + a, p * cx + c)] -= dphi_w;
-                        for i in 0..parts {
-                            extra[(i * n + b, p * cx + c)] += self.mu(varying, j, i) * r[(j * n + a, c)];
-                        }
+                        col[c * height + j * n + a] -= dphi_w;
                     }
                 }
             }
-            let mut x = mul_seq(phi.transpose(), vv.as_ref()) + &extra;
-            solve_gram(l.as_ref(), x.as_mut());
-            let d = &vv - mul_seq(phi.as_ref(), x.as_ref());
-            for p in 0..dirs {
-                for e in 0..height * cx {
-                    jq[(off + e, p)] = d[(e / cx, p * cx + e % cx)];
+            for c in 0..cx {
+                // dΦᵀ r (column c) for every direction.
+                let mut e = Mat::<f64>::zeros(phi.ncols(), dirs);
+                if state {
+                    for p in 0..dirs {
+                        let (rho, b) = (p % rows, p / rows);
+                        let (k, a) = (rho / n, rho % n);
+                        let j = (k + pi - 1) % pi;
+                        for i in 0..parts {
+                            e[(i * n + b, p)] += self.mu(varying, j, i) * r[(j * n + a, c)];
+                        }
+                    }
                 }
+                projector.project_out(phi.as_ref(), block.as_mut().subrows_mut(c * height, height), e);
             }
         }
-        // The chain rule through the QR: F_b = G_b + (Δ_b − H_b) Qᵀ, J_T's
-        // columns (·, c) = Σ_b R_T⁻¹[c, b] F_b.
-        let g = |b: usize| jq.as_ref().subcols(b * rows, rows);
-        let h: Vec<Mat<f64>> = (0..n).map(|b| mul_seq(g(b), q.as_ref())).collect();
-        let f: Vec<Mat<f64>> = (0..n)
-            .map(|b| {
-                let delta_minus_h = Mat::from_fn(len, n, |e, a| if a > b { h[b][(e, a)] - h[a][(e, b)] } else { 0.0 }) - &h[b];
-                g(b).to_owned() + mul_seq(delta_minus_h.as_ref(), q.transpose())
-            })
-            .collect();
-        let mut jt = Mat::<f64>::zeros(len, dirs);
+        // The chain rule through the QR: F_b = G_b + M_b Qᵀ with G_b J_Q's
+        // columns (·, b), H_b = G_b Q and M_b = Δ_b − H_b (Δ_b's column a:
+        // H_b e_a − H_a e_b for a > b, else 0); J_T's columns (·, c) =
+        // Σ_{b≥c} R_T⁻¹[c, b] F_b.
+        let h: Vec<Mat<f64>> = (0..n).map(|b| mul_seq(jac.as_ref().subcols(b * rows, rows), q.as_ref())).collect();
+        let m: Vec<Mat<f64>> =
+            (0..n).map(|b| Mat::from_fn(len, n, |e, a| if a > b { h[b][(e, a)] - h[a][(e, b)] } else { 0.0 } - h[b][(e, a)])).collect();
         for c in 0..n {
-            let mut block = jt.as_mut().subcols_mut(c * rows, rows);
-            for (b, fb) in f.iter().enumerate().skip(c) {
-                block += faer::Scale(rinv[(c, b)]) * fb;
+            let mut msum = Mat::<f64>::zeros(len, n);
+            for (b, mb) in m.iter().enumerate().skip(c) {
+                msum += faer::Scale(rinv[(c, b)]) * mb;
             }
+            let (left, right) = jac.as_mut().split_at_col_mut((c + 1) * rows);
+            let mut out = left.subcols_mut(c * rows, rows);
+            out *= faer::Scale(rinv[(c, c)]);
+            for b in c + 1..n {
+                out += faer::Scale(rinv[(c, b)]) * right.as_ref().subcols((b - c - 1) * rows, rows);
+            }
+            faer::linalg::matmul::matmul(out, faer::Accum::Add, msum.as_ref(), q.transpose(), 1.0, Par::Seq);
         }
-        Some((residual, jt))
+        Some((residual, jac))
     }
 }
 
@@ -308,6 +383,29 @@ mod tests {
             c: (0..pi).map(|k| entries(l, n, 300 + k)).collect(),
             innovation_variance: vec![1.0; l],
         }
+    }
+
+    /// The SVD projector (for a Φ too ill conditioned for its normal
+    /// equations) gives what the Cholesky one gives on a well-conditioned Φ:
+    /// W = Φ⁺ R and V − Φ G⁻¹ (Φᵀ V + E). Φ here has condition ~10, so
+    /// both are accurate to ~1e-14 of entries of size ~10; 1e-10 is far
+    /// from either and far below any formula error (entries of order 1).
+    #[test]
+    fn svd_projector_matches_the_normal_equations() {
+        let phi = entries(12, 4, 3) + Mat::from_fn(12, 4, |i, j| if i == j { 2.0 } else { 0.0 });
+        let l = gram_factor(phi.as_ref()).expect("well conditioned");
+        let svd = Projector::svd(phi.as_ref()).expect("full rank");
+        let gram = Projector::Gram(l.as_ref());
+        let target = entries(12, 3, 5);
+        assert!((gram.solve(phi.as_ref(), target.as_ref()) - svd.solve(phi.as_ref(), target.as_ref())).norm_max() < 1e-10);
+        let (v, e) = (entries(12, 7, 9), entries(4, 7, 11));
+        let (mut a, mut b) = (v.clone(), v.clone());
+        gram.project_out(phi.as_ref(), a.as_mut(), e.clone());
+        svd.project_out(phi.as_ref(), b.as_mut(), e);
+        assert!((&a - &b).norm_max() < 1e-10, "{:?}", (&a - &b).norm_max());
+        assert!((&a - &v).norm_max() > 0.1, "the projection changes V");
+        let rank_deficient = Mat::from_fn(12, 4, |i, j| if j == 3 { phi[(i, 0)] } else { phi[(i, j)] });
+        assert!(Projector::svd(rank_deficient.as_ref()).is_none());
     }
 
     /// The analytic Jacobian against central differences of the residual,
