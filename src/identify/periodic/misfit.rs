@@ -408,6 +408,43 @@ mod tests {
         assert!(Projector::svd(rank_deficient.as_ref()).is_none());
     }
 
+    /// The Jacobian through the SVD projector, where the varying state
+    /// regression is too ill conditioned for its normal equations: µ_2 =
+    /// 1 + 1e-6 sin(2πk/π) makes Φ's two parts nearly equal (cond ≈ 1e6,
+    /// ΦᵀΦ's pivots down to ~1e-12 of its largest). The residual itself is
+    /// then computed to only ~cond(Φ)·ε, so central differences carry an
+    /// error ~1e-10/h: measured 1.6e-5 of the Jacobian's largest entry at
+    /// h = 1e-4, 1.2e-4 at 1e-5 and 1.3e-2 at 1e-7 (growing as 1/h, so
+    /// rounding, not the formula). At h = 1e-4 the bound is 1e-4 of that
+    /// entry; a wrong projection is off by O(1).
+    #[test]
+    fn jacobian_matches_central_differences_through_the_svd() {
+        let (pi, n, r, l) = (5, 3, 1, 2);
+        let sched: Vec<Vec<f64>> =
+            (0..pi).map(|k| vec![1.0, 1.0 + 1e-6 * (2.0 * std::f64::consts::PI * k as f64 / pi as f64).sin()]).collect();
+        let lm = local(pi, n, r, l);
+        let m = Misfit { sched: &sched, varying: Structure::TABLE[1], inputs: r, outputs: l };
+        let t = entries(pi * n, n, 7) + Mat::from_fn(pi * n, n, |i, j| if i % n == j { 2.0 } else { 0.0 });
+        let setup = m.setup(&lm, orthonormal(t.as_ref()).as_ref());
+        assert!(setup.factor[1].is_none(), "the varying state regression takes the SVD path");
+        let (res, jac) = m.residual_and_jacobian(&lm, t.as_ref()).expect("full rank");
+        let h = 1e-4;
+        let scale = jac.norm_max();
+        let mut worst = 0.0f64;
+        for p in 0..pi * n * n {
+            let (i, j) = (p % (pi * n), p / (pi * n));
+            let mut plus = t.clone();
+            plus[(i, j)] += h;
+            let mut minus = t.clone();
+            minus[(i, j)] -= h;
+            let (rp, rm) = (m.residual(&lm, plus.as_ref()).unwrap(), m.residual(&lm, minus.as_ref()).unwrap());
+            for e in 0..res.len() {
+                worst = worst.max(((rp[e] - rm[e]) / (2.0 * h) - jac[(e, p)]).abs() / scale);
+            }
+        }
+        assert!(worst <= 1e-4, "largest difference {worst:e} of the Jacobian's largest entry {scale:e}");
+    }
+
     /// The analytic Jacobian against central differences of the residual,
     /// at a T that is not orthonormal (so the chain rule's R_T⁻¹ and Ω
     /// both matter), for model 3.1's structure and for a constant A. The
