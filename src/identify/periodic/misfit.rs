@@ -385,6 +385,25 @@ mod tests {
         }
     }
 
+    /// The largest difference between the Jacobian `jac` at `t` and
+    /// central differences of the residual with step h, relative to the
+    /// Jacobian's largest entry.
+    fn worst_central_difference(m: &Misfit<'_>, lm: &LocalModels, t: MatRef<'_, f64>, jac: &Mat<f64>, h: f64) -> f64 {
+        let scale = jac.norm_max();
+        let mut worst = 0.0f64;
+        for p in 0..t.nrows() * t.ncols() {
+            let (i, j) = (p % t.nrows(), p / t.nrows());
+            let (mut plus, mut minus) = (t.to_owned(), t.to_owned());
+            plus[(i, j)] += h;
+            minus[(i, j)] -= h;
+            let (rp, rm) = (m.residual(lm, plus.as_ref()).unwrap(), m.residual(lm, minus.as_ref()).unwrap());
+            for e in 0..rp.len() {
+                worst = worst.max(((rp[e] - rm[e]) / (2.0 * h) - jac[(e, p)]).abs() / scale);
+            }
+        }
+        worst
+    }
+
     /// The SVD projector (for a Φ too ill conditioned for its normal
     /// equations) gives what the Cholesky one gives on a well-conditioned Φ:
     /// W = Φ⁺ R and V − Φ G⁻¹ (Φᵀ V + E). Φ here has condition ~10, so
@@ -427,22 +446,9 @@ mod tests {
         let t = entries(pi * n, n, 7) + Mat::from_fn(pi * n, n, |i, j| if i % n == j { 2.0 } else { 0.0 });
         let setup = m.setup(&lm, orthonormal(t.as_ref()).as_ref());
         assert!(setup.factor[1].is_none(), "the varying state regression takes the SVD path");
-        let (res, jac) = m.residual_and_jacobian(&lm, t.as_ref()).expect("full rank");
-        let h = 1e-4;
-        let scale = jac.norm_max();
-        let mut worst = 0.0f64;
-        for p in 0..pi * n * n {
-            let (i, j) = (p % (pi * n), p / (pi * n));
-            let mut plus = t.clone();
-            plus[(i, j)] += h;
-            let mut minus = t.clone();
-            minus[(i, j)] -= h;
-            let (rp, rm) = (m.residual(&lm, plus.as_ref()).unwrap(), m.residual(&lm, minus.as_ref()).unwrap());
-            for e in 0..res.len() {
-                worst = worst.max(((rp[e] - rm[e]) / (2.0 * h) - jac[(e, p)]).abs() / scale);
-            }
-        }
-        assert!(worst <= 1e-4, "largest difference {worst:e} of the Jacobian's largest entry {scale:e}");
+        let (_, jac) = m.residual_and_jacobian(&lm, t.as_ref()).expect("full rank");
+        let worst = worst_central_difference(&m, &lm, t.as_ref(), &jac, 1e-4);
+        assert!(worst <= 1e-4, "largest difference {worst:e} of the Jacobian's largest entry");
     }
 
     /// The analytic Jacobian against central differences of the residual,
@@ -465,24 +471,8 @@ mod tests {
             let t = entries(pi * n, n, 7) + Mat::from_fn(pi * n, n, |i, j| if i % n == j { 2.0 } else { 0.0 });
             let (res, jac) = m.residual_and_jacobian(&lm, t.as_ref()).expect("well conditioned");
             assert_eq!(res, m.residual(&lm, t.as_ref()).unwrap(), "the same residual as the misfit's");
-            let h = 1e-5;
-            let scale = jac.norm_max();
-            for p in 0..pi * n * n {
-                let (i, j) = (p % (pi * n), p / (pi * n));
-                let mut plus = t.clone();
-                plus[(i, j)] += h;
-                let mut minus = t.clone();
-                minus[(i, j)] -= h;
-                let (rp, rm) = (m.residual(&lm, plus.as_ref()).unwrap(), m.residual(&lm, minus.as_ref()).unwrap());
-                for e in 0..res.len() {
-                    let fd = (rp[e] - rm[e]) / (2.0 * h);
-                    assert!(
-                        (fd - jac[(e, p)]).abs() <= 1e-6 * scale,
-                        "constant A {constant_a}: entry ({e}, {p}): analytic {} vs differences {fd}",
-                        jac[(e, p)]
-                    );
-                }
-            }
+            let worst = worst_central_difference(&m, &lm, t.as_ref(), &jac, 1e-5);
+            assert!(worst <= 1e-6, "constant A {constant_a}: largest difference {worst:e} of the Jacobian's largest entry");
         }
     }
 }
