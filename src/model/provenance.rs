@@ -60,7 +60,9 @@ pub struct BasisQuality {
     /// models fitted on alternate periods.
     pub noise_floor: f64,
     /// The misfit reached from each refinement start tried, in order (null:
-    /// the start failed).
+    /// the start failed). A start of the refinement on T alone that came
+    /// close to a minimum an earlier start had reached stopped there, so
+    /// its value is where it stopped, a little above that minimum's.
     pub start_misfits: Vec<Option<f64>>,
     /// The largest condition number of the per-phase transformations T_k
     /// (reported, not judged: on §3.8.2 the runs that fail have a
