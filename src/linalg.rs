@@ -49,9 +49,7 @@ pub fn lstsq_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &str) -> Result<
         return Ok(LeastSquares { theta: Mat::zeros(b.nrows(), 0), rank: 0 });
     }
     let (u, s, v) = thin_svd(a.transpose()).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
-    let smax = if !s.is_empty() { s[0] } else { 0.0 };
-    let tol = (q.max(n) as f64) * f64::EPSILON * smax;
-    let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
+    let rank = rank_of(&s, q, n);
     // Θᵀ = V_r S_r⁻¹ U_rᵀ Bᵀ, so Θ = B U_r S_r⁻¹ V_rᵀ.
     let u_r = u.as_ref().subcols(0, rank);
     let v_r = v.as_ref().subcols(0, rank);
@@ -108,9 +106,7 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     let r = Mat::from_fn(q, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 });
     drop(at);
     let (u, s, v) = thin_svd(r.as_ref()).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
-    let smax = s.first().copied().unwrap_or(0.0);
-    let tol = (q.max(n) as f64) * f64::EPSILON * smax;
-    let rank = (0..s.len()).take_while(|&i| s[i] > tol && s[i] > 0.0).count();
+    let rank = rank_of(&s, q, n);
     // Aᵀ = Q R, R = U S Vᵀ: Θᵀ = V_r S_r⁻¹ U_rᵀ (Qᵀ Bᵀ)[..q].
     let mut w = u.as_ref().subcols(0, rank).transpose() * c.as_ref().subrows(0, q); // rank × l
     for i in 0..rank {
@@ -396,10 +392,15 @@ pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
 /// Numerical rank of a matrix with the usual relative tolerance
 /// `max(rows, cols)·ε·σ_max`.
 pub fn rank(a: MatRef<'_, f64>) -> Result<usize> {
-    let s = singular_values(a)?;
-    let smax = s.first().copied().unwrap_or(0.0);
-    let tol = (a.nrows().max(a.ncols()) as f64) * f64::EPSILON * smax;
-    Ok(s.iter().filter(|&&v| v > tol && v > 0.0).count())
+    Ok(rank_of(&singular_values(a)?, a.nrows(), a.ncols()))
+}
+
+/// How many of the singular values `s` (descending) of a rows × cols
+/// matrix exceed `max(rows, cols)·ε·σ_max`: the rank rule of [`rank`] and
+/// of the least-squares solves' minimum-norm truncation.
+pub(crate) fn rank_of(s: &[f64], rows: usize, cols: usize) -> usize {
+    let tol = (rows.max(cols) as f64) * f64::EPSILON * s.first().copied().unwrap_or(0.0);
+    s.iter().take_while(|&&v| v > tol && v > 0.0).count()
 }
 
 /// Matrix exponential e^M of a square matrix by scaling and squaring with a

@@ -150,14 +150,14 @@ impl PeriodicParts {
             for start in starts {
                 let refined = levenberg_marquardt(&self.misfit_of(), lm, orthonormal(start.as_ref()).as_ref(), &minima)?;
                 let q = orthonormal(refined.as_ref());
-                if !joins(&minima, q.as_ref()) {
-                    minima.push(q);
-                }
                 let c = cost(refined.as_ref())?;
                 start_misfits.push(Some(c));
                 if c < misfit_refined {
-                    t = orthonormal(refined.as_ref());
+                    t = q.clone();
                     misfit_refined = c;
+                }
+                if !joins(&minima, q.as_ref()) {
+                    minima.push(q);
                 }
                 if at_floor(misfit_refined, t.as_ref())? {
                     break;

@@ -116,8 +116,7 @@ impl Projector<'_> {
     /// tolerance (its minimum-norm solution's derivative is not this one).
     fn svd(phi: MatRef<'_, f64>) -> Option<Self> {
         let (u, s, v) = crate::linalg::thin_svd(phi).ok()?;
-        let tol = (phi.nrows().max(phi.ncols()) as f64) * f64::EPSILON * s.first().copied().unwrap_or(0.0);
-        (s.len() == phi.ncols() && s.iter().all(|&x| x > tol && x > 0.0)).then_some(Projector::Svd { u, s, v })
+        (crate::linalg::rank_of(&s, phi.nrows(), phi.ncols()) == phi.ncols()).then_some(Projector::Svd { u, s, v })
     }
 
     /// W = Φ⁺ R.
@@ -126,9 +125,7 @@ impl Projector<'_> {
             Projector::Gram(l) => solve_with(phi, *l, target),
             Projector::Svd { u, s, v } => {
                 let mut y = mul_seq(u.transpose(), target);
-                for (i, si) in s.iter().enumerate() {
-                    y.as_mut().row_mut(i).iter_mut().for_each(|x| *x /= si);
-                }
+                divide_rows(&mut y, s);
                 mul_seq(v.as_ref(), y.as_ref())
             }
         }
@@ -145,13 +142,18 @@ impl Projector<'_> {
             Projector::Svd { u, s, v } => {
                 // Φ G⁻¹ (Φᵀ V + E) = U (Uᵀ V + S⁻¹ Vᵀ E).
                 let mut y = mul_seq(v.transpose(), e.as_ref());
-                for (i, si) in s.iter().enumerate() {
-                    y.as_mut().row_mut(i).iter_mut().for_each(|x| *x /= si);
-                }
+                divide_rows(&mut y, s);
                 faer::linalg::matmul::matmul(y.as_mut(), faer::Accum::Add, u.transpose(), vc.as_ref(), 1.0, Par::Seq);
                 faer::linalg::matmul::matmul(vc, faer::Accum::Add, u.as_ref(), y.as_ref(), -1.0, Par::Seq);
             }
         }
+    }
+}
+
+/// S⁻¹ Y: row i of `y` divided by s_i.
+fn divide_rows(y: &mut Mat<f64>, s: &[f64]) {
+    for (i, si) in s.iter().enumerate() {
+        y.as_mut().row_mut(i).iter_mut().for_each(|x| *x /= si);
     }
 }
 
