@@ -61,7 +61,7 @@ def main():
         A, B, C = np.array(truth["A"])[0], np.array(truth["B"]), np.array(truth["C"])
         D[:], K[:] = 0, 0
         D[0] = np.array(truth["D"])[0]
-    n, m, l, s = A.shape[0], u.shape[0], y.shape[0], mu.shape[0]
+    n, l = A.shape[0], y.shape[0]
     per, samples = a.period, u.shape[1]
     mup = mu[:, :per]
     assert np.allclose(mu[:, per : 2 * per], mup), "the scheduling must be periodic with --period"
@@ -90,10 +90,9 @@ def main():
 
     def residuals(th):  # the one-step innovations of every parameter set: (samples, S, l)
         Aa, Ba, Ca, Da, Ka = unpack(th)
+        # a constant part (one component, as a constant D has) takes µ's first entry, 1
         mix = lambda X: np.einsum("ip,si...->ps...", mup[: X.shape[1]], X)
         Bp, Cp, Dp, Kp = mix(Ba), mix(Ca), mix(Da), mix(Ka)
-        if Da.shape[1] == 1:
-            Dp = np.repeat(Da[None, :, 0], per, axis=0)
         E = np.empty((samples, th.shape[0], l))
         X = np.zeros((th.shape[0], n, 1))
         for k in range(samples):
@@ -103,9 +102,9 @@ def main():
             X = Aa @ X + (Bp[p] @ uk)[:, :, None] + Kp[p] @ e
         return E
 
-    def whitener(E):
+    def whitener(E):  # (W^½, the innovations' covariance eigenvalues)
         w, V = np.linalg.eigh(np.cov(E[SKIP:].T))
-        return V @ np.diag(np.maximum(w, 1e-12 * w.max()) ** -0.5) @ V.T
+        return V @ np.diag(np.maximum(w, 1e-12 * w.max()) ** -0.5) @ V.T, w
 
     def cost(E, Wh):
         return np.sum((E[SKIP:] @ Wh.T) ** 2) if np.all(np.isfinite(E)) else np.inf
@@ -128,7 +127,7 @@ def main():
     th = pack(A, B, C, D, K)
     free = np.flatnonzero(pack(np.ones_like(A), np.ones_like(B), c_free, d_free, np.ones_like(K)))
     E = residuals(th[None])[:, 0, :]
-    Wh = whitener(E)
+    Wh, _ = whitener(E)
     c, lam = cost(E, Wh), 1e-3
     report(th, "start")
     all_free = free
@@ -155,12 +154,12 @@ def main():
         else:
             print("no step lowers the criterion: stopped")
             break
-        Wh = whitener(En)
+        Wh, eig = whitener(En)
         c = cost(En, Wh)
-        floor = np.linalg.eigvalsh(np.cov(En[SKIP:].T))
         report(th, "step %d" % (it + 1))
-        print("   innovation covariance eigenvalues", " ".join("%.1e" % v for v in floor),
-              "; log det of the moments' part %.6f" % np.sum(np.log(floor[3:])), flush=True)
+        # the three smallest are the noise-free channels', the rest the moments'
+        print("   innovation covariance eigenvalues", " ".join("%.1e" % v for v in eig),
+              "; log det of the moments' part %.6f" % np.sum(np.log(eig[3:])), flush=True)
 
 
 if __name__ == "__main__":
