@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
 use lpvsid::identify::LpvParams;
-use lpvsid::identify::{identify_with, Order};
+use lpvsid::identify::{Order, ParamGuard};
 use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
 use lpvsid::solve::Regularisation;
@@ -60,10 +60,14 @@ fn bench(c: &mut Criterion) {
     let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
     let mut g = c.benchmark_group("identify N=2000 p=f=3 tikhonov:gcv");
     g.sample_size(10);
-    g.bench_function("cpu-f64", |b| b.iter(|| identify_with(black_box(&exp.train), &opts, &CpuBackend).unwrap()));
+    g.bench_function("cpu-f64", |b| {
+        b.iter(|| opts.check().unwrap().bind(black_box(&exp.train)).unwrap().with_backend(&CpuBackend).identify().unwrap())
+    });
     if let Some(ctx) = &gpu {
         let backend = GpuBackend::new(ctx.clone(), None).unwrap();
-        g.bench_function(backend.name(), |b| b.iter(|| identify_with(black_box(&exp.train), &opts, &backend).unwrap()));
+        g.bench_function(backend.name(), |b| {
+            b.iter(|| opts.check().unwrap().bind(black_box(&exp.train)).unwrap().with_backend(&backend).identify().unwrap())
+        });
     }
     g.finish();
 }

@@ -8,7 +8,7 @@
 
 use crate::cases::Verdult;
 use crate::error::Result;
-use crate::identify::{identify_planned, plan, quiet, Form, LowRank, LpvParams, Order, Selection};
+use crate::identify::{plan, Form, LowRank, LpvParams, Order, ParamGuard, Selection};
 use crate::kernel::KernelBackend;
 use crate::score::vaf;
 use crate::solve::Regularisation;
@@ -117,14 +117,16 @@ fn status_kib(key: &str) -> Option<u64> {
 /// Runs one configuration on data from [`data`].
 pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &dyn KernelBackend) -> Result<BenchRow> {
     let samples = exp.train.samples();
-    let opts = options(past, route);
-    let p = plan(&exp.train, &opts)?;
+    let opts = options(past, route).check()?;
     // Reset the peak-RSS counter (Linux: clear_refs 5) so VmHWM is this run's.
     let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let before = status_kib("VmRSS:");
     let t0 = Instant::now();
-    let id = identify_planned(&exp.train, &opts, backend, &p, &quiet)?;
+    // Binding (the data checks, the working data, the plan) is part of
+    // what an identification costs.
+    let id = opts.bind(&exp.train)?.with_backend(backend).identify()?;
     let seconds = t0.elapsed().as_secs_f64();
+    let p = id.projection.plan();
     let peak_bytes = match (reset, before, status_kib("VmHWM:")) {
         (true, Some(b), Some(h)) => Some(h.saturating_sub(b) * 1024),
         _ => None,

@@ -56,7 +56,7 @@ pub mod validate;
 
 pub use data::Dataset;
 pub use error::{Error, Result};
-pub use identify::{fit, fit_with};
+pub use identify::{fit, identify, Problem};
 pub use model::{LpvModel, LtiModel, Structure};
 
 /// The README's code examples, compiled and run as doctests so the README

@@ -5,7 +5,7 @@
 
 use crate::cases::{Bilinear, Experiment, Flapping, FlappingClosedLoop, Mimo3, Mimo3Scheduling, SmartAirfoil, Verdult, WindTurbine};
 use crate::error::{Error, Result};
-use crate::identify::{identify_with, Basis, LpvParams, Order, Params, PeriodicParams, Selection, PERIODIC_STRUCTURE};
+use crate::identify::{Basis, LpvParams, Order, ParamGuard, Params, PeriodicParams, Selection, PERIODIC_STRUCTURE};
 use crate::kernel::CpuBackend;
 use crate::model::{Dependence, Structure};
 use crate::score::vaf;
@@ -394,7 +394,7 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
     let t0 = Instant::now();
     let exp = case.generate(samples, snr_db, run_seed(master, run_id))?;
     let t1 = Instant::now();
-    let id = identify_with(&exp.train, params, &CpuBackend)?;
+    let id = params.check()?.bind(&exp.train)?.with_backend(&CpuBackend).identify()?;
     let t2 = Instant::now();
     let vaf = match exp.validate(&id.model) {
         Ok(y_hat) => vaf(exp.validation.y(), y_hat.as_ref())?,

@@ -7,7 +7,7 @@ mod common;
 
 use common::backend_suite::{all_specs, data, rel, suite};
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, identify_with, Order};
+use lpvsid::identify::{identify, Order, ParamGuard};
 use lpvsid::identify::{LpvParams, PeriodicParams, Variant};
 use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
 use lpvsid::kernel::{CpuBackend, KernelBackend};
@@ -175,7 +175,7 @@ fn verdult_identified_through_the_gpu_path() {
             continue;
         }
         let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
-        let id = identify_with(&exp.train, &opts, &gpu).unwrap();
+        let id = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&gpu).identify().unwrap();
         let v = score(&id.model);
         eprintln!("{}: VAF {v:?} (CPU {cpu:?})", gpu.name());
         for i in 0..3 {
@@ -251,7 +251,7 @@ fn periodic_identified_with_gpu_theta() {
             continue;
         }
         let gpu = GpuBackend::new(ctx.clone(), Some(precision)).unwrap();
-        let id = identify_with(&exp.train, &opts, &gpu).unwrap();
+        let id = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&gpu).identify().unwrap();
         // The model records that Θ was built on the device.
         assert_eq!(id.model.method.as_ref().and_then(|m| m.backend.clone()), Some(gpu.name()));
         let got = id.periodic.unwrap().canonical_correlations;
@@ -299,18 +299,18 @@ fn gpu_primal_gram_matches_cpu() {
 /// ~1e3 here), and the same validation VAF to 1e-6 points.
 #[test]
 fn gpu_primal_route_matches_cpu() {
-    use lpvsid::identify::{project_with, Form};
+    use lpvsid::identify::Form;
     let Some(ctx) = shared() else { return };
     let Some(b) = f64_backend(&ctx) else { return };
     let exp = Verdult::builtin().generate(3000, Some(40.0), 8).unwrap();
     let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).form(Form::Primal);
-    let cpu = project_with(&exp.train, &opts, &CpuBackend).unwrap();
-    let gpu = project_with(&exp.train, &opts, &b).unwrap();
+    let cpu = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&CpuBackend).project().unwrap();
+    let gpu = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&b).project().unwrap();
     assert_eq!(gpu.route(), Some("primal"));
     let d = rel(cpu.gamma_k_z0(), gpu.gamma_k_z0());
     assert!(d < 1e-9, "Γ·K·Z0 relative difference {d:e}");
-    let a = identify_with(&exp.train, &opts, &CpuBackend).unwrap();
-    let g = identify_with(&exp.train, &opts, &b).unwrap();
+    let a = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&CpuBackend).identify().unwrap();
+    let g = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&b).identify().unwrap();
     let va = vaf(exp.validation.y(), a.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     let vg = vaf(exp.validation.y(), g.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     for (x, y) in va.iter().zip(&vg) {

@@ -3,7 +3,7 @@
 
 use lpvsid::cases::Verdult;
 use lpvsid::identify::LpvParams;
-use lpvsid::identify::{project, Form, LowRank, Method};
+use lpvsid::identify::{fit, Form, LowRank, Method};
 use lpvsid::solve::Regularisation;
 
 /// Verdult's kernel at p = 3 has rank ≤ q = 422 (we find ≈ 240) for Ñ = 1595:
@@ -20,8 +20,8 @@ fn low_rank_route_matches_dense() {
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
         for reg in [Regularisation::None, Regularisation::Tikhonov(1.0), Regularisation::TikhonovGcv, Regularisation::Tsvd(100)] {
             let base = LpvParams::new(method.variant(), 3, 3).regularisation(reg).form(Form::Kernel);
-            let dense = project(&exp.train, &base.clone().low_rank(LowRank::Off)).unwrap();
-            let low = project(&exp.train, &base.clone().low_rank(LowRank::Always)).unwrap();
+            let dense = fit(&exp.train, &base.clone().low_rank(LowRank::Off)).unwrap();
+            let low = fit(&exp.train, &base.clone().low_rank(LowRank::Always)).unwrap();
             let m = low.reports()[0].low_rank.expect("the low-rank route reports its rank");
             assert_eq!(low.route(), Some("low-rank kernel"));
             assert!(dense.reports()[0].low_rank.is_none());

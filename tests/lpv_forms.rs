@@ -10,7 +10,7 @@
 
 use faer::Mat;
 use lpvsid::cases::{stream, white_noise};
-use lpvsid::identify::{project, Form, Method};
+use lpvsid::identify::{fit, Form, Method};
 use lpvsid::identify::{LpvParams, Params};
 use lpvsid::model::{Dependence, Structure};
 use lpvsid::Dataset;
@@ -44,9 +44,9 @@ fn kernel_equals_primal_for_every_structure_and_method() {
                     o.structure = Some(structure);
                     o.windows.feedthrough = feedthrough;
                     o.form = Form::Kernel;
-                    let kernel = project(&data, &o).unwrap();
+                    let kernel = fit(&data, &o).unwrap();
                     o.form = Form::Primal;
-                    let primal = project(&data, &o).unwrap();
+                    let primal = fit(&data, &o).unwrap();
                     for rep in primal.reports() {
                         let q = rep.rank.unwrap();
                         assert!(q < n - p - f + 1, "the test must be a full-rank case: rank {q}");
@@ -68,9 +68,9 @@ fn bilinear_kernel_equals_primal() {
         let mut o = LpvParams::new(method.variant(), 2, 2);
         o.bilinear = true;
         o.form = Form::Kernel;
-        let kernel = project(&data, &o).unwrap();
+        let kernel = fit(&data, &o).unwrap();
         o.form = Form::Primal;
-        let primal = project(&data, &o).unwrap();
+        let primal = fit(&data, &o).unwrap();
         let d = rel_diff(kernel.gamma_k_z0(), primal.gamma_k_z0());
         assert!(d < 1e-9, "{method}: {d}");
     }
@@ -82,8 +82,8 @@ fn bilinear_kernel_equals_primal() {
 fn lpv_with_m1_reproduces_lti() {
     let data = random_data(1, 2, 2, 800, 11);
     for (lpv, lti) in [(Method::LpvPbsidOpt, Method::LtiPbsidOpt), (Method::LpvPbsid, Method::LtiPbsid)] {
-        let a = project(&data, &Params::new(lpv, 5, 4)).unwrap();
-        let b = project(&data, &Params::new(lti, 5, 4)).unwrap();
+        let a = fit(&data, &Params::new(lpv, 5, 4)).unwrap();
+        let b = fit(&data, &Params::new(lti, 5, 4)).unwrap();
         let d = rel_diff(a.gamma_k_z0(), b.gamma_k_z0());
         assert!(d < 1e-9, "{lpv} vs {lti}: {d}");
         for (x, y) in a.singular_values().iter().zip(b.singular_values()) {

@@ -5,7 +5,7 @@ mod common;
 use common::{max_eig_error, open_loop_noise_free};
 use lpvsid::cases::ClosedLoopLti;
 use lpvsid::identify::LtiParams;
-use lpvsid::identify::{identify, project, Method, Order};
+use lpvsid::identify::{fit, identify, Method, Order};
 use lpvsid::score::vaf;
 
 fn opts(method: Method, p: usize, f: usize, n: Option<usize>) -> LtiParams {
@@ -62,9 +62,9 @@ fn closed_loop_eigenvalues_within_two_percent() {
 fn projection_is_reused_across_orders() {
     let exp = ClosedLoopLti::builtin().generate(1500, Some(30.0), 5).unwrap();
     let o = opts(Method::LtiPbsidOpt, 8, 8, None);
-    let proj = project(&exp.train, &o).unwrap();
+    let proj = fit(&exp.train, &o).unwrap();
     for n in [2, 3, 4, 5] {
-        let from_proj = proj.realise_with(&exp.train, n, &o).unwrap();
+        let from_proj = proj.realise(n).unwrap();
         let direct = identify(&exp.train, &opts(Method::LtiPbsidOpt, 8, 8, Some(n))).unwrap().model;
         assert_eq!(from_proj.order(), n);
         let a = from_proj.local_eigenvalues().unwrap();
@@ -79,8 +79,8 @@ fn projection_is_reused_across_orders() {
 #[test]
 fn pbsid_and_opt_agree_for_one_block_row() {
     let exp = ClosedLoopLti::builtin().generate(1000, Some(20.0), 3).unwrap();
-    let a = project(&exp.train, &opts(Method::LtiPbsid, 6, 1, None)).unwrap();
-    let b = project(&exp.train, &opts(Method::LtiPbsidOpt, 6, 1, None)).unwrap();
+    let a = fit(&exp.train, &opts(Method::LtiPbsid, 6, 1, None)).unwrap();
+    let b = fit(&exp.train, &opts(Method::LtiPbsidOpt, 6, 1, None)).unwrap();
     let diff = (a.gamma_k_z0() - b.gamma_k_z0()).norm_l2() / a.gamma_k_z0().norm_l2();
     assert!(diff < 1e-12, "relative difference {diff}");
 }

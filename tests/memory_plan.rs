@@ -4,7 +4,7 @@
 
 use lpvsid::cases::Verdult;
 use lpvsid::identify::LpvParams;
-use lpvsid::identify::{identify, memory_plan, Form, LowRank, Order};
+use lpvsid::identify::{identify, plan, Form, LowRank, Order};
 use lpvsid::solve::Regularisation;
 
 fn status_kib(key: &str) -> Option<u64> {
@@ -20,8 +20,8 @@ fn planner_estimate_is_within_2x_of_the_measured_peak() {
     let exp = Verdult::builtin().generate(3000, Some(40.0), 2).unwrap();
     let opts =
         LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).low_rank(LowRank::Off).form(Form::Kernel);
-    let plan = memory_plan(&exp.train, &opts).unwrap();
-    assert_eq!(plan.path, "dense kernel");
+    let plan = plan(&exp.train, &opts).unwrap().chosen;
+    assert_eq!(plan.route.name(), "dense kernel");
     let (Some(before), Some(_)) = (status_kib("VmRSS:"), status_kib("VmHWM:")) else {
         eprintln!("no /proc/self/status: peak memory not measured");
         return;

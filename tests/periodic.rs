@@ -4,7 +4,7 @@
 
 use faer::Mat;
 use lpvsid::cases::{Flapping, Mimo3, Mimo3Scheduling};
-use lpvsid::identify::{identify, project, Basis, CcaForm, Method, Order};
+use lpvsid::identify::{fit, identify, Basis, CcaForm, Method, Order};
 use lpvsid::identify::{Params, PeriodicParams, Setting};
 use lpvsid::score::vaf;
 use lpvsid::study::run_seed;
@@ -118,7 +118,7 @@ fn flapping_3_8_1_at_10_db() {
 fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     let exp = Flapping::builtin().generate(5000, None, 3).unwrap();
     let opts = flapping_opts(Method::PeriodicPbsidOpt).basis(Basis::Refined);
-    let proj = project(&exp.train, &opts).unwrap();
+    let proj = fit(&exp.train, &opts).unwrap();
     let report = proj.periodic_report(2).unwrap().unwrap();
     println!(
         "noise-free: canonical correlations {:?}, misfit CCA {:.3e}, refined {:.3e}",
@@ -126,7 +126,7 @@ fn flapping_noise_free_ambiguous_intersection_is_resolved() {
     );
     assert!(report.canonical_correlations[2] > 1.0 - 1e-5, "third correlation {}", report.canonical_correlations[2]);
     assert!(report.misfit_refined < 1e-3 * report.misfit_cca, "{report:?}");
-    let model = proj.realise_with(&exp.train, 2, &opts).unwrap();
+    let model = proj.realise(2).unwrap();
     let v = validation_vaf(&model, &exp.validation)[0];
     assert!(v > 99.9, "VAF {v}");
 }
@@ -231,14 +231,11 @@ fn explicit_m_and_kernel_theta_agree() {
     let exp = Flapping::builtin().generate(5000, Some(20.0), 5).unwrap();
     for constant_a in [false, true] {
         let report = |cca| {
-            project(
-                &exp.train,
-                &flapping_opts(Method::PeriodicPbsidOpt).cca(cca).constant_a(constant_a).basis(Basis::Cca).nu1(1e-12).nu2(1e-9),
-            )
-            .unwrap()
-            .periodic_report(2)
-            .unwrap()
-            .unwrap()
+            fit(&exp.train, &flapping_opts(Method::PeriodicPbsidOpt).cca(cca).constant_a(constant_a).basis(Basis::Cca).nu1(1e-12).nu2(1e-9))
+                .unwrap()
+                .periodic_report(2)
+                .unwrap()
+                .unwrap()
         };
         let (k, e) = (report(CcaForm::Kernel), report(CcaForm::Explicit));
         println!("constant A {constant_a}: kernel {:?}\nexplicit {:?}", k.canonical_correlations, e.canonical_correlations);

@@ -3,7 +3,7 @@
 //! refused by the estimate, before any work.
 
 use lpvsid::cases::Verdult;
-use lpvsid::identify::{identify, plan, project, Form, LowRank, Method, Order, Route};
+use lpvsid::identify::{fit, identify, plan, Form, LowRank, Method, Order, Route};
 use lpvsid::identify::{LpvParams, LtiParams};
 use lpvsid::score::vaf;
 use lpvsid::solve::Regularisation;
@@ -50,7 +50,7 @@ fn every_route_matches_the_dense_kernel() {
     for (method, p) in [(Method::LpvPbsidOpt, 3), (Method::LpvPbsid, 2)] {
         let base = LpvParams { variant: method.variant(), ..opts(p) };
         let dense_opts = base.clone().form(Form::Kernel).low_rank(LowRank::Off);
-        let dense = project(&exp.train, &dense_opts).unwrap();
+        let dense = fit(&exp.train, &dense_opts).unwrap();
         assert_eq!(dense.route(), Some("dense kernel"));
         let dense_vaf =
             vaf(exp.validation.y(), identify(&exp.train, &dense_opts).unwrap().model.simulate(&exp.validation, None).unwrap().as_ref())
@@ -58,7 +58,7 @@ fn every_route_matches_the_dense_kernel() {
         for (o, route) in
             [(base.clone().form(Form::Primal), "primal"), (base.clone().form(Form::Kernel).low_rank(LowRank::Always), "low-rank kernel")]
         {
-            let other = project(&exp.train, &o).unwrap();
+            let other = fit(&exp.train, &o).unwrap();
             assert_eq!(other.route(), Some(route));
             let d = (dense.gamma_k_z0() - other.gamma_k_z0()).norm_l2() / dense.gamma_k_z0().norm_l2();
             eprintln!("{method} {route}: relative difference {d:e}");
@@ -123,13 +123,13 @@ fn lti_streams_when_the_stored_regressor_does_not_fit() {
     let exp = ClosedLoopLti::builtin().generate(20_000, Some(30.0), 5).unwrap();
     for method in [Method::LtiPbsidOpt, Method::LtiPbsid] {
         let o = LtiParams::new(method.variant(), 10, 10).order(Order::Fixed(4));
-        let stored = project(&exp.train, &o).unwrap();
+        let stored = fit(&exp.train, &o).unwrap();
         assert_eq!(stored.route(), Some("least squares"));
         let small = o.clone().memory_limit(30 << 20);
         let p = plan(&exp.train, &small).unwrap();
         assert_eq!(p.chosen.route, Route::Primal, "{}", p.summary());
         assert!(p.candidates.iter().any(|c| c.route == Route::LeastSquares && !c.fits));
-        let streamed = project(&exp.train, &small).unwrap();
+        let streamed = fit(&exp.train, &small).unwrap();
         assert_eq!(streamed.route(), Some("primal"));
         let d = (stored.gamma_k_z0() - streamed.gamma_k_z0()).norm_l2() / stored.gamma_k_z0().norm_l2();
         eprintln!("{method}: relative difference {d:e}");

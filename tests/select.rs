@@ -2,7 +2,7 @@
 //! periodic-scheduling flapping data of §3.8.1 whose kernel is rank deficient.
 
 use lpvsid::cases::Flapping;
-use lpvsid::identify::{project, Method, Order, Selection};
+use lpvsid::identify::{fit, Method, Order, Selection};
 use lpvsid::identify::{LpvParams, Params, Setting};
 use lpvsid::Error;
 
@@ -19,8 +19,8 @@ fn opts(method: Method, selection: Selection) -> LpvParams {
 fn selected_rows_reproduce_the_full_kernel() {
     let exp = Flapping::builtin().generate(1500, Some(10.0), 1).unwrap();
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
-        let full = project(&exp.train, &opts(method, Selection::All)).unwrap();
-        let sel = project(&exp.train, &opts(method, Selection::Tolerance(1e-10))).unwrap();
+        let full = fit(&exp.train, &opts(method, Selection::All)).unwrap();
+        let sel = fit(&exp.train, &opts(method, Selection::Tolerance(1e-10))).unwrap();
         let d = (full.gamma_k_z0() - sel.gamma_k_z0()).norm_l2() / full.gamma_k_z0().norm_l2();
         let m = sel.reports()[0].selected_rows.unwrap();
         eprintln!("{method}: {m} of {} rows, relative difference {d:e}", exp.train.samples() - 15);
@@ -32,10 +32,10 @@ fn selected_rows_reproduce_the_full_kernel() {
 #[test]
 fn a_fixed_count_keeps_that_many_rows() {
     let exp = Flapping::builtin().generate(800, Some(10.0), 2).unwrap();
-    let p = project(&exp.train, &opts(Method::LpvPbsidOpt, Selection::Count(37))).unwrap();
+    let p = fit(&exp.train, &opts(Method::LpvPbsidOpt, Selection::Count(37))).unwrap();
     assert_eq!(p.reports()[0].selected_rows, Some(37));
     // More rows than the kernel's rank: selection stops when the rank is exhausted.
-    let p = project(&exp.train, &opts(Method::LpvPbsidOpt, Selection::Count(700))).unwrap();
+    let p = fit(&exp.train, &opts(Method::LpvPbsidOpt, Selection::Count(700))).unwrap();
     let m = p.reports()[0].selected_rows.unwrap();
     assert!(m < 200, "{m}");
 }
@@ -43,7 +43,7 @@ fn a_fixed_count_keeps_that_many_rows() {
 #[test]
 fn bad_selection_options() {
     let exp = Flapping::builtin().generate(300, Some(10.0), 3).unwrap();
-    let bad = |o: LpvParams| project(&exp.train, &o).unwrap_err();
+    let bad = |o: LpvParams| fit(&exp.train, &o).unwrap_err();
     assert!(matches!(bad(opts(Method::LpvPbsidOpt, Selection::Count(0))), Error::InvalidParameter { param, .. } if param == "selection"));
     assert!(
         matches!(bad(opts(Method::LpvPbsidOpt, Selection::Tolerance(1.5))), Error::InvalidParameter { param, .. } if param == "selection_tolerance")

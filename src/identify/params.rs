@@ -7,7 +7,6 @@
 //! stages read. A parameter that does not apply to a method cannot be
 //! written into its type, and [`Params::set`] refuses it by name.
 
-use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::BackendChoice;
 use crate::model::{Dependence, Structure};
@@ -309,10 +308,10 @@ impl Route {
 
 /// A stage observer: called with a short description as a long
 /// identification enters each stage (the CLI shows it on a spinner).
-pub type Stage<'a> = &'a (dyn Fn(&str) + Sync);
+pub(crate) type Stage<'a> = &'a (dyn Fn(&str) + Sync);
 
 /// The observer that ignores every stage.
-pub fn quiet(_: &str) {}
+pub(crate) fn quiet(_: &str) {}
 
 /// Which construction of Γ·K a method uses: PBSID (one regression per
 /// future block row, any f) or PBSIDopt (one regression, the shifted
@@ -344,6 +343,15 @@ impl Windows {
     /// Windows p, f, the order by the largest gap, with feed-through.
     pub fn new(past: usize, future: usize) -> Self {
         Windows { past, future, order: Order::LargestGap, feedthrough: true }
+    }
+
+    /// The windows of the predictor regressions: p (PBSIDopt, one
+    /// regression) or p, …, p + f − 1 (PBSID, one per future block row).
+    pub fn regressions(&self, variant: Variant) -> std::ops::Range<usize> {
+        match variant {
+            Variant::Opt => self.past..self.past + 1,
+            Variant::Pbsid => self.past..self.past + self.future,
+        }
     }
 
     /// The checks that need no data: p, f ≥ 1, f ≤ p for PBSIDopt, n ≥ 1.
@@ -1063,305 +1071,236 @@ impl From<PeriodicParams> for Params {
     }
 }
 
+#[cfg(test)]
+thread_local! {
+    /// How many parameter checks this thread has run (a test counts them).
+    pub(crate) static CHECKS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// Counts one check in test builds.
+fn counted() {
+    #[cfg(test)]
+    CHECKS.with(|c| c.set(c.get() + 1));
+}
+
 /// Parameters that check themselves before any work, as linfa's
-/// `ParamGuard` does: [`ParamGuard::check`] turns them into [`Checked`]
-/// parameters, which every entry point of the pipeline takes. The checks
-/// that need no data run here; those that do (the order against f·l, the
-/// scheduling a constant A needs) run when the data arrive.
+/// `ParamGuard` does: [`ParamGuard::check`] turns them into their family's
+/// checked parameters ([`LtiChecked`], [`LpvChecked`], [`PeriodicChecked`],
+/// or [`Checked`] for [`Params`]), which `bind` binds to the data
+/// ([`Problem`](super::Problem)). The checks that need no data run here;
+/// those that do (the order against f·l, the scheduling a constant A
+/// needs) run when the data are bound.
 pub trait ParamGuard {
+    /// The checked parameters of this family.
+    type Checked: Into<Checked>;
     /// The checked parameters, or the first problem, naming its field.
-    fn check(&self) -> Result<Checked>;
+    fn check(&self) -> Result<Self::Checked>;
 }
 
-impl ParamGuard for LtiParams {
-    fn check(&self) -> Result<Checked> {
-        self.windows.check(self.variant, self.method())?;
-        self.common.check()?;
-        Ok(Checked::from_parts(self.method(), &self.windows, &self.common))
-    }
-}
+/// Checked parameters of the families, each a newtype over parameters
+/// that passed their checks (linfa-elasticnet's `ElasticNetValidParams`
+/// pattern): they read as the parameters they hold, and cannot be changed.
+macro_rules! checked_type {
+    ($(#[$doc:meta])* $name:ident, $params:ty, $variant:ident) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct $name(pub(crate) $params);
 
-impl ParamGuard for LpvParams {
-    fn check(&self) -> Result<Checked> {
-        LpvParams::check(self)?;
-        let mut c = Checked::from_parts(self.method(), &self.windows, &self.common);
-        c.structure = self.structure;
-        c.form = self.form;
-        c.regularisation = self.regularisation;
-        c.bilinear = self.bilinear;
-        c.selection = self.selection;
-        c.low_rank = self.low_rank;
-        c.backend = self.backend;
-        Ok(c)
-    }
-}
-
-impl ParamGuard for PeriodicParams {
-    fn check(&self) -> Result<Checked> {
-        PeriodicParams::check(self)?;
-        let mut c = Checked::from_parts(self.method(), &self.windows, &self.common);
-        c.structure = self.structure;
-        c.period = self.period;
-        c.nu1 = self.nu1;
-        c.nu2 = self.nu2;
-        c.almost_periodic = self.almost_periodic;
-        c.basis = self.basis;
-        c.cca = self.cca;
-        c.backend = self.backend;
-        Ok(c)
-    }
-}
-
-impl ParamGuard for Params {
-    fn check(&self) -> Result<Checked> {
-        match self {
-            Params::Lti(p) => p.check(),
-            Params::Lpv(p) => ParamGuard::check(p),
-            Params::Periodic(p) => ParamGuard::check(p),
+        impl std::ops::Deref for $name {
+            type Target = $params;
+            fn deref(&self) -> &$params {
+                &self.0
+            }
         }
+
+        impl $name {
+            /// Past window p.
+            pub fn past(&self) -> usize {
+                self.0.windows.past
+            }
+            /// Future window f.
+            pub fn future(&self) -> usize {
+                self.0.windows.future
+            }
+        }
+
+        impl From<$name> for Checked {
+            fn from(c: $name) -> Checked {
+                Checked::$variant(c)
+            }
+        }
+
+        impl ParamGuard for $name {
+            type Checked = $name;
+            /// Already checked: the same parameters.
+            fn check(&self) -> Result<$name> {
+                Ok(self.clone())
+            }
+        }
+    };
+}
+
+checked_type!(
+    /// Checked parameters of the LTI methods ([`LtiParams::check`](ParamGuard::check)).
+    LtiChecked,
+    LtiParams,
+    Lti
+);
+checked_type!(
+    /// Checked parameters of the LPV methods ([`LpvParams::check`](ParamGuard::check)).
+    LpvChecked,
+    LpvParams,
+    Lpv
+);
+checked_type!(
+    /// Checked parameters of the periodic methods ([`PeriodicParams::check`](ParamGuard::check)):
+    /// the period is set.
+    PeriodicChecked,
+    PeriodicParams,
+    Periodic
+);
+
+impl PeriodicChecked {
+    /// The scheduling period π in samples (set: the check requires it).
+    pub fn period(&self) -> usize {
+        self.0.period.expect("a checked periodic parameter set has a period")
+    }
+
+    /// Whether A is constant ([`Structure::a`]).
+    pub fn constant_a(&self) -> bool {
+        self.0.resolved_structure().a == Dependence::Constant
     }
 }
 
-impl ParamGuard for Checked {
-    fn check(&self) -> Result<Checked> {
-        Ok(self.clone())
-    }
-}
-
-/// Checked parameters of one identification, made by
-/// [`ParamGuard::check`] from [`LtiParams`], [`LpvParams`],
-/// [`PeriodicParams`] or [`Params`]: one flat record the pipeline's stages
-/// read, which a caller cannot write (its fields are the crate's), so a
-/// parameter that does not apply to the method cannot reach it. The checks
-/// that need the data run when [`fit`](super::fit) or
-/// [`identify`](super::identify) receive them.
-#[derive(Clone, Debug)]
-pub struct Checked {
-    /// The method.
-    pub(crate) method: Method,
-    /// Past window p (ARX order).
-    pub(crate) past: usize,
-    /// Future window f (block rows of Γ·K·Z0; f·l bounds the order).
-    pub(crate) future: usize,
-    /// Model order.
-    pub(crate) order: Order,
-    /// Estimate the feed-through D (false: D = 0, a strictly proper model).
-    pub(crate) feedthrough: bool,
-    /// Which of B, C, D, K vary (LPV methods). `None`: the chapter-4
-    /// default (A, B, K varying), or for bilinear data B, C, D, K constant.
-    pub(crate) structure: Option<Structure>,
-    /// The planner's choice, kernel or primal form (LPV methods).
-    pub(crate) form: Form,
-    /// Regularisation of the regressions (LPV methods).
-    pub(crate) regularisation: Regularisation,
-    /// Bilinear identification: the scheduling is built as mu_k = [1; u_k]
-    /// (eq. 4.22) and any scheduling in the data is ignored.
-    pub(crate) bilinear: bool,
-    /// Scale every input and output channel to unit variance for the
-    /// identification (`--scale`) and return the model in the data's units
-    /// (B S_u⁻¹, S_y C, S_y D S_u⁻¹, K S_y⁻¹). For data whose channels
-    /// differ by orders of magnitude (Nm against m/s), where the largest
-    /// channels would otherwise decide the kernels, row selection and SVDs.
-    /// Non-constant scheduling channels are scaled too (a reparametrisation
-    /// of the same affine model: the local parts X_i are divided by the
-    /// scale of µ_i on return); the Gram products of the kernel form square
-    /// the scheduling's magnitude window by window, so µ = [1, V, V²] with V
-    /// up to 12 loses the fit without it. With `bilinear` µ = [1; u] is
-    /// built from the unscaled inputs, then scaled.
-    pub(crate) scale: bool,
-    /// Kernel row selection (kernel form of the LPV methods).
-    pub(crate) selection: Selection,
-    /// Low-rank kernel factorisation (kernel form without row selection).
-    pub(crate) low_rank: LowRank,
-    /// Scheduling period in samples (periodic methods, `--period`).
-    pub(crate) period: Option<usize>,
-    /// CCA regularisation ν1 on UᵀU (periodic methods, §3.4.2; > 0).
-    pub(crate) nu1: f64,
-    /// CCA regularisation ν2 on ΘᵀΘ (periodic methods, §3.4.2; > 0).
-    pub(crate) nu2: f64,
-    /// Almost-periodic grouping tolerance (periodic methods,
-    /// `--almost-periodic`): window starts join the phase whose template
-    /// window matches within this max-abs distance; `None`: exactly periodic.
-    pub(crate) almost_periodic: Option<f64>,
-    /// How the periodic methods fix the common basis.
-    pub(crate) basis: Basis,
-    /// Theorem 3.2 (kernel Θ) or Theorem 3.1 (explicit M).
-    pub(crate) cca: CcaForm,
-    /// Refuse problems whose estimated peak memory exceeds this many bytes.
-    pub(crate) memory_limit: u64,
-    /// The kernel backend of the LPV methods and of Θ.
-    pub(crate) backend: BackendChoice,
+/// Checked parameters of any method: what [`Params`] checks into, one
+/// family's checked parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Checked {
+    /// An LTI method's.
+    Lti(LtiChecked),
+    /// An LPV method's.
+    Lpv(LpvChecked),
+    /// A periodic method's.
+    Periodic(PeriodicChecked),
 }
 
 impl Checked {
-    /// The defaults of every field, with the method, windows and common parameters.
-    pub(crate) fn from_parts(method: Method, w: &Windows, common: &Common) -> Self {
-        Checked {
-            method,
-            past: w.past,
-            future: w.future,
-            order: w.order,
-            feedthrough: w.feedthrough,
-            structure: None,
-            form: Form::Auto,
-            regularisation: Regularisation::None,
-            bilinear: false,
-            scale: common.scale,
-            selection: Selection::All,
-            low_rank: LowRank::Auto,
-            period: None,
-            nu1: DEFAULT_NU1,
-            nu2: DEFAULT_NU2,
-            almost_periodic: None,
-            basis: Basis::Auto,
-            cca: CcaForm::Kernel,
-            memory_limit: common.memory_limit,
-            backend: BackendChoice::Auto,
+    /// The method.
+    pub fn method(&self) -> Method {
+        match self {
+            Checked::Lti(p) => p.method(),
+            Checked::Lpv(p) => p.method(),
+            Checked::Periodic(p) => p.method(),
         }
     }
 
-    /// The method.
-    pub fn method(&self) -> Method {
-        self.method
+    /// The windows, order and feed-through.
+    pub fn windows(&self) -> &Windows {
+        match self {
+            Checked::Lti(p) => &p.windows,
+            Checked::Lpv(p) => &p.windows,
+            Checked::Periodic(p) => &p.windows,
+        }
     }
 
-    /// Past window p.
-    pub fn past(&self) -> usize {
-        self.past
+    /// Scaling and the memory limit.
+    pub fn common(&self) -> &Common {
+        match self {
+            Checked::Lti(p) => &p.common,
+            Checked::Lpv(p) => &p.common,
+            Checked::Periodic(p) => &p.common,
+        }
     }
 
-    /// Future window f.
-    pub fn future(&self) -> usize {
-        self.future
-    }
-
-    /// How the order is chosen.
-    pub fn order(&self) -> Order {
-        self.order
-    }
-
-    /// Whether the feed-through D is estimated.
-    pub fn feedthrough(&self) -> bool {
-        self.feedthrough
-    }
-
-    /// Whether the channels are scaled for the identification.
-    pub fn scale(&self) -> bool {
-        self.scale
-    }
-
-    /// The period of a periodic method.
-    pub fn period(&self) -> Option<usize> {
-        self.period
-    }
-
-    /// The common-basis choice of a periodic method.
-    pub fn basis(&self) -> Basis {
-        self.basis
-    }
-
-    /// The backend choice.
-    pub fn backend(&self) -> BackendChoice {
-        self.backend
+    /// The structure used: the one given, or the method's default (every
+    /// matrix constant for LTI).
+    pub fn structure(&self) -> Structure {
+        match self {
+            Checked::Lti(_) => Structure::CONSTANT,
+            Checked::Lpv(p) => p.resolved_structure(),
+            Checked::Periodic(p) => p.resolved_structure(),
+        }
     }
 
     /// Whether a structure was given (not the method's default).
     pub fn structure_given(&self) -> bool {
-        self.structure.is_some()
+        match self {
+            Checked::Lti(_) => false,
+            Checked::Lpv(p) => p.structure.is_some(),
+            Checked::Periodic(p) => p.structure.is_some(),
+        }
     }
 
-    /// Whether A is constant (a periodic method's [`Structure::a`]).
-    pub fn constant_a(&self) -> bool {
-        self.method.is_periodic() && self.resolved_structure().a == Dependence::Constant
+    /// The regularisation of the predictor regressions (none but for the
+    /// LPV methods).
+    pub fn regularisation(&self) -> Regularisation {
+        match self {
+            Checked::Lpv(p) => p.regularisation,
+            _ => Regularisation::None,
+        }
     }
 
-    /// The structure used: the one given, or the default for the data.
-    pub fn resolved_structure(&self) -> Structure {
-        if self.method.is_periodic() {
-            return self.structure.unwrap_or(PERIODIC_STRUCTURE);
+    /// The common-basis choice of a periodic method.
+    pub fn basis(&self) -> Option<Basis> {
+        match self {
+            Checked::Periodic(p) => Some(p.basis),
+            _ => None,
         }
-        if !self.method.is_lpv() {
-            return Structure::CONSTANT;
-        }
-        self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
     }
 
-    /// The options as recorded in the model's `method` field (the route,
-    /// backend and solves are added by the realisation).
-    pub fn to_provenance(&self, order: usize) -> crate::model::Provenance {
-        let mut p = crate::model::Provenance {
-            name: self.method.name().to_string(),
-            past: self.past,
-            future: self.future,
-            order,
-            order_choice: match self.order {
-                Order::Fixed(_) => "given",
-                Order::LargestGap => "largest-gap",
-            }
-            .to_string(),
-            feedthrough: self.feedthrough,
-            scale: self.scale,
-            ..Default::default()
-        };
-        if self.method.is_periodic() {
-            p.structure = Some(self.resolved_structure().to_string());
-            p.period = self.period;
-            p.nu1 = Some(self.nu1);
-            p.nu2 = Some(self.nu2);
-            p.almost_periodic = self.almost_periodic;
-            p.basis = Some(self.basis.to_string());
-            p.constant_a = Some(self.constant_a());
-            p.cca = Some(self.cca.to_string());
+    /// The backend choice (the LTI methods' least squares runs on the CPU).
+    pub fn backend(&self) -> BackendChoice {
+        match self {
+            Checked::Lti(_) => BackendChoice::Cpu,
+            Checked::Lpv(p) => p.backend,
+            Checked::Periodic(p) => p.backend,
         }
-        if self.method.is_lpv() {
-            p.structure = Some(self.resolved_structure().to_string());
-            p.form = Some(self.form.to_string());
-            p.regularisation = Some(self.regularisation.to_string());
-            p.bilinear = Some(self.bilinear);
-            p.selection = Some(match self.selection {
-                Selection::All => "all".into(),
-                Selection::Count(m) => format!("count:{m}"),
-                Selection::Tolerance(e) => format!("tol:{e}"),
-            });
-        }
-        p
     }
+}
 
-    /// The checks that need the data (the rest ran in [`ParamGuard::check`]):
-    /// outputs present, magnitudes that the Gram products cannot overflow,
-    /// the order against f·l, and the scheduling column a constant A needs.
-    pub(crate) fn check_data(&self, data: &Dataset) -> Result<()> {
-        if data.outputs() == 0 {
-            return Err(Error::NoOutputs);
-        }
-        // Values whose Gram products overflow f64 (a kernel entry multiplies
-        // up to w + 2 of them) fail deep inside a decomposition: say so
-        // first, with the remedy.
-        if !self.scale {
-            let big = [data.u(), data.y(), data.mu()].iter().map(|m| m.norm_max()).fold(0.0, f64::max);
-            if big > HUGE_VALUE {
-                return Err(Error::DataTooLarge { max: big });
-            }
-        }
-        if let Order::Fixed(n) = self.order {
-            if n > self.future * data.outputs() {
-                return Err(Error::OrderTooLarge {
-                    order: n,
-                    max: self.future * data.outputs(),
-                    future: self.future,
-                    outputs: data.outputs(),
-                });
-            }
-        }
-        if self.constant_a() && data.scheduling() > 1 {
-            let first = data.mu()[(0, 0)];
-            if !(first != 0.0 && data.mu().row(0).iter().all(|&v| v == first)) {
-                return Err(Error::param(
-                    "constant_a",
-                    "the first scheduling column must be constant (e.g. 1): it carries the constant A (A(µ) = µ_1 A_1)",
-                ));
-            }
-        }
-        Ok(())
+impl ParamGuard for LtiParams {
+    type Checked = LtiChecked;
+    fn check(&self) -> Result<LtiChecked> {
+        counted();
+        self.windows.check(self.variant, self.method())?;
+        self.common.check()?;
+        Ok(LtiChecked(self.clone()))
+    }
+}
+
+impl ParamGuard for LpvParams {
+    type Checked = LpvChecked;
+    fn check(&self) -> Result<LpvChecked> {
+        counted();
+        LpvParams::check(self)?;
+        Ok(LpvChecked(self.clone()))
+    }
+}
+
+impl ParamGuard for PeriodicParams {
+    type Checked = PeriodicChecked;
+    fn check(&self) -> Result<PeriodicChecked> {
+        counted();
+        PeriodicParams::check(self)?;
+        Ok(PeriodicChecked(self.clone()))
+    }
+}
+
+impl ParamGuard for Params {
+    type Checked = Checked;
+    fn check(&self) -> Result<Checked> {
+        Ok(match self {
+            Params::Lti(p) => ParamGuard::check(p)?.into(),
+            Params::Lpv(p) => ParamGuard::check(p)?.into(),
+            Params::Periodic(p) => ParamGuard::check(p)?.into(),
+        })
+    }
+}
+
+impl ParamGuard for Checked {
+    type Checked = Checked;
+    /// Already checked: the same parameters.
+    fn check(&self) -> Result<Checked> {
+        Ok(self.clone())
     }
 }

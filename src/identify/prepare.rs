@@ -1,63 +1,32 @@
-//! Preparing the data a method works on: shaping (no scheduling for the LTI
-//! methods, µ = [1; u] for bilinear identification) and the optional
-//! per-channel scaling, with its inverse for the identified model. The
-//! user's data are never modified.
+//! Preparing the data a method works on, after its family has shaped them
+//! (no scheduling for the LTI methods, µ = [1; u] for bilinear
+//! identification): the optional per-channel scaling, with its inverse for
+//! the identified model. The user's data are never modified.
 
-use super::params::Checked;
 use crate::data::Dataset;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::LpvModel;
 use faer::Mat;
 use std::borrow::Cow;
 
-impl Checked {
-    /// The data the method works on: without scheduling for LTI methods,
-    /// with mu = [1; u] for bilinear identification, as given otherwise.
-    /// The user's data are never modified.
-    pub fn working_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
-        Ok(self.working_data_and_scales(data)?.0)
+/// The working data from the shaped data: as they are, or with every
+/// channel divided by its standard deviation when `scale` is set, and the
+/// scales it divided by (for returning the model in the data's units).
+/// The user's data are never modified.
+pub(crate) fn scaled(work: Cow<'_, Dataset>, scale: bool) -> Result<(Dataset, Option<Scales>)> {
+    if !scale {
+        return Ok((work.into_owned(), None));
     }
-
-    /// [`Options::working_data`] with the channel scales it divided by
-    /// (`None` without `scale`), for returning the model in the data's units.
-    pub(crate) fn working_data_and_scales<'a>(&self, data: &'a Dataset) -> Result<(Cow<'a, Dataset>, Option<Scales>)> {
-        let work = self.shaped_data(data)?;
-        if !self.scale {
-            return Ok((work, None));
-        }
-        let (su, sy, sm) = channel_scales(&work);
-        let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
-        let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
-        let mu = if work.scheduling() == 0 {
-            None
-        } else {
-            Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i]))
-        };
-        let mut scaled = Dataset::new(u, y, mu)?;
-        if let Some(dt) = work.sample_time() {
-            scaled = scaled.with_sample_time(dt)?;
-        }
-        Ok((Cow::Owned(scaled), Some((su, sy, sm))))
+    let (su, sy, sm) = channel_scales(&work);
+    let u = Mat::from_fn(work.inputs(), work.samples(), |i, k| work.u()[(i, k)] / su[i]);
+    let y = Mat::from_fn(work.outputs(), work.samples(), |i, k| work.y()[(i, k)] / sy[i]);
+    let mu =
+        if work.scheduling() == 0 { None } else { Some(Mat::from_fn(work.scheduling(), work.samples(), |i, k| work.mu()[(i, k)] / sm[i])) };
+    let mut scaled = Dataset::new(u, y, mu)?;
+    if let Some(dt) = work.sample_time() {
+        scaled = scaled.with_sample_time(dt)?;
     }
-
-    /// The data as the method sees them, before any scaling.
-    fn shaped_data<'a>(&self, data: &'a Dataset) -> Result<Cow<'a, Dataset>> {
-        if self.method.is_periodic() {
-            return Ok(Cow::Borrowed(data));
-        }
-        if !self.method.is_lpv() {
-            return Ok(Cow::Owned(data.without_scheduling()));
-        }
-        if self.bilinear {
-            if data.inputs() == 0 {
-                return Err(Error::param("bilinear", "bilinear identification schedules on the inputs; the data have none"));
-            }
-            let u = data.u();
-            let mu = Mat::from_fn(u.nrows() + 1, data.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] });
-            return Ok(Cow::Owned(data.with_scheduling(mu)?));
-        }
-        Ok(Cow::Borrowed(data))
-    }
+    Ok((scaled, Some((su, sy, sm))))
 }
 
 /// Per-channel scales of the inputs, outputs and scheduling.

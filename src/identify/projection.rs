@@ -2,21 +2,23 @@
 //! selection and the state sequence X = Σ_n V_nᵀ (eq. B.7 / 4.12).
 
 use super::params::Checked;
-use super::periodic::{PeriodicCandidates, PeriodicParts, PeriodicReport, PeriodicStates, Projected};
+use super::periodic::{PeriodicParts, PeriodicReport, PeriodicStates, Projected};
+use super::plan::Plan;
 use super::prepare::Scales;
 use crate::error::{Error, Result};
 use crate::solve::SolveReport;
 use faer::{Mat, MatRef};
 
-/// What a projection made by [`fit`](super::fit) keeps to realise models by itself:
-/// the working (shaped and scaled) data, the scales to undo, the data's
-/// sample time and the options.
+/// What a bound problem holds and its projection keeps, to realise models
+/// by itself: the working (shaped and scaled) data, the scales to undo, the
+/// data's sample time, the plan and the checked parameters.
 #[derive(Clone, Debug)]
 pub(crate) struct Bound {
     pub(crate) work: crate::data::Dataset,
     pub(crate) scales: Option<Scales>,
     pub(crate) sample_time: Option<f64>,
-    pub(crate) opts: Checked,
+    pub(crate) plan: Plan,
+    pub(crate) params: Checked,
 }
 
 /// What a projection keeps beyond Γ·K·Z0 and its singular values, by method.
@@ -96,19 +98,6 @@ impl Projection {
         self.periodic_states(n).map(|r| r.map(|s| s.report))
     }
 
-    /// The primary common-basis states of order n and, with `--basis auto`,
-    /// the other candidates (named) to compare them with; the candidates
-    /// share the order's local models and CCA ([`PeriodicParts::order`]).
-    pub(crate) fn periodic_candidates(&self, n: usize) -> Option<Result<PeriodicCandidates>> {
-        self.periodic_parts().map(|p| {
-            self.check_order(n)?;
-            let order = p.order(n)?;
-            let primary = p.states(&order)?;
-            let others = if p.compare_bases() { p.alternatives(&order) } else { Vec::new() };
-            Ok((primary, others))
-        })
-    }
-
     fn periodic_states(&self, n: usize) -> Option<Result<PeriodicStates>> {
         self.periodic_parts().map(|p| {
             self.check_order(n)?;
@@ -159,8 +148,24 @@ impl Projection {
         self
     }
 
-    pub(crate) fn bound(&self) -> Option<&Bound> {
-        self.bound.as_deref()
+    /// What the problem bound: every projection the pipeline hands out has it.
+    pub(crate) fn bound(&self) -> &Bound {
+        self.bound.as_deref().expect("Problem::project binds every projection it returns")
+    }
+
+    /// The checked parameters it was made with.
+    pub fn params(&self) -> &Checked {
+        &self.bound().params
+    }
+
+    /// The plan it was made along.
+    pub fn plan(&self) -> &Plan {
+        &self.bound().plan
+    }
+
+    /// The working (shaped and scaled) data it was made from.
+    pub fn data(&self) -> &crate::data::Dataset {
+        &self.bound().work
     }
 
     pub(crate) fn with_backend(mut self, name: String) -> Self {
@@ -205,7 +210,7 @@ impl Projection {
         }
     }
 
-    fn check_order(&self, n: usize) -> Result<()> {
+    pub(crate) fn check_order(&self, n: usize) -> Result<()> {
         if n == 0 {
             return Err(Error::param("order", "the order must be at least 1"));
         }

@@ -1,13 +1,8 @@
 //! Realisation (thesis eq. 4.11–4.12, appendix B step 5): with the states
 //! known, two least-squares problems give C, D and the innovations, then A,
-//! B, K, each regressed with exactly the chosen [`Structure`]; and
-//! [`Projection::realise`], which realises a fitted projection, choosing
-//! among the periodic methods' common-basis candidates.
+//! B, K, each regressed with exactly the chosen [`Structure`]. Every family
+//! realises through it; none is named here.
 
-use super::params::{Checked, ParamGuard};
-use super::periodic::{PeriodicReport, PeriodicStates};
-use super::prepare::{unscale, Scales};
-use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::linalg::lstsq_cols;
@@ -176,107 +171,4 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     let b = split(abk.as_ref(), ma * n, mb, r);
     let k = split(abk.as_ref(), ma * n + mb * r, mk, l);
     LpvModel::new(a, b, c, d, k)
-}
-
-impl Projection {
-    /// Realises the model of order `n` from a projection made by [`fit`](super::fit())
-    /// (step 2 of the pipeline; call it for several orders without
-    /// projecting again). A projection made by [`project`](super::project()) holds no data:
-    /// use [`Projection::realise_with`] for it.
-    pub fn realise(&self, n: usize) -> Result<LpvModel> {
-        let b = self.bound().ok_or_else(|| {
-            Error::param("order", "this projection holds no data (it was made by `project`): make it with `fit`, or call `realise_with`")
-        })?;
-        Ok(self.realise_work(&b.work, b.scales.as_ref(), b.sample_time, n, &b.opts)?.0)
-    }
-
-    /// Realises the model of order `n` from the data and options this
-    /// projection was made with (for a projection made by [`project`](super::project())).
-    pub fn realise_with(&self, data: &Dataset, n: usize, params: &impl ParamGuard) -> Result<LpvModel> {
-        Ok(self.realise_reporting(data, n, &params.check()?)?.0)
-    }
-
-    /// [`Projection::realise_with`], with the periodic methods' common-basis report.
-    pub(crate) fn realise_reporting(&self, data: &Dataset, n: usize, opts: &Checked) -> Result<(LpvModel, Option<PeriodicReport>)> {
-        let (work, scales) = opts.working_data_and_scales(data)?;
-        self.realise_work(&work, scales.as_ref(), data.sample_time(), n, opts)
-    }
-
-    /// The realisation from the working data and the scales to undo.
-    fn realise_work(
-        &self,
-        work: &Dataset,
-        scales: Option<&Scales>,
-        sample_time: Option<f64>,
-        n: usize,
-        opts: &Checked,
-    ) -> Result<(LpvModel, Option<PeriodicReport>)> {
-        let mut chosen_basis: Option<String> = None;
-        let mut report = None;
-        let mut model = match self.periodic_candidates(n) {
-            Some(candidates) => {
-                let (ps, others) = candidates?;
-                chosen_basis = Some(ps.report.chosen.clone());
-                let model = realise_at(work, ps.states.as_ref(), &ps.times, opts.resolved_structure(), opts.feedthrough)?;
-                // The candidates ranked by `periodic::candidate_rank`: the
-                // simulation on the identification data (a diverging model
-                // scores 0) where that is a fair test, the misfit where not,
-                // and a transition radius unlike the data's last.
-                let vafs = |m: &LpvModel| m.simulate(work, None).ok().and_then(|y| crate::score::vaf(work.y(), y.as_ref()).ok());
-                let mean = |v: &Option<Vec<f64>>| v.as_ref().map_or(0.0, |v| v.iter().sum::<f64>() / v.len().max(1) as f64);
-                let parts = self.periodic_parts().expect("periodic candidates come from periodic parts");
-                // (rank, model, states, fit, the model's transition radius).
-                let score = |m: LpvModel, st: PeriodicStates| {
-                    let (fit, radius) = (vafs(&m), parts.model_transition_radius(&m).ok());
-                    let rank =
-                        super::periodic::candidate_rank(st.findings.local_transition_radius, radius, mean(&fit), st.report.misfit_refined);
-                    (rank, m, st, fit, radius)
-                };
-                let mut best = score(model, ps);
-                for (name, alt) in others {
-                    // A candidate whose basis is singular is skipped, not fatal.
-                    let Ok(alt) = alt else { continue };
-                    let Ok(other) = realise_at(work, alt.states.as_ref(), &alt.times, opts.resolved_structure(), opts.feedthrough) else {
-                        continue;
-                    };
-                    let scored = score(other, alt);
-                    if scored.0 > best.0 {
-                        chosen_basis = Some(name);
-                        best = scored;
-                    }
-                }
-                let (_, model, chosen, fit, radius) = best;
-                let mut rep = chosen.report;
-                rep.quality = Some(chosen.findings.into_quality(radius, fit.unwrap_or_else(|| vec![0.0; work.outputs()]), work.y()));
-                report = Some(rep);
-                model
-            }
-            None => realise(work, self.states(n)?.as_ref(), self.first_sample(), opts.resolved_structure(), opts.feedthrough)?,
-        };
-        let mut method = opts.to_provenance(n);
-        method.backend = self.backend().map(String::from);
-        method.route = self.route().map(String::from);
-        method.solves = self
-            .reports()
-            .iter()
-            .map(|r| crate::model::SolveRecord {
-                lambda: r.lambda,
-                rank: r.rank,
-                // For `lpvsid plot gcv`: (λ or rank, GCV) over the grid searched.
-                gcv: (!r.gcv_curve.is_empty()).then(|| r.gcv_curve.iter().map(|&(x, g)| [x, g]).collect()),
-            })
-            .collect();
-        if let (Some(b), Some(r)) = (chosen_basis, report.as_mut()) {
-            method.basis_chosen = Some(b.clone());
-            r.chosen = b;
-            method.periodic = Some(r.clone());
-        }
-        model.method = Some(method);
-        model.singular_values = self.singular_values().to_vec();
-        model.sample_time = sample_time;
-        if let Some((su, sy, sm)) = scales {
-            model = unscale(&model, su, sy, sm)?;
-        }
-        Ok((model, report))
-    }
 }

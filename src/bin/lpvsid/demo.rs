@@ -30,7 +30,7 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
     );
     let row = |case: &str, exp: &Experiment, params: &Params, snr: Option<f64>| -> Result<()> {
         let t0 = Instant::now();
-        let id = lpvsid::identify::identify_with(&exp.train, params, &lpvsid::kernel::CpuBackend)?;
+        let id = lpvsid::identify::ParamGuard::check(params)?.bind(&exp.train)?.with_backend(&lpvsid::kernel::CpuBackend).identify()?;
         let secs = t0.elapsed().as_secs_f64();
         let y_hat = id.model.simulate(&exp.validation, None)?;
         let v = vaf(exp.validation.y(), y_hat.as_ref())?;

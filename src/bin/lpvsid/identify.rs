@@ -107,23 +107,24 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         columns.scheduling = Some(vec![]); // these methods use no scheduling columns
     }
     let data = load(&a.data, columns)?;
-    let plan = lpvsid::identify::plan(&data, &opts).map_err(data_error(&a.data))?;
+    let problem = opts.bind(&data).map_err(data_error(&a.data))?;
+    let plan = problem.plan();
     println!("{}", plan.summary());
-    let route = plan.chosen.route;
-    let kernel_form = a.method.is_lpv() && route != lpvsid::identify::Route::Primal;
-    if kernel_form && !opts.scale() && data.scheduling() > 0 {
+    let kernel_form = a.method.is_lpv() && plan.chosen.route != lpvsid::identify::Route::Primal;
+    if kernel_form && !problem.params().common().scale && data.scheduling() > 0 {
         let big = data.mu().norm_max();
         if big > 10.0 {
             eprintln!("note: the scheduling reaches {big:.3e}; the kernel's Gram products square its scale window by window and can lose the fit: consider --scale");
         }
     }
-    let chosen = lpvsid::identify::choose_backend(&opts, &plan)?;
+    let problem = problem.choose_backend()?;
     // The adapter only when it is used (or the user asked).
-    if a.backend.is_some() || chosen.backend.name().starts_with("gpu") {
-        println!("backend: {}", chosen.reason);
+    if a.backend.is_some() || problem.backend_name().is_some_and(|n| n.starts_with("gpu")) {
+        println!("backend: {}", problem.backend_reason().unwrap_or("-"));
     }
     let stage_bar = Stage::new();
-    let id = lpvsid::identify::identify_planned(&data, &opts, chosen.backend.as_ref(), &plan, &|s: &str| stage_bar.set(s));
+    let observer = stage_bar.clone();
+    let id = problem.with_observer(move |s: &str| observer.set(s)).identify();
     stage_bar.finish();
     let id = id.map_err(data_error(&a.data))?;
     for w in &id.warnings {
@@ -136,7 +137,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         eprintln!("{line}");
     }
     if let Some(doubt) = id.basis_doubt() {
-        eprintln!("warning: {doubt}");
+        eprintln!("warning: {}", cli_words(&doubt));
     }
     id.model.save(&a.out)?;
     println!("model written to {}", a.out.display());

@@ -356,6 +356,7 @@ fn main() -> ExitCode {
 
 /// The stage of a long identification on a spinner, on a terminal only:
 /// nothing is printed when stderr is not a terminal.
+#[derive(Clone)]
 struct Stage {
     bar: Option<indicatif::ProgressBar>,
 }

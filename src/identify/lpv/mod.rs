@@ -5,9 +5,11 @@
 //! Both forms produce the same Γ·K·Z0 (f·l × Ñ); the primal form is the
 //! independent oracle of the kernel algebra on small problems.
 
+pub(super) mod estimate;
+mod family;
 mod select;
 
-use super::params::{Checked, Route, Selection, Stage};
+use super::params::{LpvChecked, Route, Selection, Stage};
 use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -28,8 +30,8 @@ pub(super) struct Parts {
 }
 
 impl Parts {
-    pub(super) fn new(opts: &Checked) -> Self {
-        Parts { structure: opts.resolved_structure(), with_d: opts.feedthrough }
+    pub(super) fn new(opts: &LpvChecked) -> Self {
+        Parts { structure: opts.resolved_structure(), with_d: opts.windows.feedthrough }
     }
 
     /// The u part drops the factor at its own time: in predictor form the
@@ -115,16 +117,18 @@ impl Parts {
 }
 
 /// The windows of the regressions: p (PBSIDopt) or p, …, p + f − 1 (PBSID).
-pub(super) fn windows(opts: &Checked) -> std::ops::Range<usize> {
-    if opts.method.is_opt() {
-        opts.past..opts.past + 1
-    } else {
-        opts.past..opts.past + opts.future
-    }
+pub(super) fn windows(opts: &LpvChecked) -> std::ops::Range<usize> {
+    opts.windows.regressions(opts.variant)
 }
 
-pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
-    let (p, f, l) = (opts.past, opts.future, data.outputs());
+pub(super) fn project(
+    data: &Dataset,
+    opts: &LpvChecked,
+    backend: &dyn KernelBackend,
+    route: Route,
+    stage: Stage<'_>,
+) -> Result<Projection> {
+    let (p, f, l) = (opts.past(), opts.future(), data.outputs());
     if data.scheduling() > 0 {
         data.check_affine()?;
         data.check_scheduling_rank(0, data.samples() - 1)?;
@@ -151,7 +155,7 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
 /// the tridiagonalisation's copy (Tikhonov + GCV), the Cholesky copy (fixed
 /// λ), or the kernel, its eigenvectors, their reordered copy and the
 /// eigensolver's tridiagonal copy (minimum norm, TSVD).
-pub(super) fn dense_copies(opts: &Checked) -> u64 {
+pub(super) fn dense_copies(opts: &LpvChecked) -> u64 {
     match opts.regularisation {
         crate::solve::Regularisation::TikhonovGcv | crate::solve::Regularisation::Tikhonov(_) => 2,
         _ => 4,
@@ -159,7 +163,7 @@ pub(super) fn dense_copies(opts: &Checked) -> u64 {
 }
 
 /// Bytes of the dense route's peak (see [`dense_copies`]).
-pub(super) fn dense_bytes(opts: &Checked, nt: usize) -> u64 {
+pub(super) fn dense_bytes(opts: &LpvChecked, nt: usize) -> u64 {
     8 * (nt as u64).pow(2) * dense_copies(opts)
 }
 
@@ -191,14 +195,14 @@ type Pivoted = (Vec<usize>, Mat<f64>);
 fn kernel_form<'a>(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Checked,
+    opts: &LpvChecked,
     nt: usize,
     backend: &dyn KernelBackend,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
     low_rank: bool,
     stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let (p, f) = (opts.past, opts.future);
+    let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
@@ -234,7 +238,7 @@ fn kernel_form<'a>(
             None => backend.apply(kd, spec, alpha),
         }
     };
-    if opts.method.is_opt() {
+    if opts.method().is_opt() {
         // Theorem 4.1: α0 from the window-p regression, then block row i is
         // α0 · Σ_j H_{i,j}, evaluated on the fly (no Ñ×Ñ H stored).
         let (sol, pivots) = dual(&parts.regression(p, nt), target(0))?;
@@ -288,14 +292,14 @@ fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &select::Selected) -> R
     Ok(bt.transpose().to_owned())
 }
 
-fn check_dense_memory(opts: &Checked, nt: usize) -> Result<()> {
+fn check_dense_memory(opts: &LpvChecked, nt: usize) -> Result<()> {
     let copies = dense_copies(opts);
     let bytes = dense_bytes(opts, nt);
-    if bytes > opts.memory_limit {
+    if bytes > opts.common.memory_limit {
         return Err(Error::TooBig {
             what: format!("the dense kernel route with Ñ = {nt} ({copies} dense Ñ×Ñ matrices)"),
             bytes,
-            limit: opts.memory_limit,
+            limit: opts.common.memory_limit,
             hint: "use fewer samples, row selection (`selection` / `selection_tolerance`), or raise `memory_limit`".into(),
         });
     }
@@ -319,21 +323,21 @@ const SELECTED_COPIES: u64 = 3;
 fn selected_form<'a>(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Checked,
+    opts: &LpvChecked,
     nt: usize,
     backend: &dyn KernelBackend,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let (p, f) = (opts.past, opts.future);
+    let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let per_row = selected_bytes(nt, 1);
-    let max_rows = (opts.memory_limit / per_row).min(nt as u64) as usize;
+    let max_rows = (opts.common.memory_limit / per_row).min(nt as u64) as usize;
     if let Selection::Count(m) = opts.selection {
         if m.min(nt) > max_rows {
             return Err(Error::TooBig {
                 what: format!("row selection of {m} kernel rows × Ñ = {nt}"),
                 bytes: per_row * m as u64,
-                limit: opts.memory_limit,
+                limit: opts.common.memory_limit,
                 hint: "select fewer rows, or raise the memory limit".into(),
             });
         }
@@ -342,7 +346,7 @@ fn selected_form<'a>(
         return Err(Error::TooBig {
             what: format!("one kernel row of Ñ = {nt}"),
             bytes: per_row,
-            limit: opts.memory_limit,
+            limit: opts.common.memory_limit,
             hint: "raise the memory limit".into(),
         });
     }
@@ -359,7 +363,7 @@ fn selected_form<'a>(
         reports.push(report);
         Ok((sel.pivots, sol.coefficients))
     };
-    if opts.method.is_opt() {
+    if opts.method().is_opt() {
         let (pivots, alpha) = solve(&parts.regression(p, nt), target(0))?;
         for i in 0..f {
             let h = backend.gram_rows(kd, &parts.shifted(p, i, nt), &pivots, 0..nt)?;
@@ -387,12 +391,12 @@ fn selected_form<'a>(
 pub(super) fn primal_form(
     kd: &KernelData,
     parts: &Parts,
-    opts: &Checked,
+    opts: &LpvChecked,
     nt: usize,
     backend: &dyn KernelBackend,
     stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let (p, f, l) = (opts.past, opts.future, kd.l);
+    let (p, f, l) = (opts.past(), opts.future(), kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut w = Mat::<f64>::zeros(f * l, state.regressors);
     let mut reports = Vec::new();
@@ -415,7 +419,7 @@ pub(super) fn primal_form(
         stage("primal solve");
         let sol = solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?;
         drop(g);
-        if opts.method.is_opt() {
+        if opts.method().is_opt() {
             for row in 0..f {
                 gather(row, &sol.coefficients, &reg, row..p, row);
             }

@@ -42,6 +42,7 @@
 
 mod basis;
 mod cca;
+mod family;
 mod grouping;
 mod joint;
 mod local;
@@ -49,7 +50,7 @@ mod misfit;
 mod monodromy;
 mod theta;
 
-use super::params::{Basis, CcaForm, Checked};
+use super::params::{Basis, CcaForm, PeriodicChecked};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::KernelBackend;
@@ -279,28 +280,15 @@ pub(crate) struct Projected {
     pub parts: PeriodicParts,
 }
 
-pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBackend) -> Result<Projected> {
-    let (p, f, l, r) = (opts.past, opts.future, data.outputs(), data.inputs());
-    let period = opts.period.ok_or_else(|| Error::param("period", "the periodic methods need the scheduling period in samples"))?;
-    if period == 0 {
-        return Err(Error::param("period", "the period must be at least 1 sample"));
-    }
+pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn KernelBackend) -> Result<Projected> {
+    let (p, f, l, r) = (opts.past(), opts.future(), data.outputs(), data.inputs());
+    let period = opts.period();
     if data.scheduling() == 0 {
         return Err(Error::param("scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
     }
-    for (name, v) in [("nu1", opts.nu1), ("nu2", opts.nu2)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::param(name, format!("the CCA regularisation must be positive, got {v}")));
-        }
-    }
-    if let Some(tol) = opts.almost_periodic {
-        if !(tol.is_finite() && tol >= 0.0) {
-            return Err(Error::param("almost_periodic", format!("the matching tolerance must be a finite number ≥ 0, got {tol}")));
-        }
-    }
     let nz = r + l;
-    let widest = if opts.method.is_opt() { p } else { p + f - 1 };
-    let q = widest * nz + if opts.feedthrough { r } else { 0 };
+    let widest = if opts.method().is_opt() { p } else { p + f - 1 };
+    let q = widest * nz + if opts.windows.feedthrough { r } else { 0 };
     // Every phase needs more columns than regressors (its ARX problem
     // overdetermined), and the data at least p + f + 1 periods.
     let periods_needed = (p + f + 1).max(q + 1);
@@ -324,8 +312,8 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
     // prefix of the phase's window rows z_t … z_{t+p+f-1} followed by its
     // target, so one QR of those rows serves the f regressions
     // (`nested_lstsq`). PBSIDopt needs i = 0 only.
-    let count = if opts.method.is_opt() { 1 } else { f };
-    let fd = if opts.feedthrough { r } else { 0 };
+    let count = if opts.method().is_opt() { 1 } else { f };
+    let fd = if opts.windows.feedthrough { r } else { 0 };
     let regress = |k: usize| -> Result<Vec<(Mat<f64>, usize)>> {
         let cols = &starts[k];
         let at = Mat::from_fn(cols.len(), (p + count) * nz, |c, row| z_at(data, cols[c] + row / nz, row % nz));
@@ -345,7 +333,7 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
             // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
             let mut gk = Mat::zeros(f * l, p * nz);
             for i in 0..f {
-                if opts.method.is_opt() {
+                if opts.method().is_opt() {
                     // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
                     let theta = &thetas[(k + i) % period][0].0;
                     gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
@@ -401,7 +389,7 @@ pub(super) fn project(data: &Dataset, opts: &Checked, backend: &dyn KernelBacken
         basis: opts.basis,
         inputs: r,
         outputs: l,
-        feedthrough: opts.feedthrough,
+        feedthrough: opts.windows.feedthrough,
         varying: opts.resolved_structure(),
     };
     Ok(Projected { gamma_k_z0: gkz_all, s: mean_s, reports, parts })

@@ -1,0 +1,157 @@
+//! [`Identified`]: what a whole identification returns (the model, the
+//! projection it came from, the order, the periodic methods' report) and
+//! what it says about itself, one line each.
+
+use super::params::{Basis, Checked, Order};
+use super::periodic::PeriodicReport;
+use super::plan::Plan;
+use super::projection::Projection;
+use crate::model::{Dependence, LpvModel};
+use crate::solve::Regularisation;
+
+/// The result of a full identification.
+#[derive(Clone, Debug)]
+pub struct Identified {
+    /// The model.
+    pub model: LpvModel,
+    /// The projection it was realised from (singular values, states).
+    pub projection: Projection,
+    /// The order used.
+    pub order: usize,
+    /// For the periodic methods, what the common-basis step found (also in
+    /// the model's `method.periodic`); `None` for the other methods.
+    pub periodic: Option<PeriodicReport>,
+    /// Warnings about the result, one line each: a regression that is
+    /// underdetermined by a wide margin (more parameters than equations),
+    /// whose model fits the noise of these data and little else.
+    pub warnings: Vec<String>,
+}
+
+/// How many regression reports [`Identified::summary`] lists (the periodic
+/// methods solve π·f regressions, 126 for §3.8.2).
+pub const SUMMARY_REGRESSIONS: usize = 12;
+
+impl Identified {
+    /// The checked parameters it was identified with.
+    pub fn params(&self) -> &Checked {
+        self.projection.params()
+    }
+
+    /// The one-line verdict on a periodic model's common basis: `Some` when
+    /// the quality checks found it doubtful, naming what failed and which
+    /// parameters to try (`lpvsid identify` prints it last, on stderr,
+    /// with the fields as its flags).
+    pub fn basis_doubt(&self) -> Option<String> {
+        let q = self.periodic.as_ref()?.quality.as_ref()?;
+        let other_basis = if self.params().basis() == Some(Basis::Auto) { "" } else { "`basis = auto`, " };
+        (!q.doubts.is_empty())
+            .then(|| format!("basis doubtful: {}; try {other_basis}another `nu2`, a larger `past`, or more data", q.doubts.join("; ")))
+    }
+
+    /// The quality report of a periodic model's basis, as `lpvsid identify`
+    /// prints it on stderr (empty for the other methods).
+    pub fn quality_summary(&self) -> Vec<String> {
+        let Some(report) = &self.periodic else { return Vec::new() };
+        let Some(q) = &report.quality else { return Vec::new() };
+        let misfit = report.misfit_refined;
+        let list = |v: &[f64], digits: usize| v.iter().map(|x| format!("{x:.digits$}")).collect::<Vec<_>>().join(" ");
+        vec![
+            format!(
+                "basis quality: misfit {misfit:.3e} = {:.1}× its noise floor {:.3e}; starts tried {} (misfits {}), {} skipped at the floor",
+                misfit / q.noise_floor,
+                q.noise_floor,
+                q.start_misfits.len(),
+                q.start_misfits.iter().map(|m| m.map_or("failed".to_string(), |m| format!("{m:.3e}"))).collect::<Vec<_>>().join(" "),
+                q.starts_skipped
+            ),
+            format!(
+            "basis quality: one-period transition radius {:.4} (model) vs {:.4} (local models); largest condition of a T_k {:.1}; identification fit {} % of attainable {} %",
+            q.model_transition_radius.unwrap_or(f64::NAN),
+            q.local_transition_radius.unwrap_or(f64::NAN),
+            q.transformation_condition,
+            list(&q.identification_fit, 1),
+            list(&q.attainable_fit, 1)
+        ),
+        ]
+    }
+
+    /// What the identification found, one line each, as `lpvsid identify`
+    /// prints it: the singular values, the order and how it was chosen, the
+    /// structure and route (LPV) or the common-basis report (periodic), and
+    /// what each regression chose (the first [`SUMMARY_REGRESSIONS`]).
+    pub fn summary(&self) -> Vec<String> {
+        let fmt_list = |v: &[f64]| v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ");
+        let p = self.params();
+        let mut out = vec![
+            format!("singular values: {}", fmt_list(self.projection.singular_values())),
+            format!("order: {} ({})", self.order, if matches!(p.windows().order, Order::Fixed(_)) { "given" } else { "largest gap" }),
+        ];
+        if p.method().is_lpv() {
+            out.push(format!("structure: {}, route: {}", p.structure(), self.projection.route().unwrap_or("-")));
+        }
+        if let Some(report) = &self.periodic {
+            let note = if p.structure_given() { "" } else { " (model 3.1)" };
+            out.push(format!("structure: {}{note}", p.structure()));
+            out.push(format!(
+                "phase groups: {} window starts per phase ({} unassigned)",
+                report.groups.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(" "),
+                report.unassigned
+            ));
+            out.push(format!(
+                "canonical correlations (first {} of 2n): {}",
+                self.order,
+                report.canonical_correlations.iter().map(|c| format!("{c:.6}")).collect::<Vec<_>>().join(" ")
+            ));
+            out.push(format!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", p.basis().unwrap_or(Basis::Auto), report.misfit_cca, report.misfit_refined, report.chosen));
+        }
+        let reports = self.projection.reports();
+        if reports.len() > SUMMARY_REGRESSIONS {
+            let ranks: Vec<usize> = reports.iter().filter_map(|r| r.rank).collect();
+            if let (Some(lo), Some(hi)) = (ranks.iter().min(), ranks.iter().max()) {
+                out.push(format!(
+                    "{} regressions: {}, ranks {lo}–{hi}; the first {SUMMARY_REGRESSIONS}:",
+                    reports.len(),
+                    reports[0].regularisation
+                ));
+            }
+        }
+        for (i, r) in reports.iter().enumerate().take(SUMMARY_REGRESSIONS) {
+            out.push(format!("regression {i}: {}", r.summary()));
+            if let Some(curve) = r.gcv_summary() {
+                out.push(format!("  {curve}"));
+            }
+        }
+        out
+    }
+}
+
+/// How far past its equations a regression may have parameters before
+/// identify warns: twice as many is no longer a near-square problem that
+/// the numerical rank rescues, but a minimum-norm solution that fits noise.
+pub const UNDERDETERMINED_RATIO: f64 = 2.0;
+
+/// The warnings of [`Identified::warnings`]: the predictor regression
+/// (unregularised, q > [`UNDERDETERMINED_RATIO`]·Ñ; a regularised one is
+/// the kernel form's design and is left to its λ) and the realisation's
+/// state and output equations (more parameters per row than equations).
+pub(crate) fn underdetermined(plan: &Plan, opts: &Checked, model: &LpvModel) -> Vec<String> {
+    let mut out = Vec::new();
+    let eq = plan.equations;
+    if let (Some(q), Regularisation::None) = (plan.parameters, opts.regularisation()) {
+        if q as f64 > UNDERDETERMINED_RATIO * eq as f64 {
+            out.push(format!("the predictor regression is underdetermined: {q} parameters per output against {eq} equations ({:.1}× as many), with no regularisation; its minimum-norm solution fits the noise: use more samples, a smaller past window, or Tikhonov regularisation", q as f64 / eq as f64));
+        }
+    }
+    let (n, r, l) = (model.order(), model.inputs(), model.outputs());
+    let count = |list: usize, size: usize| list * size;
+    let state = count(model.a().len().min(if opts.structure().a == Dependence::Constant { 1 } else { usize::MAX }), n)
+        + count(model.b().len(), r)
+        + count(model.k().len(), l);
+    let output = count(model.c().len(), n) + if opts.windows().feedthrough { count(model.d().len(), r) } else { 0 };
+    for (what, p, e) in [("state equation", state, eq.saturating_sub(1)), ("output equation", output, eq)] {
+        if p > e {
+            out.push(format!("the realisation's {what} is underdetermined: {p} parameters per row against {e} equations: the model is not determined by these data; use more samples or a lower order"));
+        }
+    }
+    out
+}

@@ -1,0 +1,213 @@
+//! The planner's estimates of the LPV routes (see `plan.rs` for the table
+//! of their costs): the streamed primal Gram, the dense and the low-rank
+//! kernel, and kernel row selection; what the options allow; and what would
+//! fit a refused problem.
+
+use super::super::params::{Form, LowRank, LpvChecked, Order, Route, Selection};
+use super::super::plan::{solve_flops, Dims, Rates, RouteEstimate};
+use super::{dense_bytes, dense_copies, low_rank_bytes, low_rank_cap, selected_bytes, windows, Parts};
+use crate::kernel::primal_rows;
+use crate::solve::Regularisation;
+
+/// The estimate of one LPV route.
+pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+    match route {
+        Route::Primal => primal(d, opts, rates),
+        Route::DenseKernel => dense(d, opts, rates),
+        Route::LowRankKernel => low_rank(d, opts, rates),
+        _ => selected(d, opts, rates),
+    }
+}
+
+/// The routes the options allow for an LPV method.
+pub(crate) fn routes(opts: &LpvChecked) -> Vec<Route> {
+    if opts.selection != Selection::All {
+        return vec![Route::SelectedRows];
+    }
+    let kernel = match opts.low_rank {
+        LowRank::Off => vec![Route::DenseKernel],
+        LowRank::Always => vec![Route::LowRankKernel],
+        LowRank::Auto => vec![Route::DenseKernel, Route::LowRankKernel],
+    };
+    match opts.form {
+        Form::Primal => vec![Route::Primal],
+        Form::Kernel => kernel,
+        Form::Auto => std::iter::once(Route::Primal).chain(kernel).collect(),
+    }
+}
+
+/// Rows q of the widest predictor regression (`Plan::parameters`).
+pub(crate) fn regression_rows(d: &Dims, opts: &LpvChecked) -> Option<usize> {
+    let parts = Parts::new(opts);
+    windows(opts).map(|w| primal_rows(d.r, d.l, d.m, &parts.primal(w, true))).try_fold(0, |acc, q| q.map(|q| acc.max(q)))
+}
+
+pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+    let parts = Parts::new(opts);
+    let (nt, l) = (d.nt as f64, d.l as f64);
+    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
+    let mut flops = 0.0;
+    let mut peak: u64 = 0;
+    let mut widest = 0;
+    let mut overflow = false;
+    for w in windows(opts) {
+        let Some(q) = primal_rows(d.r, d.l, d.m, &parts.primal(w, true)) else {
+            overflow = true;
+            break;
+        };
+        widest = widest.max(q);
+        let (qf, qa) = (q as f64, q as f64 + l);
+        let gram = qa * qa * nt;
+        let build = qa * nt * (w + 2) as f64;
+        let solve = solve_flops(qf, &opts.regularisation, rates);
+        flops += gram + build + solve;
+        seconds += gram / rates.gemm + build / rates.entry + solve / rates.gemm;
+        // The Gram, the eigenvectors and the eigensolver's workspace, and
+        // one block of the regressor.
+        let block = crate::kernel::block_columns(q + d.l) as u64;
+        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64))
+            .saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64)))
+            .saturating_add(8 * (q + d.l) as u64 * block);
+        peak = peak.max(bytes);
+    }
+    if overflow {
+        return RouteEstimate {
+            route: Route::Primal,
+            bytes: u64::MAX,
+            flops: f64::INFINITY,
+            seconds: f64::INFINITY,
+            fits: false,
+            detail: "more than 2^64 regressor rows".into(),
+        };
+    }
+    let qs = primal_rows(d.r, d.l, d.m, &parts.primal(opts.past(), false)).unwrap_or(usize::MAX) as f64;
+    let fl = (opts.future() * d.l) as f64;
+    let state = qs * nt * (opts.past() + 1) as f64;
+    flops += state + 2.0 * fl * qs * nt;
+    seconds += state / rates.entry + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
+    RouteEstimate {
+        route: Route::Primal,
+        bytes: peak.saturating_add(d.common_bytes(opts.future())),
+        flops,
+        seconds,
+        fits: false,
+        detail: format!("q = {widest} regressor rows"),
+    }
+}
+
+pub(crate) fn dense(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+    let nt = d.nt as f64;
+    let (p, f) = (opts.past(), opts.future());
+    let mut entries = 0.0;
+    let mut solve = 0.0;
+    for w in windows(opts) {
+        entries += nt * nt / 2.0 * d.entry_flops(w);
+        solve += solve_flops(nt, &opts.regularisation, rates);
+    }
+    let products = if opts.method().is_opt() {
+        (0..f).map(|i| nt * nt * (d.entry_flops(p - i) + 2.0 * d.l as f64)).sum::<f64>()
+    } else {
+        nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64)
+    };
+    let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve / rates.gemm;
+    let bytes = dense_bytes(opts, d.nt).saturating_add(d.common_bytes(f));
+    RouteEstimate {
+        route: Route::DenseKernel,
+        bytes,
+        flops: entries + products + solve,
+        seconds,
+        fits: false,
+        detail: format!("Ñ = {}, {} Ñ×Ñ matrices", d.nt, dense_copies(opts)),
+    }
+}
+
+pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+    let parts = Parts::new(opts);
+    let nt = d.nt as f64;
+    let (p, f) = (opts.past(), opts.future());
+    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
+    let mut flops = 0.0;
+    let mut widest = 0;
+    for w in windows(opts) {
+        let rank = low_rank_cap(primal_rows(d.r, d.l, d.m, &parts.primal(w, true)), d.nt);
+        widest = widest.max(rank);
+        let mf = rank as f64;
+        let entries = (mf + 1.0) * nt * d.entry_flops(w);
+        let updates = nt * mf * mf;
+        let dense = 4.0 * nt * mf * mf + solve_flops(mf, &Regularisation::None, rates);
+        // Products through the pivot rows: f kernels (PBSIDopt) or one row block (PBSID).
+        let products =
+            if opts.method().is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) }
+                + 2.0 * (f * d.l) as f64 * mf * nt;
+        flops += entries + updates + dense + products;
+        seconds += (entries + products) / rates.entry + updates / rates.axpy + dense / rates.gemm;
+    }
+    let bytes = low_rank_bytes(d.nt, widest).saturating_add(24 * (widest as u64).pow(2)).saturating_add(d.common_bytes(f));
+    RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }
+}
+
+pub(crate) fn selected(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+    // A tolerance keeps rows until the rule is met or the memory limit
+    // stops it (the route then says so): the bound is what fits.
+    let rows = match opts.selection {
+        Selection::Count(m) => m.min(d.nt),
+        _ => {
+            d.nt.min((opts.common.memory_limit.saturating_sub(d.common_bytes(opts.future())) / selected_bytes(d.nt, 1).max(1)) as usize)
+                .max(1)
+        }
+    };
+    let nt = d.nt as f64;
+    let mf = rows as f64;
+    let windows = windows(opts).len() as f64;
+    let entries = windows * (mf + 1.0) * nt * d.entry_flops(opts.past()) * (1.0 + opts.future() as f64 / windows);
+    let ls = windows * 6.0 * nt * mf * mf;
+    let bytes = selected_bytes(d.nt, rows).saturating_add(d.common_bytes(opts.future()));
+    let upper = if matches!(opts.selection, Selection::Count(_)) { "" } else { " (upper bound)" };
+    RouteEstimate {
+        route: Route::SelectedRows,
+        bytes,
+        flops: entries + ls,
+        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + entries / rates.entry + ls / rates.eig,
+        fits: false,
+        detail: format!("Ñ = {}, {rows} rows{upper}", d.nt),
+    }
+}
+
+/// What would fit the limit instead: the kernel form, a row selection, a
+/// shorter past window (the planner adds fewer samples and a larger limit).
+pub(crate) fn what_would_fit(d: &Dims, opts: &LpvChecked) -> Vec<String> {
+    let mut ways = Vec::new();
+    if opts.form == Form::Primal {
+        let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C)]
+            .into_iter()
+            .filter(|c| c.bytes <= opts.common.memory_limit)
+            .min_by(|a, b| a.seconds.total_cmp(&b.seconds));
+        if let Some(k) = kernel {
+            ways.push(format!("the kernel form (`form = kernel`: {})", k.describe()));
+        }
+    }
+    {
+        let rows = opts.common.memory_limit.saturating_sub(d.common_bytes(opts.future())) / selected_bytes(d.nt, 1).max(1);
+        if rows > 0 {
+            ways.push(format!("row selection of at most {} kernel rows (`selection = {}`)", rows.min(d.nt as u64), rows.min(d.nt as u64)));
+        }
+        let fits = |p: usize| {
+            let mut o = opts.0.clone();
+            o.windows.past = p;
+            o.windows.future = opts.future().min(p);
+            let o = LpvChecked(o);
+            // The order must still fit the f·l rows of Γ·K·Z0.
+            if let Order::Fixed(n) = o.windows.order {
+                if n > o.future() * d.l {
+                    return false;
+                }
+            }
+            let dd = Dims { nt: (d.samples + 1).saturating_sub(p + o.future()).max(1), ..*d };
+            routes(&o).into_iter().any(|route| estimate(route, &dd, &o, &Rates::DEV_2C).bytes <= opts.common.memory_limit)
+        };
+        if let Some(p) = (1..opts.past()).rev().find(|&p| fits(p)) {
+            ways.push(format!("a past window of p = {p} (`past = {p}`)"));
+        }
+    }
+    ways
+}

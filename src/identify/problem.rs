@@ -1,0 +1,243 @@
+//! [`Problem`]: checked parameters bound to their data. Binding validates
+//! the data against the parameters, shapes and scales them once, and plans
+//! the route once; the problem then holds the working data, the scales,
+//! the plan and the kernel backend, and every later stage reads them from
+//! it.
+//!
+//! ```
+//! # use lpvsid::{cases::Verdult, identify::{LpvParams, ParamGuard}};
+//! let exp = Verdult::builtin().generate(600, Some(40.0), 1)?;
+//! let problem = LpvParams::opt(3, 3).check()?.bind(&exp.train)?;
+//! println!("{}", problem.plan().summary());
+//! let projection = problem.project()?;
+//! let model = projection.realise(4)?;
+//! assert_eq!(model.order(), 4);
+//! # Ok::<(), lpvsid::Error>(())
+//! ```
+
+use super::family::check_data;
+use super::identified::{underdetermined, Identified};
+use super::params::{quiet, Checked, LpvChecked, LtiChecked, Order, PeriodicChecked, Stage};
+use super::plan::{Dims, Plan, Rates};
+use super::prepare::scaled;
+use super::projection::{Bound, Projection};
+use crate::data::Dataset;
+use crate::error::Result;
+use crate::kernel::KernelBackend;
+use std::fmt;
+use std::sync::Arc;
+
+/// Checked parameters bound to their data: made by `check()?.bind(&data)`
+/// (or inside [`identify`](super::identify()), [`fit`](super::fit()) and
+/// [`plan`](super::plan())).
+#[derive(Clone)]
+pub struct Problem<'b> {
+    bound: Bound,
+    backend: Option<(Backend<'b>, String)>,
+    observer: Option<Observer>,
+}
+
+/// A stage observer the problem keeps (see [`Problem::with_observer`]).
+type Observer = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// The kernel backend of a problem: one the caller lends, or the one the
+/// parameters chose.
+#[derive(Clone)]
+enum Backend<'b> {
+    Lent(&'b dyn KernelBackend),
+    Chosen(Arc<dyn KernelBackend>),
+}
+
+impl Backend<'_> {
+    fn get(&self) -> &dyn KernelBackend {
+        match self {
+            Backend::Lent(b) => *b,
+            Backend::Chosen(b) => b.as_ref(),
+        }
+    }
+}
+
+impl fmt::Debug for Problem<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Problem")
+            .field("params", &self.bound.params)
+            .field("plan", &self.bound.plan)
+            .field("backend", &self.backend.as_ref().map(|(b, _)| b.get().name()))
+            .finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// How many problems this thread has bound (the only place working data are made).
+    pub(crate) static BOUND: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+impl<'b> Problem<'b> {
+    /// Binds checked parameters to data: the data checks, the working
+    /// (shaped and scaled) data and the plan, each once. Refuses, before
+    /// any work, a problem whose cheapest exact route is over the memory
+    /// limit.
+    fn new(params: Checked, data: &Dataset) -> Result<Self> {
+        #[cfg(test)]
+        BOUND.with(|b| b.set(b.get() + 1));
+        let family = params.family();
+        check_data(family, data)?;
+        let (work, scales) = scaled(family.shape(data)?, family.common().scale)?;
+        let dims = Dims::new(&work, family.windows());
+        let plan = Plan::choose(
+            family.estimates(&dims, &work, &Rates::DEV_2C),
+            family.common().memory_limit,
+            family.regression_rows(&dims, &work),
+            dims.nt,
+            || family.what_would_fit(&dims),
+        )?;
+        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params };
+        Ok(Problem { bound, backend: None, observer: None })
+    }
+
+    /// The checked parameters.
+    pub fn params(&self) -> &Checked {
+        &self.bound.params
+    }
+
+    /// The plan: the route taken, its estimate, and the routes considered.
+    pub fn plan(&self) -> &Plan {
+        &self.bound.plan
+    }
+
+    /// The working data: shaped for the method (no scheduling for the LTI
+    /// methods, µ = [1; u] for bilinear identification) and scaled to unit
+    /// variance per channel when `scale` is set.
+    pub fn data(&self) -> &Dataset {
+        &self.bound.work
+    }
+
+    /// Runs the kernels on this backend instead of the one the parameters'
+    /// `backend` asks for (studies pin the CPU f64 backend this way).
+    pub fn with_backend(mut self, backend: &'b dyn KernelBackend) -> Self {
+        let reason = format!("{} (given)", backend.name());
+        self.backend = Some((Backend::Lent(backend), reason));
+        self
+    }
+
+    /// Chooses the backend the parameters' `backend` asks for, sized as the
+    /// plan says (by the CPU seconds of the LPV methods' Gram work, by the
+    /// period for Θ of the periodic methods; the LTI methods' least squares
+    /// runs on the CPU), unless one was given. [`Problem::project`] does it
+    /// when it has not been done.
+    pub fn choose_backend(mut self) -> Result<Self> {
+        if self.backend.is_none() {
+            let chosen = self.bound.params.family().select_backend(&self.bound.plan)?;
+            self.backend = Some((Backend::Chosen(Arc::from(chosen.backend)), chosen.reason));
+        }
+        Ok(self)
+    }
+
+    /// The name of the backend chosen or given (`None` before
+    /// [`Problem::choose_backend`]).
+    pub fn backend_name(&self) -> Option<String> {
+        self.backend.as_ref().map(|(b, _)| b.get().name())
+    }
+
+    /// One line on the backend chosen: its name, adapter and precision, and
+    /// why (`None` before [`Problem::choose_backend`]).
+    pub fn backend_reason(&self) -> Option<&str> {
+        self.backend.as_ref().map(|(_, r)| r.as_str())
+    }
+
+    /// Calls `observer` with a short description as a long identification
+    /// enters each stage (the CLI shows it on a spinner).
+    pub fn with_observer(mut self, observer: impl Fn(&str) + Send + Sync + 'static) -> Self {
+        self.observer = Some(Arc::new(observer));
+        self
+    }
+
+    /// Step 1 of every method: the projection Γ·K·Z0 and its SVD along the
+    /// planned route. The projection owns the problem, so that
+    /// [`Projection::realise`] needs only the order.
+    pub fn project(self) -> Result<Projection> {
+        let observer = self.observer.clone();
+        let stage: Stage<'_> = match &observer {
+            Some(f) => f.as_ref(),
+            None => &quiet,
+        };
+        self.project_observed(stage)
+    }
+
+    fn project_observed(self, stage: Stage<'_>) -> Result<Projection> {
+        let problem = self.choose_backend()?;
+        let (backend, _) = problem.backend.as_ref().expect("choose_backend sets the backend");
+        let bound = problem.bound;
+        let projection = bound.params.family().project(&bound.work, backend.get(), bound.plan.chosen.route, stage)?;
+        Ok(projection.bind(bound))
+    }
+
+    /// The whole pipeline from the bound data: project, choose the order
+    /// (given, or the largest gap), realise (C, D, then A, B, K), refine.
+    pub fn identify(self) -> Result<Identified> {
+        let observer = self.observer.clone();
+        let stage: Stage<'_> = match &observer {
+            Some(f) => f.as_ref(),
+            None => &quiet,
+        };
+        let projection = self.project_observed(stage)?;
+        stage("realising the model");
+        let order = match projection.params().family().windows().order {
+            Order::Fixed(n) => n,
+            Order::LargestGap => projection.largest_gap_order(),
+        };
+        let (model, periodic) = projection.realise_reporting(order)?;
+        let warnings = underdetermined(projection.plan(), projection.params(), &model);
+        Ok(Identified { model, projection, order, periodic, warnings })
+    }
+}
+
+impl Checked {
+    /// Binds the parameters to their data ([`Problem`]).
+    pub fn bind(self, data: &Dataset) -> Result<Problem<'static>> {
+        Problem::new(self, data)
+    }
+}
+
+macro_rules! bind_family {
+    ($($t:ty),*) => {$(
+        impl $t {
+            /// Binds the parameters to their data ([`Problem`]).
+            pub fn bind(self, data: &Dataset) -> Result<Problem<'static>> {
+                Problem::new(self.into(), data)
+            }
+        }
+    )*};
+}
+bind_family!(LtiChecked, LpvChecked, PeriodicChecked);
+
+#[cfg(all(test, feature = "cases"))]
+mod tests {
+    use super::BOUND;
+    use crate::identify::params::CHECKS;
+    use crate::identify::{LpvParams, Params};
+
+    fn counted(run: impl FnOnce()) -> (usize, usize) {
+        let (c0, b0) = (CHECKS.with(|c| c.get()), BOUND.with(|b| b.get()));
+        run();
+        (CHECKS.with(|c| c.get()) - c0, BOUND.with(|b| b.get()) - b0)
+    }
+
+    /// One identification checks its parameters once and makes its working
+    /// data once (one bound problem), whatever the family and entry point.
+    #[test]
+    fn identify_checks_once_and_binds_once() {
+        let exp = crate::cases::Verdult::builtin().generate(400, Some(40.0), 3).unwrap();
+        let lpv = LpvParams::opt(3, 3).scale(true);
+        assert_eq!(counted(|| drop(crate::identify::identify(&exp.train, &lpv).unwrap())), (1, 1));
+        assert_eq!(counted(|| drop(crate::identify::fit(&exp.train, &lpv).unwrap().realise(3).unwrap())), (1, 1));
+        let lti = Params::new(crate::identify::Method::LtiPbsid, 4, 3);
+        assert_eq!(counted(|| drop(crate::identify::identify(&exp.train, &lti).unwrap())), (1, 1));
+        let case = crate::study::Case::FlappingPeriodic;
+        let exp = case.generate(2000, Some(10.0), 1).unwrap();
+        let periodic = case.default_params();
+        assert!(periodic.method().is_periodic());
+        assert_eq!(counted(|| drop(crate::identify::identify(&exp.train, &periodic).unwrap())), (1, 1));
+    }
+}
