@@ -87,7 +87,7 @@ impl std::str::FromStr for Route {
 
 /// The options of a bench run: p = f = `past`, order 4, Tikhonov + GCV.
 pub fn options(past: usize, route: Route) -> LpvParams {
-    let base = LpvParams::opt(past, past).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).memory_limit(16 << 30);
+    let base = LpvParams::opt(past, past).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).memory_limit(16 << 30);
     match route {
         Route::Auto => base,
         Route::Primal => base.form(Form::Primal),

@@ -90,7 +90,7 @@ impl Case {
     /// The default identification parameters.
     pub fn default_params(self) -> Params {
         match self {
-            Case::Verdult => LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).into(),
+            Case::Verdult => LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).into(),
             Case::Bilinear => LpvParams::opt(5, 2).order(Order::Fixed(2)).bilinear(true).into(),
             Case::FlappingClosedLoop => {
                 LpvParams::opt(8, 8).order(Order::Fixed(2)).selection(Selection::Count(100)).feedthrough(false).into()
@@ -111,7 +111,7 @@ impl Case {
             Case::SmartAirfoil => LpvParams::opt(3, 3)
                 .order(Order::Fixed(4))
                 .structure(Structure::TABLE[2])
-                .regularisation(Regularisation::TikhonovGcv)
+                .regularisation(Regularisation::TIKHONOV_GCV)
                 .scale(true)
                 .into(),
         }

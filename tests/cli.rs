@@ -151,8 +151,34 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
         model.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
+    // A successful run says what it did in a few lines: the GCV curve is in
+    // the model file (for `plot gcv`) and behind --verbose.
     let s = text(&out.stdout);
-    assert!(s.contains("λ =") && s.contains("GCV curve") && s.contains("structure: B=pv,C=const,D=const,K=pv"), "{s}");
+    assert!(s.contains("λ =") && !s.contains("GCV curve") && s.contains("structure: B=pv,C=const,D=const,K=pv"), "{s}");
+    assert!(s.lines().count() + text(&out.stderr).lines().count() <= 10, "{s}");
+    let verbose = |args: &[&str]| {
+        let out = lpvsid(&[args, &["--verbose"]].concat());
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        text(&out.stdout)
+    };
+    let v = verbose(&[
+        "identify",
+        "--data",
+        train.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--reg",
+        "tikhonov:gcv",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(v.contains("regression 0: tikhonov:gcv, λ =") && v.contains("GCV curve"), "{v}");
     let m = LpvModel::load(&model).unwrap();
     assert_eq!(m.scheduling(), 4);
     let method = m.method.as_ref().unwrap();

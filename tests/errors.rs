@@ -212,9 +212,9 @@ mod lpv {
         let o = LpvParams::opt(3, 3).structure(s);
         assert!(matches!(identify(&verdult(400), &o), Err(Error::UnsupportedStructure { .. })));
         // An LTI method's parameters have no regularisation; set by name, it is refused.
-        let err = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Regularisation(Regularisation::TikhonovGcv)).unwrap_err();
+        let err = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Regularisation(Regularisation::TIKHONOV_GCV)).unwrap_err();
         assert!(matches!(&err, Error::InvalidParameter { param, .. } if param == "regularisation"), "{err:?}");
-        let o = LpvParams::opt(3, 3).regularisation(Regularisation::Tsvd(5000));
+        let o = LpvParams::opt(3, 3).regularisation(Regularisation::tsvd(5000));
         assert!(matches!(identify(&verdult(400), &o), Err(Error::InvalidParameter { .. })));
     }
 }

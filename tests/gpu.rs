@@ -167,7 +167,7 @@ fn a_failing_device_is_an_error() {
 fn verdult_identified_through_the_gpu_path() {
     let Some(ctx) = shared() else { return };
     let exp = Verdult::builtin().generate(1000, Some(40.0), 8).unwrap();
-    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
     let score = |m: &lpvsid::LpvModel| vaf(exp.validation.y(), m.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
     let cpu = score(&identify(&exp.train, &opts).unwrap().model);
     for precision in [Precision::F64, Precision::F32] {
@@ -303,7 +303,7 @@ fn gpu_primal_route_matches_cpu() {
     let Some(ctx) = shared() else { return };
     let Some(b) = f64_backend(&ctx) else { return };
     let exp = Verdult::builtin().generate(3000, Some(40.0), 8).unwrap();
-    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).form(Form::Primal);
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).form(Form::Primal);
     let cpu = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&CpuBackend).project().unwrap();
     let gpu = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&b).project().unwrap();
     assert_eq!(gpu.route(), Some("primal"));

@@ -18,7 +18,7 @@ use lpvsid::solve::Regularisation;
 fn low_rank_route_matches_dense() {
     let exp = Verdult::builtin().generate(1600, Some(40.0), 6).unwrap();
     for method in [Method::LpvPbsidOpt, Method::LpvPbsid] {
-        for reg in [Regularisation::None, Regularisation::Tikhonov(1.0), Regularisation::TikhonovGcv, Regularisation::Tsvd(100)] {
+        for reg in [Regularisation::NONE, Regularisation::tikhonov(1.0), Regularisation::TIKHONOV_GCV, Regularisation::tsvd(100)] {
             let base = LpvParams::new(method.variant(), 3, 3).regularisation(reg).form(Form::Kernel);
             let dense = fit(&exp.train, &base.clone().low_rank(LowRank::Off)).unwrap();
             let low = fit(&exp.train, &base.clone().low_rank(LowRank::Always)).unwrap();

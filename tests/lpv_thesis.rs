@@ -28,7 +28,7 @@ fn verdult_opts(p: usize, reg: Regularisation) -> LpvParams {
 #[test]
 fn verdult_noise_free_vaf() {
     let exp = Verdult::builtin().generate(1000, None, 1).unwrap();
-    let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::None));
+    let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::NONE));
     eprintln!("Verdult N=1000 noise-free p=3: VAF {v:?}");
     assert!(v.iter().all(|&x| x >= 99.9), "{v:?}");
 }
@@ -46,7 +46,7 @@ fn verdult_40db_tikhonov_gcv_mean_vaf() {
     let mut mean = [0.0; 3];
     for seed in 0..runs {
         let exp = case.generate(1000, Some(40.0), 1000 + seed).unwrap();
-        let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::TikhonovGcv));
+        let v = validation_vaf(&exp, &verdult_opts(3, Regularisation::TIKHONOV_GCV));
         for i in 0..3 {
             mean[i] += v[i] / runs as f64;
         }
@@ -73,8 +73,8 @@ fn regularisation_beats_minimum_norm_at_p5() {
     let (mut none, mut gcv) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
     for seed in 0..runs {
         let exp = case.generate(1000, Some(40.0), 2000 + seed).unwrap();
-        let a = validation_vaf(&exp, &verdult_opts(5, Regularisation::None));
-        let b = validation_vaf(&exp, &verdult_opts(5, Regularisation::TikhonovGcv));
+        let a = validation_vaf(&exp, &verdult_opts(5, Regularisation::NONE));
+        let b = validation_vaf(&exp, &verdult_opts(5, Regularisation::TIKHONOV_GCV));
         for i in 0..3 {
             none[i].push(a[i]);
             gcv[i].push(b[i]);

@@ -19,7 +19,7 @@ fn status_kib(key: &str) -> Option<u64> {
 fn planner_estimate_is_within_2x_of_the_measured_peak() {
     let exp = Verdult::builtin().generate(3000, Some(40.0), 2).unwrap();
     let opts =
-        LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).low_rank(LowRank::Off).form(Form::Kernel);
+        LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).low_rank(LowRank::Off).form(Form::Kernel);
     let plan = plan(&exp.train, &opts).unwrap().chosen;
     assert_eq!(plan.route.name(), "dense kernel");
     let (Some(before), Some(_)) = (status_kib("VmRSS:"), status_kib("VmHWM:")) else {

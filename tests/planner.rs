@@ -10,7 +10,7 @@ use lpvsid::solve::Regularisation;
 use lpvsid::Error;
 
 fn opts(p: usize) -> LpvParams {
-    LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv)
+    LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV)
 }
 
 /// Verdult p = 3: q = 422 regressor rows against Ñ = 3995 columns.

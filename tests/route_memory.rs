@@ -90,7 +90,7 @@ fn check(n: usize, opts: impl Into<Params>, route: &str) {
 }
 
 fn base() -> LpvParams {
-    LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv)
+    LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV)
 }
 
 #[test]
@@ -101,7 +101,7 @@ fn primal_route_estimate_within_2x() {
 #[test]
 fn primal_route_estimate_within_2x_pbsid() {
     // PBSID with p = f = 2: two regressions, windows 2 and 3 (q = 422).
-    let opts = LpvParams::pbsid(2, 2).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).form(Form::Primal);
+    let opts = LpvParams::pbsid(2, 2).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).form(Form::Primal);
     check(40_000, opts, "primal");
 }
 

@@ -30,7 +30,7 @@ fn rescaled(d: &Dataset, su: &[f64], sy: &[f64]) -> Dataset {
 #[test]
 fn scaled_identification_is_unit_invariant() {
     let exp = Verdult::builtin().generate(1000, Some(40.0), 5).unwrap();
-    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv).scale(true);
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV).scale(true);
     let (su, sy) = ([1.0, 1e-3], [1e4, 1.0, 1.0]);
     let a = identify(&exp.train, &opts).unwrap().model;
     let b = identify(&rescaled(&exp.train, &su, &sy), &opts).unwrap().model;

@@ -39,7 +39,7 @@ fn gcv_lambda_minimises_the_direct_gcv() {
     for (q, n, seed) in [(30, 60, 1), (50, 120, 2)] {
         let (phi, y) = problem(q, n, seed);
         let g = phi.transpose() * &phi;
-        let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TikhonovGcv).unwrap();
+        let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TIKHONOV_GCV).unwrap();
         let lambda = sol.report.lambda.unwrap();
         let at = gcv_direct(&g, &y, lambda);
         assert!(
@@ -50,7 +50,7 @@ fn gcv_lambda_minimises_the_direct_gcv() {
         let (l0, g0) = sol.report.gcv_curve[40];
         let rel = (g0 - gcv_direct(&g, &y, l0)).abs() / g0;
         assert!(rel < 1e-8, "spectral and direct GCV differ by {rel}");
-        let fixed = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::Tikhonov(lambda)).unwrap();
+        let fixed = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::tikhonov(lambda)).unwrap();
         let d = (&sol.coefficients - &fixed.coefficients).norm_l2() / fixed.coefficients.norm_l2();
         assert!(d < 1e-9, "eigen route vs Cholesky at the same λ: {d}");
     }
@@ -63,11 +63,11 @@ fn dual_and_primal_agree() {
     let (phi, y) = problem(20, 70, 3);
     let g = phi.transpose() * &phi;
     for reg in [
-        Regularisation::None,
-        Regularisation::Tikhonov(0.5),
-        Regularisation::TikhonovGcv,
-        Regularisation::Tsvd(12),
-        Regularisation::TsvdGcv,
+        Regularisation::NONE,
+        Regularisation::tikhonov(0.5),
+        Regularisation::TIKHONOV_GCV,
+        Regularisation::tsvd(12),
+        Regularisation::TSVD_GCV,
     ] {
         let d = solve_dual(g.as_ref(), y.as_ref(), &reg).unwrap();
         let p = solve_primal(phi.as_ref(), y.as_ref(), &reg).unwrap();
@@ -100,17 +100,17 @@ fn tsvd_gcv_picks_the_signal_rank() {
     let coef = white_noise(&mut rng, 1, 5);
     let noise = white_noise(&mut rng, 1, n);
     let y = Mat::from_fn(1, n, |_, j| (0..5).map(|k| coef[(0, k)] * basis[(j, k)]).sum::<f64>() * 10.0 + 1e-3 * noise[(0, j)]);
-    let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TsvdGcv).unwrap();
+    let sol = solve_dual(g.as_ref(), y.as_ref(), &Regularisation::TSVD_GCV).unwrap();
     assert_eq!(sol.report.rank, Some(5), "{:?}", &sol.report.gcv_curve[..8]);
 }
 
 #[test]
 fn regularisation_strings() {
-    assert_eq!("none".parse::<Regularisation>().unwrap(), Regularisation::None);
-    assert_eq!("tikhonov:0.5".parse::<Regularisation>().unwrap(), Regularisation::Tikhonov(0.5));
-    assert_eq!("tikhonov:gcv".parse::<Regularisation>().unwrap(), Regularisation::TikhonovGcv);
-    assert_eq!("tsvd:7".parse::<Regularisation>().unwrap(), Regularisation::Tsvd(7));
-    assert_eq!("tsvd:gcv".parse::<Regularisation>().unwrap(), Regularisation::TsvdGcv);
+    assert_eq!("none".parse::<Regularisation>().unwrap(), Regularisation::NONE);
+    assert_eq!("tikhonov:0.5".parse::<Regularisation>().unwrap(), Regularisation::tikhonov(0.5));
+    assert_eq!("tikhonov:gcv".parse::<Regularisation>().unwrap(), Regularisation::TIKHONOV_GCV);
+    assert_eq!("tsvd:7".parse::<Regularisation>().unwrap(), Regularisation::tsvd(7));
+    assert_eq!("tsvd:gcv".parse::<Regularisation>().unwrap(), Regularisation::TSVD_GCV);
     for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", ""] {
         let err = bad.parse::<Regularisation>().unwrap_err().to_string();
         assert!(err.contains("`regularisation`"), "{bad}: {err}");
@@ -129,7 +129,7 @@ fn tridiagonal_gcv_matches_the_eigen_route() {
     for (q, n, seed) in [(30, 60, 1), (50, 120, 2), (200, 90, 3)] {
         let (phi, y) = problem(q, n, seed);
         let g = phi.transpose() * &phi;
-        let eig = solve_dual_eigen(g.as_ref(), y.as_ref(), &Regularisation::TikhonovGcv).unwrap();
+        let eig = solve_dual_eigen(g.as_ref(), y.as_ref(), &Regularisation::TIKHONOV_GCV).unwrap();
         let tri = tikhonov_gcv_tridiagonal(g.as_ref(), y.as_ref()).unwrap();
         let lmax = tri.report.gcv_curve.last().unwrap().0 / 10.0;
         for &(l, v) in tri.report.gcv_curve.iter().step_by(10).filter(|(l, _)| *l >= 1e-6 * lmax) {
@@ -165,7 +165,7 @@ fn primal_gram_tridiagonal_gcv_matches_the_eigen_route() {
         let g = &phi * phi.transpose();
         let c = &y * phi.transpose();
         let energy = y.squared_norm_l2();
-        let eig = solve_gram_eigen(g.as_ref(), c.as_ref(), energy, n, &Regularisation::TikhonovGcv).unwrap();
+        let eig = solve_gram_eigen(g.as_ref(), c.as_ref(), energy, n, &Regularisation::TIKHONOV_GCV).unwrap();
         let tri = tikhonov_gcv_gram_tridiagonal(g.as_ref(), c.as_ref(), energy, n).unwrap();
         let kernel = phi.transpose() * &phi;
         let lmax = tri.report.gcv_curve.last().unwrap().0 / 10.0;

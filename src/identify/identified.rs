@@ -7,7 +7,6 @@ use super::periodic::PeriodicReport;
 use super::plan::Plan;
 use super::projection::Projection;
 use crate::model::{Dependence, LpvModel};
-use crate::solve::Regularisation;
 
 /// The result of a full identification.
 #[derive(Clone, Debug)]
@@ -27,8 +26,8 @@ pub struct Identified {
     pub warnings: Vec<String>,
 }
 
-/// How many regression reports [`Identified::summary`] lists (the periodic
-/// methods solve π·f regressions, 126 for §3.8.2).
+/// How many regression reports [`Identified::regressions`] lists (the
+/// periodic methods solve π·f regressions, 126 for §3.8.2).
 pub const SUMMARY_REGRESSIONS: usize = 12;
 
 impl Identified {
@@ -78,7 +77,8 @@ impl Identified {
     /// What the identification found, one line each, as `lpvsid identify`
     /// prints it: the singular values, the order and how it was chosen, the
     /// structure and route (LPV) or the common-basis report (periodic), and
-    /// what each regression chose (the first [`SUMMARY_REGRESSIONS`]).
+    /// one line on what the regressions chose ([`Identified::regressions`]
+    /// has a line per regression).
     pub fn summary(&self) -> Vec<String> {
         let fmt_list = |v: &[f64]| v.iter().map(|x| format!("{x:.4e}")).collect::<Vec<_>>().join(" ");
         let p = self.params();
@@ -104,16 +104,42 @@ impl Identified {
             ));
             out.push(format!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", p.basis().unwrap_or(Basis::Auto), report.misfit_cca, report.misfit_refined, report.chosen));
         }
+        out.push(self.regressions_line());
+        out
+    }
+
+    /// One line on the regressions: the one regression's choice, or how
+    /// many there were, their regularisation, and the range of the ranks
+    /// or λ they chose.
+    fn regressions_line(&self) -> String {
         let reports = self.projection.reports();
-        if reports.len() > SUMMARY_REGRESSIONS {
-            let ranks: Vec<usize> = reports.iter().filter_map(|r| r.rank).collect();
-            if let (Some(lo), Some(hi)) = (ranks.iter().min(), ranks.iter().max()) {
-                out.push(format!(
-                    "{} regressions: {}, ranks {lo}–{hi}; the first {SUMMARY_REGRESSIONS}:",
-                    reports.len(),
-                    reports[0].regularisation
-                ));
+        match reports {
+            [] => "regressions: none".into(),
+            [one] => format!("regression: {}", one.summary()),
+            [first, ..] => {
+                let range = |v: Vec<f64>, what: &str, int: bool| {
+                    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                    match (v.is_empty(), int) {
+                        (true, _) => String::new(),
+                        (false, true) => format!(", {what} {lo}–{hi}"),
+                        (false, false) => format!(", {what} {lo:.4e}–{hi:.4e}"),
+                    }
+                };
+                let ranks = range(reports.iter().filter_map(|r| r.rank).map(|k| k as f64).collect(), "ranks", true);
+                let lambdas = range(reports.iter().filter_map(|r| r.lambda).collect(), "λ", false);
+                format!("{} regressions: {}{ranks}{lambdas}", reports.len(), first.regularisation)
             }
+        }
+    }
+
+    /// What each regression chose, a line each (the first
+    /// [`SUMMARY_REGRESSIONS`]), with its GCV curve where GCV chose
+    /// (`lpvsid identify --verbose` prints them).
+    pub fn regressions(&self) -> Vec<String> {
+        let reports = self.projection.reports();
+        let mut out = Vec::new();
+        if reports.len() > SUMMARY_REGRESSIONS {
+            out.push(format!("the first {SUMMARY_REGRESSIONS} of {} regressions:", reports.len()));
         }
         for (i, r) in reports.iter().enumerate().take(SUMMARY_REGRESSIONS) {
             out.push(format!("regression {i}: {}", r.summary()));
@@ -137,7 +163,7 @@ pub const UNDERDETERMINED_RATIO: f64 = 2.0;
 pub(crate) fn underdetermined(plan: &Plan, opts: &Checked, model: &LpvModel) -> Vec<String> {
     let mut out = Vec::new();
     let eq = plan.equations;
-    if let (Some(q), Regularisation::None) = (plan.parameters, opts.regularisation()) {
+    if let (Some(q), true) = (plan.parameters, opts.regularisation().is_none()) {
         if q as f64 > UNDERDETERMINED_RATIO * eq as f64 {
             out.push(format!("the predictor regression is underdetermined: {q} parameters per output against {eq} equations ({:.1}× as many), with no regularisation; its minimum-norm solution fits the noise: use more samples, a smaller past window, or Tikhonov regularisation", q as f64 / eq as f64));
         }

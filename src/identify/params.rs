@@ -554,7 +554,7 @@ impl LpvParams {
             common: Common::default(),
             structure: None,
             form: Form::Auto,
-            regularisation: Regularisation::None,
+            regularisation: Regularisation::NONE,
             bilinear: false,
             selection: Selection::All,
             low_rank: LowRank::Auto,
@@ -635,9 +635,7 @@ impl LpvParams {
             _ if self.form == Form::Primal => return Err(Error::param("selection", "row selection applies to the kernel form")),
             _ => {}
         }
-        if let Regularisation::Tsvd(0) = self.regularisation {
-            return Err(Error::param("regularisation", "the TSVD rank must be at least 1"));
-        }
+        self.regularisation.check()?;
         Ok(())
     }
 }
@@ -1236,7 +1234,7 @@ impl Checked {
     pub fn regularisation(&self) -> Regularisation {
         match self {
             Checked::Lpv(p) => p.regularisation,
-            _ => Regularisation::None,
+            _ => Regularisation::NONE,
         }
     }
 

@@ -23,7 +23,7 @@
 use super::params::{Order, Route, Windows};
 use crate::data::Dataset;
 use crate::error::{human_bytes, Error, Result};
-use crate::solve::Regularisation;
+use crate::solve::{Level, Penalty, Regularisation};
 
 /// Sustained rates of the kinds of work the routes do, in flop/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -225,8 +225,8 @@ impl Plan {
 pub(crate) fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
     // Seconds-equivalent expressed in GEMM flops, so one rate converts.
     match reg {
-        Regularisation::Tikhonov(_) => n * n * n / 3.0,
-        Regularisation::TikhonovGcv => 4.0 / 3.0 * n * n * n * rates.gemm / rates.tridiag,
+        Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(_) } => n * n * n / 3.0,
+        Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => 4.0 / 3.0 * n * n * n * rates.gemm / rates.tridiag,
         _ => 9.0 * n * n * n * rates.gemm / rates.eig,
     }
 }

@@ -8,7 +8,7 @@
 //!
 //! Each λ costs O(Ñ), not a new factorisation.
 
-use super::{check_tsvd_rank, Regularisation, SolveReport};
+use super::{check_tsvd_rank, Level, Penalty, Regularisation, SolveReport};
 use crate::error::{Error, Result};
 use faer::Mat;
 
@@ -88,35 +88,42 @@ impl Spectrum {
         Ok((best, curve))
     }
 
+    /// The level of the penalty by its rule: λ (Tikhonov) or the rank
+    /// (TSVD), given or chosen on this spectrum, with the curve the rule
+    /// searched (empty for a given level). A new rule is an arm here.
+    pub fn choose(&self, penalty: Penalty, level: Level) -> Result<(f64, Vec<(f64, f64)>)> {
+        match (penalty, level) {
+            (_, Level::Fixed(x)) => Ok((x, Vec::new())),
+            (Penalty::Tikhonov, Level::Gcv) => self.choose_lambda(),
+            (Penalty::Tsvd, Level::Gcv) => self.choose_rank().map(|(k, curve)| (k as f64, curve)),
+            (Penalty::None, _) => Ok((0.0, Vec::new())),
+        }
+    }
+
     /// Per-direction weights w_j so that the solution is Σ_j w_j R_j q_jᵀ,
     /// filling in the report.
     pub(super) fn weights(&self, reg: &Regularisation, report: &mut SolveReport) -> Result<Vec<f64>> {
         let tol = self.rank_tol();
         let inv_kept =
             |k: usize| -> Vec<f64> { self.values.iter().enumerate().map(|(j, &l)| if j < k && l > tol { 1.0 / l } else { 0.0 }).collect() };
-        match *reg {
-            Regularisation::None => {
+        match reg.penalty {
+            Penalty::None => {
                 let rank = self.values.iter().filter(|&&v| v > tol).count();
                 report.rank = Some(rank);
                 Ok(inv_kept(rank))
             }
-            Regularisation::Tikhonov(lambda) => {
-                report.lambda = Some(lambda);
-                Ok(self.values.iter().map(|&l| 1.0 / (l + lambda)).collect())
-            }
-            Regularisation::TikhonovGcv => {
-                let (lambda, curve) = self.choose_lambda()?;
+            Penalty::Tikhonov => {
+                let (lambda, curve) = self.choose(reg.penalty, reg.level)?;
                 report.lambda = Some(lambda);
                 report.gcv_curve = curve;
                 Ok(self.values.iter().map(|&l| 1.0 / (l + lambda)).collect())
             }
-            Regularisation::Tsvd(k) => {
-                check_tsvd_rank(k, self.values.iter().filter(|&&v| v > tol).count())?;
-                report.rank = Some(k);
-                Ok(inv_kept(k))
-            }
-            Regularisation::TsvdGcv => {
-                let (k, curve) = self.choose_rank()?;
+            Penalty::Tsvd => {
+                let (k, curve) = self.choose(reg.penalty, reg.level)?;
+                let k = k as usize;
+                if !reg.level.searched() {
+                    check_tsvd_rank(k, self.values.iter().filter(|&&v| v > tol).count())?;
+                }
                 report.rank = Some(k);
                 report.gcv_curve = curve;
                 Ok(inv_kept(k))

@@ -18,29 +18,103 @@ use faer::{Mat, MatRef, Side};
 use std::fmt;
 use std::str::FromStr;
 
-/// How the regression is regularised (`--reg`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Regularisation {
-    /// Minimum-norm solution; the numerical rank used is reported.
+/// The penalty of a regularised regression: the first word of `--reg`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Penalty {
+    /// No penalty: the minimum-norm solution; the numerical rank used is
+    /// reported.
     None,
-    /// Tikhonov with a fixed λ > 0.
-    Tikhonov(f64),
+    /// Tikhonov: the squared norm of the coefficients, weighted by λ.
+    Tikhonov,
+    /// Truncated SVD: the directions past a rank dropped.
+    Tsvd,
+}
+
+/// How the level of a penalty is chosen: λ for Tikhonov, the rank for the
+/// truncated SVD (the level of [`Penalty::None`] is not read). A new rule
+/// is one variant here and its choice in [`Spectrum::choose`](gcv::Spectrum::choose).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Level {
+    /// A given level: λ > 0 (Tikhonov) or a whole rank ≥ 1 (TSVD).
+    Fixed(f64),
+    /// The level that minimises generalised cross-validation (§4.5.3).
+    Gcv,
+}
+
+impl Level {
+    /// Whether the level is searched for on the spectrum (not given).
+    pub fn searched(self) -> bool {
+        !matches!(self, Level::Fixed(_))
+    }
+}
+
+/// How the regression is regularised (`--reg`): a [`Penalty`] and the rule
+/// that sets its [`Level`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Regularisation {
+    /// The penalty.
+    pub penalty: Penalty,
+    /// How its level is chosen.
+    pub level: Level,
+}
+
+impl Regularisation {
+    /// No regularisation: the minimum-norm solution.
+    pub const NONE: Regularisation = Regularisation { penalty: Penalty::None, level: Level::Gcv };
     /// Tikhonov with λ chosen by generalised cross-validation.
-    TikhonovGcv,
-    /// Truncated SVD keeping this many singular directions.
-    Tsvd(usize),
-    /// Truncated SVD with the rank chosen by GCV.
-    TsvdGcv,
+    pub const TIKHONOV_GCV: Regularisation = Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv };
+    /// Truncated SVD with the rank chosen by generalised cross-validation.
+    pub const TSVD_GCV: Regularisation = Regularisation { penalty: Penalty::Tsvd, level: Level::Gcv };
+
+    /// Tikhonov with a fixed λ (> 0; `check` refuses others).
+    pub const fn tikhonov(lambda: f64) -> Regularisation {
+        Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(lambda) }
+    }
+
+    /// The truncated SVD keeping `rank` directions (≥ 1; `check` refuses 0).
+    pub const fn tsvd(rank: usize) -> Regularisation {
+        Regularisation { penalty: Penalty::Tsvd, level: Level::Fixed(rank as f64) }
+    }
+
+    /// Whether there is no penalty.
+    pub fn is_none(&self) -> bool {
+        self.penalty == Penalty::None
+    }
+
+    /// A fixed λ, for Tikhonov with a given level.
+    pub fn fixed_lambda(&self) -> Option<f64> {
+        match (self.penalty, self.level) {
+            (Penalty::Tikhonov, Level::Fixed(l)) => Some(l),
+            _ => None,
+        }
+    }
+
+    /// The checks of a regularisation built in code (parsing makes only
+    /// valid ones): λ positive and finite, the TSVD rank a whole number ≥ 1.
+    pub fn check(&self) -> Result<()> {
+        match (self.penalty, self.level) {
+            (Penalty::Tikhonov, Level::Fixed(l)) if !(l.is_finite() && l > 0.0) => {
+                Err(Error::param("regularisation", format!("the Tikhonov λ must be a positive number, got {l}")))
+            }
+            (Penalty::Tsvd, Level::Fixed(k)) if !(k >= 1.0 && k.fract() == 0.0 && k.is_finite()) => {
+                Err(Error::param("regularisation", "the TSVD rank must be at least 1"))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 impl fmt::Display for Regularisation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Regularisation::None => write!(f, "none"),
-            Regularisation::Tikhonov(l) => write!(f, "tikhonov:{l}"),
-            Regularisation::TikhonovGcv => write!(f, "tikhonov:gcv"),
-            Regularisation::Tsvd(k) => write!(f, "tsvd:{k}"),
-            Regularisation::TsvdGcv => write!(f, "tsvd:gcv"),
+        let penalty = match self.penalty {
+            Penalty::None => return write!(f, "none"),
+            Penalty::Tikhonov => "tikhonov",
+            Penalty::Tsvd => "tsvd",
+        };
+        match self.level {
+            Level::Fixed(x) if self.penalty == Penalty::Tsvd => write!(f, "{penalty}:{}", x as usize),
+            Level::Fixed(x) => write!(f, "{penalty}:{x}"),
+            Level::Gcv => write!(f, "{penalty}:gcv"),
         }
     }
 }
@@ -53,15 +127,15 @@ impl FromStr for Regularisation {
             Error::param("regularisation", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"))
         };
         match s.split_once(':') {
-            None if s == "none" => Ok(Regularisation::None),
-            Some(("tikhonov", "gcv")) => Ok(Regularisation::TikhonovGcv),
-            Some(("tsvd", "gcv")) => Ok(Regularisation::TsvdGcv),
+            None if s == "none" => Ok(Regularisation::NONE),
+            Some(("tikhonov", "gcv")) => Ok(Regularisation::TIKHONOV_GCV),
+            Some(("tsvd", "gcv")) => Ok(Regularisation::TSVD_GCV),
             Some(("tikhonov", v)) => match v.parse::<f64>() {
-                Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::Tikhonov(l)),
+                Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::tikhonov(l)),
                 _ => Err(bad("λ must be a positive number")),
             },
             Some(("tsvd", v)) => match v.parse::<usize>() {
-                Ok(k) if k > 0 => Ok(Regularisation::Tsvd(k)),
+                Ok(k) if k > 0 => Ok(Regularisation::tsvd(k)),
                 _ => Err(bad("the rank must be a positive integer")),
             },
             _ => Err(bad("unknown regularisation")),
@@ -179,7 +253,7 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
         ));
     }
     let mut report = SolveReport::new(reg);
-    if let Regularisation::Tikhonov(lambda) = *reg {
+    if let Some(lambda) = reg.fixed_lambda() {
         let mut gl = g.to_owned();
         for i in 0..n {
             gl[(i, i)] += lambda;
@@ -190,7 +264,7 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
         report.lambda = Some(lambda);
         return Ok(Solution { coefficients: alpha, report });
     }
-    if *reg == Regularisation::TikhonovGcv {
+    if *reg == Regularisation::TIKHONOV_GCV {
         // No eigenvectors needed: the tridiagonal route (4/3 Ñ³ instead of ≳ 4Ñ³).
         return tikhonov_gcv_tridiagonal(g, y);
     }
@@ -230,7 +304,7 @@ pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisa
 pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
     let n = phi.ncols();
     let mut report = SolveReport::new(reg);
-    if *reg == Regularisation::None {
+    if reg.is_none() {
         let ls = crate::linalg::lstsq_rows(phi, y, "primal regression")?;
         report.rank = Some(ls.rank);
         return Ok(Solution { coefficients: ls.theta, report });
@@ -257,7 +331,7 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
 /// [`solve_gram_eigen`] is the eigendecomposition route for every
 /// regularisation, the reference the tests compare it with.
 pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
-    if *reg == Regularisation::TikhonovGcv && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
+    if *reg == Regularisation::TIKHONOV_GCV && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
         return tikhonov_gcv_gram_tridiagonal(g, c, y_energy, samples);
     }
     solve_gram_eigen(g, c, y_energy, samples, reg)
@@ -279,7 +353,7 @@ pub fn solve_gram_eigen(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, s
         report.rank = Some(0);
         return Ok(Solution { coefficients: Mat::zeros(c.nrows(), 0), report });
     }
-    if let Regularisation::Tikhonov(lambda) = *reg {
+    if let Some(lambda) = reg.fixed_lambda() {
         let mut a = g.to_owned();
         for i in 0..q {
             a[(i, i)] += lambda;
@@ -338,8 +412,8 @@ pub fn solve_dual_low_rank(l_factor: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &
     }
     let mut alpha = &rw * q.transpose();
     // The null space of G: weight 1/λ under Tikhonov, 0 otherwise.
-    let null_weight = match *reg {
-        Regularisation::Tikhonov(_) | Regularisation::TikhonovGcv => 1.0 / report.lambda.expect("Tikhonov reports its λ"),
+    let null_weight = match reg.penalty {
+        Penalty::Tikhonov => 1.0 / report.lambda.expect("Tikhonov reports its λ"),
         _ => 0.0,
     };
     if null_weight != 0.0 {

@@ -256,7 +256,7 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
     if q >= samples || red.t.count_below(tol) > 0 {
-        return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TikhonovGcv);
+        return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
     }
     let mut ct = c.transpose().to_owned();
     red.apply(ct.as_mut(), true);

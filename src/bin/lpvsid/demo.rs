@@ -45,7 +45,7 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
         let pf = format!("{}/{}", params.windows().past, params.windows().future);
         let reg = match params {
             Params::Lpv(p) => p.regularisation,
-            _ => Regularisation::None,
+            _ => Regularisation::NONE,
         };
         let route = id.projection.route().unwrap_or("-");
         println!(
@@ -73,7 +73,7 @@ pub(crate) fn demo_cmd(a: &DemoArgs) -> Result<()> {
     let verdult = Verdult::builtin();
     for snr in [None, Some(40.0)] {
         let exp = verdult.generate(1000, snr, a.seed)?;
-        for reg in [Regularisation::None, Regularisation::TikhonovGcv] {
+        for reg in [Regularisation::NONE, Regularisation::TIKHONOV_GCV] {
             let params = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(reg).into();
             row("Verdult §4.8.1, N=1000", &exp, &params, snr)?;
         }

@@ -62,6 +62,9 @@ pub(crate) struct IdentifyArgs {
     /// Where to write the model (JSON, schema lpvsid-model-1).
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// Also print what each regression chose, with its GCV curve.
+    #[arg(long)]
+    pub(crate) verbose: bool,
 }
 
 pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
@@ -132,6 +135,11 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     }
     for line in id.summary() {
         println!("{line}");
+    }
+    if a.verbose {
+        for line in id.regressions() {
+            println!("{line}");
+        }
     }
     for line in id.quality_summary() {
         eprintln!("{line}");

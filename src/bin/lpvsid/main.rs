@@ -166,6 +166,10 @@ fn data_error(path: &Path) -> impl Fn(Error) -> Error + '_ {
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
     // Every error about a file's contents names the file.
     // CSV, NumPy .npz or MATLAB .mat, told apart by the first bytes.
+    // Where no scheduling columns are asked for (LTI and bilinear methods,
+    // or `--scheduling ""`), the file's `mu<k>` columns are left out as
+    // expected: no note for them.
+    let no_scheduling = columns.scheduling.as_ref().is_some_and(|s| s.is_empty());
     let (CsvLoad { data, ignored, time_column }, orientation) = Dataset::read_file(path, &columns).map_err(|e| match e {
         Error::Io { .. } | Error::DataFile { .. } => e,
         e => e.in_file(&path.display().to_string()),
@@ -173,8 +177,10 @@ fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
     if let Some(note) = orientation {
         eprintln!("note: {}: {}", path.display(), cli_words(&note));
     }
-    if !ignored.is_empty() {
-        eprintln!("note: {}: ignoring columns {}", path.display(), ignored.join(", "));
+    let is_mu = |c: &str| c.strip_prefix("mu").is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()));
+    let noted: Vec<&str> = ignored.iter().map(String::as_str).filter(|c| !(no_scheduling && is_mu(c))).collect();
+    if !noted.is_empty() {
+        eprintln!("note: {}: ignoring columns {}", path.display(), noted.join(", "));
     }
     if let (Some(t), Some(dt)) = (time_column, data.sample_time()) {
         eprintln!("note: {}: sample time {dt} s from column '{t}'", path.display());

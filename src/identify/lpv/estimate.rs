@@ -134,7 +134,7 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstim
         let mf = rank as f64;
         let entries = (mf + 1.0) * nt * d.entry_flops(w);
         let updates = nt * mf * mf;
-        let dense = 4.0 * nt * mf * mf + solve_flops(mf, &Regularisation::None, rates);
+        let dense = 4.0 * nt * mf * mf + solve_flops(mf, &Regularisation::NONE, rates);
         // Products through the pivot rows: f kernels (PBSIDopt) or one row block (PBSID).
         let products =
             if opts.method().is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) }

@@ -157,7 +157,7 @@ pub(super) fn project(
 /// eigensolver's tridiagonal copy (minimum norm, TSVD).
 pub(super) fn dense_copies(opts: &LpvChecked) -> u64 {
     match opts.regularisation {
-        crate::solve::Regularisation::TikhonovGcv | crate::solve::Regularisation::Tikhonov(_) => 2,
+        crate::solve::Regularisation { penalty: crate::solve::Penalty::Tikhonov, .. } => 2,
         _ => 4,
     }
 }
