@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
     }
     // End to end: kernel LPV-PBSIDopt, Tikhonov + GCV, Verdult N = 2000, p = f = 3.
     let exp = case.generate(2000, Some(40.0), 1).unwrap();
-    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
+    let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
     let mut g = c.benchmark_group("identify N=2000 p=f=3 tikhonov:gcv");
     g.sample_size(10);
     g.bench_function("cpu-f64", |b| {

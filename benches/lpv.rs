@@ -26,7 +26,7 @@ fn bench(c: &mut Criterion) {
         };
         c.bench_function(&format!("kernel G0 build cpu-f64 N={n} p=3"), |b| b.iter(|| CpuBackend.full(black_box(&data), &spec).unwrap()));
         if n <= 2000 {
-            let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TikhonovGcv);
+            let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
             c.bench_function(&format!("kernel lpv-pbsid-opt tikhonov:gcv N={n} p=f=3"), |b| {
                 b.iter(|| identify(black_box(&exp.train), &opts).unwrap())
             });

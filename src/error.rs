@@ -302,6 +302,13 @@ pub enum Error {
         /// The first sample with a non-finite state.
         sample: usize,
     },
+    /// A closed-loop simulation's outputs stopped being finite: the loop
+    /// diverged, or I − D F is singular.
+    #[error("closed-loop simulation: I − D F is singular or the loop diverged at sample {sample}")]
+    LoopDiverged {
+        /// The first sample with a non-finite output.
+        sample: usize,
+    },
     /// A validation whose score would not mean anything (an unstable or
     /// divergent simulation): the score is refused rather than reported.
     #[error("{0}")]

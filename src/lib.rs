@@ -35,6 +35,7 @@
 pub mod bench;
 #[cfg(feature = "cases")]
 pub mod cases;
+mod choice;
 pub mod data;
 mod error;
 /// The wgpu backend, at its old path (it lives in [`kernel::gpu`]).
@@ -64,3 +65,7 @@ pub use model::{LpvModel, LtiModel, Structure};
 #[doc = include_str!("../README.md")]
 #[cfg(doctest)]
 pub struct ReadmeDoctests;
+
+#[doc = include_str!("../docs/guide.md")]
+#[cfg(doctest)]
+pub struct GuideDoctests;

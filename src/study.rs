@@ -294,21 +294,12 @@ impl Results {
     /// Refuses a run that appears twice (a file or shard given twice): two
     /// lines of the same case, method, windows, master seed and run id.
     pub fn check_unique(&self) -> Result<()> {
-        let mut seen = std::collections::HashSet::new();
         let keys = self
             .runs
             .iter()
             .map(|r| (r.case.as_str(), r.method.as_str(), r.past, r.future, r.master_seed, r.run_id))
             .chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
-        for k in keys {
-            if !seen.insert(k) {
-                return Err(Error::param(
-                    "results",
-                    format!("run {} of master seed {} ({}) appears twice: was a file or shard given twice?", k.5, k.4, k.0),
-                ));
-            }
-        }
-        Ok(())
+        refuse_twice(keys, |k| (k.4, k.5, format!(" ({})", k.0), ": was a file or shard given twice?"))
     }
 
     /// One line on the failed runs ("2 runs failed: run 40 (…), run 77 (…)"),
@@ -704,30 +695,43 @@ pub struct Summary {
 /// runs counted apart ([`Summary::failed`]); a failed run also counts as a
 /// duplicate if its id appears twice.
 pub fn summarize_results(results: &Results) -> Result<Summary> {
-    let mut ids = std::collections::HashSet::new();
-    for (seed, id) in results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id)))
-    {
-        if !ids.insert((seed, id)) {
-            return Err(Error::param("results", format!("run {id} of master seed {seed} appears twice")));
-        }
-    }
+    let ids = results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id)));
+    refuse_twice(ids, |&(seed, id)| (seed, id, String::new(), ""))?;
     if results.runs.is_empty() && !results.failed.is_empty() {
         return Err(Error::param("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
     }
-    let mut s = summarize(&results.runs)?;
+    let mut s = summary_of(&results.runs)?;
     s.failed = results.failed.iter().map(|f| f.run_id).collect();
     Ok(s)
+}
+
+/// The one duplicate-run check: the first key that appears twice is an
+/// error naming its run (`name` gives the master seed, the run id, a note
+/// after them and a hint after "appears twice").
+fn refuse_twice<K: std::hash::Hash + Eq>(
+    keys: impl IntoIterator<Item = K>,
+    name: impl Fn(&K) -> (u64, u64, String, &'static str),
+) -> Result<()> {
+    let mut seen = std::collections::HashSet::new();
+    for k in keys {
+        if seen.contains(&k) {
+            let (seed, id, note, hint) = name(&k);
+            return Err(Error::param("results", format!("run {id} of master seed {seed}{note} appears twice{hint}")));
+        }
+        seen.insert(k);
+    }
+    Ok(())
 }
 
 /// Merges results (e.g. of several shards) and summarises the VAF. Duplicate
 /// (master seed, run id) pairs are an error: a shard was merged twice.
 pub fn summarize(results: &[RunResult]) -> Result<Summary> {
-    let mut seen = std::collections::HashSet::new();
-    for r in results {
-        if !seen.insert((r.master_seed, r.run_id)) {
-            return Err(Error::param("results", format!("run {} of master seed {} appears twice", r.run_id, r.master_seed)));
-        }
-    }
+    refuse_twice(results.iter().map(|r| (r.master_seed, r.run_id)), |&(seed, id)| (seed, id, String::new(), ""))?;
+    summary_of(results)
+}
+
+/// [`summarize`] of runs already checked for duplicates.
+fn summary_of(results: &[RunResult]) -> Result<Summary> {
     let l = results.first().map_or(0, |r| r.vaf.len());
     if results.is_empty() || results.iter().any(|r| r.vaf.len() != l) {
         return Err(Error::param("results", "no runs, or runs with different numbers of outputs"));

@@ -254,15 +254,22 @@ fn a_is_constant(model: &LpvModel, mu: MatRef<'_, f64>) -> bool {
     a.len() == 1 || (a[1..].iter().all(|ai| ai.norm_max() == 0.0) && (mu.ncols() == 0 || (0..mu.ncols()).all(|k| mu[(0, k)] == mu[(0, 0)])))
 }
 
-/// Simulates `model` on `data` (open or closed loop), scores it by the VAF,
-/// and reports what would make that score meaningless.
-pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Validation> {
+/// Checks that the data have the model's inputs and, where `with_outputs`,
+/// its outputs (validation scores them; simulation needs only the inputs).
+pub fn check_channels(model: &LpvModel, data: &Dataset, with_outputs: bool) -> Result<()> {
     if data.inputs() != model.inputs() {
         return Err(Error::dims("data inputs", format!("{} (as the model)", model.inputs()), data.inputs()));
     }
-    if data.outputs() != model.outputs() {
+    if with_outputs && data.outputs() != model.outputs() {
         return Err(Error::dims("data outputs", format!("{} (as the model)", model.outputs()), data.outputs()));
     }
+    Ok(())
+}
+
+/// Simulates `model` on `data` (open or closed loop), scores it by the VAF,
+/// and reports what would make that score meaningless.
+pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Validation> {
+    check_channels(model, data, true)?;
     let closed_loop = matches!(how, Loop::Closed { .. });
     let sim = match how {
         Loop::Open => model.simulate(data, None),
@@ -299,12 +306,7 @@ pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Valid
     }
     let y_hat = match sim {
         Ok(y) => y,
-        Err(Error::SimulationDiverged { sample }) => {
-            problems.push(Problem::NonFinite { sample });
-            return Ok(Validation { vaf: vec![0.0; data.outputs()], y_hat: Mat::zeros(0, 0), spectral_radius, problems, closed_loop });
-        }
-        Err(Error::Numerical(m)) if closed_loop && m.contains("diverged") => {
-            let sample = m.rsplit(' ').next().and_then(|s| s.parse().ok()).unwrap_or(0);
+        Err(Error::SimulationDiverged { sample } | Error::LoopDiverged { sample }) => {
             problems.push(Problem::NonFinite { sample });
             return Ok(Validation { vaf: vec![0.0; data.outputs()], y_hat: Mat::zeros(0, 0), spectral_radius, problems, closed_loop });
         }

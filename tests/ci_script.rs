@@ -14,8 +14,8 @@ fn ci_script_never_calls_apt_get_when_everything_is_installed() {
         return;
     }
     // A fake apt-get first on PATH records any call.
-    let dir = std::env::temp_dir().join(format!("lpvsid-fake-apt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = scratch.path();
     let marker = dir.join("called");
     let fake = dir.join("apt-get");
     std::fs::write(&fake, format!("#!/bin/sh\necho \"$@\" >> {}\nexit 1\n", marker.display())).unwrap();

@@ -363,7 +363,8 @@ fn default_run_prints_nothing_from_the_device_probe() {
 /// `--snr=-40`), and a zero past window is reported as itself.
 #[test]
 fn negative_numbers_and_a_zero_past_window() {
-    let dir = temp_file("cli-negative-marker", "").with_file_name("cli-negative-dir");
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = scratch.path().join("cli-negative-dir");
     let out = lpvsid(&["generate", "--case", "verdult", "--samples", "300", "--snr", "-40", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let train = dir.join("train.csv");

@@ -28,7 +28,10 @@ fn failure(out: Output) -> String {
 fn results() -> (PathBuf, PathBuf) {
     static R: std::sync::OnceLock<(PathBuf, PathBuf)> = std::sync::OnceLock::new();
     R.get_or_init(|| {
-        let files = (temp_file("plot-p3.jsonl", ""), temp_file("plot-p2.jsonl", ""));
+        // Made once for the whole run (a static is never dropped), so in
+        // cargo's per-target scratch directory rather than /tmp.
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+        let files = (dir.join("plot-p3.jsonl"), dir.join("plot-p2.jsonl"));
         for (p, f) in [("3", &files.0), ("2", &files.1)] {
             ok(lpvsid(&[
                 "montecarlo",
@@ -68,7 +71,8 @@ fn check_svg(path: &Path, title_part: &str, min_marks: usize) {
 fn every_plot_kind_writes_a_well_formed_svg() {
     let (p3, p2) = results();
     let (p3, p2) = (p3.to_str().unwrap(), p2.to_str().unwrap());
-    let out = |name: &str| temp_file(name, "").to_str().unwrap().to_string();
+    let scratch = tempfile::tempdir().unwrap();
+    let out = |name: &str| scratch.path().join(name).to_str().unwrap().to_string();
     // 4 runs × 3 outputs; 4 runs × 4 local models × 4 eigenvalues markers
     // plus the true ones; 4 estimated curves and the truth; 2 values of p.
     let cases: [(&str, Vec<&str>, &str, usize); 5] = [

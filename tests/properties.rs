@@ -182,7 +182,8 @@ proptest! {
     #[test]
     fn mutated_results_read_or_fail_in_one_line(edits in proptest::collection::vec(edit(), 1..6)) {
         let bytes = mutate(results_text(), &edits);
-        let path = std::env::temp_dir().join(format!("lpvsid-prop-results-{}-{:?}.jsonl", std::process::id(), std::thread::current().id()));
+        let scratch = tempfile::tempdir().unwrap();
+        let path = scratch.path().join("results.jsonl");
         std::fs::write(&path, &bytes).unwrap();
         match lpvsid::study::read_results(std::slice::from_ref(&path)) {
             Ok(r) => {
@@ -199,7 +200,9 @@ proptest! {
 fn fixtures() -> &'static (std::path::PathBuf, Vec<String>) {
     static F: OnceLock<(std::path::PathBuf, Vec<String>)> = OnceLock::new();
     F.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("lpvsid-prop-cli-{}", std::process::id()));
+        // Made once for the whole run (a static is never dropped), so in
+        // cargo's per-target scratch directory rather than /tmp.
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("properties-cli");
         std::fs::create_dir_all(&dir).unwrap();
         let exp = lpvsid::cases::Verdult::builtin().generate(200, Some(40.0), 3).unwrap();
         exp.train.write_csv(&dir.join("data.csv")).unwrap();

@@ -52,7 +52,7 @@ fn bad_selection_options() {
     let primal = opts(Method::LpvPbsidOpt, Selection::Count(5)).form(lpvsid::identify::Form::Primal);
     assert!(matches!(bad(primal), Error::InvalidParameter { .. }));
     // Row selection cannot be written into an LTI method's parameters; set by name, it is refused.
-    let lti = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Selection(Selection::Count(5)));
+    let lti = Params::new(Method::LtiPbsidOpt, 3, 3).set(Setting::Selection(5));
     assert!(matches!(lti, Err(Error::InvalidParameter { param, .. }) if param == "selection"));
     let tight = opts(Method::LpvPbsidOpt, Selection::Count(100)).memory_limit(1 << 18);
     assert!(matches!(bad(tight), Error::TooBig { .. }));

@@ -41,8 +41,8 @@ fn sharded_study_equals_one_shard() {
 /// merged shard files hold the same lines, apart from the timings.
 #[test]
 fn cli_study_is_identical_on_any_thread_count_and_sharding() {
-    let dir = std::env::temp_dir().join(format!("lpvsid-study-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = tmp("threads");
+    let dir = scratch.path();
     let run = |threads: &str, shard: Option<&str>, name: &str| -> Vec<RunResult> {
         let out = dir.join(name);
         let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid"));
@@ -90,11 +90,9 @@ fn without_timings(text: &str) -> String {
         .join("\n")
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("lpvsid-study-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh scratch directory, removed when the guard drops.
+fn tmp(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(&format!("lpvsid-study-{name}-")).tempdir().unwrap()
 }
 
 /// A failed run is recorded as one error line and the study goes on; with
@@ -103,7 +101,8 @@ fn tmp(name: &str) -> std::path::PathBuf {
 #[test]
 fn a_failed_run_is_recorded_and_the_study_goes_on() {
     use lpvsid::study::{read_results, run_one, summarize_results, write_study, StudyFile, StudyId};
-    let dir = tmp("inject");
+    let scratch = tmp("inject");
+    let dir = scratch.path();
     let case = Case::Verdult;
     let opts = case.default_params();
     let ids: Vec<u64> = (0..100).collect();
@@ -168,7 +167,8 @@ fn lpvsid_cmd() -> std::process::Command {
 /// by summarize and by --resume, a cut line elsewhere is an error.
 #[test]
 fn a_killed_study_resumes_to_the_uninterrupted_file() {
-    let dir = tmp("resume");
+    let scratch = tmp("resume");
+    let dir = scratch.path();
     let args = |out: &std::path::Path| -> Vec<String> {
         ["montecarlo", "--case", "verdult", "--runs", "60", "--samples", "800", "--seed", "3", "--out", out.to_str().unwrap()]
             .map(String::from)
@@ -256,7 +256,8 @@ fn a_killed_study_resumes_to_the_uninterrupted_file() {
 /// refuses a file given twice, as summarize does.
 #[test]
 fn failing_studies_leave_no_empty_file_and_plots_refuse_duplicates() {
-    let dir = tmp("fail");
+    let scratch = tmp("fail");
+    let dir = scratch.path();
     let out = dir.join("runs.jsonl");
     let o = lpvsid_cmd()
         .args(["montecarlo", "--case", "verdult", "--runs", "3", "--samples", "5", "--out", out.to_str().unwrap()])

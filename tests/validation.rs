@@ -102,7 +102,8 @@ fn unstable_and_divergent_models_are_not_scored() {
 /// the data of run R of a study.
 #[test]
 fn generate_writes_the_closed_loop_and_validate_uses_it() {
-    let dir = std::env::temp_dir().join(format!("lpvsid-val-gen-{}", std::process::id()));
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = scratch.path().join("generated");
     let d = dir.to_str().unwrap();
     let o = lpvsid(&["generate", "--case", "wind-turbine", "--samples", "3500", "--seed", "2", "--run", "5", "--out", d]);
     assert!(o.status.success(), "{}", text(&o.stderr));

@@ -155,7 +155,8 @@ fn wind_turbine_is_identified_by_periodic_pbsid() {
     // scores the model at this VAF (within 0.1 points: the model's JSON
     // round trip is exact, so it is equal here); plain `validate` exits 2
     // with the one-line explanation.
-    let dir = std::env::temp_dir().join(format!("lpvsid-wt-cli-{}", std::process::id()));
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = scratch.path().join("wt");
     let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().unwrap();
     let d = dir.to_str().unwrap();
     assert!(run(&["generate", "--case", "wind-turbine", "--seed", "1", "--out", d]).status.success());

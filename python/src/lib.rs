@@ -22,7 +22,9 @@ fn py_err(e: Error) -> PyErr {
     match e {
         Error::TooBig { .. } => PyMemoryError::new_err(msg),
         Error::Io { .. } => PyOSError::new_err(msg),
-        Error::Numerical(_) | Error::Decomposition { .. } | Error::Gpu(_) | Error::GpuUnavailable(_) => PyRuntimeError::new_err(msg),
+        Error::Numerical(_) | Error::LoopDiverged { .. } | Error::Decomposition { .. } | Error::Gpu(_) | Error::GpuUnavailable(_) => {
+            PyRuntimeError::new_err(msg)
+        }
         _ => PyValueError::new_err(msg),
     }
 }
@@ -452,6 +454,19 @@ fn read_data<'py>(
     Ok((vec![("u".into(), samples(py, d.u())), ("y".into(), samples(py, d.y())), ("mu".into(), samples(py, d.mu()))], note))
 }
 
+/// The parameters `identify`, `fit` and `montecarlo` take by keyword, from
+/// the library's table: (keyword, families, default, doc line) each.
+#[pyfunction]
+fn parameters() -> Vec<(&'static str, Vec<&'static str>, String, &'static str)> {
+    use lpvsid::identify::FamilyName;
+    let family = |f: &FamilyName| match f {
+        FamilyName::Lti => "lti",
+        FamilyName::Lpv => "lpv",
+        FamilyName::Periodic => "periodic",
+    };
+    lpvsid::identify::PARAMETERS.iter().map(|p| (p.name, p.families.iter().map(family).collect(), (p.default)(), p.doc)).collect()
+}
+
 /// The names of the built-in cases.
 #[pyfunction]
 fn case_names() -> Vec<&'static str> {
@@ -470,6 +485,7 @@ fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(generate, m)?)?;
     m.add_function(wrap_pyfunction!(case_truth, m)?)?;
     m.add_function(wrap_pyfunction!(case_names, m)?)?;
+    m.add_function(wrap_pyfunction!(parameters, m)?)?;
     m.add_function(wrap_pyfunction!(read_data, m)?)?;
     Ok(())
 }

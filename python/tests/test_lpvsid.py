@@ -39,7 +39,7 @@ def without_timings(record):
 
 def test_readme_example_runs_as_written():
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Python") :]
+    section = text[text.index("## Quick start: Python") :]
     blocks = re.findall(r"```python\n(.*?)```", section, re.S)
     assert blocks, "the README's Python section has an example"
     exec(compile(blocks[0], "README.md", "exec"), {})
@@ -273,3 +273,10 @@ def test_the_gil_is_released_during_identification():
     # With the GIL held, this loop would run only between the switch interval's
     # slices of the worker's bytecode, a few hundred times at most.
     assert ticks > 100_000, ticks
+
+
+def test_parameters_come_from_the_library_table():
+    params = {p["name"]: p for p in lpvsid.parameters()}
+    assert params["nu2"]["default"] == "1e-4" and params["nu2"]["families"] == ["periodic"]
+    assert params["regularisation"]["families"] == ["lpv"] and params["regularisation"]["default"] == "none"
+    assert "nu2 (periodic; default 1e-4)" in lpvsid.identify.__doc__

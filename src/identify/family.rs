@@ -12,7 +12,7 @@
 //! fields, and the finishing of a realised model (its provenance, the
 //! scales undone).
 
-use super::params::{Checked, Common, Method, Order, Route, Stage, Windows, HUGE_VALUE};
+use super::params::{Checked, Order, Route, Shared, Stage, HUGE_VALUE};
 use super::periodic::PeriodicReport;
 use super::plan::{Dims, Plan, Rates, RouteEstimate};
 use super::prepare::unscale;
@@ -31,13 +31,7 @@ pub(crate) type Realised = (LpvModel, Option<PeriodicReport>);
 /// One family of methods, stage by stage. Implemented by the checked
 /// parameters of each family, so a stage can read every parameter of its
 /// family and none of another's.
-pub(crate) trait Family: Sync {
-    /// The method.
-    fn method(&self) -> Method;
-    /// The windows, order and feed-through.
-    fn windows(&self) -> &Windows;
-    /// Scaling and the memory limit.
-    fn common(&self) -> &Common;
+pub(crate) trait Family: Shared + Sync {
     /// The structure realised: the one given, or the family's default.
     fn structure(&self) -> Structure;
 

@@ -2,7 +2,7 @@
 //! the stacked data matrices (B.2a–c) and Γ·K·Z0 by (B.4) or (B.5).
 
 use super::family::{shared_provenance, Family};
-use super::params::{Common, LpvChecked, LpvParams, LtiChecked, LtiParams, Method, Route, Stage, Windows};
+use super::params::{LpvChecked, LpvParams, LtiChecked, Route, Stage};
 use super::plan::{Dims, Plan, Rates, RouteEstimate};
 use super::projection::Projection;
 use crate::data::Dataset;
@@ -120,15 +120,6 @@ fn least_squares(d: &Dims, opts: &LtiChecked, work: &Dataset, rates: &Rates) -> 
 }
 
 impl Family for LtiChecked {
-    fn method(&self) -> Method {
-        LtiParams::method(self)
-    }
-    fn windows(&self) -> &Windows {
-        &self.0.windows
-    }
-    fn common(&self) -> &Common {
-        &self.0.common
-    }
     fn structure(&self) -> Structure {
         Structure::CONSTANT
     }

@@ -25,18 +25,20 @@ mod prepare;
 mod problem;
 mod projection;
 mod realise;
+mod settings;
 
 pub use identified::{Identified, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};
 pub use params::{
     Basis, CcaForm, Checked, Common, Form, LowRank, LpvChecked, LpvParams, LtiChecked, LtiParams, Method, Order, ParamGuard, Params,
-    PeriodicChecked, PeriodicParams, Route, Selection, Setting, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2,
-    HUGE_VALUE, PERIODIC_STRUCTURE,
+    PeriodicChecked, PeriodicParams, Route, Selection, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2, HUGE_VALUE,
+    PERIODIC_STRUCTURE,
 };
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use plan::{Plan, Rates, RouteEstimate};
 pub use problem::Problem;
 pub use projection::Projection;
 pub use realise::realise;
+pub use settings::{FamilyName, Parameter, Setting, PARAMETERS};
 
 use crate::data::Dataset;
 use crate::error::Result;

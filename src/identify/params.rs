@@ -2,11 +2,13 @@
 //!
 //! [`LtiParams`], [`LpvParams`] and [`PeriodicParams`] hold only what their
 //! methods use, with builder setters and the defaults of the command line;
-//! [`Params`] is any of them, built from a method name. [`ParamGuard::check`]
+//! [`Params`] is any of them, built from a method name (and set by name
+//! through the table of `settings.rs`). [`ParamGuard::check`]
 //! turns each into [`Checked`] parameters, the one record the pipeline's
 //! stages read. A parameter that does not apply to a method cannot be
 //! written into its type, and [`Params::set`] refuses it by name.
 
+use crate::choice::named_choices;
 use crate::error::{Error, Result};
 use crate::kernel::BackendChoice;
 use crate::model::{Dependence, Structure};
@@ -94,8 +96,8 @@ impl FromStr for Method {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Form {
-    /// The route planner's choice ([`plan`](super::plan())): the fastest exact route that
-    /// fits the memory limit, primal or kernel (the default).
+    /// The route planner's choice: the fastest exact route that fits the
+    /// memory limit, primal or kernel (the default).
     Auto,
     /// Dual form: Ñ×Ñ kernel matrices (Theorems 4.1, 4.2), dense or low
     /// rank as [`LowRank`] says, any p.
@@ -105,27 +107,7 @@ pub enum Form {
     Primal,
 }
 
-impl FromStr for Form {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(Form::Auto),
-            "kernel" => Ok(Form::Kernel),
-            "primal" => Ok(Form::Primal),
-            other => Err(Error::param("form", format!("'{other}': expected auto, kernel or primal"))),
-        }
-    }
-}
-
-impl fmt::Display for Form {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Form::Auto => "auto",
-            Form::Kernel => "kernel",
-            Form::Primal => "primal",
-        })
-    }
-}
+named_choices!(Form, "form", { Auto => "auto", Kernel => "kernel", Primal => "primal" });
 
 /// Kernel row selection (thesis §4.7, Algorithm 4.5), done stably by a
 /// pivoted partial Cholesky factorisation of the kernel: only the diagonal
@@ -157,17 +139,7 @@ pub enum LowRank {
     Always,
 }
 
-impl FromStr for LowRank {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(LowRank::Auto),
-            "off" => Ok(LowRank::Off),
-            "always" => Ok(LowRank::Always),
-            other => Err(Error::param("low_rank", format!("'{other}': expected auto, off or always"))),
-        }
-    }
-}
+named_choices!(LowRank, "low_rank", { Auto => "auto", Off => "off", Always => "always" });
 
 /// How the periodic methods fix the common state basis (`--basis`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,27 +161,7 @@ pub enum Basis {
     Auto,
 }
 
-impl FromStr for Basis {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "cca" => Ok(Basis::Cca),
-            "refined" => Ok(Basis::Refined),
-            "auto" => Ok(Basis::Auto),
-            other => Err(Error::param("basis", format!("'{other}': expected cca, refined or auto"))),
-        }
-    }
-}
-
-impl fmt::Display for Basis {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Basis::Cca => "cca",
-            Basis::Refined => "refined",
-            Basis::Auto => "auto",
-        })
-    }
-}
+named_choices!(Basis, "basis", { Cca => "cca", Refined => "refined", Auto => "auto" });
 
 /// Which form of the intersection problem the periodic methods solve (`--cca`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -221,25 +173,7 @@ pub enum CcaForm {
     Explicit,
 }
 
-impl FromStr for CcaForm {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "kernel" => Ok(CcaForm::Kernel),
-            "explicit" => Ok(CcaForm::Explicit),
-            other => Err(Error::param("cca", format!("'{other}': expected kernel or explicit"))),
-        }
-    }
-}
-
-impl fmt::Display for CcaForm {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            CcaForm::Kernel => "kernel",
-            CcaForm::Explicit => "explicit",
-        })
-    }
-}
+named_choices!(CcaForm, "cca", { Kernel => "kernel", Explicit => "explicit" });
 
 /// How the model order n is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -494,6 +428,28 @@ pub enum Params {
     Periodic(PeriodicParams),
 }
 
+/// Builder setters of parameter fields: `name: Type` sets the field,
+/// `name: Some(Type)` sets an optional one.
+macro_rules! setters {
+    () => {};
+    ($(#[doc = $doc:literal])* $name:ident: Some($ty:ty), $($rest:tt)*) => {
+        $(#[doc = $doc])*
+        pub fn $name(mut self, value: $ty) -> Self {
+            self.$name = Some(value);
+            self
+        }
+        setters! { $($rest)* }
+    };
+    ($(#[doc = $doc:literal])* $name:ident: $ty:ty, $($rest:tt)*) => {
+        $(#[doc = $doc])*
+        pub fn $name(mut self, value: $ty) -> Self {
+            self.$name = value;
+            self
+        }
+        setters! { $($rest)* }
+    };
+}
+
 /// Builder setters shared by every parameter type.
 macro_rules! common_setters {
     () => {
@@ -582,40 +538,21 @@ impl LpvParams {
         self.structure.unwrap_or(if self.bilinear { Structure::BILINEAR } else { Structure::CHAPTER4 })
     }
     common_setters!();
-    /// Sets the structure.
-    pub fn structure(mut self, s: Structure) -> Self {
-        self.structure = Some(s);
-        self
-    }
-    /// Sets the form.
-    pub fn form(mut self, form: Form) -> Self {
-        self.form = form;
-        self
-    }
-    /// Sets the regularisation.
-    pub fn regularisation(mut self, reg: Regularisation) -> Self {
-        self.regularisation = reg;
-        self
-    }
-    /// Sets bilinear identification.
-    pub fn bilinear(mut self, on: bool) -> Self {
-        self.bilinear = on;
-        self
-    }
-    /// Sets the kernel row selection.
-    pub fn selection(mut self, s: Selection) -> Self {
-        self.selection = s;
-        self
-    }
-    /// Sets the low-rank policy.
-    pub fn low_rank(mut self, l: LowRank) -> Self {
-        self.low_rank = l;
-        self
-    }
-    /// Sets the backend.
-    pub fn backend(mut self, b: BackendChoice) -> Self {
-        self.backend = b;
-        self
+    setters! {
+        /// Sets the structure.
+        structure: Some(Structure),
+        /// Sets the form.
+        form: Form,
+        /// Sets the regularisation.
+        regularisation: Regularisation,
+        /// Sets bilinear identification.
+        bilinear: bool,
+        /// Sets the kernel row selection.
+        selection: Selection,
+        /// Sets the low-rank policy.
+        low_rank: LowRank,
+        /// Sets the backend.
+        backend: BackendChoice,
     }
 
     fn check(&self) -> Result<()> {
@@ -679,51 +616,29 @@ impl PeriodicParams {
         self.structure.unwrap_or(PERIODIC_STRUCTURE)
     }
     common_setters!();
-    /// Sets the period.
-    pub fn period(mut self, period: usize) -> Self {
-        self.period = Some(period);
-        self
-    }
-    /// Sets the structure.
-    pub fn structure(mut self, s: Structure) -> Self {
-        self.structure = Some(s);
-        self
+    setters! {
+        /// Sets the period.
+        period: Some(usize),
+        /// Sets the structure.
+        structure: Some(Structure),
+        /// Sets ν1.
+        nu1: f64,
+        /// Sets ν2.
+        nu2: f64,
+        /// Sets the almost-periodic grouping tolerance.
+        almost_periodic: Some(f64),
+        /// Sets the common-basis choice.
+        basis: Basis,
+        /// Sets the CCA form.
+        cca: CcaForm,
+        /// Sets the backend of Θ.
+        backend: BackendChoice,
     }
     /// Holds A constant (`Structure::a`), or lets it vary (model 3.1).
     pub fn constant_a(mut self, on: bool) -> Self {
         let mut s = self.resolved_structure();
         s.a = if on { Dependence::Constant } else { Dependence::Varying };
         self.structure = Some(s);
-        self
-    }
-    /// Sets ν1.
-    pub fn nu1(mut self, v: f64) -> Self {
-        self.nu1 = v;
-        self
-    }
-    /// Sets ν2.
-    pub fn nu2(mut self, v: f64) -> Self {
-        self.nu2 = v;
-        self
-    }
-    /// Sets the almost-periodic grouping tolerance.
-    pub fn almost_periodic(mut self, tol: f64) -> Self {
-        self.almost_periodic = Some(tol);
-        self
-    }
-    /// Sets the common-basis choice.
-    pub fn basis(mut self, b: Basis) -> Self {
-        self.basis = b;
-        self
-    }
-    /// Sets the CCA form.
-    pub fn cca(mut self, c: CcaForm) -> Self {
-        self.cca = c;
-        self
-    }
-    /// Sets the backend of Θ.
-    pub fn backend(mut self, b: BackendChoice) -> Self {
-        self.backend = b;
         self
     }
 
@@ -746,140 +661,6 @@ impl PeriodicParams {
             }
         }
         Ok(())
-    }
-}
-
-/// One parameter, for setting by name where the method is known only at
-/// run time (the command line, a study, the Python package): each variant
-/// is a field of [`LtiParams`], [`LpvParams`] or [`PeriodicParams`], and
-/// [`Params::set`] refuses one that the method does not have.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Setting {
-    /// [`Windows::order`].
-    Order(Order),
-    /// [`Windows::feedthrough`].
-    Feedthrough(bool),
-    /// [`Common::scale`].
-    Scale(bool),
-    /// [`Common::memory_limit`] in bytes.
-    MemoryLimit(u64),
-    /// The backend (LPV and periodic methods).
-    Backend(BackendChoice),
-    /// The structure as `B=pv,C=const,…` ([`Structure::parse`]), the keys
-    /// not given keeping the method's default (LPV and periodic methods).
-    Structure(String),
-    /// [`LpvParams::form`].
-    Form(Form),
-    /// [`LpvParams::regularisation`].
-    Regularisation(Regularisation),
-    /// [`LpvParams::bilinear`].
-    Bilinear(bool),
-    /// [`LpvParams::selection`].
-    Selection(Selection),
-    /// [`LpvParams::low_rank`].
-    LowRank(LowRank),
-    /// [`PeriodicParams::period`].
-    Period(usize),
-    /// [`PeriodicParams::nu1`].
-    Nu1(f64),
-    /// [`PeriodicParams::nu2`].
-    Nu2(f64),
-    /// [`PeriodicParams::almost_periodic`].
-    AlmostPeriodic(f64),
-    /// [`PeriodicParams::basis`].
-    Basis(Basis),
-    /// [`PeriodicParams::cca`].
-    Cca(CcaForm),
-    /// A constant A (periodic methods): `Structure::a` constant.
-    ConstantA(bool),
-}
-
-impl Setting {
-    /// The field the setting sets, as the library's errors name it.
-    pub fn field(&self) -> &'static str {
-        match self {
-            Setting::Order(_) => "order",
-            Setting::Feedthrough(_) => "feedthrough",
-            Setting::Scale(_) => "scale",
-            Setting::MemoryLimit(_) => "memory_limit",
-            Setting::Backend(_) => "backend",
-            Setting::Structure(_) => "structure",
-            Setting::Form(_) => "form",
-            Setting::Regularisation(_) => "regularisation",
-            Setting::Bilinear(_) => "bilinear",
-            Setting::Selection(Selection::Tolerance(_)) => "selection_tolerance",
-            Setting::Selection(_) => "selection",
-            Setting::LowRank(_) => "low_rank",
-            Setting::Period(_) => "period",
-            Setting::Nu1(_) => "nu1",
-            Setting::Nu2(_) => "nu2",
-            Setting::AlmostPeriodic(_) => "almost_periodic",
-            Setting::Basis(_) => "basis",
-            Setting::Cca(_) => "cca",
-            Setting::ConstantA(_) => "constant_a",
-        }
-    }
-}
-
-impl Setting {
-    /// The names [`Setting::parse`] accepts.
-    pub const NAMES: &'static [&'static str] = &[
-        "order",
-        "feedthrough",
-        "scale",
-        "memory_limit",
-        "backend",
-        "structure",
-        "form",
-        "regularisation",
-        "bilinear",
-        "selection",
-        "selection_tolerance",
-        "low_rank",
-        "period",
-        "nu1",
-        "nu2",
-        "almost_periodic",
-        "basis",
-        "cca",
-        "constant_a",
-    ];
-
-    /// A setting from its field name and a value as text, for callers that
-    /// name parameters at run time (the Python package's keyword arguments):
-    /// numbers as Rust parses them, booleans as true/false, the enums by
-    /// their command-line names (`tikhonov:gcv`, `kernel`, `B=pv,K=const`).
-    pub fn parse(name: &str, value: &str) -> Result<Setting> {
-        let bad = |what: &str| Error::param(name, format!("'{value}': expected {what}"));
-        let count = || value.trim().parse::<usize>().map_err(|_| bad("a whole number"));
-        let real = || value.trim().parse::<f64>().map_err(|_| bad("a number"));
-        let flag = || match value.trim() {
-            "true" | "True" | "1" => Ok(true),
-            "false" | "False" | "0" => Ok(false),
-            _ => Err(bad("true or false")),
-        };
-        Ok(match name {
-            "order" => Setting::Order(Order::Fixed(count()?)),
-            "feedthrough" => Setting::Feedthrough(flag()?),
-            "scale" => Setting::Scale(flag()?),
-            "memory_limit" => Setting::MemoryLimit(value.trim().parse::<u64>().map_err(|_| bad("a number of bytes"))?),
-            "backend" => Setting::Backend(value.trim().parse()?),
-            "structure" => Setting::Structure(value.to_string()),
-            "form" => Setting::Form(value.trim().parse()?),
-            "regularisation" => Setting::Regularisation(value.trim().parse()?),
-            "bilinear" => Setting::Bilinear(flag()?),
-            "selection" => Setting::Selection(Selection::Count(count()?)),
-            "selection_tolerance" => Setting::Selection(Selection::Tolerance(real()?)),
-            "low_rank" => Setting::LowRank(value.trim().parse()?),
-            "period" => Setting::Period(count()?),
-            "nu1" => Setting::Nu1(real()?),
-            "nu2" => Setting::Nu2(real()?),
-            "almost_periodic" => Setting::AlmostPeriodic(real()?),
-            "basis" => Setting::Basis(value.trim().parse()?),
-            "cca" => Setting::Cca(value.trim().parse()?),
-            "constant_a" => Setting::ConstantA(flag()?),
-            other => return Err(Error::param(other, format!("unknown parameter; expected one of: {}", Setting::NAMES.join(", ")))),
-        })
     }
 }
 
@@ -982,72 +763,13 @@ impl Params {
         }
     }
 
-    fn common_mut(&mut self) -> &mut Common {
+    /// The parameters every method shares besides the windows, to change.
+    pub(crate) fn common_mut(&mut self) -> &mut Common {
         match self {
             Params::Lti(p) => &mut p.common,
             Params::Lpv(p) => &mut p.common,
             Params::Periodic(p) => &mut p.common,
         }
-    }
-
-    /// Sets one parameter, or refuses it, naming the field, when the
-    /// method has no such parameter.
-    pub fn set(&mut self, setting: Setting) -> Result<()> {
-        let method = self.method();
-        let field = setting.field();
-        let lpv_only = || {
-            Error::param(field, format!("applies to the LPV methods; {method} is the plain least-squares LTI method (for a regularised or kernel LTI model use lpv-pbsid-opt or lpv-pbsid on data without scheduling columns)"))
-        };
-        let not_periodic = || Error::param(field, format!("does not apply to {method} (least squares per phase)"));
-        let periodic_only =
-            || Error::param(field, format!("applies to the periodic methods (periodic-pbsid, periodic-pbsid-opt), not {method}"));
-        let kernels_only =
-            || Error::param(field, "applies to the methods that build kernel or Gram matrices: the LPV methods and Θ of the periodic ones");
-        match setting {
-            Setting::Order(o) => self.windows_mut().order = o,
-            Setting::Feedthrough(on) => self.windows_mut().feedthrough = on,
-            Setting::Scale(on) => self.common_mut().scale = on,
-            Setting::MemoryLimit(b) => self.common_mut().memory_limit = b,
-            Setting::Backend(b) => match self {
-                Params::Lpv(p) => p.backend = b,
-                Params::Periodic(p) => p.backend = b,
-                Params::Lti(_) => return Err(kernels_only()),
-            },
-            Setting::Structure(s) => match self {
-                Params::Lpv(p) => p.structure = Some(Structure::parse(&s, p.resolved_structure())?),
-                Params::Periodic(p) => p.structure = Some(Structure::parse(&s, p.resolved_structure())?),
-                Params::Lti(_) => return Err(lpv_only()),
-            },
-            Setting::Form(_) | Setting::Regularisation(_) | Setting::Bilinear(_) | Setting::Selection(_) | Setting::LowRank(_) => {
-                let p = match self {
-                    Params::Lpv(p) => p,
-                    Params::Lti(_) => return Err(lpv_only()),
-                    Params::Periodic(_) => return Err(not_periodic()),
-                };
-                match setting {
-                    Setting::Form(f) => p.form = f,
-                    Setting::Regularisation(r) => p.regularisation = r,
-                    Setting::Bilinear(on) => p.bilinear = on,
-                    Setting::Selection(s) => p.selection = s,
-                    Setting::LowRank(l) => p.low_rank = l,
-                    _ => unreachable!("matched above"),
-                }
-            }
-            _ => {
-                let Params::Periodic(p) = self else { return Err(periodic_only()) };
-                match setting {
-                    Setting::Period(v) => p.period = Some(v),
-                    Setting::Nu1(v) => p.nu1 = v,
-                    Setting::Nu2(v) => p.nu2 = v,
-                    Setting::AlmostPeriodic(v) => p.almost_periodic = Some(v),
-                    Setting::Basis(b) => p.basis = b,
-                    Setting::Cca(c) => p.cca = c,
-                    Setting::ConstantA(on) => *p = p.clone().constant_a(on),
-                    _ => unreachable!("every other setting is matched above"),
-                }
-            }
-        }
-        Ok(())
     }
 }
 
@@ -1095,6 +817,18 @@ pub trait ParamGuard {
     fn check(&self) -> Result<Self::Checked>;
 }
 
+/// What the checked parameters of every family have: the method, the
+/// windows and the common parameters (the stages read them through the
+/// method-family trait, of which this is the part the parameters give).
+pub(crate) trait Shared {
+    /// The method.
+    fn method(&self) -> Method;
+    /// The windows, order and feed-through.
+    fn windows(&self) -> &Windows;
+    /// Scaling and the memory limit.
+    fn common(&self) -> &Common;
+}
+
 /// Checked parameters of the families, each a newtype over parameters
 /// that passed their checks (linfa-elasticnet's `ElasticNetValidParams`
 /// pattern): they read as the parameters they hold, and cannot be changed.
@@ -1119,6 +853,18 @@ macro_rules! checked_type {
             /// Future window f.
             pub fn future(&self) -> usize {
                 self.0.windows.future
+            }
+        }
+
+        impl Shared for $name {
+            fn method(&self) -> Method {
+                self.0.method()
+            }
+            fn windows(&self) -> &Windows {
+                &self.0.windows
+            }
+            fn common(&self) -> &Common {
+                &self.0.common
             }
         }
 
@@ -1183,31 +929,27 @@ pub enum Checked {
 }
 
 impl Checked {
+    fn shared(&self) -> &dyn Shared {
+        match self {
+            Checked::Lti(p) => p,
+            Checked::Lpv(p) => p,
+            Checked::Periodic(p) => p,
+        }
+    }
+
     /// The method.
     pub fn method(&self) -> Method {
-        match self {
-            Checked::Lti(p) => p.method(),
-            Checked::Lpv(p) => p.method(),
-            Checked::Periodic(p) => p.method(),
-        }
+        self.shared().method()
     }
 
     /// The windows, order and feed-through.
     pub fn windows(&self) -> &Windows {
-        match self {
-            Checked::Lti(p) => &p.windows,
-            Checked::Lpv(p) => &p.windows,
-            Checked::Periodic(p) => &p.windows,
-        }
+        self.shared().windows()
     }
 
     /// Scaling and the memory limit.
     pub fn common(&self) -> &Common {
-        match self {
-            Checked::Lti(p) => &p.common,
-            Checked::Lpv(p) => &p.common,
-            Checked::Periodic(p) => &p.common,
-        }
+        self.shared().common()
     }
 
     /// The structure used: the one given, or the method's default (every

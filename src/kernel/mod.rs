@@ -30,6 +30,7 @@ mod primal;
 pub use cpu::CpuBackend;
 pub use primal::{block_columns, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
 
+use crate::choice::named_choices;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
@@ -48,27 +49,7 @@ pub enum BackendChoice {
     Gpu,
 }
 
-impl std::str::FromStr for BackendChoice {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(BackendChoice::Auto),
-            "cpu" => Ok(BackendChoice::Cpu),
-            "gpu" => Ok(BackendChoice::Gpu),
-            other => Err(Error::param("backend", format!("'{other}': expected auto, cpu or gpu"))),
-        }
-    }
-}
-
-impl std::fmt::Display for BackendChoice {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            BackendChoice::Auto => "auto",
-            BackendChoice::Cpu => "cpu",
-            BackendChoice::Gpu => "gpu",
-        })
-    }
-}
+named_choices!(BackendChoice, "backend", { Auto => "auto", Cpu => "cpu", Gpu => "gpu" });
 
 /// A chosen backend and why it was chosen.
 pub struct SelectedBackend {

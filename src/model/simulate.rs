@@ -183,7 +183,7 @@ impl LpvModel {
             let loop_gain = Mat::<f64>::identity(l, l) - &cur.d * &f;
             let yk = loop_gain.partial_piv_lu().solve(&cur.c * &x + &cur.d * &rk);
             if !yk.norm_max().is_finite() {
-                return Err(Error::Numerical(format!("closed-loop simulation: I − D F is singular or the loop diverged at sample {k}")));
+                return Err(Error::LoopDiverged { sample: k });
             }
             let uk = &rk + &f * &yk;
             y.as_mut().col_mut(k).copy_from(yk.col(0));

@@ -24,11 +24,30 @@ pub fn max_eig_error(model: &LpvModel, truth: &LpvModel) -> f64 {
     lpvsid::score::eigenvalue_errors(&est, &tru).unwrap().into_iter().fold(0.0, f64::max)
 }
 
-/// Writes `text` to a fresh temporary file and returns its path.
-pub fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("lpvsid-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
+/// A file in a fresh temporary directory, removed with it when dropped; it
+/// reads as its path.
+pub struct TempPath {
+    path: std::path::PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl std::ops::Deref for TempPath {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::path::Path> for TempPath {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+/// Writes `text` to a file `name` in a fresh temporary directory.
+pub fn temp_file(name: &str, text: &str) -> TempPath {
+    let dir = tempfile::Builder::new().prefix("lpvsid-test-").tempdir().unwrap();
+    let path = dir.path().join(name);
     std::fs::write(&path, text).unwrap();
-    path
+    TempPath { path, _dir: dir }
 }

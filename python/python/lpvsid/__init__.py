@@ -22,7 +22,7 @@ import numpy as _np
 from . import _lpvsid
 from ._lpvsid import Model, Projection
 
-__all__ = ["identify", "fit", "vaf", "montecarlo", "read_data", "cases", "Model", "Projection"]
+__all__ = ["identify", "fit", "vaf", "montecarlo", "read_data", "parameters", "cases", "Model", "Projection"]
 
 _LAYOUTS = ("samples", "channels")
 
@@ -75,15 +75,28 @@ def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None
     ``method`` is one of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
     periodic-pbsid, periodic-pbsid-opt. ``order=None`` takes the largest gap
     in the singular values. Further parameters by name, as the command line
-    has them: regularisation ("none", "tikhonov:gcv", "tsvd:4", ...), form,
-    structure ("B=pv,C=const,D=const,K=pv"), bilinear, scale, selection,
-    selection_tolerance, low_rank, backend, memory_limit (bytes),
-    feedthrough, and for the periodic methods period, nu1, nu2,
-    almost_periodic, basis, cca, constant_a. A parameter the method does not
-    have is a ValueError naming it.
+    has them, values as text or numbers (regularisation="tikhonov:gcv",
+    structure="B=pv,C=const,D=const,K=pv"); ``parameters()`` lists them. A
+    parameter the method does not have is a ValueError naming it. They are:
+
+{parameters}
     """
     u, y, mu = _data(u, y, mu, layout)
     return _lpvsid.identify(u, y, mu, method, past, future, order, _settings(params))
+
+
+def _keyword_lines():
+    return "\n".join(f"    {n} ({', '.join(f)}; default {d}): {doc}" for n, f, d, doc in _lpvsid.parameters())
+
+
+def parameters():
+    """The keyword parameters of identify, fit and montecarlo: a list of
+    dicts with ``name``, ``families`` (of "lti", "lpv", "periodic"),
+    ``default`` and ``doc``, from the library's one table of them."""
+    return [dict(name=n, families=f, default=d, doc=doc) for n, f, d, doc in _lpvsid.parameters()]
+
+
+identify.__doc__ = identify.__doc__.replace("{parameters}", _keyword_lines())
 
 
 def fit(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, layout="samples", **params):

@@ -35,6 +35,10 @@ pub(crate) fn export_cmd(a: &ExportArgs) -> Result<()> {
         ExportFormat::PythonControl => model.to_python_control().into_bytes(),
     };
     lpvsid::output::atomic_write(&a.out, |w| w.write_all(&bytes))?;
-    println!("model written to {} (A = [A1 … A{}], n = {})", a.out.display(), model.scheduling(), model.order());
+    let layout = match model.scheduling() {
+        1 => format!("an LTI model, A is {n} × {n}", n = model.order()),
+        m => format!("A = [A1 … A{m}], n = {}", model.order()),
+    };
+    println!("model written to {} ({layout})", a.out.display());
     Ok(())
 }

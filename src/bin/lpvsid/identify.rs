@@ -77,11 +77,6 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     // The flags given, as the library's settings: the library refuses, by
     // name, those that the method does not have.
     let mut params = Params::new(a.method, a.past, a.future);
-    let selection = match (a.select, a.select_tol) {
-        (Some(m), _) => Some(Selection::Count(m)),
-        (None, Some(e)) => Some(Selection::Tolerance(e)),
-        (None, None) => None,
-    };
     let given = [
         a.order.map(|n| Setting::Order(Order::Fixed(n))),
         a.no_feedthrough.then_some(Setting::Feedthrough(false)),
@@ -90,7 +85,8 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         a.bilinear.then_some(Setting::Bilinear(true)),
         a.scale.then_some(Setting::Scale(true)),
         a.low_rank.map(Setting::LowRank),
-        selection.map(Setting::Selection),
+        a.select.map(Setting::Selection),
+        a.select_tol.filter(|_| a.select.is_none()).map(Setting::SelectionTolerance),
         a.backend.map(Setting::Backend),
         Some(Setting::MemoryLimit((a.memory_limit_gib * (1u64 << 30) as f64) as u64)),
     ];

@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Params, Selection, Setting};
+use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Params, Setting};
 use lpvsid::kernel::gpu::{select_backend, BackendChoice};
 use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::solve::Regularisation;
@@ -198,49 +198,14 @@ fn model_columns(model: &LpvModel, args: &ColumnArgs) -> CsvColumns {
     c
 }
 
-fn check_io(model: &LpvModel, data: &Dataset, needs_outputs: bool) -> Result<()> {
-    if data.inputs() != model.inputs() {
-        return Err(Error::DimensionMismatch {
-            what: "data inputs".into(),
-            expected: format!("{} (as the model)", model.inputs()),
-            found: data.inputs().to_string(),
-        });
-    }
-    if needs_outputs && data.outputs() != model.outputs() {
-        return Err(Error::DimensionMismatch {
-            what: "data outputs".into(),
-            expected: format!("{} (as the model)", model.outputs()),
-            found: data.outputs().to_string(),
-        });
-    }
-    Ok(())
-}
-
 /// The library names its parameters as fields (`past`, `regularisation`),
-/// in backticks; the command line's messages name the flags instead. One
-/// table, field → flag.
-const FLAGS: &[(&str, &str)] = &[
+/// in backticks; the command line's messages name the flags instead. The
+/// identification parameters' flags are in the library's table
+/// (`identify::PARAMETERS`); this one maps the other fields.
+const OTHER_FLAGS: &[(&str, &str)] = &[
     ("past", "--past"),
     ("future", "--future"),
-    ("order", "--order"),
     ("method", "--method"),
-    ("form", "--form"),
-    ("low_rank", "--low-rank"),
-    ("regularisation", "--reg"),
-    ("selection", "--select"),
-    ("selection_tolerance", "--select-tol"),
-    ("bilinear", "--bilinear"),
-    ("structure", "--structure"),
-    ("scale", "--scale"),
-    ("memory_limit", "--memory-limit-gib"),
-    ("backend", "--backend"),
-    ("period", "--period"),
-    ("almost_periodic", "--almost-periodic"),
-    ("constant_a", "--constant-a"),
-    ("basis", "--basis"),
-    ("cca", "--cca"),
-    ("nu1", "--nu1"),
-    ("nu2", "--nu2"),
     ("inputs", "--inputs"),
     ("outputs", "--outputs"),
     ("scheduling", "--scheduling"),
@@ -265,7 +230,12 @@ const FLAGS: &[(&str, &str)] = &[
 /// flag of field `name` and `` `name = value` `` becomes "flag value";
 /// backticked text that is no parameter is left as it is.
 fn cli_words(msg: &str) -> String {
-    let flag = |name: &str| FLAGS.iter().find(|(f, _)| *f == name).map(|(_, flag)| *flag);
+    // The identification parameters' flags come from the library's table.
+    let flag = |name: &str| {
+        lpvsid::identify::Parameter::named(name)
+            .map(|p| p.flag)
+            .or_else(|| OTHER_FLAGS.iter().find(|(f, _)| *f == name).map(|(_, flag)| *flag))
+    };
     let mut out = String::with_capacity(msg.len());
     let mut rest = msg;
     while let Some(i) = rest.find('`') {

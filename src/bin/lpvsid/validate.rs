@@ -45,7 +45,6 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
     use lpvsid::validate::{validate, Feedback, Loop};
     let model = LpvModel::load(&a.model)?;
     let data = load(&a.data, model_columns(&model, &a.columns))?;
-    check_io(&model, &data, true)?;
     let feedback = a.closed_loop.as_deref().map(Feedback::load).transpose()?;
     let reference = match &a.reference {
         None => None,
@@ -100,7 +99,7 @@ pub(crate) fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let mut columns = model_columns(&model, &a.columns);
     columns.outputs_optional = true; // a file with inputs only must work
     let data = load(&a.data, columns)?;
-    check_io(&model, &data, false)?;
+    lpvsid::validate::check_channels(&model, &data, false)?;
     let y_hat = model.simulate(&data, None)?;
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
         return Err(Error::SimulationDiverged { sample: k })

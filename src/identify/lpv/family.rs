@@ -3,7 +3,7 @@
 //! Gram work, the projection and the model record.
 
 use super::super::family::{shared_provenance, Family};
-use super::super::params::{Common, LpvChecked, LpvParams, Method, Route, Selection, Stage, Windows};
+use super::super::params::{LpvChecked, Route, Selection, Stage};
 use super::super::plan::{Dims, Plan, Rates, RouteEstimate};
 use super::super::projection::Projection;
 use super::estimate;
@@ -16,15 +16,6 @@ use faer::Mat;
 use std::borrow::Cow;
 
 impl Family for LpvChecked {
-    fn method(&self) -> Method {
-        LpvParams::method(self)
-    }
-    fn windows(&self) -> &Windows {
-        &self.0.windows
-    }
-    fn common(&self) -> &Common {
-        &self.0.common
-    }
     fn structure(&self) -> Structure {
         self.resolved_structure()
     }

@@ -4,7 +4,7 @@
 //! report.
 
 use super::super::family::{shared_provenance, Family, Realised};
-use super::super::params::{CcaForm, Common, Method, PeriodicChecked, PeriodicParams, Route, Stage, Windows};
+use super::super::params::{CcaForm, PeriodicChecked, Route, Stage};
 use super::super::plan::{Dims, Plan, Rates, RouteEstimate};
 use super::super::projection::Projection;
 use super::super::realise::realise_at;
@@ -92,15 +92,6 @@ fn compete(opts: &PeriodicChecked, projection: &Projection, work: &Dataset, n: u
 }
 
 impl Family for PeriodicChecked {
-    fn method(&self) -> Method {
-        PeriodicParams::method(self)
-    }
-    fn windows(&self) -> &Windows {
-        &self.0.windows
-    }
-    fn common(&self) -> &Common {
-        &self.0.common
-    }
     fn structure(&self) -> Structure {
         self.resolved_structure()
     }
