@@ -201,21 +201,7 @@ pub fn nested_lstsq(at: MatRef<'_, f64>, problems: &[(usize, std::ops::Range<usi
         return fallback();
     }
     // 1. Dependent columns, by a skipping Cholesky of the Gram matrix.
-    let gram = at.transpose() * at;
-    let mut l = Mat::<f64>::zeros(q, q);
-    let mut dependent = vec![false; q];
-    for j in 0..q {
-        let d = gram[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
-        if !(d > 1e-12 * gram[(j, j)]) {
-            dependent[j] = true;
-            continue;
-        }
-        let ljj = d.sqrt();
-        l[(j, j)] = ljj;
-        for i in j + 1..q {
-            l[(i, j)] = (gram[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>()) / ljj;
-        }
-    }
+    let dependent = dependent_columns(at);
     let ind_all: Vec<usize> = (0..q).filter(|&j| !dependent[j]).collect();
     let dep_all: Vec<usize> = (0..q).filter(|&j| dependent[j]).collect();
     let ri = ind_all.len();
@@ -252,45 +238,79 @@ pub fn nested_lstsq(at: MatRef<'_, f64>, problems: &[(usize, std::ops::Range<usi
         }
     }
     let r11 = Mat::from_fn(ri, ri, |i, c| if i <= c { factors[(i, c)] } else { 0.0 });
-    problems
-        .iter()
-        .map(|(p, t)| {
-            let p = *p;
-            let ind: Vec<usize> = (0..p).filter(|&j| !dependent[j]).collect();
-            let dep: Vec<usize> = (0..p).filter(|&j| dependent[j]).collect();
-            let rp = ind.len();
-            let rhs: Vec<usize> = t.clone().chain(dep.iter().copied()).collect();
-            let mut x = Mat::from_fn(rp, rhs.len(), |i, c| coef[(i, rhs[c])]);
-            faer::linalg::triangular_solve::solve_upper_triangular_in_place(r11.submatrix(0, 0, rp, rp), x.as_mut(), faer::Par::Seq);
-            let l = t.len();
-            let mut theta = Mat::zeros(l, p);
-            for (a, &j) in ind.iter().enumerate() {
-                for o in 0..l {
-                    theta[(o, j)] = x[(a, o)];
+    let nested = Nested { dependent: &dependent, rank_before: &rank_before, coef: coef.as_ref(), r11: r11.as_ref() };
+    problems.iter().map(|(p, t)| nested.solve(*p, t.clone(), what)).collect()
+}
+
+/// Column j of the regressor is dependent on the columns before it: a
+/// Cholesky of the Gram matrix that skips such columns.
+fn dependent_columns(at: MatRef<'_, f64>) -> Vec<bool> {
+    let q = at.ncols();
+    let gram = at.transpose() * at;
+    let mut l = Mat::<f64>::zeros(q, q);
+    let mut dependent = vec![false; q];
+    for j in 0..q {
+        let d = gram[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+        if !(d > 1e-12 * gram[(j, j)]) {
+            dependent[j] = true;
+            continue;
+        }
+        let ljj = d.sqrt();
+        l[(j, j)] = ljj;
+        for i in j + 1..q {
+            l[(i, j)] = (gram[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>()) / ljj;
+        }
+    }
+    dependent
+}
+
+/// The nested QR of [`nested_lstsq`]: which columns are dependent, the rank
+/// before each column, every column's coefficients on the independent ones
+/// and their triangular factor.
+struct Nested<'a> {
+    dependent: &'a [bool],
+    rank_before: &'a [usize],
+    coef: MatRef<'a, f64>,
+    r11: MatRef<'a, f64>,
+}
+
+impl Nested<'_> {
+    /// The minimum-norm solution of the problem whose regressors are the
+    /// first `p` columns and whose targets are the columns `t`.
+    fn solve(&self, p: usize, t: std::ops::Range<usize>, what: &str) -> Result<LeastSquares> {
+        let ind: Vec<usize> = (0..p).filter(|&j| !self.dependent[j]).collect();
+        let dep: Vec<usize> = (0..p).filter(|&j| self.dependent[j]).collect();
+        let rp = ind.len();
+        let rhs: Vec<usize> = t.clone().chain(dep.iter().copied()).collect();
+        let mut x = Mat::from_fn(rp, rhs.len(), |i, c| self.coef[(i, rhs[c])]);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(self.r11.submatrix(0, 0, rp, rp), x.as_mut(), faer::Par::Seq);
+        let l = t.len();
+        let mut theta = Mat::zeros(l, p);
+        for (a, &j) in ind.iter().enumerate() {
+            for o in 0..l {
+                theta[(o, j)] = x[(a, o)];
+            }
+        }
+        if !dep.is_empty() {
+            // The prefix's null space: column b is e_j − x_j's coefficients.
+            let v = Mat::from_fn(p, dep.len(), |row, b| {
+                if row == dep[b] {
+                    1.0
+                } else if self.dependent[row] {
+                    0.0
+                } else {
+                    -x[(self.rank_before[row], l + b)]
                 }
-            }
-            if !dep.is_empty() {
-                // The prefix's null space: column b is e_j − x_j's coefficients.
-                let v = Mat::from_fn(p, dep.len(), |row, b| {
-                    if row == dep[b] {
-                        1.0
-                    } else if dependent[row] {
-                        0.0
-                    } else {
-                        -x[(rank_before[row], l + b)]
-                    }
-                });
-                let vtv = v.transpose() * &v;
-                let chol = vtv
-                    .llt(faer::Side::Lower)
-                    .map_err(|e| Error::decomposition(format!("{what}: null space of a nested regression"), e))?;
-                use faer::prelude::Solve;
-                let along = chol.solve((&theta * &v).transpose()); // d × l
-                theta -= (&v * along).transpose();
-            }
-            Ok(LeastSquares { theta, rank: rp })
-        })
-        .collect()
+            });
+            let vtv = v.transpose() * &v;
+            let chol =
+                vtv.llt(faer::Side::Lower).map_err(|e| Error::decomposition(format!("{what}: null space of a nested regression"), e))?;
+            use faer::prelude::Solve;
+            let along = chol.solve((&theta * &v).transpose()); // d × l
+            theta -= (&v * along).transpose();
+        }
+        Ok(LeastSquares { theta, rank: rp })
+    }
 }
 
 /// Below this many entries a decomposition runs on the calling thread: the

@@ -136,15 +136,7 @@ impl Dataset {
         if let Some((format, hint)) = binary_format(&head) {
             return Err(Error::NotCsv { source_name: source_name.into(), format: format.into(), hint: hint.into() });
         }
-        let first_line = head.split(|&b| b == b'\n').next().unwrap_or(&[]);
-        let count = |c: u8| first_line.iter().filter(|&&b| b == c).count();
-        let delimiter = if count(b',') == 0 && count(b';') > 0 {
-            b';'
-        } else if count(b',') == 0 && count(b'\t') > 0 {
-            b'\t'
-        } else {
-            b','
-        };
+        let delimiter = delimiter_of(&head);
         let mut rdr =
             csv::ReaderBuilder::new().has_headers(true).flexible(true).trim(csv::Trim::All).delimiter(delimiter).from_reader(reader);
         let csv_err = |e: csv::Error| Error::Csv {
@@ -232,21 +224,8 @@ impl Dataset {
         let pack = |rows: Vec<Vec<f64>>| super::Packed::from_channels(&rows, nsamp);
         let mut data = Dataset::from_packed(pack(u), pack(y), pack(mu))?.with_names(names(&ui), names(&yi), names(&mi))?;
         if let Some(c) = time_col {
-            if t.len() >= 2 {
-                let first = t[1] - t[0];
-                for k in 1..t.len() {
-                    let step = t[k] - t[k - 1];
-                    if !(first > 0.0) || (step - first).abs() > 1e-6 * first.abs() {
-                        return Err(Error::NonUniformTime {
-                            source_name: source_name.into(),
-                            column: header[c].clone(),
-                            line: lines[k],
-                            step,
-                            first_step: first,
-                        });
-                    }
-                }
-                data = data.with_sample_time(first)?;
+            if let Some(dt) = uniform_step(&t, &lines, source_name, &header[c])? {
+                data = data.with_sample_time(dt)?;
             }
         }
         Ok(CsvLoad { data, ignored, time_column: time_col.map(|c| header[c].clone()) })
@@ -304,4 +283,41 @@ impl Dataset {
         d.sample_time = sample_time;
         Ok(d)
     }
+}
+
+/// The header's delimiter: a comma, or else a semicolon or a tab when the
+/// first line has one and no comma.
+fn delimiter_of(head: &[u8]) -> u8 {
+    let first_line = head.split(|&b| b == b'\n').next().unwrap_or(&[]);
+    let count = |c: u8| first_line.iter().filter(|&&b| b == c).count();
+    if count(b',') == 0 && count(b';') > 0 {
+        b';'
+    } else if count(b',') == 0 && count(b'\t') > 0 {
+        b'\t'
+    } else {
+        b','
+    }
+}
+
+/// The sample time of a time column `t` (read from the file's `lines`):
+/// its step, which must be positive and the same to 1e-6 throughout;
+/// `None` for fewer than two samples.
+fn uniform_step(t: &[f64], lines: &[u64], source_name: &str, column: &str) -> Result<Option<f64>> {
+    if t.len() < 2 {
+        return Ok(None);
+    }
+    let first = t[1] - t[0];
+    for k in 1..t.len() {
+        let step = t[k] - t[k - 1];
+        if !(first > 0.0) || (step - first).abs() > 1e-6 * first.abs() {
+            return Err(Error::NonUniformTime {
+                source_name: source_name.into(),
+                column: column.to_string(),
+                line: lines[k],
+                step,
+                first_step: first,
+            });
+        }
+    }
+    Ok(Some(first))
 }

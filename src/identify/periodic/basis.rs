@@ -107,114 +107,167 @@ impl PeriodicParts {
     }
 
     fn states_from(&self, o: &OrderParts, refine: Refine, subset: &[usize]) -> Result<PeriodicStates> {
-        let (pi, n) = (self.period, o.n);
-        let (z, lm, error, scale) = (&o.z, &o.lm, &o.error, o.scale);
         let phi = o.pick(subset);
-        let cost = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
-        // The noise floor in a basis: the misfit of the local models' error estimate.
-        let floor = |t: MatRef<'_, f64>| -> Result<f64> { Ok(self.misfit(error, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / scale) };
-        let misfit_cca = cost(phi.as_ref())?;
-        let mut t = orthonormal(phi.as_ref());
-        let mut misfit_refined = misfit_cca;
-        let mut start_misfits = Vec::new();
-        let mut starts_total = 0;
-        // A start whose misfit is within FLOOR_FACTOR of its noise floor
-        // ends the search: no basis can fit the local models much better
-        // than their own estimation error allows.
-        let at_floor = |c: f64, t: MatRef<'_, f64>| -> Result<bool> { Ok(c <= FLOOR_FACTOR * floor(t)?) };
+        let misfit_cca = self.basis_cost(o, phi.as_ref())?;
+        let mut found = Search { t: orthonormal(phi.as_ref()), misfit: misfit_cca, start_misfits: Vec::new(), starts_total: 0 };
+        match refine {
+            Refine::Lm => self.search_lm(o, &phi, &mut found)?,
+            Refine::Joint => self.search_joint(o, &phi, &mut found)?,
+            Refine::No => {}
+        }
+        let (states, times, condition, left_out) = self.common_states(o, found.t.as_ref(), refine)?;
+        let (t, misfit_refined, start_misfits, starts_total) = (found.t, found.misfit, found.start_misfits, found.starts_total);
+        let lm = &o.lm;
+        let report = PeriodicReport {
+            groups: self.phases.iter().map(|ph| ph.starts.len()).collect(),
+            unassigned: self.unassigned,
+            canonical_correlations: o.correlations.clone(),
+            misfit_cca,
+            misfit_refined,
+            // The model's half: `BasisFindings::into_quality`, once realised.
+            quality: None,
+            chosen: match refine {
+                _ if misfit_refined >= misfit_cca => "cca",
+                Refine::Joint => JOINT_NAME,
+                _ => "refined",
+            }
+            .to_string(),
+        };
+        let findings = BasisFindings {
+            noise_floor: self.basis_floor(o, t.as_ref())?,
+            starts_skipped: starts_total - start_misfits.len(),
+            start_misfits,
+            local_transition_radius: o.local_radius,
+            innovation_variance: lm.innovation_variance.clone(),
+            transformation_condition: condition,
+            phases_left_out: left_out,
+        };
+        Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report, findings })
+    }
+
+    /// The misfit of the local models in basis `t`, relative to their scale.
+    fn basis_cost(&self, o: &OrderParts, t: MatRef<'_, f64>) -> Result<f64> {
+        Ok(self.misfit(&o.lm, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / o.scale)
+    }
+
+    /// The noise floor in a basis: the misfit of the local models' error estimate.
+    fn basis_floor(&self, o: &OrderParts, t: MatRef<'_, f64>) -> Result<f64> {
+        Ok(self.misfit(&o.error, t)?.iter().map(|x| x * x).sum::<f64>().sqrt() / o.scale)
+    }
+
+    /// A start whose misfit is within FLOOR_FACTOR of its noise floor ends
+    /// the search: no basis can fit the local models much better than their
+    /// own estimation error allows.
+    fn at_floor(&self, o: &OrderParts, misfit: f64, t: MatRef<'_, f64>) -> Result<bool> {
+        Ok(misfit <= FLOOR_FACTOR * self.basis_floor(o, t)?)
+    }
+
+    /// The refinement on T alone (Levenberg–Marquardt on the misfit).
+    fn search_lm(&self, o: &OrderParts, phi: &Mat<f64>, found: &mut Search) -> Result<()> {
+        let (pi, n) = (self.period, o.n);
         let local = o.local(self);
-        // Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
-        let stack = |t: &[Mat<f64>]| Mat::from_fn(n * pi, n, |i, j| t[i / n][(i % n, j)]);
-        if refine == Refine::Lm {
-            // Several starts, as the misfit has local minima: the CCA basis,
-            // and fixed combinations of the 2n leading canonical directions
-            // (each n of the n + 1 leading ones; then a deterministic
-            // pseudo-random mix of all 2n). The lowest misfit wins.
-            let wide: Vec<usize> = (0..(2 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+        // Several starts, as the misfit has local minima: the CCA basis,
+        // and fixed combinations of the 2n leading canonical directions
+        // (each n of the n + 1 leading ones; then a deterministic
+        // pseudo-random mix of all 2n). The lowest misfit wins.
+        let wide: Vec<usize> = (0..(2 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
+        let all = o.pick(&wide);
+        let mut starts = vec![phi.clone()];
+        for skip in 0..n.min(wide.len().saturating_sub(n)) {
+            let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
+            starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
+        }
+        starts.extend(canonical_mixes(&all, n, 4));
+        if !self.varying.a.varies() {
+            if let Ok(s) = local.monodromy_starts() {
+                starts.extend(s.iter().map(|s| stack(s, n)));
+            }
+        }
+        found.starts_total = starts.len();
+        // The minima reached so far (orthonormal): a later start that
+        // comes within BASIN_JOIN of one ends there (`OnTransformations::done`).
+        let mut minima: Vec<Mat<f64>> = Vec::new();
+        for start in starts {
+            let refined = levenberg_marquardt(&self.misfit_of(), &o.lm, orthonormal(start.as_ref()).as_ref(), &minima)?;
+            let q = orthonormal(refined.as_ref());
+            let c = self.basis_cost(o, refined.as_ref())?;
+            found.start_misfits.push(Some(c));
+            if c < found.misfit {
+                found.t = q.clone();
+                found.misfit = c;
+            }
+            if !joins(&minima, q.as_ref()) {
+                minima.push(q);
+            }
+            if self.at_floor(o, found.misfit, found.t.as_ref())? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// The joint refinement of T and the LPV matrices.
+    fn search_joint(&self, o: &OrderParts, phi: &Mat<f64>, found: &mut Search) -> Result<()> {
+        let (pi, n) = (self.period, o.n);
+        let local = o.local(self);
+        // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
+        // from the start that takes C and K as nearly constant and, for a
+        // constant A, from the monodromy matrix's π-th root.
+        // The monodromy start first: where it exists (a constant A) it
+        // is the one that needs no luck, and reaching the floor from it
+        // saves the others (§3.9: 9 iterations against 100 each).
+        let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
+        let monodromy = if self.varying.a.varies() { Vec::new() } else { local.monodromy_starts().unwrap_or_default() };
+        let have_monodromy = !monodromy.is_empty();
+        let family = monodromy.len();
+        let mut starts: Vec<Vec<Mat<f64>>> = monodromy;
+        starts.push(split(phi));
+        if let Ok(s) = local.output_start() {
+            starts.push(s);
+        }
+        if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {
+            // As the primary refinement without the monodromy start: also
+            // fixed pseudo-random mixes of the 3n leading canonical
+            // directions. On the §3.9 turbine (solved with a constant A,
+            // where the monodromy start is the one that reaches the noise
+            // floor) the CCA and output starts ended in a wrong basin in
+            // about half the runs, and two of four mixes fixed run 1.
+            let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
             let all = o.pick(&wide);
-            let mut starts = vec![phi.clone()];
-            for skip in 0..n.min(wide.len().saturating_sub(n)) {
-                let cols: Vec<usize> = (0..=n).filter(|&j| j != skip).collect();
-                starts.push(Mat::from_fn(all.nrows(), n, |i, j| all[(i, cols[j])]));
+            starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
+        }
+        found.starts_total = starts.len();
+        for (i, start) in starts.into_iter().enumerate() {
+            let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else {
+                found.start_misfits.push(None);
+                continue;
+            };
+            let stacked = stack(&refined, n);
+            let c = self.basis_cost(o, stacked.as_ref())?;
+            found.start_misfits.push(Some(c));
+            if c < found.misfit {
+                found.t = orthonormal(stacked.as_ref());
+                found.misfit = c;
             }
-            starts.extend(canonical_mixes(&all, n, 4));
-            if !self.varying.a.varies() {
-                if let Ok(s) = local.monodromy_starts() {
-                    starts.extend(s.iter().map(|s| stack(s)));
-                }
-            }
-            starts_total = starts.len();
-            // The minima reached so far (orthonormal): a later start that
-            // comes within BASIN_JOIN of one ends there (`OnTransformations::done`).
-            let mut minima: Vec<Mat<f64>> = Vec::new();
-            for start in starts {
-                let refined = levenberg_marquardt(&self.misfit_of(), lm, orthonormal(start.as_ref()).as_ref(), &minima)?;
-                let q = orthonormal(refined.as_ref());
-                let c = cost(refined.as_ref())?;
-                start_misfits.push(Some(c));
-                if c < misfit_refined {
-                    t = q.clone();
-                    misfit_refined = c;
-                }
-                if !joins(&minima, q.as_ref()) {
-                    minima.push(q);
-                }
-                if at_floor(misfit_refined, t.as_ref())? {
-                    break;
-                }
+            // Not inside the monodromy family: its roots are the alternatives.
+            if i + 1 >= family && self.at_floor(o, found.misfit, found.t.as_ref())? {
+                break;
             }
         }
-        if refine == Refine::Joint {
-            // Joint Levenberg–Marquardt (periodic_joint.rs) from the CCA basis,
-            // from the start that takes C and K as nearly constant and, for a
-            // constant A, from the monodromy matrix's π-th root.
-            // The monodromy start first: where it exists (a constant A) it
-            // is the one that needs no luck, and reaching the floor from it
-            // saves the others (§3.9: 9 iterations against 100 each).
-            let split = |s: &Mat<f64>| (0..pi).map(|k| s.as_ref().subrows(k * n, n).to_owned()).collect::<Vec<_>>();
-            let monodromy = if self.varying.a.varies() { Vec::new() } else { local.monodromy_starts().unwrap_or_default() };
-            let have_monodromy = !monodromy.is_empty();
-            let family = monodromy.len();
-            let mut starts: Vec<Vec<Mat<f64>>> = monodromy;
-            starts.push(split(&phi));
-            if let Ok(s) = local.output_start() {
-                starts.push(s);
-            }
-            if n * n * pi > LM_MAX_UNKNOWNS && !have_monodromy {
-                // As the primary refinement without the monodromy start: also
-                // fixed pseudo-random mixes of the 3n leading canonical
-                // directions. On the §3.9 turbine (solved with a constant A,
-                // where the monodromy start is the one that reaches the noise
-                // floor) the CCA and output starts ended in a wrong basin in
-                // about half the runs, and two of four mixes fixed run 1.
-                let wide: Vec<usize> = (0..(3 * n).min(self.phases[0].u.ncols().min(n * pi))).collect();
-                let all = o.pick(&wide);
-                starts.extend(canonical_mixes(&all, n, JOINT_EXTRA_STARTS).iter().map(split));
-            }
-            starts_total = starts.len();
-            for (i, start) in starts.into_iter().enumerate() {
-                let Ok(refined) = local.refine_joint(&start, JOINT_RELATIVE_DECREASE, JOINT_MAX_ITERATIONS) else {
-                    start_misfits.push(None);
-                    continue;
-                };
-                let stacked = stack(&refined);
-                let c = cost(stacked.as_ref())?;
-                start_misfits.push(Some(c));
-                if c < misfit_refined {
-                    t = orthonormal(stacked.as_ref());
-                    misfit_refined = c;
-                }
-                // Not inside the monodromy family: its roots are the alternatives.
-                if i + 1 >= family && at_floor(misfit_refined, t.as_ref())? {
-                    break;
-                }
-            }
-        }
+        Ok(())
+    }
+
+    /// The states T_k⁻¹ Z_k of every phase in the common basis `t`, in time
+    /// order, leaving out (refined bases only) the phases whose
+    /// transformation is far worse conditioned than the others'; with the
+    /// largest condition and the phases left out.
+    fn common_states(&self, o: &OrderParts, t: MatRef<'_, f64>, refine: Refine) -> Result<CommonStates> {
+        let (pi, n, z) = (self.period, o.n, &o.z);
         let mut states = Mat::zeros(n, 0);
         let mut per_phase = Vec::with_capacity(pi);
         let mut conditions = Vec::with_capacity(pi);
         for (kk, zk) in z.iter().enumerate() {
-            let tk = t.as_ref().subrows(kk * n, n).to_owned();
+            let tk = t.subrows(kk * n, n).to_owned();
             let sv = tk.singular_values().map_err(|e| Error::decomposition("SVD of a common-basis transformation", e))?;
             if sv.is_empty() || !(sv[sv.len() - 1] > 1e-10 * sv[0]) {
                 return Err(Error::Numerical(format!(
@@ -248,32 +301,27 @@ impl PeriodicParts {
             let (k, c) = self.slot[t].expect("filtered");
             states.as_mut().col_mut(j).copy_from(per_phase[k].col(c));
         }
-        let report = PeriodicReport {
-            groups: self.phases.iter().map(|ph| ph.starts.len()).collect(),
-            unassigned: self.unassigned,
-            canonical_correlations: o.correlations.clone(),
-            misfit_cca,
-            misfit_refined,
-            // The model's half: `BasisFindings::into_quality`, once realised.
-            quality: None,
-            chosen: match refine {
-                _ if misfit_refined >= misfit_cca => "cca",
-                Refine::Joint => JOINT_NAME,
-                _ => "refined",
-            }
-            .to_string(),
-        };
-        let findings = BasisFindings {
-            noise_floor: floor(t.as_ref())?,
-            starts_skipped: starts_total - start_misfits.len(),
-            start_misfits,
-            local_transition_radius: o.local_radius,
-            innovation_variance: lm.innovation_variance.clone(),
-            transformation_condition: condition,
-            phases_left_out: left_out,
-        };
-        Ok(PeriodicStates { states, times: times.iter().map(|t| t + self.past).collect(), report, findings })
+        Ok((states, times, condition, left_out))
     }
+}
+
+/// What the search for a refined basis has found so far: the best
+/// transformation (orthonormal), its misfit, each start's misfit (`None`
+/// for a failed start) and how many starts there were.
+struct Search {
+    t: Mat<f64>,
+    misfit: f64,
+    start_misfits: Vec<Option<f64>>,
+    starts_total: usize,
+}
+
+/// The states in the common basis (n × columns), their times, the largest
+/// condition of a T_k and the phases left out.
+type CommonStates = (Mat<f64>, Vec<usize>, f64, Vec<usize>);
+
+/// Per-phase transformations T_0 … T_{π−1} stacked into one nπ × n matrix.
+fn stack(t: &[Mat<f64>], n: usize) -> Mat<f64> {
+    Mat::from_fn(n * t.len(), n, |i, j| t[i / n][(i % n, j)])
 }
 
 /// `count` fixed pseudo-random mixes (I + uniform(−½, ½), xorshift from a

@@ -307,57 +307,9 @@ pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn Kern
         }
     }
 
-    // θ_{k,i} of (3.9) for phase k, all i at once: regression i regresses
-    // y_{t+p+i} on z_t … z_{t+p+i-1} (and u_{t+p+i} with feed-through), a
-    // prefix of the phase's window rows z_t … z_{t+p+f-1} followed by its
-    // target, so one QR of those rows serves the f regressions
-    // (`nested_lstsq`). PBSIDopt needs i = 0 only.
-    let count = if opts.method().is_opt() { 1 } else { f };
-    let fd = if opts.windows.feedthrough { r } else { 0 };
-    let regress = |k: usize| -> Result<Vec<(Mat<f64>, usize)>> {
-        let cols = &starts[k];
-        let at = Mat::from_fn(cols.len(), (p + count) * nz, |c, row| z_at(data, cols[c] + row / nz, row % nz));
-        let problems: Vec<_> = (0..count).map(|i| ((p + i) * nz + fd, (p + i) * nz + r..(p + i) * nz + r + l)).collect();
-        let ls = nested_lstsq(at.as_ref(), &problems, &format!("periodic ARX (3.9) of phase {k}"))?;
-        Ok(ls.into_iter().map(|ls| (ls.theta, ls.rank)).collect())
-    };
-    // The phases are independent: in parallel, collected in phase order (so
-    // the result does not depend on the number of threads).
-    let thetas: Vec<Vec<(Mat<f64>, usize)>> = (0..period).into_par_iter().map(regress).collect::<Result<_>>()?;
+    let thetas = phase_regressions(data, opts, &starts)?;
     let reports: Vec<SolveReport> = thetas.iter().flat_map(|th| th.iter().map(|(_, rank)| SolveReport::least_squares(*rank))).collect();
-    let mut gkz_all = Mat::zeros(f * l, nt);
-    let phases: Vec<Phase> = (0..period)
-        .into_par_iter()
-        .map(|k| {
-            let cols = &starts[k];
-            // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
-            let mut gk = Mat::zeros(f * l, p * nz);
-            for i in 0..f {
-                if opts.method().is_opt() {
-                    // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
-                    let theta = &thetas[(k + i) % period][0].0;
-                    gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
-                } else {
-                    gk.as_mut().submatrix_mut(i * l, 0, l, p * nz).copy_from(thetas[k][i].0.as_ref().subcols(0, p * nz));
-                }
-            }
-            let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
-            let gkz = &gk * &zk;
-            let svd = crate::linalg::thin_svd_checked(gkz.as_ref())
-                .map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
-            Ok((gkz, svd))
-        })
-        .collect::<Result<Vec<_>>>()?
-        .into_iter()
-        .zip(&starts)
-        .map(|((gkz, svd), cols)| {
-            for (c, &t) in cols.iter().enumerate() {
-                gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
-            }
-            let (u, s, v) = svd;
-            Phase { starts: cols.clone(), u, s, v }
-        })
-        .collect();
+    let (gkz_all, phases) = phase_projections(data, opts, &starts, &thetas, nt)?;
     let templates: Vec<usize> = (0..period).collect();
     let target = match opts.cca {
         CcaForm::Kernel if opts.constant_a() => theta_constant_a(data, &templates, p, f),
@@ -393,4 +345,78 @@ pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn Kern
         varying: opts.resolved_structure(),
     };
     Ok(Projected { gamma_k_z0: gkz_all, s: mean_s, reports, parts })
+}
+
+/// One phase's θ_{k,i} of (3.9), i = 0 … (1 or f) − 1, each with its rank.
+type PhaseThetas = Vec<(Mat<f64>, usize)>;
+
+/// θ_{k,i} of (3.9) for every phase k (the phases in parallel, collected in
+/// phase order) with each regression's numerical rank.
+fn phase_regressions(data: &Dataset, opts: &PeriodicChecked, starts: &[Vec<usize>]) -> Result<Vec<PhaseThetas>> {
+    let (p, f, l, r) = (opts.past(), opts.future(), data.outputs(), data.inputs());
+    let (nz, period) = (r + l, opts.period());
+    // θ_{k,i} of (3.9) for phase k, all i at once: regression i regresses
+    // y_{t+p+i} on z_t … z_{t+p+i-1} (and u_{t+p+i} with feed-through), a
+    // prefix of the phase's window rows z_t … z_{t+p+f-1} followed by its
+    // target, so one QR of those rows serves the f regressions
+    // (`nested_lstsq`). PBSIDopt needs i = 0 only.
+    let count = if opts.method().is_opt() { 1 } else { f };
+    let fd = if opts.windows.feedthrough { r } else { 0 };
+    let regress = |k: usize| -> Result<Vec<(Mat<f64>, usize)>> {
+        let cols = &starts[k];
+        let at = Mat::from_fn(cols.len(), (p + count) * nz, |c, row| z_at(data, cols[c] + row / nz, row % nz));
+        let problems: Vec<_> = (0..count).map(|i| ((p + i) * nz + fd, (p + i) * nz + r..(p + i) * nz + r + l)).collect();
+        let ls = nested_lstsq(at.as_ref(), &problems, &format!("periodic ARX (3.9) of phase {k}"))?;
+        Ok(ls.into_iter().map(|ls| (ls.theta, ls.rank)).collect())
+    };
+    // The phases are independent: in parallel, collected in phase order (so
+    // the result does not depend on the number of threads).
+    (0..period).into_par_iter().map(regress).collect()
+}
+
+/// Each phase's Γ_k·K_k·Z_k by (3.11) or (3.10) and its SVD (the phases in
+/// parallel), and all of them interleaved in time (f·l × Ñ).
+fn phase_projections(
+    data: &Dataset,
+    opts: &PeriodicChecked,
+    starts: &[Vec<usize>],
+    thetas: &[PhaseThetas],
+    nt: usize,
+) -> Result<(Mat<f64>, Vec<Phase>)> {
+    let (p, f, l, r) = (opts.past(), opts.future(), data.outputs(), data.inputs());
+    let (nz, period) = (r + l, opts.period());
+    let mut gkz_all = Mat::zeros(f * l, nt);
+    let phases: Vec<Phase> = (0..period)
+        .into_par_iter()
+        .map(|k| {
+            let cols = &starts[k];
+            // Γ_k K_k (f·l × p·(r+l)), by (3.11) or (3.10).
+            let mut gk = Mat::zeros(f * l, p * nz);
+            for i in 0..f {
+                if opts.method().is_opt() {
+                    // Block row i: [0 (i blocks), first p − i blocks of C K^p of phase k + i].
+                    let theta = &thetas[(k + i) % period][0].0;
+                    gk.as_mut().submatrix_mut(i * l, i * nz, l, (p - i) * nz).copy_from(theta.as_ref().subcols(0, (p - i) * nz));
+                } else {
+                    gk.as_mut().submatrix_mut(i * l, 0, l, p * nz).copy_from(thetas[k][i].0.as_ref().subcols(0, p * nz));
+                }
+            }
+            let zk = Mat::from_fn(p * nz, cols.len(), |row, c| z_at(data, cols[c] + row / nz, row % nz));
+            let gkz = &gk * &zk;
+            let svd = crate::linalg::thin_svd_checked(gkz.as_ref())
+                .map_err(|e| Error::decomposition(format!("SVD of Γ·K·Z of phase {k} (3.12)"), e))?;
+            Ok((gkz, svd))
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .zip(starts)
+        .map(|((gkz, svd), cols)| {
+            for (c, &t) in cols.iter().enumerate() {
+                gkz_all.as_mut().col_mut(t).copy_from(gkz.col(c));
+            }
+            let (u, s, v) = svd;
+            Phase { starts: cols.clone(), u, s, v }
+        })
+        .collect();
+    Ok((gkz_all, phases))
 }
