@@ -16,13 +16,7 @@ pub(crate) fn row_variance(m: MatRef<'_, f64>, i: usize) -> f64 {
 /// identified model on fresh data. A constant measured channel scores 100
 /// when reproduced exactly, 0 otherwise.
 pub fn vaf(y: MatRef<'_, f64>, y_hat: MatRef<'_, f64>) -> Result<Vec<f64>> {
-    if y.nrows() != y_hat.nrows() || y.ncols() != y_hat.ncols() {
-        return Err(Error::dims(
-            "VAF: simulated output",
-            format!("{}×{}", y.nrows(), y.ncols()),
-            format!("{}×{}", y_hat.nrows(), y_hat.ncols()),
-        ));
-    }
+    same_shape("VAF: simulated output", y, y_hat)?;
     if y.ncols() == 0 {
         return Err(Error::dims("VAF", "at least one sample", 0));
     }
@@ -41,13 +35,7 @@ pub fn vaf(y: MatRef<'_, f64>, y_hat: MatRef<'_, f64>) -> Result<Vec<f64>> {
 
 /// Signal-to-noise ratio per channel, SNR = 10 log10(var(y)/var(e)) dB.
 pub fn snr_db(signal: MatRef<'_, f64>, noise: MatRef<'_, f64>) -> Result<Vec<f64>> {
-    if signal.nrows() != noise.nrows() || signal.ncols() != noise.ncols() {
-        return Err(Error::dims(
-            "SNR: noise",
-            format!("{}×{}", signal.nrows(), signal.ncols()),
-            format!("{}×{}", noise.nrows(), noise.ncols()),
-        ));
-    }
+    same_shape("SNR: noise", signal, noise)?;
     Ok((0..signal.nrows()).map(|i| 10.0 * (row_variance(signal, i) / row_variance(noise, i)).log10()).collect())
 }
 
@@ -94,4 +82,12 @@ fn permute(p: &mut Vec<usize>, k: usize, f: &mut impl FnMut(&[usize])) {
         permute(p, k + 1, f);
         p.swap(k, i);
     }
+}
+
+/// `b` has the shape of `a` (`what` names `b` in the error).
+fn same_shape(what: &str, a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<()> {
+    if a.shape() != b.shape() {
+        return Err(Error::dims(what, format!("{}×{}", a.nrows(), a.ncols()), format!("{}×{}", b.nrows(), b.ncols())));
+    }
+    Ok(())
 }

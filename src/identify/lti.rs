@@ -109,14 +109,7 @@ fn least_squares(d: &Dims, opts: &LtiChecked, work: &Dataset, rates: &Rates) -> 
     let regressions = opts.windows.regressions(opts.variant).len() as f64;
     let flops = regressions * 6.0 * nt * q * q;
     let bytes = 8 * (q as u64) * (3 * d.nt as u64 + q as u64) + 8 * (d.samples * (d.r + d.l)) as u64 + d.common_bytes(opts.future());
-    RouteEstimate {
-        route: Route::LeastSquares,
-        bytes,
-        flops,
-        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig,
-        fits: false,
-        detail: format!("q = {q} regressors"),
-    }
+    RouteEstimate::least_squares(Route::LeastSquares, d, rates, bytes, flops, format!("q = {q} regressors"))
 }
 
 impl Family for LtiChecked {

@@ -428,6 +428,28 @@ pub enum Params {
     Periodic(PeriodicParams),
 }
 
+/// The constructors of a family's two variants with windows p, f and
+/// defaults, and the method the parameters run.
+macro_rules! variants {
+    ($(#[doc = $pdoc:literal])* pbsid => $pbsid:ident, $(#[doc = $odoc:literal])* opt => $opt:ident) => {
+        $(#[doc = $pdoc])*
+        pub fn pbsid(past: usize, future: usize) -> Self {
+            Self::new(Variant::Pbsid, past, future)
+        }
+        $(#[doc = $odoc])*
+        pub fn opt(past: usize, future: usize) -> Self {
+            Self::new(Variant::Opt, past, future)
+        }
+        /// The method these parameters run.
+        pub fn method(&self) -> Method {
+            match self.variant {
+                Variant::Pbsid => Method::$pbsid,
+                Variant::Opt => Method::$opt,
+            }
+        }
+    };
+}
+
 /// Builder setters of parameter fields: `name: Type` sets the field,
 /// `name: Some(Type)` sets an optional one.
 macro_rules! setters {
@@ -481,20 +503,17 @@ impl LtiParams {
     pub fn new(variant: Variant, past: usize, future: usize) -> Self {
         LtiParams { variant, windows: Windows::new(past, future), common: Common::default() }
     }
-    /// LTI PBSID (Algorithm B.2).
-    pub fn pbsid(past: usize, future: usize) -> Self {
-        Self::new(Variant::Pbsid, past, future)
-    }
-    /// LTI PBSIDopt (Algorithm B.1).
-    pub fn opt(past: usize, future: usize) -> Self {
-        Self::new(Variant::Opt, past, future)
-    }
-    /// The method these parameters run.
-    pub fn method(&self) -> Method {
-        match self.variant {
-            Variant::Pbsid => Method::LtiPbsid,
-            Variant::Opt => Method::LtiPbsidOpt,
-        }
+    variants!(
+        /// LTI PBSID (Algorithm B.2).
+        pbsid => LtiPbsid,
+        /// LTI PBSIDopt (Algorithm B.1).
+        opt => LtiPbsidOpt
+    );
+
+    /// The checks that need no data.
+    fn valid(&self) -> Result<()> {
+        self.windows.check(self.variant, self.method())?;
+        self.common.check()
     }
     common_setters!();
 }
@@ -517,21 +536,12 @@ impl LpvParams {
             backend: BackendChoice::Auto,
         }
     }
-    /// LPV-PBSID (Algorithm 4.4).
-    pub fn pbsid(past: usize, future: usize) -> Self {
-        Self::new(Variant::Pbsid, past, future)
-    }
-    /// LPV-PBSIDopt (Algorithm 4.3).
-    pub fn opt(past: usize, future: usize) -> Self {
-        Self::new(Variant::Opt, past, future)
-    }
-    /// The method these parameters run.
-    pub fn method(&self) -> Method {
-        match self.variant {
-            Variant::Pbsid => Method::LpvPbsid,
-            Variant::Opt => Method::LpvPbsidOpt,
-        }
-    }
+    variants!(
+        /// LPV-PBSID (Algorithm 4.4).
+        pbsid => LpvPbsid,
+        /// LPV-PBSIDopt (Algorithm 4.3).
+        opt => LpvPbsidOpt
+    );
     /// The structure used: the one given, or the default for bilinear or
     /// chapter-4 data.
     pub fn resolved_structure(&self) -> Structure {
@@ -555,7 +565,8 @@ impl LpvParams {
         backend: BackendChoice,
     }
 
-    fn check(&self) -> Result<()> {
+    /// The checks that need no data.
+    fn valid(&self) -> Result<()> {
         let method = self.method();
         self.windows.check(self.variant, method)?;
         self.common.check()?;
@@ -642,7 +653,8 @@ impl PeriodicParams {
         self
     }
 
-    fn check(&self) -> Result<()> {
+    /// The checks that need no data.
+    fn valid(&self) -> Result<()> {
         self.windows.check(self.variant, self.method())?;
         self.common.check()?;
         match self.period {
@@ -874,6 +886,15 @@ macro_rules! checked_type {
             }
         }
 
+        impl ParamGuard for $params {
+            type Checked = $name;
+            fn check(&self) -> Result<$name> {
+                counted();
+                <$params>::valid(self)?;
+                Ok($name(self.clone()))
+            }
+        }
+
         impl ParamGuard for $name {
             type Checked = $name;
             /// Already checked: the same parameters.
@@ -995,34 +1016,6 @@ impl Checked {
             Checked::Lpv(p) => p.backend,
             Checked::Periodic(p) => p.backend,
         }
-    }
-}
-
-impl ParamGuard for LtiParams {
-    type Checked = LtiChecked;
-    fn check(&self) -> Result<LtiChecked> {
-        counted();
-        self.windows.check(self.variant, self.method())?;
-        self.common.check()?;
-        Ok(LtiChecked(self.clone()))
-    }
-}
-
-impl ParamGuard for LpvParams {
-    type Checked = LpvChecked;
-    fn check(&self) -> Result<LpvChecked> {
-        counted();
-        LpvParams::check(self)?;
-        Ok(LpvChecked(self.clone()))
-    }
-}
-
-impl ParamGuard for PeriodicParams {
-    type Checked = PeriodicChecked;
-    fn check(&self) -> Result<PeriodicChecked> {
-        counted();
-        PeriodicParams::check(self)?;
-        Ok(PeriodicChecked(self.clone()))
     }
 }
 

@@ -72,6 +72,14 @@ pub struct RouteEstimate {
 }
 
 impl RouteEstimate {
+    /// An estimate of the stored least squares of the LTI or periodic
+    /// methods: `flops` at the eigendecomposition rate over the work every
+    /// route pays (not yet held to the memory limit).
+    pub(crate) fn least_squares(route: Route, d: &Dims, rates: &Rates, bytes: u64, flops: f64, detail: String) -> Self {
+        let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig;
+        RouteEstimate { route, bytes, flops, seconds, fits: false, detail }
+    }
+
     /// "primal (q = 422 rows): about 0.05 s, 12.0 MiB".
     pub fn describe(&self) -> String {
         format!("{} ({}): about {}, {}", self.route.name(), self.detail, human_seconds(self.seconds), human_bytes(self.bytes))

@@ -190,6 +190,11 @@ impl SolveReport {
         Some(format!("GCV curve ({}): {}", if self.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" ")))
     }
 
+    /// The report of Tikhonov regularisation whose λ GCV chose on `curve`.
+    pub(crate) fn tikhonov_gcv(lambda: f64, curve: Vec<(f64, f64)>) -> Self {
+        SolveReport { lambda: Some(lambda), gcv_curve: curve, ..SolveReport::new(&Regularisation::TIKHONOV_GCV) }
+    }
+
     /// The report of an unregularised least-squares solve of numerical rank `rank`.
     pub fn least_squares(rank: usize) -> Self {
         SolveReport {
@@ -241,17 +246,24 @@ pub(crate) fn check_tsvd_rank(k: usize, max: usize) -> Result<()> {
     Ok(())
 }
 
-/// Dual (kernel) solve α = Y (G + λI)⁻¹ (eq. 4.13, C.5) for a symmetric
-/// PSD kernel G (Ñ × Ñ) and targets Y (l × Ñ).
-pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+/// The size n of a solve with a square n × n matrix G and a right-hand
+/// side `rhs` of n columns (`what` and `rhs` name them in the error).
+pub(super) fn square_system(g: MatRef<'_, f64>, y: MatRef<'_, f64>, what: &str, rhs: &str) -> Result<usize> {
     let n = g.nrows();
     if g.ncols() != n || y.ncols() != n {
         return Err(Error::dims(
-            "dual solve",
-            format!("G {n}×{n}, Y with {n} columns"),
-            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
+            what,
+            format!("G {n}×{n}, {rhs} with {n} columns"),
+            format!("G {}×{}, {rhs} {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
         ));
     }
+    Ok(n)
+}
+
+/// Dual (kernel) solve α = Y (G + λI)⁻¹ (eq. 4.13, C.5) for a symmetric
+/// PSD kernel G (Ñ × Ñ) and targets Y (l × Ñ).
+pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
+    let n = square_system(g, y, "dual solve", "Y")?;
     let mut report = SolveReport::new(reg);
     if let Some(lambda) = reg.fixed_lambda() {
         let mut gl = g.to_owned();
@@ -275,14 +287,7 @@ pub fn solve_dual(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) 
 /// regularisation (the reference route: Tikhonov + GCV by the spectral
 /// formula of [`Spectrum`], written out in the `gcv` module's docs).
 pub fn solve_dual_eigen(g: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisation) -> Result<Solution> {
-    let n = g.nrows();
-    if g.ncols() != n || y.ncols() != n {
-        return Err(Error::dims(
-            "dual solve",
-            format!("G {n}×{n}, Y with {n} columns"),
-            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
-        ));
-    }
+    let n = square_system(g, y, "dual solve", "Y")?;
     let mut report = SolveReport::new(reg);
     let (vals, q) = symmetric_eigen(g, "kernel matrix")?;
     let r = y * &q; // R = Y Q (l × Ñ)
@@ -340,14 +345,7 @@ pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
 /// [`solve_gram`] through the eigendecomposition G = V Λ Vᵀ for every
 /// regularisation.
 pub fn solve_gram_eigen(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
-    let q = g.nrows();
-    if g.ncols() != q || c.ncols() != q {
-        return Err(Error::dims(
-            "primal Gram solve",
-            format!("G {q}×{q}, YΦᵀ with {q} columns"),
-            format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols()),
-        ));
-    }
+    let q = square_system(g, c, "primal Gram solve", "YΦᵀ")?;
     let mut report = SolveReport::new(reg);
     if q == 0 {
         report.rank = Some(0);

@@ -195,14 +195,7 @@ impl Reduced {
 /// 81 logarithmic points from 1e-12·Λ_max to 10·Λ_max (Λ_max by Sturm
 /// bisection on T), then golden-section search in log λ.
 pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Result<Solution> {
-    let n = g.nrows();
-    if g.ncols() != n || y.ncols() != n {
-        return Err(Error::dims(
-            "dual solve",
-            format!("G {n}×{n}, Y with {n} columns"),
-            format!("G {}×{}, Y {}×{}", g.nrows(), g.ncols(), y.nrows(), y.ncols()),
-        ));
-    }
+    super::square_system(g, y, "dual solve", "Y")?;
     let red = Reduced::new(g);
     // Ỹ = Qᵀ Yᵀ.
     let mut yt = y.transpose().to_owned();
@@ -212,14 +205,7 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     // αᵀ = Q W.
     let mut alpha_t = w;
     red.apply(alpha_t.as_mut(), false);
-    let report = SolveReport {
-        regularisation: "tikhonov:gcv".into(),
-        lambda: Some(lambda),
-        rank: None,
-        gcv_curve: curve,
-        selected_rows: None,
-        low_rank: None,
-    };
+    let report = SolveReport::tikhonov_gcv(lambda, curve);
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
 }
 
@@ -245,14 +231,7 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
 /// [`super::solve_gram_eigen`] instead, which drops those directions
 /// exactly.
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
-    let q = g.nrows();
-    if g.ncols() != q || c.ncols() != q {
-        return Err(Error::dims(
-            "primal Gram solve",
-            format!("G {q}×{q}, YΦᵀ with {q} columns"),
-            format!("G {}×{}, YΦᵀ {}×{}", g.nrows(), g.ncols(), c.nrows(), c.ncols()),
-        ));
-    }
+    let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
     if q >= samples || red.t.count_below(tol) > 0 {
@@ -272,13 +251,6 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     let mut theta_t = w;
     red.apply(theta_t.as_mut(), false);
-    let report = SolveReport {
-        regularisation: "tikhonov:gcv".into(),
-        lambda: Some(lambda),
-        rank: None,
-        gcv_curve: curve,
-        selected_rows: None,
-        low_rank: None,
-    };
+    let report = SolveReport::tikhonov_gcv(lambda, curve);
     Ok(Solution { coefficients: theta_t.transpose().to_owned(), report })
 }

@@ -29,14 +29,7 @@ fn per_phase(d: &Dims, opts: &PeriodicChecked, rates: &Rates) -> RouteEstimate {
     let side = fl * pi;
     let bytes = 8 * (q * (3 * cols + q) + 3 * fl * d.nt as u64 + 4 * side * side);
     let flops = 6.0 * (d.nt as f64) * (q as f64).powi(2) * regressions.len() as f64 + 9.0 * (side as f64).powi(3);
-    RouteEstimate {
-        route: Route::PerPhase,
-        bytes,
-        flops,
-        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig,
-        fits: false,
-        detail: format!("π = {pi} phases of q = {q} regressors"),
-    }
+    RouteEstimate::least_squares(Route::PerPhase, d, rates, bytes, flops, format!("π = {pi} phases of q = {q} regressors"))
 }
 
 /// The primary common-basis states of order n and, with `basis = auto`,
