@@ -133,7 +133,7 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
     exp.train.write_csv(&train).unwrap();
     exp.validation.write_csv(&val).unwrap();
     let model = temp_file("cli-lpv-model.json", "");
-    let out = lpvsid(&[
+    let args = [
         "identify",
         "--data",
         train.to_str().unwrap(),
@@ -149,35 +149,17 @@ fn lpv_identify_with_gcv_reports_lambda_and_validates() {
         "tikhonov:gcv",
         "--out",
         model.to_str().unwrap(),
-    ]);
+    ];
+    let out = lpvsid(&args);
     assert!(out.status.success(), "{}", text(&out.stderr));
     // A successful run says what it did in a few lines: the GCV curve is in
     // the model file (for `plot gcv`) and behind --verbose.
     let s = text(&out.stdout);
     assert!(s.contains("λ =") && !s.contains("GCV curve") && s.contains("structure: B=pv,C=const,D=const,K=pv"), "{s}");
     assert!(s.lines().count() + text(&out.stderr).lines().count() <= 10, "{s}");
-    let verbose = |args: &[&str]| {
-        let out = lpvsid(&[args, &["--verbose"]].concat());
-        assert!(out.status.success(), "{}", text(&out.stderr));
-        text(&out.stdout)
-    };
-    let v = verbose(&[
-        "identify",
-        "--data",
-        train.to_str().unwrap(),
-        "--method",
-        "lpv-pbsid-opt",
-        "--past",
-        "3",
-        "--future",
-        "3",
-        "--order",
-        "4",
-        "--reg",
-        "tikhonov:gcv",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    let out = lpvsid(&[&args[..], &["--verbose"]].concat());
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v = text(&out.stdout);
     assert!(v.contains("regression 0: tikhonov:gcv, λ =") && v.contains("GCV curve"), "{v}");
     let m = LpvModel::load(&model).unwrap();
     assert_eq!(m.scheduling(), 4);

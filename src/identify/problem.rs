@@ -158,11 +158,7 @@ impl<'b> Problem<'b> {
     /// [`Projection::realise`] needs only the order.
     pub fn project(self) -> Result<Projection> {
         let observer = self.observer.clone();
-        let stage: Stage<'_> = match &observer {
-            Some(f) => f.as_ref(),
-            None => &quiet,
-        };
-        self.project_observed(stage)
+        self.project_observed(stage_of(&observer))
     }
 
     fn project_observed(self, stage: Stage<'_>) -> Result<Projection> {
@@ -177,10 +173,7 @@ impl<'b> Problem<'b> {
     /// (given, or the largest gap), realise (C, D, then A, B, K), refine.
     pub fn identify(self) -> Result<Identified> {
         let observer = self.observer.clone();
-        let stage: Stage<'_> = match &observer {
-            Some(f) => f.as_ref(),
-            None => &quiet,
-        };
+        let stage = stage_of(&observer);
         let projection = self.project_observed(stage)?;
         stage("realising the model");
         let order = match projection.params().family().windows().order {
@@ -190,6 +183,14 @@ impl<'b> Problem<'b> {
         let (model, periodic) = projection.realise_reporting(order)?;
         let warnings = underdetermined(projection.plan(), projection.params(), &model);
         Ok(Identified { model, projection, order, periodic, warnings })
+    }
+}
+
+/// The stage observer a problem was given, or the one that ignores stages.
+fn stage_of(observer: &Option<Observer>) -> Stage<'_> {
+    match observer {
+        Some(f) => f.as_ref(),
+        None => &quiet,
     }
 }
 
