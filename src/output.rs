@@ -62,6 +62,22 @@ pub fn check_writable_dir(dir: &Path) -> Result<()> {
     check_writable(&dir.join("lpvsid-check"))
 }
 
+/// Writes a JSON document and a final newline to `path` (atomically).
+pub fn save_json(path: &Path, json: String) -> Result<()> {
+    let text = json + "\n";
+    atomic_write(path, |w| w.write_all(text.as_bytes()))
+}
+
+/// Reads a JSON document from `path` with `parse`, its format errors
+/// prefixed with the file's name.
+pub fn load_json<T>(path: &Path, parse: impl FnOnce(&str) -> Result<T>) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse(&text).map_err(|e| match e {
+        Error::ModelFormat(msg) => Error::ModelFormat(format!("{}: {msg}", path.display())),
+        other => other,
+    })
+}
+
 /// Writes `path` atomically: `write` fills a buffered temporary file in the
 /// same directory, which is synced and renamed over `path`. On any error the
 /// temporary file is removed and `path` is untouched.

@@ -73,17 +73,12 @@ impl Feedback {
 
     /// Writes the controller (atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = self.to_json() + "\n";
-        crate::output::atomic_write(path, |w| w.write_all(text.as_bytes()))
+        crate::output::save_json(path, self.to_json())
     }
 
     /// Reads a controller file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Feedback::from_json(&text).map_err(|e| match e {
-            Error::ModelFormat(m) => Error::ModelFormat(format!("{}: {m}", path.display())),
-            other => other,
-        })
+        crate::output::load_json(path, Feedback::from_json)
     }
 
     /// The excitation r = u − F y of a run recorded in closed loop with this

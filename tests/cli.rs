@@ -409,26 +409,34 @@ fn data_errors_name_the_file() {
     }
 }
 
-/// The help texts state the library's defaults (checked against the
-/// constants and the parameter types' defaults, so a changed default breaks this test
-/// until the help says it).
+/// The help texts state the library's defaults: every parameter of the
+/// library's table is a flag of `identify` (and, but the backend, of
+/// `montecarlo`) whose help gives the default the table reads from the
+/// parameter types' constructors; spot checks hold those to the constants,
+/// so a changed default breaks this test until the help says it.
 #[test]
 fn help_texts_state_the_code_defaults() {
-    use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, DEFAULT_NU1, DEFAULT_NU2};
-    let help = text(&lpvsid(&["identify", "--help"]).stdout).split_whitespace().collect::<Vec<_>>().join(" ");
+    use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, Parameter, DEFAULT_NU1, DEFAULT_NU2, PARAMETERS};
+    let words = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let help = words(&text(&lpvsid(&["identify", "--help"]).stdout));
+    let study = words(&text(&lpvsid(&["montecarlo", "--help"]).stdout));
+    for p in PARAMETERS {
+        let entry = help.split(&format!("{} ", p.flag)).nth(1).unwrap_or_else(|| panic!("identify --help has no {}: {help}", p.flag));
+        let entry = entry.split(" --").next().unwrap_or("");
+        assert!(
+            entry.contains(&format!("[default: {}]", (p.default)())),
+            "identify --help's {} lacks its default '{}': {entry}",
+            p.flag,
+            (p.default)()
+        );
+        assert_eq!(study.contains(&format!("{} ", p.flag)), p.name != "backend", "montecarlo --help and {}", p.flag);
+    }
     let o = PeriodicParams::new(Variant::Pbsid, 3, 3);
     let l = LpvParams::new(Variant::Pbsid, 3, 3);
     assert_eq!((o.basis, o.cca, l.form, l.low_rank), (Basis::Auto, CcaForm::Kernel, Form::Auto, LowRank::Auto));
-    for needle in [
-        format!("§3.4.2) [default: {DEFAULT_NU1:e}]"),
-        format!("ΘᵀΘ (§3.4.2) [default: {DEFAULT_NU2:e}]"),
-        "or auto (default: the CCA candidates and both refinements".to_string(),
-        "(Theorem 3.2, default)".to_string(),
-        "auto (default: the route planner".to_string(),
-        "auto (default: when the planner".to_string(),
-        format!("[default: {}]", o.common.memory_limit / (1 << 30)),
-        "none (default), tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv".to_string(),
-    ] {
-        assert!(help.contains(&needle), "identify --help lacks '{needle}': {help}");
-    }
+    let default = |name: &str| (Parameter::named(name).unwrap().default)();
+    assert_eq!((default("nu1"), default("nu2")), (format!("{DEFAULT_NU1:e}"), format!("{DEFAULT_NU2:e}")));
+    assert_eq!([default("basis"), default("cca"), default("form"), default("low_rank")], ["auto", "kernel", "auto", "auto"]);
+    assert_eq!(default("memory_limit"), format!("{} GiB", o.common.memory_limit >> 30));
+    assert_eq!(default("regularisation"), "none");
 }

@@ -62,12 +62,15 @@ fn params(method: &str, past: usize, future: usize, order: Option<usize>, settin
     if let Some(n) = order {
         p.set(Setting::Order(lpvsid::identify::Order::Fixed(n))).map_err(py_err)?;
     }
-    // The structure after bilinear: its keys not given keep that default.
-    let (structure, rest): (Vec<_>, Vec<_>) = settings.into_iter().partition(|(k, _)| k == "structure");
-    for (key, value) in rest.into_iter().chain(structure) {
-        p.set(Setting::parse(&key, &value).map_err(py_err)?).map_err(py_err)?;
-    }
+    apply(&mut p, settings)?;
     Ok(p)
+}
+
+/// Sets `(name, text)` settings in the table's order (the structure after
+/// bilinear, whose default it keeps for the keys not given).
+fn apply(p: &mut Params, settings: Vec<(String, String)>) -> PyResult<()> {
+    let settings = settings.iter().map(|(key, value)| Setting::parse(key, value)).collect::<lpvsid::Result<Vec<_>>>();
+    p.set_all(settings.map_err(py_err)?).map_err(py_err)
 }
 
 /// An identified LPV (or LTI) model.
@@ -369,9 +372,7 @@ fn montecarlo_lines(
     if let Some(n) = order {
         p.set(Setting::Order(lpvsid::identify::Order::Fixed(n))).map_err(py_err)?;
     }
-    for (key, value) in settings {
-        p.set(Setting::parse(&key, &value).map_err(py_err)?).map_err(py_err)?;
-    }
+    apply(&mut p, settings)?;
     lpvsid::identify::ParamGuard::check(&p).map_err(py_err)?;
     let samples = samples.unwrap_or(n0);
     let ids: Vec<u64> = (0..runs).collect();
@@ -464,7 +465,7 @@ fn parameters() -> Vec<(&'static str, Vec<&'static str>, String, &'static str)> 
         FamilyName::Lpv => "lpv",
         FamilyName::Periodic => "periodic",
     };
-    lpvsid::identify::PARAMETERS.iter().map(|p| (p.name, p.families.iter().map(family).collect(), (p.default)(), p.doc)).collect()
+    lpvsid::identify::PARAMETERS.iter().map(|p| (p.name, p.families.iter().map(family).collect(), (p.default)(), p.doc.trim())).collect()
 }
 
 /// The names of the built-in cases.

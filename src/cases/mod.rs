@@ -202,24 +202,37 @@ fn builtin_system(text: &str, name: &str) -> LpvModel {
     LpvModel::from_json(&file.system.to_string()).unwrap_or_else(|e| panic!("reference/{name} follows lpvsid-model-1: {e}"))
 }
 
-/// Verdult's benchmark (thesis §4.8.1): n = 4, m = 4, r = 2, l = 3, open loop.
-///
-/// Choices where the text is silent (also in the reference file): ρ_k is
-/// U(−√3, √3) (uniform, unit variance); the noise is the innovation e_k
-/// through K, scaled per output to the SNR against the noise-free output;
-/// validation data are a fresh realisation of input and scheduling, noise-free.
-#[derive(Clone, Debug)]
-pub struct Verdult {
-    /// The true system.
-    pub system: LpvModel,
+/// A case whose true system is a reference file: the struct, with the
+/// system, and its `builtin()` reading the file compiled in.
+macro_rules! reference_case {
+    ($(#[doc = $doc:literal])* $name:ident, $file:literal, $system_doc:literal) => {
+        $(#[doc = $doc])*
+        #[derive(Clone, Debug)]
+        pub struct $name {
+            #[doc = $system_doc]
+            pub system: LpvModel,
+        }
+
+        impl $name {
+            #[doc = concat!("The system of `reference/", $file, "`.")]
+            pub fn builtin() -> Self {
+                $name { system: builtin_system(include_str!(concat!("../../reference/", $file)), $file) }
+            }
+        }
+    };
+}
+
+reference_case! {
+    /// Verdult's benchmark (thesis §4.8.1): n = 4, m = 4, r = 2, l = 3, open loop.
+    ///
+    /// Choices where the text is silent (also in the reference file): ρ_k is
+    /// U(−√3, √3) (uniform, unit variance); the noise is the innovation e_k
+    /// through K, scaled per output to the SNR against the noise-free output;
+    /// validation data are a fresh realisation of input and scheduling, noise-free.
+    Verdult, "verdult-4-8-1.json", "The true system."
 }
 
 impl Verdult {
-    /// The system of `reference/verdult-4-8-1.json`.
-    pub fn builtin() -> Self {
-        Verdult { system: builtin_system(include_str!("../../reference/verdult-4-8-1.json"), "verdult-4-8-1.json") }
-    }
-
     /// Scheduling mu_k = [1, ρ_k, ½ sin(2πk/100) ρ_k, ½ cos(2πk/100) ρ_k].
     pub fn scheduling(rng: &mut ChaCha8Rng, samples: usize) -> Mat<f64> {
         let s3 = 3f64.sqrt();
@@ -257,23 +270,16 @@ impl Verdult {
     }
 }
 
-/// The bilinear system of thesis §4.8.3 (scheduling mu_k = [1; u_k]).
-///
-/// Choice where the text is silent: the white noise before the 4th-order
-/// Butterworth filter (cut-off 0.8 × Nyquist) has unit variance. The noise
-/// is output noise (K = 0) scaled to the SNR against the noise-free output.
-#[derive(Clone, Debug)]
-pub struct Bilinear {
-    /// The true system (m = 2: A1, A2; B, C, D, K constant).
-    pub system: LpvModel,
+reference_case! {
+    /// The bilinear system of thesis §4.8.3 (scheduling mu_k = [1; u_k]).
+    ///
+    /// Choice where the text is silent: the white noise before the 4th-order
+    /// Butterworth filter (cut-off 0.8 × Nyquist) has unit variance. The noise
+    /// is output noise (K = 0) scaled to the SNR against the noise-free output.
+    Bilinear, "bilinear-4-8-3.json", "The true system (m = 2: A1, A2; B, C, D, K constant)."
 }
 
 impl Bilinear {
-    /// The system of `reference/bilinear-4-8-3.json`.
-    pub fn builtin() -> Self {
-        Bilinear { system: builtin_system(include_str!("../../reference/bilinear-4-8-3.json"), "bilinear-4-8-3.json") }
-    }
-
     fn input(rng: &mut ChaCha8Rng, samples: usize) -> Mat<f64> {
         let w = white_noise(rng, 1, samples);
         let (b, a) = crate::signal::butterworth_lowpass(4, 0.8);
@@ -294,26 +300,19 @@ impl Bilinear {
     }
 }
 
-/// The flapping model of thesis §3.8.1 (Felici et al. 2007b): n = 2, one
-/// input, one output, periodic scheduling mu_k = [1, cos(2πk/10)].
-///
-/// Choices where the text is silent: the innovation e_k through K is scaled
-/// per output to the SNR against the noise-free output; validation data have
-/// the same periodic scheduling, a fresh input and no noise.
-#[derive(Clone, Debug)]
-pub struct Flapping {
-    /// The true system (A, B, C, D, K varying; the second local B, C, D, K are zero).
-    pub system: LpvModel,
+reference_case! {
+    /// The flapping model of thesis §3.8.1 (Felici et al. 2007b): n = 2, one
+    /// input, one output, periodic scheduling mu_k = [1, cos(2πk/10)].
+    ///
+    /// Choices where the text is silent: the innovation e_k through K is scaled
+    /// per output to the SNR against the noise-free output; validation data have
+    /// the same periodic scheduling, a fresh input and no noise.
+    Flapping, "flapping-3-8-1.json", "The true system (A, B, C, D, K varying; the second local B, C, D, K are zero)."
 }
 
 impl Flapping {
     /// The period of the scheduling, in samples.
     pub const PERIOD: usize = 10;
-
-    /// The system of `reference/flapping-3-8-1.json`.
-    pub fn builtin() -> Self {
-        Flapping { system: builtin_system(include_str!("../../reference/flapping-3-8-1.json"), "flapping-3-8-1.json") }
-    }
 
     /// mu_k = [1, cos(2πk/10)].
     pub fn scheduling(samples: usize) -> Mat<f64> {
@@ -347,33 +346,26 @@ pub enum Mimo3Scheduling {
     Mu1Centred,
 }
 
-/// The third-order MIMO example of thesis §3.8.2: n = 3, r = 1, l = 2,
-/// m = 2 with A, B, C, D varying and K constant (model 3.1), periodic
-/// scheduling of period 18 for identification and a NON-periodic scheduling
-/// for validation (µ^(1) white, mean 0.5, variance 0.01, µ^(2) = 1 − µ^(1)).
-///
-/// Choices where the text is silent: u is Gaussian white with variance
-/// √2/2 (the text's "1/2 √2"); µ^(1) of the validation is Gaussian; the
-/// noise is the innovation e_k through K, scaled per output to the SNR
-/// against the noise-free output; validation data are noise-free. Along
-/// the printed µ_{k,1} the printed system is periodically unstable (the
-/// one-period transition has spectral radius 1.082; frozen A(µ) reach 1.20),
-/// so its data grow without bound: [`Mimo3Scheduling::Mu1Centred`] keeps
-/// µ_{k,1}'s small amplitude around 0.5 to show Fig. 3.5's message.
-#[derive(Clone, Debug)]
-pub struct Mimo3 {
-    /// The true system.
-    pub system: LpvModel,
+reference_case! {
+    /// The third-order MIMO example of thesis §3.8.2: n = 3, r = 1, l = 2,
+    /// m = 2 with A, B, C, D varying and K constant (model 3.1), periodic
+    /// scheduling of period 18 for identification and a NON-periodic scheduling
+    /// for validation (µ^(1) white, mean 0.5, variance 0.01, µ^(2) = 1 − µ^(1)).
+    ///
+    /// Choices where the text is silent: u is Gaussian white with variance
+    /// √2/2 (the text's "1/2 √2"); µ^(1) of the validation is Gaussian; the
+    /// noise is the innovation e_k through K, scaled per output to the SNR
+    /// against the noise-free output; validation data are noise-free. Along
+    /// the printed µ_{k,1} the printed system is periodically unstable (the
+    /// one-period transition has spectral radius 1.082; frozen A(µ) reach 1.20),
+    /// so its data grow without bound: [`Mimo3Scheduling::Mu1Centred`] keeps
+    /// µ_{k,1}'s small amplitude around 0.5 to show Fig. 3.5's message.
+    Mimo3, "mimo3-3-8-2.json", "The true system."
 }
 
 impl Mimo3 {
     /// The period of the identification scheduling, in samples.
     pub const PERIOD: usize = 18;
-
-    /// The system of `reference/mimo3-3-8-2.json`.
-    pub fn builtin() -> Self {
-        Mimo3 { system: builtin_system(include_str!("../../reference/mimo3-3-8-2.json"), "mimo3-3-8-2.json") }
-    }
 
     /// The periodic identification scheduling.
     pub fn scheduling(which: Mimo3Scheduling, samples: usize) -> Mat<f64> {

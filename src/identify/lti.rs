@@ -56,7 +56,8 @@ fn project_streamed(data: &Dataset, opts: &LtiChecked, backend: &dyn KernelBacke
     let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method()))?;
     let kd = crate::kernel::KernelData::new(data);
     let lpv = as_lpv(opts);
-    let (gkz, reports) = super::lpv::primal_form(&kd, &super::lpv::Parts::new(&lpv), &lpv, nt, backend, stage)?;
+    let job = super::lpv::Job { kd: &kd, parts: &super::lpv::Parts::new(&lpv), opts: &lpv, nt, backend };
+    let (gkz, reports) = super::lpv::primal_form(job, stage)?;
     Projection::new(gkz, p, f, l, reports)
 }
 

@@ -38,7 +38,7 @@ pub use plan::{Plan, Rates, RouteEstimate};
 pub use problem::Problem;
 pub use projection::Projection;
 pub use realise::realise;
-pub use settings::{FamilyName, Parameter, Setting, PARAMETERS};
+pub use settings::{FamilyName, Parameter, Setting, Takes, PARAMETERS};
 
 use crate::data::Dataset;
 use crate::error::Result;

@@ -94,7 +94,6 @@ impl FromStr for Method {
 
 /// How the LPV regressions are formed (`--form`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Form {
     /// The route planner's choice: the fastest exact route that fits the
     /// memory limit, primal or kernel (the default).
@@ -128,7 +127,6 @@ pub enum Selection {
 /// Cholesky to rounding level) and solves in O(Ñ·M²) instead of O(Ñ³), with
 /// Γ·K·Z0 from the M pivot rows in O(Ñ·M) (`--low-rank`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum LowRank {
     /// When the planner estimates it faster than the dense kernel, with the
     /// rank bounded by min(q, Ñ) (the kernel is ΦᵀΦ with Φ of q rows).
@@ -143,7 +141,6 @@ named_choices!(LowRank, "low_rank", { Auto => "auto", Off => "off", Always => "a
 
 /// How the periodic methods fix the common state basis (`--basis`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Basis {
     /// The thesis's regularised CCA (§3.4.2) alone.
     Cca,
@@ -165,7 +162,6 @@ named_choices!(Basis, "basis", { Cca => "cca", Refined => "refined", Auto => "au
 
 /// Which form of the intersection problem the periodic methods solve (`--cca`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum CcaForm {
     /// Theorem 3.2: the kernel Θ = M Mᵀ (l·f·π square).
     Kernel,
@@ -472,28 +468,40 @@ macro_rules! setters {
     };
 }
 
-/// Builder setters shared by every parameter type.
+/// Builder setters that store through an accessor: `name(Type) =>
+/// slot.field;` sets `self.slot().field`.
+macro_rules! slot_setters {
+    ($($(#[doc = $doc:literal])* $name:ident($ty:ty) => $slot:ident.$field:ident;)*) => {$(
+        $(#[doc = $doc])*
+        pub fn $name(mut self, value: $ty) -> Self {
+            self.$slot().$field = value;
+            self
+        }
+    )*};
+}
+
+/// Builder setters shared by every parameter type, through the type's
+/// `windows_slot` and `common_slot` (made here for the typed parameters).
 macro_rules! common_setters {
     () => {
-        /// Sets the model order.
-        pub fn order(mut self, order: Order) -> Self {
-            self.windows.order = order;
-            self
+        fn windows_slot(&mut self) -> &mut Windows {
+            &mut self.windows
         }
-        /// Sets whether the feed-through D is estimated.
-        pub fn feedthrough(mut self, on: bool) -> Self {
-            self.windows.feedthrough = on;
-            self
+        fn common_slot(&mut self) -> &mut Common {
+            &mut self.common
         }
-        /// Sets channel scaling.
-        pub fn scale(mut self, on: bool) -> Self {
-            self.common.scale = on;
-            self
-        }
-        /// Sets the memory limit in bytes.
-        pub fn memory_limit(mut self, bytes: u64) -> Self {
-            self.common.memory_limit = bytes;
-            self
+        common_setters!(setters);
+    };
+    (setters) => {
+        slot_setters! {
+            /// Sets the model order.
+            order(Order) => windows_slot.order;
+            /// Sets whether the feed-through D is estimated.
+            feedthrough(bool) => windows_slot.feedthrough;
+            /// Sets channel scaling.
+            scale(bool) => common_slot.scale;
+            /// Sets the memory limit in bytes.
+            memory_limit(u64) => common_slot.memory_limit;
         }
     };
 }
@@ -707,29 +715,13 @@ impl Params {
         }
     }
 
-    /// Sets the model order (every method has one).
-    pub fn order(mut self, order: Order) -> Self {
-        self.windows_mut().order = order;
-        self
+    fn windows_slot(&mut self) -> &mut Windows {
+        self.windows_mut()
     }
-
-    /// Sets whether the feed-through D is estimated.
-    pub fn feedthrough(mut self, on: bool) -> Self {
-        self.windows_mut().feedthrough = on;
-        self
+    fn common_slot(&mut self) -> &mut Common {
+        self.common_mut()
     }
-
-    /// Sets channel scaling.
-    pub fn scale(mut self, on: bool) -> Self {
-        self.common_mut().scale = on;
-        self
-    }
-
-    /// Sets the memory limit in bytes.
-    pub fn memory_limit(mut self, bytes: u64) -> Self {
-        self.common_mut().memory_limit = bytes;
-        self
-    }
+    common_setters!(setters);
 
     /// The same parameters for another method: within a family (LTI, LPV,
     /// periodic) only the variant changes; across families the windows and

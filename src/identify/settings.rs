@@ -36,12 +36,43 @@ pub struct Parameter {
     pub name: &'static str,
     /// The command line's flag.
     pub flag: &'static str,
+    /// How the command line's flag takes its value.
+    pub takes: Takes,
     /// The families whose methods have it.
     pub families: &'static [FamilyName],
     /// One line on what it does.
     pub doc: &'static str,
     /// Its default as text, read from the parameter types' constructors.
     pub default: fn() -> String,
+}
+
+/// How the command line's flag of a parameter takes its value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Takes {
+    /// A value as text, read by [`Setting::parse`].
+    Value,
+    /// A switch: given, it sets the parameter true.
+    Switch,
+    /// A switch that turns the parameter off (`--no-feedthrough`).
+    SwitchOff,
+    /// A positive number of GiB, for a parameter counted in bytes.
+    Gib,
+}
+
+/// The kind of flag a table entry names.
+macro_rules! takes {
+    (value) => {
+        Takes::Value
+    };
+    (switch) => {
+        Takes::Switch
+    };
+    (switch_off) => {
+        Takes::SwitchOff
+    };
+    (gib) => {
+        Takes::Gib
+    };
 }
 
 /// Text readers for the table's values.
@@ -133,13 +164,13 @@ macro_rules! families {
     (@one periodic) => { FamilyName::Periodic };
 }
 
-/// The table: `Variant(type) = "field", "--flag", [families], default ||
+/// The table: `Variant(type) = "field", "--flag" value, [families], default ||
 /// text, parse |name, text| value, then per family `fam |params, value|
 /// { store }`.
 macro_rules! parameters {
     ($(
         $(#[doc = $doc:literal])+
-        $variant:ident($ty:ty) = $name:literal, $flag:literal, [$($fam:ident)+],
+        $variant:ident($ty:ty) = $name:literal, $flag:literal $takes:ident, [$($fam:ident)+],
             default || $default:expr,
             parse |$n:ident, $t:ident| $parse:expr,
             $( $store_fam:ident |$p:ident, $v:ident| $store:block )+
@@ -188,6 +219,7 @@ macro_rules! parameters {
             $( Parameter {
                 name: $name,
                 flag: $flag,
+                takes: takes!($takes),
                 families: families!($($fam)+),
                 doc: concat!($($doc),+),
                 default: || $default,
@@ -223,121 +255,148 @@ fn refused(name: &str, families: &[FamilyName], method: Method) -> Error {
 }
 
 parameters! {
-    /// The model order (default: the largest gap in the singular values).
-    Order(Order) = "order", "--order", [all],
-        default || "the largest gap".to_string(),
+    /// The model order n.
+    Order(Order) = "order", "--order" value, [all],
+        default || "the largest gap in the singular values".to_string(),
         parse |n, t| Order::Fixed(read::count(n, t)?),
         all |p, v| { p.windows_mut().order = v; }
 
     /// Whether the feed-through D is estimated (false: D = 0).
-    Feedthrough(bool) = "feedthrough", "--no-feedthrough", [all],
+    Feedthrough(bool) = "feedthrough", "--no-feedthrough" switch_off, [all],
         default || windows().feedthrough.to_string(),
         parse |n, t| read::flag(n, t)?,
         all |p, v| { p.windows_mut().feedthrough = v; }
 
-    /// Every channel scaled to unit variance for the identification, the model returned in the data's units.
-    Scale(bool) = "scale", "--scale", [all],
+    /// Every input and output scaled to unit variance for the identification, the model returned in the data's units.
+    Scale(bool) = "scale", "--scale" switch, [all],
         default || on_off(lpv().common.scale),
         parse |n, t| read::flag(n, t)?,
         all |p, v| { p.common_mut().scale = v; }
 
-    /// The memory limit in bytes: a problem estimated to need more is refused before any work.
-    MemoryLimit(u64) = "memory_limit", "--memory-limit-gib", [all],
-        default || (lpv().common.memory_limit >> 30).to_string(),
+    /// The memory limit in bytes: a problem estimated to need more is refused before any work, naming what would fit.
+    MemoryLimit(u64) = "memory_limit", "--memory-limit-gib" gib, [all],
+        default || format!("{} GiB", lpv().common.memory_limit >> 30),
         parse |n, t| read::bytes(n, t)?,
         all |p, v| { p.common_mut().memory_limit = v; }
 
-    /// Where the kernel and primal Gram matrices (LPV) and Θ (periodic) are built.
-    Backend(BackendChoice) = "backend", "--backend", [lpv periodic],
+    /// Where the kernel and primal Gram matrices (LPV) and Θ (periodic) are built: auto (a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
+    Backend(BackendChoice) = "backend", "--backend" value, [lpv periodic],
         default || lpv().backend.to_string(),
         parse |_n, t| read::named(t)?,
         lpv |p, v| { p.backend = v; }
         periodic |p, v| { p.backend = v; }
 
-    /// Which of B, C, D, K vary, as `B=pv,C=const,…`; keys not given keep the method's default.
-    Structure(String) = "structure", "--structure", [lpv periodic],
+    /// How the LPV regressions are formed: auto (the route planner takes the fastest exact route that fits the memory limit), kernel or primal.
+    Form(Form) = "form", "--form" value, [lpv],
+        default || lpv().form.to_string(),
+        parse |_n, t| read::named(t)?,
+        lpv |p, v| { p.form = v; }
+
+    /// The regularisation of the LPV regressions: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv (GCV: generalised cross-validation, §4.5.3).
+    Regularisation(Regularisation) = "regularisation", "--reg" value, [lpv],
+        default || lpv().regularisation.to_string(),
+        parse |_n, t| read::named(t)?,
+        lpv |p, v| { p.regularisation = v; }
+
+    /// Bilinear identification: µ = [1; u] built from the inputs (eq. 4.22), B, C, D, K constant by default.
+    Bilinear(bool) = "bilinear", "--bilinear" switch, [lpv],
+        default || on_off(lpv().bilinear),
+        parse |n, t| read::flag(n, t)?,
+        lpv |p, v| { p.bilinear = v; }
+
+    /// Kernel row selection (§4.7): keep this many kernel rows, chosen by pivoted Cholesky.
+    Selection(usize) = "selection", "--select" value, [lpv],
+        default || "the whole kernel".to_string(),
+        parse |n, t| read::count(n, t)?,
+        lpv |p, v| { p.selection = select(p.selection, super::params::Selection::Count(v))?; }
+
+    /// Kernel row selection (§4.7): keep rows until the residual falls below this fraction of the largest diagonal.
+    SelectionTolerance(f64) = "selection_tolerance", "--select-tol" value, [lpv],
+        default || "the whole kernel".to_string(),
+        parse |n, t| read::real(n, t)?,
+        lpv |p, v| { p.selection = select(p.selection, super::params::Selection::Tolerance(v))?; }
+
+    /// The kernel routes' low-rank factorisation G ≈ L Lᵀ: auto (when the planner estimates it faster), off or always.
+    LowRank(LowRank) = "low_rank", "--low-rank" value, [lpv],
+        default || lpv().low_rank.to_string(),
+        parse |_n, t| read::named(t)?,
+        lpv |p, v| { p.low_rank = v; }
+
+    /// Which of B, C, D, K vary, as B=pv,C=const,D=const,K=pv; keys not given keep the method's default (LPV: B, K vary, C, D constant; bilinear: all constant; periodic: B, C, D vary, K constant).
+    Structure(String) = "structure", "--structure" value, [lpv periodic],
         default || "the method's".to_string(),
         parse |_n, t| t.to_string(),
         lpv |p, v| { p.structure = Some(Structure::parse(&v, p.resolved_structure())?); }
         periodic |p, v| { p.structure = Some(Structure::parse(&v, p.resolved_structure())?); }
 
-    /// How the LPV regressions are formed: the planner's choice, kernel or primal.
-    Form(Form) = "form", "--form", [lpv],
-        default || lpv().form.to_string(),
-        parse |_n, t| read::named(t)?,
-        lpv |p, v| { p.form = v; }
-
-    /// The regularisation of the LPV regressions.
-    Regularisation(Regularisation) = "regularisation", "--reg", [lpv],
-        default || lpv().regularisation.to_string(),
-        parse |_n, t| read::named(t)?,
-        lpv |p, v| { p.regularisation = v; }
-
-    /// Bilinear identification: µ = [1; u] built from the inputs.
-    Bilinear(bool) = "bilinear", "--bilinear", [lpv],
-        default || on_off(lpv().bilinear),
-        parse |n, t| read::flag(n, t)?,
-        lpv |p, v| { p.bilinear = v; }
-
-    /// Kernel row selection: keep this many kernel rows (§4.7).
-    Selection(usize) = "selection", "--select", [lpv],
-        default || "the whole kernel".to_string(),
-        parse |n, t| read::count(n, t)?,
-        lpv |p, v| { p.selection = super::params::Selection::Count(v); }
-
-    /// Kernel row selection: keep rows until the residual falls below this fraction of the largest diagonal.
-    SelectionTolerance(f64) = "selection_tolerance", "--select-tol", [lpv],
-        default || "the whole kernel".to_string(),
-        parse |n, t| read::real(n, t)?,
-        lpv |p, v| { p.selection = super::params::Selection::Tolerance(v); }
-
-    /// The kernel routes' low-rank factor: when faster, never, or always.
-    LowRank(LowRank) = "low_rank", "--low-rank", [lpv],
-        default || lpv().low_rank.to_string(),
-        parse |_n, t| read::named(t)?,
-        lpv |p, v| { p.low_rank = v; }
-
     /// The scheduling period in samples.
-    Period(usize) = "period", "--period", [periodic],
+    Period(usize) = "period", "--period" value, [periodic],
         default || "required".to_string(),
         parse |n, t| read::count(n, t)?,
         periodic |p, v| { p.period = Some(v); }
 
     /// The CCA regularisation ν1 > 0 on UᵀU (§3.4.2).
-    Nu1(f64) = "nu1", "--nu1", [periodic],
+    Nu1(f64) = "nu1", "--nu1" value, [periodic],
         default || format!("{:e}", periodic().nu1),
         parse |n, t| read::real(n, t)?,
         periodic |p, v| { p.nu1 = v; }
 
     /// The CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2).
-    Nu2(f64) = "nu2", "--nu2", [periodic],
+    Nu2(f64) = "nu2", "--nu2" value, [periodic],
         default || format!("{:e}", periodic().nu2),
         parse |n, t| read::real(n, t)?,
         periodic |p, v| { p.nu2 = v; }
 
-    /// The almost-periodic grouping tolerance (§3.7.1): window starts join the phase whose template matches within it.
-    AlmostPeriodic(f64) = "almost_periodic", "--almost-periodic", [periodic],
+    /// The almost-periodic grouping tolerance (§3.7.1): window starts join the phase of the first period whose scheduling window matches within it (max-abs).
+    AlmostPeriodic(f64) = "almost_periodic", "--almost-periodic" value, [periodic],
         default || "exactly periodic".to_string(),
         parse |n, t| read::real(n, t)?,
         periodic |p, v| { p.almost_periodic = Some(v); }
 
-    /// How the common state basis is fixed.
-    Basis(Basis) = "basis", "--basis", [periodic],
+    /// How the common state basis is fixed: cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised) or auto (the CCA candidates and both refinements, keeping the model whose one-period transition radius agrees with the local models' and, among those, that simulates the identification data best where the data's transition contracts (radius ≤ 0.95), or has the lowest misfit where it does not).
+    Basis(Basis) = "basis", "--basis" value, [periodic],
         default || periodic().basis.to_string(),
         parse |_n, t| read::named(t)?,
         periodic |p, v| { p.basis = v; }
 
-    /// Theorem 3.2's kernel Θ or Theorem 3.1's explicit M.
-    Cca(CcaForm) = "cca", "--cca", [periodic],
+    /// The intersection problem's form: kernel (Theorem 3.2's kernel Θ) or explicit (Theorem 3.1's M; small f and m only).
+    Cca(CcaForm) = "cca", "--cca" value, [periodic],
         default || periodic().cca.to_string(),
         parse |_n, t| read::named(t)?,
         periodic |p, v| { p.cca = v; }
 
     /// A constant A (the structure's A), for a rotor whose input and output maps turn with the azimuth (§3.9).
-    ConstantA(bool) = "constant_a", "--constant-a", [periodic],
+    ConstantA(bool) = "constant_a", "--constant-a" switch, [periodic],
         default || on_off(periodic().resolved_structure().a == Dependence::Constant),
         parse |n, t| read::flag(n, t)?,
         periodic |p, v| { *p = p.clone().constant_a(v); }
+}
+
+/// A kernel row selection, refused where the other kind is already set
+/// (a count and a tolerance are exclusive).
+fn select(now: super::params::Selection, new: super::params::Selection) -> Result<super::params::Selection> {
+    use super::params::Selection;
+    match (now, new) {
+        (Selection::Count(_), Selection::Tolerance(_)) => {
+            Err(Error::param("selection_tolerance", "cannot be set with `selection`: keep a count of rows or a tolerance"))
+        }
+        (Selection::Tolerance(_), Selection::Count(_)) => {
+            Err(Error::param("selection", "cannot be set with `selection_tolerance`: keep a count of rows or a tolerance"))
+        }
+        _ => Ok(new),
+    }
+}
+
+impl Params {
+    /// Sets several parameters in the table's order, whatever order they
+    /// come in: `bilinear` before `structure` (whose keys not given keep
+    /// the bilinear default), and `structure` before `constant_a`.
+    pub fn set_all(&mut self, settings: impl IntoIterator<Item = Setting>) -> Result<()> {
+        let rank = |s: &Setting| Setting::NAMES.iter().position(|n| *n == s.field());
+        let mut settings: Vec<Setting> = settings.into_iter().collect();
+        settings.sort_by_key(rank);
+        settings.into_iter().try_for_each(|s| self.set(s))
+    }
 }
 
 impl Parameter {

@@ -38,7 +38,6 @@ use std::ops::Range;
 
 /// Which kernel backend to use (`--backend`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum BackendChoice {
     /// The GPU for a real (non-software) adapter and a kernel of at least
     /// `gpu::AUTO_GPU_MIN_SIZE` columns, the CPU otherwise.

@@ -114,16 +114,11 @@ impl LpvModel {
     /// Writes the model to a JSON file (atomically: a temporary file in the
     /// same directory, renamed over `path`).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = self.to_json() + "\n";
-        crate::output::atomic_write(path, |w| w.write_all(text.as_bytes()))
+        crate::output::save_json(path, self.to_json())
     }
 
     /// Reads a model from a JSON file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        LpvModel::from_json(&text).map_err(|e| match e {
-            Error::ModelFormat(msg) => Error::ModelFormat(format!("{}: {msg}", path.display())),
-            other => other,
-        })
+        crate::output::load_json(path, LpvModel::from_json)
     }
 }

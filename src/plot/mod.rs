@@ -103,6 +103,14 @@ fn finite_range(values: impl Iterator<Item = f64>, what: &str) -> std::result::R
     Ok(if hi > lo { (lo, hi) } else { (lo - 0.5 * lo.abs().max(1.0), hi + 0.5 * hi.abs().max(1.0)) })
 }
 
+/// The legend, on a half-transparent white box, at `position`.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> std::result::Result<(), String> {
+    chart.configure_series_labels().position(position).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(e2s)
+}
+
 /// Tick labels for an axis of whole numbers (a window, an index, a count):
 /// whole values are printed without decimals, any other tick is left blank.
 fn integer_label(v: &f64) -> String {
@@ -256,13 +264,7 @@ impl Draw for Histogram<'_> {
                 .label(name.as_str())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], col.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     }
 }
@@ -348,13 +350,7 @@ impl Draw for EigenScatter<'_> {
                 .label(name.as_str())
                 .legend(move |(x, y)| Circle::new((x + 5, y), 3, col.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     }
 }
@@ -483,13 +479,7 @@ impl Draw for Lines<'_> {
                         }
                     };
                     let corner = emptiest_corner(pts().map(|(x, y)| (frac(x, x0, x1, self.log_x), frac(y, y0, y1, self.log_y))));
-                    chart
-                        .configure_series_labels()
-                        .position(corner)
-                        .background_style(WHITE.mix(0.8))
-                        .border_style(BLACK)
-                        .draw()
-                        .map_err(e2s)?;
+                    legend(&mut chart, corner)?;
                 }
             }};
         }
@@ -562,13 +552,7 @@ impl Draw for BodeSpread<'_> {
                 .label("true (dashed)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], BLACK.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         Ok(())
     }
 }

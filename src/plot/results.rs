@@ -181,23 +181,8 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
     let mut orders: Vec<u64> = results.iter().filter_map(|r| r.model.get("n").and_then(|n| n.as_u64())).collect();
     orders.sort_unstable();
     let chosen = orders.chunk_by(|a, b| a == b).max_by_key(|c| c.len()).map(|c| c[0]);
-    let mark_x = chosen.map(|n| (n as f64 + 0.5, format!("order n = {n}")));
     let styles = [Style::solid(0), Style::dashed(0), Style::dashed(0)];
-    super::lines(
-        path,
-        &Lines {
-            title,
-            x_label: "index",
-            y_label: "singular value",
-            series: &series,
-            styles: &styles,
-            log_x: false,
-            log_y: true,
-            markers: true,
-            integer_x: true,
-            mark_x,
-        },
-    )
+    singular_value_lines(path, title, &series, &styles, chosen.map(|n| n as usize))
 }
 
 /// The singular values of one model (its `singular_values`), log scale.
@@ -206,16 +191,27 @@ pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Resu
         return Err(Error::param("model", "the model records no singular values (it was not identified by lpvsid)"));
     }
     let pts: Vec<(f64, f64)> = model.singular_values.iter().enumerate().map(|(i, &s)| ((i + 1) as f64, s)).collect();
-    let n = model.order();
-    let mark_x = Some((n as f64 + 0.5, format!("order n = {n}")));
+    singular_value_lines(path, title, &[("singular values".to_string(), pts)], &[], Some(model.order()))
+}
+
+/// Singular values against their index, log scale, the chosen order
+/// marked between σ_n and σ_{n+1}.
+fn singular_value_lines(
+    path: &Path,
+    title: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    styles: &[Style],
+    order: Option<usize>,
+) -> Result<()> {
+    let mark_x = order.map(|n| (n as f64 + 0.5, format!("order n = {n}")));
     super::lines(
         path,
         &Lines {
             title,
             x_label: "index",
             y_label: "singular value",
-            series: &[("singular values".to_string(), pts)],
-            styles: &[],
+            series,
+            styles,
             log_x: false,
             log_y: true,
             markers: true,

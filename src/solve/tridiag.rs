@@ -150,25 +150,13 @@ impl Reduced {
         let mut buf = MemBuffer::new(req);
         let basis = self.a.as_ref().submatrix(1, 0, n - 1, n - 1);
         let rows = m.as_mut().subrows_mut(1, n - 1);
-        if transpose {
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-                basis,
-                self.hh.as_ref(),
-                Conj::No,
-                rows,
-                par,
-                MemStack::new(&mut buf),
-            );
+        type Apply = fn(MatRef<'_, f64>, MatRef<'_, f64>, Conj, faer::MatMut<'_, f64>, faer::Par, &mut MemStack);
+        let apply: Apply = if transpose {
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj::<f64>
         } else {
-            householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
-                basis,
-                self.hh.as_ref(),
-                Conj::No,
-                rows,
-                par,
-                MemStack::new(&mut buf),
-            );
-        }
+            householder::apply_block_householder_sequence_on_the_left_in_place_with_conj::<f64>
+        };
+        apply(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
     }
 
     /// The λ minimising `gcv` on the spectral route's grid (81 logarithmic

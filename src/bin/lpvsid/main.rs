@@ -4,7 +4,7 @@
 use clap::{Args, Parser, Subcommand};
 use lpvsid::cases::{Bilinear, ClosedLoopLti, Experiment, Verdult};
 use lpvsid::data::{CsvColumns, CsvLoad};
-use lpvsid::identify::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Params, Setting};
+use lpvsid::identify::{LpvParams, Method, Order, Params};
 use lpvsid::kernel::gpu::{select_backend, BackendChoice};
 use lpvsid::score::{eigenvalue_errors, vaf};
 use lpvsid::solve::Regularisation;
@@ -16,6 +16,7 @@ use std::time::Instant;
 mod bench;
 mod demo;
 mod export;
+mod flags;
 mod identify;
 mod plot;
 mod study;
@@ -24,6 +25,7 @@ mod validate;
 use bench::{bench_cmd, BenchArgs};
 use demo::{demo_cmd, DemoArgs};
 use export::{export_cmd, ExportArgs};
+use flags::{IdentifyFlags, StudyFlags};
 use identify::{identify_cmd, IdentifyArgs};
 use plot::{plot_cmd, PlotArgs};
 use study::{generate_cmd, montecarlo_cmd, summarize_cmd, GenerateArgs, MonteCarloArgs, SummarizeArgs};
@@ -62,9 +64,13 @@ enum Command {
     Export(ExportArgs),
 }
 
-/// Column selection shared by every command that reads CSV.
+/// A data file and the columns to read from it, for every command that
+/// reads data.
 #[derive(Args, Clone, Default)]
-struct ColumnArgs {
+struct DataArgs {
+    /// The data (CSV with a header row, NumPy .npz or MATLAB .mat).
+    #[arg(long = "data")]
+    path: PathBuf,
     /// Input columns, comma separated (default: every u<k>; "" for none).
     #[arg(long, value_delimiter = ',')]
     inputs: Option<Vec<String>>,
@@ -76,7 +82,7 @@ struct ColumnArgs {
     scheduling: Option<Vec<String>>,
 }
 
-impl ColumnArgs {
+impl DataArgs {
     fn to_columns(&self) -> CsvColumns {
         let clean =
             |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
@@ -86,54 +92,6 @@ impl ColumnArgs {
             scheduling: clean(&self.scheduling),
             outputs_optional: false,
         }
-    }
-}
-
-/// Options of the periodic methods (thesis chapter 3).
-#[derive(Args, Clone, Default)]
-struct PeriodicArgs {
-    /// Periodic methods: the scheduling period π in samples.
-    #[arg(long)]
-    period: Option<usize>,
-    /// Periodic methods: CCA regularisation ν1 > 0 on UᵀU (§3.4.2) [default: 1e-10].
-    #[arg(allow_negative_numbers = true, long)]
-    nu1: Option<f64>,
-    /// Periodic methods: CCA regularisation ν2 > 0 on ΘᵀΘ (§3.4.2) [default: 1e-4].
-    #[arg(allow_negative_numbers = true, long)]
-    nu2: Option<f64>,
-    /// Periodic methods: group samples whose scheduling windows (p + f long)
-    /// match a phase of the first period within TOL (max-abs), §3.7.1.
-    #[arg(allow_negative_numbers = true, long)]
-    almost_periodic: Option<f64>,
-    /// Periodic methods: common basis by cca (the thesis's CCA alone), refined (the CCA, then the misfit minimised), or auto (default: the CCA candidates and both refinements, keeping the model whose one-period transition radius agrees with the local models' and, among those, that simulates the identification data best where the data's transition contracts (radius ≤ 0.95), or has the lowest misfit where it does not).
-    #[arg(long, value_enum)]
-    basis: Option<Basis>,
-    /// Periodic methods: intersection with kernel Θ (Theorem 3.2, default) or explicit M (Theorem 3.1).
-    #[arg(long, value_enum)]
-    cca: Option<CcaForm>,
-    /// Periodic methods: A does not vary with the scheduling (a rotor whose
-    /// input and output maps turn with the azimuth, §3.9).
-    #[arg(long)]
-    constant_a: bool,
-}
-
-impl PeriodicArgs {
-    /// Applies the flags given to `params`; the library refuses those the
-    /// method does not have.
-    fn apply(&self, params: &mut Params) -> Result<()> {
-        let given = [
-            self.period.map(Setting::Period),
-            self.nu1.map(Setting::Nu1),
-            self.nu2.map(Setting::Nu2),
-            self.almost_periodic.map(Setting::AlmostPeriodic),
-            self.basis.map(Setting::Basis),
-            self.cca.map(Setting::Cca),
-            self.constant_a.then_some(Setting::ConstantA(true)),
-        ];
-        for setting in given.into_iter().flatten() {
-            params.set(setting)?;
-        }
-        Ok(())
     }
 }
 
@@ -152,10 +110,6 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
             .map(Some)
             .ok_or_else(|| Error::InvalidOption { option: "--snr".into(), message: format!("'{v}': a number of dB or inf") }),
     }
-}
-
-fn parse_reg(s: &str) -> std::result::Result<Regularisation, String> {
-    s.parse::<Regularisation>().map_err(|e| e.to_string())
 }
 
 /// The data file of an identification error about the data, named in front.
@@ -190,7 +144,7 @@ fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
 
 /// Columns for data a model is applied to: an LTI model (m = 1) reads no
 /// scheduling unless asked to.
-fn model_columns(model: &LpvModel, args: &ColumnArgs) -> CsvColumns {
+fn model_columns(model: &LpvModel, args: &DataArgs) -> CsvColumns {
     let mut c = args.to_columns();
     if model.scheduling() == 1 && c.scheduling.is_none() {
         c.scheduling = Some(vec![]);

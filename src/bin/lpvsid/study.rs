@@ -3,20 +3,35 @@
 
 use super::*;
 
+/// A case's experiment: which case, how many samples, the noise and the seed.
 #[derive(Args)]
-pub(crate) struct GenerateArgs {
+pub(crate) struct CaseArgs {
     /// The case (see `lpvsid cases`).
     #[arg(long, value_parser = parse_case)]
     pub(crate) case: lpvsid::study::Case,
-    /// Samples (default: the case's).
+    /// Samples per data set (default: the case's).
     #[arg(long)]
     pub(crate) samples: Option<usize>,
     /// SNR in dB (default: the case's; "inf" for noise-free).
     #[arg(allow_negative_numbers = true, long)]
     pub(crate) snr: Option<String>,
-    /// Seed (with --run: the study's master seed).
+    /// Seed; of a study (montecarlo, generate --run) the master seed: run r draws from a stream that depends only on (seed, r).
     #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+}
+
+impl CaseArgs {
+    /// The samples and SNR asked for, or the case's.
+    fn experiment(&self) -> Result<(usize, Option<f64>)> {
+        let (n0, snr0) = self.case.default_experiment();
+        Ok((self.samples.unwrap_or(n0), parse_snr(&self.snr, snr0)?))
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct GenerateArgs {
+    #[command(flatten)]
+    pub(crate) experiment: CaseArgs,
     /// Write the data of run R of a `montecarlo` study with master seed --seed.
     #[arg(long)]
     pub(crate) run: Option<u64>,
@@ -27,21 +42,11 @@ pub(crate) struct GenerateArgs {
 
 #[derive(Args)]
 pub(crate) struct MonteCarloArgs {
-    /// The case (see `lpvsid cases`).
-    #[arg(long, value_parser = parse_case)]
-    pub(crate) case: lpvsid::study::Case,
+    #[command(flatten)]
+    pub(crate) experiment: CaseArgs,
     /// Number of runs in the whole study.
     #[arg(long)]
     pub(crate) runs: u64,
-    /// Master seed: run r uses a stream that depends only on (seed, r).
-    #[arg(long, default_value_t = 1)]
-    pub(crate) seed: u64,
-    /// Samples per run (default: the case's).
-    #[arg(long)]
-    pub(crate) samples: Option<usize>,
-    /// SNR in dB (default: the case's; "inf" for noise-free).
-    #[arg(allow_negative_numbers = true, long)]
-    pub(crate) snr: Option<String>,
     /// Run only shard K of N (0-based, runs with id ≡ K mod N), e.g. --shard $SLURM_ARRAY_TASK_ID/$N.
     #[arg(long)]
     pub(crate) shard: Option<String>,
@@ -54,17 +59,8 @@ pub(crate) struct MonteCarloArgs {
     /// Override the future window.
     #[arg(long)]
     pub(crate) future: Option<usize>,
-    /// Override the order.
-    #[arg(long)]
-    pub(crate) order: Option<usize>,
-    /// Override the regularisation.
-    #[arg(long = "reg", value_parser = parse_reg)]
-    pub(crate) regularisation: Option<Regularisation>,
-    /// Scale inputs and outputs to unit variance for the identification.
-    #[arg(long)]
-    pub(crate) scale: bool,
     #[command(flatten)]
-    pub(crate) periodic: PeriodicArgs,
+    pub(crate) params: StudyFlags,
     /// Stop at the first failed run (default: record it as an error line and go on).
     #[arg(long)]
     pub(crate) fail_fast: bool,
@@ -87,14 +83,14 @@ pub(crate) struct SummarizeArgs {
 }
 
 pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
-    let (n0, snr0) = a.case.default_experiment();
+    let (samples, snr) = a.experiment.experiment()?;
     lpvsid::output::check_writable_dir(&a.out)?;
     // Run R of a study draws from the stream of (master seed, R).
     let seed = match a.run {
-        Some(r) => lpvsid::study::run_seed(a.seed, r),
-        None => a.seed,
+        Some(r) => lpvsid::study::run_seed(a.experiment.seed, r),
+        None => a.experiment.seed,
     };
-    let exp = a.case.generate(a.samples.unwrap_or(n0), parse_snr(&a.snr, snr0)?, seed)?;
+    let exp = a.experiment.case.generate(samples, snr, seed)?;
     exp.train.write_csv(&a.out.join("train.csv"))?;
     exp.validation.write_csv(&a.out.join("validation.csv"))?;
     exp.truth.save(&a.out.join("true-model.json"))?;
@@ -109,8 +105,8 @@ pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
         feedback.save(&a.out.join("controller.json"))?;
         written.extend(["validation-reference.csv", "controller.json"]);
     }
-    let run = a.run.map_or(String::new(), |r| format!(" (run {r} of master seed {})", a.seed));
-    println!("{}: {} samples{run} written to {}: {}", a.case.name(), exp.train.samples(), a.out.display(), written.join(", "));
+    let run = a.run.map_or(String::new(), |r| format!(" (run {r} of master seed {})", a.experiment.seed));
+    println!("{}: {} samples{run} written to {}: {}", a.experiment.case.name(), exp.train.samples(), a.out.display(), written.join(", "));
     if exp.validation_feedback.is_some() {
         println!("the validation run is closed loop: lpvsid validate --closed-loop {0}/controller.json --reference {0}/validation-reference.csv --data {0}/validation.csv --model …", a.out.display());
     }
@@ -118,26 +114,15 @@ pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
 }
 
 pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
-    let (n0, snr0) = a.case.default_experiment();
-    let samples = a.samples.unwrap_or(n0);
-    let snr = parse_snr(&a.snr, snr0)?;
-    let mut params = a.case.default_params();
+    let (samples, snr) = a.experiment.experiment()?;
+    let mut params = a.experiment.case.default_params();
     if let Some(m) = a.method {
         params = params.with_method(m);
     }
     let w = params.windows_mut();
     w.past = a.past.unwrap_or(w.past);
     w.future = a.future.unwrap_or(w.future);
-    if let Some(n) = a.order {
-        params.set(Setting::Order(Order::Fixed(n)))?;
-    }
-    if let Some(r) = a.regularisation {
-        params.set(Setting::Regularisation(r))?;
-    }
-    if a.scale {
-        params.set(Setting::Scale(true))?;
-    }
-    a.periodic.apply(&mut params)?;
+    a.params.apply(&mut params)?;
     // Every parameter is checked before the first run starts.
     lpvsid::identify::ParamGuard::check(&params)?;
     let (k, n) = match &a.shard {
@@ -161,19 +146,19 @@ pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
         if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ETA {eta}") {
             bar.set_style(style.progress_chars("=> "));
         }
-        bar.set_prefix(a.case.name());
+        bar.set_prefix(a.experiment.case.name());
         bar
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let study = lpvsid::study::StudyId { case: a.case.name(), master_seed: a.seed };
+    let study = lpvsid::study::StudyId { case: a.experiment.case.name(), master_seed: a.experiment.seed };
     let mode = lpvsid::study::StudyFile { fail_fast: a.fail_fast, resume: a.resume };
     let report = lpvsid::study::write_study(
         &a.out,
         study,
         &ids,
         mode,
-        &|id| lpvsid::study::run_one(a.case, a.seed, id, samples, snr, &params),
+        &|id| lpvsid::study::run_one(a.experiment.case, a.experiment.seed, id, samples, snr, &params),
         &|| bar.inc(1),
     );
     bar.finish_and_clear();
@@ -196,7 +181,7 @@ pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
             first_error: first.error.clone(),
         });
     }
-    println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.case.name(), a.out.display());
+    println!("{total} runs of {} (shard {k}/{n}) written to {}{kept}", a.experiment.case.name(), a.out.display());
     if !report.failed.is_empty() {
         let list: Vec<String> = report.failed.iter().take(3).map(|f| format!("run {}: {}", f.run_id, cli_words(&f.error))).collect();
         eprintln!(

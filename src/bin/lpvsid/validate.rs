@@ -2,16 +2,32 @@
 
 use super::*;
 
+/// A model and the data it is applied to.
 #[derive(Args)]
-pub(crate) struct ValidateArgs {
+pub(crate) struct ModelOnData {
     /// The model (JSON).
     #[arg(long)]
     pub(crate) model: PathBuf,
-    /// Validation data (CSV).
-    #[arg(long)]
-    pub(crate) data: PathBuf,
     #[command(flatten)]
-    pub(crate) columns: ColumnArgs,
+    pub(crate) data: DataArgs,
+}
+
+impl ModelOnData {
+    /// The model, and the data read with its columns (`outputs`: whether
+    /// the data must have outputs).
+    fn load(&self, outputs: bool) -> Result<(LpvModel, Dataset)> {
+        let model = LpvModel::load(&self.model)?;
+        let mut columns = model_columns(&model, &self.data);
+        columns.outputs_optional = !outputs;
+        let data = load(&self.data.path, columns)?;
+        Ok((model, data))
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct ValidateArgs {
+    #[command(flatten)]
+    pub(crate) on: ModelOnData,
     /// Validate in closed loop with this controller (JSON, u = r + F y, as `lpvsid generate` writes it for closed-loop cases).
     #[arg(long, value_name = "CONTROLLER")]
     pub(crate) closed_loop: Option<PathBuf>,
@@ -28,14 +44,8 @@ pub(crate) struct ValidateArgs {
 
 #[derive(Args)]
 pub(crate) struct SimulateArgs {
-    /// The model (JSON).
-    #[arg(long)]
-    pub(crate) model: PathBuf,
-    /// Inputs (and scheduling) to simulate with (CSV).
-    #[arg(long)]
-    pub(crate) data: PathBuf,
     #[command(flatten)]
-    pub(crate) columns: ColumnArgs,
+    pub(crate) on: ModelOnData,
     /// Where to write the simulated outputs (CSV).
     #[arg(long)]
     pub(crate) out: PathBuf,
@@ -43,8 +53,7 @@ pub(crate) struct SimulateArgs {
 
 pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
     use lpvsid::validate::{validate, Feedback, Loop};
-    let model = LpvModel::load(&a.model)?;
-    let data = load(&a.data, model_columns(&model, &a.columns))?;
+    let (model, data) = a.on.load(true)?;
     let feedback = a.closed_loop.as_deref().map(Feedback::load).transpose()?;
     let reference = match &a.reference {
         None => None,
@@ -59,7 +68,7 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
             if r.samples() != data.samples() {
                 return Err(Error::DimensionMismatch {
                     what: format!("{}: reference samples", path.display()),
-                    expected: format!("{} (as {})", data.samples(), a.data.display()),
+                    expected: format!("{} (as {})", data.samples(), a.on.data.path.display()),
                     found: r.samples().to_string(),
                 });
             }
@@ -95,10 +104,7 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
 
 pub(crate) fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     lpvsid::output::check_writable(&a.out)?;
-    let model = LpvModel::load(&a.model)?;
-    let mut columns = model_columns(&model, &a.columns);
-    columns.outputs_optional = true; // a file with inputs only must work
-    let data = load(&a.data, columns)?;
+    let (model, data) = a.on.load(false)?; // a file with inputs only must work
     lpvsid::validate::check_channels(&model, &data, false)?;
     let y_hat = model.simulate(&data, None)?;
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {

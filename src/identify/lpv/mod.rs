@@ -138,12 +138,11 @@ pub(super) fn project(
     let parts = Parts::new(opts);
     let kd = KernelData::new(data);
     let target = |i: usize| data.y().subcols(p + i, nt);
+    let job = Job { kd: &kd, parts: &parts, opts, nt, backend };
     let (gkz, reports) = match route {
-        Route::SelectedRows => selected_form(&kd, &parts, opts, nt, backend, target)?,
-        Route::DenseKernel | Route::LowRankKernel => {
-            kernel_form(&kd, &parts, opts, nt, backend, target, route == Route::LowRankKernel, stage)?
-        }
-        Route::Primal => primal_form(&kd, &parts, opts, nt, backend, stage)?,
+        Route::SelectedRows => selected_form(job, target)?,
+        Route::DenseKernel | Route::LowRankKernel => kernel_form(job, target, route == Route::LowRankKernel, stage)?,
+        Route::Primal => primal_form(job, stage)?,
         other => return Err(Error::Numerical(format!("the LPV methods have no {} route", other.name()))),
     };
     stage("SVD of Γ·K·Z0");
@@ -188,20 +187,27 @@ pub(super) fn low_rank_cap(kd_rows: Option<usize>, nt: usize) -> usize {
     kd_rows.map_or(nt, |q| q.min(nt))
 }
 
+/// What every route's regressions work on: the signals, the regressors'
+/// parts, the parameters, the Ñ regression columns and the backend.
+#[derive(Clone, Copy)]
+pub(super) struct Job<'a> {
+    pub(super) kd: &'a KernelData,
+    pub(super) parts: &'a Parts,
+    pub(super) opts: &'a LpvChecked,
+    pub(super) nt: usize,
+    pub(super) backend: &'a dyn KernelBackend,
+}
+
 /// A low-rank solve's pivot rows and its coefficients β in their basis.
 type Pivoted = (Vec<usize>, Mat<f64>);
 
-#[allow(clippy::too_many_arguments)]
 fn kernel_form<'a>(
-    kd: &KernelData,
-    parts: &Parts,
-    opts: &LpvChecked,
-    nt: usize,
-    backend: &dyn KernelBackend,
+    job: Job<'_>,
     target: impl Fn(usize) -> faer::MatRef<'a, f64>,
     low_rank: bool,
     stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+    let Job { kd, parts, opts, nt, backend } = job;
     let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
@@ -320,14 +326,8 @@ const SELECTED_COPIES: u64 = 3;
 /// G_sel (M × Ñ), α = argmin ‖Y − α G_sel‖ (l × M, regularised as asked), and
 /// Γ·K·Z0 from the same rows of Σ_j H_{i,j} (PBSIDopt, eq. 4.15 restricted)
 /// or of Z0ᵀZ0 (PBSID, eq. 4.16 restricted).
-fn selected_form<'a>(
-    kd: &KernelData,
-    parts: &Parts,
-    opts: &LpvChecked,
-    nt: usize,
-    backend: &dyn KernelBackend,
-    target: impl Fn(usize) -> faer::MatRef<'a, f64>,
-) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f64>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+    let Job { kd, parts, opts, nt, backend } = job;
     let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let per_row = selected_bytes(nt, 1);
@@ -388,14 +388,8 @@ fn selected_form<'a>(
 /// block of lag j): the selected rows have scheduling index 1 in the i
 /// latest (and the output equation's) factors, i.e. they lead their block
 /// (latest factor outermost), and µ^(1) = 1.
-pub(super) fn primal_form(
-    kd: &KernelData,
-    parts: &Parts,
-    opts: &LpvChecked,
-    nt: usize,
-    backend: &dyn KernelBackend,
-    stage: Stage<'_>,
-) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+    let Job { kd, parts, opts, nt, backend } = job;
     let (p, f, l) = (opts.past(), opts.future(), kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut w = Mat::<f64>::zeros(f * l, state.regressors);
