@@ -164,6 +164,16 @@ pub enum Error {
         /// Why that many are needed.
         reason: String,
     },
+    /// Too few samples for the refinement's parameters.
+    #[error("too few samples to refine: {samples} given, but {parameters} parameters need at least {minimum} (twice as many equations, samples × outputs, as parameters)")]
+    TooShortToRefine {
+        /// Samples in the data set.
+        samples: usize,
+        /// The refinement's parameters (less the state basis's directions).
+        parameters: usize,
+        /// The smallest number of samples that works.
+        minimum: usize,
+    },
     /// Affine scheduling (mu^(1) = 1) is required, but the first scheduling
     /// column is not constant one.
     #[error(
@@ -372,6 +382,7 @@ impl Error {
         matches!(
             self,
             Error::TooFewSamples { .. }
+                | Error::TooShortToRefine { .. }
                 | Error::SchedulingNotAffine { .. }
                 | Error::SchedulingRankDeficient { .. }
                 | Error::DataTooLarge { .. }

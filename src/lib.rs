@@ -48,6 +48,7 @@ pub mod model;
 pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod refine;
 pub mod score;
 pub mod signal;
 pub mod solve;

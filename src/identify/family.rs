@@ -21,7 +21,8 @@ use super::realise::realise;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{KernelBackend, SelectedBackend};
-use crate::model::{LpvModel, Provenance, SolveRecord, Structure};
+use crate::model::{LpvModel, Provenance, RefineReport, SolveRecord, Structure};
+use crate::refine::Refinement;
 use std::borrow::Cow;
 
 /// A realised model and, for the periodic methods, what the common-basis
@@ -70,10 +71,17 @@ pub(crate) trait Family: Shared + Sync {
         Ok((realise(work, projection.states(n)?.as_ref(), projection.first_sample(), self.structure(), self.windows().feedthrough)?, None))
     }
 
-    /// The refinement slot: a stage after the realisation that improves
-    /// the model on the working data (the identity until a family has one).
-    fn refine(&self, model: LpvModel, _work: &Dataset) -> Result<LpvModel> {
-        Ok(model)
+    /// The refinement after the realisation, on the working data: the
+    /// prediction-error or output-error fit of [`crate::refine`] where the
+    /// parameters ask for one (the same for every family: the model's
+    /// structure says what is free).
+    fn refine(&self, model: LpvModel, work: &Dataset) -> Result<(LpvModel, Option<RefineReport>)> {
+        let settings = &self.common().refine;
+        if settings.criterion == Refinement::None {
+            return Ok((model, None));
+        }
+        let (model, report) = crate::refine::refine(&model, work, settings)?;
+        Ok((model, Some(report)))
     }
 
     /// The parameters as the model records them ([`shared_provenance`]
@@ -151,8 +159,9 @@ impl Projection {
         let bound = self.bound();
         let family = bound.params.family();
         let (model, report) = family.realise(self, &bound.work, n)?;
-        let mut model = family.refine(model, &bound.work)?;
+        let (mut model, refinement) = family.refine(model, &bound.work)?;
         let mut method = family.provenance(n);
+        method.refinement = refinement;
         method.backend = self.backend().map(String::from);
         method.route = self.route().map(String::from);
         method.solves = self

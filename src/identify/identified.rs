@@ -105,6 +105,16 @@ impl Identified {
             out.push(format!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", p.basis().unwrap_or(Basis::Auto), report.misfit_cca, report.misfit_refined, report.chosen));
         }
         out.push(self.regressions_line());
+        if let Some(r) = self.model.method.as_ref().and_then(|m| m.refinement.as_ref()) {
+            out.push(if r.start_cost.is_finite() {
+                format!(
+                    "refinement ({}): log det of the residuals' covariance {:.4} → {:.4} in {} steps ({}, {} parameters); the predictor's largest frozen |λ(A − KC)| {:.4}",
+                    r.criterion, r.start_cost, r.final_cost, r.iterations, r.stop, r.parameters, r.predictor_radius
+                )
+            } else {
+                format!("refinement ({}): not done: {}; the subspace model is returned", r.criterion, r.stop)
+            });
+        }
         out
     }
 

@@ -318,11 +318,13 @@ pub struct Common {
     /// Refuse problems whose estimated peak memory exceeds this many bytes
     /// (default [`DEFAULT_MEMORY_LIMIT`]).
     pub memory_limit: u64,
+    /// The prediction-error refinement after the realisation (default none).
+    pub refine: crate::refine::RefineSettings,
 }
 
 impl Default for Common {
     fn default() -> Self {
-        Common { scale: false, memory_limit: DEFAULT_MEMORY_LIMIT }
+        Common { scale: false, memory_limit: DEFAULT_MEMORY_LIMIT, refine: Default::default() }
     }
 }
 
@@ -331,7 +333,7 @@ impl Common {
         if self.memory_limit == 0 {
             return Err(Error::param("memory_limit", "the memory limit must be positive"));
         }
-        Ok(())
+        self.refine.check()
     }
 }
 

@@ -15,6 +15,7 @@ use super::params::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Par
 use crate::error::{Error, Result};
 use crate::kernel::BackendChoice;
 use crate::model::{Dependence, Structure};
+use crate::refine::{InitialState, Refinement};
 use crate::solve::Regularisation;
 
 /// A family of methods, as the table names the families a parameter
@@ -115,6 +116,9 @@ fn lpv() -> LpvParams {
 }
 fn periodic() -> PeriodicParams {
     PeriodicParams::new(Variant::Opt, 1, 1)
+}
+fn common() -> super::params::Common {
+    super::params::Common::default()
 }
 fn windows() -> Windows {
     Windows::new(1, 1)
@@ -278,6 +282,30 @@ parameters! {
         default || format!("{} GiB", lpv().common.memory_limit >> 30),
         parse |n, t| read::bytes(n, t)?,
         all |p, v| { p.common_mut().memory_limit = v; }
+
+    /// The refinement of the subspace model on the same data: none, pem (the one-step-ahead prediction error, maximum likelihood; valid in closed loop) or oe (the output error, K held at zero; open-loop data).
+    Refine(Refinement) = "refine", "--refine" value, [all],
+        default || common().refine.criterion.to_string(),
+        parse |_n, t| read::named(t)?,
+        all |p, v| { p.common_mut().refine.criterion = v; }
+
+    /// The refinement's most accepted steps.
+    RefineIterations(usize) = "refine_iterations", "--refine-iterations" value, [all],
+        default || common().refine.max_iterations.to_string(),
+        parse |n, t| read::count(n, t)?,
+        all |p, v| { p.common_mut().refine.max_iterations = v; }
+
+    /// The refinement stops when a step lowers its cost by less than this fraction.
+    RefineTolerance(f64) = "refine_tolerance", "--refine-tolerance" value, [all],
+        default || format!("{:e}", common().refine.tolerance),
+        parse |n, t| read::real(n, t)?,
+        all |p, v| { p.common_mut().refine.tolerance = v; }
+
+    /// The refinement's initial state: estimate (with the model's entries) or zero.
+    InitialState(InitialState) = "initial_state", "--initial-state" value, [all],
+        default || common().refine.initial_state.to_string(),
+        parse |_n, t| read::named(t)?,
+        all |p, v| { p.common_mut().refine.initial_state = v; }
 
     /// Where the kernel and primal Gram matrices (LPV) and Θ (periodic) are built: auto (a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
     Backend(BackendChoice) = "backend", "--backend" value, [lpv periodic],

@@ -22,7 +22,7 @@ mod simulate;
 #[cfg(feature = "nalgebra")]
 pub use export::NalgebraParts;
 pub use lti::LtiModel;
-pub use provenance::{BasisQuality, PeriodicReport, Provenance, SolveRecord};
+pub use provenance::{BasisQuality, PeriodicReport, Provenance, RefineReport, SolveRecord};
 
 use crate::error::{Error, Result};
 use faer::{c64, Mat};

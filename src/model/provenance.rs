@@ -94,6 +94,30 @@ pub struct BasisQuality {
     pub doubts: Vec<String>,
 }
 
+/// What a prediction-error refinement did (`lpvsid::refine`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefineReport {
+    /// The criterion, "pem" or "oe".
+    pub criterion: String,
+    /// log det of the residuals' covariance at the start.
+    pub start_cost: f64,
+    /// log det of the residuals' covariance of the model returned (never above the start's).
+    pub final_cost: f64,
+    /// Accepted steps.
+    pub iterations: usize,
+    /// Why it stopped: "converged", "iteration limit", "no step lowers the
+    /// cost", or "the predictor diverges on the data at the start".
+    pub stop: String,
+    /// Free parameters, less the n² directions of the state basis.
+    pub parameters: usize,
+    /// The residuals' covariance Σ_e of the model returned (l × l, rows).
+    pub innovation_covariance: Vec<Vec<f64>>,
+    /// The largest frozen |λ(A(µ_k) − K(µ_k) C(µ_k))| along the data: the
+    /// predictor's stability (below 1 at every sample is sufficient for a
+    /// bounded predictor of a slowly varying scheduling, not necessary).
+    pub predictor_radius: f64,
+}
+
 /// The provenance of an identified model. Field names are the file's keys
 /// (in alphabetical order, as the file has always listed them); options
 /// that do not apply to the method are absent.
@@ -148,6 +172,9 @@ pub struct Provenance {
     /// Periodic methods: what the common-basis step found.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub periodic: Option<PeriodicReport>,
+    /// The prediction-error refinement, where one ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refinement: Option<RefineReport>,
     /// LPV methods: the regularisation, e.g. "tikhonov:gcv".
     #[serde(skip_serializing_if = "Option::is_none")]
     pub regularisation: Option<String>,

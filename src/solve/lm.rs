@@ -58,6 +58,38 @@ pub trait LmProblem {
     fn done(&self, _theta: &[f64]) -> bool {
         false
     }
+    /// An orthonormal basis Q (p × q) of the directions a step at θ may
+    /// take, where the cost is flat along the others (a gauge: the state
+    /// basis of a state-space model); the step is then solved in Q's
+    /// coordinates, from QᵀJᵀJQ and QᵀJᵀr, whose JᵀJ must be filled whole.
+    /// `None` (the default): every direction.
+    fn step_basis(&self, _theta: &[f64]) -> Result<Option<Mat<f64>>> {
+        Ok(None)
+    }
+}
+
+/// Why the search stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LmStop {
+    /// An accepted step lowered the cost by less than the tolerance (or
+    /// the problem said it was done, or the cost reached zero).
+    Converged,
+    /// The iteration cap.
+    IterationLimit,
+    /// No damped step lowered the cost.
+    NoDescent,
+}
+
+/// The search's result: the last accepted θ, how many steps were
+/// accepted, and why it stopped.
+#[derive(Clone, Debug)]
+pub struct LmTrace {
+    /// The last accepted θ (the start if none was).
+    pub theta: Vec<f64>,
+    /// Accepted steps.
+    pub steps: usize,
+    /// Why it stopped.
+    pub stop: LmStop,
 }
 
 /// The damping schedule and stopping rule.
@@ -81,37 +113,54 @@ pub struct LmSettings {
 
 /// Minimises the problem's cost from `start`; returns the last accepted θ.
 pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSettings) -> Result<Vec<f64>> {
+    Ok(levenberg_marquardt_traced(problem, start, s)?.theta)
+}
+
+/// [`levenberg_marquardt`], saying how many steps it took and why it stopped.
+pub fn levenberg_marquardt_traced(problem: &impl LmProblem, start: Vec<f64>, s: &LmSettings) -> Result<LmTrace> {
     let mut theta = start;
     let mut cost = problem.start_cost(&theta)?;
     let mut lambda = s.initial_lambda;
+    let mut steps = 0;
     for _ in 0..s.max_iterations {
         if cost == 0.0 {
-            break;
+            return Ok(LmTrace { theta, steps, stop: LmStop::Converged });
         }
-        let (normal, grad) = problem.normal_equations(&theta)?;
-        let mut accepted = false;
+        let (mut normal, mut grad) = problem.normal_equations(&theta)?;
+        let basis = problem.step_basis(&theta)?;
+        if let Some(q) = &basis {
+            normal = q.transpose() * &normal * q;
+            grad = q.transpose() * &grad;
+        }
+        let mut accepted = None;
         for _ in 0..s.max_tries {
             if !(lambda < s.max_lambda) {
                 break;
             }
-            let Some(step) = problem.damped_step(&normal, &grad, lambda) else {
+            let Some(mut step) = problem.damped_step(&normal, &grad, lambda) else {
                 lambda *= 10.0;
                 continue;
             };
+            if let Some(q) = &basis {
+                step = q * &step;
+            }
             let trial: Vec<f64> = theta.iter().enumerate().map(|(i, v)| v - step[(i, 0)]).collect();
             let c = problem.cost(&trial)?;
             if c.is_finite() && c < cost {
                 let rel = (cost - c) / cost;
                 (theta, cost) = problem.accept(trial, c)?;
+                steps += 1;
                 lambda = (lambda / s.shrink).max(s.min_lambda);
-                accepted = rel >= s.relative_decrease && !problem.done(&theta);
+                accepted = Some(rel >= s.relative_decrease && !problem.done(&theta));
                 break;
             }
             lambda *= 4.0;
         }
-        if !accepted {
-            break;
+        match accepted {
+            None => return Ok(LmTrace { theta, steps, stop: LmStop::NoDescent }),
+            Some(false) => return Ok(LmTrace { theta, steps, stop: LmStop::Converged }),
+            Some(true) => {}
         }
     }
-    Ok(theta)
+    Ok(LmTrace { theta, steps, stop: LmStop::IterationLimit })
 }

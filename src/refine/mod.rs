@@ -1,0 +1,330 @@
+//! Prediction-error refinement: the subspace model as the start of a
+//! maximum-likelihood fit of the same model class on the same data.
+//!
+//! The criterion is the Gaussian likelihood of the innovations with an
+//! unknown covariance: log det Σ_e, Σ_e = (1/N) Σ_k e_k e_kᵀ, the e_k the
+//! residuals of the one-step-ahead predictor (see `predictor`). It is
+//! minimised by Levenberg–Marquardt on Σ_k e_kᵀ W e_k with W = Σ_e⁻¹ of
+//! the last accepted model, re-estimated after every accepted step: a step
+//! that lowers that weighted sum below N·l lowers log det Σ_e too (for
+//! X = W^½ Σ_new W^½, log det X ≤ tr X − l), so each accepted step
+//! lowers the criterion.
+//!
+//! - [`Refinement::Pem`] refines every entry of A, B, C, D, K (as the
+//!   model's structure stores them: a constant part stays constant, D = 0
+//!   stays zero) through the innovation-form predictor. It is valid in
+//!   closed loop, where the predictor's residuals are the innovations.
+//! - [`Refinement::Oe`] holds K at zero: the predictor is the simulation
+//!   and the criterion the output error. In closed loop the output error
+//!   is correlated with the input through the feedback, and the estimate is
+//!   biased; use it on open-loop data.
+//!
+//! The state basis is free: any invertible T gives the same predictor, so
+//! the cost is flat along n² directions of θ. Each step is taken in the
+//! orthogonal complement of those directions at the current model (data-
+//! driven local coordinates, as McKelvey and Verdult use for LPV models),
+//! which keeps the Gauss–Newton matrix as well conditioned as the data
+//! allow. The initial state x̂_0 is estimated with the other parameters
+//! unless asked to be zero.
+
+mod predictor;
+
+use crate::choice::named_choices;
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::model::LpvModel;
+pub use crate::model::RefineReport;
+use crate::solve::lm::{levenberg_marquardt_traced, LmProblem, LmSettings, LmStop};
+use faer::{Mat, MatRef};
+use predictor::{Layout, Signals, System};
+use std::cell::RefCell;
+
+/// What the refinement minimises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refinement {
+    /// No refinement: the subspace model as it is.
+    None,
+    /// The one-step-ahead prediction error of the innovation form
+    /// (maximum likelihood; valid in closed loop).
+    Pem,
+    /// The simulation (output) error, K held at zero (open-loop data).
+    Oe,
+}
+
+named_choices!(Refinement, "refine", { None => "none", Pem => "pem", Oe => "oe" });
+
+/// The refinement's initial state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialState {
+    /// x̂_0 = 0.
+    Zero,
+    /// x̂_0 estimated with the model's entries.
+    Estimate,
+}
+
+named_choices!(InitialState, "initial_state", { Zero => "zero", Estimate => "estimate" });
+
+/// How the refinement runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineSettings {
+    /// The criterion (default none).
+    pub criterion: Refinement,
+    /// At most this many accepted steps (default 50).
+    pub max_iterations: usize,
+    /// Stop when a step lowers the weighted cost by less than this fraction
+    /// of it (default 1e-6).
+    pub tolerance: f64,
+    /// The initial state (default estimated).
+    pub initial_state: InitialState,
+}
+
+/// The default most steps.
+pub const DEFAULT_ITERATIONS: usize = 50;
+/// The default relative decrease below which the search stops.
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+
+impl Default for RefineSettings {
+    fn default() -> Self {
+        RefineSettings {
+            criterion: Refinement::None,
+            max_iterations: DEFAULT_ITERATIONS,
+            tolerance: DEFAULT_TOLERANCE,
+            initial_state: InitialState::Estimate,
+        }
+    }
+}
+
+impl RefineSettings {
+    /// The checks that need no data.
+    pub fn check(&self) -> Result<()> {
+        if self.max_iterations == 0 {
+            return Err(Error::param("refine_iterations", "must be at least 1"));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(Error::param("refine_tolerance", format!("must lie in (0, 1), got {}", self.tolerance)));
+        }
+        Ok(())
+    }
+}
+
+/// Residuals this many times the outputs' norm: the predictor has diverged.
+const DIVERGED: f64 = 1e6;
+
+/// The residuals' covariance below which an eigenvalue is floored, as a
+/// fraction of the largest: outputs without noise (a covariance of rank
+/// below l) keep W finite.
+const COVARIANCE_FLOOR: f64 = 1e-12;
+
+/// Refines `model` on `data` (see the module documentation): the model
+/// returned has the same structure, and its criterion is never above the
+/// start's; where no step lowers it, or where the predictor diverges on the
+/// data at the start, the start comes back and the report says why. A
+/// matrix of the model that is exactly zero stays zero: D without a
+/// feed-through, the local parts i > 1 of a constant A.
+pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Result<(LpvModel, RefineReport)> {
+    settings.check()?;
+    let pem = match settings.criterion {
+        Refinement::None => return Err(Error::param("refine", "'none' asks for no refinement")),
+        Refinement::Pem => true,
+        Refinement::Oe => false,
+    };
+    check_dimensions(model, data)?;
+    let mut start = System {
+        parts: [model.a().to_vec(), model.b().to_vec(), model.c().to_vec(), model.d().to_vec(), model.k().to_vec()],
+        x0: vec![0.0; model.order()],
+    };
+    if !pem {
+        start.parts[4].iter_mut().for_each(|k| *k = Mat::zeros(k.nrows(), k.ncols()));
+    }
+    let layout = Layout::new(&start, [false, false, false, false, !pem], settings.initial_state == InitialState::Estimate);
+    let directions = layout.len.saturating_sub(layout.n * layout.n);
+    if data.samples() * data.outputs() <= 2 * directions {
+        return Err(Error::TooShortToRefine {
+            samples: data.samples(),
+            parameters: directions,
+            minimum: 2 * directions / data.outputs() + 1,
+        });
+    }
+    let sig = Signals::of(data, model.scheduling() > 1);
+    let criterion = settings.criterion.to_string();
+    // A predictor whose residuals dwarf the outputs has diverged on the data.
+    let bounded = |e: &Mat<f64>| e.norm_l2() <= DIVERGED * data.y().norm_l2().max(f64::MIN_POSITIVE);
+    let Some(e0) = predictor::residuals(&layout, &start, &sig).filter(bounded) else {
+        let report = RefineReport {
+            criterion,
+            start_cost: f64::INFINITY,
+            final_cost: f64::INFINITY,
+            iterations: 0,
+            stop: "the predictor diverges on the data at the start".into(),
+            parameters: directions,
+            innovation_covariance: Vec::new(),
+            predictor_radius: predictor_radius(model, data)?,
+        };
+        return Ok((model.clone(), report));
+    };
+    let w0 = Weight::of(e0.as_ref())?;
+    let problem = Problem { layout: &layout, base: &start, sig: &sig, weight: RefCell::new(w0.clone()) };
+    let lm = LmSettings {
+        initial_lambda: 1e-3,
+        shrink: 3.0,
+        min_lambda: 1e-10,
+        max_tries: 16,
+        max_lambda: 1e10,
+        relative_decrease: settings.tolerance,
+        max_iterations: settings.max_iterations,
+    };
+    let trace = levenberg_marquardt_traced(&problem, layout.pack(&start), &lm)?;
+    let best = layout.unpack(&trace.theta, &start);
+    let e = predictor::residuals(&layout, &best, &sig).ok_or_else(|| Error::Numerical("the refined predictor diverges".into()))?;
+    let w = Weight::of(e.as_ref())?;
+    let mut refined = with_system(model, &best)?;
+    let (stop, final_cost, covariance) = if w.log_det <= w0.log_det {
+        let stop = match trace.stop {
+            LmStop::Converged => "converged",
+            LmStop::IterationLimit => "iteration limit",
+            LmStop::NoDescent if trace.steps == 0 => "no step lowers the cost",
+            LmStop::NoDescent => "converged",
+        };
+        (stop, w.log_det, w.covariance)
+    } else {
+        refined = model.clone();
+        ("no step lowers the cost", w0.log_det, w0.covariance)
+    };
+    let report = RefineReport {
+        criterion,
+        start_cost: w0.log_det,
+        final_cost,
+        iterations: trace.steps,
+        stop: stop.into(),
+        parameters: directions,
+        innovation_covariance: crate::linalg::mat_to_rows(covariance.as_ref()),
+        predictor_radius: predictor_radius(&refined, data)?,
+    };
+    Ok((refined, report))
+}
+
+fn check_dimensions(model: &LpvModel, data: &Dataset) -> Result<()> {
+    let pairs = [("inputs", model.inputs(), data.inputs()), ("outputs", model.outputs(), data.outputs())];
+    for (what, m, d) in pairs {
+        if m != d {
+            return Err(Error::dims(format!("refine: {what}"), format!("{m} (as the model)"), d));
+        }
+    }
+    if model.scheduling() > 1 && data.scheduling() != model.scheduling() {
+        return Err(Error::dims("refine: scheduling signals", format!("{} (as the model)", model.scheduling()), data.scheduling()));
+    }
+    Ok(())
+}
+
+/// The model of a system: its matrices, with the start's record.
+fn with_system(model: &LpvModel, s: &System) -> Result<LpvModel> {
+    let [a, b, c, d, k] = s.parts.clone();
+    let mut out = LpvModel::new(a, b, c, d, k)?;
+    out.sample_time = model.sample_time;
+    out.method = model.method.clone();
+    out.singular_values = model.singular_values.clone();
+    Ok(out)
+}
+
+/// The largest frozen |λ(A(µ_k) − K(µ_k) C(µ_k))| over the data's samples.
+fn predictor_radius(model: &LpvModel, data: &Dataset) -> Result<f64> {
+    let mut worst: f64 = 0.0;
+    let samples = if model.scheduling() > 1 { data.samples() } else { 1 };
+    let mut mu = vec![1.0; model.scheduling()];
+    for k in 0..samples {
+        if model.scheduling() > 1 {
+            for (i, v) in mu.iter_mut().enumerate() {
+                *v = data.mu()[(i, k)];
+            }
+        }
+        let f = model.frozen(&mu)?;
+        worst = worst.max(crate::model::spectral_radius((&f.a - &f.k * &f.c).as_ref())?);
+    }
+    Ok(worst)
+}
+
+/// The weight W = Σ_e⁻¹ of residuals, as W^½, with log det Σ_e.
+#[derive(Clone, Debug)]
+struct Weight {
+    half: Mat<f64>,
+    log_det: f64,
+    covariance: Mat<f64>,
+}
+
+impl Weight {
+    fn of(e: MatRef<'_, f64>) -> Result<Weight> {
+        let (l, n) = e.shape();
+        let covariance = (e * e.transpose()) * faer::Scale(1.0 / n as f64);
+        let evd = covariance
+            .self_adjoint_eigen(faer::Side::Lower)
+            .map_err(|err| Error::decomposition("eigendecomposition of the residuals' covariance", err))?;
+        let s = evd.S().column_vector();
+        let top = (0..l).map(|i| s[i]).fold(0.0, f64::max);
+        if !(top > 0.0 && top.is_finite()) {
+            return Err(Error::Numerical("the residuals are zero or not finite: nothing to refine".into()));
+        }
+        let floor = |v: f64| v.max(COVARIANCE_FLOOR * top);
+        let u = evd.U();
+        let half = Mat::from_fn(l, l, |i, j| (0..l).map(|q| u[(i, q)] * u[(j, q)] / floor(s[q]).sqrt()).sum());
+        let log_det = (0..l).map(|q| floor(s[q]).ln()).sum();
+        Ok(Weight { half, log_det, covariance })
+    }
+}
+
+/// The least-squares problem in θ for the LM loop.
+struct Problem<'a> {
+    layout: &'a Layout,
+    base: &'a System,
+    sig: &'a Signals<'a>,
+    weight: RefCell<Weight>,
+}
+
+impl Problem<'_> {
+    fn weighted(&self, e: MatRef<'_, f64>) -> f64 {
+        let w = self.weight.borrow();
+        let r = &w.half * e;
+        r.squared_norm_l2()
+    }
+}
+
+impl LmProblem for Problem<'_> {
+    fn cost(&self, theta: &[f64]) -> Result<f64> {
+        let s = self.layout.unpack(theta, self.base);
+        Ok(predictor::residuals(self.layout, &s, self.sig).map_or(f64::INFINITY, |e| self.weighted(e.as_ref())))
+    }
+
+    fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)> {
+        let s = self.layout.unpack(theta, self.base);
+        let w = self.weight.borrow();
+        predictor::normal_equations(self.layout, &s, self.sig, w.half.as_ref())
+            .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))
+    }
+
+    /// W re-estimated from the accepted model's residuals; the cost under it.
+    fn accept(&self, theta: Vec<f64>, _cost: f64) -> Result<(Vec<f64>, f64)> {
+        let s = self.layout.unpack(&theta, self.base);
+        let e = predictor::residuals(self.layout, &s, self.sig)
+            .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?;
+        *self.weight.borrow_mut() = Weight::of(e.as_ref())?;
+        let cost = self.weighted(e.as_ref());
+        Ok((theta, cost))
+    }
+
+    /// The orthogonal complement of the state basis's directions.
+    fn step_basis(&self, theta: &[f64]) -> Result<Option<Mat<f64>>> {
+        let s = self.layout.unpack(theta, self.base);
+        let tangent = self.layout.similarity_tangent(&s);
+        let (u, sv, _) =
+            crate::linalg::thin_svd(tangent.as_ref()).map_err(|e| Error::decomposition("SVD of the state basis's directions", e))?;
+        let top = sv.first().copied().unwrap_or(0.0);
+        let rank = sv.iter().filter(|&&v| v > 1e-10 * top).count();
+        if rank == 0 {
+            return Ok(None);
+        }
+        let q = u.as_ref().subcols(0, rank).qr().compute_Q();
+        Ok(Some(q.as_ref().subcols(rank, self.layout.len - rank).to_owned()))
+    }
+}
+
+#[cfg(test)]
+mod tests;
