@@ -236,6 +236,12 @@ pub struct RunResult {
 }
 
 impl RunResult {
+    /// The refinement its model went through ("pem", "oe"), or "none"
+    /// for a subspace model (and in files written before refinements).
+    pub fn refinement(&self) -> &str {
+        self.model.pointer("/method/refinement/criterion").and_then(|c| c.as_str()).unwrap_or("none")
+    }
+
     /// The identified model of this run, if the results file holds it.
     pub fn identified_model(&self) -> Result<Option<crate::LpvModel>> {
         if self.model.is_null() {
@@ -297,9 +303,9 @@ impl Results {
         let keys = self
             .runs
             .iter()
-            .map(|r| (r.case.as_str(), r.method.as_str(), r.past, r.future, r.master_seed, r.run_id))
-            .chain(self.failed.iter().map(|f| (f.case.as_str(), "", 0, 0, f.master_seed, f.run_id)));
-        refuse_twice(keys, |k| (k.4, k.5, format!(" ({})", k.0), ": was a file or shard given twice?"))
+            .map(|r| (r.case.as_str(), r.method.as_str(), r.refinement(), r.past, r.future, r.master_seed, r.run_id))
+            .chain(self.failed.iter().map(|f| (f.case.as_str(), "", "", 0, 0, f.master_seed, f.run_id)));
+        refuse_twice(keys, |k| (k.5, k.6, format!(" ({})", k.0), ": was a file or shard given twice?"))
     }
 
     /// One line on the failed runs ("2 runs failed: run 40 (…), run 77 (…)"),
@@ -695,14 +701,97 @@ pub struct Summary {
 /// runs counted apart ([`Summary::failed`]); a failed run also counts as a
 /// duplicate if its id appears twice.
 pub fn summarize_results(results: &Results) -> Result<Summary> {
-    let ids = results.runs.iter().map(|r| (r.master_seed, r.run_id)).chain(results.failed.iter().map(|f| (f.master_seed, f.run_id)));
-    refuse_twice(ids, |&(seed, id)| (seed, id, String::new(), ""))?;
+    let ids = results
+        .runs
+        .iter()
+        .map(|r| (r.master_seed, r.run_id, r.refinement()))
+        .chain(results.failed.iter().map(|f| (f.master_seed, f.run_id, "")));
+    refuse_twice(ids, |&(seed, id, _)| (seed, id, String::new(), ""))?;
     if results.runs.is_empty() && !results.failed.is_empty() {
         return Err(Error::param("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
     }
     let mut s = summary_of(&results.runs)?;
     s.failed = results.failed.iter().map(|f| f.run_id).collect();
     Ok(s)
+}
+
+/// The runs grouped by the refinement their models went through ("none"
+/// first, then in the order they first appear), each with its summary;
+/// the failed runs, which record no model, are counted in none of them.
+pub fn summaries_by_refinement(results: &Results) -> Result<Vec<(String, Summary)>> {
+    summarize_results(results)?; // the duplicate check over every line
+    let mut names: Vec<&str> = Vec::new();
+    for r in &results.runs {
+        if !names.contains(&r.refinement()) {
+            names.push(r.refinement());
+        }
+    }
+    names.sort_by_key(|n| *n != "none");
+    names
+        .into_iter()
+        .map(|name| {
+            let runs: Vec<RunResult> = results.runs.iter().filter(|r| r.refinement() == name).cloned().collect();
+            Ok((name.to_string(), summary_of(&runs)?))
+        })
+        .collect()
+}
+
+/// Refined runs against the same study's unrefined runs, pair by pair
+/// (the same case, master seed and run id).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RefinementComparison {
+    /// The refinement, e.g. "pem".
+    pub refinement: String,
+    /// Runs present in both.
+    pub pairs: usize,
+    /// Per output, the mean of refined − unrefined validation VAF [points].
+    pub mean_change: Vec<f64>,
+    /// Per output, the smallest VAF of the unrefined and of the refined runs of the pairs.
+    pub min_before_after: Vec<[f64; 2]>,
+    /// Per output, the pairs where refining raised the VAF.
+    pub improved: Vec<usize>,
+    /// Per output, the pairs where it lowered the VAF.
+    pub worse: Vec<usize>,
+}
+
+/// Each refinement's runs against the unrefined ones of the same study:
+/// one comparison per refinement with at least one pair.
+pub fn compare_refinements(results: &Results) -> Vec<RefinementComparison> {
+    let key = |r: &RunResult| (r.case.clone(), r.master_seed, r.run_id);
+    let base: std::collections::HashMap<_, &RunResult> =
+        results.runs.iter().filter(|r| r.refinement() == "none").map(|r| (key(r), r)).collect();
+    let mut out: Vec<RefinementComparison> = Vec::new();
+    for r in results.runs.iter().filter(|r| r.refinement() != "none") {
+        let Some(b) = base.get(&key(r)).filter(|b| b.vaf.len() == r.vaf.len()) else { continue };
+        let l = r.vaf.len();
+        let i = match out.iter().position(|c| c.refinement == r.refinement()) {
+            Some(i) => i,
+            None => {
+                out.push(RefinementComparison {
+                    refinement: r.refinement().to_string(),
+                    pairs: 0,
+                    mean_change: vec![0.0; l],
+                    min_before_after: vec![[f64::INFINITY; 2]; l],
+                    improved: vec![0; l],
+                    worse: vec![0; l],
+                });
+                out.len() - 1
+            }
+        };
+        let c = &mut out[i];
+        c.pairs += 1;
+        for q in 0..l.min(c.mean_change.len()) {
+            let d = r.vaf[q] - b.vaf[q];
+            c.mean_change[q] += d;
+            c.min_before_after[q] = [c.min_before_after[q][0].min(b.vaf[q]), c.min_before_after[q][1].min(r.vaf[q])];
+            c.improved[q] += usize::from(d > 0.0);
+            c.worse[q] += usize::from(d < 0.0);
+        }
+    }
+    for c in &mut out {
+        c.mean_change.iter_mut().for_each(|m| *m /= c.pairs as f64);
+    }
+    out
 }
 
 /// The one duplicate-run check: the first key that appears twice is an

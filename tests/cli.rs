@@ -440,3 +440,32 @@ fn help_texts_state_the_code_defaults() {
     assert_eq!(default("memory_limit"), format!("{} GiB", o.common.memory_limit >> 30));
     assert_eq!(default("regularisation"), "none");
 }
+
+/// A refined study beside the unrefined one: `summarize` of both files
+/// gives each its table and compares them pair by pair, and every refined
+/// run's criterion is at most its start's (the refinement never returns a
+/// worse model than the subspace one).
+#[test]
+fn summarize_compares_a_refined_study_with_the_unrefined_one() {
+    let scratch = tempfile::tempdir().unwrap();
+    let (plain, refined) = (scratch.path().join("plain.jsonl"), scratch.path().join("pem.jsonl"));
+    let study = ["montecarlo", "--case", "verdult", "--runs", "3", "--seed", "9", "--samples", "600", "--snr", "20"];
+    let out = lpvsid(&[&study[..], &["--out", plain.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = lpvsid(&[&study[..], &["--refine", "pem", "--refine-iterations", "4", "--out", refined.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    for line in std::fs::read_to_string(&refined).unwrap().lines() {
+        let run: serde_json::Value = serde_json::from_str(line).unwrap();
+        let r = &run["model"]["method"]["refinement"];
+        assert!(r["final_cost"].as_f64().unwrap() <= r["start_cost"].as_f64().unwrap(), "{r}");
+    }
+    let out = lpvsid(&["summarize", plain.to_str().unwrap(), refined.to_str().unwrap()]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    for needle in ["6 runs", "--refine none: 3 runs", "--refine pem: 3 runs", "--refine pem against the unrefined runs, 3 pairs"] {
+        assert!(stdout.contains(needle), "summarize lacks '{needle}':\n{stdout}");
+    }
+    // The same file twice is still refused.
+    let out = lpvsid(&["summarize", refined.to_str().unwrap(), refined.to_str().unwrap()]);
+    assert!(!out.status.success() && text(&out.stderr).contains("appears twice"), "{}", text(&out.stderr));
+}

@@ -259,6 +259,10 @@ pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Optio
     Some(e_all)
 }
 
+/// Parameters from which the normal equations' products take the global
+/// parallelism.
+const PARALLEL_FROM: usize = 96;
+
 /// Samples per block of the normal equations' products.
 const BLOCK: usize = 128;
 
@@ -285,12 +289,16 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
     let mut jt = vec![0.0; p * BLOCK * l];
     let mut rb = vec![0.0; BLOCK * l];
     let mut rows = 0;
+    // The product's threads pay from about a hundred parameters on (a
+    // study sets the global parallelism to one thread: its runs are the
+    // parallel work).
+    let par = if p >= PARALLEL_FROM { faer::get_global_parallelism() } else { faer::Par::Seq };
     let flush = |jt: &[f64], rb: &[f64], rows: usize, h: &mut Mat<f64>, g: &mut Mat<f64>| {
         let j = MatRef::from_column_major_slice(&jt[..p * rows], p, rows);
         let rv = MatRef::from_column_major_slice(&rb[..rows], rows, 1);
         use faer::linalg::matmul::triangular::{matmul, BlockStructure};
         let rect = BlockStructure::Rectangular;
-        matmul(h.as_mut(), BlockStructure::TriangularLower, faer::Accum::Add, j, rect, j.transpose(), rect, 1.0, faer::Par::Seq);
+        matmul(h.as_mut(), BlockStructure::TriangularLower, faer::Accum::Add, j, rect, j.transpose(), rect, 1.0, par);
         faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
     };
     for k in 0..sig.samples() {

@@ -200,35 +200,69 @@ pub(crate) fn summarize_cmd(a: &SummarizeArgs) -> Result<()> {
         eprintln!("warning: {}", cli_words(w));
     }
     let s = lpvsid::study::summarize_results(&results)?;
+    let groups = lpvsid::study::summaries_by_refinement(&results)?;
+    let comparisons = lpvsid::study::compare_refinements(&results);
     if a.json {
-        println!("{}", serde_json::to_string(&s).expect("summary serialises"));
-    } else {
-        println!("{} runs", s.runs);
-        if let Some(note) = results.failure_note() {
-            println!("{}", cli_words(&note));
+        let text = if groups.len() > 1 {
+            let by: serde_json::Map<String, serde_json::Value> =
+                groups.iter().map(|(n, g)| (n.clone(), serde_json::to_value(g).expect("summary serialises"))).collect();
+            serde_json::json!({ "by_refinement": by, "comparisons": comparisons }).to_string()
+        } else {
+            serde_json::to_string(&s).expect("summary serialises")
+        };
+        println!("{text}");
+        return Ok(());
+    }
+    println!("{} runs", s.runs);
+    if let Some(note) = results.failure_note() {
+        println!("{}", cli_words(&note));
+    }
+    for (name, g) in &groups {
+        if groups.len() > 1 {
+            println!("\n--refine {name}: {} runs", g.runs);
         }
-        println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max", "< 90 %");
-        for i in 0..s.mean.len() {
+        print_table(g);
+    }
+    for c in &comparisons {
+        println!("\n--refine {} against the unrefined runs, {} pairs:", c.refinement, c.pairs);
+        println!("{:<8} {:>12} {:>12} {:>12} {:>9} {:>9}", "output", "mean change", "min before", "min after", "better", "worse");
+        for q in 0..c.mean_change.len() {
             println!(
-                "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9}",
-                format!("y{}", i + 1),
-                s.mean[i],
-                s.median[i],
-                s.std[i],
-                s.min[i],
-                s.max[i],
-                s.below_90[i]
-            );
-        }
-        if results.runs.iter().any(|r| r.basis_doubtful.is_some()) {
-            let ids = s.flagged.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(" ");
-            println!(
-                "basis doubtful (flagged): {} of {} runs{}",
-                s.flagged.len(),
-                s.runs,
-                if ids.is_empty() { String::new() } else { format!(": {ids}") }
+                "{:<8} {:>+12.3} {:>12.3} {:>12.3} {:>9} {:>9}",
+                format!("y{}", q + 1),
+                c.mean_change[q],
+                c.min_before_after[q][0],
+                c.min_before_after[q][1],
+                c.improved[q],
+                c.worse[q]
             );
         }
     }
+    if results.runs.iter().any(|r| r.basis_doubtful.is_some()) {
+        let ids = s.flagged.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(" ");
+        println!(
+            "basis doubtful (flagged): {} of {} runs{}",
+            s.flagged.len(),
+            s.runs,
+            if ids.is_empty() { String::new() } else { format!(": {ids}") }
+        );
+    }
     Ok(())
+}
+
+/// The summary's table: mean, median, spread and the count below 90 % per output.
+fn print_table(s: &lpvsid::study::Summary) {
+    println!("{:<8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "output", "mean", "median", "std", "min", "max", "< 90 %");
+    for i in 0..s.mean.len() {
+        println!(
+            "{:<8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9}",
+            format!("y{}", i + 1),
+            s.mean[i],
+            s.median[i],
+            s.std[i],
+            s.min[i],
+            s.max[i],
+            s.below_90[i]
+        );
+    }
 }
