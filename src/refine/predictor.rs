@@ -225,34 +225,59 @@ fn mul_add(m: &[f64], v: &[f64], out: &mut [f64]) {
     }
 }
 
+/// The predictor's state at one sample: the frozen matrices, x̂_k, u_k and
+/// e_k, shared by the residuals and the normal equations.
+struct Step {
+    f: Frozen,
+    x: Vec<f64>,
+    xn: Vec<f64>,
+    u: Vec<f64>,
+    e: Vec<f64>,
+    yhat: Vec<f64>,
+}
+
+impl Step {
+    fn new(layout: &Layout, s: &System) -> Step {
+        let (n, r, l) = (layout.n, layout.r, layout.l);
+        Step { f: Frozen::new(layout), x: s.x0.clone(), xn: vec![0.0; n], u: vec![0.0; r], e: vec![0.0; l], yhat: vec![0.0; l] }
+    }
+
+    /// The frozen matrices, u_k and e_k = y_k − C x̂_k − D u_k at sample k.
+    fn residual(&mut self, layout: &Layout, s: &System, sig: &Signals<'_>, k: usize) {
+        self.f.fill(layout, s, sig, k);
+        for (i, v) in self.u.iter_mut().enumerate() {
+            *v = sig.u[(i, k)];
+        }
+        self.yhat.iter_mut().for_each(|v| *v = 0.0);
+        mul_add(&self.f.m[2], &self.x, &mut self.yhat);
+        mul_add(&self.f.m[3], &self.u, &mut self.yhat);
+        for (i, (ei, yi)) in self.e.iter_mut().zip(&self.yhat).enumerate() {
+            *ei = sig.y[(i, k)] - yi;
+        }
+    }
+
+    /// x̂_{k+1} = A x̂_k + B u_k + K e_k; false where it is not finite.
+    fn advance(&mut self) -> bool {
+        self.xn.iter_mut().for_each(|v| *v = 0.0);
+        mul_add(&self.f.m[0], &self.x, &mut self.xn);
+        mul_add(&self.f.m[1], &self.u, &mut self.xn);
+        mul_add(&self.f.m[4], &self.e, &mut self.xn);
+        std::mem::swap(&mut self.x, &mut self.xn);
+        self.x.iter().all(|v| v.is_finite())
+    }
+}
+
 /// The residuals e_k (l × N) of the predictor of `s`, or `None` where the
 /// predictor diverges on the data (a non-finite state).
 pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Option<Mat<f64>> {
-    let (n, l) = (layout.n, layout.l);
-    let mut f = Frozen::new(layout);
-    let mut e_all = Mat::<f64>::zeros(l, sig.samples());
-    let mut x = s.x0.clone();
-    let (mut xn, mut e) = (vec![0.0; n], vec![0.0; l]);
-    let mut uk = vec![0.0; layout.r];
-    let mut yhat = vec![0.0; l];
+    let mut e_all = Mat::<f64>::zeros(layout.l, sig.samples());
+    let mut st = Step::new(layout, s);
     for k in 0..sig.samples() {
-        f.fill(layout, s, sig, k);
-        for (i, v) in uk.iter_mut().enumerate() {
-            *v = sig.u[(i, k)];
+        st.residual(layout, s, sig, k);
+        for (i, e) in st.e.iter().enumerate() {
+            e_all[(i, k)] = *e;
         }
-        yhat.iter_mut().for_each(|v| *v = 0.0);
-        mul_add(&f.m[2], &x, &mut yhat);
-        mul_add(&f.m[3], &uk, &mut yhat);
-        for (i, (ei, yi)) in e.iter_mut().zip(&yhat).enumerate() {
-            *ei = sig.y[(i, k)] - yi;
-            e_all[(i, k)] = *ei;
-        }
-        xn.iter_mut().for_each(|v| *v = 0.0);
-        mul_add(&f.m[0], &x, &mut xn);
-        mul_add(&f.m[1], &uk, &mut xn);
-        mul_add(&f.m[4], &e, &mut xn);
-        std::mem::swap(&mut x, &mut xn);
-        if !x.iter().all(|v| v.is_finite()) {
+        if !st.advance() {
             return None;
         }
     }
@@ -270,10 +295,8 @@ const BLOCK: usize = 128;
 /// samples: JᵀJ (whole, p × p; its lower triangle is summed, then mirrored) and Jᵀr (p × 1), with r_k = W^½ e_k and
 /// J_k = ∂r_k/∂θ = W^½ ∂e_k/∂θ. `None` where the predictor diverges.
 pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w_half: MatRef<'_, f64>) -> Option<(Mat<f64>, Mat<f64>)> {
-    let (n, l, r, p) = (layout.n, layout.l, layout.r, layout.len);
-    let mut f = Frozen::new(layout);
-    let mut x = s.x0.clone();
-    let (mut xn, mut e, mut uk, mut yhat) = (vec![0.0; n], vec![0.0; l], vec![0.0; r], vec![0.0; l]);
+    let (n, l, p) = (layout.n, layout.l, layout.len);
+    let mut st = Step::new(layout, s);
     // ∂x̂ (n × p) and ∂e (l × p), row-major: one row per state or output.
     let mut dx = vec![0.0; n * p];
     let mut dxn = vec![0.0; n * p];
@@ -302,16 +325,8 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
         faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
     };
     for k in 0..sig.samples() {
-        f.fill(layout, s, sig, k);
-        for (i, v) in uk.iter_mut().enumerate() {
-            *v = sig.u[(i, k)];
-        }
-        yhat.iter_mut().for_each(|v| *v = 0.0);
-        mul_add(&f.m[2], &x, &mut yhat);
-        mul_add(&f.m[3], &uk, &mut yhat);
-        for i in 0..l {
-            e[i] = sig.y[(i, k)] - yhat[i];
-        }
+        st.residual(layout, s, sig, k);
+        let (f, x, uk, e) = (&st.f, &st.x, &st.u, &st.e);
         // ∂e = −C ∂x̂, then the entries of C and D.
         de.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..l {
@@ -323,8 +338,8 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
                 }
             }
         }
-        direct(layout, s, sig, k, 2, &x, |a, j, v| de[a * p + j] -= v);
-        direct(layout, s, sig, k, 3, &uk, |a, j, v| de[a * p + j] -= v);
+        direct(layout, s, sig, k, 2, x, |a, j, v| de[a * p + j] -= v);
+        direct(layout, s, sig, k, 3, uk, |a, j, v| de[a * p + j] -= v);
         // The block's rows: W^½ ∂e and W^½ e.
         for q in 0..l {
             let col = &mut jt[(rows + q) * p..(rows + q + 1) * p];
@@ -361,16 +376,11 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
                 }
             }
         }
-        direct(layout, s, sig, k, 0, &x, |a, j, v| dxn[a * p + j] += v);
-        direct(layout, s, sig, k, 1, &uk, |a, j, v| dxn[a * p + j] += v);
-        direct(layout, s, sig, k, 4, &e, |a, j, v| dxn[a * p + j] += v);
+        direct(layout, s, sig, k, 0, x, |a, j, v| dxn[a * p + j] += v);
+        direct(layout, s, sig, k, 1, uk, |a, j, v| dxn[a * p + j] += v);
+        direct(layout, s, sig, k, 4, e, |a, j, v| dxn[a * p + j] += v);
         std::mem::swap(&mut dx, &mut dxn);
-        xn.iter_mut().for_each(|v| *v = 0.0);
-        mul_add(&f.m[0], &x, &mut xn);
-        mul_add(&f.m[1], &uk, &mut xn);
-        mul_add(&f.m[4], &e, &mut xn);
-        std::mem::swap(&mut x, &mut xn);
-        if !x.iter().all(|v| v.is_finite()) || !dx.iter().all(|v| v.is_finite()) {
+        if !st.advance() || !dx.iter().all(|v| v.is_finite()) {
             return None;
         }
     }

@@ -48,6 +48,23 @@ fn random_scheduling(g: &mut Lcg, m: usize, n: usize) -> Mat<f64> {
     Mat::from_fn(m, n, |i, _| if i == 0 { 1.0 } else { g.next() })
 }
 
+/// An LPV model with the parts `vary` says varying and its data on a
+/// random scheduling: the generator after them, the model, the data.
+fn lpv_case(
+    seed: u64,
+    dims: (usize, usize, usize, usize),
+    vary: [bool; 5],
+    feedthrough: bool,
+    samples: usize,
+    noise: f64,
+) -> (Lcg, LpvModel, Dataset) {
+    let mut g = Lcg(seed);
+    let m = model(&mut g, dims, vary, feedthrough);
+    let mu = random_scheduling(&mut g, dims.3, samples);
+    let d = data(&mut g, &m, mu, noise);
+    (g, m, d)
+}
+
 fn periodic_scheduling(n: usize) -> Mat<f64> {
     Mat::from_fn(2, n, |i, k| if i == 0 { 1.0 } else { (2.0 * std::f64::consts::PI * k as f64 / 10.0).cos() })
 }
@@ -109,11 +126,8 @@ fn jacobian_of_an_lti_model_matches_central_differences() {
 
 #[test]
 fn jacobian_of_an_lpv_model_with_d_zero_matches_central_differences() {
-    let mut g = Lcg(2);
     // A, B, K varying, C constant, D = 0 (chapter 4 without feed-through).
-    let m = model(&mut g, (3, 2, 2, 3), [true, true, false, false, true], false);
-    let mu = random_scheduling(&mut g, 3, 200);
-    let d = data(&mut g, &m, mu, 0.1);
+    let (_, m, d) = lpv_case(2, (3, 2, 2, 3), [true, true, false, false, true], false, 200, 0.1);
     check_jacobian(&m, &d, [false; 5]);
     assert!(Layout::new(&system_of(&m, &[0.0; 3]), [false; 5], false).blocks[3] == vec![None], "D = 0 is held");
 }
@@ -140,14 +154,10 @@ fn jacobian_of_a_periodic_model_with_constant_a_matches_central_differences() {
 /// better, by about p/N in log det).
 #[test]
 fn refinement_reaches_the_truths_fit_and_never_rises() {
-    let mut g = Lcg(4);
-    let truth = model(&mut g, (2, 1, 2, 2), [true, true, false, false, true], true);
-    let mu = random_scheduling(&mut g, 2, 2000);
-    let d = data(&mut g, &truth, mu, 0.2);
-    let mut start = truth.clone();
+    let (mut g, truth, d) = lpv_case(4, (2, 1, 2, 2), [true, true, false, false, true], true, 2000, 0.2);
     let mut pert = |list: &[Mat<f64>], s: f64| list.iter().map(|x| x + g.mat(x.nrows(), x.ncols(), s)).collect::<Vec<_>>();
     let (a, b, c, dd, k) = (pert(truth.a(), 0.03), pert(truth.b(), 0.1), pert(truth.c(), 0.1), pert(truth.d(), 0.1), pert(truth.k(), 0.1));
-    start = LpvModel::new(a, b, c, dd, k).unwrap_or(start);
+    let start = LpvModel::new(a, b, c, dd, k).unwrap();
     let settings = RefineSettings { criterion: Refinement::Pem, ..Default::default() };
     let (refined, report) = refine(&start, &d, &settings).unwrap();
     let (_, at_truth) = refine(&truth, &d, &RefineSettings { max_iterations: 1, ..settings }).unwrap();
