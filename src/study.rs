@@ -744,7 +744,7 @@ pub struct RefinementComparison {
     pub refinement: String,
     /// Runs present in both.
     pub pairs: usize,
-    /// Per output, the mean of refined − unrefined validation VAF [points].
+    /// Per output, the mean of refined − unrefined validation VAF, in points.
     pub mean_change: Vec<f64>,
     /// Per output, the smallest VAF of the unrefined and of the refined runs of the pairs.
     pub min_before_after: Vec<[f64; 2]>,
