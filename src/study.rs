@@ -701,12 +701,7 @@ pub struct Summary {
 /// runs counted apart ([`Summary::failed`]); a failed run also counts as a
 /// duplicate if its id appears twice.
 pub fn summarize_results(results: &Results) -> Result<Summary> {
-    let ids = results
-        .runs
-        .iter()
-        .map(|r| (r.master_seed, r.run_id, r.refinement()))
-        .chain(results.failed.iter().map(|f| (f.master_seed, f.run_id, "")));
-    refuse_twice(ids, |&(seed, id, _)| (seed, id, String::new(), ""))?;
+    refuse_repeated_runs(results)?;
     if results.runs.is_empty() && !results.failed.is_empty() {
         return Err(Error::param("results", format!("no finished run: {}", results.failure_note().unwrap_or_default())));
     }
@@ -719,7 +714,7 @@ pub fn summarize_results(results: &Results) -> Result<Summary> {
 /// first, then in the order they first appear), each with its summary;
 /// the failed runs, which record no model, are counted in none of them.
 pub fn summaries_by_refinement(results: &Results) -> Result<Vec<(String, Summary)>> {
-    summarize_results(results)?; // the duplicate check over every line
+    refuse_repeated_runs(results)?;
     let mut names: Vec<&str> = Vec::new();
     for r in &results.runs {
         if !names.contains(&r.refinement()) {
@@ -792,6 +787,17 @@ pub fn compare_refinements(results: &Results) -> Vec<RefinementComparison> {
         c.mean_change.iter_mut().for_each(|m| *m /= c.pairs as f64);
     }
     out
+}
+
+/// A run (master seed, run id) that appears twice with the same refinement
+/// is an error.
+fn refuse_repeated_runs(results: &Results) -> Result<()> {
+    let ids = results
+        .runs
+        .iter()
+        .map(|r| (r.master_seed, r.run_id, r.refinement()))
+        .chain(results.failed.iter().map(|f| (f.master_seed, f.run_id, "")));
+    refuse_twice(ids, |&(seed, id, _)| (seed, id, String::new(), ""))
 }
 
 /// The one duplicate-run check: the first key that appears twice is an

@@ -136,7 +136,7 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
     if !pem {
         start.parts[4].iter_mut().for_each(|k| *k = Mat::zeros(k.nrows(), k.ncols()));
     }
-    let layout = Layout::new(&start, [false, false, false, false, !pem], settings.initial_state == InitialState::Estimate);
+    let layout = Layout::new(&start, settings.initial_state == InitialState::Estimate);
     let directions = layout.len.saturating_sub(layout.n * layout.n);
     if data.samples() * data.outputs() <= 2 * directions {
         return Err(Error::TooShortToRefine {
@@ -163,7 +163,7 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
         return Ok((model.clone(), report));
     };
     let w0 = Weight::of(e0.as_ref())?;
-    let problem = Problem { layout: &layout, base: &start, sig: &sig, weight: RefCell::new(w0.clone()) };
+    let problem = Problem { layout: &layout, base: &start, sig: &sig, weight: RefCell::new(w0.clone()), last: RefCell::new(None) };
     let lm = LmSettings {
         initial_lambda: 1e-3,
         shrink: 3.0,
@@ -277,6 +277,9 @@ struct Problem<'a> {
     base: &'a System,
     sig: &'a Signals<'a>,
     weight: RefCell<Weight>,
+    /// The last θ whose cost was evaluated and its residuals, for `accept`
+    /// (the LM loop accepts the θ it has just costed).
+    last: RefCell<Option<(Vec<f64>, Mat<f64>)>>,
 }
 
 impl Problem<'_> {
@@ -290,7 +293,10 @@ impl Problem<'_> {
 impl LmProblem for Problem<'_> {
     fn cost(&self, theta: &[f64]) -> Result<f64> {
         let s = self.layout.unpack(theta, self.base);
-        Ok(predictor::residuals(self.layout, &s, self.sig).map_or(f64::INFINITY, |e| self.weighted(e.as_ref())))
+        let Some(e) = predictor::residuals(self.layout, &s, self.sig) else { return Ok(f64::INFINITY) };
+        let cost = self.weighted(e.as_ref());
+        *self.last.borrow_mut() = Some((theta.to_vec(), e));
+        Ok(cost)
     }
 
     fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)> {
@@ -302,9 +308,11 @@ impl LmProblem for Problem<'_> {
 
     /// W re-estimated from the accepted model's residuals; the cost under it.
     fn accept(&self, theta: Vec<f64>, _cost: f64) -> Result<(Vec<f64>, f64)> {
-        let s = self.layout.unpack(&theta, self.base);
-        let e = predictor::residuals(self.layout, &s, self.sig)
-            .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?;
+        let e = match self.last.borrow_mut().take() {
+            Some((t, e)) if t == theta => e,
+            _ => predictor::residuals(self.layout, &self.layout.unpack(&theta, self.base), self.sig)
+                .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?,
+        };
         *self.weight.borrow_mut() = Weight::of(e.as_ref())?;
         let cost = self.weighted(e.as_ref());
         Ok((theta, cost))

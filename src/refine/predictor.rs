@@ -46,10 +46,10 @@ pub(super) struct System {
 }
 
 impl Layout {
-    /// The layout of `s`'s matrices: each one is free unless `held[part]`
-    /// or every entry is exactly zero (D without a feed-through, the other
-    /// local parts of a constant A, a K the criterion holds at zero).
-    pub(super) fn new(s: &System, held: [bool; 5], x0: bool) -> Layout {
+    /// The layout of `s`'s matrices: each one is free unless every entry
+    /// is exactly zero (D without a feed-through, the other local parts of
+    /// a constant A, the K that the output-error criterion sets to zero).
+    pub(super) fn new(s: &System, x0: bool) -> Layout {
         let (n, r, l) = (s.parts[0][0].nrows(), s.parts[1][0].ncols(), s.parts[2][0].nrows());
         let mut at = 0;
         let blocks = std::array::from_fn(|part| {
@@ -57,7 +57,7 @@ impl Layout {
                 .iter()
                 .map(|m| {
                     let zero = (0..m.nrows()).all(|i| (0..m.ncols()).all(|j| m[(i, j)] == 0.0));
-                    (!held[part] && !zero).then(|| {
+                    (!zero).then(|| {
                         at += m.nrows() * m.ncols();
                         at - m.nrows() * m.ncols()
                     })

@@ -78,10 +78,10 @@ fn system_of(model: &LpvModel, x0: &[f64]) -> System {
 /// truncation error is O(h²) ≈ 1e-12 relative and its rounding about
 /// ε·|e|/h ≈ 1e-10; 1e-6 of the norms leaves room for the recursion's
 /// growth over the samples and no room for a wrong term (which is O(1)).
-fn check_jacobian(model: &LpvModel, data: &Dataset, held: [bool; 5]) {
+fn check_jacobian(model: &LpvModel, data: &Dataset) {
     let n = model.order();
     let s = system_of(model, &(0..n).map(|i| 0.1 * (i as f64 + 1.0)).collect::<Vec<_>>());
-    let layout = Layout::new(&s, held, true);
+    let layout = Layout::new(&s, true);
     let sig = Signals::of(data, model.scheduling() > 1);
     let eye = Mat::<f64>::identity(data.outputs(), data.outputs());
     let (h, g) = predictor::normal_equations(&layout, &s, &sig, eye.as_ref()).unwrap();
@@ -121,15 +121,15 @@ fn jacobian_of_an_lti_model_matches_central_differences() {
     let mut g = Lcg(1);
     let m = model(&mut g, (3, 2, 2, 1), [false; 5], true);
     let d = data(&mut g, &m, Mat::zeros(1, 200), 0.1);
-    check_jacobian(&m, &d, [false; 5]);
+    check_jacobian(&m, &d);
 }
 
 #[test]
 fn jacobian_of_an_lpv_model_with_d_zero_matches_central_differences() {
     // A, B, K varying, C constant, D = 0 (chapter 4 without feed-through).
     let (_, m, d) = lpv_case(2, (3, 2, 2, 3), [true, true, false, false, true], false, 200, 0.1);
-    check_jacobian(&m, &d, [false; 5]);
-    assert!(Layout::new(&system_of(&m, &[0.0; 3]), [false; 5], false).blocks[3] == vec![None], "D = 0 is held");
+    check_jacobian(&m, &d);
+    assert!(Layout::new(&system_of(&m, &[0.0; 3]), false).blocks[3] == vec![None], "D = 0 is held");
 }
 
 #[test]
@@ -141,10 +141,10 @@ fn jacobian_of_a_periodic_model_with_constant_a_matches_central_differences() {
     let m =
         LpvModel::new(vec![m.a()[0].clone(), Mat::zeros(2, 2)], m.b().to_vec(), m.c().to_vec(), m.d().to_vec(), m.k().to_vec()).unwrap();
     let d = data(&mut g, &m, periodic_scheduling(200), 0.1);
-    check_jacobian(&m, &d, [false; 5]);
+    check_jacobian(&m, &d);
     // The output-error predictor: K held at zero.
     let oe = LpvModel::new(m.a().to_vec(), m.b().to_vec(), m.c().to_vec(), m.d().to_vec(), vec![Mat::zeros(2, 2)]).unwrap();
-    check_jacobian(&oe, &d, [false, false, false, false, true]);
+    check_jacobian(&oe, &d);
 }
 
 /// From a perturbed start the refinement reaches the truth's fit: the
