@@ -469,3 +469,63 @@ fn summarize_compares_a_refined_study_with_the_unrefined_one() {
     let out = lpvsid(&["summarize", refined.to_str().unwrap(), refined.to_str().unwrap()]);
     assert!(!out.status.success() && text(&out.stderr).contains("appears twice"), "{}", text(&out.stderr));
 }
+
+/// `refine` on a model from `identify` and its data: the refined model's
+/// provenance records a criterion no higher than the start's; a model whose
+/// channels do not match the data, data too short for its parameters and
+/// the criterion `none` are each one clear line with exit status 2; the
+/// help states the library's defaults.
+#[test]
+fn refine_command_refines_a_model_and_refuses_bad_input() {
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = scratch.path().join("v");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let out = lpvsid(&["generate", "--case", "verdult", "--seed", "31", "--samples", "600", "--snr", "20", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let (train, start, refined) = (path("train.csv"), path("start.json"), path("refined.json"));
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        &train,
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--order",
+        "4",
+        "--out",
+        &start,
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = lpvsid(&["refine", "--model", &start, "--data", &train, "--refine-iterations", "5", "--out", &refined]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("innovations' covariance"), "{}", text(&out.stderr));
+    let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&refined).unwrap()).unwrap();
+    let r = &model["method"]["refinement"];
+    assert!(r["final_cost"].as_f64().unwrap() <= r["start_cost"].as_f64().unwrap(), "{r}");
+    assert_eq!(r["criterion"], "pem");
+    let short = path("short.csv");
+    let lines: Vec<String> = std::fs::read_to_string(&train).unwrap().lines().take(40).map(String::from).collect();
+    std::fs::write(&short, lines.join("\n") + "\n").unwrap();
+    for (args, needle) in [
+        (vec!["--data", train.as_str(), "--inputs", "u1"], "inputs"),
+        (vec!["--data", short.as_str()], "too few samples to refine"),
+        (vec!["--data", train.as_str(), "--refine", "none"], "--refine"),
+    ] {
+        let out = lpvsid(&[&["refine", "--model", start.as_str(), "--out", refined.as_str()][..], &args[..]].concat());
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.trim().lines().last().unwrap().contains(needle), "{args:?}: {err}");
+    }
+    let help = text(&lpvsid(&["refine", "--help"]).stdout).split_whitespace().collect::<Vec<_>>().join(" ");
+    for default in [
+        format!("[default: {}]", lpvsid::refine::DEFAULT_ITERATIONS),
+        format!("[default: {}]", lpvsid::refine::DEFAULT_TOLERANCE),
+        "[default: pem]".into(),
+        "[default: estimate]".into(),
+    ] {
+        assert!(help.contains(&default), "refine --help lacks {default}: {help}");
+    }
+}

@@ -80,7 +80,7 @@ pub(crate) trait Family: Shared + Sync {
         if settings.criterion == Refinement::None {
             return Ok((model, None));
         }
-        let (model, report) = crate::refine::refine(&model, work, settings)?;
+        let (model, report) = crate::refine::refine(&model, work, settings, self.common().memory_limit)?;
         Ok((model, Some(report)))
     }
 

@@ -106,14 +106,7 @@ impl Identified {
         }
         out.push(self.regressions_line());
         if let Some(r) = self.model.method.as_ref().and_then(|m| m.refinement.as_ref()) {
-            out.push(if r.start_cost.is_finite() {
-                format!(
-                    "refinement ({}): log det of the residuals' covariance {:.4} → {:.4} in {} steps ({}, {} parameters); the predictor's largest frozen |λ(A − KC)| {:.4}",
-                    r.criterion, r.start_cost, r.final_cost, r.iterations, r.stop, r.parameters, r.predictor_radius
-                )
-            } else {
-                format!("refinement ({}): not done: {}; the subspace model is returned", r.criterion, r.stop)
-            });
+            out.extend(r.summary());
         }
         out
     }

@@ -116,6 +116,38 @@ pub struct RefineReport {
     /// predictor's stability (below 1 at every sample is sufficient for a
     /// bounded predictor of a slowly varying scheduling, not necessary).
     pub predictor_radius: f64,
+    /// The seconds per step estimated before the refinement started, at
+    /// the development machine's rates (`refine::RefineEstimate`).
+    #[serde(default)]
+    pub estimated_seconds_per_step: f64,
+}
+
+impl RefineReport {
+    /// What `identify` and `refine` print: the criterion's start and end,
+    /// the steps and why they stopped, the estimated time per step and the
+    /// predictor's stability; then the innovations' covariance.
+    pub fn summary(&self) -> Vec<String> {
+        if !self.start_cost.is_finite() {
+            return vec![format!("refinement ({}): not done: {}; the start is returned", self.criterion, self.stop)];
+        }
+        let mut out = vec![format!(
+            "refinement ({}): log det of the residuals' covariance {:.4} → {:.4} in {} steps ({}, {} parameters, about {} per step estimated); the predictor's largest frozen |λ(A − KC)| {:.4}",
+            self.criterion,
+            self.start_cost,
+            self.final_cost,
+            self.iterations,
+            self.stop,
+            self.parameters,
+            crate::identify::human_seconds(self.estimated_seconds_per_step),
+            self.predictor_radius
+        )];
+        if !self.innovation_covariance.is_empty() {
+            let rows: Vec<String> =
+                self.innovation_covariance.iter().map(|row| row.iter().map(|v| format!("{v:.4e}")).collect::<Vec<_>>().join(" ")).collect();
+            out.push(format!("innovations' covariance (rows): {}", rows.join("; ")));
+        }
+        out
+    }
 }
 
 /// The provenance of an identified model. Field names are the file's keys

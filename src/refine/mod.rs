@@ -32,6 +32,7 @@ mod predictor;
 use crate::choice::named_choices;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
+use crate::identify::Rates;
 use crate::model::LpvModel;
 pub use crate::model::RefineReport;
 use crate::solve::lm::{levenberg_marquardt_traced, LmProblem, LmSettings, LmStop};
@@ -121,7 +122,11 @@ const COVARIANCE_FLOOR: f64 = 1e-12;
 /// data at the start, the start comes back and the report says why. A
 /// matrix of the model that is exactly zero stays zero: D without a
 /// feed-through, the local parts i > 1 of a constant A.
-pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Result<(LpvModel, RefineReport)> {
+///
+/// Before any work the refinement's peak memory and time per iteration are
+/// estimated ([`estimate`]); a refinement over `memory_limit` bytes is
+/// refused.
+pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memory_limit: u64) -> Result<(LpvModel, RefineReport)> {
     settings.check()?;
     let pem = match settings.criterion {
         Refinement::None => return Err(Error::param("refine", "'none' asks for no refinement")),
@@ -138,6 +143,15 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
     }
     let layout = Layout::new(&start, settings.initial_state == InitialState::Estimate);
     let directions = layout.len.saturating_sub(layout.n * layout.n);
+    let planned = RefineEstimate::of(&layout, model.scheduling(), data.samples(), &Rates::DEV_2C);
+    if planned.bytes > memory_limit {
+        return Err(Error::TooBig {
+            what: format!("the refinement ({} parameters, {} samples)", layout.len, data.samples()),
+            bytes: planned.bytes,
+            limit: memory_limit,
+            hint: "raise --memory-limit-gib, or refine on fewer samples".into(),
+        });
+    }
     if data.samples() * data.outputs() <= 2 * directions {
         return Err(Error::TooShortToRefine {
             samples: data.samples(),
@@ -159,11 +173,20 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
             parameters: directions,
             innovation_covariance: Vec::new(),
             predictor_radius: predictor_radius(model, data)?,
+            estimated_seconds_per_step: planned.seconds_per_iteration,
         };
         return Ok((model.clone(), report));
     };
-    let w0 = Weight::of(e0.as_ref())?;
-    let problem = Problem { layout: &layout, base: &start, sig: &sig, weight: RefCell::new(w0.clone()), last: RefCell::new(None) };
+    let scale = output_scale(data);
+    let w0 = Weight::of(e0.as_ref(), &scale)?;
+    let problem = Problem {
+        layout: &layout,
+        base: &start,
+        sig: &sig,
+        weight: RefCell::new(w0.clone()),
+        scale: scale.clone(),
+        last: RefCell::new(None),
+    };
     let lm = LmSettings {
         initial_lambda: 1e-3,
         shrink: 3.0,
@@ -176,7 +199,7 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
     let trace = levenberg_marquardt_traced(&problem, layout.pack(&start), &lm)?;
     let best = layout.unpack(&trace.theta, &start);
     let e = predictor::residuals(&layout, &best, &sig).ok_or_else(|| Error::Numerical("the refined predictor diverges".into()))?;
-    let w = Weight::of(e.as_ref())?;
+    let w = Weight::of(e.as_ref(), &scale)?;
     let mut refined = with_system(model, &best)?;
     let (stop, final_cost, covariance) = if w.log_det <= w0.log_det {
         let stop = match trace.stop {
@@ -199,8 +222,80 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings) -> Re
         parameters: directions,
         innovation_covariance: crate::linalg::mat_to_rows(covariance.as_ref()),
         predictor_radius: predictor_radius(&refined, data)?,
+        estimated_seconds_per_step: planned.seconds_per_iteration,
     };
     Ok((refined, report))
+}
+
+/// The refinement's size, estimated before it starts: its peak memory
+/// and the work of one Levenberg–Marquardt iteration. Per iteration, with
+/// p parameters, N samples, n states, l outputs, r inputs and s scheduling
+/// signals (BENCHMARKS.md compares it with measured times):
+///
+/// | step | flops | rate |
+/// |---|---|---|
+/// | the sensitivity recursion | 2·N·p·(2·l·n + l² + n²) | scalar entries |
+/// | JᵀJ, lower triangle | N·l·p² | GEMM |
+/// | the basis complement and QᵀJᵀJQ, the Cholesky | 4·p³ | decompositions |
+/// | two predictor runs (the cost) | 4·N·s·(n + l)·(n + r + l) | scalar entries |
+///
+/// Memory: three l × N residual records, five p × p matrices, a block of
+/// J's rows (p × 128·l) and the sensitivities (p × (2n + l)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineEstimate {
+    /// Free entries and x̂_0 (the state basis's directions included).
+    pub parameters: usize,
+    /// Peak bytes the refinement holds besides the data.
+    pub bytes: u64,
+    /// Floating-point operations of one iteration.
+    pub flops_per_iteration: f64,
+    /// Seconds of one iteration at the given rates.
+    pub seconds_per_iteration: f64,
+}
+
+impl RefineEstimate {
+    fn of(layout: &Layout, scheduling: usize, samples: usize, rates: &Rates) -> RefineEstimate {
+        let (n, r, l, p) = (layout.n as f64, layout.r as f64, layout.l as f64, layout.len as f64);
+        let (big_n, s) = (samples as f64, scheduling.max(1) as f64);
+        let recursion = 2.0 * big_n * p * (2.0 * l * n + l * l + n * n);
+        let predictor = 4.0 * big_n * s * (n + l) * (n + r + l);
+        let gram = big_n * l * p * p;
+        let dense = 4.0 * p * p * p;
+        let bytes = 8.0 * (3.0 * l * big_n + 5.0 * p * p + p * (predictor::BLOCK as f64 * l + 2.0 * n + l));
+        RefineEstimate {
+            parameters: layout.len,
+            bytes: bytes as u64,
+            flops_per_iteration: recursion + predictor + gram + dense,
+            seconds_per_iteration: (recursion + predictor) / rates.entry + gram / rates.gemm + dense / rates.eig,
+        }
+    }
+}
+
+/// The refinement's estimate for `model` on `samples` samples (see
+/// [`RefineEstimate`]), at the development machine's rates.
+pub fn estimate(model: &LpvModel, samples: usize, settings: &RefineSettings) -> RefineEstimate {
+    let mut start = System {
+        parts: [model.a().to_vec(), model.b().to_vec(), model.c().to_vec(), model.d().to_vec(), model.k().to_vec()],
+        x0: vec![0.0; model.order()],
+    };
+    if settings.criterion == Refinement::Oe {
+        start.parts[4].iter_mut().for_each(|k| *k = Mat::zeros(k.nrows(), k.ncols()));
+    }
+    let layout = Layout::new(&start, settings.initial_state == InitialState::Estimate);
+    RefineEstimate::of(&layout, model.scheduling(), samples, &Rates::DEV_2C)
+}
+
+impl LpvModel {
+    /// This model refined on `data` ([`refine`], within the default memory
+    /// limit): the refined model, whose provenance (where the model has
+    /// one) records the refinement, and the report.
+    pub fn refine(&self, data: &Dataset, settings: &RefineSettings) -> Result<(LpvModel, RefineReport)> {
+        let (mut model, report) = refine(self, data, settings, crate::identify::DEFAULT_MEMORY_LIMIT)?;
+        if let Some(method) = model.method.as_mut() {
+            method.refinement = Some(report.clone());
+        }
+        Ok((model, report))
+    }
 }
 
 fn check_dimensions(model: &LpvModel, data: &Dataset) -> Result<()> {
@@ -214,6 +309,23 @@ fn check_dimensions(model: &LpvModel, data: &Dataset) -> Result<()> {
         return Err(Error::dims("refine: scheduling signals", format!("{} (as the model)", model.scheduling()), data.scheduling()));
     }
     Ok(())
+}
+
+/// Each output's RMS about its mean (1 for a constant output).
+fn output_scale(data: &Dataset) -> Vec<f64> {
+    let y = data.y();
+    (0..y.nrows())
+        .map(|i| {
+            let n = y.ncols() as f64;
+            let mean = (0..y.ncols()).map(|k| y[(i, k)]).sum::<f64>() / n;
+            let rms = ((0..y.ncols()).map(|k| (y[(i, k)] - mean).powi(2)).sum::<f64>() / n).sqrt();
+            if rms > 0.0 && rms.is_finite() {
+                rms
+            } else {
+                1.0
+            }
+        })
+        .collect()
 }
 
 /// The model of a system: its matrices, with the start's record.
@@ -243,7 +355,10 @@ fn predictor_radius(model: &LpvModel, data: &Dataset) -> Result<f64> {
     Ok(worst)
 }
 
-/// The weight W = Σ_e⁻¹ of residuals, as W^½, with log det Σ_e.
+/// The weight W = Σ_e⁻¹ of residuals, as a W^½ with (W^½)ᵀ W^½ = W, and
+/// log det Σ_e. The eigenvalues are floored in the outputs' own scale
+/// (Σ̃ = S⁻¹ Σ_e S⁻¹, S the outputs' RMS), so a change of output units
+/// leaves the weighted problem, and the refined model, as they are.
 #[derive(Clone, Debug)]
 struct Weight {
     half: Mat<f64>,
@@ -252,10 +367,11 @@ struct Weight {
 }
 
 impl Weight {
-    fn of(e: MatRef<'_, f64>) -> Result<Weight> {
+    fn of(e: MatRef<'_, f64>, scale: &[f64]) -> Result<Weight> {
         let (l, n) = e.shape();
         let covariance = (e * e.transpose()) * faer::Scale(1.0 / n as f64);
-        let evd = covariance
+        let normalised = Mat::from_fn(l, l, |i, j| covariance[(i, j)] / (scale[i] * scale[j]));
+        let evd = normalised
             .self_adjoint_eigen(faer::Side::Lower)
             .map_err(|err| Error::decomposition("eigendecomposition of the residuals' covariance", err))?;
         let s = evd.S().column_vector();
@@ -265,8 +381,8 @@ impl Weight {
         }
         let floor = |v: f64| v.max(COVARIANCE_FLOOR * top);
         let u = evd.U();
-        let half = Mat::from_fn(l, l, |i, j| (0..l).map(|q| u[(i, q)] * u[(j, q)] / floor(s[q]).sqrt()).sum());
-        let log_det = (0..l).map(|q| floor(s[q]).ln()).sum();
+        let half = Mat::from_fn(l, l, |i, j| (0..l).map(|q| u[(i, q)] * u[(j, q)] / floor(s[q]).sqrt()).sum::<f64>() / scale[j]);
+        let log_det = (0..l).map(|q| floor(s[q]).ln()).sum::<f64>() + 2.0 * scale.iter().map(|v| v.ln()).sum::<f64>();
         Ok(Weight { half, log_det, covariance })
     }
 }
@@ -277,6 +393,8 @@ struct Problem<'a> {
     base: &'a System,
     sig: &'a Signals<'a>,
     weight: RefCell<Weight>,
+    /// The outputs' RMS, the scale W's floor is taken in.
+    scale: Vec<f64>,
     /// The last θ whose cost was evaluated and its residuals, for `accept`
     /// (the LM loop accepts the θ it has just costed).
     last: RefCell<Option<(Vec<f64>, Mat<f64>)>>,
@@ -313,7 +431,7 @@ impl LmProblem for Problem<'_> {
             _ => predictor::residuals(self.layout, &self.layout.unpack(&theta, self.base), self.sig)
                 .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?,
         };
-        *self.weight.borrow_mut() = Weight::of(e.as_ref())?;
+        *self.weight.borrow_mut() = Weight::of(e.as_ref(), &self.scale)?;
         let cost = self.weighted(e.as_ref());
         Ok((theta, cost))
     }

@@ -289,7 +289,7 @@ pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Optio
 const PARALLEL_FROM: usize = 96;
 
 /// Samples per block of the normal equations' products.
-const BLOCK: usize = 128;
+pub(super) const BLOCK: usize = 128;
 
 /// The Gauss–Newton normal equations of ‖W^½ e(θ)‖² summed over the
 /// samples: JᵀJ (whole, p × p; its lower triangle is summed, then mirrored) and Jᵀr (p × 1), with r_k = W^½ e_k and

@@ -159,8 +159,8 @@ fn refinement_reaches_the_truths_fit_and_never_rises() {
     let (a, b, c, dd, k) = (pert(truth.a(), 0.03), pert(truth.b(), 0.1), pert(truth.c(), 0.1), pert(truth.d(), 0.1), pert(truth.k(), 0.1));
     let start = LpvModel::new(a, b, c, dd, k).unwrap();
     let settings = RefineSettings { criterion: Refinement::Pem, ..Default::default() };
-    let (refined, report) = refine(&start, &d, &settings).unwrap();
-    let (_, at_truth) = refine(&truth, &d, &RefineSettings { max_iterations: 1, ..settings }).unwrap();
+    let (refined, report) = refine(&start, &d, &settings, LIMIT).unwrap();
+    let (_, at_truth) = refine(&truth, &d, &RefineSettings { max_iterations: 1, ..settings }, LIMIT).unwrap();
     assert!(report.final_cost <= report.start_cost, "{report:?}");
     assert!(report.final_cost <= at_truth.start_cost + 1e-3, "refined {} against the truth's {}", report.final_cost, at_truth.start_cost);
     assert!(
@@ -179,10 +179,10 @@ fn refinement_refuses_what_it_cannot_do() {
     let m = model(&mut g, (2, 1, 1, 1), [false; 5], true);
     let d = data(&mut g, &m, Mat::zeros(1, 8), 0.1);
     let settings = RefineSettings { criterion: Refinement::Pem, ..Default::default() };
-    let err = refine(&m, &d, &settings).unwrap_err().to_string();
+    let err = refine(&m, &d, &settings, LIMIT).unwrap_err().to_string();
     assert!(err.contains("too few samples to refine"), "{err}");
     let other = model(&mut g, (2, 2, 1, 1), [false; 5], true);
-    let err = refine(&other, &d, &settings).unwrap_err().to_string();
+    let err = refine(&other, &d, &settings, LIMIT).unwrap_err().to_string();
     assert!(err.contains("inputs"), "{err}");
     // A predictor that diverges on the data comes back as it was, said so.
     let long = data(&mut g, &m, Mat::zeros(1, 400), 0.1);
@@ -194,7 +194,53 @@ fn refinement_refuses_what_it_cannot_do() {
         Mat::zeros(2, 1),
     )
     .unwrap();
-    let (back, report) = refine(&unstable, &long, &settings).unwrap();
+    let (back, report) = refine(&unstable, &long, &settings, LIMIT).unwrap();
     assert_eq!(back, unstable);
     assert!(report.stop.contains("diverges"), "{report:?}");
+    // Over the memory limit: refused before any work, naming the stage.
+    let err = refine(&m, &long, &settings, 1 << 10).unwrap_err().to_string();
+    assert!(err.contains("the refinement") && err.contains("memory"), "{err}");
+    let planned = estimate(&m, long.samples(), &settings);
+    assert!(planned.bytes > 1 << 10 && planned.seconds_per_iteration > 0.0, "{planned:?}");
+}
+
+/// The default identification memory limit.
+const LIMIT: u64 = crate::identify::DEFAULT_MEMORY_LIMIT;
+
+/// A noise-free output makes the innovations' covariance singular, and its
+/// weight is floored. The floor is taken in the outputs' own scale, so
+/// refining the same data in other units of that output (y₂ × 10⁻³, the
+/// model's C and D rows and K column rescaled to match) reaches the same
+/// fit: log det Σ_e moves by exactly 2·ln 10⁻³, up to the convergence
+/// tolerance (both searches run to a relative decrease of 1e-10; their
+/// paths differ, as the state basis's complement is not scale invariant).
+#[test]
+fn refinement_does_not_depend_on_the_output_units() {
+    let (mut g, truth, _) = lpv_case(8, (2, 1, 2, 2), [true, true, false, false, true], true, 10, 0.0);
+    let n = 1500;
+    let mu = random_scheduling(&mut g, 2, n);
+    let u = g.mat(1, n, 1.0);
+    // Innovations on the first output only.
+    let e = Mat::from_fn(2, n, |i, _| if i == 0 { 0.2 * g.next() } else { 0.0 });
+    let (y, _) = truth.simulate_with_noise(u.as_ref(), mu.as_ref(), e.as_ref(), None).unwrap();
+    let s = 1e-3;
+    let ys = Mat::from_fn(2, n, |i, k| if i == 1 { s * y[(i, k)] } else { y[(i, k)] });
+    let d = Dataset::new(u.clone(), y, Some(mu.clone())).unwrap();
+    let ds = Dataset::new(u, ys, Some(mu)).unwrap();
+    let mut pert = |list: &[Mat<f64>], sc: f64| list.iter().map(|x| x + g.mat(x.nrows(), x.ncols(), sc)).collect::<Vec<_>>();
+    let (a, b, c, dd, k) = (pert(truth.a(), 0.03), pert(truth.b(), 0.1), pert(truth.c(), 0.1), pert(truth.d(), 0.1), pert(truth.k(), 0.1));
+    let rows = |list: &[Mat<f64>]| {
+        list.iter().map(|x| Mat::from_fn(x.nrows(), x.ncols(), |i, j| if i == 1 { s * x[(i, j)] } else { x[(i, j)] })).collect::<Vec<_>>()
+    };
+    let cols = |list: &[Mat<f64>]| {
+        list.iter().map(|x| Mat::from_fn(x.nrows(), x.ncols(), |i, j| if j == 1 { x[(i, j)] / s } else { x[(i, j)] })).collect::<Vec<_>>()
+    };
+    let start = LpvModel::new(a.clone(), b.clone(), c.clone(), dd.clone(), k.clone()).unwrap();
+    let scaled = LpvModel::new(a, b, rows(&c), rows(&dd), cols(&k)).unwrap();
+    let settings = RefineSettings { criterion: Refinement::Pem, max_iterations: 300, tolerance: 1e-10, ..Default::default() };
+    let (_, r1) = refine(&start, &d, &settings, LIMIT).unwrap();
+    let (_, r2) = refine(&scaled, &ds, &settings, LIMIT).unwrap();
+    assert!(r1.final_cost < r1.start_cost - 1.0, "the floor should be reached: {r1:?}");
+    let shift = r2.final_cost - r1.final_cost - 2.0 * s.ln();
+    assert!(shift.abs() < 1e-6 * r1.final_cost.abs(), "log det {} and {} (shift {shift:e})", r1.final_cost, r2.final_cost);
 }

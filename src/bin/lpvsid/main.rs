@@ -29,7 +29,7 @@ use flags::{IdentifyFlags, StudyFlags};
 use identify::{identify_cmd, IdentifyArgs};
 use plot::{plot_cmd, PlotArgs};
 use study::{generate_cmd, montecarlo_cmd, summarize_cmd, GenerateArgs, MonteCarloArgs, SummarizeArgs};
-use validate::{simulate_cmd, validate_cmd, SimulateArgs, ValidateArgs};
+use validate::{refine_cmd, simulate_cmd, validate_cmd, RefineArgs, SimulateArgs, ValidateArgs};
 
 #[derive(Parser)]
 #[command(name = "lpvsid", version, about = "Predictor-based subspace identification of LTI and LPV state-space models (PBSID / PBSIDopt)")]
@@ -46,6 +46,8 @@ enum Command {
     Validate(ValidateArgs),
     /// Simulate a model's outputs (noise-free) for the inputs of a data set.
     Simulate(SimulateArgs),
+    /// Refine a model on a data set by the prediction error (pem) or the output error (oe), keeping its structure.
+    Refine(RefineArgs),
     /// Run the main job on built-in data: generate, identify, validate, print a table.
     Demo(DemoArgs),
     /// Time kernel LPV-PBSIDopt + Tikhonov/GCV on Verdult's benchmark over N, routes and backends.
@@ -221,6 +223,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Identify(a) => identify_cmd(a),
         Command::Validate(a) => validate_cmd(a),
         Command::Simulate(a) => simulate_cmd(a),
+        Command::Refine(a) => refine_cmd(a),
         Command::Demo(a) => demo_cmd(a),
         Command::Bench(a) => bench_cmd(a),
         Command::Cases => {
