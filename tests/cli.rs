@@ -525,6 +525,7 @@ fn refine_command_refines_a_model_and_refuses_bad_input() {
         format!("[default: {}]", lpvsid::refine::DEFAULT_TOLERANCE),
         "[default: pem]".into(),
         "[default: estimate]".into(),
+        "[default: ml]".into(),
     ] {
         assert!(help.contains(&default), "refine --help lacks {default}: {help}");
     }

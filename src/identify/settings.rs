@@ -15,7 +15,7 @@ use super::params::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Par
 use crate::error::{Error, Result};
 use crate::kernel::BackendChoice;
 use crate::model::{Dependence, Structure};
-use crate::refine::{InitialState, Refinement};
+use crate::refine::{InitialState, RefineWeight, Refinement};
 use crate::solve::Regularisation;
 
 /// A family of methods, as the table names the families a parameter
@@ -306,6 +306,12 @@ parameters! {
         default || common().refine.initial_state.to_string(),
         parse |_n, t| read::named(t)?,
         all |p, v| { p.common_mut().refine.initial_state = v; }
+
+    /// The prediction-error refinement's output weight: ml (the inverse of the residuals' covariance, re-estimated after every step: maximum likelihood) or start (the inverse of the start's residual covariance, held: robust where outputs are noise-free).
+    RefineWeight(RefineWeight) = "refine_weight", "--refine-weight" value, [all],
+        default || common().refine.weight.to_string(),
+        parse |_n, t| read::named(t)?,
+        all |p, v| { p.common_mut().refine.weight = v; }
 
     /// Where the kernel and primal Gram matrices (LPV) and Θ (periodic) are built: auto (a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
     Backend(BackendChoice) = "backend", "--backend" value, [lpv periodic],

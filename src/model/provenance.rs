@@ -97,7 +97,8 @@ pub struct BasisQuality {
 /// What a prediction-error refinement did (`lpvsid::refine`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RefineReport {
-    /// The criterion, "pem" or "oe".
+    /// The criterion, "pem" or "oe", followed by " --refine-weight start"
+    /// where the weight was the start's.
     pub criterion: String,
     /// log det of the residuals' covariance at the start.
     pub start_cost: f64,

@@ -65,6 +65,20 @@ pub enum InitialState {
 
 named_choices!(InitialState, "initial_state", { Zero => "zero", Estimate => "estimate" });
 
+/// The output weight W of the prediction error Σ_k e_kᵀ W e_k.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RefineWeight {
+    /// W = Σ_e⁻¹ re-estimated after every accepted step: the maximum
+    /// likelihood (log det Σ_e). Where some outputs are noise-free, Σ_e
+    /// tends to singular and the criterion to fitting those outputs alone.
+    Ml,
+    /// W = Σ_e⁻¹ of the start's residuals, held: a consistent, less
+    /// efficient prediction error that does not chase noise-free outputs.
+    Start,
+}
+
+named_choices!(RefineWeight, "refine_weight", { Ml => "ml", Start => "start" });
+
 /// How the refinement runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefineSettings {
@@ -77,6 +91,8 @@ pub struct RefineSettings {
     pub tolerance: f64,
     /// The initial state (default estimated).
     pub initial_state: InitialState,
+    /// The output weight (default ml; the output error holds it too).
+    pub weight: RefineWeight,
 }
 
 /// The default most steps.
@@ -91,6 +107,7 @@ impl Default for RefineSettings {
             max_iterations: DEFAULT_ITERATIONS,
             tolerance: DEFAULT_TOLERANCE,
             initial_state: InitialState::Estimate,
+            weight: RefineWeight::Ml,
         }
     }
 }
@@ -160,7 +177,12 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memor
         });
     }
     let sig = Signals::of(data, model.scheduling() > 1);
-    let criterion = settings.criterion.to_string();
+    // The weight joins the criterion's name where it is not the default,
+    // as the command line gives it (a study's summary groups runs by it).
+    let criterion = match settings.weight {
+        RefineWeight::Ml => settings.criterion.to_string(),
+        RefineWeight::Start => format!("{} --refine-weight start", settings.criterion),
+    };
     // A predictor whose residuals dwarf the outputs has diverged on the data.
     let bounded = |e: &Mat<f64>| e.norm_l2() <= DIVERGED * data.y().norm_l2().max(f64::MIN_POSITIVE);
     let Some(e0) = predictor::residuals(&layout, &start, &sig).filter(bounded) else {
@@ -185,6 +207,7 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memor
         sig: &sig,
         weight: RefCell::new(w0.clone()),
         scale: scale.clone(),
+        reweight: settings.weight == RefineWeight::Ml,
         last: RefCell::new(None),
     };
     let lm = LmSettings {
@@ -395,6 +418,8 @@ struct Problem<'a> {
     weight: RefCell<Weight>,
     /// The outputs' RMS, the scale W's floor is taken in.
     scale: Vec<f64>,
+    /// Whether W is re-estimated after each accepted step.
+    reweight: bool,
     /// The last θ whose cost was evaluated and its residuals, for `accept`
     /// (the LM loop accepts the θ it has just costed).
     last: RefCell<Option<(Vec<f64>, Mat<f64>)>>,
@@ -431,7 +456,9 @@ impl LmProblem for Problem<'_> {
             _ => predictor::residuals(self.layout, &self.layout.unpack(&theta, self.base), self.sig)
                 .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?,
         };
-        *self.weight.borrow_mut() = Weight::of(e.as_ref(), &self.scale)?;
+        if self.reweight {
+            *self.weight.borrow_mut() = Weight::of(e.as_ref(), &self.scale)?;
+        }
         let cost = self.weighted(e.as_ref());
         Ok((theta, cost))
     }

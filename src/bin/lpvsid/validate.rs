@@ -67,13 +67,16 @@ pub(crate) struct RefineArgs {
     /// The initial state: estimate (a parameter) or zero.
     #[arg(long, default_value = "estimate")]
     pub(crate) initial_state: String,
+    /// The output weight: ml (re-estimated after every step: maximum likelihood) or start (the start's, held: robust where outputs are noise-free).
+    #[arg(long, default_value = "ml")]
+    pub(crate) refine_weight: String,
     /// Where to write the refined model (JSON).
     #[arg(long)]
     pub(crate) out: PathBuf,
 }
 
 pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
-    use lpvsid::refine::{InitialState, RefineSettings, Refinement};
+    use lpvsid::refine::{InitialState, RefineSettings, RefineWeight, Refinement};
     lpvsid::output::check_writable(&a.out)?;
     let criterion: Refinement = a.refine.parse()?;
     if criterion == Refinement::None {
@@ -84,6 +87,7 @@ pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
         max_iterations: a.refine_iterations,
         tolerance: a.refine_tolerance,
         initial_state: a.initial_state.parse::<InitialState>()?,
+        weight: a.refine_weight.parse::<RefineWeight>()?,
     };
     let (model, data) = a.on.load(true)?;
     let (refined, report) = model.refine(&data, &settings)?;
