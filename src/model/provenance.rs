@@ -101,8 +101,10 @@ pub struct RefineReport {
     /// where the weight was the start's.
     pub criterion: String,
     /// log det of the residuals' covariance at the start.
+    #[serde(with = "infinite_as_null")]
     pub start_cost: f64,
     /// log det of the residuals' covariance of the model returned (never above the start's).
+    #[serde(with = "infinite_as_null")]
     pub final_cost: f64,
     /// Accepted steps.
     pub iterations: usize,
@@ -121,6 +123,24 @@ pub struct RefineReport {
     /// the development machine's rates (`refine::RefineEstimate`).
     #[serde(default)]
     pub estimated_seconds_per_step: f64,
+}
+
+/// A cost that is infinite where the refinement was not done: JSON has no
+/// infinity, so the file holds null, read back as +∞.
+mod infinite_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub(super) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
 }
 
 impl RefineReport {

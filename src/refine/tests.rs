@@ -197,6 +197,10 @@ fn refinement_refuses_what_it_cannot_do() {
     let (back, report) = refine(&unstable, &long, &settings, LIMIT).unwrap();
     assert_eq!(back, unstable);
     assert!(report.stop.contains("diverges"), "{report:?}");
+    // Its report (infinite costs) survives the model file.
+    let json = serde_json::to_string(&report).unwrap();
+    let read: RefineReport = serde_json::from_str(&json).unwrap();
+    assert!(read.start_cost.is_infinite() && read.final_cost.is_infinite() && read.stop == report.stop, "{json}");
     // Over the memory limit: refused before any work, naming the stage.
     let err = refine(&m, &long, &settings, 1 << 10).unwrap_err().to_string();
     assert!(err.contains("the refinement") && err.contains("memory"), "{err}");
