@@ -261,13 +261,27 @@ pub fn check_channels(model: &LpvModel, data: &Dataset, with_outputs: bool) -> R
     Ok(())
 }
 
-/// Simulates `model` on `data` (open or closed loop), scores it by the VAF,
-/// and reports what would make that score meaningless.
+/// Simulates `model` on `data` (open or closed loop) from x₀ = 0, scores
+/// it by the VAF, and reports what would make that score meaningless.
 pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Validation> {
+    validate_from(model, data, how, None)
+}
+
+/// [`validate`] from the initial state `x0` (zero where `None`; open loop
+/// only: a closed-loop validation starts at rest).
+pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option<&[f64]>) -> Result<Validation> {
     check_channels(model, data, true)?;
     let closed_loop = matches!(how, Loop::Closed { .. });
+    if let Some(x0) = x0 {
+        if closed_loop {
+            return Err(Error::param("x0", "an initial state is for open-loop validation; in closed loop the model starts at rest"));
+        }
+        if x0.len() != model.order() {
+            return Err(Error::dims("validate: initial state", format!("{} values (the model's order)", model.order()), x0.len()));
+        }
+    }
     let sim = match how {
-        Loop::Open => model.simulate(data, None),
+        Loop::Open => model.simulate(data, x0),
         Loop::Closed { feedback, reference } => {
             let recovered;
             let r = match reference {

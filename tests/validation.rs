@@ -209,3 +209,102 @@ fn identify_warns_when_underdetermined_and_checks_out_first() {
     assert!(o.stdout.is_empty(), "nothing ran: {}", text(&o.stdout));
     assert_eq!(text(&o.stderr).trim(), "lpvsid: /nonexistent-dir/m.json: cannot write: directory /nonexistent-dir does not exist");
 }
+
+/// x̂₀ from a noise-free record of the true §4.8.1 system started at a
+/// known state: the least squares is exact up to f64 rounding (its free
+/// response matrix is well conditioned: the system is stable, not slow),
+/// so 1e-8 relative leaves a wide margin.
+#[test]
+fn the_initial_state_of_a_noise_free_record_is_recovered() {
+    let case = lpvsid::cases::Verdult::builtin();
+    let exp = case.generate(400, None, 5).unwrap();
+    let x0 = [0.7, -1.3, 2.1, 0.4];
+    let y = case.system.simulate(&exp.validation, Some(&x0)).unwrap();
+    let data = Dataset::new(exp.validation.u().to_owned(), y, Some(exp.validation.mu().to_owned())).unwrap();
+    let e = case.system.estimate_initial_state(&data).unwrap();
+    assert!(e.samples <= 400 && e.samples * 3 >= 4, "{}", e.samples);
+    for (got, want) in e.x0.iter().zip(x0) {
+        assert!((got - want).abs() < 1e-8 * 2.1, "x̂₀ = {:?}, x₀ = {x0:?}", e.x0);
+    }
+    // Fewer output values than states: one clear line, not a guess.
+    let one = data.samples_range(0..1).unwrap();
+    let err = case.system.estimate_initial_state(&one).unwrap_err().to_string();
+    assert!(err.contains("estimating the initial state") && err.contains("at least 4"), "{err}");
+}
+
+/// A validation record that starts mid-run (the first 300 of 1000 samples
+/// removed, §4.8.1 at 40 dB): from x₀ = 0 the model is blamed for the
+/// transient; from the estimated x₀ it scores as on the whole record, within
+/// the 0.1 points the issue asks (one seed: the bound is on this record,
+/// not a Monte-Carlo spread).
+#[test]
+fn a_record_cut_from_the_middle_of_a_run_scores_from_the_estimated_state() {
+    use lpvsid::identify::{identify, LpvParams, Order};
+    use lpvsid::solve::Regularisation;
+    use lpvsid::validate::validate_from;
+    let exp = lpvsid::cases::Verdult::builtin().generate(1000, Some(40.0), 1).unwrap();
+    let params = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
+    let model = identify(&exp.train, &params).unwrap().model;
+    let whole = validate(&model, &exp.validation, Loop::Open).unwrap().vaf;
+    let cut = exp.validation.samples_range(300..1000).unwrap();
+    let zero = validate(&model, &cut, Loop::Open).unwrap().vaf;
+    let x0 = model.estimate_initial_state(&cut).unwrap().x0;
+    let estimated = validate_from(&model, &cut, Loop::Open, Some(&x0)).unwrap().vaf;
+    for i in 0..3 {
+        assert!(estimated[i] > zero[i], "output {i}: {estimated:?} from x̂₀, {zero:?} from 0");
+        assert!((estimated[i] - whole[i]).abs() < 0.1, "output {i}: {estimated:?} cut, {whole:?} whole");
+    }
+}
+
+/// `--x0` on validate and simulate: estimate reports x̂₀ and scores from it,
+/// a file gives it, and every misuse is one line naming --x0.
+#[test]
+fn validate_and_simulate_take_the_initial_state() {
+    let case = lpvsid::cases::Verdult::builtin();
+    let exp = case.generate(500, None, 9).unwrap();
+    let x0 = [0.5, -1.0, 1.5, 0.25];
+    let y = case.system.simulate(&exp.validation, Some(&x0)).unwrap();
+    let data = Dataset::new(exp.validation.u().to_owned(), y, Some(exp.validation.mu().to_owned())).unwrap();
+    let (csv, model) = (temp_file("x0-val.csv", ""), temp_file("x0-model.json", ""));
+    data.write_csv(&csv).unwrap();
+    case.system.save(&model).unwrap();
+    let (csv, model) = (csv.to_str().unwrap(), model.to_str().unwrap());
+    let vafs = |o: &Output| -> Vec<f64> {
+        let j: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).unwrap();
+        j["vaf"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
+    let zero = lpvsid(&["validate", "--model", model, "--data", csv, "--json"]);
+    assert!(zero.status.success(), "{}", text(&zero.stderr));
+    let est = lpvsid(&["validate", "--model", model, "--data", csv, "--json", "--x0", "estimate"]);
+    assert!(est.status.success(), "{}", text(&est.stderr));
+    assert!(text(&est.stderr).starts_with("initial state estimated from the first "), "{}", text(&est.stderr));
+    // The true model from the true state: 100 % to f64 rounding.
+    assert!(vafs(&est).iter().zip(vafs(&zero)).all(|(e, z)| *e > 100.0 - 1e-9 && *e > z), "{:?} {:?}", vafs(&est), vafs(&zero));
+    let file = temp_file("x0.json", "[0.5, -1.0, 1.5, 0.25]\n");
+    let out = temp_file("x0-sim.csv", "");
+    let o = lpvsid(&["simulate", "--model", model, "--data", csv, "--x0", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let simulated = Dataset::read_csv(&out, &Default::default()).unwrap().data;
+    let worst = (0..500)
+        .flat_map(|k| (0..3).map(move |i| (i, k)))
+        .map(|(i, k)| (simulated.y()[(i, k)] - data.y()[(i, k)]).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "simulate --x0 FILE starts where the file says: {worst:e}");
+    let inputs_only = temp_file("x0-inputs.csv", "u1,u2,mu1,mu2,mu3,mu4\n1,0,1,0.5,0.2,0.1\n");
+    let three = temp_file("x0-three.txt", "1 2 3\n");
+    let bad = temp_file("x0-bad.txt", "1, 2, x, 4\n");
+    let ctl = temp_file("x0-ctl.json", "{}");
+    for (args, needle) in [
+        (vec!["validate", "--data", csv, "--x0", three.to_str().unwrap()], "--x0: the file holds 3 numbers; the model has 4 states"),
+        (vec!["validate", "--data", csv, "--x0", bad.to_str().unwrap()], "'x' is not a finite number"),
+        (vec!["validate", "--data", csv, "--x0", "no-such-file"], "--x0: must be zero, estimate or a file of numbers"),
+        (vec!["validate", "--data", csv, "--x0", "estimate", "--closed-loop", ctl.to_str().unwrap()], "--x0: is for open-loop validation"),
+        (vec!["simulate", "--data", inputs_only.to_str().unwrap(), "--x0", "estimate", "--out", out.to_str().unwrap()], "y1"),
+    ] {
+        let o = lpvsid(&[&args[..], &["--model", model]].concat());
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

@@ -192,6 +192,25 @@ impl PyModel {
         Ok(samples(py, out.as_ref()))
     }
 
+    /// The initial state x̂₀ (length n) that makes the noise-free simulation
+    /// fit the measured y best: least squares on the model's free response
+    /// over the first samples (until it has decayed to 1e-12 of its start).
+    /// Pass it as `simulate(..., x0=...)` to score a record cut from the
+    /// middle of a run without the start-up transient.
+    #[pyo3(signature = (u, y, mu=None))]
+    fn estimate_initial_state<'py>(
+        &self,
+        py: Python<'py>,
+        u: PyReadonlyArray2<'py, f64>,
+        y: PyReadonlyArray2<'py, f64>,
+        mu: Option<PyReadonlyArray2<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let data = dataset(Some(u), &y, mu)?;
+        let model = &self.inner;
+        let e = py.detach(|| model.estimate_initial_state(&data)).map_err(py_err)?;
+        Ok(PyArray1::from_vec(py, e.x0))
+    }
+
     /// The LTI model frozen at scheduling point µ: (A, B, C, D).
     #[allow(clippy::type_complexity)]
     fn frozen<'py>(

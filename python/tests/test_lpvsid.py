@@ -133,6 +133,23 @@ def test_model_api():
     assert back.to_json() == m.to_json()
 
 
+def test_initial_state_of_a_record_cut_mid_run():
+    d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
+    t, v = d["train"], d["validation"]
+    m = lpvsid.identify(t["u"], t["y"], t["mu"], order=4)
+    u, y, mu = (v[k][300:] for k in ("u", "y", "mu"))
+    x0 = m.estimate_initial_state(u, y, mu)
+    assert x0.shape == (4,)
+    zero = lpvsid.vaf(y, m.simulate(u, mu))
+    estimated = lpvsid.vaf(y, m.simulate(u, mu, x0=x0))
+    whole = lpvsid.vaf(v["y"], m.simulate(v["u"], v["mu"]))
+    # The transient from x0 = 0 is gone: as on the whole record, within the 0.1 points the CLI's test allows.
+    assert all(e > z for e, z in zip(estimated, zero))
+    assert max(abs(e - w) for e, w in zip(estimated, whole)) < 0.1
+    with pytest.raises(ValueError, match="at least 4"):
+        m.estimate_initial_state(u[:1], y[:1], mu[:1])
+
+
 def test_lti_model_without_scheduling():
     d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
     t = d["train"]

@@ -77,6 +77,12 @@ impl Packed {
         Packed { values: Vec::new(), rows: 0, cols }
     }
 
+    /// Samples `range` (columns).
+    fn columns(&self, range: std::ops::Range<usize>) -> Self {
+        let values = self.values[range.start * self.rows..range.end * self.rows].to_vec();
+        Packed { values, rows: self.rows, cols: range.len() }
+    }
+
     pub(crate) fn as_ref(&self) -> MatRef<'_, f64> {
         MatRef::from_column_major_slice(&self.values, self.rows, self.cols)
     }
@@ -216,6 +222,24 @@ impl Dataset {
         d.mu = Packed::empty(self.samples());
         d.scheduling_names.clear();
         d
+    }
+
+    /// Samples `range` of every signal, with the same names and sample
+    /// time (a record cut from a longer one). An empty range, or one past
+    /// the last sample, is an error naming it.
+    pub fn samples_range(&self, range: std::ops::Range<usize>) -> Result<Self> {
+        if range.start >= range.end || range.end > self.samples() {
+            return Err(Error::dims(
+                "samples range",
+                format!("a non-empty range within 0..{}", self.samples()),
+                format!("{}..{}", range.start, range.end),
+            ));
+        }
+        let mut d = self.clone();
+        d.u = self.u.columns(range.clone());
+        d.y = self.y.columns(range.clone());
+        d.mu = self.mu.columns(range);
+        Ok(d)
     }
 
     /// Number of samples N.

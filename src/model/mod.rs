@@ -23,6 +23,7 @@ mod simulate;
 pub use export::NalgebraParts;
 pub use lti::LtiModel;
 pub use provenance::{BasisQuality, PeriodicReport, Provenance, RefineReport, SolveRecord};
+pub use simulate::InitialStateEstimate;
 
 use crate::error::{Error, Result};
 use faer::{c64, Mat};

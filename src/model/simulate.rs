@@ -193,3 +193,69 @@ impl LpvModel {
         Ok((y, u))
     }
 }
+
+/// An initial state estimated from data ([`LpvModel::estimate_initial_state`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitialStateEstimate {
+    /// x̂₀.
+    pub x0: Vec<f64>,
+    /// The samples its least squares used: until the free response has
+    /// decayed to 10⁻¹² of its start, or all of them.
+    pub samples: usize,
+}
+
+/// The free response counts as decayed below this fraction of its start.
+const FREE_RESPONSE_DECAYED: f64 = 1e-12;
+
+impl LpvModel {
+    /// The initial state that makes the noise-free simulation fit `data`'s
+    /// outputs best: the least squares of y_k − ŷ_k(x₀ = 0) on the model's
+    /// free response C(µ_k) Φ_k x₀ (Φ_{k+1} = A(µ_k) Φ_k, Φ_0 = I), over
+    /// the samples until that response has decayed. A validation record
+    /// cut from the middle of a run then starts where the system was.
+    pub fn estimate_initial_state(&self, data: &Dataset) -> Result<InitialStateEstimate> {
+        crate::validate::check_channels(self, data, true)?;
+        let (n, l, samples) = (self.order(), self.outputs(), data.samples());
+        if n == 0 {
+            return Ok(InitialStateEstimate { x0: vec![], samples: 0 });
+        }
+        if samples * l < n {
+            return Err(Error::dims(
+                "estimating the initial state: output values (samples × outputs)",
+                format!("at least {n}, one per state"),
+                samples * l,
+            ));
+        }
+        let forced = self.simulate(data, None)?;
+        let mu = data.mu();
+        let point = |k: usize| (0..mu.nrows()).map(|i| mu[(i, k)]).collect::<Vec<_>>();
+        let mut phi = Mat::<f64>::identity(n, n);
+        let start = phi.norm_l2();
+        // Ψᵀ (n × M·l) and the residual r (1 × M·l), for lstsq_rows.
+        let mut psi_t: Vec<f64> = Vec::new();
+        let mut r: Vec<f64> = Vec::new();
+        let mut used = 0;
+        for k in 0..samples {
+            let f = self.frozen(&point(k))?;
+            let cphi = &f.c * &phi;
+            for i in 0..l {
+                psi_t.extend((0..n).map(|j| cphi[(i, j)]));
+                r.push(data.y()[(i, k)] - forced[(i, k)]);
+            }
+            used = k + 1;
+            phi = &f.a * &phi;
+            let size = phi.norm_l2();
+            if !size.is_finite() {
+                return Err(Error::SimulationDiverged { sample: k });
+            }
+            if size < FREE_RESPONSE_DECAYED * start && used * l >= n {
+                break;
+            }
+        }
+        let rows = used * l;
+        let a = MatRef::from_column_major_slice(&psi_t, n, rows);
+        let b = MatRef::from_row_major_slice(&r, 1, rows);
+        let fit = crate::linalg::lstsq_rows(a, b, "initial state")?;
+        Ok(InitialStateEstimate { x0: (0..n).map(|j| fit.theta[(0, j)]).collect(), samples: used })
+    }
+}

@@ -37,15 +37,77 @@ pub(crate) struct ValidateArgs {
     /// Print the VAF even when it is not meaningful (unstable or divergent simulation), with a warning.
     #[arg(long)]
     pub(crate) score_anyway: bool,
-    /// Print {"vaf": [...], "closed_loop": …, "meaningful": …} instead of a table.
+    /// The initial state: zero, estimate (least squares on the model's free response over the first samples; open loop) or a file of n numbers (JSON array, or separated by commas or white space).
+    #[arg(long, default_value = "zero", value_name = "zero|estimate|FILE")]
+    pub(crate) x0: String,
+    /// Print {"vaf": [...], "closed_loop": …, "meaningful": …, "x0": …} instead of a table.
     #[arg(long)]
     pub(crate) json: bool,
+}
+
+/// Where `--x0` says the simulation starts.
+enum StartFrom {
+    Zero,
+    Estimate,
+    Given(Vec<f64>),
+}
+
+impl StartFrom {
+    fn parse(value: &str) -> Result<StartFrom> {
+        match value {
+            "zero" => Ok(StartFrom::Zero),
+            "estimate" => Ok(StartFrom::Estimate),
+            path => {
+                let text = std::fs::read_to_string(path).map_err(|e| Error::InvalidOption {
+                    option: "--x0".into(),
+                    message: format!("must be zero, estimate or a file of numbers; {path}: {e}"),
+                })?;
+                let x0 = text
+                    .split(|c: char| c == ',' || c == '[' || c == ']' || c.is_whitespace())
+                    .filter(|t| !t.is_empty())
+                    .map(|t| {
+                        t.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| Error::InvalidOption {
+                            option: "--x0".into(),
+                            message: format!("{path}: '{t}' is not a finite number"),
+                        })
+                    })
+                    .collect::<Result<Vec<f64>>>()?;
+                Ok(StartFrom::Given(x0))
+            }
+        }
+    }
+
+    /// The initial state for `model` on `data` (None: zero); an estimate
+    /// is reported on stderr.
+    fn resolve(&self, model: &LpvModel, data: &Dataset) -> Result<Option<Vec<f64>>> {
+        match self {
+            StartFrom::Zero => Ok(None),
+            StartFrom::Given(x0) => {
+                if x0.len() != model.order() {
+                    return Err(Error::InvalidOption {
+                        option: "--x0".into(),
+                        message: format!("the file holds {} numbers; the model has {} states", x0.len(), model.order()),
+                    });
+                }
+                Ok(Some(x0.clone()))
+            }
+            StartFrom::Estimate => {
+                let e = model.estimate_initial_state(data)?;
+                let values: Vec<String> = e.x0.iter().map(|x| format!("{x:.6e}")).collect();
+                eprintln!("initial state estimated from the first {} samples: x0 = [{}]", e.samples, values.join(", "));
+                Ok(Some(e.x0))
+            }
+        }
+    }
 }
 
 #[derive(Args)]
 pub(crate) struct SimulateArgs {
     #[command(flatten)]
     pub(crate) on: ModelOnData,
+    /// The initial state: zero, estimate (from the data's outputs, which must then be there) or a file of n numbers (JSON array, or separated by commas or white space).
+    #[arg(long, default_value = "zero", value_name = "zero|estimate|FILE")]
+    pub(crate) x0: String,
     /// Where to write the simulated outputs (CSV).
     #[arg(long)]
     pub(crate) out: PathBuf,
@@ -100,7 +162,14 @@ pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
 }
 
 pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
-    use lpvsid::validate::{validate, Feedback, Loop};
+    use lpvsid::validate::{validate_from, Feedback, Loop};
+    let start = StartFrom::parse(&a.x0)?;
+    if a.closed_loop.is_some() && !matches!(start, StartFrom::Zero) {
+        return Err(Error::InvalidOption {
+            option: "--x0".into(),
+            message: "is for open-loop validation; with --closed-loop the model starts at rest (--x0 zero)".into(),
+        });
+    }
     let (model, data) = a.on.load(true)?;
     let feedback = a.closed_loop.as_deref().map(Feedback::load).transpose()?;
     let reference = match &a.reference {
@@ -127,7 +196,8 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
         None => Loop::Open,
         Some(f) => Loop::Closed { feedback: f, reference: reference.as_ref().map(|r| r.y()) },
     };
-    let v = validate(&model, &data, how)?;
+    let x0 = start.resolve(&model, &data)?;
+    let v = validate_from(&model, &data, how, x0.as_deref())?;
     if let Some(why) = v.explanation() {
         let fix = if v.closed_loop {
             "the model does not stabilise with this controller".to_string()
@@ -140,7 +210,7 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
         eprintln!("warning: {why}: {fix}");
     }
     if a.json {
-        println!("{}", serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty() }));
+        println!("{}", serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty(), "x0": x0 }));
     } else {
         println!("{:<12} {:>9}", "output", "VAF [%]");
         for (name, x) in data.output_names().iter().zip(&v.vaf) {
@@ -152,9 +222,12 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
 
 pub(crate) fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     lpvsid::output::check_writable(&a.out)?;
-    let (model, data) = a.on.load(false)?; // a file with inputs only must work
+    let start = StartFrom::parse(&a.x0)?;
+    // A file with inputs only must work, unless x0 is estimated from the outputs.
+    let (model, data) = a.on.load(matches!(start, StartFrom::Estimate))?;
     lpvsid::validate::check_channels(&model, &data, false)?;
-    let y_hat = model.simulate(&data, None)?;
+    let x0 = start.resolve(&model, &data)?;
+    let y_hat = model.simulate(&data, x0.as_deref())?;
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
         return Err(Error::SimulationDiverged { sample: k })
             .map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
