@@ -13,7 +13,7 @@ use lpvsid::cases::{stream, white_noise};
 use lpvsid::identify::{fit, Form, Method};
 use lpvsid::identify::{LpvParams, Params};
 use lpvsid::model::{Dependence, Structure};
-use lpvsid::Dataset;
+use lpvsid::{Dataset, LpvModel};
 
 /// Random affine data: mu = [1; uniform(-1, 1) …], u and y white noise
 /// (the algebra needs no system: any data must give equal Γ·K·Z0).
@@ -58,7 +58,7 @@ fn kernel_equals_primal_for_every_structure_and_method() {
             }
         }
     }
-    assert_eq!(checked, 4 * 5 * 2 * 2);
+    assert_eq!(checked, 4 * 6 * 2 * 2);
 }
 
 #[test]
@@ -113,4 +113,43 @@ fn structure_strings_and_table() {
     let not_in_table = Structure::parse("C=pv", Structure::CHAPTER4).unwrap();
     let err = not_in_table.check_table().unwrap_err().to_string();
     assert!(err.contains("C and D"), "{err}");
+}
+
+/// B varying with K constant and a constant output equation (the
+/// combination appendix C's rows leave out) on §4.8.1's data at 40 dB: the
+/// benchmark's true K is constant (one part), so this structure holds the
+/// system exactly. Both forms identify it and give the same model: their
+/// frozen eigenvalues agree to 1e-6 (the regressions agree to ~κ²ε on
+/// Γ·K·Z0, amplified by the SVD and realisation by no more than the
+/// inverse singular-value gap). p = 5: with K constant the regressor is a
+/// subset of the K-varying one and has no terms that absorb the truncated
+/// past Ã^p x_k, so short windows leave a bias (near noise-free, measured:
+/// 78 / 96 / 99.7 % at p = 3 / 4 / 5, where K varying gets 99.997 % at
+/// p = 3); at p = 5 the model validates above 99.5 % on fresh data.
+#[test]
+fn b_varying_with_k_constant_identifies_on_both_forms() {
+    use lpvsid::cases::Verdult;
+    use lpvsid::identify::{identify, Order};
+    let case = Verdult::builtin();
+    assert_eq!(case.system.k().len(), 1, "the benchmark's K is constant");
+    let exp = case.generate(2000, Some(40.0), 61).unwrap();
+    let structure = Structure::parse("B=pv,C=const,D=const,K=const", Structure::CHAPTER4).unwrap();
+    let mut eig = Vec::new();
+    for form in [Form::Kernel, Form::Primal] {
+        let mut o = LpvParams::opt(5, 5).order(Order::Fixed(4));
+        o.structure = Some(structure);
+        o.form = form;
+        let model: LpvModel = identify(&exp.train, &o).unwrap().model;
+        assert_eq!((model.k().len(), model.b().len(), model.c().len()), (1, 4, 1), "{form:?}");
+        let y_hat = model.simulate(&exp.validation, None).unwrap();
+        let vaf = lpvsid::score::vaf(exp.validation.y(), y_hat.as_ref()).unwrap();
+        assert!(vaf.iter().all(|&v| v > 99.5), "{form:?}: {vaf:?}");
+        let mut ev: Vec<(f64, f64)> =
+            model.frozen(&[1.0, 0.3, -0.2, 0.1]).unwrap().eigenvalues().unwrap().iter().map(|z| (z.re, z.im)).collect();
+        ev.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        eig.push(ev);
+    }
+    for (a, b) in eig[0].iter().zip(&eig[1]) {
+        assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6, "kernel {:?} primal {:?}", eig[0], eig[1]);
+    }
 }

@@ -98,8 +98,11 @@ impl Structure {
     /// The structures of appendix C's table (B, K, C, D): (pv, pv, c, c) eq.
     /// 4.1; (pv, c, pv, pv) eq. 4.18; (pv, pv, pv, pv) eq. 4.20/4.21; and
     /// (c, c or pv, c, c), the bilinear rows of eq. 4.22 (usable with any
-    /// scheduling).
-    pub const TABLE: [Structure; 5] = [
+    /// scheduling); and (pv, c, c, c), B varying with K constant and a
+    /// constant output equation: the general kernel of eq. C.1 with
+    /// Const_B = 0, Const_K = 1 and no output-equation factor, a
+    /// combination the table's rows leave out but its kernels cover.
+    pub const TABLE: [Structure; 6] = [
         Structure::CHAPTER4,
         Structure {
             a: Dependence::Varying,
@@ -122,6 +125,13 @@ impl Structure {
             c: Dependence::Constant,
             d: Dependence::Constant,
             k: Dependence::Varying,
+        },
+        Structure {
+            a: Dependence::Varying,
+            b: Dependence::Varying,
+            c: Dependence::Constant,
+            d: Dependence::Constant,
+            k: Dependence::Constant,
         },
     ];
 
