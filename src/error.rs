@@ -406,6 +406,17 @@ impl Error {
     }
 }
 
+/// Seconds for messages ("66 ms", "3.6 s", "12 min").
+pub(crate) fn human_seconds(s: f64) -> String {
+    if s < 1.0 {
+        format!("{:.0} ms", (s * 1e3).max(1.0))
+    } else if s < 600.0 {
+        format!("{s:.1} s")
+    } else {
+        format!("{:.0} min", s / 60.0)
+    }
+}
+
 /// Bytes in binary units for messages ("1.5 GiB").
 pub(crate) fn human_bytes(b: u64) -> String {
     let units = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];

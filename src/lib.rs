@@ -36,6 +36,7 @@ pub mod bench;
 #[cfg(feature = "cases")]
 pub mod cases;
 mod choice;
+mod cost;
 pub mod data;
 mod error;
 /// The wgpu backend, at its old path (it lives in [`kernel::gpu`]).

@@ -251,3 +251,70 @@ fn library_errors_name_fields_and_the_cli_names_flags() {
         .unwrap();
     assert_eq!(String::from_utf8_lossy(&out.stderr).trim(), "lpvsid: invalid --past: past window p = 0: must be ≥ 1");
 }
+
+/// A period longer than the data (the §3.8.2 system, 18 000 samples, asked
+/// for a period of 100 000) is said to be that, with the longest period that
+/// fits, before the planner prices phases that could never be filled.
+#[test]
+fn a_period_longer_than_the_data_is_named() {
+    use lpvsid::cases::{Mimo3, Mimo3Scheduling};
+    use lpvsid::identify::{PeriodicParams, Variant};
+    let exp = Mimo3::builtin().generate_with(Mimo3Scheduling::Mu2, 18000, Some(30.0), 1).unwrap();
+    let long = PeriodicParams::new(Variant::Opt, 7, 7).order(Order::Fixed(3)).period(100_000);
+    let err = identify(&exp.train, &long).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, Error::TooFewSamples { samples: 18000, .. }), "{err:?}");
+    // Each phase needs more window starts than its q = p·(r + l) + r = 7·3 + 1
+    // = 22 regressors: 23 periods, so (18000 + 1 − 14) / 23 = 782 samples per
+    // period at most.
+    assert!(text.contains("the period 100000 is longer than the data") && text.contains("a period of at most 782 fits"), "{text}");
+    assert!(!text.contains("TiB"), "{text}");
+    // A period that fits the data but not the phases' regressions: the same bound, without "longer than the data".
+    let err = identify(&exp.train, &long.clone().period(9000)).unwrap_err().to_string();
+    assert!(err.contains("at least 23 periods of 9000") && !err.contains("longer than the data"), "{err}");
+}
+
+/// An input that never moves identifies (the other inputs still carry
+/// information) with a warning naming it and what cannot be identified.
+#[test]
+fn an_input_that_never_moves_is_warned_about() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(600, Some(40.0), 2).unwrap();
+    let t = &exp.train;
+    for (value, how) in [(0.0, "input u2 is identically zero"), (1.5, "input u2 is constant (1.5)")] {
+        let u = faer::Mat::from_fn(2, t.samples(), |i, k| if i == 1 { value } else { t.u()[(i, k)] });
+        let data = Dataset::new(u, t.y().to_owned(), Some(t.mu().to_owned())).unwrap();
+        let id = identify(&data, &LpvParams::opt(3, 3).order(Order::Fixed(4))).unwrap();
+        let w = id.warnings.iter().find(|w| w.starts_with(how)).unwrap_or_else(|| panic!("no warning {how}: {:?}", id.warnings));
+        assert!(w.contains("the columns of B and D that multiply it cannot be identified"), "{w}");
+    }
+    let id = identify(t, &LpvParams::opt(3, 3).order(Order::Fixed(4))).unwrap();
+    assert!(id.warnings.iter().all(|w| !w.starts_with("input ")), "{:?}", id.warnings);
+}
+
+/// GCV's level at an end of its grid is a warning naming the numbers. At
+/// the top (§4.8.1 at 40 dB with p = 40: products of 40 scheduling values
+/// make the kernel's eigenvalues ~10¹⁸ and GCV shrinks the predictor to
+/// nothing) the model validates at 0 %, which is why it is warned about;
+/// at the bottom (noise-free data, p = 5) the regression is in effect
+/// unregularised. An interior λ (p = 3, 40 dB) gives neither.
+#[test]
+fn gcv_at_an_end_of_its_grid_is_warned_about() {
+    use lpvsid::solve::Regularisation;
+    let gcv = |p: usize| LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
+    let grid = |w: &[String]| w.iter().filter(|w| w.starts_with("GCV chose")).cloned().collect::<Vec<_>>();
+    let exp = lpvsid::cases::Verdult::builtin().generate(1000, Some(40.0), 4).unwrap();
+    let id = identify(&exp.train, &gcv(40)).unwrap();
+    let top = grid(&id.warnings);
+    assert_eq!(top.len(), 1, "{:?}", id.warnings);
+    assert!(
+        top[0].starts_with("GCV chose λ at the top of its grid in 1 of 1 regressions (λ = ") && top[0].contains("shrunk to nearly nothing"),
+        "{}",
+        top[0]
+    );
+    let vaf = lpvsid::validate::validate(&id.model, &exp.validation, lpvsid::validate::Loop::Open).map(|v| v.vaf).unwrap_or(vec![0.0; 3]);
+    assert!(vaf.iter().all(|&v| v < 1.0), "a warned model that validates: {vaf:?}");
+    assert!(grid(&identify(&exp.train, &gcv(3)).unwrap().warnings).is_empty());
+    let clean = lpvsid::cases::Verdult::builtin().generate(1000, None, 4).unwrap();
+    let bottom = grid(&identify(&clean.train, &gcv(5)).unwrap().warnings);
+    assert!(bottom.len() == 1 && bottom[0].starts_with("GCV chose λ at the bottom of its grid in 1 of 1 regressions"), "{bottom:?}");
+}

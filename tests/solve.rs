@@ -188,3 +188,27 @@ fn primal_gram_tridiagonal_gcv_matches_the_eigen_route() {
         assert!(dt <= 1e-8, "Θ differs by {dt}");
     }
 }
+
+/// `grid_edge` on reports by hand: λ within the grid's last step of either
+/// end, TSVD at the fewest directions it searched, nothing for an
+/// interior choice or a fixed level (no curve).
+#[test]
+fn grid_edges_are_the_ends_of_the_searched_grid() {
+    use lpvsid::solve::{GridEdge, SolveReport};
+    let curve: Vec<(f64, f64)> = (0..5).map(|i| (10f64.powi(i), 1.0)).collect();
+    let report = |lambda: Option<f64>, rank: Option<usize>, curve: Vec<(f64, f64)>| SolveReport {
+        regularisation: "tikhonov:gcv".into(),
+        lambda,
+        rank,
+        gcv_curve: curve,
+        selected_rows: None,
+        low_rank: None,
+    };
+    assert_eq!(report(Some(2e3), None, curve.clone()).grid_edge(), Some(GridEdge::Largest));
+    assert_eq!(report(Some(5.0), None, curve.clone()).grid_edge(), Some(GridEdge::Smallest));
+    assert_eq!(report(Some(100.0), None, curve.clone()).grid_edge(), None);
+    assert_eq!(report(Some(1e4), None, vec![]).grid_edge(), None, "a fixed λ has no grid");
+    let ranks: Vec<(f64, f64)> = (1..=6).map(|k| (k as f64, 1.0)).collect();
+    assert_eq!(report(None, Some(1), ranks.clone()).grid_edge(), Some(GridEdge::Largest));
+    assert_eq!(report(None, Some(6), ranks).grid_edge(), None, "keeping every direction is no regularisation, not an edge");
+}

@@ -20,9 +20,11 @@ pub struct Identified {
     /// For the periodic methods, what the common-basis step found (also in
     /// the model's `method.periodic`); `None` for the other methods.
     pub periodic: Option<PeriodicReport>,
-    /// Warnings about the result, one line each: a regression that is
-    /// underdetermined by a wide margin (more parameters than equations),
-    /// whose model fits the noise of these data and little else.
+    /// Warnings about the result, one line each: an input that never
+    /// moves on the data (identically zero or constant: B and D cannot be
+    /// identified for it), a regression that is underdetermined by a wide
+    /// margin (more parameters than equations), whose model fits the noise
+    /// of these data and little else.
     pub warnings: Vec<String>,
 }
 
@@ -158,6 +160,56 @@ impl Identified {
 /// identify warns: twice as many is no longer a near-square problem that
 /// the numerical rank rescues, but a minimum-norm solution that fits noise.
 pub const UNDERDETERMINED_RATIO: f64 = 2.0;
+
+/// The warnings of [`Identified::warnings`] that the data alone give: an
+/// input that never moves (identically zero, or constant) carries no
+/// information about the columns of B and D that multiply it.
+pub(crate) fn data_warnings(data: &crate::Dataset) -> Vec<String> {
+    let u = data.u();
+    (0..u.nrows())
+        .filter_map(|i| {
+            let first = u[(i, 0)];
+            if !u.row(i).iter().all(|&v| v == first) {
+                return None;
+            }
+            let how = if first == 0.0 { "identically zero".to_string() } else { format!("constant ({first})") };
+            Some(format!(
+                "input {} is {how} on these data: the columns of B and D that multiply it cannot be identified from them (they are what the regression's minimum norm or regularisation makes them); leave it out of the inputs, or excite it",
+                data.input_names()[i]
+            ))
+        })
+        .collect()
+}
+
+/// The warnings of [`Identified::warnings`] that the regressions' GCV
+/// gives: a level at an end of its grid, with how many regressions and the
+/// numbers (the p = 40 case: λ = 3·10¹⁷ at the top of the grid, every
+/// coefficient shrunk ≥ 11×, a model that validates at 0 %).
+pub(crate) fn regularisation_edges(reports: &[crate::solve::SolveReport]) -> Vec<String> {
+    use crate::solve::GridEdge;
+    let mut out = Vec::new();
+    for edge in [GridEdge::Largest, GridEdge::Smallest] {
+        let hit: Vec<&crate::solve::SolveReport> = reports.iter().filter(|r| r.grid_edge() == Some(edge)).collect();
+        let Some(first) = hit.first() else { continue };
+        let of = format!("{} of {} regressions", hit.len(), reports.len());
+        out.push(match (edge, first.lambda) {
+            (GridEdge::Largest, Some(l)) => format!(
+                "GCV chose λ at the top of its grid in {of} (λ = {l:.3e}, the grid ends at 10× the largest eigenvalue, {:.3e}): the predictor is shrunk to nearly nothing (every coefficient by 11× or more) and the model will not validate; use a shorter past window or more samples, or give λ",
+                first.gcv_curve.last().map_or(l, |c| c.0)
+            ),
+            (GridEdge::Largest, None) => format!(
+                "GCV kept {} direction{} in {of}, the fewest it could: the predictor is reduced to nearly nothing; use a shorter past window or more samples, or give the rank",
+                first.rank.unwrap_or(1),
+                if first.rank == Some(1) { "" } else { "s" }
+            ),
+            (GridEdge::Smallest, l) => format!(
+                "GCV chose λ at the bottom of its grid in {of} (λ = {:.3e}, 10⁻¹² of the largest eigenvalue): in effect no regularisation (as expected on noise-free data); the GCV minimum may lie below the grid",
+                l.unwrap_or(0.0)
+            ),
+        });
+    }
+    out
+}
 
 /// The warnings of [`Identified::warnings`]: the predictor regression
 /// (unregularised, q > [`UNDERDETERMINED_RATIO`]·Ñ; a regularised one is

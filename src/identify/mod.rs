@@ -34,7 +34,6 @@ pub use params::{
     PERIODIC_STRUCTURE,
 };
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
-pub(crate) use plan::human_seconds;
 pub use plan::{Plan, Rates, RouteEstimate};
 pub use problem::Problem;
 pub use projection::Projection;

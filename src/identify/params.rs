@@ -200,8 +200,7 @@ pub const PERIODIC_STRUCTURE: Structure = Structure {
 /// values (a window's Gram entries) stay far from f64's 1.8e308.
 pub const HUGE_VALUE: f64 = 1e15;
 
-/// Default memory limit for one identification: 8 GiB.
-pub const DEFAULT_MEMORY_LIMIT: u64 = 8 << 30;
+pub use crate::cost::DEFAULT_MEMORY_LIMIT;
 
 /// How an identification's regressions are computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

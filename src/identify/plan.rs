@@ -21,38 +21,10 @@
 //! BENCHMARKS.md records how well the estimates do).
 
 use super::params::{Order, Route, Windows};
+pub use crate::cost::Rates;
 use crate::data::Dataset;
-use crate::error::{human_bytes, Error, Result};
+use crate::error::{human_bytes, human_seconds, Error, Result};
 use crate::solve::{Level, Penalty, Regularisation};
-
-/// Sustained rates of the kinds of work the routes do, in flop/s.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Rates {
-    /// Large f64 GEMM (faer, all cores).
-    pub gemm: f64,
-    /// Kernel entries and regressor entries: short scalar dot products and
-    /// running products.
-    pub entry: f64,
-    /// Dense symmetric eigendecomposition with eigenvectors, and SVD.
-    pub eig: f64,
-    /// Householder tridiagonalisation (GCV without eigenvectors).
-    pub tridiag: f64,
-    /// Vector updates that stream through memory (pivoted Cholesky).
-    pub axpy: f64,
-    /// Seconds per sample of the work every route shares: loading the data
-    /// into kernel layout, the SVD of Γ·K·Z0 and the realisation.
-    pub per_sample: f64,
-    /// Seconds every identification costs whatever its size (thread-pool
-    /// wake-ups, the small decompositions of the realisation).
-    pub fixed: f64,
-}
-
-impl Rates {
-    /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
-    /// planner").
-    pub const DEV_2C: Rates =
-        Rates { gemm: 5.0e10, entry: 3.0e9, eig: 2.0e10, tridiag: 1.0e10, axpy: 6.0e9, per_sample: 2.0e-6, fixed: 0.025 };
-}
 
 /// One route's estimate.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -83,16 +55,6 @@ impl RouteEstimate {
     /// "primal (q = 422 rows): about 0.05 s, 12.0 MiB".
     pub fn describe(&self) -> String {
         format!("{} ({}): about {}, {}", self.route.name(), self.detail, human_seconds(self.seconds), human_bytes(self.bytes))
-    }
-}
-
-pub(crate) fn human_seconds(s: f64) -> String {
-    if s < 1.0 {
-        format!("{:.0} ms", (s * 1e3).max(1.0))
-    } else if s < 600.0 {
-        format!("{s:.1} s")
-    } else {
-        format!("{:.0} min", s / 60.0)
     }
 }
 

@@ -92,7 +92,8 @@ impl<'b> Problem<'b> {
             dims.nt,
             || family.what_would_fit(&dims),
         )?;
-        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params };
+        let data_warnings = super::identified::data_warnings(data);
+        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params, data_warnings };
         Ok(Problem { bound, backend: None, observer: None })
     }
 
@@ -181,7 +182,9 @@ impl<'b> Problem<'b> {
             Order::LargestGap => projection.largest_gap_order(),
         };
         let (model, periodic) = projection.realise_reporting(order)?;
-        let warnings = underdetermined(projection.plan(), projection.params(), &model);
+        let mut warnings = projection.bound().data_warnings.clone();
+        warnings.extend(super::identified::regularisation_edges(projection.reports()));
+        warnings.extend(underdetermined(projection.plan(), projection.params(), &model));
         Ok(Identified { model, projection, order, periodic, warnings })
     }
 }

@@ -19,6 +19,8 @@ pub(crate) struct Bound {
     pub(crate) sample_time: Option<f64>,
     pub(crate) plan: Plan,
     pub(crate) params: Checked,
+    /// What the data themselves make doubtful (an input that never moves).
+    pub(crate) data_warnings: Vec<String>,
 }
 
 /// What a projection keeps beyond Γ·K·Z0 and its singular values, by method.

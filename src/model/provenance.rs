@@ -159,7 +159,7 @@ impl RefineReport {
             self.iterations,
             self.stop,
             self.parameters,
-            crate::identify::human_seconds(self.estimated_seconds_per_step),
+            crate::error::human_seconds(self.estimated_seconds_per_step),
             self.predictor_radius
         )];
         if !self.innovation_covariance.is_empty() {

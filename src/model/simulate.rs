@@ -214,7 +214,10 @@ impl LpvModel {
     /// the samples until that response has decayed. A validation record
     /// cut from the middle of a run then starts where the system was.
     pub fn estimate_initial_state(&self, data: &Dataset) -> Result<InitialStateEstimate> {
-        crate::validate::check_channels(self, data, true)?;
+        self.check_signals(data.u(), data.mu(), "estimating the initial state")?;
+        if data.outputs() != self.outputs() {
+            return Err(Error::dims("data outputs", format!("{} (as the model)", self.outputs()), data.outputs()));
+        }
         let (n, l, samples) = (self.order(), self.outputs(), data.samples());
         if n == 0 {
             return Ok(InitialStateEstimate { x0: vec![], samples: 0 });

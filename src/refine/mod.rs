@@ -30,9 +30,9 @@
 mod predictor;
 
 use crate::choice::named_choices;
+use crate::cost::Rates;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::identify::Rates;
 use crate::model::LpvModel;
 pub use crate::model::RefineReport;
 use crate::solve::lm::{levenberg_marquardt_traced, LmProblem, LmSettings, LmStop};
@@ -313,7 +313,7 @@ impl LpvModel {
     /// limit): the refined model, whose provenance (where the model has
     /// one) records the refinement, and the report.
     pub fn refine(&self, data: &Dataset, settings: &RefineSettings) -> Result<(LpvModel, RefineReport)> {
-        let (mut model, report) = refine(self, data, settings, crate::identify::DEFAULT_MEMORY_LIMIT)?;
+        let (mut model, report) = refine(self, data, settings, crate::cost::DEFAULT_MEMORY_LIMIT)?;
         if let Some(method) = model.method.as_mut() {
             method.refinement = Some(report.clone());
         }

@@ -209,7 +209,7 @@ fn refinement_refuses_what_it_cannot_do() {
 }
 
 /// The default identification memory limit.
-const LIMIT: u64 = crate::identify::DEFAULT_MEMORY_LIMIT;
+const LIMIT: u64 = crate::cost::DEFAULT_MEMORY_LIMIT;
 
 /// A noise-free output makes the innovations' covariance singular, and its
 /// weight is floored. The floor is taken in the outputs' own scale, so

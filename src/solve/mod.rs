@@ -160,6 +160,17 @@ pub struct SolveReport {
     pub low_rank: Option<usize>,
 }
 
+/// An end of the GCV grid ([`SolveReport::grid_edge`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GridEdge {
+    /// The most regularisation searched: λ at 10× the largest eigenvalue,
+    /// or TSVD keeping one direction. The predictor is shrunk to little or
+    /// nothing.
+    Largest,
+    /// The least: λ at 10⁻¹² of the largest eigenvalue, in effect none.
+    Smallest,
+}
+
 impl SolveReport {
     /// One line: the regularisation, and the λ, rank, selected rows and
     /// low-rank factor where they apply (e.g. "tikhonov:gcv, λ = 1.2e-3").
@@ -188,6 +199,23 @@ impl SolveReport {
         }
         let pts: Vec<String> = self.gcv_curve.iter().map(|(x, g)| format!("{x:.3e}:{g:.4e}")).collect();
         Some(format!("GCV curve ({}): {}", if self.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" ")))
+    }
+
+    /// Where the level GCV chose sits at an end of the grid it searched:
+    /// λ within the grid's last step of either end, or TSVD keeping the
+    /// fewest directions it could. `None` for fixed levels and interior
+    /// choices.
+    pub fn grid_edge(&self) -> Option<GridEdge> {
+        let c = &self.gcv_curve;
+        if c.len() < 3 {
+            return None;
+        }
+        match (self.lambda, self.rank) {
+            (Some(l), _) if l >= c[c.len() - 2].0 => Some(GridEdge::Largest),
+            (Some(l), _) if l <= c[1].0 => Some(GridEdge::Smallest),
+            (None, Some(k)) if k as f64 <= c[0].0 => Some(GridEdge::Largest),
+            _ => None,
+        }
     }
 
     /// The report of Tikhonov regularisation whose λ GCV chose on `curve`.

@@ -101,7 +101,9 @@ impl Family for PeriodicChecked {
                 ));
             }
         }
-        Ok(())
+        // Before the planner: a period too long for the data is that, not a
+        // memory estimate for phases that could never be filled.
+        super::check_periods(data, self).map(|_| ())
     }
 
     /// The data as given.

@@ -280,6 +280,33 @@ pub(crate) struct Projected {
     pub parts: PeriodicParts,
 }
 
+/// Checks that `data` hold enough periods for every phase's ARX problem
+/// (more window starts per phase than its q regressors, and at least
+/// p + f + 1 periods), and returns the window count. The message names the
+/// largest period that would fit, and says when the period is longer than
+/// the data themselves. Also returns the periods each phase needs.
+pub(crate) fn check_periods(data: &Dataset, opts: &PeriodicChecked) -> Result<(usize, usize)> {
+    let (p, f, l, r) = (opts.past(), opts.future(), data.outputs(), data.inputs());
+    let period = opts.period();
+    let widest = if opts.method().is_opt() { p } else { p + f - 1 };
+    let q = widest * (r + l) + if opts.windows.feedthrough { r } else { 0 };
+    // Every phase needs more columns than regressors (its ARX problem
+    // overdetermined), and the data at least p + f + 1 periods.
+    let periods_needed = (p + f + 1).max(q + 1);
+    let samples = data.samples();
+    let longest = (samples + 1).saturating_sub(p + f) / periods_needed;
+    let fits =
+        if longest == 0 { "no period fits these windows".to_string() } else { format!("a period of at most {longest} fits these data") };
+    let longer = if period >= samples { format!("the period {period} is longer than the data; ") } else { String::new() };
+    data.check_windows(
+        p,
+        f,
+        periods_needed * period,
+        &format!("{longer}the periodic methods need at least {periods_needed} periods of {period} samples (p + f + 1 = {}, and more than the {q} regressors of each phase's ARX problem); {fits}", p + f + 1),
+    )
+    .map(|nt| (nt, periods_needed))
+}
+
 pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn KernelBackend) -> Result<Projected> {
     let (p, f, l, r) = (opts.past(), opts.future(), data.outputs(), data.inputs());
     let period = opts.period();
@@ -287,17 +314,7 @@ pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn Kern
         return Err(Error::param("scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
     }
     let nz = r + l;
-    let widest = if opts.method().is_opt() { p } else { p + f - 1 };
-    let q = widest * nz + if opts.windows.feedthrough { r } else { 0 };
-    // Every phase needs more columns than regressors (its ARX problem
-    // overdetermined), and the data at least p + f + 1 periods.
-    let periods_needed = (p + f + 1).max(q + 1);
-    let nt = data.check_windows(
-        p,
-        f,
-        periods_needed * period,
-        &format!("the periodic methods need at least {periods_needed} periods of {period} samples (p + f + 1 = {}, and more than the {q} regressors of each phase's ARX problem)", p + f + 1),
-    )?;
+    let (nt, periods_needed) = check_periods(data, opts)?;
     let (starts, unassigned) = group(data, period, p + f, nt, opts.almost_periodic)?;
     for (k, g) in starts.iter().enumerate() {
         if g.len() < periods_needed {
