@@ -125,3 +125,39 @@ fn bilinear_vaf_against_past_window_has_fig_4_4_shape() {
     assert!(small < mid - 5.0, "p = 2 ({small}) should be biased below p = 5 ({mid})");
     assert!(large < mid - 1.0, "p = 14 ({large}) should have degraded from p = 5 ({mid})");
 }
+
+/// The L-curve rule on §4.8.1 (N = 1000, 40 dB, p = 3): the primal, dense
+/// kernel and low-rank routes choose the same λ (to 1e-6: the curvature's
+/// maximum is flat to second order, so λ is set to ~√ε by the golden
+/// section, and the three spectra differ by rounding) and the same TSVD
+/// rank, and the model validates within 0.1 points of GCV's on every
+/// output (the bound asked for; measured at most 0.008 points at seed 3).
+#[test]
+fn verdult_lcurve_agrees_across_routes_and_with_gcv() {
+    use lpvsid::identify::{Form, LowRank};
+    use lpvsid::score::vaf;
+    let exp = Verdult::builtin().generate(1000, Some(40.0), 3).unwrap();
+    let routes = [(Form::Primal, LowRank::Off), (Form::Kernel, LowRank::Off), (Form::Kernel, LowRank::Always)];
+    for (rule, gcv) in
+        [(Regularisation::TIKHONOV_LCURVE, Regularisation::TIKHONOV_GCV), (Regularisation::TSVD_LCURVE, Regularisation::TSVD_GCV)]
+    {
+        let reference = validation_vaf(&exp, &verdult_opts(3, gcv));
+        let mut levels = Vec::new();
+        for (form, low_rank) in routes {
+            let mut o = verdult_opts(3, rule);
+            o.form = form;
+            o.low_rank = low_rank;
+            let id = identify(&exp.train, &o).unwrap();
+            assert_eq!(id.projection.plan().chosen.route.name().contains("low-rank"), low_rank == LowRank::Always, "{form:?} {low_rank:?}");
+            let report = &id.projection.reports()[0];
+            levels.push(report.lambda.or(report.rank.map(|k| k as f64)).unwrap());
+            let v = vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+            for (a, b) in v.iter().zip(&reference) {
+                assert!((a - b).abs() < 0.1, "{rule} on {form:?}/{low_rank:?}: {v:?} against {gcv}'s {reference:?}");
+            }
+        }
+        for l in &levels[1..] {
+            assert!((l - levels[0]).abs() <= 1e-6 * levels[0], "{rule}: {levels:?}");
+        }
+    }
+}

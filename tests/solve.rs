@@ -111,7 +111,11 @@ fn regularisation_strings() {
     assert_eq!("tikhonov:gcv".parse::<Regularisation>().unwrap(), Regularisation::TIKHONOV_GCV);
     assert_eq!("tsvd:7".parse::<Regularisation>().unwrap(), Regularisation::tsvd(7));
     assert_eq!("tsvd:gcv".parse::<Regularisation>().unwrap(), Regularisation::TSVD_GCV);
-    for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", ""] {
+    for (text, reg) in [("tikhonov:lcurve", Regularisation::TIKHONOV_LCURVE), ("tsvd:lcurve", Regularisation::TSVD_LCURVE)] {
+        assert_eq!(text.parse::<Regularisation>().unwrap(), reg);
+        assert_eq!(reg.to_string(), text);
+    }
+    for bad in ["ridge", "tikhonov", "tikhonov:-1", "tikhonov:nan", "tsvd:0", "tsvd:1.5", "none:1", "", "lcurve", "none:lcurve"] {
         let err = bad.parse::<Regularisation>().unwrap_err().to_string();
         assert!(err.contains("`regularisation`"), "{bad}: {err}");
     }
@@ -211,4 +215,64 @@ fn grid_edges_are_the_ends_of_the_searched_grid() {
     let ranks: Vec<(f64, f64)> = (1..=6).map(|k| (k as f64, 1.0)).collect();
     assert_eq!(report(None, Some(1), ranks.clone()).grid_edge(), Some(GridEdge::Largest));
     assert_eq!(report(None, Some(6), ranks).grid_edge(), None, "keeping every direction is no regularisation, not an edge");
+}
+
+/// The L-curve rule on a regression with a decaying spectrum (rows of Φ
+/// scaled over six decades, so the curve has a corner): the dense dual
+/// kernel, the primal Gram and the low-rank factor give the same λ and the
+/// same TSVD rank. Their spectra agree to rounding and the rule drops the
+/// same sub-tolerance directions; the corner's curvature is flat to second
+/// order, so λ (golden section on κ) is determined to ~√ε relative, and
+/// 1e-6 leaves margin. The recorded curvature is also checked against an
+/// independent one: central differences (h = 1e-3 in ln λ, error O(h²) ≈
+/// 1e-6 of the curvature's scale) of ½ ln ‖Y − ΘΦ‖² and ½ ln ‖Θ‖² from
+/// fixed-λ Cholesky solves, on the grid points above 1e-6·Λ_max (below, the
+/// Cholesky of ΦΦᵀ + λI loses cond·ε); 1e-3 of max |κ| bounds both errors.
+#[test]
+fn the_lcurve_corner_is_the_same_on_every_route() {
+    use lpvsid::solve::{solve_dual_low_rank, solve_gram_eigen};
+    let (q, n) = (40, 300);
+    let (mut phi, _) = problem(q, n, 12);
+    for i in 0..q {
+        let s = 10f64.powf(-6.0 * i as f64 / q as f64);
+        for k in 0..n {
+            phi[(i, k)] *= s;
+        }
+    }
+    let mut rng = stream(13, 9);
+    let theta = white_noise(&mut rng, 2, q);
+    let y = &theta * &phi + faer::Scale(1e-3) * white_noise(&mut rng, 2, n);
+    let (g_dual, g_primal, c) = (phi.transpose() * &phi, &phi * phi.transpose(), &y * phi.transpose());
+    let low = phi.transpose().to_owned();
+    for reg in [Regularisation::TIKHONOV_LCURVE, Regularisation::TSVD_LCURVE] {
+        let dense = solve_dual_eigen(g_dual.as_ref(), y.as_ref(), &reg).unwrap().report;
+        let primal = solve_gram_eigen(g_primal.as_ref(), c.as_ref(), y.squared_norm_l2(), n, &reg).unwrap().report;
+        let low_rank = solve_dual_low_rank(low.as_ref(), y.as_ref(), &reg).unwrap().report;
+        if reg.penalty == lpvsid::solve::Penalty::Tsvd {
+            let k = dense.rank.unwrap();
+            assert!(k > 1 && k < q, "an interior corner: rank {k}");
+            assert_eq!((primal.rank, low_rank.rank), (Some(k), Some(k)));
+            continue;
+        }
+        let l = dense.lambda.unwrap();
+        for other in [primal.lambda.unwrap(), low_rank.lambda.unwrap()] {
+            assert!((other - l).abs() <= 1e-6 * l, "λ {l:e} (dense) vs {other:e}");
+        }
+        assert!(dense.grid_edge().is_none(), "an interior corner: λ = {l:e}");
+        let norms = |lambda: f64| {
+            let s = solve_primal(phi.as_ref(), y.as_ref(), &Regularisation::tikhonov(lambda)).unwrap();
+            let r = &y - &s.coefficients * &phi;
+            (0.5 * r.squared_norm_l2().ln(), 0.5 * s.coefficients.squared_norm_l2().ln())
+        };
+        let lmax = primal.gcv_curve.last().unwrap().0 / 10.0;
+        let scale = primal.gcv_curve.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+        let h: f64 = 1e-3;
+        for &(lambda, kappa) in primal.gcv_curve.iter().filter(|p| p.0 >= 1e-6 * lmax) {
+            let (m, z, p) = (norms(lambda * (-h).exp()), norms(lambda), norms(lambda * h.exp()));
+            let (x1, y1) = ((p.0 - m.0) / (2.0 * h), (p.1 - m.1) / (2.0 * h));
+            let (x2, y2) = ((p.0 - 2.0 * z.0 + m.0) / (h * h), (p.1 - 2.0 * z.1 + m.1) / (h * h));
+            let fd = (x1 * y2 - x2 * y1) / (x1 * x1 + y1 * y1).powf(1.5);
+            assert!((fd - kappa).abs() <= 1e-3 * scale, "κ({lambda:e}) {kappa} vs differences {fd} (scale {scale})");
+        }
+    }
 }

@@ -326,7 +326,7 @@ parameters! {
         parse |_n, t| read::named(t)?,
         lpv |p, v| { p.form = v; }
 
-    /// The regularisation of the LPV regressions: none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv (GCV: generalised cross-validation, §4.5.3).
+    /// The regularisation of the LPV regressions: none, tikhonov:VALUE, tikhonov:gcv, tikhonov:lcurve, tsvd:RANK, tsvd:gcv or tsvd:lcurve (GCV: generalised cross-validation, §4.5.3; lcurve: the L-curve's corner).
     Regularisation(Regularisation) = "regularisation", "--reg" value, [lpv],
         default || lpv().regularisation.to_string(),
         parse |_n, t| read::named(t)?,

@@ -15,7 +15,8 @@ pub struct SolveRecord {
     pub lambda: Option<f64>,
     /// Rank used (numerical rank, or the TSVD rank kept).
     pub rank: Option<usize>,
-    /// (λ or rank, GCV) over the grid searched, where GCV chose.
+    /// (λ or rank, GCV) over the grid searched, where GCV chose; (λ or
+    /// rank, curvature) where the L-curve rule chose.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gcv: Option<Vec<[f64; 2]>>,
 }

@@ -224,6 +224,8 @@ fn singular_value_lines(
 /// The GCV curves a model records (`method.solves[i].gcv`, one per
 /// regression: GCV against λ for Tikhonov, against the rank kept for
 /// TSVD), each with its minimum marked: the value the identification chose.
+/// A model identified by the L-curve rule records the curvature instead,
+/// plotted on a linear axis with its maximum (the corner) marked.
 pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
     let solves = model.method.as_ref().map(|m| m.solves.clone()).unwrap_or_default();
     let curves: Vec<(usize, Vec<(f64, f64)>)> = solves
@@ -237,10 +239,14 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
     if curves.is_empty() {
         return Err(Error::param(
             "model",
-            "the model records no GCV curve: it was identified without GCV (tikhonov:gcv or tsvd:gcv), or before the curves were recorded",
+            "the model records no GCV curve: it was identified without GCV or the L-curve (tikhonov:gcv, tsvd:gcv, tikhonov:lcurve, tsvd:lcurve), or before the curves were recorded",
         ));
     }
-    let by_rank = model.method.as_ref().and_then(|m| m.regularisation.as_deref()).is_some_and(|r| r.starts_with("tsvd"));
+    let rule = model.method.as_ref().and_then(|m| m.regularisation.as_deref()).unwrap_or("");
+    let by_rank = rule.starts_with("tsvd");
+    // The L-curve rule records its curvature (signed; the corner is its
+    // maximum) where GCV records its function (positive; the minimum).
+    let lcurve = rule.ends_with(":lcurve");
     let mut series = Vec::new();
     let mut styles = Vec::new();
     for (k, (i, pts)) in curves.iter().enumerate() {
@@ -249,10 +255,14 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
         let used = if by_rank { solves[*i].rank.map(|r| r as f64) } else { solves[*i].lambda };
         let nearest =
             |x: f64| pts.iter().copied().min_by(|a, b| (a.0.ln() - x.ln()).abs().total_cmp(&(b.0.ln() - x.ln()).abs())).map(|p| (x, p.1));
-        let best = used
-            .filter(|x| *x > 0.0)
-            .and_then(nearest)
-            .or_else(|| pts.iter().copied().filter(|p| p.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)));
+        let best = used.filter(|x| *x > 0.0).and_then(nearest).or_else(|| {
+            let finite = pts.iter().copied().filter(|p| p.1.is_finite());
+            if lcurve {
+                finite.max_by(|a, b| a.1.total_cmp(&b.1))
+            } else {
+                finite.min_by(|a, b| a.1.total_cmp(&b.1))
+            }
+        });
         series.push((format!("regression {}", i + 1), pts.clone()));
         styles.push(Style { colour: k, dashed: false, width: 2, markers: false });
         if let Some(b) = best {
@@ -274,11 +284,11 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
         &Lines {
             title,
             x_label,
-            y_label: "GCV",
+            y_label: if lcurve { "L-curve curvature κ" } else { "GCV" },
             series: &series,
             styles: &styles,
             log_x: !by_rank,
-            log_y: true,
+            log_y: !lcurve,
             markers: false,
             integer_x: by_rank,
             mark_x: None,

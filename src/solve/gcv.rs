@@ -7,6 +7,22 @@
 //! ```
 //!
 //! Each λ costs O(Ñ), not a new factorisation.
+//!
+//! The L-curve uses the same spectrum: the residual and coefficient norms
+//!
+//! ```text
+//! ρ²(λ) = Σ_j ‖R_j‖² (λ/(Λ_j+λ))² + ‖Y P⊥‖²      η²(λ) = Σ_j ‖R_j‖² Λ_j/(Λ_j+λ)²
+//! ρ²(k) = Σ_{j>k} ‖R_j‖² + ‖Y P⊥‖²              η²(k) = Σ_{j≤k} ‖R_j‖²/Λ_j
+//! ```
+//!
+//! (η² is ‖Θ‖² of the primal coefficients, tr αGαᵀ in the dual form), and
+//! the corner is the λ of largest curvature of (½ ln ρ², ½ ln η²) in
+//! t = ln λ, from the analytic first and second derivatives of ρ² and η²
+//! (Hansen's L-curve rule); for TSVD, the rank where the discrete curve
+//! turns most sharply (the largest signed curvature of the circle through
+//! three consecutive points). Directions below the rank tolerance count as
+//! null space, so the dense kernel (whose spectrum lists them at rounding
+//! level), the low-rank factor and the primal Gram give the same level.
 
 use super::{check_tsvd_rank, Level, Penalty, Regularisation, SolveReport};
 use crate::error::{Error, Result};
@@ -96,8 +112,101 @@ impl Spectrum {
             (_, Level::Fixed(x)) => Ok((x, Vec::new())),
             (Penalty::Tikhonov, Level::Gcv) => self.choose_lambda(),
             (Penalty::Tsvd, Level::Gcv) => self.choose_rank().map(|(k, curve)| (k as f64, curve)),
+            (Penalty::Tikhonov, Level::LCurve) => self.lcurve_lambda(),
+            (Penalty::Tsvd, Level::LCurve) => self.lcurve_rank().map(|(k, curve)| (k as f64, curve)),
             (Penalty::None, _) => Ok((0.0, Vec::new())),
         }
+    }
+
+    /// The directions above the rank tolerance, and the energy of the rest
+    /// (with the null space's): the L-curve's view of the spectrum.
+    fn kept(&self) -> (usize, f64) {
+        let tol = self.rank_tol();
+        let kept = self.values.iter().take_while(|&&v| v > tol).count();
+        (kept, self.null_energy + self.energy[kept..].iter().sum::<f64>())
+    }
+
+    /// The L-curve's curvature κ(λ) in t = ln λ (see the module docs).
+    pub fn lcurve_curvature(&self, lambda: f64) -> f64 {
+        let (kept, rest) = self.kept();
+        let (mut p, mut dp, mut ddp, mut q, mut dq, mut ddq) = (rest, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (&l, &e) in self.values[..kept].iter().zip(&self.energy[..kept]) {
+            let s = l + lambda;
+            let (s2, s3, s4) = (s * s, s * s * s, s * s * s * s);
+            p += e * lambda * lambda / s2;
+            dp += e * 2.0 * lambda * l / s3;
+            ddp += e * 2.0 * l * (l - 2.0 * lambda) / s4;
+            q += e * l / s2;
+            dq -= e * 2.0 * l / s3;
+            ddq += e * 6.0 * l / s4;
+        }
+        if !(p > 0.0 && q > 0.0) {
+            return 0.0;
+        }
+        // x = ½ ln ρ², y = ½ ln η², derivatives in t = ln λ.
+        let d1 = |f: f64, df: f64| lambda * df / (2.0 * f);
+        let d2 = |f: f64, df: f64, ddf: f64| lambda * ((df + lambda * ddf) / (2.0 * f) - lambda * df * df / (2.0 * f * f));
+        let (x1, x2, y1, y2) = (d1(p, dp), d2(p, dp, ddp), d1(q, dq), d2(q, dq, ddq));
+        let speed = (x1 * x1 + y1 * y1).powf(1.5);
+        if !(speed > 0.0) {
+            return 0.0;
+        }
+        (x1 * y2 - x2 * y1) / speed
+    }
+
+    /// λ at the L-curve's corner: the largest curvature on GCV's grid (81
+    /// logarithmic points from 1e-12·Λ_max to 10·Λ_max), refined by
+    /// golden-section search between the best point's neighbours. Returns
+    /// (λ, the curvature over the grid).
+    pub fn lcurve_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
+        let lmax = self.values.first().copied().unwrap_or(0.0);
+        if !(lmax > 0.0) {
+            return Err(Error::Numerical("L-curve: the kernel is zero (no excitation in the data)".into()));
+        }
+        let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
+        let pts = GCV_GRID_POINTS;
+        let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
+        let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), self.lcurve_curvature(10f64.powf(g)))).collect();
+        let best = (0..pts).max_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)).unwrap();
+        let f = |x: f64| -self.lcurve_curvature(10f64.powf(x));
+        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], (curve[best].0, -curve[best].1));
+        Ok((lambda, curve))
+    }
+
+    /// The TSVD rank at the L-curve's corner: over k = 1 .. min(numerical
+    /// rank, Ñ − 1), the point where (½ ln ρ²(k), ½ ln η²(k)) turns most
+    /// sharply toward more regularisation (signed curvature of the circle
+    /// through k − 1, k, k + 1; the ends cannot be corners). Returns (k,
+    /// the curvature per k; 0 at the ends).
+    pub fn lcurve_rank(&self) -> Result<(usize, Vec<(f64, f64)>)> {
+        let (kept, rest) = self.kept();
+        let kmax = kept.min(self.samples - 1);
+        if kmax == 0 {
+            return Err(Error::Numerical("L-curve: the kernel has no direction above rounding level".into()));
+        }
+        // ρ²(k) = rest + Σ_{j>k, j<kept} e_j, η²(k) = Σ_{j≤k} e_j/Λ_j, k = 1-based count kept.
+        let tail: f64 = self.energy[..kept].iter().sum();
+        let (mut explained, mut norm) = (0.0, 0.0);
+        let mut points = Vec::with_capacity(kmax);
+        for k in 0..kmax {
+            explained += self.energy[k];
+            norm += self.energy[k] / self.values[k];
+            let rho = (rest + (tail - explained).max(0.0)).max(f64::MIN_POSITIVE);
+            points.push((0.5 * rho.ln(), 0.5 * norm.max(f64::MIN_POSITIVE).ln()));
+        }
+        let mut curve: Vec<(f64, f64)> = (1..=kmax).map(|k| (k as f64, 0.0)).collect();
+        for i in 1..kmax.saturating_sub(1) {
+            // Walk toward more regularisation (k decreasing), as the
+            // Tikhonov curve is walked with λ increasing.
+            let (a, b, c) = (points[i + 1], points[i], points[i - 1]);
+            let cross = (b.0 - a.0) * (c.1 - b.1) - (b.1 - a.1) * (c.0 - b.0);
+            let lengths = ((b.0 - a.0).hypot(b.1 - a.1)) * ((c.0 - b.0).hypot(c.1 - b.1)) * ((c.0 - a.0).hypot(c.1 - a.1));
+            if lengths > 0.0 {
+                curve[i].1 = 2.0 * cross / lengths;
+            }
+        }
+        let best = curve.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0 as usize;
+        Ok((best, curve))
     }
 
     /// Per-direction weights w_j so that the solution is Σ_j w_j R_j q_jᵀ,

@@ -39,6 +39,10 @@ pub enum Level {
     Fixed(f64),
     /// The level that minimises generalised cross-validation (§4.5.3).
     Gcv,
+    /// The corner of the L-curve: the level of maximum curvature of
+    /// (log ‖residual‖, log ‖coefficients‖) (Hansen's rule, the PBSID
+    /// toolbox's `lcurve`), from the same spectrum GCV uses.
+    LCurve,
 }
 
 impl Level {
@@ -65,6 +69,10 @@ impl Regularisation {
     pub const TIKHONOV_GCV: Regularisation = Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv };
     /// Truncated SVD with the rank chosen by generalised cross-validation.
     pub const TSVD_GCV: Regularisation = Regularisation { penalty: Penalty::Tsvd, level: Level::Gcv };
+    /// Tikhonov with λ at the L-curve's corner.
+    pub const TIKHONOV_LCURVE: Regularisation = Regularisation { penalty: Penalty::Tikhonov, level: Level::LCurve };
+    /// Truncated SVD with the rank at the L-curve's corner.
+    pub const TSVD_LCURVE: Regularisation = Regularisation { penalty: Penalty::Tsvd, level: Level::LCurve };
 
     /// Tikhonov with a fixed λ (> 0; `check` refuses others).
     pub const fn tikhonov(lambda: f64) -> Regularisation {
@@ -115,21 +123,28 @@ impl fmt::Display for Regularisation {
             Level::Fixed(x) if self.penalty == Penalty::Tsvd => write!(f, "{penalty}:{}", x as usize),
             Level::Fixed(x) => write!(f, "{penalty}:{x}"),
             Level::Gcv => write!(f, "{penalty}:gcv"),
+            Level::LCurve => write!(f, "{penalty}:lcurve"),
         }
     }
 }
 
 impl FromStr for Regularisation {
     type Err = Error;
-    /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tsvd:RANK`, `tsvd:gcv`.
+    /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tikhonov:lcurve`,
+    /// `tsvd:RANK`, `tsvd:gcv`, `tsvd:lcurve`.
     fn from_str(s: &str) -> Result<Self> {
         let bad = |why: &str| {
-            Error::param("regularisation", format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tsvd:RANK or tsvd:gcv"))
+            Error::param(
+                "regularisation",
+                format!("'{s}': {why}; expected none, tikhonov:VALUE, tikhonov:gcv, tikhonov:lcurve, tsvd:RANK, tsvd:gcv or tsvd:lcurve"),
+            )
         };
         match s.split_once(':') {
             None if s == "none" => Ok(Regularisation::NONE),
             Some(("tikhonov", "gcv")) => Ok(Regularisation::TIKHONOV_GCV),
             Some(("tsvd", "gcv")) => Ok(Regularisation::TSVD_GCV),
+            Some(("tikhonov", "lcurve")) => Ok(Regularisation::TIKHONOV_LCURVE),
+            Some(("tsvd", "lcurve")) => Ok(Regularisation::TSVD_LCURVE),
             Some(("tikhonov", v)) => match v.parse::<f64>() {
                 Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::tikhonov(l)),
                 _ => Err(bad("λ must be a positive number")),
@@ -152,7 +167,9 @@ pub struct SolveReport {
     pub lambda: Option<f64>,
     /// Rank used (none: numerical rank; TSVD: directions kept).
     pub rank: Option<usize>,
-    /// The GCV curve: (λ or rank, GCV value) over the grid searched.
+    /// The curve the level was chosen on: (λ or rank, GCV value) over the
+    /// grid searched, or (λ or rank, the L-curve's curvature κ) for the
+    /// `lcurve` rule.
     pub gcv_curve: Vec<(f64, f64)>,
     /// Kernel rows kept by row selection (§4.7), when it was used.
     pub selected_rows: Option<usize>,
@@ -198,7 +215,8 @@ impl SolveReport {
             return None;
         }
         let pts: Vec<String> = self.gcv_curve.iter().map(|(x, g)| format!("{x:.3e}:{g:.4e}")).collect();
-        Some(format!("GCV curve ({}): {}", if self.lambda.is_some() { "λ:GCV" } else { "rank:GCV" }, pts.join(" ")))
+        let (name, value) = if self.regularisation.ends_with(":lcurve") { ("L-curve curvature", "κ") } else { ("GCV curve", "GCV") };
+        Some(format!("{name} ({}:{value}): {}", if self.lambda.is_some() { "λ" } else { "rank" }, pts.join(" ")))
     }
 
     /// Where the level GCV chose sits at an end of the grid it searched:
