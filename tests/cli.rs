@@ -530,3 +530,46 @@ fn refine_command_refines_a_model_and_refuses_bad_input() {
         assert!(help.contains(&default), "refine --help lacks {default}: {help}");
     }
 }
+
+/// `--past auto` prints its criterion per p and the choice, and every
+/// misuse is one line: a window that is neither a number nor auto, a given
+/// f that rules out the short candidates (their reason printed), and no
+/// candidate that fits (each one's reason named).
+#[test]
+fn past_auto_reports_each_candidate_and_refuses_clearly() {
+    let exp = lpvsid::cases::Verdult::builtin().generate(600, Some(40.0), 5).unwrap();
+    let train = temp_file("cli-auto-train.csv", "");
+    exp.train.write_csv(&train).unwrap();
+    let model = temp_file("cli-auto-model.json", "");
+    let (t, m) = (train.to_str().unwrap(), model.to_str().unwrap());
+    let base = ["identify", "--data", t, "--method", "lpv-pbsid-opt", "--order", "4", "--reg", "tikhonov:gcv", "--out", m];
+    let out = lpvsid(&[&base[..], &["--past", "auto", "--future", "auto"]].concat());
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.starts_with("past window: ")
+            && stdout.contains("by the held-out simulation VAF (identified on the first 450 samples, scored on the last 150)"),
+        "{stdout}"
+    );
+    for p in 2..=8 {
+        assert!(stdout.contains(&format!("  p = {p}, f = {p}: ")), "p = {p}: {stdout}");
+    }
+    assert_eq!(stdout.matches(" ←").count(), 1, "{stdout}");
+    let out = lpvsid(&[&base[..], &["--past", "auto", "--future", "4"]].concat());
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("  p = 3, f = 4: skipped: f = 4 > p (the PBSIDopt variants need f ≤ p)"), "{}", text(&out.stdout));
+    for (args, needle) in [
+        (vec!["--past", "x", "--future", "3"], "invalid --past: 'x' is neither a whole number nor auto"),
+        (vec!["--past", "3", "--future", "three"], "invalid --future: 'three' is neither a whole number nor auto"),
+        (
+            vec!["--past", "auto", "--future", "auto", "--memory-limit-gib", "0.0001"],
+            "auto: no candidate window fits: p = 2: the cheapest exact route",
+        ),
+    ] {
+        let out = lpvsid(&[&base[..], &args[..]].concat());
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle) && (args[1] != "auto" || err.contains("p = 8: ")), "{args:?}: {err}");
+    }
+}

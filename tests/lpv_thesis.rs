@@ -161,3 +161,29 @@ fn verdult_lcurve_agrees_across_routes_and_with_gcv() {
         }
     }
 }
+
+/// `--past auto` (the held-out quarter's simulation VAF) against the best
+/// p in 2…8 chosen with the validation data, on §4.8.1 at 40 dB (seed 3)
+/// and at 10 dB (seed 2, N = 1000): within 0.1 points on every output (the
+/// bound asked for; measured: 40 dB picks p = 3 at 99.990/99.991/99.994 %
+/// where p = 4 validates at 99.996/99.997/99.997 %, 10 dB picks the best,
+/// p = 3).
+#[test]
+fn past_auto_is_within_a_tenth_of_the_best_window() {
+    use lpvsid::identify::{choose_past, Params, AUTO_PAST};
+    for (snr, seed) in [(40.0, 3), (10.0, 2)] {
+        let exp = Verdult::builtin().generate(1000, Some(snr), seed).unwrap();
+        let validated = |p: usize| validation_vaf(&exp, &verdult_opts(p, Regularisation::TIKHONOV_GCV));
+        let all: Vec<(usize, Vec<f64>)> = AUTO_PAST.map(|p| (p, validated(p))).collect();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (best, best_vaf) = all.iter().max_by(|a, b| mean(&a.1).total_cmp(&mean(&b.1))).unwrap();
+        let params = Params::Lpv(verdult_opts(3, Regularisation::TIKHONOV_GCV));
+        let choice = choose_past(&exp.train, &params, &AUTO_PAST.collect::<Vec<_>>(), None).unwrap();
+        assert_eq!(choice.candidates.len(), 7);
+        assert!(choice.candidates.iter().all(|c| c.vaf.len() == 3 && c.note.is_none()), "{:?}", choice.candidates);
+        let chosen = &all.iter().find(|(p, _)| *p == choice.past).unwrap().1;
+        for (a, b) in chosen.iter().zip(best_vaf) {
+            assert!(b - a < 0.1, "{snr} dB: auto p = {} validates {chosen:?}, p = {best} {best_vaf:?}", choice.past);
+        }
+    }
+}

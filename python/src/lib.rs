@@ -291,8 +291,8 @@ fn identify(
     y: PyReadonlyArray2<'_, f64>,
     mu: Option<PyReadonlyArray2<'_, f64>>,
     method: &str,
-    past: usize,
-    future: usize,
+    past: Option<usize>,
+    future: Option<usize>,
     order: Option<usize>,
     settings: Vec<(String, String)>,
 ) -> PyResult<PyModel> {
@@ -310,19 +310,52 @@ fn identify_timed(
     y: PyReadonlyArray2<'_, f64>,
     mu: Option<PyReadonlyArray2<'_, f64>>,
     method: &str,
-    past: usize,
-    future: usize,
+    past: Option<usize>,
+    future: Option<usize>,
     order: Option<usize>,
     settings: Vec<(String, String)>,
 ) -> PyResult<(PyModel, f64)> {
-    let p = params(method, past, future, order, settings)?;
+    // past None: chosen from the data (`past="auto"`), with f = p where future is None too.
+    let first = past.unwrap_or_else(|| (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0)));
+    let mut p = params(method, first, future.unwrap_or(first), order, settings)?;
     let data = dataset(u, &y, mu)?;
     let (id, secs) = py.detach(|| {
         let t = std::time::Instant::now();
-        let id = lpvsid::identify::identify(&data, &p);
+        let id = (|| {
+            if past.is_none() {
+                let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
+                let choice = lpvsid::identify::choose_past(&data, &p, &candidates, future)?;
+                let w = p.windows_mut();
+                (w.past, w.future) = (choice.past, choice.future);
+            }
+            lpvsid::identify::identify(&data, &p)
+        })();
         (id, t.elapsed().as_secs_f64())
     });
     Ok((PyModel { inner: id.map_err(py_err)?.model }, secs))
+}
+
+/// The past window by the held-out criterion of `--past auto`: (p, f,
+/// criterion, [(p, f, VAF per output, note)]).
+#[pyfunction]
+#[pyo3(signature = (u, y, mu, method, future, settings))]
+#[allow(clippy::type_complexity)]
+fn choose_past(
+    py: Python<'_>,
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    method: &str,
+    future: Option<usize>,
+    settings: Vec<(String, String)>,
+) -> PyResult<(usize, usize, String, Vec<(usize, usize, Vec<f64>, Option<String>)>)> {
+    let first = (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0));
+    let p = params(method, first, future.unwrap_or(first), None, settings)?;
+    let data = dataset(u, &y, mu)?;
+    let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
+    let c = py.detach(|| lpvsid::identify::choose_past(&data, &p, &candidates, future)).map_err(py_err)?;
+    let rows = c.candidates.into_iter().map(|k| (k.past, k.future, k.vaf, k.note)).collect();
+    Ok((c.past, c.future, c.criterion.to_string(), rows))
 }
 
 #[pyfunction]
@@ -498,6 +531,7 @@ fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_class::<PyProjection>()?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
+    m.add_function(wrap_pyfunction!(choose_past, m)?)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
     m.add_function(wrap_pyfunction!(identify_timed, m)?)?;
     m.add_function(wrap_pyfunction!(vaf, m)?)?;

@@ -314,3 +314,18 @@ def test_parameters_come_from_the_library_table():
     assert params["nu2"]["default"] == "1e-4" and params["nu2"]["families"] == ["periodic"]
     assert params["regularisation"]["families"] == ["lpv"] and params["regularisation"]["default"] == "none"
     assert "nu2 (periodic; default 1e-4)" in lpvsid.identify.__doc__
+
+
+def test_past_auto_chooses_by_the_held_out_quarter():
+    d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=3)
+    t, v = d["train"], d["validation"]
+    choice = lpvsid.choose_past(t["u"], t["y"], t["mu"], order=4, regularisation="tikhonov:gcv")
+    assert [c["past"] for c in choice["candidates"]] == list(range(2, 9))
+    assert choice["criterion"] == "held-out simulation VAF"
+    best = max(choice["candidates"], key=lambda c: sum(c["vaf"]) / len(c["vaf"]))
+    assert (choice["past"], choice["future"]) == (best["past"], best["past"])
+    m = lpvsid.identify(t["u"], t["y"], t["mu"], past="auto", future="auto", order=4, regularisation="tikhonov:gcv")
+    fixed = lpvsid.identify(t["u"], t["y"], t["mu"], past=choice["past"], future=choice["past"], order=4, regularisation="tikhonov:gcv")
+    assert m.to_json() == fixed.to_json()
+    with pytest.raises(ValueError, match="`past`"):
+        lpvsid.identify(t["u"], t["y"], t["mu"], past="sometimes")

@@ -26,6 +26,7 @@ mod problem;
 mod projection;
 mod realise;
 mod settings;
+mod windows;
 
 pub use identified::{Identified, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};
 pub use params::{
@@ -39,6 +40,7 @@ pub use problem::Problem;
 pub use projection::Projection;
 pub use realise::realise;
 pub use settings::{FamilyName, Parameter, Setting, Takes, PARAMETERS};
+pub use windows::{choose_past, WindowCandidate, WindowChoice, WindowCriterion, AUTO_PAST, HELD_OUT};
 
 use crate::data::Dataset;
 use crate::error::Result;

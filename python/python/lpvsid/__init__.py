@@ -22,7 +22,7 @@ import numpy as _np
 from . import _lpvsid
 from ._lpvsid import Model, Projection
 
-__all__ = ["identify", "fit", "vaf", "montecarlo", "read_data", "parameters", "cases", "Model", "Projection"]
+__all__ = ["identify", "choose_past", "fit", "vaf", "montecarlo", "read_data", "parameters", "cases", "Model", "Projection"]
 
 _LAYOUTS = ("samples", "channels")
 
@@ -73,8 +73,9 @@ def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None
     """Identifies a model from inputs u, outputs y and scheduling mu.
 
     ``method`` is one of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
-    periodic-pbsid, periodic-pbsid-opt. ``order=None`` takes the largest gap
-    in the singular values. Further parameters by name, as the command line
+    periodic-pbsid, periodic-pbsid-opt. ``past="auto"`` chooses p in 2..8 by
+    the held-out criterion of ``choose_past`` (``future="auto"``: f = p).
+    ``order=None`` takes the largest gap in the singular values. Further parameters by name, as the command line
     has them, values as text or numbers (regularisation="tikhonov:gcv",
     structure="B=pv,C=const,D=const,K=pv"); ``parameters()`` lists them. A
     parameter the method does not have is a ValueError naming it. They are:
@@ -82,7 +83,31 @@ def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None
 {parameters}
     """
     u, y, mu = _data(u, y, mu, layout)
-    return _lpvsid.identify(u, y, mu, method, past, future, order, _settings(params))
+    return _lpvsid.identify(u, y, mu, method, _window(past, "past"), _window(future, "future"), order, _settings(params))
+
+
+def _window(value, name):
+    if isinstance(value, str) and value == "auto":
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, _np.integer)):
+        raise ValueError(f"invalid `{name}`: {value!r}: expected a whole number or 'auto'")
+    return int(value)
+
+
+def choose_past(u, y, mu=None, method="lpv-pbsid-opt", future="auto", layout="samples", **params):
+    """The past window p in 2..8 chosen from the data, as ``--past auto``.
+
+    Each candidate's model is identified on the first three quarters of the
+    record and scored on the last quarter by the mean VAF of its simulation
+    from the estimated initial state (the one-step prediction's where no
+    candidate simulates). Returns a dict: ``past``, ``future``,
+    ``criterion`` and ``candidates``, a list of dicts ``past``, ``future``,
+    ``vaf`` (per output; empty when skipped) and ``note`` (why skipped).
+    """
+    u, y, mu = _data(u, y, mu, layout)
+    past, fut, criterion, rows = _lpvsid.choose_past(u, y, mu, method, _window(future, "future"), _settings(params))
+    candidates = [{"past": p, "future": f, "vaf": list(v), "note": n} for p, f, v, n in rows]
+    return {"past": past, "future": fut, "criterion": criterion, "candidates": candidates}
 
 
 def _keyword_lines():

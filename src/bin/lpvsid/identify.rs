@@ -9,12 +9,12 @@ pub(crate) struct IdentifyArgs {
     /// The identification method.
     #[arg(long, value_enum)]
     pub(crate) method: Method,
-    /// Past window p.
-    #[arg(long)]
-    pub(crate) past: usize,
-    /// Future window f (PBSIDopt needs f ≤ p).
-    #[arg(long)]
-    pub(crate) future: usize,
+    /// Past window p, or auto: the p in 2..8 whose model, identified on the first three quarters of the data, best simulates the last quarter (each candidate's score is printed).
+    #[arg(long, value_name = "P|auto")]
+    pub(crate) past: String,
+    /// Future window f (PBSIDopt needs f ≤ p), or auto: f = p (of --past auto, each candidate's p).
+    #[arg(long, value_name = "F|auto")]
+    pub(crate) future: String,
     #[command(flatten)]
     pub(crate) params: IdentifyFlags,
     /// Where to write the model (JSON, schema lpvsid-model-1).
@@ -28,7 +28,19 @@ pub(crate) struct IdentifyArgs {
 pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     // The flags given, as the library's settings: the library refuses, by
     // name, those that the method does not have.
-    let mut params = Params::new(a.method, a.past, a.future);
+    let window = |flag: &str, value: &str| -> Result<Option<usize>> {
+        match value {
+            "auto" => Ok(None),
+            v => v.parse::<usize>().map(Some).map_err(|_| Error::InvalidOption {
+                option: format!("--{flag}"),
+                message: format!("'{v}' is neither a whole number nor auto"),
+            }),
+        }
+    };
+    let (past, future) = (window("past", &a.past)?, window("future", &a.future)?);
+    // With --past auto the windows are placeholders until chosen.
+    let p = past.unwrap_or_else(|| (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0)));
+    let mut params = Params::new(a.method, p, future.unwrap_or(p));
     a.params.apply(&mut params)?;
     let bilinear = matches!(&params, Params::Lpv(l) if l.bilinear);
     let opts = lpvsid::identify::ParamGuard::check(&params)?;
@@ -39,6 +51,19 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
         columns.scheduling = Some(vec![]); // these methods use no scheduling columns
     }
     let data = load(&a.data.path, columns)?;
+    let opts = match past {
+        Some(_) => opts,
+        None => {
+            let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
+            let choice = lpvsid::identify::choose_past(&data, &params, &candidates, future).map_err(data_error(&a.data.path))?;
+            for line in choice.summary() {
+                println!("{}", cli_words(&line));
+            }
+            let w = params.windows_mut();
+            (w.past, w.future) = (choice.past, choice.future);
+            lpvsid::identify::ParamGuard::check(&params)?
+        }
+    };
     let problem = opts.bind(&data).map_err(data_error(&a.data.path))?;
     let plan = problem.plan();
     println!("{}", plan.summary());
