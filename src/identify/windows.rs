@@ -17,7 +17,7 @@
 //! planner; one that does not fit the memory limit, or the data, is skipped
 //! and the reason kept.
 
-use super::params::{Checked, ParamGuard, Params, Variant};
+use super::params::{ParamGuard, Params, Variant};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::refine::Refinement;
@@ -127,7 +127,7 @@ pub fn choose_past(data: &Dataset, params: &Params, candidates: &[usize], future
     }
     let (fold, tail) = (data.samples_range(0..split)?, data.samples_range(split..samples)?);
     let opt = params.method().variant() == Variant::Opt;
-    let bind = |p: &Params, on: &Dataset| Checked::from(p.check()?).bind(on);
+    let bind = |p: &Params, on: &Dataset| p.check()?.bind(on);
     let mut tried = Vec::new();
     for &p in candidates {
         let f = future.unwrap_or(p);
