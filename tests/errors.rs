@@ -318,3 +318,15 @@ fn gcv_at_an_end_of_its_grid_is_warned_about() {
     let bottom = grid(&identify(&clean.train, &gcv(5)).unwrap().warnings);
     assert!(bottom.len() == 1 && bottom[0].starts_with("GCV chose λ at the bottom of its grid in 1 of 1 regressions"), "{bottom:?}");
 }
+
+/// Bilinear identification schedules on the inputs themselves, so their
+/// mean cannot be removed: `offsets = estimate` is refused naming both.
+#[test]
+fn offsets_are_refused_for_bilinear_identification() {
+    let exp = lpvsid::cases::Bilinear::builtin().generate(400, None, 1).unwrap();
+    let mut o = LpvParams::opt(3, 2).order(Order::Fixed(2));
+    o.bilinear = true;
+    o.common.offsets = lpvsid::identify::OffsetMode::Estimate;
+    let err = identify(&exp.train, &o).unwrap_err().to_string();
+    assert!(err.contains("`offsets`") && err.contains("bilinear identification schedules on the inputs"), "{err}");
+}

@@ -308,3 +308,72 @@ fn validate_and_simulate_take_the_initial_state() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+/// §4.8.1's records around an operating point (u₀ = [3, −2], y₀ = [5, 1,
+/// −4] added, means 1–2× the signals' spread). As given, identify warns
+/// about each such signal and the model cannot follow the offsets (it
+/// validates far lower); with `offsets = estimate` the means are removed,
+/// recorded exactly (the sample means, to f64 rounding of the sums) and
+/// added back by simulation, and the model validates above 99.9 % on the
+/// offset validation record (the original record gives 99.99 %: removing
+/// the sample means, not the true operating point, leaves a small
+/// residual). Simulation with offsets is simulation of the deviations plus
+/// y₀, the JSON round trip keeps them, the refinement keeps them, and a
+/// closed loop with F = 0 is the open-loop simulation.
+#[test]
+fn offsets_are_estimated_recorded_and_applied() {
+    use lpvsid::identify::{identify, LpvParams, OffsetMode, Order};
+    use lpvsid::solve::Regularisation;
+    let exp = lpvsid::cases::Verdult::builtin().generate(1000, Some(40.0), 3).unwrap();
+    let (u0, y0) = ([3.0, -2.0], [5.0, 1.0, -4.0]);
+    let shift = |d: &Dataset| {
+        let u = Mat::from_fn(2, d.samples(), |i, k| d.u()[(i, k)] + u0[i]);
+        let y = Mat::from_fn(3, d.samples(), |i, k| d.y()[(i, k)] + y0[i]);
+        Dataset::new(u, y, Some(d.mu().to_owned())).unwrap()
+    };
+    let (train, val) = (shift(&exp.train), shift(&exp.validation));
+    let mut params = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);
+    let given = identify(&train, &params).unwrap();
+    for name in ["u1", "u2", "y1"] {
+        assert!(
+            given.warnings.iter().any(|w| w.starts_with(&format!("{name} has a mean of")) && w.contains("`offsets = estimate`")),
+            "{name}: {:?}",
+            given.warnings
+        );
+    }
+    params.common.offsets = OffsetMode::Estimate;
+    let id = identify(&train, &params).unwrap();
+    assert!(id.warnings.iter().all(|w| !w.contains("has a mean of")), "{:?}", id.warnings);
+    let o = id.model.offsets().expect("recorded").clone();
+    let mean = |m: faer::MatRef<'_, f64>, i: usize| m.row(i).iter().sum::<f64>() / m.ncols() as f64;
+    for i in 0..2 {
+        assert!((o.u[i] - mean(train.u(), i)).abs() <= 1e-12 * (1.0 + o.u[i].abs()), "{o:?}");
+    }
+    for i in 0..3 {
+        assert!((o.y[i] - mean(train.y(), i)).abs() <= 1e-12 * (1.0 + o.y[i].abs()), "{o:?}");
+    }
+    let with = validate(&id.model, &val, Loop::Open).unwrap().vaf;
+    let without = validate(&given.model, &val, Loop::Open).map(|v| v.vaf).unwrap_or(vec![0.0; 3]);
+    assert!(with.iter().zip(&without).all(|(w, g)| *w > 99.9 && w - g > 1.0), "estimate {with:?}, as given {without:?}");
+    // Simulation around the operating point is the deviations' simulation plus y₀.
+    let bare = id.model.clone().with_offsets(None).unwrap();
+    let deviations = {
+        let u = Mat::from_fn(2, val.samples(), |i, k| val.u()[(i, k)] - o.u[i]);
+        Dataset::new(u, val.y().to_owned(), Some(val.mu().to_owned())).unwrap()
+    };
+    let (a, b) = (id.model.simulate(&val, None).unwrap(), bare.simulate(&deviations, None).unwrap());
+    assert!((0..3).all(|i| (0..val.samples()).all(|k| a[(i, k)] == b[(i, k)] + o.y[i])));
+    let (closed, _) = id.model.simulate_closed_loop(val.u(), val.mu(), Mat::<f64>::zeros(2, 3).as_ref()).unwrap();
+    let worst =
+        (0..3).flat_map(|i| (0..val.samples()).map(move |k| (i, k))).map(|(i, k)| (closed[(i, k)] - a[(i, k)]).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-9, "closed loop with F = 0 against open loop: {worst:e}");
+    let back = LpvModel::from_json(&id.model.to_json()).unwrap();
+    assert_eq!(back.offsets(), Some(&o));
+    let settings = lpvsid::refine::RefineSettings { max_iterations: 2, ..Default::default() };
+    let (refined, report) =
+        id.model.refine(&train, &lpvsid::refine::RefineSettings { criterion: lpvsid::refine::Refinement::Pem, ..settings }).unwrap();
+    assert_eq!(refined.offsets(), Some(&o));
+    assert!(report.final_cost <= report.start_cost, "{report:?}");
+    let err = bare.with_offsets(Some(lpvsid::model::Offsets { u: vec![1.0], y: vec![0.0; 3] })).unwrap_err().to_string();
+    assert!(err.contains("offsets.u: 1 values, expected 2"), "{err}");
+}

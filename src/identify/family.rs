@@ -184,6 +184,7 @@ impl Projection {
         if let Some((su, sy, sm)) = &bound.scales {
             model = unscale(&model, su, sy, sm)?;
         }
+        let model = model.with_offsets(bound.offsets.clone())?;
         Ok((model, report))
     }
 }

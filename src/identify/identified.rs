@@ -107,6 +107,13 @@ impl Identified {
             out.push(format!("common basis ({}): LPV misfit of the local models {:.3e} after the CCA, {:.3e} after the refinement; model realised in the {} basis", p.basis().unwrap_or(Basis::Auto), report.misfit_cca, report.misfit_refined, report.chosen));
         }
         out.push(self.regressions_line());
+        if let Some(o) = self.model.offsets() {
+            out.push(format!(
+                "offsets (the data's means, removed and recorded in the model): u0 = [{}], y0 = [{}]",
+                fmt_list(&o.u),
+                fmt_list(&o.y)
+            ));
+        }
         if let Some(r) = self.model.method.as_ref().and_then(|m| m.refinement.as_ref()) {
             out.extend(r.summary());
         }
@@ -164,7 +171,40 @@ pub const UNDERDETERMINED_RATIO: f64 = 2.0;
 /// The warnings of [`Identified::warnings`] that the data alone give: an
 /// input that never moves (identically zero, or constant) carries no
 /// information about the columns of B and D that multiply it.
-pub(crate) fn data_warnings(data: &crate::Dataset) -> Vec<String> {
+pub(crate) fn data_warnings(data: &crate::Dataset, as_given: bool) -> Vec<String> {
+    let mut out = moving(data);
+    if as_given {
+        out.extend(operating_point(data));
+    }
+    out
+}
+
+/// A mean larger than this many times a signal's spread is an operating point worth a
+/// word (`offsets = none`).
+pub const OFFSET_RATIO: f64 = 1.0;
+
+/// The signals whose mean is more than [`OFFSET_RATIO`] times their
+/// spread, when the data are identified as given.
+fn operating_point(data: &crate::Dataset) -> Vec<String> {
+    let mut out = Vec::new();
+    for (m, names) in [(data.u(), data.input_names()), (data.y(), data.output_names())] {
+        for (i, name) in names.iter().enumerate().take(m.nrows()) {
+            let n = m.ncols() as f64;
+            let mean = m.row(i).iter().sum::<f64>() / n;
+            let spread = (m.row(i).iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+            if spread > 0.0 && mean.abs() > OFFSET_RATIO * spread {
+                out.push(format!(
+                    "{name} has a mean of {mean:.4e}, {:.1}× its spread ({spread:.4e}): the model carries it through its dynamics; if it is an operating point (a trim, a sensor bias) rather than excitation, `offsets = estimate` removes the means of u and y and the model adds them back",
+                    mean.abs() / spread
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Inputs that never move.
+fn moving(data: &crate::Dataset) -> Vec<String> {
     let u = data.u();
     (0..u.nrows())
         .filter_map(|i| {

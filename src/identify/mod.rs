@@ -28,11 +28,11 @@ mod realise;
 mod settings;
 mod windows;
 
-pub use identified::{Identified, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};
+pub use identified::{Identified, OFFSET_RATIO, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};
 pub use params::{
-    Basis, CcaForm, Checked, Common, Form, LowRank, LpvChecked, LpvParams, LtiChecked, LtiParams, Method, Order, ParamGuard, Params,
-    PeriodicChecked, PeriodicParams, Route, Selection, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2, HUGE_VALUE,
-    PERIODIC_STRUCTURE,
+    Basis, CcaForm, Checked, Common, Form, LowRank, LpvChecked, LpvParams, LtiChecked, LtiParams, Method, OffsetMode, Order, ParamGuard,
+    Params, PeriodicChecked, PeriodicParams, Route, Selection, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2,
+    HUGE_VALUE, PERIODIC_STRUCTURE,
 };
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
 pub use plan::{Plan, Rates, RouteEstimate};

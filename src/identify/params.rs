@@ -139,6 +139,19 @@ pub enum LowRank {
 
 named_choices!(LowRank, "low_rank", { Auto => "auto", Off => "off", Always => "always" });
 
+/// Whether the data's operating point is removed before identification
+/// (`--offsets`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OffsetMode {
+    /// The signals as given (a linear model carries any mean through its dynamics).
+    None,
+    /// The means of u and y removed, and recorded in the model
+    /// ([`crate::model::Offsets`]), which adds them back when it simulates.
+    Estimate,
+}
+
+named_choices!(OffsetMode, "offsets", { None => "none", Estimate => "estimate" });
+
 /// How the periodic methods fix the common state basis (`--basis`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Basis {
@@ -319,11 +332,13 @@ pub struct Common {
     pub memory_limit: u64,
     /// The prediction-error refinement after the realisation (default none).
     pub refine: crate::refine::RefineSettings,
+    /// The operating point: the signals as given, or their means removed (default none).
+    pub offsets: OffsetMode,
 }
 
 impl Default for Common {
     fn default() -> Self {
-        Common { scale: false, memory_limit: DEFAULT_MEMORY_LIMIT, refine: Default::default() }
+        Common { scale: false, memory_limit: DEFAULT_MEMORY_LIMIT, refine: Default::default(), offsets: OffsetMode::None }
     }
 }
 

@@ -83,7 +83,15 @@ impl<'b> Problem<'b> {
         BOUND.with(|b| b.set(b.get() + 1));
         let family = params.family();
         check_data(family, data)?;
-        let (work, scales) = scaled(family.shape(data)?, family.common().scale)?;
+        let shaped = family.shape(data)?;
+        let (shaped, offsets) = match family.common().offsets {
+            super::OffsetMode::None => (shaped, None),
+            super::OffsetMode::Estimate => {
+                let (centred, offsets) = super::prepare::centred(&shaped)?;
+                (std::borrow::Cow::Owned(centred), Some(offsets))
+            }
+        };
+        let (work, scales) = scaled(shaped, family.common().scale)?;
         let dims = Dims::new(&work, family.windows());
         let plan = Plan::choose(
             family.estimates(&dims, &work, &Rates::DEV_2C),
@@ -92,8 +100,8 @@ impl<'b> Problem<'b> {
             dims.nt,
             || family.what_would_fit(&dims),
         )?;
-        let data_warnings = super::identified::data_warnings(data);
-        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params, data_warnings };
+        let data_warnings = super::identified::data_warnings(data, offsets.is_none());
+        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params, data_warnings, offsets };
         Ok(Problem { bound, backend: None, observer: None })
     }
 

@@ -21,6 +21,8 @@ pub(crate) struct Bound {
     pub(crate) params: Checked,
     /// What the data themselves make doubtful (an input that never moves).
     pub(crate) data_warnings: Vec<String>,
+    /// The operating point removed from the working data (`offsets = estimate`).
+    pub(crate) offsets: Option<crate::model::Offsets>,
 }
 
 /// What a projection keeps beyond Γ·K·Z0 and its singular values, by method.

@@ -11,6 +11,7 @@
 //! Adding a parameter is a field in its family's parameter type (with its
 //! default in that type's `new`) and one entry here.
 
+use super::params::OffsetMode;
 use super::params::{Basis, CcaForm, Form, LowRank, LpvParams, Method, Order, Params, PeriodicParams, Variant, Windows};
 use crate::error::{Error, Result};
 use crate::kernel::BackendChoice;
@@ -276,6 +277,12 @@ parameters! {
         default || on_off(lpv().common.scale),
         parse |n, t| read::flag(n, t)?,
         all |p, v| { p.common_mut().scale = v; }
+
+    /// The operating point: none (the signals as given) or estimate (the means of u and y removed for the identification and recorded in the model, which adds them back when it simulates, predicts and validates).
+    Offsets(OffsetMode) = "offsets", "--offsets" value, [all],
+        default || common().offsets.to_string(),
+        parse |_n, t| read::named(t)?,
+        all |p, v| { p.common_mut().offsets = v; }
 
     /// The memory limit in bytes: a problem estimated to need more is refused before any work, naming what would fit.
     MemoryLimit(u64) = "memory_limit", "--memory-limit-gib" gib, [all],

@@ -41,7 +41,7 @@ impl LpvModel {
     /// The export's description line.
     fn export_info(&self) -> String {
         format!(
-            "lpvsid model: n = {}, r = {}, l = {}, m = {}; A = [A_1 ... A_m] (n x n*m), B, C, D, K likewise, a constant matrix stored once; x(k+1) = A (mu(k) kron x(k)) + B (mu(k) kron u(k)) + K (mu(k) kron e(k)), y(k) = C (mu(k) kron x(k)) + D (mu(k) kron u(k)) + e(k)",
+            "lpvsid model: n = {}, r = {}, l = {}, m = {}; A = [A_1 ... A_m] (n x n*m), B, C, D, K likewise, a constant matrix stored once; x(k+1) = A (mu(k) kron x(k)) + B (mu(k) kron u(k)) + K (mu(k) kron e(k)), y(k) = C (mu(k) kron x(k)) + D (mu(k) kron u(k)) + e(k), with u and y the deviations from the operating point u0, y0",
             self.order(),
             self.inputs(),
             self.outputs(),
@@ -59,6 +59,10 @@ impl LpvModel {
             ("K", side_by_side(self.k())),
             ("m", (1, 1, vec![self.scheduling() as f64])),
             ("Ts", (1, 1, vec![self.sample_time.unwrap_or(0.0)])),
+            // The operating point (zeros for a model without one): the model
+            // maps u − u0 to y − y0.
+            ("u0", (self.inputs(), 1, self.offsets().map_or(vec![0.0; self.inputs()], |o| o.u.clone()))),
+            ("y0", (self.outputs(), 1, self.offsets().map_or(vec![0.0; self.outputs()], |o| o.y.clone()))),
         ]
     }
 
@@ -111,6 +115,8 @@ impl LpvModel {
             Some(t) => format!("{t:?}"),
             None => "True".to_string(),
         };
+        let u0 = format!("{:?}", self.offsets().map_or(vec![0.0; self.inputs()], |o| o.u.clone()));
+        let y0 = format!("{:?}", self.offsets().map_or(vec![0.0; self.outputs()], |o| o.y.clone()));
         format!(
             r#""""An LPV state-space model identified by lpvsid, for python-control.
 
@@ -124,6 +130,9 @@ frozen_statespace(mu) the control.StateSpace (A, B, C, D).
 import numpy as np
 
 DT = {dt}
+# The operating point: the model maps u - U0 to y - Y0.
+U0 = {u0}
+Y0 = {y0}
 PARTS = {{
     "A": {a},
     "B": {b},
@@ -154,6 +163,8 @@ def frozen_statespace(mu):
     return control.ss(a, b, c, d, DT)
 "#,
             info = self.export_info(),
+            u0 = u0,
+            y0 = y0,
             a = lit(self.a()),
             b = lit(self.b()),
             c = lit(self.c()),

@@ -4,8 +4,11 @@
 //! {"format": "lpvsid-model-1", "n": 4, "inputs": 2, "outputs": 3, "scheduling": 4,
 //!  "A": [m matrices n×n], "B": [1 or m matrices n×r], "C": [1 or m matrices l×n],
 //!  "D": [1 or m matrices l×r], "K": [1 or m matrices n×l],
-//!  "sample_time": null, "method": {...}, "singular_values": [...]}
+//!  "sample_time": null, "method": {...}, "singular_values": [...],
+//!  "offsets": {"u": [r values], "y": [l values]}}
 //! ```
+//!
+//! `offsets` is there only for a model with an operating point.
 //!
 //! A matrix is an array of rows. Numbers are written in shortest round-trip
 //! form and parsed exactly, so a model read back is bit-identical.
@@ -43,6 +46,8 @@ struct ModelFile {
     method: Option<super::Provenance>,
     #[serde(default)]
     singular_values: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    offsets: Option<super::Offsets>,
 }
 
 fn to_rows(list: &[Mat<f64>]) -> Vec<Vec<Vec<f64>>> {
@@ -78,6 +83,7 @@ impl LpvModel {
             sample_time: self.sample_time,
             method: self.method.clone(),
             singular_values: self.singular_values.clone(),
+            offsets: self.offsets().cloned(),
         };
         serde_json::to_string_pretty(&file).expect("a model of finite numbers always serialises")
     }
@@ -108,7 +114,7 @@ impl LpvModel {
         model.sample_time = f.sample_time;
         model.method = f.method;
         model.singular_values = f.singular_values;
-        Ok(model)
+        model.with_offsets(f.offsets)
     }
 
     /// Writes the model to a JSON file (atomically: a temporary file in the

@@ -218,6 +218,19 @@ pub struct LpvModel {
     /// The singular values the order was chosen from (empty for a model
     /// that was not identified).
     pub singular_values: Vec<f64>,
+    offsets: Option<Offsets>,
+}
+
+/// The operating point a model works around: it maps u − u₀ to y − y₀
+/// (`identify --offsets estimate` takes the data's means). Simulation,
+/// prediction and validation subtract u₀ (and y₀ from measured outputs)
+/// and add y₀ to what they return.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Offsets {
+    /// u₀, one per input.
+    pub u: Vec<f64>,
+    /// y₀, one per output.
+    pub y: Vec<f64>,
 }
 
 fn check_list(name: &str, list: &[Mat<f64>], m: usize, rows: usize, cols: usize) -> Result<()> {
@@ -262,7 +275,29 @@ impl LpvModel {
         check_list("C", &c, m, l, n)?;
         check_list("D", &d, m, l, r)?;
         check_list("K", &k, m, n, l)?;
-        Ok(LpvModel { a, b, c, d, k, sample_time: None, method: None, singular_values: Vec::new() })
+        Ok(LpvModel { a, b, c, d, k, sample_time: None, method: None, singular_values: Vec::new(), offsets: None })
+    }
+
+    /// The operating point (u₀, y₀), if the model has one.
+    pub fn offsets(&self) -> Option<&Offsets> {
+        self.offsets.as_ref()
+    }
+
+    /// The same model around the operating point `offsets` (`None`: zero).
+    /// Lengths (one per input, one per output) and finiteness are checked.
+    pub fn with_offsets(mut self, offsets: Option<Offsets>) -> Result<Self> {
+        if let Some(o) = &offsets {
+            for (name, v, want) in [("u", &o.u, self.inputs()), ("y", &o.y, self.outputs())] {
+                if v.len() != want {
+                    return Err(Error::ModelFormat(format!("offsets.{name}: {} values, expected {want}", v.len())));
+                }
+                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                    return Err(Error::ModelFormat(format!("offsets.{name} has a non-finite value {x}")));
+                }
+            }
+        }
+        self.offsets = offsets;
+        Ok(self)
     }
 
     /// An LTI model (m = 1).

@@ -59,9 +59,13 @@ impl LpvModel {
         let (mut xn, mut yk, mut ek) = (vec![0.0; n], vec![0.0; l], vec![0.0; l]);
         let mut uk = vec![0.0; u.nrows()];
         let mut muk = vec![1.0; self.scheduling()];
+        // The recursion runs in deviations from the operating point.
+        let zero_u = vec![0.0; u.nrows()];
+        let zero_y = vec![0.0; l];
+        let (u0, y0) = self.offsets().map_or((&zero_u[..], &zero_y[..]), |o| (&o.u[..], &o.y[..]));
         for k in 0..nsamp {
             for i in 0..uk.len() {
-                uk[i] = u[(i, k)];
+                uk[i] = u[(i, k)] - u0[i];
             }
             if !lti {
                 for i in 0..muk.len() {
@@ -82,7 +86,7 @@ impl LpvModel {
             match (e, y_meas) {
                 (_, Some(ym)) => {
                     for i in 0..l {
-                        ek[i] = ym[(i, k)] - yk[i];
+                        ek[i] = ym[(i, k)] - y0[i] - yk[i];
                     }
                 }
                 (Some(e), None) => {
@@ -94,7 +98,7 @@ impl LpvModel {
                 (None, None) => ek.iter_mut().for_each(|v| *v = 0.0),
             }
             for i in 0..l {
-                y[(i, k)] = yk[i];
+                y[(i, k)] = yk[i] + y0[i];
             }
             for i in 0..n {
                 states[(i, k)] = x[i];
@@ -169,6 +173,13 @@ impl LpvModel {
             ));
         }
         let f = feedback.to_owned();
+        // Around an operating point the loop runs in deviations:
+        // u − u₀ = (r + F y₀ − u₀) + F (y − y₀).
+        let (u0, y0) = match self.offsets() {
+            Some(o) => (Mat::from_fn(m, 1, |i, _| o.u[i]), Mat::from_fn(l, 1, |i, _| o.y[i])),
+            None => (Mat::zeros(m, 1), Mat::zeros(l, 1)),
+        };
+        let shift = &f * &y0 - &u0;
         let mut x = Mat::<f64>::zeros(n, 1);
         let (mut y, mut u) = (Mat::zeros(l, nsamp), Mat::zeros(m, nsamp));
         let mut muk = vec![1.0; self.scheduling()];
@@ -179,15 +190,15 @@ impl LpvModel {
                 }
             }
             let cur = self.frozen(&muk)?;
-            let rk = r.subcols(k, 1).to_owned();
+            let rk = r.subcols(k, 1).to_owned() + &shift;
             let loop_gain = Mat::<f64>::identity(l, l) - &cur.d * &f;
             let yk = loop_gain.partial_piv_lu().solve(&cur.c * &x + &cur.d * &rk);
             if !yk.norm_max().is_finite() {
                 return Err(Error::LoopDiverged { sample: k });
             }
             let uk = &rk + &f * &yk;
-            y.as_mut().col_mut(k).copy_from(yk.col(0));
-            u.as_mut().col_mut(k).copy_from(uk.col(0));
+            y.as_mut().col_mut(k).copy_from((&yk + &y0).col(0));
+            u.as_mut().col_mut(k).copy_from((&uk + &u0).col(0));
             x = &cur.a * &x + &cur.b * &uk;
         }
         Ok((y, u))

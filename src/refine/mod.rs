@@ -144,6 +144,22 @@ const COVARIANCE_FLOOR: f64 = 1e-12;
 /// estimated ([`estimate`]); a refinement over `memory_limit` bytes is
 /// refused.
 pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memory_limit: u64) -> Result<(LpvModel, RefineReport)> {
+    // A model around an operating point is refined in deviations from it
+    // and keeps it.
+    let Some(offsets) = model.offsets() else {
+        return refine_deviations(model, data, settings, memory_limit);
+    };
+    check_dimensions(model, data)?;
+    let (u0, y0) = (&offsets.u, &offsets.y);
+    let u = Mat::from_fn(data.inputs(), data.samples(), |i, k| data.u()[(i, k)] - u0[i]);
+    let y = Mat::from_fn(data.outputs(), data.samples(), |i, k| data.y()[(i, k)] - y0[i]);
+    let mu = (data.scheduling() > 0).then(|| data.mu().to_owned());
+    let deviations = Dataset::new(u, y, mu)?;
+    let (refined, report) = refine_deviations(&model.clone().with_offsets(None)?, &deviations, settings, memory_limit)?;
+    Ok((refined.with_offsets(Some(offsets.clone()))?, report))
+}
+
+fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memory_limit: u64) -> Result<(LpvModel, RefineReport)> {
     settings.check()?;
     let pem = match settings.criterion {
         Refinement::None => return Err(Error::param("refine", "'none' asks for no refinement")),

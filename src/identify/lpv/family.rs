@@ -29,6 +29,12 @@ impl Family for LpvChecked {
         if data.inputs() == 0 {
             return Err(Error::param("bilinear", "bilinear identification schedules on the inputs; the data have none"));
         }
+        if self.common.offsets == super::super::OffsetMode::Estimate {
+            return Err(Error::param(
+                "offsets",
+                "bilinear identification schedules on the inputs themselves: their mean cannot be removed (`offsets = none`)",
+            ));
+        }
         let u = data.u();
         let mu = Mat::from_fn(u.nrows() + 1, data.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] });
         Ok(Cow::Owned(data.with_scheduling(mu)?))
