@@ -330,3 +330,31 @@ fn offsets_are_refused_for_bilinear_identification() {
     let err = identify(&exp.train, &o).unwrap_err().to_string();
     assert!(err.contains("`offsets`") && err.contains("bilinear identification schedules on the inputs"), "{err}");
 }
+
+/// bpdn is solved on the primal form's Gram: asking for a kernel route is
+/// refused in one line; cv is bpdn's rule only, and bpdn takes no GCV.
+#[test]
+fn bpdn_on_a_kernel_route_is_refused() {
+    use lpvsid::identify::{Form, LowRank};
+    use lpvsid::solve::Regularisation;
+    let exp = lpvsid::cases::Verdult::builtin().generate(300, Some(40.0), 1).unwrap();
+    let mut o = LpvParams::opt(2, 2).order(Order::Fixed(4)).regularisation(Regularisation::BPDN_CV);
+    o.form = Form::Kernel;
+    let err = identify(&exp.train, &o).unwrap_err().to_string();
+    assert!(
+        err.contains("`regularisation`")
+            && err.contains("bpdn (sparse coefficients) is solved on the primal form's Gram, which form = kernel does not build"),
+        "{err}"
+    );
+    o.form = Form::Auto;
+    o.low_rank = LowRank::Always;
+    assert!(identify(&exp.train, &o).unwrap_err().to_string().contains("which low_rank = always does not build"));
+    for (text, needle) in [
+        ("tikhonov:cv", "λ must be a positive number"),
+        ("bpdn:gcv", "λ must be a positive number"),
+        ("bpdn:-1", "λ must be a positive number"),
+    ] {
+        let err = text.parse::<Regularisation>().unwrap_err().to_string();
+        assert!(err.contains(needle), "{text}: {err}");
+    }
+}

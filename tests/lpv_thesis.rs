@@ -187,3 +187,23 @@ fn past_auto_is_within_a_tenth_of_the_best_window() {
         }
     }
 }
+
+/// Basis-pursuit denoising (`bpdn:cv`) on §4.8.1 with p = 3: the planner
+/// takes the primal form (the only one with ℓ1 coefficients), the model
+/// validates within 0.2 points of Tikhonov + GCV on every output (the bound
+/// asked for; measured 0.016 points at seed 3), and the report says how
+/// many coefficients are zero (1124 of 1266 there).
+#[test]
+fn verdult_bpdn_cv_is_sparse_and_validates_like_tikhonov() {
+    use lpvsid::identify::Route;
+    let exp = Verdult::builtin().generate(1000, Some(40.0), 3).unwrap();
+    let reference = validation_vaf(&exp, &verdult_opts(3, Regularisation::TIKHONOV_GCV));
+    let id = identify(&exp.train, &verdult_opts(3, Regularisation::BPDN_CV)).unwrap();
+    assert_eq!(id.projection.plan().chosen.route, Route::Primal);
+    let (zeros, total) = id.projection.reports()[0].zeros.unwrap();
+    assert!(zeros > total / 2 && zeros < total, "{zeros} of {total} zero");
+    let v = vaf(exp.validation.y(), id.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();
+    for (a, b) in v.iter().zip(&reference) {
+        assert!((a - b).abs() < 0.2, "bpdn:cv {v:?} against tikhonov:gcv {reference:?}");
+    }
+}

@@ -207,6 +207,7 @@ fn grid_edges_are_the_ends_of_the_searched_grid() {
         gcv_curve: curve,
         selected_rows: None,
         low_rank: None,
+        zeros: None,
     };
     assert_eq!(report(Some(2e3), None, curve.clone()).grid_edge(), Some(GridEdge::Largest));
     assert_eq!(report(Some(5.0), None, curve.clone()).grid_edge(), Some(GridEdge::Smallest));
@@ -275,4 +276,51 @@ fn the_lcurve_corner_is_the_same_on_every_route() {
             assert!((fd - kappa).abs() <= 1e-3 * scale, "κ({lambda:e}) {kappa} vs differences {fd} (scale {scale})");
         }
     }
+}
+
+/// Basis-pursuit denoising against its optimality (KKT) conditions, an
+/// independent check of the coordinate descent: at the solution θ of
+/// ½θᵀGθ − cᵀθ + λ‖θ‖₁ the gradient g = c − Gθ is λ·sign θ_j where θ_j ≠ 0
+/// and at most λ in size where θ_j = 0. A well-conditioned random problem
+/// (white regressors, q = 30 < Ñ = 400) converges to the sweep tolerance
+/// (1e-6 of the largest step), so 1e-5·λ_max bounds the residual. The
+/// sparsity is reported, λ ≥ λ_max gives Θ = 0, and bpdn:cv picks a λ on
+/// its path.
+#[test]
+fn bpdn_meets_its_optimality_conditions() {
+    use lpvsid::solve::{bpdn_gram, bpdn_gram_cv};
+    let (phi, y) = problem(30, 400, 21);
+    let (g, c) = (&phi * phi.transpose(), &y * phi.transpose());
+    let lmax = c.col_iter().flat_map(|col| col.iter().copied()).fold(0.0f64, |m, v| m.max(v.abs()));
+    for lambda in [0.3 * lmax, 0.05 * lmax, 1e-3 * lmax] {
+        let (theta, report) = bpdn_gram(g.as_ref(), c.as_ref(), lambda).unwrap();
+        let grad = &c - &theta * &g;
+        for i in 0..2 {
+            for j in 0..30 {
+                let (t, gr) = (theta[(i, j)], grad[(i, j)]);
+                let residual = if t != 0.0 { (gr - lambda * t.signum()).abs() } else { (gr.abs() - lambda).max(0.0) };
+                assert!(residual <= 1e-5 * lmax, "λ = {lambda:e}: θ[{i},{j}] = {t:e}, gradient {gr:e}");
+            }
+        }
+        let zero = theta.col_iter().flat_map(|col| col.iter().copied()).filter(|v| *v == 0.0).count();
+        assert_eq!(report.zeros, Some((zero, 60)));
+        assert_eq!(report.lambda, Some(lambda));
+    }
+    let (theta, _) = bpdn_gram(g.as_ref(), c.as_ref(), lmax).unwrap();
+    assert_eq!(theta.norm_max(), 0.0, "λ_max gives Θ = 0");
+    let split = 300;
+    let (pf, ph) = (phi.subcols(0, split), phi.subcols(split, 100));
+    let (yf, yh) = (y.subcols(0, split), y.subcols(split, 100));
+    let (_, report) = bpdn_gram_cv(
+        (pf * pf.transpose()).as_ref(),
+        (yf * pf.transpose()).as_ref(),
+        (ph * ph.transpose()).as_ref(),
+        (yh * ph.transpose()).as_ref(),
+        yh.squared_norm_l2(),
+    )
+    .unwrap();
+    let chosen = report.lambda.unwrap();
+    let best = report.gcv_curve.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(chosen, best.0, "cv picks its path's least held-out error");
+    assert_eq!(report.regularisation, "bpdn:cv");
 }

@@ -233,9 +233,12 @@ pub(crate) fn regularisation_edges(reports: &[crate::solve::SolveReport]) -> Vec
         let Some(first) = hit.first() else { continue };
         let of = format!("{} of {} regressions", hit.len(), reports.len());
         out.push(match (edge, first.lambda) {
+            (GridEdge::Largest, Some(l)) if first.regularisation.starts_with("bpdn") => format!(
+                "cv chose λ at the top of bpdn's path in {of} (λ = {l:.3e}, where every coefficient is zero or nearly): the predictor is reduced to nearly nothing; use a shorter past window or more samples, or give λ"
+            ),
             (GridEdge::Largest, Some(l)) => format!(
                 "GCV chose λ at the top of its grid in {of} (λ = {l:.3e}, the grid ends at 10× the largest eigenvalue, {:.3e}): the predictor is shrunk to nearly nothing (every coefficient by 11× or more) and the model will not validate; use a shorter past window or more samples, or give λ",
-                first.gcv_curve.last().map_or(l, |c| c.0)
+                first.gcv_curve.iter().map(|c| c.0).fold(l, f64::max)
             ),
             (GridEdge::Largest, None) => format!(
                 "GCV kept {} direction{} in {of}, the fewest it could: the predictor is reduced to nearly nothing; use a shorter past window or more samples, or give the rank",

@@ -608,6 +608,21 @@ impl LpvParams {
             _ => {}
         }
         self.regularisation.check()?;
+        if self.regularisation.penalty == crate::solve::Penalty::Bpdn {
+            // The toolbox takes the kernel form only when the regularisation is not bpdn; so do we.
+            let kernel = if self.form == Form::Kernel {
+                Some("form = kernel")
+            } else if self.selection != Selection::All {
+                Some("a kernel row selection")
+            } else if self.low_rank == LowRank::Always {
+                Some("low_rank = always")
+            } else {
+                None
+            };
+            if let Some(what) = kernel {
+                return Err(Error::param("regularisation", format!("bpdn (sparse coefficients) is solved on the primal form's Gram, which {what} does not build: leave the form to the planner or set form = primal")));
+            }
+        }
         Ok(())
     }
 }

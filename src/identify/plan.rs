@@ -197,6 +197,10 @@ pub(crate) fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
     match reg {
         Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(_) } => n * n * n / 3.0,
         Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => 4.0 / 3.0 * n * n * n * rates.gemm / rates.tridiag,
+        // Coordinate descent down the λ path: ~30 sweeps of 2n² per point (measured on §4.8.1: 10 to 60), per output.
+        Regularisation { penalty: Penalty::Bpdn, .. } => {
+            crate::solve::lasso::PATH_POINTS as f64 * 30.0 * 2.0 * n * n * rates.gemm / rates.axpy
+        }
         _ => 9.0 * n * n * n * rates.gemm / rates.eig,
     }
 }

@@ -333,7 +333,7 @@ parameters! {
         parse |_n, t| read::named(t)?,
         lpv |p, v| { p.form = v; }
 
-    /// The regularisation of the LPV regressions: none, tikhonov:VALUE, tikhonov:gcv, tikhonov:lcurve, tsvd:RANK, tsvd:gcv or tsvd:lcurve (GCV: generalised cross-validation, §4.5.3; lcurve: the L-curve's corner).
+    /// The regularisation of the LPV regressions: none, tikhonov:VALUE, tikhonov:gcv, tikhonov:lcurve, tsvd:RANK, tsvd:gcv, tsvd:lcurve, bpdn:VALUE or bpdn:cv (GCV: generalised cross-validation, §4.5.3; lcurve: the L-curve's corner; bpdn: ℓ1-penalised, sparse coefficients on the primal form, cv: λ by a held-out quarter).
     Regularisation(Regularisation) = "regularisation", "--reg" value, [lpv],
         default || lpv().regularisation.to_string(),
         parse |_n, t| read::named(t)?,

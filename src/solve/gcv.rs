@@ -115,6 +115,10 @@ impl Spectrum {
             (Penalty::Tikhonov, Level::LCurve) => self.lcurve_lambda(),
             (Penalty::Tsvd, Level::LCurve) => self.lcurve_rank().map(|(k, curve)| (k as f64, curve)),
             (Penalty::None, _) => Ok((0.0, Vec::new())),
+            (Penalty::Bpdn, _) | (_, Level::Cv) => Err(Error::param(
+                "regularisation",
+                "bpdn and its cv rule have no spectral solution: they are solved by coordinate descent on the primal form",
+            )),
         }
     }
 
@@ -216,6 +220,10 @@ impl Spectrum {
         let inv_kept =
             |k: usize| -> Vec<f64> { self.values.iter().enumerate().map(|(j, &l)| if j < k && l > tol { 1.0 / l } else { 0.0 }).collect() };
         match reg.penalty {
+            Penalty::Bpdn => Err(Error::param(
+                "regularisation",
+                "bpdn is solved by coordinate descent on the primal Gram, not on a kernel's spectrum: it needs the primal form",
+            )),
             Penalty::None => {
                 let rank = self.values.iter().filter(|&&v| v > tol).count();
                 report.rank = Some(rank);

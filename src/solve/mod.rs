@@ -5,12 +5,14 @@
 //! Θ = Y Φᵀ (ΦΦᵀ + λI)⁻¹, the same predictor), and targets Y.
 
 mod gcv;
+pub mod lasso;
 pub mod lm;
 mod tridiag;
 
 pub use tridiag::{tikhonov_gcv_gram_tridiagonal, tikhonov_gcv_tridiagonal};
 
 pub use gcv::{Spectrum, GCV_GRID_POINTS};
+pub use lasso::{bpdn_gram, bpdn_gram_cv};
 
 use crate::error::{Error, Result};
 use faer::prelude::*;
@@ -28,6 +30,9 @@ pub enum Penalty {
     Tikhonov,
     /// Truncated SVD: the directions past a rank dropped.
     Tsvd,
+    /// Basis-pursuit denoising: the ℓ1 norm of the coefficients, weighted
+    /// by λ (sparse coefficients; primal form only, [`lasso`]).
+    Bpdn,
 }
 
 /// How the level of a penalty is chosen: λ for Tikhonov, the rank for the
@@ -43,6 +48,9 @@ pub enum Level {
     /// (log ‖residual‖, log ‖coefficients‖) (Hansen's rule, the PBSID
     /// toolbox's `lcurve`), from the same spectrum GCV uses.
     LCurve,
+    /// The λ of least squared prediction error on a held-out quarter of
+    /// the regression's columns (`bpdn:cv`).
+    Cv,
 }
 
 impl Level {
@@ -69,6 +77,14 @@ impl Regularisation {
     pub const TIKHONOV_GCV: Regularisation = Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv };
     /// Truncated SVD with the rank chosen by generalised cross-validation.
     pub const TSVD_GCV: Regularisation = Regularisation { penalty: Penalty::Tsvd, level: Level::Gcv };
+    /// Basis-pursuit denoising with λ chosen on a held-out quarter.
+    pub const BPDN_CV: Regularisation = Regularisation { penalty: Penalty::Bpdn, level: Level::Cv };
+
+    /// Basis-pursuit denoising with a fixed λ (> 0; `check` refuses others).
+    pub const fn bpdn(lambda: f64) -> Regularisation {
+        Regularisation { penalty: Penalty::Bpdn, level: Level::Fixed(lambda) }
+    }
+
     /// Tikhonov with λ at the L-curve's corner.
     pub const TIKHONOV_LCURVE: Regularisation = Regularisation { penalty: Penalty::Tikhonov, level: Level::LCurve };
     /// Truncated SVD with the rank at the L-curve's corner.
@@ -104,6 +120,13 @@ impl Regularisation {
             (Penalty::Tikhonov, Level::Fixed(l)) if !(l.is_finite() && l > 0.0) => {
                 Err(Error::param("regularisation", format!("the Tikhonov λ must be a positive number, got {l}")))
             }
+            (Penalty::Bpdn, Level::Fixed(l)) if !(l.is_finite() && l > 0.0) => {
+                Err(Error::param("regularisation", format!("the bpdn λ must be a positive number, got {l}")))
+            }
+            (Penalty::Bpdn, Level::Gcv | Level::LCurve) => Err(Error::param("regularisation", "bpdn takes a λ or cv")),
+            (Penalty::Tikhonov | Penalty::Tsvd, Level::Cv) => {
+                Err(Error::param("regularisation", "cv is bpdn's rule; Tikhonov and TSVD take gcv or lcurve"))
+            }
             (Penalty::Tsvd, Level::Fixed(k)) if !(k >= 1.0 && k.fract() == 0.0 && k.is_finite()) => {
                 Err(Error::param("regularisation", "the TSVD rank must be at least 1"))
             }
@@ -118,12 +141,14 @@ impl fmt::Display for Regularisation {
             Penalty::None => return write!(f, "none"),
             Penalty::Tikhonov => "tikhonov",
             Penalty::Tsvd => "tsvd",
+            Penalty::Bpdn => "bpdn",
         };
         match self.level {
             Level::Fixed(x) if self.penalty == Penalty::Tsvd => write!(f, "{penalty}:{}", x as usize),
             Level::Fixed(x) => write!(f, "{penalty}:{x}"),
             Level::Gcv => write!(f, "{penalty}:gcv"),
             Level::LCurve => write!(f, "{penalty}:lcurve"),
+            Level::Cv => write!(f, "{penalty}:cv"),
         }
     }
 }
@@ -131,7 +156,7 @@ impl fmt::Display for Regularisation {
 impl FromStr for Regularisation {
     type Err = Error;
     /// `none`, `tikhonov:VALUE`, `tikhonov:gcv`, `tikhonov:lcurve`,
-    /// `tsvd:RANK`, `tsvd:gcv`, `tsvd:lcurve`.
+    /// `tsvd:RANK`, `tsvd:gcv`, `tsvd:lcurve`, `bpdn:VALUE`, `bpdn:cv`.
     fn from_str(s: &str) -> Result<Self> {
         let bad = |why: &str| {
             Error::param(
@@ -145,6 +170,11 @@ impl FromStr for Regularisation {
             Some(("tsvd", "gcv")) => Ok(Regularisation::TSVD_GCV),
             Some(("tikhonov", "lcurve")) => Ok(Regularisation::TIKHONOV_LCURVE),
             Some(("tsvd", "lcurve")) => Ok(Regularisation::TSVD_LCURVE),
+            Some(("bpdn", "cv")) => Ok(Regularisation::BPDN_CV),
+            Some(("bpdn", v)) => match v.parse::<f64>() {
+                Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::bpdn(l)),
+                _ => Err(bad("λ must be a positive number")),
+            },
             Some(("tikhonov", v)) => match v.parse::<f64>() {
                 Ok(l) if l.is_finite() && l > 0.0 => Ok(Regularisation::tikhonov(l)),
                 _ => Err(bad("λ must be a positive number")),
@@ -175,6 +205,8 @@ pub struct SolveReport {
     pub selected_rows: Option<usize>,
     /// Rank M of the low-rank factor G ≈ L Lᵀ, when the low-rank route was used.
     pub low_rank: Option<usize>,
+    /// Basis-pursuit denoising: (coefficients that are zero, coefficients).
+    pub zeros: Option<(usize, usize)>,
 }
 
 /// An end of the GCV grid ([`SolveReport::grid_edge`]).
@@ -205,6 +237,9 @@ impl SolveReport {
         if let Some(m) = self.low_rank {
             line += &format!(", low-rank kernel of rank {m}");
         }
+        if let Some((z, total)) = self.zeros {
+            line += &format!(", {z} of {total} coefficients zero");
+        }
         line
     }
 
@@ -228,9 +263,12 @@ impl SolveReport {
         if c.len() < 3 {
             return None;
         }
+        // Ascending for GCV and the L-curve, descending for bpdn's path.
+        let mut levels: Vec<f64> = c.iter().map(|p| p.0).collect();
+        levels.sort_by(f64::total_cmp);
         match (self.lambda, self.rank) {
-            (Some(l), _) if l >= c[c.len() - 2].0 => Some(GridEdge::Largest),
-            (Some(l), _) if l <= c[1].0 => Some(GridEdge::Smallest),
+            (Some(l), _) if l >= levels[levels.len() - 2] => Some(GridEdge::Largest),
+            (Some(l), _) if l <= levels[1] && !self.regularisation.starts_with("bpdn") => Some(GridEdge::Smallest),
             (None, Some(k)) if k as f64 <= c[0].0 => Some(GridEdge::Largest),
             _ => None,
         }
@@ -250,6 +288,7 @@ impl SolveReport {
             gcv_curve: Vec::new(),
             selected_rows: None,
             low_rank: None,
+            zeros: None,
         }
     }
 
@@ -261,7 +300,14 @@ impl SolveReport {
             gcv_curve: Vec::new(),
             selected_rows: None,
             low_rank: None,
+            zeros: None,
         }
+    }
+
+    /// The report of basis-pursuit denoising at λ with `zeros` of `total`
+    /// coefficients zero.
+    pub(crate) fn bpdn(reg: &Regularisation, lambda: f64, zeros: usize, total: usize, curve: Vec<(f64, f64)>) -> Self {
+        SolveReport { lambda: Some(lambda), zeros: Some((zeros, total)), gcv_curve: curve, ..SolveReport::new(reg) }
     }
 }
 
@@ -382,6 +428,15 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
 /// [`solve_gram_eigen`] is the eigendecomposition route for every
 /// regularisation, the reference the tests compare it with.
 pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
+    if reg.penalty == Penalty::Bpdn {
+        return match reg.level {
+            Level::Fixed(lambda) => bpdn_gram(g, c, lambda).map(|(coefficients, report)| Solution { coefficients, report }),
+            _ => Err(Error::param(
+                "regularisation",
+                "bpdn:cv needs the held-out columns' Gram: the primal route builds it (lasso::bpdn_gram_cv)",
+            )),
+        };
+    }
     if *reg == Regularisation::TIKHONOV_GCV && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
         return tikhonov_gcv_gram_tridiagonal(g, c, y_energy, samples);
     }

@@ -29,6 +29,10 @@ pub(crate) fn routes(opts: &LpvChecked) -> Vec<Route> {
         LowRank::Always => vec![Route::LowRankKernel],
         LowRank::Auto => vec![Route::DenseKernel, Route::LowRankKernel],
     };
+    if opts.regularisation.penalty == crate::solve::Penalty::Bpdn {
+        // ℓ1 coefficients are the primal regressor's: the kernel routes have none.
+        return vec![Route::Primal];
+    }
     match opts.form {
         Form::Primal => vec![Route::Primal],
         Form::Kernel => kernel,

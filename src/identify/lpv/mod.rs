@@ -407,12 +407,27 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     for (i, window) in windows(opts).enumerate() {
         let reg = PrimalLayout::new(kd, &parts.primal(window, true), usize::MAX)?;
         stage(&format!("primal Gram of {} regressor rows over Ñ = {nt}", reg.regressors));
-        let g = backend.primal_gram(kd, &reg, 0..nt)?;
         let q = reg.regressors;
-        let y_energy: f64 = (0..l).map(|c| g[(q + c, q + c)]).sum();
-        stage("primal solve");
-        let sol = solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?;
-        drop(g);
+        let sol = if opts.regularisation == crate::solve::Regularisation::BPDN_CV {
+            // λ by the last quarter of the columns, from its own Gram.
+            let split = nt - nt / 4;
+            let (fit, held) = (backend.primal_gram(kd, &reg, 0..split)?, backend.primal_gram(kd, &reg, split..nt)?);
+            stage("primal solve (bpdn, λ by the held-out quarter)");
+            let y_held: f64 = (0..l).map(|c| held[(q + c, q + c)]).sum();
+            let (coefficients, report) = crate::solve::bpdn_gram_cv(
+                fit.as_ref().submatrix(0, 0, q, q),
+                fit.as_ref().submatrix(q, 0, l, q),
+                held.as_ref().submatrix(0, 0, q, q),
+                held.as_ref().submatrix(q, 0, l, q),
+                y_held,
+            )?;
+            Solution { coefficients, report }
+        } else {
+            let g = backend.primal_gram(kd, &reg, 0..nt)?;
+            let y_energy: f64 = (0..l).map(|c| g[(q + c, q + c)]).sum();
+            stage("primal solve");
+            solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?
+        };
         if opts.method().is_opt() {
             for row in 0..f {
                 gather(row, &sol.coefficients, &reg, row..p, row);
