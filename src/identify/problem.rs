@@ -85,8 +85,8 @@ impl<'b> Problem<'b> {
         check_data(family, data)?;
         let shaped = family.shape(data)?;
         let (shaped, offsets) = match family.common().offsets {
-            super::OffsetMode::None => (shaped, None),
-            super::OffsetMode::Estimate => {
+            super::params::OffsetMode::None => (shaped, None),
+            super::params::OffsetMode::Estimate => {
                 let (centred, offsets) = super::prepare::centred(&shaped)?;
                 (std::borrow::Cow::Owned(centred), Some(offsets))
             }

@@ -78,17 +78,25 @@ impl Spectrum {
     /// then golden-section refinement in log λ between the best point's
     /// neighbours. Returns (λ, curve over the grid).
     pub fn choose_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
+        self.search_grid("GCV", &|l| self.gcv_tikhonov(l), 1.0)
+    }
+
+    /// The λ minimising `sign · value(λ)` on the logarithmic grid from
+    /// 1e-12·Λ_max to 10·Λ_max, refined by golden-section search between
+    /// the best point's neighbours; with `value` over the grid. `rule`
+    /// names the search in the error for a zero kernel.
+    fn search_grid(&self, rule: &str, value: &dyn Fn(f64) -> f64, sign: f64) -> Result<(f64, Vec<(f64, f64)>)> {
         let lmax = self.values.first().copied().unwrap_or(0.0);
         if !(lmax > 0.0) {
-            return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
+            return Err(Error::Numerical(format!("{rule}: the kernel is zero (no excitation in the data)")));
         }
         let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
         let pts = GCV_GRID_POINTS;
         let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
-        let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), self.gcv_tikhonov(10f64.powf(g)))).collect();
-        let best = (0..pts).min_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)).unwrap();
-        let f = |x: f64| self.gcv_tikhonov(10f64.powf(x));
-        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
+        let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), value(10f64.powf(g)))).collect();
+        let best = (0..pts).min_by(|&a, &b| (sign * curve[a].1).total_cmp(&(sign * curve[b].1))).unwrap();
+        let f = |x: f64| sign * value(10f64.powf(x));
+        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], (curve[best].0, sign * curve[best].1));
         Ok((lambda, curve))
     }
 
@@ -163,18 +171,7 @@ impl Spectrum {
     /// golden-section search between the best point's neighbours. Returns
     /// (λ, the curvature over the grid).
     pub fn lcurve_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
-        let lmax = self.values.first().copied().unwrap_or(0.0);
-        if !(lmax > 0.0) {
-            return Err(Error::Numerical("L-curve: the kernel is zero (no excitation in the data)".into()));
-        }
-        let (lo, hi) = ((lmax * 1e-12).log10(), (lmax * 10.0).log10());
-        let pts = GCV_GRID_POINTS;
-        let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
-        let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), self.lcurve_curvature(10f64.powf(g)))).collect();
-        let best = (0..pts).max_by(|&a, &b| curve[a].1.total_cmp(&curve[b].1)).unwrap();
-        let f = |x: f64| -self.lcurve_curvature(10f64.powf(x));
-        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], (curve[best].0, -curve[best].1));
-        Ok((lambda, curve))
+        self.search_grid("L-curve", &|l| self.lcurve_curvature(l), -1.0)
     }
 
     /// The TSVD rank at the L-curve's corner: over k = 1 .. min(numerical

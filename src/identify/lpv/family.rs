@@ -29,7 +29,7 @@ impl Family for LpvChecked {
         if data.inputs() == 0 {
             return Err(Error::param("bilinear", "bilinear identification schedules on the inputs; the data have none"));
         }
-        if self.common.offsets == super::super::OffsetMode::Estimate {
+        if self.common.offsets == super::super::params::OffsetMode::Estimate {
             return Err(Error::param(
                 "offsets",
                 "bilinear identification schedules on the inputs themselves: their mean cannot be removed (`offsets = none`)",
