@@ -316,7 +316,7 @@ fn identify_timed(
     settings: Vec<(String, String)>,
 ) -> PyResult<(PyModel, f64)> {
     // past None: chosen from the data (`past="auto"`), with f = p where future is None too.
-    let first = past.unwrap_or_else(|| (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0)));
+    let first = past.unwrap_or_else(|| lpvsid::identify::placeholder_past(future));
     let mut p = params(method, first, future.unwrap_or(first), order, settings)?;
     let data = dataset(u, &y, mu)?;
     let (id, secs) = py.detach(|| {
@@ -324,9 +324,7 @@ fn identify_timed(
         let id = (|| {
             if past.is_none() {
                 let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
-                let choice = lpvsid::identify::choose_past(&data, &p, &candidates, future)?;
-                let w = p.windows_mut();
-                (w.past, w.future) = (choice.past, choice.future);
+                lpvsid::identify::choose_past(&data, &p, &candidates, future)?.apply(&mut p);
             }
             lpvsid::identify::identify(&data, &p)
         })();
@@ -349,7 +347,7 @@ fn choose_past(
     future: Option<usize>,
     settings: Vec<(String, String)>,
 ) -> PyResult<(usize, usize, String, Vec<(usize, usize, Vec<f64>, Option<String>)>)> {
-    let first = (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0));
+    let first = lpvsid::identify::placeholder_past(future);
     let p = params(method, first, future.unwrap_or(first), None, settings)?;
     let data = dataset(u, &y, mu)?;
     let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();

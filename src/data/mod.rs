@@ -235,11 +235,40 @@ impl Dataset {
                 format!("{}..{}", range.start, range.end),
             ));
         }
-        let mut d = self.clone();
-        d.u = self.u.columns(range.clone());
-        d.y = self.y.columns(range.clone());
-        d.mu = self.mu.columns(range);
-        Ok(d)
+        Ok(Dataset { u: self.u.columns(range.clone()), y: self.y.columns(range.clone()), mu: self.mu.columns(range), ..self.clone_names() })
+    }
+
+    /// The same data less an operating point: u − u₀ and y − y₀ per
+    /// channel (the scheduling, names and sample time kept). `u0` and `y0`
+    /// hold one value per input and per output.
+    pub fn less_offsets(&self, u0: &[f64], y0: &[f64]) -> Result<Self> {
+        if u0.len() != self.inputs() || y0.len() != self.outputs() {
+            return Err(Error::dims(
+                "offsets (inputs, outputs)",
+                format!("{}, {}", self.inputs(), self.outputs()),
+                format!("{}, {}", u0.len(), y0.len()),
+            ));
+        }
+        let shift = |m: &Packed, by: &[f64]| {
+            let values = m.values.iter().enumerate().map(|(i, v)| v - by[i % m.rows]).collect();
+            Packed { values, rows: m.rows, cols: m.cols }
+        };
+        Ok(Dataset { u: shift(&self.u, u0), y: shift(&self.y, y0), mu: self.mu.clone(), ..self.clone_names() })
+    }
+
+    /// The names and sample time with empty signals (for building a
+    /// derived data set field by field).
+    fn clone_names(&self) -> Self {
+        let cols = self.samples();
+        Dataset {
+            u: Packed::empty(cols),
+            y: Packed::empty(cols),
+            mu: Packed::empty(cols),
+            input_names: self.input_names.clone(),
+            output_names: self.output_names.clone(),
+            scheduling_names: self.scheduling_names.clone(),
+            sample_time: self.sample_time,
+        }
     }
 
     /// Number of samples N.

@@ -40,7 +40,7 @@ pub use problem::Problem;
 pub use projection::Projection;
 pub use realise::realise;
 pub use settings::{FamilyName, Parameter, Setting, Takes, PARAMETERS};
-pub use windows::{choose_past, WindowCandidate, WindowChoice, WindowCriterion, AUTO_PAST, HELD_OUT};
+pub use windows::{choose_past, placeholder_past, WindowCandidate, WindowChoice, WindowCriterion, AUTO_PAST, HELD_OUT};
 
 use crate::data::Dataset;
 use crate::error::Result;

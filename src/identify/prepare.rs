@@ -35,14 +35,7 @@ pub(crate) fn centred(data: &Dataset) -> Result<(Dataset, crate::model::Offsets)
     let mean = |m: faer::MatRef<'_, f64>, i: usize| m.row(i).iter().sum::<f64>() / m.ncols() as f64;
     let u0: Vec<f64> = (0..data.inputs()).map(|i| mean(data.u(), i)).collect();
     let y0: Vec<f64> = (0..data.outputs()).map(|i| mean(data.y(), i)).collect();
-    let u = Mat::from_fn(data.inputs(), data.samples(), |i, k| data.u()[(i, k)] - u0[i]);
-    let y = Mat::from_fn(data.outputs(), data.samples(), |i, k| data.y()[(i, k)] - y0[i]);
-    let mu = (data.scheduling() > 0).then(|| data.mu().to_owned());
-    let mut centred =
-        Dataset::new(u, y, mu)?.with_names(data.input_names().to_vec(), data.output_names().to_vec(), data.scheduling_names().to_vec())?;
-    if let Some(dt) = data.sample_time() {
-        centred = centred.with_sample_time(dt)?;
-    }
+    let centred = data.less_offsets(&u0, &y0)?;
     Ok((centred, crate::model::Offsets { u: u0, y: y0 }))
 }
 

@@ -83,7 +83,20 @@ pub struct WindowChoice {
     pub split: (usize, usize),
 }
 
+/// The past window parameters hold until [`choose_past`] sets it: the
+/// first candidate, or a given f where that is larger (the PBSIDopt
+/// variants need f ≤ p, and the parameters are checked before the choice).
+pub fn placeholder_past(future: Option<usize>) -> usize {
+    (*AUTO_PAST.start()).max(future.unwrap_or(0))
+}
+
 impl WindowChoice {
+    /// Sets the chosen windows in `params`.
+    pub fn apply(&self, params: &mut Params) {
+        let w = params.windows_mut();
+        (w.past, w.future) = (self.past, self.future);
+    }
+
     /// One line per candidate and one for the choice.
     pub fn summary(&self) -> Vec<String> {
         let mut out = vec![format!(
@@ -169,18 +182,26 @@ pub fn choose_past(data: &Dataset, params: &Params, candidates: &[usize], future
         }
         crate::score::vaf(tail.y(), y_hat.as_ref())
     };
-    let simulates = tried.iter().any(|(_, m)| m.as_ref().is_some_and(|m| score(m, WindowCriterion::Simulation).is_ok()));
-    let criterion = if simulates { WindowCriterion::Simulation } else { WindowCriterion::Prediction };
+    // Each model is simulated once; the prediction is scored only where no
+    // model simulates.
+    let simulated: Vec<Option<Result<Vec<f64>>>> =
+        tried.iter().map(|(_, m)| m.as_ref().map(|m| score(m, WindowCriterion::Simulation))).collect();
+    let criterion =
+        if simulated.iter().any(|r| matches!(r, Some(Ok(_)))) { WindowCriterion::Simulation } else { WindowCriterion::Prediction };
     let mut scored = Vec::with_capacity(tried.len());
-    for (mut c, model) in tried {
-        if let Some(m) = model {
-            match score(&m, criterion) {
-                Ok(v) => c.vaf = v,
-                Err(e) => {
-                    c.vaf = vec![0.0; data.outputs()];
-                    c.note = Some(format!("scored 0: {e}"));
-                }
+    for ((mut c, model), simulation) in tried.into_iter().zip(simulated) {
+        let result = match (model, criterion) {
+            (None, _) => None,
+            (Some(_), WindowCriterion::Simulation) => simulation,
+            (Some(m), WindowCriterion::Prediction) => Some(score(&m, criterion)),
+        };
+        match result {
+            Some(Ok(v)) => c.vaf = v,
+            Some(Err(e)) => {
+                c.vaf = vec![0.0; data.outputs()];
+                c.note = Some(format!("scored 0: {e}"));
             }
+            None => {}
         }
         scored.push(c);
     }

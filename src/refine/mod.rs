@@ -150,11 +150,7 @@ pub fn refine(model: &LpvModel, data: &Dataset, settings: &RefineSettings, memor
         return refine_deviations(model, data, settings, memory_limit);
     };
     check_dimensions(model, data)?;
-    let (u0, y0) = (&offsets.u, &offsets.y);
-    let u = Mat::from_fn(data.inputs(), data.samples(), |i, k| data.u()[(i, k)] - u0[i]);
-    let y = Mat::from_fn(data.outputs(), data.samples(), |i, k| data.y()[(i, k)] - y0[i]);
-    let mu = (data.scheduling() > 0).then(|| data.mu().to_owned());
-    let deviations = Dataset::new(u, y, mu)?;
+    let deviations = data.less_offsets(&offsets.u, &offsets.y)?;
     let (refined, report) = refine_deviations(&model.clone().with_offsets(None)?, &deviations, settings, memory_limit)?;
     Ok((refined.with_offsets(Some(offsets.clone()))?, report))
 }

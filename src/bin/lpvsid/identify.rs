@@ -39,7 +39,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     };
     let (past, future) = (window("past", &a.past)?, window("future", &a.future)?);
     // With --past auto the windows are placeholders until chosen.
-    let p = past.unwrap_or_else(|| (*lpvsid::identify::AUTO_PAST.start()).max(future.unwrap_or(0)));
+    let p = past.unwrap_or_else(|| lpvsid::identify::placeholder_past(future));
     let mut params = Params::new(a.method, p, future.unwrap_or(p));
     a.params.apply(&mut params)?;
     let bilinear = matches!(&params, Params::Lpv(l) if l.bilinear);
@@ -59,8 +59,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
             for line in choice.summary() {
                 println!("{}", cli_words(&line));
             }
-            let w = params.windows_mut();
-            (w.past, w.future) = (choice.past, choice.future);
+            choice.apply(&mut params);
             lpvsid::identify::ParamGuard::check(&params)?
         }
     };
