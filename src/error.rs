@@ -164,6 +164,36 @@ pub enum Error {
         /// Why that many are needed.
         reason: String,
     },
+    /// One experiment of several is shorter than one window.
+    #[error("experiment {experiment} is too short: {samples} samples, but past window {past} and future window {future} need at least {minimum} in every experiment (no window spans two experiments)")]
+    ExperimentTooShort {
+        /// The experiment's name (its file, or "experiment k").
+        experiment: String,
+        /// Its samples.
+        samples: usize,
+        /// Past window p.
+        past: usize,
+        /// Future window f.
+        future: usize,
+        /// The smallest number of samples that works: p + f.
+        minimum: usize,
+    },
+    /// Experiments to be used together whose channels differ.
+    #[error(
+        "experiment {experiment} has {found} {what} where experiment {first} has {expected}: every experiment needs the same channels"
+    )]
+    ExperimentMismatch {
+        /// The experiment that differs.
+        experiment: String,
+        /// What differs ("inputs", "outputs", "scheduling signals", "sample time").
+        what: String,
+        /// What it has.
+        found: String,
+        /// The first experiment.
+        first: String,
+        /// What the first has.
+        expected: String,
+    },
     /// Too few samples for the refinement's parameters.
     #[error("too few samples to refine: {samples} given, but {parameters} parameters need at least {minimum} (twice as many equations, samples × outputs, as parameters)")]
     TooShortToRefine {
@@ -382,6 +412,8 @@ impl Error {
         matches!(
             self,
             Error::TooFewSamples { .. }
+                | Error::ExperimentTooShort { .. }
+                | Error::ExperimentMismatch { .. }
                 | Error::TooShortToRefine { .. }
                 | Error::SchedulingNotAffine { .. }
                 | Error::SchedulingRankDeficient { .. }

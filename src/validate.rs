@@ -167,6 +167,18 @@ pub struct Validation {
     pub problems: Vec<Problem>,
     /// Whether the model ran in closed loop.
     pub closed_loop: bool,
+    /// Each experiment's VAF where the data hold several (the pooled one is
+    /// [`Validation::vaf`]); empty for a single record.
+    pub experiments: Vec<ExperimentScore>,
+}
+
+/// One experiment's score in a validation over several.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExperimentScore {
+    /// The experiment's name (its file), or "experiment k".
+    pub name: String,
+    /// VAF per output over this experiment's samples.
+    pub vaf: Vec<f64>,
 }
 
 impl Validation {
@@ -268,11 +280,26 @@ pub fn validate(model: &LpvModel, data: &Dataset, how: Loop<'_>) -> Result<Valid
 }
 
 /// [`validate`] from the initial state `x0` (zero where `None`; open loop
-/// only: a closed-loop validation starts at rest).
+/// only: a closed-loop validation starts at rest). Over several
+/// experiments `x0` is the first's and the others start from zero.
 pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option<&[f64]>) -> Result<Validation> {
+    let mut x0s = vec![None; data.experiments().len()];
+    x0s[0] = x0.map(<[f64]>::to_vec);
+    validate_each(model, data, how, &x0s)
+}
+
+/// [`validate`] over several experiments, each from its own initial state
+/// (`x0s[i]` for experiment i, zero where `None`): every experiment is
+/// simulated on its own (the simulation starts again at each joint) and
+/// scored, and the VAF over all of them together is the pooled one
+/// ([`Validation::vaf`]; each experiment's in [`Validation::experiments`]).
+pub fn validate_each(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0s: &[Option<Vec<f64>>]) -> Result<Validation> {
     check_channels(model, data, true)?;
     let closed_loop = matches!(how, Loop::Closed { .. });
-    if let Some(x0) = x0 {
+    if x0s.len() != data.experiments().len() {
+        return Err(Error::dims("validate: initial states (one per experiment)", data.experiments().len(), x0s.len()));
+    }
+    for x0 in x0s.iter().flatten() {
         if closed_loop {
             return Err(Error::param("x0", "an initial state is for open-loop validation; in closed loop the model starts at rest"));
         }
@@ -281,7 +308,7 @@ pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option
         }
     }
     let sim = match how {
-        Loop::Open => model.simulate(data, x0),
+        Loop::Open => model.simulate_each(data, x0s),
         Loop::Closed { feedback, reference } => {
             let recovered;
             let r = match reference {
@@ -300,7 +327,7 @@ pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option
                     recovered.as_ref()
                 }
             };
-            model.simulate_closed_loop(r, data.mu(), feedback.gain.as_ref()).map(|(y, _)| y)
+            simulate_closed_loop_each(model, data, r, feedback)
         }
     };
     let mut problems = Vec::new();
@@ -317,7 +344,15 @@ pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option
         Ok(y) => y,
         Err(Error::SimulationDiverged { sample } | Error::LoopDiverged { sample }) => {
             problems.push(Problem::NonFinite { sample });
-            return Ok(Validation { vaf: vec![0.0; data.outputs()], y_hat: Mat::zeros(0, 0), spectral_radius, problems, closed_loop });
+            let experiments = Vec::new();
+            return Ok(Validation {
+                vaf: vec![0.0; data.outputs()],
+                y_hat: Mat::zeros(0, 0),
+                spectral_radius,
+                problems,
+                closed_loop,
+                experiments,
+            });
         }
         Err(e) => return Err(e),
     };
@@ -333,5 +368,34 @@ pub fn validate_from(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0: Option
     }
     problems.extend(worst);
     let vaf = crate::score::vaf(y, y_hat.as_ref())?;
-    Ok(Validation { vaf, y_hat, spectral_radius, problems, closed_loop })
+    let experiments = if data.experiments().len() > 1 {
+        let each = data.experiments().iter().enumerate().map(|(i, e)| {
+            let (at, len) = (e.samples.start, e.samples.len());
+            let vaf = crate::score::vaf(y.subcols(at, len), y_hat.as_ref().subcols(at, len))?;
+            Ok(ExperimentScore { name: e.name.clone().unwrap_or_else(|| format!("experiment {}", i + 1)), vaf })
+        });
+        each.collect::<Result<Vec<_>>>()?
+    } else {
+        Vec::new()
+    };
+    Ok(Validation { vaf, y_hat, spectral_radius, problems, closed_loop, experiments })
+}
+
+/// The closed-loop simulation of every experiment on its own (each starts
+/// at rest), one after the other; a divergence names the sample in the
+/// whole data set.
+fn simulate_closed_loop_each(model: &LpvModel, data: &Dataset, r: MatRef<'_, f64>, feedback: &Feedback) -> Result<Mat<f64>> {
+    let mut y = Mat::zeros(model.outputs(), data.samples());
+    for e in data.experiments() {
+        let (at, len) = (e.samples.start, e.samples.len());
+        let (ye, _) = model.simulate_closed_loop(r.subcols(at, len), data.mu().subcols(at, len), feedback.gain.as_ref()).map_err(
+            |err| match err {
+                Error::LoopDiverged { sample } => Error::LoopDiverged { sample: sample + at },
+                Error::SimulationDiverged { sample } => Error::SimulationDiverged { sample: sample + at },
+                other => other,
+            },
+        )?;
+        y.as_mut().subcols_mut(at, len).copy_from(&ye);
+    }
+    Ok(y)
 }

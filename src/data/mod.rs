@@ -23,10 +23,14 @@ pub use interop::{from_nalgebra, to_nalgebra};
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 
-/// Input, output and scheduling samples of one experiment.
+/// Input, output and scheduling samples of one experiment, or of several
+/// joined end to end ([`Dataset::join`]).
 ///
 /// Layout: one row per channel, one column per sample (u is r×N, y is l×N,
-/// mu is m×N). `m = 0` means no scheduling was given (LTI data).
+/// mu is m×N). `m = 0` means no scheduling was given (LTI data). The
+/// samples of several experiments lie one record after the other; the
+/// data set keeps where each begins ([`Dataset::experiments`]), and every
+/// method builds its windows inside one experiment, never across a joint.
 #[derive(Clone, Debug)]
 pub struct Dataset {
     u: Packed,
@@ -36,6 +40,33 @@ pub struct Dataset {
     output_names: Vec<String>,
     scheduling_names: Vec<String>,
     sample_time: Option<f64>,
+    experiments: Vec<Experiment>,
+}
+
+/// One experiment (record) of a data set: its samples in the joined record
+/// and its name.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Experiment {
+    /// The file it came from or the name it was given; `None` for an
+    /// unnamed record (messages then number it).
+    pub name: Option<String>,
+    /// Its samples in the data set.
+    pub samples: std::ops::Range<usize>,
+}
+
+impl Experiment {
+    /// The experiment as messages name it: its name in backticks, or its
+    /// 1-based number `index + 1`.
+    pub fn label(&self, index: usize) -> String {
+        match &self.name {
+            Some(n) => format!("`{n}`"),
+            None => format!("{}", index + 1),
+        }
+    }
+}
+
+fn one_experiment(n: usize) -> Vec<Experiment> {
+    vec![Experiment { name: None, samples: 0..n }]
 }
 
 /// A channels × samples matrix stored densely, column after column with no
@@ -155,7 +186,7 @@ impl Dataset {
         check_finite(u.as_ref(), &input_names)?;
         check_finite(y.as_ref(), &output_names)?;
         check_finite(mu.as_ref(), &scheduling_names)?;
-        Ok(Dataset { u, y, mu, input_names, output_names, scheduling_names, sample_time: None })
+        Ok(Dataset { u, y, mu, input_names, output_names, scheduling_names, sample_time: None, experiments: one_experiment(n) })
     }
 
     /// A data set from arrays of rows (one `Vec` per channel), as
@@ -213,6 +244,7 @@ impl Dataset {
         d.input_names = self.input_names.clone();
         d.output_names = self.output_names.clone();
         d.sample_time = self.sample_time;
+        d.experiments = self.experiments.clone();
         Ok(d)
     }
 
@@ -235,7 +267,122 @@ impl Dataset {
                 format!("{}..{}", range.start, range.end),
             ));
         }
-        Ok(Dataset { u: self.u.columns(range.clone()), y: self.y.columns(range.clone()), mu: self.mu.columns(range), ..self.clone_names() })
+        let experiments = self
+            .experiments
+            .iter()
+            .filter(|e| e.samples.start < range.end && e.samples.end > range.start)
+            .map(|e| Experiment {
+                name: e.name.clone(),
+                samples: e.samples.start.max(range.start) - range.start..e.samples.end.min(range.end) - range.start,
+            })
+            .collect();
+        let cut = Dataset {
+            u: self.u.columns(range.clone()),
+            y: self.y.columns(range.clone()),
+            mu: self.mu.columns(range),
+            ..self.clone_names()
+        };
+        Ok(Dataset { experiments, ..cut })
+    }
+
+    /// Several experiments as one data set: their samples one record
+    /// after the other, with the joints kept, so that no window of any
+    /// method spans two experiments (each experiment's windows are its
+    /// own; the regressions use the union of them). Every experiment must
+    /// have the same inputs, outputs and scheduling signals, in number,
+    /// and the same sample time where both give one: otherwise an error
+    /// names the experiment. The first experiment's channel names are
+    /// kept; each part's own experiments (and names) are kept in order.
+    pub fn join(parts: &[Dataset]) -> Result<Dataset> {
+        let first = parts.first().ok_or_else(|| Error::dims("experiments", "at least one", 0))?;
+        let label = |k: usize, d: &Dataset| match &d.experiments[0].name {
+            Some(n) if d.experiments.len() == 1 => format!("`{n}`"),
+            _ => format!("{}", k + 1),
+        };
+        for (k, d) in parts.iter().enumerate().skip(1) {
+            for (what, found, expected) in [
+                ("inputs", d.inputs(), first.inputs()),
+                ("outputs", d.outputs(), first.outputs()),
+                ("scheduling signals", d.scheduling(), first.scheduling()),
+            ] {
+                if found != expected {
+                    return Err(Error::ExperimentMismatch {
+                        experiment: label(k, d),
+                        what: what.into(),
+                        found: found.to_string(),
+                        first: label(0, first),
+                        expected: expected.to_string(),
+                    });
+                }
+            }
+            if let (Some(a), Some(b)) = (first.sample_time, d.sample_time) {
+                if (a - b).abs() > 1e-9 * a.abs() {
+                    return Err(Error::ExperimentMismatch {
+                        experiment: label(k, d),
+                        what: "sample time".into(),
+                        found: format!("{b} s"),
+                        first: label(0, first),
+                        expected: format!("{a} s"),
+                    });
+                }
+            }
+        }
+        let cat = |get: fn(&Dataset) -> &Packed| {
+            let rows = get(first).rows;
+            let values: Vec<f64> = parts.iter().flat_map(|d| get(d).values.iter().copied()).collect();
+            let cols = parts.iter().map(|d| d.samples()).sum();
+            Packed { values, rows, cols }
+        };
+        let mut experiments = Vec::new();
+        let mut offset = 0;
+        for d in parts {
+            for e in &d.experiments {
+                experiments.push(Experiment { name: e.name.clone(), samples: e.samples.start + offset..e.samples.end + offset });
+            }
+            offset += d.samples();
+        }
+        let sample_time = first.sample_time.or_else(|| parts.iter().find_map(|d| d.sample_time));
+        Ok(Dataset { u: cat(|d| &d.u), y: cat(|d| &d.y), mu: cat(|d| &d.mu), sample_time, experiments, ..first.clone_names() })
+    }
+
+    /// Names the experiment of a one-experiment data set (the file it came
+    /// from: messages about several experiments name it).
+    pub fn with_name(mut self, name: impl Into<String>) -> Self {
+        if self.experiments.len() == 1 {
+            self.experiments[0].name = Some(name.into());
+        }
+        self
+    }
+
+    /// The experiments, in order (one for a single record).
+    pub fn experiments(&self) -> &[Experiment] {
+        &self.experiments
+    }
+
+    /// Experiment `index` alone, as its own data set.
+    pub fn experiment(&self, index: usize) -> Result<Dataset> {
+        let e = self.experiments.get(index).ok_or_else(|| Error::dims("experiment", format!("< {}", self.experiments.len()), index))?;
+        let mut d = self.samples_range(e.samples.clone())?;
+        d.experiments = vec![Experiment { name: e.name.clone(), samples: 0..e.samples.len() }];
+        Ok(d)
+    }
+
+    /// The first sample of every experiment after the first: where a
+    /// recursion over the samples (a simulation, a predictor) starts again.
+    pub fn joints(&self) -> Vec<usize> {
+        self.experiments.iter().skip(1).map(|e| e.samples.start).collect()
+    }
+
+    /// The regression columns of past window p and future window f, as
+    /// ranges of window starts k (the window reads samples k..k + p + f):
+    /// for each experiment, k from its first sample to its last − p − f + 1,
+    /// so no window spans a joint. One range for a single record, 0..Ñ.
+    pub fn window_columns(&self, past: usize, future: usize) -> Vec<std::ops::Range<usize>> {
+        self.experiments
+            .iter()
+            .filter(|e| e.samples.len() + 1 > past + future)
+            .map(|e| e.samples.start..e.samples.end + 1 - past - future)
+            .collect()
     }
 
     /// The same data less an operating point: u − u₀ and y − y₀ per
@@ -268,6 +415,7 @@ impl Dataset {
             output_names: self.output_names.clone(),
             scheduling_names: self.scheduling_names.clone(),
             sample_time: self.sample_time,
+            experiments: self.experiments.clone(),
         }
     }
 
@@ -327,12 +475,27 @@ impl Dataset {
         if future == 0 {
             return Err(Error::param("future", "the future window f must be at least 1"));
         }
-        let minimum = past + future + min_columns.max(1) - 1;
+        if self.experiments.len() > 1 {
+            for (k, e) in self.experiments.iter().enumerate() {
+                if e.samples.len() < past + future {
+                    return Err(Error::ExperimentTooShort {
+                        experiment: e.label(k),
+                        samples: e.samples.len(),
+                        past,
+                        future,
+                        minimum: past + future,
+                    });
+                }
+            }
+        }
+        let columns: usize = self.window_columns(past, future).iter().map(|r| r.len()).sum();
         let n = self.samples();
-        if n < minimum {
+        if columns < min_columns.max(1) {
+            // Each experiment loses p + f − 1 samples to its windows.
+            let minimum = self.experiments.len() * (past + future - 1) + min_columns.max(1);
             return Err(Error::TooFewSamples { samples: n, past, future, minimum, reason: reason.to_string() });
         }
-        Ok(n + 1 - past - future)
+        Ok(columns)
     }
 
     /// Checks affine scheduling: the first scheduling signal must be

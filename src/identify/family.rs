@@ -17,7 +17,7 @@ use super::periodic::PeriodicReport;
 use super::plan::{Dims, Plan, Rates, RouteEstimate};
 use super::prepare::unscale;
 use super::projection::Projection;
-use super::realise::realise;
+use super::realise::realise_at;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{KernelBackend, SelectedBackend};
@@ -68,7 +68,10 @@ pub(crate) trait Family: Shared + Sync {
     /// The model of order `n` in the working data's units: by default the
     /// shared least squares from the projection's states.
     fn realise(&self, projection: &Projection, work: &Dataset, n: usize) -> Result<Realised> {
-        Ok((realise(work, projection.states(n)?.as_ref(), projection.first_sample(), self.structure(), self.windows().feedthrough)?, None))
+        Ok((
+            realise_at(work, projection.states(n)?.as_ref(), &projection.state_times(), self.structure(), self.windows().feedthrough)?,
+            None,
+        ))
     }
 
     /// The refinement after the realisation, on the working data: the

@@ -22,21 +22,29 @@ fn stacked_z(data: &Dataset) -> Mat<f64> {
 
 /// The regressor of regression i: Z_i (eq. B.2c: z_k … z_{k+p+i-1} stacked,
 /// earliest first) on top of U_i (u_{k+p+i}, when D is estimated), one column
-/// per k = 0..Ñ-1.
-fn regressor(z: &Mat<f64>, u: faer::MatRef<'_, f64>, window: usize, ncols: usize, feedthrough: bool) -> Mat<f64> {
+/// per window start k of `starts` (k = 0..Ñ-1 for a single record; the
+/// experiments' own windows for several).
+fn regressor(z: &Mat<f64>, u: faer::MatRef<'_, f64>, window: usize, starts: &[usize], feedthrough: bool) -> Mat<f64> {
     let nz = z.nrows();
     let r = if feedthrough { u.nrows() } else { 0 };
-    Mat::from_fn(
-        window * nz + r,
-        ncols,
-        |row, k| {
-            if row < window * nz {
-                z[(row % nz, k + row / nz)]
-            } else {
-                u[(row - window * nz, k + window)]
-            }
-        },
-    )
+    Mat::from_fn(window * nz + r, starts.len(), |row, c| {
+        let k = starts[c];
+        if row < window * nz {
+            z[(row % nz, k + row / nz)]
+        } else {
+            u[(row - window * nz, k + window)]
+        }
+    })
+}
+
+/// The columns of `m` at `starts` shifted by `lag`.
+fn gather(m: faer::MatRef<'_, f64>, starts: &[usize], lag: usize) -> Mat<f64> {
+    Mat::from_fn(m.nrows(), starts.len(), |a, c| m[(a, starts[c] + lag)])
+}
+
+/// Every window start of the regressions, experiment after experiment.
+fn window_starts(data: &Dataset, p: usize, f: usize) -> Vec<usize> {
+    data.window_columns(p, f).into_iter().flatten().collect()
 }
 
 /// The number of regression columns Ñ needs, at least, for the largest ARX
@@ -56,9 +64,17 @@ fn project_streamed(data: &Dataset, opts: &LtiChecked, backend: &dyn KernelBacke
     let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method()))?;
     let kd = crate::kernel::KernelData::new(data);
     let lpv = as_lpv(opts);
-    let job = super::lpv::Job { kd: &kd, parts: &super::lpv::Parts::new(&lpv), opts: &lpv, nt, backend };
+    let joined = super::lpv::Joined::of(data, p, f, backend);
+    let job = super::lpv::Job {
+        kd: &kd,
+        parts: &super::lpv::Parts::new(&lpv),
+        opts: &lpv,
+        nt,
+        backend: joined.backend(backend),
+        starts: joined.starts(),
+    };
     let (gkz, reports) = super::lpv::primal_form(job, stage)?;
-    Projection::new(gkz, p, f, l, reports)
+    Ok(Projection::new(gkz, p, f, l, reports)?.with_columns(joined.into_starts()))
 }
 
 fn project(data: &Dataset, opts: &LtiChecked) -> Result<Projection> {
@@ -67,33 +83,37 @@ fn project(data: &Dataset, opts: &LtiChecked) -> Result<Projection> {
     let nt = data.check_windows(p, f, q, &format!("the largest ARX regression of {} has {q} regressors", opts.method()))?;
     let z = stacked_z(data);
     let nz = z.nrows();
-    let target = |i: usize| data.y().subcols(p + i, nt);
+    let starts = window_starts(data, p, f);
+    debug_assert_eq!(starts.len(), nt);
+    let target = |i: usize| gather(data.y(), &starts, p + i);
     let mut gkz = Mat::zeros(f * l, nt);
     let mut ranks = Vec::new();
     if opts.method().is_opt() {
         // (B.3) for i = 0, then (B.5): block row i applies the Markov
         // parameters of row 0 shifted by i blocks, [ΓKZ0]_i = Σ_{j=i}^{p-1} θ_{j-i} z_{k+j}.
-        let ls = lstsq_rows(regressor(&z, data.u(), p, nt, opts.windows.feedthrough).as_ref(), target(0), "ARX (B.3)")?;
+        let ls = lstsq_rows(regressor(&z, data.u(), p, &starts, opts.windows.feedthrough).as_ref(), target(0).as_ref(), "ARX (B.3)")?;
         ranks.push(SolveReport::least_squares(ls.rank));
         for i in 0..f {
             let mut block = gkz.as_mut().subrows_mut(i * l, l);
             for j in i..p {
                 let theta = ls.theta.as_ref().subcols((j - i) * nz, nz);
-                block += theta * z.as_ref().subcols(j, nt);
+                block += theta * gather(z.as_ref(), &starts, j);
             }
         }
     } else {
         // (B.3) for every i with window p + i, then (B.4): block row i is the
         // first p blocks of C·K_{p+i} applied to Z0.
-        let z0 = regressor(&z, data.u(), p, nt, false);
+        let z0 = regressor(&z, data.u(), p, &starts, false);
         for i in 0..f {
-            let ls = lstsq_rows(regressor(&z, data.u(), p + i, nt, opts.windows.feedthrough).as_ref(), target(i), "ARX (B.3)")?;
+            let ls =
+                lstsq_rows(regressor(&z, data.u(), p + i, &starts, opts.windows.feedthrough).as_ref(), target(i).as_ref(), "ARX (B.3)")?;
             ranks.push(SolveReport::least_squares(ls.rank));
             let ck = ls.theta.as_ref().subcols(0, p * nz);
             gkz.as_mut().subrows_mut(i * l, l).copy_from(ck * &z0);
         }
     }
-    Projection::new(gkz, p, f, l, ranks)
+    let several = data.experiments().len() > 1;
+    Ok(Projection::new(gkz, p, f, l, ranks)?.with_columns(several.then_some(starts)))
 }
 
 /// The LPV view of the LTI parameters, for the streamed primal route: µ ≡ 1,

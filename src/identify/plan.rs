@@ -136,7 +136,7 @@ impl Dims {
             l: work.outputs(),
             m: work.scheduling().max(1),
             samples: work.samples(),
-            nt: (work.samples() + 1).saturating_sub(w.past + w.future).max(1),
+            nt: work.window_columns(w.past, w.future).iter().map(|r| r.len()).sum::<usize>().max(1),
             order: match w.order {
                 Order::Fixed(n) => n,
                 Order::LargestGap => w.future * work.outputs(),

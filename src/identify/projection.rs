@@ -49,6 +49,9 @@ pub struct Projection {
     backend: Option<String>,
     route: Option<&'static str>,
     bound: Option<Box<Bound>>,
+    /// Each column's window start where the data hold several experiments
+    /// (`None`: column k starts at sample k).
+    starts: Option<Vec<usize>>,
 }
 
 impl Projection {
@@ -64,7 +67,7 @@ impl Projection {
         let gamma_k_z0 = crate::data::Packed::from_mat(gamma_k_z0.as_ref());
         let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(|e| Error::decomposition("SVD of Γ·K·Z0 (eq. B.6)", e))?;
         let parts = Parts::Subspace { v };
-        Ok(Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None })
+        Ok(Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None, starts: None })
     }
 
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
@@ -83,6 +86,7 @@ impl Projection {
             backend: None,
             route: None,
             bound: None,
+            starts: None,
         }
     }
 
@@ -180,6 +184,25 @@ impl Projection {
     /// The time index of the first state column (= the past window p).
     pub fn first_sample(&self) -> usize {
         self.past
+    }
+
+    /// Records each column's window start, for the regressions of several
+    /// experiments (the columns then skip the windows across joints).
+    pub(crate) fn with_columns(mut self, starts: Option<Vec<usize>>) -> Self {
+        self.starts = starts;
+        self
+    }
+
+    /// The sample time of each state column of [`Projection::states`]:
+    /// p + k for column k of a single record; for several experiments the
+    /// column's own window start + p (increasing, with a gap at each joint,
+    /// so the state equation never pairs states of two experiments).
+    pub fn state_times(&self) -> Vec<usize> {
+        let nt = self.gamma_k_z0.as_ref().ncols();
+        match &self.starts {
+            Some(s) => s.iter().map(|&k| k + self.past).collect(),
+            None => (self.past..self.past + nt).collect(),
+        }
     }
 
     /// The largest order this projection supports: min(f·l, Ñ).

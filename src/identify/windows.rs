@@ -2,12 +2,13 @@
 //!
 //! The criterion, computed from the identification data only: the record
 //! is split into a fold (the first three quarters) and a held-out tail (the
-//! last quarter). For every candidate p the model is identified on the
+//! last quarter; of data with several experiments, the last quarter of
+//! each experiment, so every experiment is in both). For every candidate p the model is identified on the
 //! fold with the user's other parameters (f = p, or the f given), and
 //! scored on the tail by the mean over outputs of the VAF of its noise-free
 //! simulation, started from the state estimated on the tail
-//! ([`LpvModel::estimate_initial_state`](crate::LpvModel::estimate_initial_state):
-//! the tail begins mid-run). Where no candidate's simulation stays finite
+//! ([`LpvModel::estimate_initial_states`](crate::LpvModel::estimate_initial_states):
+//! the tail begins mid-run; each experiment's tail from its own state). Where no candidate's simulation stays finite
 //! (an unstable plant, closed-loop data) the one-step prediction's VAF is
 //! the score instead. The highest score wins and the model is then
 //! identified on the whole record with that p. A refinement the parameters
@@ -79,8 +80,10 @@ pub struct WindowChoice {
     pub criterion: WindowCriterion,
     /// Every candidate, in the order tried.
     pub candidates: Vec<WindowCandidate>,
-    /// Samples the fold and the held-out tail had.
+    /// Samples the fold and the held-out tail had (over all experiments).
     pub split: (usize, usize),
+    /// The experiments the split cut (each one's last quarter held out).
+    pub experiments: usize,
 }
 
 /// The past window parameters hold until [`choose_past`] sets it: the
@@ -99,8 +102,9 @@ impl WindowChoice {
 
     /// One line per candidate and one for the choice.
     pub fn summary(&self) -> Vec<String> {
+        let of_each = if self.experiments > 1 { format!(" of each of the {} experiments", self.experiments) } else { String::new() };
         let mut out = vec![format!(
-            "past window: {} by the {} (identified on the first {} samples, scored on the last {}):",
+            "past window: {} by the {} (identified on the first three quarters{of_each}, {} samples, scored on the rest, {}):",
             self.past, self.criterion, self.split.0, self.split.1
         )];
         for c in &self.candidates {
@@ -126,19 +130,8 @@ impl WindowChoice {
 /// p < f are skipped for the PBSIDopt variants, which need f ≤ p). Returns
 /// the choice; the caller identifies on the whole record with it.
 pub fn choose_past(data: &Dataset, params: &Params, candidates: &[usize], future: Option<usize>) -> Result<WindowChoice> {
-    let samples = data.samples();
-    let held = ((samples as f64) * HELD_OUT).floor() as usize;
-    let split = samples - held;
-    let too_short = || {
-        Error::param(
-            "past",
-            format!("auto: the record's {samples} samples are too few to hold out a quarter ({held}) and identify on the rest"),
-        )
-    };
-    if held < 2 || split < 2 {
-        return Err(too_short());
-    }
-    let (fold, tail) = (data.samples_range(0..split)?, data.samples_range(split..samples)?);
+    let (fold, tail) = hold_out(data)?;
+    let (split, held) = (fold.samples(), tail.samples());
     let opt = params.method().variant() == Variant::Opt;
     let bind = |p: &Params, on: &Dataset| p.check()?.bind(on);
     let mut tried = Vec::new();
@@ -172,8 +165,11 @@ pub fn choose_past(data: &Dataset, params: &Params, candidates: &[usize], future
     let score = |model: &crate::LpvModel, criterion: WindowCriterion| -> Result<Vec<f64>> {
         let y_hat = match criterion {
             WindowCriterion::Simulation => {
-                let x0 = model.estimate_initial_state(&tail).ok().map(|e| e.x0);
-                model.simulate(&tail, x0.as_deref())?
+                let x0s = match model.estimate_initial_states(&tail) {
+                    Ok(each) => each.into_iter().map(|e| Some(e.x0)).collect(),
+                    Err(_) => vec![None; tail.experiments().len()],
+                };
+                model.simulate_each(&tail, &x0s)?
             }
             WindowCriterion::Prediction => model.predict(&tail, None)?,
         };
@@ -214,5 +210,31 @@ pub fn choose_past(data: &Dataset, params: &Params, candidates: &[usize], future
         let why: Vec<String> = scored.iter().map(|c| format!("p = {}: {}", c.past, c.note.as_deref().unwrap_or("skipped"))).collect();
         return Err(Error::param("past", format!("auto: no candidate window fits: {}", why.join("; "))));
     };
-    Ok(WindowChoice { past, future, criterion, candidates: scored, split: (split, held) })
+    Ok(WindowChoice { past, future, criterion, candidates: scored, split: (split, held), experiments: data.experiments().len() })
+}
+
+/// The fold and the held-out tail: the last quarter of the record, or of
+/// each experiment (each part keeps its experiment's name).
+fn hold_out(data: &Dataset) -> Result<(Dataset, Dataset)> {
+    let mut folds = Vec::new();
+    let mut tails = Vec::new();
+    for (i, e) in data.experiments().iter().enumerate() {
+        let samples = e.samples.len();
+        let held = ((samples as f64) * HELD_OUT).floor() as usize;
+        let split = samples - held;
+        if held < 2 || split < 2 {
+            let of = if data.experiments().len() > 1 { format!("experiment {}'s", e.label(i)) } else { "the record's".into() };
+            return Err(Error::param(
+                "past",
+                format!("auto: {of} {samples} samples are too few to hold out a quarter ({held}) and identify on the rest"),
+            ));
+        }
+        let whole = data.experiment(i)?;
+        folds.push(whole.samples_range(0..split)?);
+        tails.push(whole.samples_range(split..samples)?);
+    }
+    if folds.len() == 1 {
+        return Ok((folds.remove(0), tails.remove(0)));
+    }
+    Ok((Dataset::join(&folds)?, Dataset::join(&tails)?))
 }

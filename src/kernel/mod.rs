@@ -26,9 +26,11 @@ mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 mod primal;
+mod segmented;
 
 pub use cpu::CpuBackend;
 pub use primal::{block_columns, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
+pub use segmented::Segmented;
 
 use crate::choice::named_choices;
 use crate::data::Dataset;

@@ -35,8 +35,10 @@ impl LpvModel {
     }
 
     /// The core recursion. `e` (l×N) is the innovation (None: zero);
-    /// `y_meas` switches to prediction: e_k = y_k − ŷ_k. Returns (outputs, states
-    /// x_0..x_{N-1}).
+    /// `y_meas` switches to prediction: e_k = y_k − ŷ_k. The state starts
+    /// again at every sample of `restarts` (the first samples of a data
+    /// set's later experiments), from the state given with it or zero.
+    /// Returns (outputs, states x_0..x_{N-1}).
     fn run(
         &self,
         u: MatRef<'_, f64>,
@@ -44,8 +46,13 @@ impl LpvModel {
         e: Option<MatRef<'_, f64>>,
         y_meas: Option<MatRef<'_, f64>>,
         x0: Option<&[f64]>,
+        restarts: &[(usize, Option<&[f64]>)],
     ) -> Result<(Mat<f64>, Mat<f64>)> {
         let (n, l, nsamp) = (self.order(), self.outputs(), u.ncols());
+        if let Some(bad) = restarts.iter().find_map(|(_, x)| x.filter(|x| x.len() != n)) {
+            return Err(Error::dims("initial state", n, bad.len()));
+        }
+        let mut restarts = restarts.iter().peekable();
         let mut x = match x0 {
             Some(x0) if x0.len() != n => return Err(Error::dims("initial state", n, x0.len())),
             Some(x0) => x0.to_vec(),
@@ -64,6 +71,12 @@ impl LpvModel {
         let zero_y = vec![0.0; l];
         let (u0, y0) = self.offsets().map_or((&zero_u[..], &zero_y[..]), |o| (&o.u[..], &o.y[..]));
         for k in 0..nsamp {
+            if let Some((_, start)) = restarts.next_if(|(at, _)| *at == k) {
+                match start {
+                    Some(s) => x.copy_from_slice(s),
+                    None => x.iter_mut().for_each(|v| *v = 0.0),
+                }
+            }
             for i in 0..uk.len() {
                 uk[i] = u[(i, k)] - u0[i];
             }
@@ -117,10 +130,25 @@ impl LpvModel {
 
     /// Noise-free simulation ŷ from the inputs and scheduling of `data`
     /// (its outputs are not used), from x0 (zero if `None`). For m = 1 the
-    /// scheduling is ignored.
+    /// scheduling is ignored. Over several experiments the simulation
+    /// starts again at each one's first sample, from zero (x0 is the first
+    /// experiment's).
     pub fn simulate(&self, data: &Dataset, x0: Option<&[f64]>) -> Result<Mat<f64>> {
         self.check_signals(data.u(), data.mu(), "simulate")?;
-        Ok(self.run(data.u(), data.mu(), None, None, x0)?.0)
+        Ok(self.run(data.u(), data.mu(), None, None, x0, &zero_restarts(data))?.0)
+    }
+
+    /// [`LpvModel::simulate`] with each experiment's own initial state
+    /// (`x0s[i]` for experiment i, zero where `None`; one per experiment).
+    pub fn simulate_each(&self, data: &Dataset, x0s: &[Option<Vec<f64>>]) -> Result<Mat<f64>> {
+        self.check_signals(data.u(), data.mu(), "simulate")?;
+        let experiments = data.experiments();
+        if x0s.len() != experiments.len() {
+            return Err(Error::dims("initial states (one per experiment)", experiments.len(), x0s.len()));
+        }
+        let restarts: Vec<(usize, Option<&[f64]>)> =
+            experiments.iter().zip(x0s).skip(1).map(|(e, x)| (e.samples.start, x.as_deref())).collect();
+        Ok(self.run(data.u(), data.mu(), None, None, x0s[0].as_deref(), &restarts)?.0)
     }
 
     /// Simulation driven by a given innovation sequence `e` (l×N): the way
@@ -140,18 +168,20 @@ impl LpvModel {
                 format!("{}×{}", e.nrows(), e.ncols()),
             ));
         }
-        self.run(u, mu, Some(e), None, x0)
+        self.run(u, mu, Some(e), None, x0, &[])
     }
 
     /// One-step-ahead prediction through the innovation form:
     /// ŷ_k = C(mu_k) x̂_k + D(mu_k) u_k,
     /// x̂_{k+1} = Σ_i mu_k^(i) (A_i x̂_k + B_i u_k + K_i (y_k − ŷ_k)).
+    /// Over several experiments x̂ starts again from zero at each one's
+    /// first sample (x0 is the first experiment's).
     pub fn predict(&self, data: &Dataset, x0: Option<&[f64]>) -> Result<Mat<f64>> {
         self.check_signals(data.u(), data.mu(), "predict")?;
         if data.outputs() != self.outputs() {
             return Err(Error::dims("predict: outputs", self.outputs(), data.outputs()));
         }
-        Ok(self.run(data.u(), data.mu(), None, Some(data.y()), x0)?.0)
+        Ok(self.run(data.u(), data.mu(), None, Some(data.y()), x0, &zero_restarts(data))?.0)
     }
 
     /// Noise-free simulation in closed loop with a static output feedback
@@ -205,6 +235,11 @@ impl LpvModel {
     }
 }
 
+/// The later experiments' first samples, where a recursion starts again from zero.
+fn zero_restarts(data: &Dataset) -> Vec<(usize, Option<&'static [f64]>)> {
+    data.joints().into_iter().map(|k| (k, None)).collect()
+}
+
 /// An initial state estimated from data ([`LpvModel::estimate_initial_state`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct InitialStateEstimate {
@@ -223,8 +258,13 @@ impl LpvModel {
     /// outputs best: the least squares of y_k − ŷ_k(x₀ = 0) on the model's
     /// free response C(µ_k) Φ_k x₀ (Φ_{k+1} = A(µ_k) Φ_k, Φ_0 = I), over
     /// the samples until that response has decayed. A validation record
-    /// cut from the middle of a run then starts where the system was.
+    /// cut from the middle of a run then starts where the system was. Of
+    /// several experiments, the first's ([`LpvModel::estimate_initial_states`]
+    /// gives each one's).
     pub fn estimate_initial_state(&self, data: &Dataset) -> Result<InitialStateEstimate> {
+        if data.experiments().len() > 1 {
+            return self.estimate_initial_state(&data.experiment(0)?);
+        }
         self.check_signals(data.u(), data.mu(), "estimating the initial state")?;
         if data.outputs() != self.outputs() {
             return Err(Error::dims("data outputs", format!("{} (as the model)", self.outputs()), data.outputs()));
@@ -271,5 +311,10 @@ impl LpvModel {
         let b = MatRef::from_row_major_slice(&r, 1, rows);
         let fit = crate::linalg::lstsq_rows(a, b, "initial state")?;
         Ok(InitialStateEstimate { x0: (0..n).map(|j| fit.theta[(0, j)]).collect(), samples: used })
+    }
+
+    /// [`LpvModel::estimate_initial_state`] of every experiment, in order.
+    pub fn estimate_initial_states(&self, data: &Dataset) -> Result<Vec<InitialStateEstimate>> {
+        (0..data.experiments().len()).map(|i| self.estimate_initial_state(&data.experiment(i)?)).collect()
     }
 }

@@ -24,8 +24,9 @@
 //! orthogonal complement of those directions at the current model (data-
 //! driven local coordinates, as McKelvey and Verdult use for LPV models),
 //! which keeps the Gauss–Newton matrix as well conditioned as the data
-//! allow. The initial state x̂_0 is estimated with the other parameters
-//! unless asked to be zero.
+//! allow. The initial state x̂_0 (of each experiment, where the data hold
+//! several) is estimated with the other parameters unless asked to be
+//! zero.
 
 mod predictor;
 
@@ -165,7 +166,7 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
     check_dimensions(model, data)?;
     let mut start = System {
         parts: [model.a().to_vec(), model.b().to_vec(), model.c().to_vec(), model.d().to_vec(), model.k().to_vec()],
-        x0: vec![0.0; model.order()],
+        x0: vec![0.0; model.order() * data.experiments().len()],
     };
     if !pem {
         start.parts[4].iter_mut().for_each(|k| *k = Mat::zeros(k.nrows(), k.ncols()));

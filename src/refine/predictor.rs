@@ -17,7 +17,10 @@
 //! ∂x̂_{k+1} = A(µ_k) ∂x̂_k + K(µ_k) ∂e_k + ∂A(µ_k) x̂_k + ∂B(µ_k) u_k + ∂K(µ_k) e_k
 //! ```
 //!
-//! from ∂x̂_0 = 0, or the unit vector where θ_j is an entry of x̂_0. An
+//! from ∂x̂_0 = 0, or the unit vector where θ_j is an entry of x̂_0. Data
+//! of several experiments restart the recursion at each one's first
+//! sample, from that experiment's own x̂_0 (each one a parameter where the
+//! initial state is estimated, zero otherwise). An
 //! entry (a, b) of the i-th local matrix of a varying part enters with
 //! weight µ_k^(i); a constant part's single matrix with weight 1.
 
@@ -33,15 +36,17 @@ pub(super) struct Layout {
     /// Per part (A, B, C, D, K), where each stored matrix's block starts in
     /// θ, or `None` for a matrix held as it is (a structural zero).
     pub(super) blocks: [Vec<Option<usize>>; 5],
-    /// Where x̂_0's block starts, if the initial state is a parameter.
+    /// Where the initial states' block starts (n entries per
+    /// experiment), if the initial state is a parameter.
     pub(super) x0: Option<usize>,
     /// The number of parameters.
     pub(super) len: usize,
 }
-/// A model's matrices and initial state, as θ holds them.
+/// A model's matrices and initial states, as θ holds them.
 #[derive(Clone, Debug)]
 pub(super) struct System {
     pub(super) parts: [Vec<Mat<f64>>; 5],
+    /// x̂_0 of each experiment, one after the other (n entries each).
     pub(super) x0: Vec<f64>,
 }
 
@@ -65,8 +70,8 @@ impl Layout {
                 .collect()
         });
         let x0 = x0.then(|| {
-            at += n;
-            at - n
+            at += s.x0.len();
+            at - s.x0.len()
         });
         Layout { n, r, l, blocks, x0, len: at }
     }
@@ -97,7 +102,7 @@ impl Layout {
             }
         }
         if let Some(at) = self.x0 {
-            theta[at..at + self.n].copy_from_slice(&s.x0);
+            theta[at..at + s.x0.len()].copy_from_slice(&s.x0);
         }
         theta
     }
@@ -112,14 +117,16 @@ impl Layout {
             }
         }
         if let Some(at) = self.x0 {
-            s.x0.copy_from_slice(&theta[at..at + self.n]);
+            let count = s.x0.len();
+            s.x0.copy_from_slice(&theta[at..at + count]);
         }
         s
     }
 
     /// The directions of θ along which a change of state basis moves the
     /// system (one column per entry (a, b) of δT: δA_i = δT A_i − A_i δT,
-    /// δB_i = δT B_i, δC_i = −C_i δT, δK_i = δT K_i, δx̂_0 = δT x̂_0; D does
+    /// δB_i = δT B_i, δC_i = −C_i δT, δK_i = δT K_i, δx̂_0 = δT x̂_0 for each
+    /// experiment's x̂_0; D does
     /// not move). The predictor's residuals are the same along them.
     pub(super) fn similarity_tangent(&self, s: &System) -> Mat<f64> {
         let (n, l) = (self.n, self.l);
@@ -147,7 +154,9 @@ impl Layout {
                     }
                 }
                 if let Some(at) = self.x0 {
-                    t[(at + a, col)] += s.x0[b];
+                    for (e, x0) in s.x0.chunks(n).enumerate() {
+                        t[(at + e * n + a, col)] += x0[b];
+                    }
                 }
             }
         }
@@ -155,16 +164,29 @@ impl Layout {
     }
 }
 
-/// The data a predictor runs on, with µ ≡ 1 for an LTI model.
+/// The data a predictor runs on, with µ ≡ 1 for an LTI model, and the
+/// later experiments' first samples, where the predictor starts again
+/// from that experiment's x̂_0.
 pub(super) struct Signals<'a> {
     pub(super) u: MatRef<'a, f64>,
     pub(super) y: MatRef<'a, f64>,
     pub(super) mu: Option<MatRef<'a, f64>>,
+    pub(super) restarts: Vec<usize>,
 }
 
 impl<'a> Signals<'a> {
     pub(super) fn of(data: &'a Dataset, scheduled: bool) -> Signals<'a> {
-        Signals { u: data.u(), y: data.y(), mu: scheduled.then(|| data.mu()) }
+        Signals { u: data.u(), y: data.y(), mu: scheduled.then(|| data.mu()), restarts: data.joints() }
+    }
+
+    /// The experiment (1, 2, …) whose first sample k is, where the
+    /// predictor starts again.
+    #[inline]
+    fn restarts_at(&self, k: usize) -> Option<usize> {
+        if self.restarts.is_empty() {
+            return None;
+        }
+        self.restarts.binary_search(&k).ok().map(|i| i + 1)
     }
 
     pub(super) fn samples(&self) -> usize {
@@ -239,7 +261,7 @@ struct Step {
 impl Step {
     fn new(layout: &Layout, s: &System) -> Step {
         let (n, r, l) = (layout.n, layout.r, layout.l);
-        Step { f: Frozen::new(layout), x: s.x0.clone(), xn: vec![0.0; n], u: vec![0.0; r], e: vec![0.0; l], yhat: vec![0.0; l] }
+        Step { f: Frozen::new(layout), x: s.x0[..n].to_vec(), xn: vec![0.0; n], u: vec![0.0; r], e: vec![0.0; l], yhat: vec![0.0; l] }
     }
 
     /// The frozen matrices, u_k and e_k = y_k − C x̂_k − D u_k at sample k.
@@ -273,6 +295,9 @@ pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Optio
     let mut e_all = Mat::<f64>::zeros(layout.l, sig.samples());
     let mut st = Step::new(layout, s);
     for k in 0..sig.samples() {
+        if let Some(e) = sig.restarts_at(k) {
+            st.x.copy_from_slice(&s.x0[e * layout.n..(e + 1) * layout.n]);
+        }
         st.residual(layout, s, sig, k);
         for (i, e) in st.e.iter().enumerate() {
             e_all[(i, k)] = *e;
@@ -325,6 +350,17 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
         faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
     };
     for k in 0..sig.samples() {
+        if let Some(ex) = sig.restarts_at(k) {
+            // A later experiment starts from its own x̂_0: the earlier
+            // parameters do not move it, its own initial state does.
+            st.x.copy_from_slice(&s.x0[ex * n..(ex + 1) * n]);
+            dx.iter_mut().for_each(|v| *v = 0.0);
+            if let Some(at) = layout.x0 {
+                for a in 0..n {
+                    dx[a * p + at + ex * n + a] = 1.0;
+                }
+            }
+        }
         st.residual(layout, s, sig, k);
         let (f, x, uk, e) = (&st.f, &st.x, &st.u, &st.e);
         // ∂e = −C ∂x̂, then the entries of C and D.

@@ -13,7 +13,7 @@ use super::params::{LpvChecked, Route, Selection, Stage};
 use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec};
+use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec, Segmented};
 use crate::model::{Dependence, Structure};
 use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
@@ -137,8 +137,13 @@ pub(super) fn project(
     stage("checked the scheduling");
     let parts = Parts::new(opts);
     let kd = KernelData::new(data);
-    let target = |i: usize| data.y().subcols(p + i, nt);
-    let job = Job { kd: &kd, parts: &parts, opts, nt, backend };
+    let joined = Joined::of(data, p, f, backend);
+    let gathered = joined.targets(data, p, f);
+    let target = |i: usize| match &gathered {
+        Some(t) => t[i].as_ref(),
+        None => data.y().subcols(p + i, nt),
+    };
+    let job = Job { kd: &kd, parts: &parts, opts, nt, backend: joined.backend(backend), starts: joined.starts() };
     let (gkz, reports) = match route {
         Route::SelectedRows => selected_form(job, target)?,
         Route::DenseKernel | Route::LowRankKernel => kernel_form(job, target, route == Route::LowRankKernel, stage)?,
@@ -146,8 +151,52 @@ pub(super) fn project(
         other => return Err(Error::Numerical(format!("the LPV methods have no {} route", other.name()))),
     };
     stage("SVD of Γ·K·Z0");
-    let projection = Projection::new(gkz, p, f, l, reports)?;
+    let projection = Projection::new(gkz, p, f, l, reports)?.with_columns(joined.into_starts());
     Ok(projection.with_backend(backend.name()).with_route(route.name()))
+}
+
+/// The regression columns of several experiments (the union of each
+/// one's windows): the backend that maps columns to window starts, and
+/// each column's window start. Nothing for a single record, whose columns
+/// are the window starts 0..Ñ themselves.
+pub(crate) struct Joined<'a> {
+    joined: Option<(Segmented<'a>, Vec<usize>)>,
+}
+
+impl<'a> Joined<'a> {
+    pub(crate) fn of(data: &Dataset, p: usize, f: usize, backend: &'a dyn KernelBackend) -> Self {
+        if data.experiments().len() < 2 {
+            return Joined { joined: None };
+        }
+        let seg = Segmented::new(backend, data.window_columns(p, f));
+        let starts = (0..seg.columns()).map(|c| seg.start(c)).collect();
+        Joined { joined: Some((seg, starts)) }
+    }
+
+    /// The backend the regressions use: the wrapped one for several experiments.
+    pub(crate) fn backend<'s>(&'s self, plain: &'s dyn KernelBackend) -> &'s dyn KernelBackend {
+        match &self.joined {
+            Some((seg, _)) => seg,
+            None => plain,
+        }
+    }
+
+    /// Each column's window start, for several experiments.
+    pub(crate) fn starts(&self) -> Option<&[usize]> {
+        self.joined.as_ref().map(|(_, s)| s.as_slice())
+    }
+
+    pub(crate) fn into_starts(self) -> Option<Vec<usize>> {
+        self.joined.map(|(_, s)| s)
+    }
+
+    /// The targets y_{k+p+i} (i < f) gathered at the columns' window
+    /// starts, for several experiments (a single record's are views).
+    fn targets(&self, data: &Dataset, p: usize, f: usize) -> Option<Vec<Mat<f64>>> {
+        let starts = self.starts()?;
+        let y = data.y();
+        Some((0..f).map(|i| Mat::from_fn(y.nrows(), starts.len(), |a, c| y[(a, starts[c] + p + i)])).collect())
+    }
 }
 
 /// Dense Ñ×Ñ matrices alive at the peak of the dense route: the kernel and
@@ -196,6 +245,9 @@ pub(super) struct Job<'a> {
     pub(super) opts: &'a LpvChecked,
     pub(super) nt: usize,
     pub(super) backend: &'a dyn KernelBackend,
+    /// Each column's window start where the data hold several
+    /// experiments (`None`: column k starts at sample k).
+    pub(super) starts: Option<&'a [usize]>,
 }
 
 /// A low-rank solve's pivot rows and its coefficients β in their basis.
@@ -207,7 +259,7 @@ fn kernel_form<'a>(
     low_rank: bool,
     stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let Job { kd, parts, opts, nt, backend } = job;
+    let Job { kd, parts, opts, nt, backend, .. } = job;
     let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
@@ -327,7 +379,7 @@ const SELECTED_COPIES: u64 = 3;
 /// Γ·K·Z0 from the same rows of Σ_j H_{i,j} (PBSIDopt, eq. 4.15 restricted)
 /// or of Z0ᵀZ0 (PBSID, eq. 4.16 restricted).
 fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f64>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let Job { kd, parts, opts, nt, backend } = job;
+    let Job { kd, parts, opts, nt, backend, .. } = job;
     let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let per_row = selected_bytes(nt, 1);
@@ -389,7 +441,7 @@ fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f6
 /// latest (and the output equation's) factors, i.e. they lead their block
 /// (latest factor outermost), and µ^(1) = 1.
 pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let Job { kd, parts, opts, nt, backend } = job;
+    let Job { kd, parts, opts, nt, backend, .. } = job;
     let (p, f, l) = (opts.past(), opts.future(), kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut w = Mat::<f64>::zeros(f * l, state.regressors);
@@ -442,7 +494,9 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     // each column of Z0 is filled into a buffer and multiplied by W there
     // (f·l·q_s multiply-adds). Z0 is never stored. (faer's GEMM of f·l = 9
     // rows by blocks of Z0 ran at < 1 Gflop/s on long records, measured.)
-    state.check(kd, &(0..nt))?;
+    let starts = job.starts;
+    let at = |c: usize| starts.map_or(c, |s| s[c]);
+    state.check(kd, &(0..at(nt - 1) + 1))?;
     let fl = f * l;
     let qs = state.rows();
     let wt: Vec<f64> = (0..qs).flat_map(|r| (0..fl).map(move |i| (r, i))).map(|(r, i)| w[(i, r)]).collect();
@@ -451,7 +505,7 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
         let mut z = vec![0.0; qs];
         for (j, col) in out.chunks_mut(fl).enumerate() {
-            state.fill_column(kd, b * STEP + j, &mut z);
+            state.fill_column(kd, at(b * STEP + j), &mut z);
             for (zr, wr) in z.iter().zip(wt.chunks(fl)) {
                 for (o, wv) in col.iter_mut().zip(wr) {
                     *o += wv * zr;

@@ -314,12 +314,22 @@ pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn Kern
         return Err(Error::param("scheduling", "the periodic methods need the scheduling columns (for Θ and the realisation)"));
     }
     let nz = r + l;
-    let (nt, periods_needed) = check_periods(data, opts)?;
-    let (starts, unassigned) = group(data, period, p + f, nt, opts.almost_periodic)?;
+    let (_, periods_needed) = check_periods(data, opts)?;
+    // The columns are indexed by window start in the joined record: for
+    // several experiments, the starts of windows across a joint belong to
+    // no phase (like the unmatched starts of almost-periodic grouping).
+    let columns = data.window_columns(p, f);
+    let nt = columns.last().map_or(0, |r| r.end);
+    let (starts, unassigned) = group(data, period, p + f, &columns, opts.almost_periodic)?;
     for (k, g) in starts.iter().enumerate() {
         if g.len() < periods_needed {
-            return Err(Error::param("almost_periodic",
-                format!("phase {k} matched only {} window starts; each phase needs at least {periods_needed} (raise the tolerance, or record more data)", g.len()),
+            let (name, remedy) = match opts.almost_periodic {
+                Some(_) => ("almost_periodic", "raise the tolerance, or record more data"),
+                None => ("period", "record more data, or longer experiments"),
+            };
+            return Err(Error::param(
+                name,
+                format!("phase {k} matched only {} window starts; each phase needs at least {periods_needed} ({remedy})", g.len()),
             ));
         }
     }
@@ -327,13 +337,18 @@ pub(crate) fn project(data: &Dataset, opts: &PeriodicChecked, backend: &dyn Kern
     let thetas = phase_regressions(data, opts, &starts)?;
     let reports: Vec<SolveReport> = thetas.iter().flat_map(|th| th.iter().map(|(_, rank)| SolveReport::least_squares(*rank))).collect();
     let (gkz_all, phases) = phase_projections(data, opts, &starts, &thetas, nt)?;
-    let templates: Vec<usize> = (0..period).collect();
+    // Each phase's template window: its first window start (k itself in a
+    // single record); almost-periodic grouping matched against 0..π.
+    let templates: Vec<usize> = match opts.almost_periodic {
+        None => starts.iter().map(|g| g[0]).collect(),
+        Some(_) => (0..period).collect(),
+    };
     let target = match opts.cca {
         CcaForm::Kernel if opts.constant_a() => theta_constant_a(data, &templates, p, f),
         CcaForm::Kernel => theta_kernel(data, backend, &templates, p, f)?,
         CcaForm::Explicit => explicit_m(data, &templates, p, f, opts.constant_a())?,
     };
-    let sched: Vec<Vec<f64>> = (0..period).map(|k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
+    let sched: Vec<Vec<f64>> = templates.iter().map(|&k| (0..data.scheduling()).map(|i| data.mu()[(i, k + p)]).collect()).collect();
     let z_state = Mat::from_fn(nz, nt, |i, t| z_at(data, t + p, i));
     let mut slot = vec![None; nt];
     for (k, cols) in starts.iter().enumerate() {
