@@ -133,6 +133,28 @@ impl Case {
 }
 
 impl Case {
+    /// `records` experiments of `samples` samples each, identified together
+    /// (several records of a campaign; no data window spans two of them):
+    /// the first is [`Case::generate`]'s draw for `seed`, record j + 1 the
+    /// draw for [`run_seed`]`(seed, j)`; the validation data are the first
+    /// draw's. One record is [`Case::generate`]'s experiment itself.
+    pub fn generate_records(self, samples: usize, records: usize, snr_db: Option<f64>, seed: u64) -> Result<Experiment> {
+        if records == 0 {
+            return Err(Error::param("experiments", "the number of records must be at least 1"));
+        }
+        let first = self.generate(samples, snr_db, seed)?;
+        if records == 1 {
+            return Ok(first);
+        }
+        let mut trains = vec![first.train.clone().with_name("record 1")];
+        for j in 1..records {
+            trains.push(self.generate(samples, snr_db, run_seed(seed, j as u64))?.train.with_name(format!("record {}", j + 1)));
+        }
+        Ok(Experiment { train: crate::data::Dataset::join(&trains)?, ..first })
+    }
+}
+
+impl Case {
     /// The case's true system (for the smart airfoil, whose Tustin model is
     /// not affine in µ, its affine least-squares fit: see
     /// [`Case::frozen_truth`] for the exact frozen models).
@@ -233,6 +255,18 @@ pub struct RunResult {
     /// What the checks found doubtful, one phrase each.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub basis_doubts: Vec<String>,
+    /// The experiments (records) the run identified on together; written
+    /// only where there are several.
+    #[serde(default = "one_record", skip_serializing_if = "is_one_record")]
+    pub records: usize,
+}
+
+fn one_record() -> usize {
+    1
+}
+
+fn is_one_record(n: &usize) -> bool {
+    *n == 1
 }
 
 impl RunResult {
@@ -383,13 +417,23 @@ pub fn read_results(paths: &[std::path::PathBuf]) -> Result<Results> {
     Ok(results)
 }
 
-/// Runs one identification of a study.
+/// Runs one identification of a study, on `records` experiments of
+/// `samples` samples each ([`Case::generate_records`]; usually 1).
 ///
 /// Studies run on the CPU f64 backend whatever `params.backend` says, so
 /// that a study's results do not depend on the machine that ran it.
-pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Option<f64>, params: &Params) -> Result<RunResult> {
+#[allow(clippy::too_many_arguments)]
+pub fn run_one(
+    case: Case,
+    master: u64,
+    run_id: u64,
+    samples: usize,
+    records: usize,
+    snr_db: Option<f64>,
+    params: &Params,
+) -> Result<RunResult> {
     let t0 = Instant::now();
-    let exp = case.generate(samples, snr_db, run_seed(master, run_id))?;
+    let exp = case.generate_records(samples, records, snr_db, run_seed(master, run_id))?;
     let t1 = Instant::now();
     let id = params.check()?.bind(&exp.train)?.with_backend(&CpuBackend).identify()?;
     let t2 = Instant::now();
@@ -414,6 +458,7 @@ pub fn run_one(case: Case, master: u64, run_id: u64, samples: usize, snr_db: Opt
         model: serde_json::from_str(&id.model.to_json()).map_err(|e| Error::ModelFormat(format!("model JSON of run {run_id}: {e}")))?,
         basis_doubtful: id.periodic.as_ref().and_then(|p| p.quality.as_ref()).map(|q| !q.doubts.is_empty()),
         basis_doubts: id.periodic.as_ref().and_then(|p| p.quality.as_ref()).map_or_else(Vec::new, |q| q.doubts.clone()),
+        records,
     })
 }
 
@@ -456,10 +501,10 @@ pub fn run_lines(study: StudyId<'_>, ids: &[u64], run: &(dyn Fn(u64) -> Result<R
     outcomes.into_iter().zip(ids).map(|(o, &id)| result_line(study, id, &o.and_then(|r| r))).collect()
 }
 
-/// Runs the given ids in parallel (rayon), in id order; the first failed
+/// Runs the given ids in parallel (rayon), one record each, in id order; the first failed
 /// run is the error.
 pub fn run_study(case: Case, master: u64, ids: &[u64], samples: usize, snr_db: Option<f64>, params: &Params) -> Result<Vec<RunResult>> {
-    run_parallel(ids, true, &|_, id| run_one(case, master, id, samples, snr_db, params)).into_iter().collect()
+    run_parallel(ids, true, &|_, id| run_one(case, master, id, samples, 1, snr_db, params)).into_iter().collect()
 }
 
 /// Runs `run(i, ids[i])` for every i on the rayon pool and returns the

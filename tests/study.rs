@@ -110,7 +110,7 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
         if id == 40 {
             Err(lpvsid::Error::Numerical("injected failure".into()))
         } else {
-            run_one(case, 5, id, 500, Some(40.0), &opts)
+            run_one(case, 5, id, 500, 1, Some(40.0), &opts)
         }
     };
     let out = dir.join("runs.jsonl");
@@ -143,7 +143,7 @@ fn a_failed_run_is_recorded_and_the_study_goes_on() {
     assert!(!ff.exists() && part.exists());
     assert_eq!(std::fs::read_to_string(&part).unwrap().lines().count(), 40);
     // Resuming (with the failure gone) completes the same study.
-    let fixed = |id: u64| run_one(case, 5, id, 500, Some(40.0), &opts);
+    let fixed = |id: u64| run_one(case, 5, id, 500, 1, Some(40.0), &opts);
     let report = write_study(&ff, study, &ids, StudyFile { fail_fast: false, resume: true }, &fixed, &|| {}).unwrap();
     assert_eq!((report.kept, report.finished), (40, 60));
     let whole = write_study(&dir.join("whole.jsonl"), study, &ids, StudyFile::default(), &fixed, &|| {}).unwrap();
@@ -343,4 +343,31 @@ fn case_descriptions_state_the_default_method_and_windows() {
         );
         assert!(text.contains(&format!("N = {}", case.default_experiment().0)), "{}: '{text}'", case.name());
     }
+}
+
+#[test]
+fn a_run_may_identify_on_several_records() {
+    use lpvsid::study::{run_one, run_seed};
+    // Three records of 400 samples per run, identified together: the
+    // model is the one identified on the joined records, the first record
+    // is the one-record run's data, and the result says how many.
+    let case = Case::Verdult;
+    let opts = case.default_params();
+    let one = run_one(case, 9, 2, 400, 1, Some(40.0), &opts).unwrap();
+    let three = run_one(case, 9, 2, 400, 3, Some(40.0), &opts).unwrap();
+    assert_eq!((one.records, three.records), (1, 3));
+    let ex = case.generate_records(400, 3, Some(40.0), run_seed(9, 2)).unwrap();
+    assert_eq!(ex.train.experiments().len(), 3);
+    assert_eq!(ex.train.experiment(0).unwrap().y(), case.generate(400, Some(40.0), run_seed(9, 2)).unwrap().train.y());
+    let direct = lpvsid::identify(&ex.train, &opts).unwrap();
+    assert_eq!(three.singular_values, direct.projection.singular_values());
+    // A one-record line is written as before (no "records" field); three
+    // records are recorded.
+    assert!(!serde_json::to_string(&one).unwrap().contains("\"records\""));
+    assert!(serde_json::to_string(&three).unwrap().contains("\"records\":3"));
+    // Three times the data: the validation VAF is no worse than one
+    // record's beyond the 0.05 points of a draw's spread at 40 dB.
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&three.vaf) > mean(&one.vaf) - 0.05, "three records {:?} against one {:?}", three.vaf, one.vaf);
+    assert!(matches!(case.generate_records(400, 0, None, 1), Err(lpvsid::Error::InvalidParameter { .. })));
 }
