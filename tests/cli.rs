@@ -548,7 +548,8 @@ fn past_auto_reports_each_candidate_and_refuses_clearly() {
     let stdout = text(&out.stdout);
     assert!(
         stdout.starts_with("past window: ")
-            && stdout.contains("by the held-out simulation VAF (identified on the first 450 samples, scored on the last 150)"),
+            && stdout
+                .contains("by the held-out simulation VAF (identified on the first three quarters, 450 samples, scored on the rest, 150)"),
         "{stdout}"
     );
     for p in 2..=8 {
@@ -572,4 +573,142 @@ fn past_auto_reports_each_candidate_and_refuses_clearly() {
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         assert!(err.contains(needle) && (args[1] != "auto" || err.contains("p = 8: ")), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn repeated_data_are_several_experiments() {
+    // §4.8.1 cut in three files (50 samples dropped at each cut): identify
+    // takes them as experiments, validate scores each and the pool, and
+    // the messages name the file at fault.
+    let ex = lpvsid::study::Case::Verdult.generate(1000, Some(40.0), 16).unwrap();
+    let parts: Vec<_> = [(0, 300), (350, 650), (700, 1000)]
+        .iter()
+        .enumerate()
+        .map(|(k, &(a, b))| {
+            let path = temp_file(&format!("cli-part{k}.csv"), "");
+            ex.train.samples_range(a..b).unwrap().write_csv(&path).unwrap();
+            path
+        })
+        .collect();
+    let names: Vec<&str> = parts.iter().map(|p| p.to_str().unwrap()).collect();
+    let model = temp_file("cli-parts-model.json", "");
+    let mut args = vec!["identify"];
+    for n in &names {
+        args.extend(["--data", n]);
+    }
+    args.extend(["--method", "lpv-pbsid-opt", "--past", "3", "--future", "3", "--order", "4", "--out", model.to_str().unwrap()]);
+    let out = lpvsid(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // The same model as the library's on the joined experiments.
+    let joined = Dataset::join(
+        &names.iter().map(|n| Dataset::read_csv(std::path::Path::new(n), &CsvColumns::default()).unwrap().data).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    let direct = lpvsid::identify(&joined, &lpvsid::identify::LpvParams::opt(3, 3).order(lpvsid::identify::Order::Fixed(4))).unwrap();
+    assert_eq!(LpvModel::load(&model).unwrap().a(), direct.model.a());
+
+    let mut args = vec!["validate", "--model", model.to_str().unwrap(), "--json", "--x0", "estimate"];
+    for n in &names {
+        args.extend(["--data", n]);
+    }
+    let out = lpvsid(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
+    let each = v["experiments"].as_array().unwrap();
+    assert_eq!(each.len(), 3);
+    assert_eq!(each[1]["name"], names[1]);
+    assert_eq!(v["x0"].as_array().unwrap().len(), 3, "one estimated state per experiment");
+    let stderr = text(&out.stderr);
+    assert!(stderr.contains(&format!("initial state of experiment `{}` estimated from the first", names[2])), "{stderr}");
+    // The table: one column per experiment and the pooled VAF.
+    let out = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", names[0], "--data", names[1]]);
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("exp 1        exp 2   pooled [%]"), "{stdout}");
+
+    // A file too short for the windows, and one with another number of outputs.
+    let short = temp_file("cli-short.csv", "");
+    ex.train.samples_range(0..5).unwrap().write_csv(&short).unwrap();
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        names[0],
+        "--data",
+        short.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(
+        text(&out.stderr).trim(),
+        format!("lpvsid: experiment `{}` is too short: 5 samples, but past window 3 and future window 3 need at least 6 in every experiment (no window spans two experiments)", short.to_str().unwrap())
+    );
+    let two = temp_file("cli-two-outputs.csv", "");
+    let d = ex.train.samples_range(0..300).unwrap();
+    Dataset::new(d.u().to_owned(), d.y().subrows(0, 2).to_owned(), Some(d.mu().to_owned())).unwrap().write_csv(&two).unwrap();
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        names[0],
+        "--data",
+        two.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(
+        text(&out.stderr).trim(),
+        format!(
+            "lpvsid: experiment `{}` has 2 outputs where experiment `{}` has 3: every experiment needs the same channels",
+            two.to_str().unwrap(),
+            names[0]
+        )
+    );
+
+    // A case's several records: one file each, which identify together.
+    let dir = tempfile::tempdir().unwrap();
+    let out = lpvsid(&["generate", "--case", "verdult", "--samples", "300", "--experiments", "2", "--out", dir.path().to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).starts_with("verdult: 300 samples in each of 2 records written to"), "{}", text(&out.stdout));
+    let (t1, t2) = (dir.path().join("train-1.csv"), dir.path().join("train-2.csv"));
+    let out = lpvsid(&[
+        "identify",
+        "--data",
+        t1.to_str().unwrap(),
+        "--data",
+        t2.to_str().unwrap(),
+        "--method",
+        "lpv-pbsid-opt",
+        "--past",
+        "3",
+        "--future",
+        "3",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = lpvsid(&[
+        "montecarlo",
+        "--case",
+        "verdult",
+        "--runs",
+        "1",
+        "--experiments",
+        "0",
+        "--out",
+        dir.path().join("r.jsonl").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(text(&out.stderr).trim(), "lpvsid: invalid --experiments: the number of records must be at least 1");
 }

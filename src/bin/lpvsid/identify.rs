@@ -9,7 +9,7 @@ pub(crate) struct IdentifyArgs {
     /// The identification method.
     #[arg(long, value_enum)]
     pub(crate) method: Method,
-    /// Past window p, or auto: the p in 2..8 whose model, identified on the first three quarters of the data, best simulates the last quarter (each candidate's score is printed).
+    /// Past window p, or auto: the p in 2..8 whose model, identified on the first three quarters of the data (of each experiment), best simulates the last quarter (each candidate's score is printed).
     #[arg(long, value_name = "P|auto")]
     pub(crate) past: String,
     /// Future window f (PBSIDopt needs f ≤ p), or auto: f = p (of --past auto, each candidate's p).
@@ -50,12 +50,13 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     if columns.scheduling.is_none() && ((!a.method.is_lpv() && !a.method.is_periodic()) || bilinear) {
         columns.scheduling = Some(vec![]); // these methods use no scheduling columns
     }
-    let data = load(&a.data.path, columns)?;
+    let data = a.data.load(&columns)?;
+    let source = a.data.source();
     let opts = match past {
         Some(_) => opts,
         None => {
             let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
-            let choice = lpvsid::identify::choose_past(&data, &params, &candidates, future).map_err(data_error(&a.data.path))?;
+            let choice = lpvsid::identify::choose_past(&data, &params, &candidates, future).map_err(data_error(&source))?;
             for line in choice.summary() {
                 println!("{}", cli_words(&line));
             }
@@ -63,7 +64,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
             lpvsid::identify::ParamGuard::check(&params)?
         }
     };
-    let problem = opts.bind(&data).map_err(data_error(&a.data.path))?;
+    let problem = opts.bind(&data).map_err(data_error(&source))?;
     let plan = problem.plan();
     println!("{}", plan.summary());
     let kernel_form = a.method.is_lpv() && plan.chosen.route != lpvsid::identify::Route::Primal;
@@ -82,7 +83,7 @@ pub(crate) fn identify_cmd(a: &IdentifyArgs) -> Result<()> {
     let observer = stage_bar.clone();
     let id = problem.with_observer(move |s: &str| observer.set(s)).identify();
     stage_bar.finish();
-    let id = id.map_err(data_error(&a.data.path))?;
+    let id = id.map_err(data_error(&source))?;
     for w in &id.warnings {
         eprintln!("warning: {}", cli_words(w));
     }

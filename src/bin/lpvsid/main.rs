@@ -70,9 +70,9 @@ enum Command {
 /// reads data.
 #[derive(Args, Clone, Default)]
 struct DataArgs {
-    /// The data (CSV with a header row, NumPy .npz or MATLAB .mat).
-    #[arg(long = "data")]
-    path: PathBuf,
+    /// The data (CSV with a header row, NumPy .npz or MATLAB .mat); repeat for several experiments (records with the same channels, no window spans two of them).
+    #[arg(long = "data", required = true, value_name = "FILE")]
+    paths: Vec<PathBuf>,
     /// Input columns, comma separated (default: every u<k>; "" for none).
     #[arg(long, value_delimiter = ',')]
     inputs: Option<Vec<String>>,
@@ -85,6 +85,22 @@ struct DataArgs {
 }
 
 impl DataArgs {
+    /// The files read with `columns`, as one data set: several `--data`
+    /// are several experiments, each named by its file.
+    fn load(&self, columns: &CsvColumns) -> Result<Dataset> {
+        let parts = self.paths.iter().map(|p| load(p, columns.clone())).collect::<Result<Vec<_>>>()?;
+        if parts.len() == 1 {
+            return Ok(parts.into_iter().next().expect("one part"));
+        }
+        let named: Vec<Dataset> = parts.into_iter().zip(&self.paths).map(|(d, p)| d.with_name(p.display().to_string())).collect();
+        Dataset::join(&named)
+    }
+
+    /// The data's name in messages: the file, or the files.
+    fn source(&self) -> String {
+        self.paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    }
+
     fn to_columns(&self) -> CsvColumns {
         let clean =
             |v: &Option<Vec<String>>| v.as_ref().map(|l| l.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect());
@@ -115,8 +131,14 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
 }
 
 /// The data file of an identification error about the data, named in front.
-fn data_error(path: &Path) -> impl Fn(Error) -> Error + '_ {
-    move |e| if e.is_data_error() { e.in_file(&path.display().to_string()) } else { e }
+/// Names the data's file(s) in an error about the data (an error about
+/// one experiment of several names it already).
+fn data_error(source: &str) -> impl Fn(Error) -> Error + '_ {
+    move |e| match e {
+        Error::ExperimentTooShort { .. } | Error::ExperimentMismatch { .. } => e,
+        e if e.is_data_error() => e.in_file(source),
+        e => e,
+    }
 }
 
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {

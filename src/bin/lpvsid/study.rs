@@ -18,11 +18,20 @@ pub(crate) struct CaseArgs {
     /// Seed; of a study (montecarlo, generate --run) the master seed: run r draws from a stream that depends only on (seed, r).
     #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+    /// Records per run, each of --samples samples, identified together as several experiments (generate writes train-1.csv … train-K.csv).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) experiments: usize,
 }
 
 impl CaseArgs {
     /// The samples and SNR asked for, or the case's.
     fn experiment(&self) -> Result<(usize, Option<f64>)> {
+        if self.experiments == 0 {
+            return Err(Error::InvalidOption {
+                option: "--experiments".into(),
+                message: "the number of records must be at least 1".into(),
+            });
+        }
         let (n0, snr0) = self.case.default_experiment();
         Ok((self.samples.unwrap_or(n0), parse_snr(&self.snr, snr0)?))
     }
@@ -90,11 +99,22 @@ pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
         Some(r) => lpvsid::study::run_seed(a.experiment.seed, r),
         None => a.experiment.seed,
     };
-    let exp = a.experiment.case.generate(samples, snr, seed)?;
-    exp.train.write_csv(&a.out.join("train.csv"))?;
+    let records = a.experiment.experiments;
+    let exp = a.experiment.case.generate_records(samples, records, snr, seed)?;
+    let mut written: Vec<String> = Vec::new();
+    if records == 1 {
+        exp.train.write_csv(&a.out.join("train.csv"))?;
+        written.push("train.csv".into());
+    } else {
+        for k in 0..records {
+            let name = format!("train-{}.csv", k + 1);
+            exp.train.experiment(k)?.write_csv(&a.out.join(&name))?;
+            written.push(name);
+        }
+    }
     exp.validation.write_csv(&a.out.join("validation.csv"))?;
     exp.truth.save(&a.out.join("true-model.json"))?;
-    let mut written = vec!["train.csv", "validation.csv", "true-model.json"];
+    written.extend(["validation.csv".into(), "true-model.json".into()]);
     if let Some(f) = &exp.validation_feedback {
         // The validation run's loop: its controller and its excitation, so
         // that `validate --closed-loop` scores models as the study does.
@@ -103,10 +123,12 @@ pub(crate) fn generate_cmd(a: &GenerateArgs) -> Result<()> {
         let names = (1..=r.nrows()).map(|i| format!("r{i}")).collect();
         Dataset::outputs_only(r, names, exp.validation.sample_time())?.write_csv(&a.out.join("validation-reference.csv"))?;
         feedback.save(&a.out.join("controller.json"))?;
-        written.extend(["validation-reference.csv", "controller.json"]);
+        written.extend(["validation-reference.csv".into(), "controller.json".into()]);
     }
     let run = a.run.map_or(String::new(), |r| format!(" (run {r} of master seed {})", a.experiment.seed));
-    println!("{}: {} samples{run} written to {}: {}", a.experiment.case.name(), exp.train.samples(), a.out.display(), written.join(", "));
+    let each = if records > 1 { format!(" in each of {records} records") } else { String::new() };
+    let samples = exp.train.experiments()[0].samples.len();
+    println!("{}: {samples} samples{each}{run} written to {}: {}", a.experiment.case.name(), a.out.display(), written.join(", "));
     if exp.validation_feedback.is_some() {
         println!("the validation run is closed loop: lpvsid validate --closed-loop {0}/controller.json --reference {0}/validation-reference.csv --data {0}/validation.csv --model …", a.out.display());
     }
@@ -158,7 +180,7 @@ pub(crate) fn montecarlo_cmd(a: &MonteCarloArgs) -> Result<()> {
         study,
         &ids,
         mode,
-        &|id| lpvsid::study::run_one(a.experiment.case, a.experiment.seed, id, samples, snr, &params),
+        &|id| lpvsid::study::run_one(a.experiment.case, a.experiment.seed, id, samples, a.experiment.experiments, snr, &params),
         &|| bar.inc(1),
     );
     bar.finish_and_clear();

@@ -19,7 +19,7 @@ impl ModelOnData {
         let model = LpvModel::load(&self.model)?;
         let mut columns = model_columns(&model, &self.data);
         columns.outputs_optional = !outputs;
-        let data = load(&self.data.path, columns)?;
+        let data = self.data.load(&columns)?;
         Ok((model, data))
     }
 }
@@ -77,11 +77,13 @@ impl StartFrom {
         }
     }
 
-    /// The initial state for `model` on `data` (None: zero); an estimate
-    /// is reported on stderr.
-    fn resolve(&self, model: &LpvModel, data: &Dataset) -> Result<Option<Vec<f64>>> {
+    /// The initial state of each experiment of `data` for `model` (None:
+    /// zero); a file's state is the first experiment's, an estimate is
+    /// each one's and is reported on stderr.
+    fn resolve(&self, model: &LpvModel, data: &Dataset) -> Result<Vec<Option<Vec<f64>>>> {
+        let count = data.experiments().len();
         match self {
-            StartFrom::Zero => Ok(None),
+            StartFrom::Zero => Ok(vec![None; count]),
             StartFrom::Given(x0) => {
                 if x0.len() != model.order() {
                     return Err(Error::InvalidOption {
@@ -89,13 +91,18 @@ impl StartFrom {
                         message: format!("the file holds {} numbers; the model has {} states", x0.len(), model.order()),
                     });
                 }
-                Ok(Some(x0.clone()))
+                let mut all = vec![None; count];
+                all[0] = Some(x0.clone());
+                Ok(all)
             }
             StartFrom::Estimate => {
-                let e = model.estimate_initial_state(data)?;
-                let values: Vec<String> = e.x0.iter().map(|x| format!("{x:.6e}")).collect();
-                eprintln!("initial state estimated from the first {} samples: x0 = [{}]", e.samples, values.join(", "));
-                Ok(Some(e.x0))
+                let each = model.estimate_initial_states(data)?;
+                for (k, e) in each.iter().enumerate() {
+                    let values: Vec<String> = e.x0.iter().map(|x| format!("{x:.6e}")).collect();
+                    let of = if count > 1 { format!(" of experiment {}", data.experiments()[k].label(k)) } else { String::new() };
+                    eprintln!("initial state{of} estimated from the first {} samples: x0 = [{}]", e.samples, values.join(", "));
+                }
+                Ok(each.into_iter().map(|e| Some(e.x0)).collect())
             }
         }
     }
@@ -162,7 +169,7 @@ pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
 }
 
 pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
-    use lpvsid::validate::{validate_from, Feedback, Loop};
+    use lpvsid::validate::{validate_each, Feedback, Loop};
     let start = StartFrom::parse(&a.x0)?;
     if a.closed_loop.is_some() && !matches!(start, StartFrom::Zero) {
         return Err(Error::InvalidOption {
@@ -185,7 +192,7 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
             if r.samples() != data.samples() {
                 return Err(Error::DimensionMismatch {
                     what: format!("{}: reference samples", path.display()),
-                    expected: format!("{} (as {})", data.samples(), a.on.data.path.display()),
+                    expected: format!("{} (as {})", data.samples(), a.on.data.source()),
                     found: r.samples().to_string(),
                 });
             }
@@ -196,8 +203,8 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
         None => Loop::Open,
         Some(f) => Loop::Closed { feedback: f, reference: reference.as_ref().map(|r| r.y()) },
     };
-    let x0 = start.resolve(&model, &data)?;
-    let v = validate_from(&model, &data, how, x0.as_deref())?;
+    let x0s = start.resolve(&model, &data)?;
+    let v = validate_each(&model, &data, how, &x0s)?;
     if let Some(why) = v.explanation() {
         let fix = if v.closed_loop {
             "the model does not stabilise with this controller".to_string()
@@ -210,11 +217,31 @@ pub(crate) fn validate_cmd(a: &ValidateArgs) -> Result<()> {
         eprintln!("warning: {why}: {fix}");
     }
     if a.json {
-        println!("{}", serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty(), "x0": x0 }));
-    } else {
+        let x0 = if x0s.len() == 1 { serde_json::json!(x0s[0]) } else { serde_json::json!(x0s) };
+        let experiments: Vec<_> = v.experiments.iter().map(|e| serde_json::json!({ "name": e.name, "vaf": e.vaf })).collect();
+        println!(
+            "{}",
+            serde_json::json!({ "vaf": v.vaf, "closed_loop": v.closed_loop, "meaningful": v.problems.is_empty(), "x0": x0, "experiments": experiments })
+        );
+    } else if v.experiments.is_empty() {
         println!("{:<12} {:>9}", "output", "VAF [%]");
         for (name, x) in data.output_names().iter().zip(&v.vaf) {
             println!("{name:<12} {x:>9.3}");
+        }
+    } else {
+        // One column per experiment, then the pooled VAF over all of them.
+        let mut head = format!("{:<12}", "output");
+        for (k, e) in v.experiments.iter().enumerate() {
+            head.push_str(&format!(" {:>12}", format!("exp {}", k + 1)));
+            println!("experiment {}: {}", k + 1, e.name);
+        }
+        println!("{head} {:>12}", "pooled [%]");
+        for (i, name) in data.output_names().iter().enumerate() {
+            let mut line = format!("{name:<12}");
+            for e in &v.experiments {
+                line.push_str(&format!(" {:>12.3}", e.vaf[i]));
+            }
+            println!("{line} {:>12.3}", v.vaf[i]);
         }
     }
     Ok(())
@@ -226,8 +253,8 @@ pub(crate) fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     // A file with inputs only must work, unless x0 is estimated from the outputs.
     let (model, data) = a.on.load(matches!(start, StartFrom::Estimate))?;
     lpvsid::validate::check_channels(&model, &data, false)?;
-    let x0 = start.resolve(&model, &data)?;
-    let y_hat = model.simulate(&data, x0.as_deref())?;
+    let x0s = start.resolve(&model, &data)?;
+    let y_hat = model.simulate_each(&data, &x0s)?;
     if let Some((k, i)) = (0..y_hat.ncols()).find_map(|k| (0..y_hat.nrows()).find(|&i| !y_hat[(i, k)].is_finite()).map(|i| (k, i))) {
         return Err(Error::SimulationDiverged { sample: k })
             .map_err(|e| Error::NotScorable(format!("{e} (output y{}): nothing written", i + 1)));
