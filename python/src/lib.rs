@@ -55,6 +55,25 @@ fn dataset(
     Dataset::new(u, channels(y), mu.map(|m| channels(&m))).map_err(py_err)
 }
 
+/// The data set of experiments one after the other in u, y and µ, of the
+/// given lengths (None: one record), joined so no window spans two.
+fn experiments(
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: &PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    lengths: Option<Vec<usize>>,
+) -> PyResult<Dataset> {
+    let whole = dataset(u, y, mu)?;
+    let Some(lengths) = lengths else { return Ok(whole) };
+    let mut start = 0;
+    let mut parts = Vec::with_capacity(lengths.len());
+    for len in lengths {
+        parts.push(whole.samples_range(start..start + len).map_err(py_err)?);
+        start += len;
+    }
+    Dataset::join(&parts).map_err(py_err)
+}
+
 /// Parameters from a method name, windows, an order and `(name, text)` settings.
 fn params(method: &str, past: usize, future: usize, order: Option<usize>, settings: Vec<(String, String)>) -> PyResult<Params> {
     let method: Method = method.parse().map_err(py_err)?;
@@ -283,7 +302,7 @@ impl PyProjection {
 }
 
 #[pyfunction]
-#[pyo3(signature = (u, y, mu, method, past, future, order, settings))]
+#[pyo3(signature = (u, y, mu, method, past, future, order, settings, lengths=None))]
 #[allow(clippy::too_many_arguments)]
 fn identify(
     py: Python<'_>,
@@ -295,14 +314,15 @@ fn identify(
     future: Option<usize>,
     order: Option<usize>,
     settings: Vec<(String, String)>,
+    lengths: Option<Vec<usize>>,
 ) -> PyResult<PyModel> {
-    identify_timed(py, u, y, mu, method, past, future, order, settings).map(|(model, _)| model)
+    identify_timed(py, u, y, mu, method, past, future, order, settings, lengths).map(|(model, _)| model)
 }
 
 /// [`identify`] with the seconds the library spent inside it (the GIL
 /// released), for measuring what the binding adds.
 #[pyfunction]
-#[pyo3(signature = (u, y, mu, method, past, future, order, settings))]
+#[pyo3(signature = (u, y, mu, method, past, future, order, settings, lengths=None))]
 #[allow(clippy::too_many_arguments)]
 fn identify_timed(
     py: Python<'_>,
@@ -314,11 +334,12 @@ fn identify_timed(
     future: Option<usize>,
     order: Option<usize>,
     settings: Vec<(String, String)>,
+    lengths: Option<Vec<usize>>,
 ) -> PyResult<(PyModel, f64)> {
     // past None: chosen from the data (`past="auto"`), with f = p where future is None too.
     let first = past.unwrap_or_else(|| lpvsid::identify::placeholder_past(future));
     let mut p = params(method, first, future.unwrap_or(first), order, settings)?;
-    let data = dataset(u, &y, mu)?;
+    let data = experiments(u, &y, mu, lengths)?;
     let (id, secs) = py.detach(|| {
         let t = std::time::Instant::now();
         let id = (|| {
@@ -336,8 +357,8 @@ fn identify_timed(
 /// The past window by the held-out criterion of `--past auto`: (p, f,
 /// criterion, [(p, f, VAF per output, note)]).
 #[pyfunction]
-#[pyo3(signature = (u, y, mu, method, future, settings))]
-#[allow(clippy::type_complexity)]
+#[pyo3(signature = (u, y, mu, method, future, settings, lengths=None))]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn choose_past(
     py: Python<'_>,
     u: Option<PyReadonlyArray2<'_, f64>>,
@@ -346,10 +367,11 @@ fn choose_past(
     method: &str,
     future: Option<usize>,
     settings: Vec<(String, String)>,
+    lengths: Option<Vec<usize>>,
 ) -> PyResult<(usize, usize, String, Vec<(usize, usize, Vec<f64>, Option<String>)>)> {
     let first = lpvsid::identify::placeholder_past(future);
     let p = params(method, first, future.unwrap_or(first), None, settings)?;
-    let data = dataset(u, &y, mu)?;
+    let data = experiments(u, &y, mu, lengths)?;
     let candidates: Vec<usize> = lpvsid::identify::AUTO_PAST.collect();
     let c = py.detach(|| lpvsid::identify::choose_past(&data, &p, &candidates, future)).map_err(py_err)?;
     let rows = c.candidates.into_iter().map(|k| (k.past, k.future, k.vaf, k.note)).collect();
@@ -357,7 +379,7 @@ fn choose_past(
 }
 
 #[pyfunction]
-#[pyo3(signature = (u, y, mu, method, past, future, settings))]
+#[pyo3(signature = (u, y, mu, method, past, future, settings, lengths=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit(
     py: Python<'_>,
@@ -368,9 +390,10 @@ fn fit(
     past: usize,
     future: usize,
     settings: Vec<(String, String)>,
+    lengths: Option<Vec<usize>>,
 ) -> PyResult<PyProjection> {
     let p = params(method, past, future, None, settings)?;
-    let data = dataset(u, &y, mu)?;
+    let data = experiments(u, &y, mu, lengths)?;
     let proj = py.detach(|| lpvsid::fit(&data, &p)).map_err(py_err)?;
     Ok(PyProjection { inner: proj })
 }
@@ -384,7 +407,7 @@ fn vaf(y: PyReadonlyArray2<'_, f64>, y_hat: PyReadonlyArray2<'_, f64>) -> PyResu
 /// The results-file lines of a Monte-Carlo study, as `lpvsid montecarlo`
 /// writes them: runs `0..runs` of `case` with master seed `seed`.
 #[pyfunction]
-#[pyo3(signature = (case, runs, seed, samples, snr, method, past, future, order, settings))]
+#[pyo3(signature = (case, runs, seed, samples, snr, method, past, future, order, settings, experiments=1))]
 #[allow(clippy::too_many_arguments)]
 fn montecarlo_lines(
     py: Python<'_>,
@@ -398,6 +421,7 @@ fn montecarlo_lines(
     future: Option<usize>,
     order: Option<usize>,
     settings: Vec<(String, String)>,
+    experiments: usize,
 ) -> PyResult<Vec<String>> {
     use lpvsid::study::Case;
     let case: Case = case.parse().map_err(py_err)?;
@@ -425,6 +449,9 @@ fn montecarlo_lines(
     apply(&mut p, settings)?;
     lpvsid::identify::ParamGuard::check(&p).map_err(py_err)?;
     let samples = samples.unwrap_or(n0);
+    if experiments == 0 {
+        return Err(PyValueError::new_err("invalid `experiments`: the number of records must be at least 1"));
+    }
     let ids: Vec<u64> = (0..runs).collect();
     let study = lpvsid::study::StudyId { case: case.name(), master_seed: seed };
     // As `lpvsid montecarlo`: the runs are the parallel work, each run's
@@ -432,7 +459,7 @@ fn montecarlo_lines(
     let lines = py.detach(|| {
         let before = faer::get_global_parallelism();
         faer::set_global_parallelism(faer::Par::Seq);
-        let lines = lpvsid::study::run_lines(study, &ids, &|id| lpvsid::study::run_one(case, seed, id, samples, snr, &p));
+        let lines = lpvsid::study::run_lines(study, &ids, &|id| lpvsid::study::run_one(case, seed, id, samples, experiments, snr, &p));
         faer::set_global_parallelism(before);
         lines
     });

@@ -329,3 +329,33 @@ def test_past_auto_chooses_by_the_held_out_quarter():
     assert m.to_json() == fixed.to_json()
     with pytest.raises(ValueError, match="`past`"):
         lpvsid.identify(t["u"], t["y"], t["mu"], past="sometimes")
+
+
+def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path):
+    # One record cut into three with 50 samples dropped at each cut: lists
+    # of arrays in Python, three --data files on the command line.
+    cli("generate", "--case", "verdult", "--samples", 1000, "--snr", 40, "--seed", 4, "--out", tmp_path)
+    u, y, mu = read_csv(tmp_path / "train.csv")
+    header = (tmp_path / "train.csv").read_text().splitlines()[0]
+    cuts = [(0, 300), (350, 650), (700, 1000)]
+    files = []
+    for k, (a, b) in enumerate(cuts):
+        path = tmp_path / f"part{k}.csv"
+        rows = (tmp_path / "train.csv").read_text().splitlines()[1 + a : 1 + b]
+        path.write_text("\n".join([header, *rows]) + "\n")
+        files += ["--data", path]
+    cli("identify", *files, "--method", "lpv-pbsid-opt", "--past", 3, "--future", 3, "--order", 4,
+        "--reg", "tikhonov:gcv", "--out", tmp_path / "m.json")
+    parts = lambda x: [x[a:b] for a, b in cuts]
+    model = lpvsid.identify(parts(u), parts(y), parts(mu), past=3, future=3, order=4, regularisation="tikhonov:gcv")
+    assert json.loads(model.to_json()) == json.loads((tmp_path / "m.json").read_text())
+    # The projection and the window choice take experiments too.
+    projection = lpvsid.fit(parts(u), parts(y), parts(mu), regularisation="tikhonov:gcv")
+    assert np.array_equal(projection.singular_values, model.singular_values)
+    assert lpvsid.choose_past(parts(u), parts(y), parts(mu), order=4)["past"] in range(2, 9)
+    with pytest.raises(ValueError, match=r"invalid `mu`: 2 arrays, against 3 experiments in `y`"):
+        lpvsid.identify(parts(u), parts(y), parts(mu)[:2])
+    with pytest.raises(ValueError, match=r"invalid `u\[1\]`: 1 channels, against 2 in `u\[0\]`"):
+        lpvsid.identify([u[:300], u[350:650, :1], u[700:]], parts(y), parts(mu))
+    with pytest.raises(ValueError, match=r"experiment 2 is too short: 5 samples, but past window 3 and future window 3 need at least 6"):
+        lpvsid.identify([u[:300], u[300:305]], [y[:300], y[300:305]], [mu[:300], mu[300:305]], past=3, future=3)

@@ -62,11 +62,37 @@ def _settings(params):
     return [(k, _text(v)) for k, v in params.items() if v is not None]
 
 
-def _data(u, y, mu, layout):
-    y = _array(y, "y", layout)
+def _one(u, y, mu, layout, of=""):
+    y = _array(y, "y" + of, layout)
     if y is None:
-        raise ValueError("invalid `y`: the outputs are required")
-    return _array(u, "u", layout, y.shape[0]), y, _array(mu, "mu", layout, y.shape[0])
+        raise ValueError(f"invalid `y{of}`: the outputs are required")
+    return _array(u, "u" + of, layout, y.shape[0]), y, _array(mu, "mu" + of, layout, y.shape[0])
+
+
+def _data(u, y, mu, layout):
+    """(u, y, mu, lengths): one record (lengths None), or several
+    experiments, given as lists of arrays, one after the other with each
+    one's number of samples."""
+    if not isinstance(y, (list, tuple)):
+        if isinstance(u, (list, tuple)) or isinstance(mu, (list, tuple)):
+            raise ValueError("invalid `y`: one array, while `u` or `mu` is a list (several experiments need a list of each)")
+        return (*_one(u, y, mu, layout), None)
+    count = len(y)
+    if count == 0:
+        raise ValueError("invalid `y`: an empty list of experiments")
+    for name, x in (("u", u), ("mu", mu)):
+        if x is not None and (not isinstance(x, (list, tuple)) or len(x) != count):
+            got = f"{len(x)} arrays" if isinstance(x, (list, tuple)) else "one array"
+            raise ValueError(f"invalid `{name}`: {got}, against {count} experiments in `y` (a list of one array per experiment, or None)")
+    parts = [_one(u[k] if u is not None else None, y[k], mu[k] if mu is not None else None, layout, f"[{k}]") for k in range(count)]
+    join = lambda i: None if parts[0][i] is None else _np.ascontiguousarray(_np.concatenate([p[i] for p in parts]))
+    for i, name in ((0, "u"), (1, "y"), (2, "mu")):
+        widths = {p[i].shape[1] for p in parts if p[i] is not None}
+        if len(widths) > 1:
+            first = parts[0][i].shape[1]
+            k = next(k for k, p in enumerate(parts) if p[i].shape[1] != first)
+            raise ValueError(f"invalid `{name}[{k}]`: {parts[k][i].shape[1]} channels, against {first} in `{name}[0]` (every experiment has the same channels)")
+    return join(0), join(1), join(2), [p[1].shape[0] for p in parts]
 
 
 def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None, layout="samples", **params):
@@ -75,15 +101,18 @@ def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None
     ``method`` is one of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
     periodic-pbsid, periodic-pbsid-opt. ``past="auto"`` chooses p in 2..8 by
     the held-out criterion of ``choose_past`` (``future="auto"``: f = p).
-    ``order=None`` takes the largest gap in the singular values. Further parameters by name, as the command line
+    ``order=None`` takes the largest gap in the singular values. Several
+    experiments (records with the same channels) are lists of arrays, one
+    per experiment, in u, y and mu: no data window spans two of them.
+    Further parameters by name, as the command line
     has them, values as text or numbers (regularisation="tikhonov:gcv",
     structure="B=pv,C=const,D=const,K=pv"); ``parameters()`` lists them. A
     parameter the method does not have is a ValueError naming it. They are:
 
 {parameters}
     """
-    u, y, mu = _data(u, y, mu, layout)
-    return _lpvsid.identify(u, y, mu, method, _window(past, "past"), _window(future, "future"), order, _settings(params))
+    u, y, mu, lengths = _data(u, y, mu, layout)
+    return _lpvsid.identify(u, y, mu, method, _window(past, "past"), _window(future, "future"), order, _settings(params), lengths)
 
 
 def _window(value, name):
@@ -98,14 +127,15 @@ def choose_past(u, y, mu=None, method="lpv-pbsid-opt", future="auto", layout="sa
     """The past window p in 2..8 chosen from the data, as ``--past auto``.
 
     Each candidate's model is identified on the first three quarters of the
-    record and scored on the last quarter by the mean VAF of its simulation
+    record (of each experiment, where u, y and mu are lists of them) and
+    scored on the last quarter by the mean VAF of its simulation
     from the estimated initial state (the one-step prediction's where no
     candidate simulates). Returns a dict: ``past``, ``future``,
     ``criterion`` and ``candidates``, a list of dicts ``past``, ``future``,
     ``vaf`` (per output; empty when skipped) and ``note`` (why skipped).
     """
-    u, y, mu = _data(u, y, mu, layout)
-    past, fut, criterion, rows = _lpvsid.choose_past(u, y, mu, method, _window(future, "future"), _settings(params))
+    u, y, mu, lengths = _data(u, y, mu, layout)
+    past, fut, criterion, rows = _lpvsid.choose_past(u, y, mu, method, _window(future, "future"), _settings(params), lengths)
     candidates = [{"past": p, "future": f, "vaf": list(v), "note": n} for p, f, v, n in rows]
     return {"past": past, "future": fut, "criterion": criterion, "candidates": candidates}
 
@@ -126,9 +156,10 @@ identify.__doc__ = identify.__doc__.replace("{parameters}", _keyword_lines())
 
 def fit(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, layout="samples", **params):
     """The projection of an identification: ``.singular_values`` and
-    ``.realise(n)`` for any order n, without projecting again."""
-    u, y, mu = _data(u, y, mu, layout)
-    return _lpvsid.fit(u, y, mu, method, past, future, _settings(params))
+    ``.realise(n)`` for any order n, without projecting again. u, y and mu
+    may be lists of experiments, as for ``identify``."""
+    u, y, mu, lengths = _data(u, y, mu, layout)
+    return _lpvsid.fit(u, y, mu, method, past, future, _settings(params), lengths)
 
 
 def vaf(y, y_hat, layout="samples"):
@@ -197,15 +228,16 @@ def _snr(snr):
     return repr(float(snr))
 
 
-def montecarlo(case, runs, seed=1, samples=None, snr=None, method=None, past=None, future=None, order=None, frame=False, **params):
+def montecarlo(case, runs, seed=1, samples=None, snr=None, method=None, past=None, future=None, order=None, frame=False, experiments=1, **params):
     """A seeded Monte-Carlo study of a built-in case, as ``lpvsid
     montecarlo`` runs it: runs 0 .. runs-1, each run's data a function of
     (seed, run) only. Returns one record (dict) per run, in run order, with
     the same fields and values as the command line's results file (a
     failed run is a record with an ``error``); ``frame=True`` returns a
     pandas DataFrame instead. ``snr=None`` keeps the case's default, "inf"
-    is noise-free."""
-    lines = _lpvsid.montecarlo_lines(case, runs, seed, samples, _snr(snr), method, past, future, order, _settings(params))
+    is noise-free. ``experiments=K`` identifies each run on K records of
+    ``samples`` samples each, as ``--experiments K``."""
+    lines = _lpvsid.montecarlo_lines(case, runs, seed, samples, _snr(snr), method, past, future, order, _settings(params), experiments)
     records = [_json.loads(line) for line in lines]
     if frame:
         import pandas as pd
