@@ -359,3 +359,13 @@ def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path):
         lpvsid.identify([u[:300], u[350:650, :1], u[700:]], parts(y), parts(mu))
     with pytest.raises(ValueError, match=r"experiment 2 is too short: 5 samples, but past window 3 and future window 3 need at least 6"):
         lpvsid.identify([u[:300], u[300:305]], [y[:300], y[300:305]], [mu[:300], mu[300:305]], past=3, future=3)
+
+
+def test_a_study_on_several_records_equals_the_command_line(tmp_path):
+    cli("montecarlo", "--case", "verdult", "--runs", 3, "--samples", 300, "--experiments", 2, "--out", tmp_path / "r.jsonl")
+    want = [json.loads(line) for line in (tmp_path / "r.jsonl").read_text().splitlines()]
+    got = lpvsid.montecarlo("verdult", runs=3, samples=300, experiments=2)
+    assert [r["records"] for r in got] == [2, 2, 2]
+    assert [without_timings(r) for r in got] == [without_timings(r) for r in want]
+    with pytest.raises(ValueError, match=r"invalid `experiments`: the number of records must be at least 1"):
+        lpvsid.montecarlo("verdult", runs=1, experiments=0)

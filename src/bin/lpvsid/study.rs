@@ -44,7 +44,7 @@ pub(crate) struct GenerateArgs {
     /// Write the data of run R of a `montecarlo` study with master seed --seed.
     #[arg(long)]
     pub(crate) run: Option<u64>,
-    /// Output folder (train.csv, validation.csv, true-model.json; for closed-loop validation also controller.json and validation-reference.csv).
+    /// Output folder (train.csv, or train-1.csv … train-K.csv with --experiments K, validation.csv, true-model.json; for closed-loop validation also controller.json and validation-reference.csv).
     #[arg(long)]
     pub(crate) out: PathBuf,
 }
