@@ -620,6 +620,23 @@ fn repeated_data_are_several_experiments() {
     assert_eq!(v["x0"].as_array().unwrap().len(), 3, "one estimated state per experiment");
     let stderr = text(&out.stderr);
     assert!(stderr.contains(&format!("initial state of experiment `{}` estimated from the first", names[2])), "{stderr}");
+    // The states --json printed, given back as a file, score the same.
+    let states = temp_file("cli-parts-x0.json", &v["x0"].to_string());
+    let mut args = vec!["validate", "--model", model.to_str().unwrap(), "--json", "--x0", states.to_str().unwrap()];
+    for n in &names {
+        args.extend(["--data", n]);
+    }
+    let out = lpvsid(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let again: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
+    assert_eq!(again["vaf"], v["vaf"]);
+    let one = temp_file("cli-parts-x0-short.json", "[1, 2, 3]");
+    let out =
+        lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", names[0], "--data", names[1], "--x0", one.to_str().unwrap()]);
+    assert_eq!(
+        text(&out.stderr).trim(),
+        "lpvsid: invalid --x0: the file holds 3 numbers; the model has 4 states (or 8 for its 2 experiments, one state each)"
+    );
     // The table: one column per experiment and the pooled VAF.
     let out = lpvsid(&["validate", "--model", model.to_str().unwrap(), "--data", names[0], "--data", names[1]]);
     let stdout = text(&out.stdout);

@@ -37,7 +37,7 @@ pub(crate) struct ValidateArgs {
     /// Print the VAF even when it is not meaningful (unstable or divergent simulation), with a warning.
     #[arg(long)]
     pub(crate) score_anyway: bool,
-    /// The initial state: zero, estimate (least squares on the model's free response over the first samples; open loop) or a file of n numbers (JSON array, or separated by commas or white space).
+    /// The initial state: zero, estimate (least squares on the model's free response over the first samples; open loop; each experiment's own) or a file of n numbers (JSON array, or separated by commas or white space; the first experiment's, or n·K numbers for K experiments, one state each).
     #[arg(long, default_value = "zero", value_name = "zero|estimate|FILE")]
     pub(crate) x0: String,
     /// Print {"vaf": [...], "closed_loop": …, "meaningful": …, "x0": …} instead of a table.
@@ -78,17 +78,25 @@ impl StartFrom {
     }
 
     /// The initial state of each experiment of `data` for `model` (None:
-    /// zero); a file's state is the first experiment's, an estimate is
+    /// zero); a file of n numbers is the first experiment's state, one of
+    /// n·K numbers gives each of the K experiments its own; an estimate is
     /// each one's and is reported on stderr.
     fn resolve(&self, model: &LpvModel, data: &Dataset) -> Result<Vec<Option<Vec<f64>>>> {
         let count = data.experiments().len();
         match self {
             StartFrom::Zero => Ok(vec![None; count]),
             StartFrom::Given(x0) => {
-                if x0.len() != model.order() {
+                let n = model.order();
+                if x0.len() == n * count && count > 1 {
+                    // One state per experiment, in order (as `--json` writes them).
+                    return Ok(x0.chunks(n).map(|c| Some(c.to_vec())).collect());
+                }
+                if x0.len() != n {
+                    let each =
+                        if count > 1 { format!(" (or {} for its {count} experiments, one state each)", n * count) } else { String::new() };
                     return Err(Error::InvalidOption {
                         option: "--x0".into(),
-                        message: format!("the file holds {} numbers; the model has {} states", x0.len(), model.order()),
+                        message: format!("the file holds {} numbers; the model has {n} states{each}", x0.len()),
                     });
                 }
                 let mut all = vec![None; count];
@@ -112,7 +120,7 @@ impl StartFrom {
 pub(crate) struct SimulateArgs {
     #[command(flatten)]
     pub(crate) on: ModelOnData,
-    /// The initial state: zero, estimate (from the data's outputs, which must then be there) or a file of n numbers (JSON array, or separated by commas or white space).
+    /// The initial state: zero, estimate (from the data's outputs, which must then be there) or a file of n numbers (JSON array, or separated by commas or white space; n·K numbers give each of K experiments its own state).
     #[arg(long, default_value = "zero", value_name = "zero|estimate|FILE")]
     pub(crate) x0: String,
     /// Where to write the simulated outputs (CSV).
