@@ -333,3 +333,27 @@ fn a_context_on_the_callers_own_device() {
         suite(&b, 1e-13);
     }
 }
+
+/// Several experiments on the GPU: the kernel and primal routes see only
+/// each experiment's windows through the same `Segmented` wrapper as the
+/// CPU's, so Γ·K·Z0 agrees with the CPU f64 reference to f64 rounding of
+/// the same sums (1e-9, as the primal route's test above; the kernel
+/// route's solve squares the condition number, as tests/lpv_forms.rs argues).
+#[test]
+fn gpu_several_experiments_match_cpu() {
+    use lpvsid::identify::Form;
+    let Some(ctx) = shared() else { return };
+    let Some(b) = f64_backend(&ctx) else { return };
+    let train = Verdult::builtin().generate(1200, Some(40.0), 9).unwrap().train;
+    let parts: Vec<lpvsid::Dataset> =
+        [(0, 380), (430, 800), (837, 1200)].iter().map(|&(a, z)| train.samples_range(a..z).unwrap()).collect();
+    let joined = lpvsid::Dataset::join(&parts).unwrap();
+    for form in [Form::Kernel, Form::Primal] {
+        let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).form(form);
+        let cpu = opts.check().unwrap().bind(&joined).unwrap().with_backend(&CpuBackend).project().unwrap();
+        let gpu = opts.check().unwrap().bind(&joined).unwrap().with_backend(&b).project().unwrap();
+        assert_eq!(gpu.gamma_k_z0().ncols(), (380 - 5) + (370 - 5) + (363 - 5), "{form:?}: each experiment's own windows");
+        let d = rel(cpu.gamma_k_z0(), gpu.gamma_k_z0());
+        assert!(d < 1e-9, "{form:?}: Γ·K·Z0 relative difference {d:e}");
+    }
+}
