@@ -133,6 +133,12 @@ fn periodic_experiments_keep_their_own_phase() {
     assert!(s[2] < 1e-9 * s[0], "σ3/σ1 = {:e}", s[2] / s[0]);
     let v = validate(&cut.model, &ex.validation, Loop::Open).unwrap().vaf;
     assert!(v[0] > 100.0 - 1e-6, "validation VAF {} %", v[0]);
+    // The almost-periodic grouping matches every record's windows against
+    // the first record's period too: the same exact fit.
+    let almost = lpvsid::identify::PeriodicParams::opt(8, 8, 10).order(Order::Fixed(2)).almost_periodic(1e-6);
+    let grouped = identify(&pieces(&ex.train, &cuts), &almost).unwrap();
+    let s = grouped.projection.singular_values();
+    assert!(s[2] < 1e-9 * s[0], "almost-periodic: σ3/σ1 = {:e}", s[2] / s[0]);
     // Glued into one record, the later records' phases contradict the
     // first's period grid, and the periodic methods say so.
     let e = identify(&concatenated(&ex.train, &cuts), &params).unwrap_err().to_string();
