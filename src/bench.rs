@@ -31,8 +31,12 @@ pub struct BenchRow {
     pub estimated_seconds: f64,
     /// The planner's flop count of the route.
     pub flops: f64,
-    /// Growth of the process's peak resident memory over the identification
-    /// (bytes; `None` where /proc is not available).
+    /// The identification's peak memory (bytes): the most heap bytes it
+    /// held at once, where an [`AllocationMeter`] is installed (the
+    /// `lpvsid` binary installs one); otherwise the growth of the
+    /// process's peak resident memory, which reads low where the allocator
+    /// reuses memory an earlier row freed (`None` where /proc is not
+    /// available).
     pub peak_bytes: Option<u64>,
     /// The planner's estimate of the peak bytes.
     pub estimated_bytes: u64,
@@ -109,26 +113,62 @@ pub fn estimate(exp: &crate::cases::Experiment, past: usize, route: Route) -> Re
     Ok((p.chosen.seconds, p.chosen.bytes))
 }
 
+/// A heap-allocation counter a program installs (a counting global
+/// allocator; a library cannot choose the process's allocator): `start`
+/// begins counting from zero, `peak` returns the most bytes held at once
+/// since then, above the level at `start`, and stops counting.
+#[derive(Clone, Copy, Debug)]
+pub struct AllocationMeter {
+    /// Starts counting.
+    pub start: fn(),
+    /// The peak since `start`, in bytes; stops counting.
+    pub peak: fn() -> u64,
+}
+
+static METER: std::sync::OnceLock<AllocationMeter> = std::sync::OnceLock::new();
+
+/// Installs the meter [`run`] measures peak memory with (once per process;
+/// false where one is installed already).
+pub fn set_allocation_meter(meter: AllocationMeter) -> bool {
+    METER.set(meter).is_ok()
+}
+
 fn status_kib(key: &str) -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     status.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// One unmeasured identification (N = 1000, p = 3, primal route): the
+/// process's one-off allocations (faer's per-thread packing buffers for
+/// its matrix products, 64 MiB per thread on the development machine; the
+/// thread pool) are then made before the first measured row, whose time
+/// and peak are its own.
+pub fn warm_up(backend: &dyn KernelBackend) -> Result<()> {
+    run(&data(1000)?, 3, Route::Primal, backend).map(|_| ())
 }
 
 /// Runs one configuration on data from [`data`].
 pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &dyn KernelBackend) -> Result<BenchRow> {
     let samples = exp.train.samples();
     let opts = options(past, route).check()?;
-    // Reset the peak-RSS counter (Linux: clear_refs 5) so VmHWM is this run's.
-    let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
+    // Reset the peak-RSS counter (Linux: clear_refs 5) so VmHWM is this
+    // run's, unless allocations are counted.
+    let meter = METER.get();
+    let reset = meter.is_none() && std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let before = status_kib("VmRSS:");
+    if let Some(m) = meter {
+        (m.start)();
+    }
     let t0 = Instant::now();
     // Binding (the data checks, the working data, the plan) is part of
     // what an identification costs.
     let id = opts.bind(&exp.train)?.with_backend(backend).identify()?;
     let seconds = t0.elapsed().as_secs_f64();
+    let counted = meter.map(|m| (m.peak)());
     let p = id.projection.plan();
-    let peak_bytes = match (reset, before, status_kib("VmHWM:")) {
-        (true, Some(b), Some(h)) => Some(h.saturating_sub(b) * 1024),
+    let peak_bytes = match (counted, reset, before, status_kib("VmHWM:")) {
+        (Some(bytes), ..) => Some(bytes),
+        (None, true, Some(b), Some(h)) => Some(h.saturating_sub(b) * 1024),
         _ => None,
     };
     let y_hat = id.model.simulate(&exp.validation, None)?;

@@ -304,6 +304,14 @@ fn bench_command_prints_its_table() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     let s = text(&out.stdout);
     assert!(s.contains("dense") && s.contains("low-rank") && s.contains("selected") && s.contains("Gflop/s"), "{s}");
+    // The peak is the identification's counted heap peak: the dense
+    // kernel route holds its two Ñ×Ñ kernels (2 × 395² × 8 bytes = 2.4 MiB)
+    // and a few Ñ-long vectors, so the count lies between that and twice
+    // the planner's estimate (which counts the same matrices).
+    let dense = s.lines().find(|l| l.contains("dense kernel")).expect("a dense row");
+    let cols: Vec<&str> = dense.split_whitespace().collect();
+    let (peak, est): (f64, f64) = (cols[8].parse().unwrap(), cols[9].parse().unwrap());
+    assert!(peak >= 2.4 && peak <= 2.0 * est, "peak {peak} MiB against the estimate {est} MiB: {dense}");
     let out = lpvsid(&["bench", "--samples", "400", "--routes", "sparse"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("--routes"));

@@ -28,6 +28,9 @@ pub(crate) struct BenchArgs {
 }
 
 pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
+    // Peak memory is the identification's own heap peak, counted by the
+    // binary's allocator.
+    lpvsid::bench::set_allocation_meter(crate::alloc::METER);
     let mut backends: Vec<Box<dyn lpvsid::kernel::KernelBackend>> = Vec::new();
     for b in &a.backends {
         match b.as_str() {
@@ -38,6 +41,7 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
     }
     let routes = a.routes.iter().map(|r| r.parse::<lpvsid::bench::Route>()).collect::<Result<Vec<_>>>()?;
     let gemm = lpvsid::bench::gemm_rate();
+    lpvsid::bench::warm_up(&lpvsid::kernel::CpuBackend)?;
     println!(
         "LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s",
         gemm / 1e9

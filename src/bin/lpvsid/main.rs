@@ -13,8 +13,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+mod alloc;
 mod bench;
 mod demo;
+
+#[global_allocator]
+static ALLOCATOR: alloc::Counting = alloc::Counting;
 mod export;
 mod flags;
 mod identify;
