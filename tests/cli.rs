@@ -600,6 +600,24 @@ fn repeated_data_are_several_experiments() {
         .collect();
     let names: Vec<&str> = parts.iter().map(|p| p.to_str().unwrap()).collect();
     let model = temp_file("cli-parts-model.json", "");
+    // identify on two files as two experiments, p = f = 3, into `model`.
+    let identify_two = |a: &str, b: &str| {
+        lpvsid(&[
+            "identify",
+            "--data",
+            a,
+            "--data",
+            b,
+            "--method",
+            "lpv-pbsid-opt",
+            "--past",
+            "3",
+            "--future",
+            "3",
+            "--out",
+            model.to_str().unwrap(),
+        ])
+    };
     let mut args = vec!["identify"];
     for n in &names {
         args.extend(["--data", n]);
@@ -653,21 +671,7 @@ fn repeated_data_are_several_experiments() {
     // A file too short for the windows, and one with another number of outputs.
     let short = temp_file("cli-short.csv", "");
     ex.train.samples_range(0..5).unwrap().write_csv(&short).unwrap();
-    let out = lpvsid(&[
-        "identify",
-        "--data",
-        names[0],
-        "--data",
-        short.to_str().unwrap(),
-        "--method",
-        "lpv-pbsid-opt",
-        "--past",
-        "3",
-        "--future",
-        "3",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    let out = identify_two(names[0], short.to_str().unwrap());
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(
         text(&out.stderr).trim(),
@@ -676,21 +680,7 @@ fn repeated_data_are_several_experiments() {
     let two = temp_file("cli-two-outputs.csv", "");
     let d = ex.train.samples_range(0..300).unwrap();
     Dataset::new(d.u().to_owned(), d.y().subrows(0, 2).to_owned(), Some(d.mu().to_owned())).unwrap().write_csv(&two).unwrap();
-    let out = lpvsid(&[
-        "identify",
-        "--data",
-        names[0],
-        "--data",
-        two.to_str().unwrap(),
-        "--method",
-        "lpv-pbsid-opt",
-        "--past",
-        "3",
-        "--future",
-        "3",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    let out = identify_two(names[0], two.to_str().unwrap());
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(
         text(&out.stderr).trim(),
@@ -707,21 +697,7 @@ fn repeated_data_are_several_experiments() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(text(&out.stdout).starts_with("verdult: 300 samples in each of 2 records written to"), "{}", text(&out.stdout));
     let (t1, t2) = (dir.path().join("train-1.csv"), dir.path().join("train-2.csv"));
-    let out = lpvsid(&[
-        "identify",
-        "--data",
-        t1.to_str().unwrap(),
-        "--data",
-        t2.to_str().unwrap(),
-        "--method",
-        "lpv-pbsid-opt",
-        "--past",
-        "3",
-        "--future",
-        "3",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    let out = identify_two(t1.to_str().unwrap(), t2.to_str().unwrap());
     assert!(out.status.success(), "{}", text(&out.stderr));
     let out = lpvsid(&[
         "montecarlo",

@@ -229,9 +229,9 @@ fn hold_out(data: &Dataset) -> Result<(Dataset, Dataset)> {
                 format!("auto: {of} {samples} samples are too few to hold out a quarter ({held}) and identify on the rest"),
             ));
         }
-        let whole = data.experiment(i)?;
-        folds.push(whole.samples_range(0..split)?);
-        tails.push(whole.samples_range(split..samples)?);
+        let at = e.samples.start;
+        folds.push(data.samples_range(at..at + split)?);
+        tails.push(data.samples_range(at + split..at + samples)?);
     }
     if folds.len() == 1 {
         return Ok((folds.remove(0), tails.remove(0)));
