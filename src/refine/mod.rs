@@ -24,7 +24,11 @@
 //! orthogonal complement of those directions at the current model (data-
 //! driven local coordinates, as McKelvey and Verdult use for LPV models),
 //! which keeps the Gauss–Newton matrix as well conditioned as the data
-//! allow. The initial state x̂_0 (of each experiment, where the data hold
+//! allow. Each step carries geodesic acceleration (the residuals'
+//! second derivative along the step, by differences of two predictor runs,
+//! brought back through the predictor's adjoint): the innovation gain
+//! enters the residuals through A − KC, and the cost's valleys along K are
+//! curved, where plain damped Gauss–Newton steps crawl. The initial state x̂_0 (of each experiment, where the data hold
 //! several) is estimated with the other parameters unless asked to be
 //! zero.
 
@@ -88,7 +92,7 @@ pub struct RefineSettings {
     /// At most this many accepted steps (default 50).
     pub max_iterations: usize,
     /// Stop when a step lowers the weighted cost by less than this fraction
-    /// of it (default 1e-6).
+    /// of it (default 1e-4).
     pub tolerance: f64,
     /// The initial state (default estimated).
     pub initial_state: InitialState,
@@ -99,7 +103,7 @@ pub struct RefineSettings {
 /// The default most steps.
 pub const DEFAULT_ITERATIONS: usize = 50;
 /// The default relative decrease below which the search stops.
-pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 
 impl Default for RefineSettings {
     fn default() -> Self {
@@ -222,6 +226,7 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
         scale: scale.clone(),
         reweight: settings.weight == RefineWeight::Ml,
         last: RefCell::new(None),
+        centre: RefCell::new(None),
     };
     let lm = LmSettings {
         initial_lambda: 1e-3,
@@ -270,10 +275,13 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
 ///
 /// | step | flops | rate |
 /// |---|---|---|
-/// | the sensitivity recursion | 2·N·p·(2·l·n + l² + n²) | scalar entries |
-/// | JᵀJ, lower triangle | N·l·p² | GEMM |
+/// | the sensitivity recursion | 2·N·p·(2·l·n + l² + n²) | the recursion's, one thread |
+/// | JᵀJ, lower triangle | N·l·p²/2 | the triangle's, one thread or all |
 /// | the basis complement and QᵀJᵀJQ, the Cholesky | 4·p³ | decompositions |
-/// | two predictor runs (the cost) | 4·N·s·(n + l)·(n + r + l) | scalar entries |
+/// | six predictor runs (the cost, the curvature's three, the adjoint's two) | 12·N·s·(n + l)·(n + r + l) | scalar entries |
+///
+/// With two threads or more the recursion and the products overlap where
+/// that pays (the pass then costs the larger of the two).
 ///
 /// Memory: three l × N residual records, five p × p matrices, a block of
 /// J's rows (p × 128·l) and the sensitivities (p × (2n + l)).
@@ -294,15 +302,20 @@ impl RefineEstimate {
         let (n, r, l, p) = (layout.n as f64, layout.r as f64, layout.l as f64, layout.len as f64);
         let (big_n, s) = (samples as f64, scheduling.max(1) as f64);
         let recursion = 2.0 * big_n * p * (2.0 * l * n + l * l + n * n);
-        let predictor = 4.0 * big_n * s * (n + l) * (n + r + l);
-        let gram = big_n * l * p * p;
+        let predictor = 12.0 * big_n * s * (n + l) * (n + r + l);
+        let gram = big_n * l * p * p / 2.0;
         let dense = 4.0 * p * p * p;
+        let threads = faer::get_global_parallelism().degree().max(1);
+        let (rec_s, tri_s) = predictor::pass_seconds_per_sample(layout);
+        let pass =
+            if predictor::overlap_pays(layout, threads) { rec_s.max(tri_s / (threads - 1) as f64) } else { rec_s + tri_s / threads as f64 }
+                * big_n;
         let bytes = 8.0 * (3.0 * l * big_n + 5.0 * p * p + p * (predictor::BLOCK as f64 * l + 2.0 * n + l));
         RefineEstimate {
             parameters: layout.len,
             bytes: bytes as u64,
             flops_per_iteration: recursion + predictor + gram + dense,
-            seconds_per_iteration: (recursion + predictor) / rates.entry + gram / rates.gemm + dense / rates.eig,
+            seconds_per_iteration: pass + predictor / rates.entry + dense / rates.eig,
         }
     }
 }
@@ -436,6 +449,8 @@ struct Problem<'a> {
     /// The last θ whose cost was evaluated and its residuals, for `accept`
     /// (the LM loop accepts the θ it has just costed).
     last: RefCell<Option<(Vec<f64>, Mat<f64>)>>,
+    /// The residuals at the θ the curvature was last asked at.
+    centre: RefCell<Option<(Vec<f64>, Mat<f64>)>>,
 }
 
 impl Problem<'_> {
@@ -458,8 +473,8 @@ impl LmProblem for Problem<'_> {
     fn normal_equations(&self, theta: &[f64]) -> Result<(Mat<f64>, Mat<f64>)> {
         let s = self.layout.unpack(theta, self.base);
         let w = self.weight.borrow();
-        predictor::normal_equations(self.layout, &s, self.sig, w.half.as_ref())
-            .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))
+        let diverged = || Error::Numerical("the predictor diverges at an accepted model".into());
+        predictor::normal_equations(self.layout, &s, self.sig, w.half.as_ref()).ok_or_else(diverged)
     }
 
     /// W re-estimated from the accepted model's residuals; the cost under it.
@@ -474,6 +489,31 @@ impl LmProblem for Problem<'_> {
         }
         let cost = self.weighted(e.as_ref());
         Ok((theta, cost))
+    }
+
+    /// r″ along the step by central differences of the weighted
+    /// residuals at θ ± h·step (h = 0.1 of the step, the finite-difference
+    /// width Transtrum and Sethna use: r is smooth on that scale, and the
+    /// difference is far above the residuals' rounding), then Jᵀr″ by the
+    /// predictor's adjoint (one backward n-vector pass, not p columns).
+    fn curvature(&self, theta: &[f64], step: &[f64]) -> Result<Option<Mat<f64>>> {
+        const H: f64 = 0.1;
+        let at = |t: f64| {
+            let moved: Vec<f64> = theta.iter().zip(step).map(|(v, s)| v + t * s).collect();
+            predictor::residuals(self.layout, &self.layout.unpack(&moved, self.base), self.sig)
+        };
+        // The residuals at θ serve every try of one iteration.
+        let mut cached = self.centre.borrow_mut();
+        if cached.as_ref().is_none_or(|(t, _)| t.as_slice() != theta) {
+            let Some(e) = at(0.0) else { return Ok(None) };
+            *cached = Some((theta.to_vec(), e));
+        }
+        let mid = &cached.as_ref().expect("just set").1;
+        let (Some(plus), Some(minus)) = (at(H), at(-H)) else { return Ok(None) };
+        let w = self.weight.borrow();
+        let second = &w.half * (&plus - mid * faer::Scale(2.0) + &minus) * faer::Scale(1.0 / (H * H));
+        let s = self.layout.unpack(theta, self.base);
+        Ok(predictor::adjoint_gradient(self.layout, &s, self.sig, w.half.as_ref(), second.as_ref()))
     }
 
     /// The orthogonal complement of the state basis's directions.

@@ -203,34 +203,41 @@ impl<'a> Signals<'a> {
     }
 }
 
-/// Row-major frozen matrices at one sample.
+/// Row-major frozen matrices at one sample, mixed from the local
+/// matrices, which are kept row-major too (the mix runs at every sample of
+/// every predictor run).
 struct Frozen {
     m: [Vec<f64>; 5],
+    local: [Vec<Vec<f64>>; 5],
 }
 
 impl Frozen {
-    fn new(layout: &Layout) -> Frozen {
+    fn new(layout: &Layout, s: &System) -> Frozen {
         let size = |p: usize| {
             let (r, c) = layout.shape(p);
             vec![0.0; r * c]
         };
-        Frozen { m: [size(0), size(1), size(2), size(3), size(4)] }
+        let local = std::array::from_fn(|part| {
+            s.parts[part]
+                .iter()
+                .map(|m| (0..m.nrows()).flat_map(|a| (0..m.ncols()).map(move |b| (a, b))).map(|(a, b)| m[(a, b)]).collect())
+                .collect()
+        });
+        Frozen { m: [size(0), size(1), size(2), size(3), size(4)], local }
     }
 
-    fn fill(&mut self, layout: &Layout, s: &System, sig: &Signals<'_>, k: usize) {
-        for part in 0..5 {
-            let (rows, cols) = layout.shape(part);
-            let out = &mut self.m[part];
+    fn fill(&mut self, sig: &Signals<'_>, k: usize) {
+        for (out, local) in self.m.iter_mut().zip(&self.local) {
+            let count = local.len();
+            if count == 1 {
+                out.copy_from_slice(&local[0]);
+                continue;
+            }
             out.iter_mut().for_each(|v| *v = 0.0);
-            for (i, m) in s.parts[part].iter().enumerate() {
-                let w = sig.weight(s.parts[part].len(), i, k);
-                if w == 0.0 {
-                    continue;
-                }
-                for a in 0..rows {
-                    for b in 0..cols {
-                        out[a * cols + b] += w * m[(a, b)];
-                    }
+            for (i, m) in local.iter().enumerate() {
+                let w = sig.weight(count, i, k);
+                if w != 0.0 {
+                    out.iter_mut().zip(m).for_each(|(o, v)| *o += w * v);
                 }
             }
         }
@@ -261,12 +268,12 @@ struct Step {
 impl Step {
     fn new(layout: &Layout, s: &System) -> Step {
         let (n, r, l) = (layout.n, layout.r, layout.l);
-        Step { f: Frozen::new(layout), x: s.x0[..n].to_vec(), xn: vec![0.0; n], u: vec![0.0; r], e: vec![0.0; l], yhat: vec![0.0; l] }
+        Step { f: Frozen::new(layout, s), x: s.x0[..n].to_vec(), xn: vec![0.0; n], u: vec![0.0; r], e: vec![0.0; l], yhat: vec![0.0; l] }
     }
 
     /// The frozen matrices, u_k and e_k = y_k − C x̂_k − D u_k at sample k.
-    fn residual(&mut self, layout: &Layout, s: &System, sig: &Signals<'_>, k: usize) {
-        self.f.fill(layout, s, sig, k);
+    fn residual(&mut self, sig: &Signals<'_>, k: usize) {
+        self.f.fill(sig, k);
         for (i, v) in self.u.iter_mut().enumerate() {
             *v = sig.u[(i, k)];
         }
@@ -298,7 +305,7 @@ pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Optio
         if let Some(e) = sig.restarts_at(k) {
             st.x.copy_from_slice(&s.x0[e * layout.n..(e + 1) * layout.n]);
         }
-        st.residual(layout, s, sig, k);
+        st.residual(sig, k);
         for (i, e) in st.e.iter().enumerate() {
             e_all[(i, k)] = *e;
         }
@@ -307,6 +314,81 @@ pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Optio
         }
     }
     Some(e_all)
+}
+
+/// Jᵀq for a record q (l × N) in the weighted residuals' units, by the
+/// adjoint of the predictor: one backward n-vector recursion instead of
+/// the sensitivities' p columns. With z_k = (W^½)ᵀ q_k and λ_N = 0,
+///
+/// ```text
+/// ν_k = z_k + K(µ_k)ᵀ λ_{k+1}
+/// λ_k = A(µ_k)ᵀ λ_{k+1} − C(µ_k)ᵀ ν_k
+/// ```
+///
+/// and an entry (a, b) of the i-th local matrix collects µ_k^(i) times
+/// λ_{k+1,a} x̂_{k,b} (A), λ_{k+1,a} u_{k,b} (B), λ_{k+1,a} e_{k,b} (K),
+/// −ν_{k,a} x̂_{k,b} (C) or −ν_{k,a} u_{k,b} (D); x̂_0 of an experiment
+/// collects λ at its first sample, where the recursion starts again from
+/// λ = 0 for the experiment before. `None` where the predictor diverges.
+pub(super) fn adjoint_gradient(
+    layout: &Layout,
+    s: &System,
+    sig: &Signals<'_>,
+    w_half: MatRef<'_, f64>,
+    q: MatRef<'_, f64>,
+) -> Option<Mat<f64>> {
+    let (n, l, r, big_n) = (layout.n, layout.l, layout.r, sig.samples());
+    // The forward run's states and residuals.
+    let mut xs = vec![0.0; n * big_n];
+    let mut es = vec![0.0; l * big_n];
+    let mut st = Step::new(layout, s);
+    for k in 0..big_n {
+        if let Some(e) = sig.restarts_at(k) {
+            st.x.copy_from_slice(&s.x0[e * n..(e + 1) * n]);
+        }
+        xs[k * n..(k + 1) * n].copy_from_slice(&st.x);
+        st.residual(sig, k);
+        es[k * l..(k + 1) * l].copy_from_slice(&st.e);
+        if !st.advance() {
+            return None;
+        }
+    }
+    let mut g = Mat::<f64>::zeros(layout.len, 1);
+    let mut lam = vec![0.0; n];
+    let mut lam_prev = vec![0.0; n];
+    let mut nu = vec![0.0; l];
+    let mut uk = vec![0.0; r];
+    let mut f = Frozen::new(layout, s);
+    for k in (0..big_n).rev() {
+        f.fill(sig, k);
+        for (i, v) in uk.iter_mut().enumerate() {
+            *v = sig.u[(i, k)];
+        }
+        let (x, e) = (&xs[k * n..(k + 1) * n], &es[k * l..(k + 1) * l]);
+        for (c, v) in nu.iter_mut().enumerate() {
+            *v = (0..l).map(|j| w_half[(j, c)] * q[(j, k)]).sum::<f64>() + (0..n).map(|a| f.m[4][a * l + c] * lam[a]).sum::<f64>();
+        }
+        direct(layout, s, sig, k, 0, x, |a, j, v| g[(j, 0)] += lam[a] * v);
+        direct(layout, s, sig, k, 1, &uk, |a, j, v| g[(j, 0)] += lam[a] * v);
+        direct(layout, s, sig, k, 4, e, |a, j, v| g[(j, 0)] += lam[a] * v);
+        direct(layout, s, sig, k, 2, x, |a, j, v| g[(j, 0)] -= nu[a] * v);
+        direct(layout, s, sig, k, 3, &uk, |a, j, v| g[(j, 0)] -= nu[a] * v);
+        for (b, v) in lam_prev.iter_mut().enumerate() {
+            *v = (0..n).map(|a| f.m[0][a * n + b] * lam[a]).sum::<f64>() - (0..l).map(|c| f.m[2][c * n + b] * nu[c]).sum::<f64>();
+        }
+        std::mem::swap(&mut lam, &mut lam_prev);
+        let experiment = if k == 0 { Some(0) } else { sig.restarts_at(k) };
+        if let Some(ex) = experiment {
+            if let Some(at) = layout.x0 {
+                for a in 0..n {
+                    g[(at + ex * n + a, 0)] += lam[a];
+                }
+            }
+            lam.iter_mut().for_each(|v| *v = 0.0);
+        }
+    }
+    let finite = g.col(0).iter().all(|v| v.is_finite());
+    finite.then_some(g)
 }
 
 /// Parameters from which the normal equations' products take the global
@@ -320,6 +402,156 @@ pub(super) const BLOCK: usize = 128;
 /// samples: JᵀJ (whole, p × p; its lower triangle is summed, then mirrored) and Jᵀr (p × 1), with r_k = W^½ e_k and
 /// J_k = ∂r_k/∂θ = W^½ ∂e_k/∂θ. `None` where the predictor diverges.
 pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w_half: MatRef<'_, f64>) -> Option<(Mat<f64>, Mat<f64>)> {
+    sensitivity_pass(layout, s, sig, w_half, None)
+}
+
+/// Jᵀq (p × 1) for a record q (l × N) in the weighted residuals' units
+/// (q_k = W^½ times something with e_k's shape): the sensitivity
+/// recursion without JᵀJ (the tests' check of [`adjoint_gradient`]).
+/// `None` where the predictor diverges.
+#[cfg(test)]
+pub(super) fn gradient_of(layout: &Layout, s: &System, sig: &Signals<'_>, w_half: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    sensitivity_pass(layout, s, sig, w_half, Some(q)).map(|(_, g)| g)
+}
+
+/// The sensitivity recursion summed into JᵀJ and Jᵀr (r_k = W^½ e_k), or,
+/// given `q`, into Jᵀq alone (JᵀJ is then an empty matrix).
+fn sensitivity_pass(
+    layout: &Layout,
+    s: &System,
+    sig: &Signals<'_>,
+    w_half: MatRef<'_, f64>,
+    q_given: Option<MatRef<'_, f64>>,
+) -> Option<(Mat<f64>, Mat<f64>)> {
+    let p = layout.len;
+    let gram = q_given.is_none();
+    let threads = faer::get_global_parallelism().degree();
+    // Sums a block of J's rows (the columns of a p × rows matrix) and of
+    // r into JᵀJ's lower triangle and Jᵀr.
+    let sum = |par: faer::Par, jt: &[f64], rb: &[f64], rows: usize, h: &mut Mat<f64>, g: &mut Mat<f64>| {
+        let j = MatRef::from_column_major_slice(&jt[..p * rows], p, rows);
+        let rv = MatRef::from_column_major_slice(&rb[..rows], rows, 1);
+        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+        let rect = BlockStructure::Rectangular;
+        if gram {
+            matmul(h.as_mut(), BlockStructure::TriangularLower, faer::Accum::Add, j, rect, j.transpose(), rect, 1.0, par);
+        }
+        faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
+    };
+    let fresh = || (if gram { Mat::<f64>::zeros(p, p) } else { Mat::<f64>::zeros(0, 0) }, Mat::<f64>::zeros(p, 1));
+    let buffer = || (vec![0.0; p * BLOCK * layout.l], vec![0.0; BLOCK * layout.l]);
+    // Compiled for the widest vector instructions the processor has (the
+    // recursion's rows are axpys of p entries).
+    let run = |emit: &mut Emit<'_>| pulp::Arch::new().dispatch(Pass { layout, s, sig, w_half, q_given, buffers: buffer(), emit });
+    let (mut h, g) = if gram && overlap_pays(layout, threads) {
+        // The recursion is sequential in the samples; JᵀJ's products are
+        // not. The products of one block run on the other threads while
+        // this one computes the next block (two blocks in turn), so a pass
+        // costs about the larger of the two, not their sum.
+        let par = if p >= PARALLEL_FROM && threads > 2 { faer::Par::rayon(threads - 1) } else { faer::Par::Seq };
+        std::thread::scope(|scope| {
+            let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<(Vec<f64>, Vec<f64>, usize)>(1);
+            let (spare_tx, spare_rx) = std::sync::mpsc::channel::<(Vec<f64>, Vec<f64>)>();
+            spare_tx.send(buffer()).ok()?;
+            let products = scope.spawn(move || {
+                let (mut h, mut g) = fresh();
+                for (jt, rb, rows) in full_rx {
+                    sum(par, &jt, &rb, rows, &mut h, &mut g);
+                    // The producer may have stopped (a diverging predictor).
+                    let _ = spare_tx.send((jt, rb));
+                }
+                (h, g)
+            });
+            let finished = run(&mut |jt, rb, rows| {
+                if let Ok((nj, nr)) = spare_rx.recv() {
+                    let (fj, fr) = (std::mem::replace(jt, nj), std::mem::replace(rb, nr));
+                    let _ = full_tx.send((fj, fr, rows));
+                }
+            });
+            drop(full_tx);
+            let sums = products.join().expect("the products' thread does not panic");
+            finished.map(|()| sums)
+        })?
+    } else {
+        let (mut h, mut g) = fresh();
+        let par = if p >= PARALLEL_FROM { faer::get_global_parallelism() } else { faer::Par::Seq };
+        run(&mut |jt, rb, rows| sum(par, jt, rb, rows, &mut h, &mut g))?;
+        (h, g)
+    };
+    // The lower triangle was summed; JᵀJ is symmetric.
+    for j in 0..h.ncols() {
+        for i in 0..j {
+            h[(i, j)] = h[(j, i)];
+        }
+    }
+    Some((h, g))
+}
+
+/// Takes a full block of J's rows (J's columns in the first buffer, r in
+/// the second, the row count) and may swap in empty buffers.
+type Emit<'a> = dyn FnMut(&mut Vec<f64>, &mut Vec<f64>, usize) + 'a;
+
+/// The sensitivity recursion's rate on one thread, flop/s (dev-2c, vector
+/// instructions: about 6 Gflop/s on §4.8.1's and §3.9's passes).
+pub(super) const RECURSION_RATE: f64 = 6.0e9;
+
+/// The lower-triangle product JᵀJ's rate on one thread, counted as
+/// l·p²/2 flops per sample (dev-2c: about 15 Gflop/s for p = 166 and 464).
+pub(super) const TRIANGLE_RATE: f64 = 1.5e10;
+
+/// Whether overlapping the recursion (one thread) with JᵀJ's products
+/// (the other threads) beats running them one after the other, the
+/// products on every thread: per sample the recursion costs
+/// 2·p·(2·l·n + l² + n²) flops and the lower triangle l·p²/2.
+pub(super) fn overlap_pays(layout: &Layout, threads: usize) -> bool {
+    threads >= 2 && {
+        let (recursion, products) = pass_seconds_per_sample(layout);
+        let t = threads as f64;
+        recursion.max(products / (t - 1.0)) < recursion + products / t
+    }
+}
+
+/// One thread's seconds per sample of the recursion and of JᵀJ's lower
+/// triangle, at [`RECURSION_RATE`] and [`TRIANGLE_RATE`].
+pub(super) fn pass_seconds_per_sample(layout: &Layout) -> (f64, f64) {
+    let (n, l, p) = (layout.n as f64, layout.l as f64, layout.len as f64);
+    (2.0 * p * (2.0 * l * n + l * l + n * n) / RECURSION_RATE, l * p * p / 2.0 / TRIANGLE_RATE)
+}
+
+/// [`sensitivity_pass_body`]'s arguments, for `pulp`'s dispatch: a
+/// function inlined (always) into `with_simd` is compiled with the
+/// processor's vector instructions, which a closure is not.
+struct Pass<'a, 'b> {
+    layout: &'a Layout,
+    s: &'a System,
+    sig: &'a Signals<'b>,
+    w_half: MatRef<'a, f64>,
+    q_given: Option<MatRef<'a, f64>>,
+    buffers: (Vec<f64>, Vec<f64>),
+    emit: &'a mut Emit<'a>,
+}
+
+impl pulp::WithSimd for Pass<'_, '_> {
+    type Output = Option<()>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Option<()> {
+        sensitivity_pass_body(self.layout, self.s, self.sig, self.w_half, self.q_given, self.buffers, self.emit)
+    }
+}
+
+/// The recursion of [`sensitivity_pass`]: each full block of J's rows
+/// (and the last, partial one) goes to `emit`, which may swap the buffers.
+#[inline(always)]
+fn sensitivity_pass_body(
+    layout: &Layout,
+    s: &System,
+    sig: &Signals<'_>,
+    w_half: MatRef<'_, f64>,
+    q_given: Option<MatRef<'_, f64>>,
+    (mut jt, mut rb): (Vec<f64>, Vec<f64>),
+    emit: &mut Emit<'_>,
+) -> Option<()> {
     let (n, l, p) = (layout.n, layout.l, layout.len);
     let mut st = Step::new(layout, s);
     // ∂x̂ (n × p) and ∂e (l × p), row-major: one row per state or output.
@@ -331,24 +563,7 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
             dx[a * p + at + a] = 1.0;
         }
     }
-    let mut h = Mat::<f64>::zeros(p, p);
-    let mut g = Mat::<f64>::zeros(p, 1);
-    // A block of J's rows, stored as the columns of a p × (BLOCK·l) matrix.
-    let mut jt = vec![0.0; p * BLOCK * l];
-    let mut rb = vec![0.0; BLOCK * l];
     let mut rows = 0;
-    // The product's threads pay from about a hundred parameters on (a
-    // study sets the global parallelism to one thread: its runs are the
-    // parallel work).
-    let par = if p >= PARALLEL_FROM { faer::get_global_parallelism() } else { faer::Par::Seq };
-    let flush = |jt: &[f64], rb: &[f64], rows: usize, h: &mut Mat<f64>, g: &mut Mat<f64>| {
-        let j = MatRef::from_column_major_slice(&jt[..p * rows], p, rows);
-        let rv = MatRef::from_column_major_slice(&rb[..rows], rows, 1);
-        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
-        let rect = BlockStructure::Rectangular;
-        matmul(h.as_mut(), BlockStructure::TriangularLower, faer::Accum::Add, j, rect, j.transpose(), rect, 1.0, par);
-        faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
-    };
     for k in 0..sig.samples() {
         if let Some(ex) = sig.restarts_at(k) {
             // A later experiment starts from its own x̂_0: the earlier
@@ -361,7 +576,7 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
                 }
             }
         }
-        st.residual(layout, s, sig, k);
+        st.residual(sig, k);
         let (f, x, uk, e) = (&st.f, &st.x, &st.u, &st.e);
         // ∂e = −C ∂x̂, then the entries of C and D.
         de.iter_mut().for_each(|v| *v = 0.0);
@@ -388,11 +603,19 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
                     rq += w * e[c];
                 }
             }
-            rb[rows + q] = rq;
+            rb[rows + q] = match q_given {
+                Some(given) => given[(q, k)],
+                None => rq,
+            };
         }
         rows += l;
         if rows == BLOCK * l {
-            flush(&jt, &rb, rows, &mut h, &mut g);
+            // A sensitivity that overflowed is not finite from there on:
+            // checked once a block.
+            if !dx.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            emit(&mut jt, &mut rb, rows);
             rows = 0;
         }
         // ∂x̂_{k+1} = A ∂x̂ + K ∂e, then the entries of A, B and K.
@@ -416,20 +639,17 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
         direct(layout, s, sig, k, 1, uk, |a, j, v| dxn[a * p + j] += v);
         direct(layout, s, sig, k, 4, e, |a, j, v| dxn[a * p + j] += v);
         std::mem::swap(&mut dx, &mut dxn);
-        if !st.advance() || !dx.iter().all(|v| v.is_finite()) {
+        if !st.advance() {
             return None;
         }
     }
+    if !dx.iter().all(|v| v.is_finite()) {
+        return None;
+    }
     if rows > 0 {
-        flush(&jt, &rb, rows, &mut h, &mut g);
+        emit(&mut jt, &mut rb, rows);
     }
-    // The lower triangle was summed; JᵀJ is symmetric.
-    for j in 0..p {
-        for i in 0..j {
-            h[(i, j)] = h[(j, i)];
-        }
-    }
-    Some((h, g))
+    Some(())
 }
 
 /// The direct term of part `part`'s entries at sample k: entry (a, b) of

@@ -79,7 +79,7 @@ fn system_of(model: &LpvModel, x0: &[f64]) -> System {
 /// ε·|e|/h ≈ 1e-10; 1e-6 of the norms leaves room for the recursion's
 /// growth over the samples and no room for a wrong term (which is O(1)).
 fn check_jacobian(model: &LpvModel, data: &Dataset) {
-    let n = model.order();
+    let n = model.order() * data.experiments().len();
     let s = system_of(model, &(0..n).map(|i| 0.1 * (i as f64 + 1.0)).collect::<Vec<_>>());
     let layout = Layout::new(&s, true);
     let sig = Signals::of(data, model.scheduling() > 1);
@@ -110,6 +110,15 @@ fn check_jacobian(model: &LpvModel, data: &Dataset) {
     let rel = |a: &Mat<f64>, b: &Mat<f64>| (a - b).norm_l2() / b.norm_l2();
     assert!(rel(&h, &h_num) < 1e-6, "JᵀJ off by {:e} ({p} parameters)", rel(&h, &h_num));
     assert!(rel(&g, &g_num) < 1e-6, "Jᵀe off by {:e} ({p} parameters)", rel(&g, &g_num));
+    // Jᵀq for another record q, by the forward sensitivities and by the
+    // adjoint (the same sums in another order: f64 rounding, 1e-9), and
+    // against the central-difference J (the 1e-6 above).
+    let q = Mat::from_fn(e.nrows(), e.ncols(), |i, k| ((i * 7 + k * 13) % 11) as f64 / 11.0 - 0.5);
+    let qv = Mat::from_fn(rows, 1, |i, _| vec_of(&q)[i]);
+    let forward = predictor::gradient_of(&layout, &s, &sig, eye.as_ref(), q.as_ref()).unwrap();
+    let adjoint = predictor::adjoint_gradient(&layout, &s, &sig, eye.as_ref(), q.as_ref()).unwrap();
+    assert!(rel(&adjoint, &forward) < 1e-9, "adjoint Jᵀq off the forward one by {:e}", rel(&adjoint, &forward));
+    assert!(rel(&adjoint, &(j.transpose() * &qv)) < 1e-6, "adjoint Jᵀq off the differences by {:e}", rel(&adjoint, &(j.transpose() * &qv)));
     // The state basis's directions leave the residuals unchanged: J t = 0.
     let t = layout.similarity_tangent(&s);
     let jt = &j * &t;
@@ -130,6 +139,15 @@ fn jacobian_of_an_lpv_model_with_d_zero_matches_central_differences() {
     let (_, m, d) = lpv_case(2, (3, 2, 2, 3), [true, true, false, false, true], false, 200, 0.1);
     check_jacobian(&m, &d);
     assert!(Layout::new(&system_of(&m, &[0.0; 3]), false).blocks[3] == vec![None], "D = 0 is held");
+}
+
+#[test]
+fn jacobian_over_several_experiments_matches_central_differences() {
+    // Three records: the recursion (forward and adjoint) restarts at each
+    // joint from that experiment's own x̂_0.
+    let (_, m, d) = lpv_case(5, (2, 1, 2, 2), [true, true, false, true, true], true, 240, 0.1);
+    let parts: Vec<Dataset> = [0..70, 70..150, 150..240].into_iter().map(|r| d.samples_range(r).unwrap()).collect();
+    check_jacobian(&m, &Dataset::join(&parts).unwrap());
 }
 
 #[test]

@@ -1,12 +1,17 @@
 //! Levenberg–Marquardt for nonlinear least squares: the one damped
 //! Gauss–Newton loop behind both refinements of the periodic methods'
 //! common basis (on the transformations alone and jointly with the LPV
-//! matrices, each with its analytic Jacobian).
+//! matrices, each with its analytic Jacobian) and the prediction-error
+//! refinement of a model.
 //!
 //! Each iteration solves (JᵀJ + λ·diag(JᵀJ)) s = Jᵀr by Cholesky (a
 //! diagonal entry below 1e-12 counts as 1e-12) and tries θ − s. A step
 //! that lowers the cost is accepted and λ shrinks; a failed Cholesky
-//! multiplies λ by 10 and a step that does not lower the cost by 4. The
+//! multiplies λ by 10 and a step that does not lower the cost by 4. A
+//! problem that gives the residuals' curvature along a step
+//! ([`LmProblem::curvature`]) gets geodesic acceleration: the step grows
+//! by the second-order correction a/2, and one whose correction is too
+//! large to trust counts as not lowering the cost. The
 //! loop stops when an accepted step lowers the cost by less than
 //! [`LmSettings::relative_decrease`] of it, when the problem says it is done
 //! ([`LmProblem::done`]), when no step is accepted, or after
@@ -19,6 +24,11 @@ use faer::{Mat, Side};
 /// thread (the refinement on T of §3.8.2: 162; the thread pool's wake-ups
 /// cost more than the 1.4 Mflop of such a Cholesky).
 const SEQUENTIAL_UP_TO: usize = 512;
+
+/// The largest |a| / |s| of an accelerated step (Transtrum and Sethna's
+/// bound 2|a|/|s| ≤ 0.75): beyond it the quadratic model of the path is not
+/// trusted and the step counts as rejected.
+pub const ACCELERATION_RATIO: f64 = 0.375;
 
 /// A nonlinear least-squares problem in the unknowns θ.
 pub trait LmProblem {
@@ -57,6 +67,15 @@ pub trait LmProblem {
     /// (the default never ends early).
     fn done(&self, _theta: &[f64]) -> bool {
         false
+    }
+    /// Geodesic acceleration (Transtrum & Sethna, 2012): Jᵀr″, with
+    /// r″ = ∂²r(θ + t·step)/∂t² at t = 0 the residuals' second derivative
+    /// along the step. The loop then tries θ − (s + a/2), with
+    /// (JᵀJ + λ·diag) a = Jᵀr″ (the path's second-order term: it bends the
+    /// step along a curved valley), where |a| ≤ [`ACCELERATION_RATIO`]·|s|
+    /// in the damping's metric. `None` (the default): plain steps.
+    fn curvature(&self, _theta: &[f64], _step: &[f64]) -> Result<Option<Mat<f64>>> {
+        Ok(None)
     }
     /// An orthonormal basis Q (p × q) of the directions a step at θ may
     /// take, where the cost is flat along the others (a gauge: the state
@@ -143,6 +162,30 @@ pub fn levenberg_marquardt_traced(problem: &impl LmProblem, start: Vec<f64>, s: 
             };
             if let Some(q) = &basis {
                 step = q * &step;
+            }
+            let plain: Vec<f64> = (0..step.nrows()).map(|i| step[(i, 0)]).collect();
+            if let Some(c) = problem.curvature(&theta, &plain)? {
+                let rhs = match &basis {
+                    Some(q) => q.transpose() * &c,
+                    None => c,
+                };
+                let local = match &basis {
+                    Some(q) => q.transpose() * &step,
+                    None => step.clone(),
+                };
+                if let Some(a) = problem.damped_step(&normal, &rhs, lambda) {
+                    // Both in the damping's metric diag(JᵀJ) of the step's coordinates.
+                    let norm = |v: &Mat<f64>| (0..v.nrows()).map(|i| normal[(i, i)].max(1e-12) * v[(i, 0)].powi(2)).sum::<f64>().sqrt();
+                    if norm(&a) > ACCELERATION_RATIO * norm(&local) {
+                        lambda *= 4.0;
+                        continue;
+                    }
+                    let a = match &basis {
+                        Some(q) => q * &a,
+                        None => a,
+                    };
+                    step += a * faer::Scale(0.5);
+                }
             }
             let trial: Vec<f64> = theta.iter().enumerate().map(|(i, v)| v - step[(i, 0)]).collect();
             let c = problem.cost(&trial)?;
