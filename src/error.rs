@@ -397,9 +397,12 @@ impl Error {
     }
 
     /// This error with the file it is about named in front (`train.csv:
-    /// too few samples …`), unless the message already starts with it.
+    /// too few samples …`), unless the message already starts with it or
+    /// names its own experiment (of several, each its own file: a name in
+    /// front would be one of several files, and maybe the wrong one).
     pub fn in_file(self, source_name: &str) -> Error {
-        if self.to_string().starts_with(source_name) {
+        let names_itself = matches!(self, Error::ExperimentTooShort { .. } | Error::ExperimentMismatch { .. });
+        if names_itself || self.to_string().starts_with(source_name) {
             self
         } else {
             Error::InFile { source_name: source_name.to_string(), source: Box::new(self) }

@@ -372,7 +372,7 @@ pub fn validate_each(model: &LpvModel, data: &Dataset, how: Loop<'_>, x0s: &[Opt
         let each = data.experiments().iter().enumerate().map(|(i, e)| {
             let (at, len) = (e.samples.start, e.samples.len());
             let vaf = crate::score::vaf(y.subcols(at, len), y_hat.as_ref().subcols(at, len))?;
-            Ok(ExperimentScore { name: e.name.clone().unwrap_or_else(|| format!("experiment {}", i + 1)), vaf })
+            Ok(ExperimentScore { name: e.heading(i), vaf })
         });
         each.collect::<Result<Vec<_>>>()?
     } else {

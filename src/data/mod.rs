@@ -63,6 +63,12 @@ impl Experiment {
             None => format!("{}", index + 1),
         }
     }
+
+    /// The experiment as a table heads it: its name, or `experiment k`
+    /// (1-based) where it has none.
+    pub fn heading(&self, index: usize) -> String {
+        self.name.clone().unwrap_or_else(|| format!("experiment {}", index + 1))
+    }
 }
 
 fn one_experiment(n: usize) -> Vec<Experiment> {

@@ -402,7 +402,22 @@ pub(super) const BLOCK: usize = 128;
 /// samples: JᵀJ (whole, p × p; its lower triangle is summed, then mirrored) and Jᵀr (p × 1), with r_k = W^½ e_k and
 /// J_k = ∂r_k/∂θ = W^½ ∂e_k/∂θ. `None` where the predictor diverges.
 pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w_half: MatRef<'_, f64>) -> Option<(Mat<f64>, Mat<f64>)> {
-    sensitivity_pass(layout, s, sig, w_half, None)
+    sensitivity_pass(layout, s, sig, w_half, None, faer::get_global_parallelism().degree(), None)
+}
+
+/// [`normal_equations`] as `threads` threads sum them, the calling one
+/// taking `share` of the products where they overlap (the tests' check
+/// that every way of summing agrees).
+#[cfg(test)]
+pub(super) fn normal_equations_on(
+    layout: &Layout,
+    s: &System,
+    sig: &Signals<'_>,
+    w_half: MatRef<'_, f64>,
+    threads: usize,
+    share: f64,
+) -> Option<(Mat<f64>, Mat<f64>)> {
+    sensitivity_pass(layout, s, sig, w_half, None, threads, Some(share))
 }
 
 /// Jᵀq (p × 1) for a record q (l × N) in the weighted residuals' units
@@ -411,7 +426,7 @@ pub(super) fn normal_equations(layout: &Layout, s: &System, sig: &Signals<'_>, w
 /// `None` where the predictor diverges.
 #[cfg(test)]
 pub(super) fn gradient_of(layout: &Layout, s: &System, sig: &Signals<'_>, w_half: MatRef<'_, f64>, q: MatRef<'_, f64>) -> Option<Mat<f64>> {
-    sensitivity_pass(layout, s, sig, w_half, Some(q)).map(|(_, g)| g)
+    sensitivity_pass(layout, s, sig, w_half, Some(q), 1, None).map(|(_, g)| g)
 }
 
 /// The sensitivity recursion summed into JᵀJ and Jᵀr (r_k = W^½ e_k), or,
@@ -422,19 +437,25 @@ fn sensitivity_pass(
     sig: &Signals<'_>,
     w_half: MatRef<'_, f64>,
     q_given: Option<MatRef<'_, f64>>,
+    threads: usize,
+    share: Option<f64>,
 ) -> Option<(Mat<f64>, Mat<f64>)> {
     let p = layout.len;
     let gram = q_given.is_none();
-    let threads = faer::get_global_parallelism().degree();
     // Sums a block of J's rows (the columns of a p × rows matrix) and of
     // r into JᵀJ's lower triangle and Jᵀr.
-    let sum = |par: faer::Par, jt: &[f64], rb: &[f64], rows: usize, h: &mut Mat<f64>, g: &mut Mat<f64>| {
+    // r into JᵀJ's lower triangle from row `from` on (the rows above are
+    // summed elsewhere, see below) and Jᵀr.
+    use faer::linalg::matmul::triangular::{matmul as triangle, BlockStructure};
+    let rect = BlockStructure::Rectangular;
+    let sum = |par: faer::Par, from: usize, jt: &[f64], rb: &[f64], rows: usize, h: &mut Mat<f64>, g: &mut Mat<f64>| {
         let j = MatRef::from_column_major_slice(&jt[..p * rows], p, rows);
         let rv = MatRef::from_column_major_slice(&rb[..rows], rows, 1);
-        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
-        let rect = BlockStructure::Rectangular;
         if gram {
-            matmul(h.as_mut(), BlockStructure::TriangularLower, faer::Accum::Add, j, rect, j.transpose(), rect, 1.0, par);
+            let (top, below) = j.split_at_row(from);
+            let (left, right) = h.as_mut().subrows_mut(from, p - from).split_at_col_mut(from);
+            faer::linalg::matmul::matmul(left, faer::Accum::Add, below, top.transpose(), 1.0, par);
+            triangle(right, BlockStructure::TriangularLower, faer::Accum::Add, below, rect, below.transpose(), rect, 1.0, par);
         }
         faer::linalg::matmul::matmul(g.as_mut(), faer::Accum::Add, j, rv, 1.0, faer::Par::Seq);
     };
@@ -443,26 +464,47 @@ fn sensitivity_pass(
     // Compiled for the widest vector instructions the processor has (the
     // recursion's rows are axpys of p entries).
     let run = |emit: &mut Emit<'_>| pulp::Arch::new().dispatch(Pass { layout, s, sig, w_half, q_given, buffers: buffer(), emit });
-    let (mut h, g) = if gram && overlap_pays(layout, threads) {
+    let (mut h, g) = if gram && threads >= 2 && (share.is_some() || overlap_pays(layout, threads)) {
         // The recursion is sequential in the samples; JᵀJ's products are
         // not. The products of one block run on the other threads while
         // this one computes the next block (two blocks in turn), so a pass
         // costs about the larger of the two, not their sum.
         let par = if p >= PARALLEL_FROM && threads > 2 { faer::Par::rayon(threads - 1) } else { faer::Par::Seq };
-        std::thread::scope(|scope| {
+        // Where the products take longer than the recursion, this thread
+        // also sums the first m rows' triangle of each block before it
+        // hands the block on: m²/p² of the products, the share that
+        // evens the two threads' work.
+        let (rec_s, tri_s) = pass_seconds_per_sample(layout);
+        let others = (threads - 1) as f64;
+        let share = share.unwrap_or((tri_s / others - rec_s) / (tri_s * threads as f64 / others)).clamp(0.0, 0.5);
+        let m = ((p as f64) * share.sqrt()).round() as usize;
+        let mut top = Mat::<f64>::zeros(m, m);
+        let sums = std::thread::scope(|scope| {
             let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<(Vec<f64>, Vec<f64>, usize)>(1);
             let (spare_tx, spare_rx) = std::sync::mpsc::channel::<(Vec<f64>, Vec<f64>)>();
             spare_tx.send(buffer()).ok()?;
             let products = scope.spawn(move || {
                 let (mut h, mut g) = fresh();
                 for (jt, rb, rows) in full_rx {
-                    sum(par, &jt, &rb, rows, &mut h, &mut g);
+                    sum(par, m, &jt, &rb, rows, &mut h, &mut g);
                     // The producer may have stopped (a diverging predictor).
                     let _ = spare_tx.send((jt, rb));
                 }
                 (h, g)
             });
             let finished = run(&mut |jt, rb, rows| {
+                let j = MatRef::from_column_major_slice(&jt[..p * rows], p, rows).subrows(0, m);
+                triangle(
+                    top.as_mut(),
+                    BlockStructure::TriangularLower,
+                    faer::Accum::Add,
+                    j,
+                    rect,
+                    j.transpose(),
+                    rect,
+                    1.0,
+                    faer::Par::Seq,
+                );
                 if let Ok((nj, nr)) = spare_rx.recv() {
                     let (fj, fr) = (std::mem::replace(jt, nj), std::mem::replace(rb, nr));
                     let _ = full_tx.send((fj, fr, rows));
@@ -471,11 +513,18 @@ fn sensitivity_pass(
             drop(full_tx);
             let sums = products.join().expect("the products' thread does not panic");
             finished.map(|()| sums)
-        })?
+        });
+        let (mut h, g) = sums?;
+        for j in 0..m {
+            for i in j..m {
+                h[(i, j)] += top[(i, j)];
+            }
+        }
+        (h, g)
     } else {
         let (mut h, mut g) = fresh();
-        let par = if p >= PARALLEL_FROM { faer::get_global_parallelism() } else { faer::Par::Seq };
-        run(&mut |jt, rb, rows| sum(par, jt, rb, rows, &mut h, &mut g))?;
+        let par = if p >= PARALLEL_FROM && threads > 1 { faer::Par::rayon(threads) } else { faer::Par::Seq };
+        run(&mut |jt, rb, rows| sum(par, 0, jt, rb, rows, &mut h, &mut g))?;
         (h, g)
     };
     // The lower triangle was summed; JᵀJ is symmetric.
@@ -492,8 +541,9 @@ fn sensitivity_pass(
 type Emit<'a> = dyn FnMut(&mut Vec<f64>, &mut Vec<f64>, usize) + 'a;
 
 /// The sensitivity recursion's rate on one thread, flop/s (dev-2c, vector
-/// instructions: about 6 Gflop/s on §4.8.1's and §3.9's passes).
-pub(super) const RECURSION_RATE: f64 = 6.0e9;
+/// instructions, register-blocked rows: about 7.7 Gflop/s on a §4.8.1-sized
+/// pass).
+pub(super) const RECURSION_RATE: f64 = 8.0e9;
 
 /// The lower-triangle product JᵀJ's rate on one thread, counted as
 /// l·p²/2 flops per sample (dev-2c: about 15 Gflop/s for p = 166 and 464).
@@ -579,30 +629,15 @@ fn sensitivity_pass_body(
         st.residual(sig, k);
         let (f, x, uk, e) = (&st.f, &st.x, &st.u, &st.e);
         // ∂e = −C ∂x̂, then the entries of C and D.
-        de.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..l {
-            for b in 0..n {
-                let w = f.m[2][c * n + b];
-                if w != 0.0 {
-                    let (src, dst) = (&dx[b * p..(b + 1) * p], &mut de[c * p..(c + 1) * p]);
-                    dst.iter_mut().zip(src).for_each(|(d, s)| *d -= w * s);
-                }
-            }
+            combine(&mut de[c * p..(c + 1) * p], (0..n).map(|b| (-f.m[2][c * n + b], &dx[b * p..(b + 1) * p])));
         }
         direct(layout, s, sig, k, 2, x, |a, j, v| de[a * p + j] -= v);
         direct(layout, s, sig, k, 3, uk, |a, j, v| de[a * p + j] -= v);
         // The block's rows: W^½ ∂e and W^½ e.
         for q in 0..l {
-            let col = &mut jt[(rows + q) * p..(rows + q + 1) * p];
-            col.iter_mut().for_each(|v| *v = 0.0);
-            let mut rq = 0.0;
-            for c in 0..l {
-                let w = w_half[(q, c)];
-                if w != 0.0 {
-                    col.iter_mut().zip(&de[c * p..(c + 1) * p]).for_each(|(d, s)| *d += w * s);
-                    rq += w * e[c];
-                }
-            }
+            combine(&mut jt[(rows + q) * p..(rows + q + 1) * p], (0..l).map(|c| (w_half[(q, c)], &de[c * p..(c + 1) * p])));
+            let rq = (0..l).map(|c| w_half[(q, c)] * e[c]).sum::<f64>();
             rb[rows + q] = match q_given {
                 Some(given) => given[(q, k)],
                 None => rq,
@@ -619,21 +654,10 @@ fn sensitivity_pass_body(
             rows = 0;
         }
         // ∂x̂_{k+1} = A ∂x̂ + K ∂e, then the entries of A, B and K.
-        dxn.iter_mut().for_each(|v| *v = 0.0);
         for a in 0..n {
-            let dst = &mut dxn[a * p..(a + 1) * p];
-            for b in 0..n {
-                let w = f.m[0][a * n + b];
-                if w != 0.0 {
-                    dst.iter_mut().zip(&dx[b * p..(b + 1) * p]).for_each(|(d, s)| *d += w * s);
-                }
-            }
-            for c in 0..l {
-                let w = f.m[4][a * l + c];
-                if w != 0.0 {
-                    dst.iter_mut().zip(&de[c * p..(c + 1) * p]).for_each(|(d, s)| *d += w * s);
-                }
-            }
+            let from_state = (0..n).map(|b| (f.m[0][a * n + b], &dx[b * p..(b + 1) * p]));
+            let from_error = (0..l).map(|c| (f.m[4][a * l + c], &de[c * p..(c + 1) * p]));
+            combine(&mut dxn[a * p..(a + 1) * p], from_state.chain(from_error));
         }
         direct(layout, s, sig, k, 0, x, |a, j, v| dxn[a * p + j] += v);
         direct(layout, s, sig, k, 1, uk, |a, j, v| dxn[a * p + j] += v);
@@ -652,10 +676,63 @@ fn sensitivity_pass_body(
     Some(())
 }
 
+/// dst = Σ w·src over the terms with w ≠ 0 (zero where there is none),
+/// eight entries at a time with the sums held in registers: each source
+/// is read once and dst written once, where term-by-term updates read and
+/// wrote dst once per term (the recursion's rows are rewritten at every
+/// sample, from n + l terms at most).
+#[inline(always)]
+fn combine<'a>(dst: &mut [f64], terms: impl Iterator<Item = (f64, &'a [f64])>) {
+    const MOST: usize = 32;
+    const LANES: usize = 8;
+    let mut kept: [(f64, &[f64]); MOST] = [(0.0, &[]); MOST];
+    let (mut count, mut overflow) = (0, false);
+    for (w, src) in terms.filter(|(w, _)| *w != 0.0) {
+        if count < MOST {
+            kept[count] = (w, src);
+            count += 1;
+            continue;
+        }
+        // More terms than held: the rest are summed one by one first.
+        if !overflow {
+            dst.fill(0.0);
+            overflow = true;
+        }
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d += w * s);
+    }
+    if count == 0 {
+        dst.fill(0.0);
+        return;
+    }
+    let kept = &kept[..count];
+    let len = dst.len();
+    let mut j = 0;
+    while j + LANES <= len {
+        let mut acc = [0.0f64; LANES];
+        for &(w, src) in kept {
+            let src = &src[j..j + LANES];
+            for t in 0..LANES {
+                acc[t] += w * src[t];
+            }
+        }
+        let out = &mut dst[j..j + LANES];
+        if overflow {
+            out.iter_mut().zip(acc).for_each(|(d, a)| *d += a);
+        } else {
+            out.copy_from_slice(&acc);
+        }
+        j += LANES;
+    }
+    for (i, d) in dst.iter_mut().enumerate().skip(j) {
+        let sum = kept.iter().map(|(w, src)| w * src[i]).sum::<f64>();
+        *d = if overflow { *d + sum } else { sum };
+    }
+}
+
 /// The direct term of part `part`'s entries at sample k: entry (a, b) of
 /// its i-th matrix adds weight·v[b] to row a of its own column j, passed
 /// to `add(a, j, value)`.
-#[inline]
+#[inline(always)]
 fn direct(layout: &Layout, s: &System, sig: &Signals<'_>, k: usize, part: usize, v: &[f64], mut add: impl FnMut(usize, usize, f64)) {
     let (rows, cols) = layout.shape(part);
     let count = s.parts[part].len();

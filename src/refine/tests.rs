@@ -110,6 +110,14 @@ fn check_jacobian(model: &LpvModel, data: &Dataset) {
     let rel = |a: &Mat<f64>, b: &Mat<f64>| (a - b).norm_l2() / b.norm_l2();
     assert!(rel(&h, &h_num) < 1e-6, "JᵀJ off by {:e} ({p} parameters)", rel(&h, &h_num));
     assert!(rel(&g, &g_num) < 1e-6, "Jᵀe off by {:e} ({p} parameters)", rel(&g, &g_num));
+    // Summed on one thread, and overlapped with the products on two and
+    // three (where this thread also sums the first rows' triangle): the
+    // same sums in other orders (f64 rounding, 1e-12).
+    let (h1, g1) = predictor::normal_equations_on(&layout, &s, &sig, eye.as_ref(), 1, 0.0).unwrap();
+    for (threads, share) in [(2, 0.0), (2, 0.3), (3, 0.5)] {
+        let (h2, g2) = predictor::normal_equations_on(&layout, &s, &sig, eye.as_ref(), threads, share).unwrap();
+        assert!(rel(&h2, &h1) < 1e-12 && rel(&g2, &g1) < 1e-12, "{threads} threads, share {share}: JᵀJ off by {:e}", rel(&h2, &h1));
+    }
     // Jᵀq for another record q, by the forward sensitivities and by the
     // adjoint (the same sums in another order: f64 rounding, 1e-9), and
     // against the central-difference J (the 1e-6 above).

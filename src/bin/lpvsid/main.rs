@@ -134,15 +134,11 @@ fn parse_snr(s: &Option<String>, default: Option<f64>) -> Result<Option<f64>> {
     }
 }
 
-/// The data file of an identification error about the data, named in front.
-/// Names the data's file(s) in an error about the data (an error about
-/// one experiment of several names it already).
+/// Names the data's file(s) in front of an error about the data
+/// ([`Error::in_file`]: an error about one experiment of several names it
+/// already).
 fn data_error(source: &str) -> impl Fn(Error) -> Error + '_ {
-    move |e| match e {
-        Error::ExperimentTooShort { .. } | Error::ExperimentMismatch { .. } => e,
-        e if e.is_data_error() => e.in_file(source),
-        e => e,
-    }
+    move |e| if e.is_data_error() { e.in_file(source) } else { e }
 }
 
 fn load(path: &Path, columns: CsvColumns) -> Result<Dataset> {
