@@ -443,7 +443,6 @@ fn sensitivity_pass(
     let p = layout.len;
     let gram = q_given.is_none();
     // Sums a block of J's rows (the columns of a p × rows matrix) and of
-    // r into JᵀJ's lower triangle and Jᵀr.
     // r into JᵀJ's lower triangle from row `from` on (the rows above are
     // summed elsewhere, see below) and Jᵀr.
     use faer::linalg::matmul::triangular::{matmul as triangle, BlockStructure};
@@ -462,7 +461,7 @@ fn sensitivity_pass(
     let fresh = || (if gram { Mat::<f64>::zeros(p, p) } else { Mat::<f64>::zeros(0, 0) }, Mat::<f64>::zeros(p, 1));
     let buffer = || (vec![0.0; p * BLOCK * layout.l], vec![0.0; BLOCK * layout.l]);
     // Compiled for the widest vector instructions the processor has (the
-    // recursion's rows are axpys of p entries).
+    // recursion's rows are sums of p-entry rows, see `combine`).
     let run = |emit: &mut Emit<'_>| pulp::Arch::new().dispatch(Pass { layout, s, sig, w_half, q_given, buffers: buffer(), emit });
     let (mut h, g) = if gram && threads >= 2 && (share.is_some() || overlap_pays(layout, threads)) {
         // The recursion is sequential in the samples; JᵀJ's products are
