@@ -300,20 +300,26 @@ impl Step {
 /// predictor diverges on the data (a non-finite state).
 pub(super) fn residuals(layout: &Layout, s: &System, sig: &Signals<'_>) -> Option<Mat<f64>> {
     let mut e_all = Mat::<f64>::zeros(layout.l, sig.samples());
+    predict(layout, s, sig, |k, _, e| e.iter().enumerate().for_each(|(i, v)| e_all[(i, k)] = *v))?;
+    Some(e_all)
+}
+
+/// The predictor of `s` over the data, restarting at each experiment from
+/// its own x̂_0: `visit(k, x̂_k, e_k)` at every sample. `None` where it
+/// diverges (a non-finite state).
+fn predict(layout: &Layout, s: &System, sig: &Signals<'_>, mut visit: impl FnMut(usize, &[f64], &[f64])) -> Option<()> {
     let mut st = Step::new(layout, s);
     for k in 0..sig.samples() {
         if let Some(e) = sig.restarts_at(k) {
             st.x.copy_from_slice(&s.x0[e * layout.n..(e + 1) * layout.n]);
         }
         st.residual(sig, k);
-        for (i, e) in st.e.iter().enumerate() {
-            e_all[(i, k)] = *e;
-        }
+        visit(k, &st.x, &st.e);
         if !st.advance() {
             return None;
         }
     }
-    Some(e_all)
+    Some(())
 }
 
 /// Jᵀq for a record q (l × N) in the weighted residuals' units, by the
@@ -341,18 +347,10 @@ pub(super) fn adjoint_gradient(
     // The forward run's states and residuals.
     let mut xs = vec![0.0; n * big_n];
     let mut es = vec![0.0; l * big_n];
-    let mut st = Step::new(layout, s);
-    for k in 0..big_n {
-        if let Some(e) = sig.restarts_at(k) {
-            st.x.copy_from_slice(&s.x0[e * n..(e + 1) * n]);
-        }
-        xs[k * n..(k + 1) * n].copy_from_slice(&st.x);
-        st.residual(sig, k);
-        es[k * l..(k + 1) * l].copy_from_slice(&st.e);
-        if !st.advance() {
-            return None;
-        }
-    }
+    predict(layout, s, sig, |k, x, e| {
+        xs[k * n..(k + 1) * n].copy_from_slice(x);
+        es[k * l..(k + 1) * l].copy_from_slice(e);
+    })?;
     let mut g = Mat::<f64>::zeros(layout.len, 1);
     let mut lam = vec![0.0; n];
     let mut lam_prev = vec![0.0; n];

@@ -156,22 +156,20 @@ pub fn levenberg_marquardt_traced(problem: &impl LmProblem, start: Vec<f64>, s: 
             if !(lambda < s.max_lambda) {
                 break;
             }
-            let Some(mut step) = problem.damped_step(&normal, &grad, lambda) else {
+            let Some(local) = problem.damped_step(&normal, &grad, lambda) else {
                 lambda *= 10.0;
                 continue;
             };
-            if let Some(q) = &basis {
-                step = q * &step;
-            }
+            // The step in θ; `local` keeps it in the step basis's coordinates.
+            let mut step = match &basis {
+                Some(q) => q * &local,
+                None => local.clone(),
+            };
             let plain: Vec<f64> = (0..step.nrows()).map(|i| step[(i, 0)]).collect();
             if let Some(c) = problem.curvature(&theta, &plain)? {
                 let rhs = match &basis {
                     Some(q) => q.transpose() * &c,
                     None => c,
-                };
-                let local = match &basis {
-                    Some(q) => q.transpose() * &step,
-                    None => step.clone(),
                 };
                 if let Some(a) = problem.damped_step(&normal, &rhs, lambda) {
                     // Both in the damping's metric diag(JᵀJ) of the step's coordinates.
