@@ -320,6 +320,12 @@ parameters! {
         parse |_n, t| read::named(t)?,
         all |p, v| { p.common_mut().refine.weight = v; }
 
+    /// The refinement weight's eigenvalue floor: the residuals' covariance, each output divided by its RMS, counts no eigenvalue below this fraction of its largest (keeps the likelihood bounded where outputs are noise-free).
+    RefineFloor(f64) = "refine_floor", "--refine-floor" value, [all],
+        default || format!("{:e}", common().refine.floor),
+        parse |n, t| read::real(n, t)?,
+        all |p, v| { p.common_mut().refine.floor = v; }
+
     /// Where the kernel and primal Gram matrices (LPV) and Θ (periodic) are built: auto (a hardware GPU with f64 shaders for large work, else the CPU), cpu or gpu.
     Backend(BackendChoice) = "backend", "--backend" value, [lpv periodic],
         default || lpv().backend.to_string(),

@@ -99,9 +99,11 @@ pub struct BasisQuality {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RefineReport {
     /// The criterion, "pem" or "oe", followed by " --refine-weight start"
-    /// where the weight was the start's.
+    /// where the weight was the start's and by " --refine-floor F" where the
+    /// weight's floor was not the default.
     pub criterion: String,
-    /// log det of the residuals' covariance at the start.
+    /// log det of the residuals' covariance at the start (its eigenvalues
+    /// floored as the weight's are).
     #[serde(with = "infinite_as_null")]
     pub start_cost: f64,
     /// log det of the residuals' covariance of the model returned (never above the start's).

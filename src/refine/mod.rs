@@ -5,7 +5,8 @@
 //! unknown covariance: log det Σ_e, Σ_e = (1/N) Σ_k e_k e_kᵀ, the e_k the
 //! residuals of the one-step-ahead predictor (see `predictor`). It is
 //! minimised by Levenberg–Marquardt on Σ_k e_kᵀ W e_k with W = Σ_e⁻¹ of
-//! the last accepted model, re-estimated after every accepted step: a step
+//! the last accepted model (its eigenvalues floored, [`DEFAULT_FLOOR`]),
+//! re-estimated after every accepted step: a step
 //! that lowers that weighted sum below N·l lowers log det Σ_e too (for
 //! X = W^½ Σ_new W^½, log det X ≤ tr X − l), so each accepted step
 //! lowers the criterion.
@@ -23,8 +24,10 @@
 //! the cost is flat along n² directions of θ. Each step is taken in the
 //! orthogonal complement of those directions at the current model (data-
 //! driven local coordinates, as McKelvey and Verdult use for LPV models),
-//! which keeps the Gauss–Newton matrix as well conditioned as the data
-//! allow. Each step carries geodesic acceleration (the residuals'
+//! with the complement taken in the damping's metric (θ scaled by the
+//! Jacobian's column norms; `solve::lm`'s gauge frame), which keeps the
+//! Gauss–Newton matrix as well conditioned as the data allow and the
+//! search independent of the parameters' units. Each step carries geodesic acceleration (the residuals'
 //! second derivative along the step, by differences of two predictor runs,
 //! brought back through the predictor's adjoint): the innovation gain
 //! enters the residuals through A − KC, and the cost's valleys along K are
@@ -98,12 +101,32 @@ pub struct RefineSettings {
     pub initial_state: InitialState,
     /// The output weight (default ml; the output error holds it too).
     pub weight: RefineWeight,
+    /// The weight's eigenvalue floor: the residuals' covariance, in the
+    /// outputs' own scale, counts no eigenvalue below this fraction of its
+    /// largest (default 1e-3; see [`DEFAULT_FLOOR`]).
+    pub floor: f64,
 }
 
 /// The default most steps.
 pub const DEFAULT_ITERATIONS: usize = 50;
 /// The default relative decrease below which the search stops.
 pub const DEFAULT_TOLERANCE: f64 = 1e-4;
+/// The default floor of the weight's eigenvalues, as a fraction of the
+/// largest, in the outputs' own scale (each output divided by its RMS).
+///
+/// The likelihood with an unknown covariance is unbounded where some
+/// outputs carry no noise (the covariance tends to singular, and its
+/// inverse rewards those outputs' one-step prediction without end).
+/// With the floor the criterion is the likelihood under a covariance whose
+/// eigenvalues are at least `floor` times the largest: for given residuals
+/// its maximiser is the residuals' covariance with the eigenvalues below
+/// the floor raised to it, and where every eigenvalue is above the floor it
+/// is the likelihood itself. 10⁻³ is an innovation 30 dB below the
+/// largest. On the §3.9 wind turbine (three noise-free outputs, their
+/// start's eigenvalues 3·10⁻⁴ to 7·10⁻³ of the largest) it converges in
+/// 3–6 steps where 10⁻¹² takes 16–50, and 10⁻² weights those outputs below
+/// the start's own weight (BENCHMARKS.md, "fourth stage").
+pub const DEFAULT_FLOOR: f64 = 1e-3;
 
 impl Default for RefineSettings {
     fn default() -> Self {
@@ -113,6 +136,7 @@ impl Default for RefineSettings {
             tolerance: DEFAULT_TOLERANCE,
             initial_state: InitialState::Estimate,
             weight: RefineWeight::Ml,
+            floor: DEFAULT_FLOOR,
         }
     }
 }
@@ -126,17 +150,15 @@ impl RefineSettings {
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
             return Err(Error::param("refine_tolerance", format!("must lie in (0, 1), got {}", self.tolerance)));
         }
+        if !(self.floor.is_finite() && self.floor > 0.0 && self.floor < 1.0) {
+            return Err(Error::param("refine_floor", format!("must lie in (0, 1), got {}", self.floor)));
+        }
         Ok(())
     }
 }
 
 /// Residuals this many times the outputs' norm: the predictor has diverged.
 const DIVERGED: f64 = 1e6;
-
-/// The residuals' covariance below which an eigenvalue is floored, as a
-/// fraction of the largest: outputs without noise (a covariance of rank
-/// below l) keep W finite.
-const COVARIANCE_FLOOR: f64 = 1e-12;
 
 /// Refines `model` on `data` (see the module documentation): the model
 /// returned has the same structure, and its criterion is never above the
@@ -196,10 +218,13 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
     let sig = Signals::of(data, model.scheduling() > 1);
     // The weight joins the criterion's name where it is not the default,
     // as the command line gives it (a study's summary groups runs by it).
-    let criterion = match settings.weight {
+    let mut criterion = match settings.weight {
         RefineWeight::Ml => settings.criterion.to_string(),
         RefineWeight::Start => format!("{} --refine-weight start", settings.criterion),
     };
+    if settings.floor != DEFAULT_FLOOR {
+        criterion += &format!(" --refine-floor {:e}", settings.floor);
+    }
     // A predictor whose residuals dwarf the outputs has diverged on the data.
     let bounded = |e: &Mat<f64>| e.norm_l2() <= DIVERGED * data.y().norm_l2().max(f64::MIN_POSITIVE);
     let Some(e0) = predictor::residuals(&layout, &start, &sig).filter(bounded) else {
@@ -217,13 +242,14 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
         return Ok((model.clone(), report));
     };
     let scale = output_scale(data);
-    let w0 = Weight::of(e0.as_ref(), &scale)?;
+    let w0 = Weight::of(e0.as_ref(), &scale, settings.floor)?;
     let problem = Problem {
         layout: &layout,
         base: &start,
         sig: &sig,
         weight: RefCell::new(w0.clone()),
         scale: scale.clone(),
+        floor: settings.floor,
         reweight: settings.weight == RefineWeight::Ml,
         last: RefCell::new(None),
         centre: RefCell::new(None),
@@ -240,7 +266,7 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
     let trace = levenberg_marquardt_traced(&problem, layout.pack(&start), &lm)?;
     let best = layout.unpack(&trace.theta, &start);
     let e = predictor::residuals(&layout, &best, &sig).ok_or_else(|| Error::Numerical("the refined predictor diverges".into()))?;
-    let w = Weight::of(e.as_ref(), &scale)?;
+    let w = Weight::of(e.as_ref(), &scale, settings.floor)?;
     let mut refined = with_system(model, &best)?;
     let (stop, final_cost, covariance) = if w.log_det <= w0.log_det {
         let stop = match trace.stop {
@@ -405,7 +431,7 @@ fn predictor_radius(model: &LpvModel, data: &Dataset) -> Result<f64> {
 }
 
 /// The weight W = Σ_e⁻¹ of residuals, as a W^½ with (W^½)ᵀ W^½ = W, and
-/// log det Σ_e. The eigenvalues are floored in the outputs' own scale
+/// log det Σ_e. The eigenvalues are floored ([`RefineSettings::floor`]) in the outputs' own scale
 /// (Σ̃ = S⁻¹ Σ_e S⁻¹, S the outputs' RMS), so a change of output units
 /// leaves the weighted problem, and the refined model, as they are.
 #[derive(Clone, Debug)]
@@ -416,7 +442,7 @@ struct Weight {
 }
 
 impl Weight {
-    fn of(e: MatRef<'_, f64>, scale: &[f64]) -> Result<Weight> {
+    fn of(e: MatRef<'_, f64>, scale: &[f64], floor_fraction: f64) -> Result<Weight> {
         let (l, n) = e.shape();
         let covariance = (e * e.transpose()) * faer::Scale(1.0 / n as f64);
         let normalised = Mat::from_fn(l, l, |i, j| covariance[(i, j)] / (scale[i] * scale[j]));
@@ -428,7 +454,7 @@ impl Weight {
         if !(top > 0.0 && top.is_finite()) {
             return Err(Error::Numerical("the residuals are zero or not finite: nothing to refine".into()));
         }
-        let floor = |v: f64| v.max(COVARIANCE_FLOOR * top);
+        let floor = |v: f64| v.max(floor_fraction * top);
         let u = evd.U();
         let half = Mat::from_fn(l, l, |i, j| (0..l).map(|q| u[(i, q)] * u[(j, q)] / floor(s[q]).sqrt()).sum::<f64>() / scale[j]);
         let log_det = (0..l).map(|q| floor(s[q]).ln()).sum::<f64>() + 2.0 * scale.iter().map(|v| v.ln()).sum::<f64>();
@@ -444,6 +470,8 @@ struct Problem<'a> {
     weight: RefCell<Weight>,
     /// The outputs' RMS, the scale W's floor is taken in.
     scale: Vec<f64>,
+    /// W's eigenvalue floor, a fraction of the largest.
+    floor: f64,
     /// Whether W is re-estimated after each accepted step.
     reweight: bool,
     /// The last θ whose cost was evaluated and its residuals, for `accept`
@@ -485,7 +513,7 @@ impl LmProblem for Problem<'_> {
                 .ok_or_else(|| Error::Numerical("the predictor diverges at an accepted model".into()))?,
         };
         if self.reweight {
-            *self.weight.borrow_mut() = Weight::of(e.as_ref(), &self.scale)?;
+            *self.weight.borrow_mut() = Weight::of(e.as_ref(), &self.scale, self.floor)?;
         }
         let cost = self.weighted(e.as_ref());
         Ok((theta, cost))
@@ -516,19 +544,9 @@ impl LmProblem for Problem<'_> {
         Ok(predictor::adjoint_gradient(self.layout, &s, self.sig, w.half.as_ref(), second.as_ref()))
     }
 
-    /// The orthogonal complement of the state basis's directions.
-    fn step_basis(&self, theta: &[f64]) -> Result<Option<Mat<f64>>> {
-        let s = self.layout.unpack(theta, self.base);
-        let tangent = self.layout.similarity_tangent(&s);
-        let (u, sv, _) =
-            crate::linalg::thin_svd(tangent.as_ref()).map_err(|e| Error::decomposition("SVD of the state basis's directions", e))?;
-        let top = sv.first().copied().unwrap_or(0.0);
-        let rank = sv.iter().filter(|&&v| v > 1e-10 * top).count();
-        if rank == 0 {
-            return Ok(None);
-        }
-        let q = u.as_ref().subcols(0, rank).qr().compute_Q();
-        Ok(Some(q.as_ref().subcols(rank, self.layout.len - rank).to_owned()))
+    /// The state basis's directions.
+    fn gauge(&self, theta: &[f64]) -> Result<Option<Mat<f64>>> {
+        Ok(Some(self.layout.similarity_tangent(&self.layout.unpack(theta, self.base))))
     }
 }
 

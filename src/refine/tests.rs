@@ -242,8 +242,9 @@ const LIMIT: u64 = crate::cost::DEFAULT_MEMORY_LIMIT;
 /// refining the same data in other units of that output (y₂ × 10⁻³, the
 /// model's C and D rows and K column rescaled to match) reaches the same
 /// fit: log det Σ_e moves by exactly 2·ln 10⁻³, up to the convergence
-/// tolerance (both searches run to a relative decrease of 1e-10; their
-/// paths differ, as the state basis's complement is not scale invariant).
+/// tolerance (both searches run to a relative decrease of 1e-10; the
+/// steps themselves are unit-free, as the state basis's complement is
+/// taken in the Jacobian's column scaling, but their rounding differs).
 #[test]
 fn refinement_does_not_depend_on_the_output_units() {
     let (mut g, truth, _) = lpv_case(8, (2, 1, 2, 2), [true, true, false, false, true], true, 10, 0.0);

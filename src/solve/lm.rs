@@ -11,7 +11,9 @@
 //! problem that gives the residuals' curvature along a step
 //! ([`LmProblem::curvature`]) gets geodesic acceleration: the step grows
 //! by the second-order correction a/2, and one whose correction is too
-//! large to trust counts as not lowering the cost. The
+//! large to trust counts as not lowering the cost. A problem with a gauge
+//! (directions along which its cost is flat, [`LmProblem::gauge`]) has
+//! its steps solved in a [`GaugeFrame`]. The
 //! loop stops when an accepted step lowers the cost by less than
 //! [`LmSettings::relative_decrease`] of it, when the problem says it is done
 //! ([`LmProblem::done`]), when no step is accepted, or after
@@ -52,11 +54,7 @@ pub trait LmProblem {
         for i in 0..damped.nrows() {
             damped[(i, i)] += lambda * normal[(i, i)].max(1e-12);
         }
-        if damped.nrows() <= SEQUENTIAL_UP_TO {
-            return crate::linalg::cholesky_solve_seq(damped, grad.as_ref());
-        }
-        use faer::prelude::*;
-        damped.llt(Side::Lower).ok().map(|chol| chol.solve(grad))
+        cholesky(damped, grad)
     }
     /// An accepted step's θ and cost, normalised where the problem has a
     /// gauge freedom (the default keeps them).
@@ -77,12 +75,12 @@ pub trait LmProblem {
     fn curvature(&self, _theta: &[f64], _step: &[f64]) -> Result<Option<Mat<f64>>> {
         Ok(None)
     }
-    /// An orthonormal basis Q (p × q) of the directions a step at θ may
-    /// take, where the cost is flat along the others (a gauge: the state
-    /// basis of a state-space model); the step is then solved in Q's
-    /// coordinates, from QᵀJᵀJQ and QᵀJᵀr, whose JᵀJ must be filled whole.
-    /// `None` (the default): every direction.
-    fn step_basis(&self, _theta: &[f64]) -> Result<Option<Mat<f64>>> {
+    /// The directions at θ along which the cost is flat (a gauge: the
+    /// state basis of a state-space model), as the columns of a p × g
+    /// matrix; the step is then kept out of them (see [`GaugeFrame`]), and
+    /// the problem's JᵀJ must be filled whole. `None` (the default): every
+    /// direction is free.
+    fn gauge(&self, _theta: &[f64]) -> Result<Option<Mat<f64>>> {
         Ok(None)
     }
 }
@@ -130,6 +128,79 @@ pub struct LmSettings {
     pub max_iterations: usize,
 }
 
+/// The coordinates a step is solved in where the problem has a gauge:
+/// scaled by D = diag(JᵀJ)^½ (Marquardt's scaling, so that the damping
+/// λ·diag(JᵀJ) becomes λ·I), and restricted there to the orthogonal
+/// complement Q of the gauge's directions D·T. The step is s = D⁻¹ Q z with
+/// (QᵀD⁻¹JᵀJD⁻¹Q + λI) z = QᵀD⁻¹Jᵀr: the damped Gauss–Newton step with the
+/// gauge's directions removed in the damping's own metric. (The undamped
+/// step of the scaled problem has no part along D·T already; an orthogonal
+/// complement in θ's unscaled coordinates, damped by the diagonal of the
+/// rotated matrix, mixes parameters of unlike scales, and on a problem
+/// weighted 10¹⁰ : 1 between outputs it led the search away from the path
+/// Marquardt's steps take.)
+pub struct GaugeFrame {
+    /// D⁻¹'s diagonal.
+    inverse_scale: Vec<f64>,
+    /// Q, p × (p − rank T).
+    q: Mat<f64>,
+}
+
+impl GaugeFrame {
+    /// The frame of the normal matrix `normal` (filled whole) and the gauge
+    /// `tangent`; `None` where the tangent is zero (no gauge to remove).
+    pub fn new(normal: &Mat<f64>, tangent: &Mat<f64>) -> Result<Option<GaugeFrame>> {
+        let p = normal.nrows();
+        let scale: Vec<f64> = (0..p).map(|i| normal[(i, i)].max(1e-12).sqrt()).collect();
+        let scaled = Mat::from_fn(p, tangent.ncols(), |i, j| scale[i] * tangent[(i, j)]);
+        let (u, sv, _) = crate::linalg::thin_svd(scaled.as_ref())
+            .map_err(|e| crate::error::Error::decomposition("SVD of the gauge's directions", e))?;
+        let top = sv.first().copied().unwrap_or(0.0);
+        let rank = sv.iter().filter(|&&v| v > 1e-10 * top).count();
+        if rank == 0 {
+            return Ok(None);
+        }
+        let full = u.as_ref().subcols(0, rank).qr().compute_Q();
+        Ok(Some(GaugeFrame { inverse_scale: scale.iter().map(|d| 1.0 / d).collect(), q: full.as_ref().subcols(rank, p - rank).to_owned() }))
+    }
+
+    /// QᵀD⁻¹v of a column (or columns) in θ's coordinates.
+    pub fn project(&self, v: &Mat<f64>) -> Mat<f64> {
+        let scaled = Mat::from_fn(v.nrows(), v.ncols(), |i, j| self.inverse_scale[i] * v[(i, j)]);
+        self.q.transpose() * scaled
+    }
+
+    /// QᵀD⁻¹ N D⁻¹Q of a normal matrix N filled whole.
+    pub fn normal(&self, n: &Mat<f64>) -> Mat<f64> {
+        let d = &self.inverse_scale;
+        let scaled = Mat::from_fn(n.nrows(), n.ncols(), |i, j| d[i] * n[(i, j)] * d[j]);
+        self.q.transpose() * scaled * &self.q
+    }
+
+    /// D⁻¹Q z: a step in the frame's coordinates, in θ's.
+    pub fn lift(&self, z: &Mat<f64>) -> Mat<f64> {
+        let qz = &self.q * z;
+        Mat::from_fn(qz.nrows(), qz.ncols(), |i, j| self.inverse_scale[i] * qz[(i, j)])
+    }
+
+    /// z of (N + λI) z = g in the frame, or `None` where it is not positive definite.
+    fn damped_step(normal: &Mat<f64>, grad: &Mat<f64>, lambda: f64) -> Option<Mat<f64>> {
+        let mut damped = normal.clone();
+        for i in 0..damped.nrows() {
+            damped[(i, i)] += lambda;
+        }
+        cholesky(damped, grad)
+    }
+}
+
+fn cholesky(damped: Mat<f64>, grad: &Mat<f64>) -> Option<Mat<f64>> {
+    if damped.nrows() <= SEQUENTIAL_UP_TO {
+        return crate::linalg::cholesky_solve_seq(damped, grad.as_ref());
+    }
+    use faer::prelude::*;
+    damped.llt(Side::Lower).ok().map(|chol| chol.solve(grad))
+}
+
 /// Minimises the problem's cost from `start`; returns the last accepted θ.
 pub fn levenberg_marquardt(problem: &impl LmProblem, start: Vec<f64>, s: &LmSettings) -> Result<Vec<f64>> {
     Ok(levenberg_marquardt_traced(problem, start, s)?.theta)
@@ -145,41 +216,52 @@ pub fn levenberg_marquardt_traced(problem: &impl LmProblem, start: Vec<f64>, s: 
         if cost == 0.0 {
             return Ok(LmTrace { theta, steps, stop: LmStop::Converged });
         }
-        let (mut normal, mut grad) = problem.normal_equations(&theta)?;
-        let basis = problem.step_basis(&theta)?;
-        if let Some(q) = &basis {
-            normal = q.transpose() * &normal * q;
-            grad = q.transpose() * &grad;
-        }
+        let (normal, grad) = problem.normal_equations(&theta)?;
+        let frame = match problem.gauge(&theta)? {
+            Some(tangent) => GaugeFrame::new(&normal, &tangent)?,
+            None => None,
+        };
+        let (normal, grad) = match &frame {
+            Some(f) => (f.normal(&normal), f.project(&grad)),
+            None => (normal, grad),
+        };
+        let solve = |rhs: &Mat<f64>, lambda: f64| match &frame {
+            Some(_) => GaugeFrame::damped_step(&normal, rhs, lambda),
+            None => problem.damped_step(&normal, rhs, lambda),
+        };
+        // The damping's metric: diag(JᵀJ), which is the identity in a
+        // gauge frame's scaled coordinates.
+        let norm = |v: &Mat<f64>| {
+            let weight = |i: usize| if frame.is_some() { 1.0 } else { normal[(i, i)].max(1e-12) };
+            (0..v.nrows()).map(|i| weight(i) * v[(i, 0)].powi(2)).sum::<f64>().sqrt()
+        };
         let mut accepted = None;
         for _ in 0..s.max_tries {
             if !(lambda < s.max_lambda) {
                 break;
             }
-            let Some(local) = problem.damped_step(&normal, &grad, lambda) else {
+            let Some(local) = solve(&grad, lambda) else {
                 lambda *= 10.0;
                 continue;
             };
-            // The step in θ; `local` keeps it in the step basis's coordinates.
-            let mut step = match &basis {
-                Some(q) => q * &local,
+            // The step in θ; `local` keeps it in the frame's coordinates.
+            let mut step = match &frame {
+                Some(f) => f.lift(&local),
                 None => local.clone(),
             };
             let plain: Vec<f64> = (0..step.nrows()).map(|i| step[(i, 0)]).collect();
             if let Some(c) = problem.curvature(&theta, &plain)? {
-                let rhs = match &basis {
-                    Some(q) => q.transpose() * &c,
+                let rhs = match &frame {
+                    Some(f) => f.project(&c),
                     None => c,
                 };
-                if let Some(a) = problem.damped_step(&normal, &rhs, lambda) {
-                    // Both in the damping's metric diag(JᵀJ) of the step's coordinates.
-                    let norm = |v: &Mat<f64>| (0..v.nrows()).map(|i| normal[(i, i)].max(1e-12) * v[(i, 0)].powi(2)).sum::<f64>().sqrt();
+                if let Some(a) = solve(&rhs, lambda) {
                     if norm(&a) > ACCELERATION_RATIO * norm(&local) {
                         lambda *= 4.0;
                         continue;
                     }
-                    let a = match &basis {
-                        Some(q) => q * &a,
+                    let a = match &frame {
+                        Some(f) => f.lift(&a),
                         None => a,
                     };
                     step += a * faer::Scale(0.5);
@@ -204,4 +286,68 @@ pub fn levenberg_marquardt_traced(problem: &impl LmProblem, start: Vec<f64>, s: 
         }
     }
     Ok(LmTrace { theta, steps, stop: LmStop::IterationLimit })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 9 × 5 Jacobian with one exact gauge direction t (J t = 0), its
+    /// residuals, and t. Entries from a fixed formula, not random.
+    fn gauged() -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let raw = Mat::from_fn(9, 5, |i, j| ((3 * i + 7 * j) as f64 * 0.37).sin() + if i == j { 1.0 } else { 0.0 });
+        let t = Mat::from_fn(5, 1, |i, _| 1.0 + 0.5 * i as f64);
+        let tt = t.squared_norm_l2();
+        let j = &raw - &raw * &t * t.transpose() * faer::Scale(1.0 / tt);
+        let r = Mat::from_fn(9, 1, |i, _| (i as f64 * 1.3).cos());
+        (j, r, t)
+    }
+
+    fn frame_step(j: &Mat<f64>, r: &Mat<f64>, t: &Mat<f64>, lambda: f64) -> Mat<f64> {
+        let normal = j.transpose() * j;
+        let grad = j.transpose() * r;
+        let frame = GaugeFrame::new(&normal, t).unwrap().expect("a gauge");
+        let z = GaugeFrame::damped_step(&frame.normal(&normal), &frame.project(&grad), lambda).unwrap();
+        frame.lift(&z)
+    }
+
+    /// Where the gauge is an exact null direction of J, the frame's step is
+    /// Marquardt's step (JᵀJ + λ·diag) s = Jᵀr of the whole problem: that
+    /// step has no part along D·t in the scaled coordinates, so removing the
+    /// gauge there changes nothing but the conditioning. Both solved by
+    /// Cholesky of 5 × 5 matrices of condition below 1e4: 1e-10 is far
+    /// above their rounding.
+    #[test]
+    fn the_frames_step_is_marquardts_where_the_gauge_is_exact() {
+        let (j, r, t) = gauged();
+        let lambda = 1e-2;
+        let s = frame_step(&j, &r, &t, lambda);
+        let normal = j.transpose() * &j;
+        let mut damped = normal.clone();
+        for i in 0..5 {
+            damped[(i, i)] += lambda * normal[(i, i)];
+        }
+        let plain = cholesky(damped, &(j.transpose() * &r)).unwrap();
+        assert!((&s - &plain).norm_l2() < 1e-10 * plain.norm_l2(), "{s:?} vs {plain:?}");
+        // And it is orthogonal to the gauge in the damping's metric.
+        let along: f64 = (0..5).map(|i| t[(i, 0)] * normal[(i, i)] * s[(i, 0)]).sum();
+        let scale = (0..5).map(|i| (t[(i, 0)] * normal[(i, i)]).abs()).sum::<f64>() * s.norm_max();
+        assert!(along.abs() < 1e-12 * scale, "tᵀD²s = {along:e}");
+    }
+
+    /// Parameters in other units (θ = S θ', S diagonal over six decades)
+    /// give the same step in θ: the frame is unit-free. The relative
+    /// tolerance 1e-9 allows for the rounding of the scaled Cholesky
+    /// (condition ~1e4) and of the SVD of the gauge.
+    #[test]
+    fn the_frames_step_does_not_depend_on_the_parameters_units() {
+        let (j, r, t) = gauged();
+        let scale = [1e-3, 1.0, 1e2, 1e3, 0.5];
+        let js = Mat::from_fn(9, 5, |i, k| j[(i, k)] * scale[k]);
+        let ts = Mat::from_fn(5, 1, |i, _| t[(i, 0)] / scale[i]);
+        let s = frame_step(&j, &r, &t, 1e-3);
+        let s_units = frame_step(&js, &r, &ts, 1e-3);
+        let back = Mat::from_fn(5, 1, |i, _| s_units[(i, 0)] * scale[i]);
+        assert!((&back - &s).norm_l2() < 1e-9 * s.norm_l2(), "{back:?} vs {s:?}");
+    }
 }

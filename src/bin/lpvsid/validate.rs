@@ -147,6 +147,9 @@ pub(crate) struct RefineArgs {
     /// The output weight: ml (re-estimated after every step: maximum likelihood) or start (the start's, held: robust where outputs are noise-free).
     #[arg(long, default_value = "ml")]
     pub(crate) refine_weight: String,
+    /// The weight's eigenvalue floor, a fraction of the largest in the outputs' own scale (where outputs are noise-free it keeps the likelihood bounded).
+    #[arg(long, default_value_t = lpvsid::refine::DEFAULT_FLOOR)]
+    pub(crate) refine_floor: f64,
     /// Where to write the refined model (JSON).
     #[arg(long)]
     pub(crate) out: PathBuf,
@@ -165,6 +168,7 @@ pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
         tolerance: a.refine_tolerance,
         initial_state: a.initial_state.parse::<InitialState>()?,
         weight: a.refine_weight.parse::<RefineWeight>()?,
+        floor: a.refine_floor,
     };
     let (model, data) = a.on.load(true)?;
     let (refined, report) = model.refine(&data, &settings)?;
