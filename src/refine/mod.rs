@@ -257,7 +257,11 @@ fn refine_deviations(model: &LpvModel, data: &Dataset, settings: &RefineSettings
     let lm = LmSettings {
         initial_lambda: 1e-3,
         shrink: 3.0,
-        min_lambda: 1e-10,
+        // λ is relative to the unit diagonal of the scaled normal matrix:
+        // below 1e-7 it no longer damps, and after a long run of accepted
+        // steps a refused one climbs back by a factor 4 a try (from 1e-10
+        // it took 8 tries on §4.8.1 at 40 dB).
+        min_lambda: 1e-7,
         max_tries: 16,
         max_lambda: 1e10,
         relative_decrease: settings.tolerance,
