@@ -153,8 +153,8 @@ impl GaugeFrame {
         let p = normal.nrows();
         let scale: Vec<f64> = (0..p).map(|i| normal[(i, i)].max(1e-12).sqrt()).collect();
         let scaled = Mat::from_fn(p, tangent.ncols(), |i, j| scale[i] * tangent[(i, j)]);
-        let (u, sv, _) = crate::linalg::thin_svd(scaled.as_ref())
-            .map_err(|e| crate::error::Error::decomposition("SVD of the gauge's directions", e))?;
+        let (u, sv, _) =
+            crate::linalg::thin_svd(scaled.as_ref()).map_err(|e| crate::error::Error::decomposition("SVD of the gauge's directions", e))?;
         let top = sv.first().copied().unwrap_or(0.0);
         let rank = sv.iter().filter(|&&v| v > 1e-10 * top).count();
         if rank == 0 {
