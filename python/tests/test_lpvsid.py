@@ -67,14 +67,16 @@ def test_refined_identify_equals_the_command_line(tmp_path):
     u, y, mu = read_csv(tmp_path / "train.csv")
     cli(
         "identify", "--data", tmp_path / "train.csv", "--method", "lpv-pbsid-opt", "--past", 2, "--future", 2,
-        "--order", 4, "--refine", "pem", "--refine-iterations", 5, "--out", tmp_path / "m.json",
+        "--order", 4, "--refine", "pem", "--refine-iterations", 5, "--refine-floor", "1e-6",
+        "--out", tmp_path / "m.json",
     )
     want = json.loads((tmp_path / "m.json").read_text())
-    model = lpvsid.identify(u, y, mu, method="lpv-pbsid-opt", past=2, future=2, order=4, refine="pem", refine_iterations=5)
+    model = lpvsid.identify(u, y, mu, method="lpv-pbsid-opt", past=2, future=2, order=4, refine="pem", refine_iterations=5,
+                            refine_floor=1e-6)
     got = json.loads(model.to_json())
     assert got == want
     report = got["method"]["refinement"]
-    assert report["criterion"] == "pem" and report["final_cost"] <= report["start_cost"]
+    assert report["criterion"] == "pem --refine-floor 1e-6" and report["final_cost"] <= report["start_cost"]
     with pytest.raises(ValueError, match=r"invalid `refine`: 'newton': expected none, pem or oe"):
         lpvsid.identify(u, y, mu, refine="newton")
 

@@ -227,6 +227,11 @@ fn refinement_refuses_what_it_cannot_do() {
     let json = serde_json::to_string(&report).unwrap();
     let read: RefineReport = serde_json::from_str(&json).unwrap();
     assert!(read.start_cost.is_infinite() && read.final_cost.is_infinite() && read.stop == report.stop, "{json}");
+    // A floor outside (0, 1) is refused, naming the setting.
+    for floor in [0.0, 1.0, f64::NAN] {
+        let err = refine(&m, &long, &RefineSettings { floor, ..settings }, LIMIT).unwrap_err().to_string();
+        assert!(err.contains("refine_floor"), "{err}");
+    }
     // Over the memory limit: refused before any work, naming the stage.
     let err = refine(&m, &long, &settings, 1 << 10).unwrap_err().to_string();
     assert!(err.contains("the refinement") && err.contains("memory"), "{err}");
@@ -274,4 +279,13 @@ fn refinement_does_not_depend_on_the_output_units() {
     assert!(r1.final_cost < r1.start_cost - 1.0, "the floor should be reached: {r1:?}");
     let shift = r2.final_cost - r1.final_cost - 2.0 * s.ln();
     assert!(shift.abs() < 1e-6 * r1.final_cost.abs(), "log det {} and {} (shift {shift:e})", r1.final_cost, r2.final_cost);
+    // The floor binds here: the noise-free output's eigenvalue ends at it,
+    // so the floored log det is ln σ₁ + ln(10⁻³ σ₁) in the outputs' scale,
+    // and a floor six decades lower lets the likelihood go further (by
+    // more than one of those decades: its residuals there shrink below
+    // 10⁻⁴ of the first output's) and names itself in the criterion.
+    let bare = RefineSettings { floor: 1e-9, ..settings };
+    let (_, r3) = refine(&start, &d, &bare, LIMIT).unwrap();
+    assert!(r3.final_cost < r1.final_cost - 10f64.ln(), "floored {} against {}", r1.final_cost, r3.final_cost);
+    assert!(r3.criterion.contains("--refine-floor 1e-9") && !r1.criterion.contains("floor"), "{} / {}", r1.criterion, r3.criterion);
 }
