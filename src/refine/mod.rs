@@ -124,7 +124,7 @@ pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 /// is the likelihood itself. 10⁻³ is an innovation 30 dB below the
 /// largest. On the §3.9 wind turbine (three noise-free outputs, their
 /// start's eigenvalues 3·10⁻⁴ to 7·10⁻³ of the largest) it converges in
-/// 3–6 steps where 10⁻¹² takes 16–50, and 10⁻² weights those outputs below
+/// 3–6 steps where 10⁻¹² takes 13–50, and 10⁻² weights those outputs below
 /// the start's own weight (BENCHMARKS.md, "fourth stage").
 pub const DEFAULT_FLOOR: f64 = 1e-3;
 
