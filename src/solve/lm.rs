@@ -77,9 +77,10 @@ pub trait LmProblem {
     }
     /// The directions at θ along which the cost is flat (a gauge: the
     /// state basis of a state-space model), as the columns of a p × g
-    /// matrix; the step is then kept out of them (see [`GaugeFrame`]), and
-    /// the problem's JᵀJ must be filled whole. `None` (the default): every
-    /// direction is free.
+    /// matrix; the step is then kept out of them (see [`GaugeFrame`]), the
+    /// problem's JᵀJ must be filled whole, and its own
+    /// [`LmProblem::damped_step`] is not called (the frame solves the
+    /// damped step). `None` (the default): every direction is free.
     fn gauge(&self, _theta: &[f64]) -> Result<Option<Mat<f64>>> {
         Ok(None)
     }
