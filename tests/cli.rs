@@ -530,7 +530,8 @@ fn refine_command_refines_a_model_and_refuses_bad_input() {
     let help = text(&lpvsid(&["refine", "--help"]).stdout).split_whitespace().collect::<Vec<_>>().join(" ");
     for default in [
         format!("[default: {}]", lpvsid::refine::DEFAULT_ITERATIONS),
-        format!("[default: {}]", lpvsid::refine::DEFAULT_TOLERANCE),
+        format!("[default: {:e}]", lpvsid::refine::DEFAULT_TOLERANCE),
+        format!("[default: {:e}]", lpvsid::refine::DEFAULT_FLOOR),
         "[default: pem]".into(),
         "[default: estimate]".into(),
         "[default: ml]".into(),

@@ -2,29 +2,48 @@
 //! parameters (`identify::PARAMETERS`): each entry's flag, how it takes its
 //! value, its families, doc line and default become one clap argument, so
 //! a parameter added to the table is a flag of `identify` and `montecarlo`
-//! with no edit here.
+//! (and, a refinement setting, of `refine`) with no edit here.
 
 use clap::{Arg, ArgAction, ArgMatches, Args, Command, FromArgMatches};
 use lpvsid::identify::{FamilyName, Parameter, Params, Setting, Takes, PARAMETERS};
 use lpvsid::{Error, Result};
 
 /// The parameter flags given on a command line, as the table's entries
-/// with their text (none for a switch). `STUDY`: the flags of
-/// `montecarlo`, whose runs are on the CPU backend, so `--backend` is no
-/// flag there.
+/// with their text (none for a switch). `WHICH` says which of the table's
+/// entries are flags: [`IDENTIFY`], [`STUDY`] or [`REFINE`].
 #[derive(Clone, Debug, Default)]
-pub(crate) struct ParamFlags<const STUDY: bool> {
+pub(crate) struct ParamFlags<const WHICH: u8> {
     given: Vec<(&'static Parameter, Option<String>)>,
 }
 
-/// The flags of `identify`.
-pub(crate) type IdentifyFlags = ParamFlags<false>;
-/// The flags of `montecarlo`: every parameter but the backend.
-pub(crate) type StudyFlags = ParamFlags<true>;
+/// Every parameter (`identify`).
+const IDENTIFY: u8 = 0;
+/// Every parameter but the backend (`montecarlo`, whose runs are on the
+/// CPU backend).
+const STUDY: u8 = 1;
+/// The refinement's settings (`refine`, which refines a model it is given).
+const REFINE: u8 = 2;
 
-impl<const STUDY: bool> ParamFlags<STUDY> {
+/// The flags of `identify`.
+pub(crate) type IdentifyFlags = ParamFlags<IDENTIFY>;
+/// The flags of `montecarlo`: every parameter but the backend.
+pub(crate) type StudyFlags = ParamFlags<STUDY>;
+/// The flags of `refine`: the refinement's settings.
+pub(crate) type RefineFlags = ParamFlags<REFINE>;
+
+/// Whether a table entry is one of the refinement's settings
+/// ([`RefineSettings`](lpvsid::refine::RefineSettings)'s fields).
+fn of_refinement(p: &Parameter) -> bool {
+    p.name.starts_with("refine") || p.name == "initial_state"
+}
+
+impl<const WHICH: u8> ParamFlags<WHICH> {
     fn parameters() -> impl Iterator<Item = &'static Parameter> {
-        PARAMETERS.iter().filter(|p| !(STUDY && p.name == "backend"))
+        PARAMETERS.iter().filter(|p| match WHICH {
+            STUDY => p.name != "backend",
+            REFINE => of_refinement(p),
+            _ => true,
+        })
     }
 
     /// Sets the parameters given on `params`, in the table's order; the
@@ -55,9 +74,23 @@ fn setting(p: &Parameter, text: Option<&str>) -> Result<Setting> {
     }
 }
 
+impl RefineFlags {
+    /// The refinement's settings as given, the rest at their defaults; the
+    /// criterion, which `refine` needs, is pem unless given.
+    pub(crate) fn settings(&self) -> Result<lpvsid::refine::RefineSettings> {
+        let mut params = Params::Lti(lpvsid::identify::LtiParams::new(lpvsid::identify::Variant::Opt, 1, 1));
+        if !self.has("refine") {
+            params.set(Setting::Refine(lpvsid::refine::Refinement::Pem))?;
+        }
+        self.apply(&mut params)?;
+        Ok(params.common().refine.clone())
+    }
+}
+
 /// The help line of a parameter's flag: which methods have it, what it
-/// does, and its default.
-fn help(p: &Parameter) -> String {
+/// does, and its default (`refine`'s own default for the criterion, where
+/// `refine` is the command).
+fn help(p: &Parameter, which: u8) -> String {
     let who = match p.families {
         [FamilyName::Lpv] => "LPV methods: ",
         [FamilyName::Periodic] => "Periodic methods: ",
@@ -75,14 +108,16 @@ fn help(p: &Parameter) -> String {
         Some(c) if !who.is_empty() => c.to_lowercase().chain(doc.chars().skip(1)).collect(),
         _ => doc,
     };
-    format!("{who}{doc} [default: {}]", (p.default)())
+    let default = if which == REFINE && p.name == "refine" { "pem".to_string() } else { (p.default)() };
+    format!("{who}{doc} [default: {default}]")
 }
 
-impl<const STUDY: bool> Args for ParamFlags<STUDY> {
+impl<const WHICH: u8> Args for ParamFlags<WHICH> {
     fn augment_args(mut cmd: Command) -> Command {
         for p in Self::parameters() {
             let long = p.flag.trim_start_matches("--");
-            let arg = Arg::new(p.name).long(long).help(help(p)).help_heading("Identification parameters");
+            let heading = if WHICH == REFINE { "Refinement settings" } else { "Identification parameters" };
+            let arg = Arg::new(p.name).long(long).help(help(p, WHICH)).help_heading(heading);
             let arg = match p.takes {
                 Takes::Switch | Takes::SwitchOff => arg.action(ArgAction::SetTrue),
                 Takes::Value | Takes::Gib => {
@@ -99,7 +134,7 @@ impl<const STUDY: bool> Args for ParamFlags<STUDY> {
     }
 }
 
-impl<const STUDY: bool> FromArgMatches for ParamFlags<STUDY> {
+impl<const WHICH: u8> FromArgMatches for ParamFlags<WHICH> {
     fn from_arg_matches(m: &ArgMatches) -> std::result::Result<Self, clap::Error> {
         let mut flags = ParamFlags { given: Vec::new() };
         flags.update_from_arg_matches(m)?;

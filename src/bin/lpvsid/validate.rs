@@ -132,44 +132,20 @@ pub(crate) struct SimulateArgs {
 pub(crate) struct RefineArgs {
     #[command(flatten)]
     pub(crate) on: ModelOnData,
-    /// The criterion: pem (one-step prediction error, maximum likelihood; valid in closed loop) or oe (output error, K held at zero; open-loop data).
-    #[arg(long, default_value = "pem")]
-    pub(crate) refine: String,
-    /// At most this many accepted steps.
-    #[arg(long, default_value_t = lpvsid::refine::DEFAULT_ITERATIONS)]
-    pub(crate) refine_iterations: usize,
-    /// Stop when a step lowers the weighted cost by less than this fraction of it.
-    #[arg(long, default_value_t = lpvsid::refine::DEFAULT_TOLERANCE)]
-    pub(crate) refine_tolerance: f64,
-    /// The initial state: estimate (a parameter) or zero.
-    #[arg(long, default_value = "estimate")]
-    pub(crate) initial_state: String,
-    /// The output weight: ml (re-estimated after every step: maximum likelihood) or start (the start's, held: robust where outputs are noise-free).
-    #[arg(long, default_value = "ml")]
-    pub(crate) refine_weight: String,
-    /// The weight's eigenvalue floor, a fraction of the largest in the outputs' own scale (where outputs are noise-free it keeps the likelihood bounded).
-    #[arg(long, default_value_t = lpvsid::refine::DEFAULT_FLOOR)]
-    pub(crate) refine_floor: f64,
+    #[command(flatten)]
+    pub(crate) settings: crate::flags::RefineFlags,
     /// Where to write the refined model (JSON).
     #[arg(long)]
     pub(crate) out: PathBuf,
 }
 
 pub(crate) fn refine_cmd(a: &RefineArgs) -> Result<()> {
-    use lpvsid::refine::{InitialState, RefineSettings, RefineWeight, Refinement};
+    use lpvsid::refine::Refinement;
     lpvsid::output::check_writable(&a.out)?;
-    let criterion: Refinement = a.refine.parse()?;
-    if criterion == Refinement::None {
+    let settings = a.settings.settings()?;
+    if settings.criterion == Refinement::None {
         return Err(Error::InvalidOption { option: "--refine".into(), message: "must be pem or oe here".into() });
     }
-    let settings = RefineSettings {
-        criterion,
-        max_iterations: a.refine_iterations,
-        tolerance: a.refine_tolerance,
-        initial_state: a.initial_state.parse::<InitialState>()?,
-        weight: a.refine_weight.parse::<RefineWeight>()?,
-        floor: a.refine_floor,
-    };
     let (model, data) = a.on.load(true)?;
     let (refined, report) = model.refine(&data, &settings)?;
     for line in report.summary() {
