@@ -108,6 +108,7 @@ fn check_jacobian(model: &LpvModel, data: &Dataset) {
     let h_num = j.transpose() * &j;
     let g_num = j.transpose() * &ev;
     let rel = |a: &Mat<f64>, b: &Mat<f64>| (a - b).norm_l2() / b.norm_l2();
+    eprintln!("{p} parameters: JᵀJ {:.1e}, Jᵀe {:.1e} off the central differences (relative)", rel(&h, &h_num), rel(&g, &g_num));
     assert!(rel(&h, &h_num) < 1e-6, "JᵀJ off by {:e} ({p} parameters)", rel(&h, &h_num));
     assert!(rel(&g, &g_num) < 1e-6, "Jᵀe off by {:e} ({p} parameters)", rel(&g, &g_num));
     // Summed on one thread, and overlapped with the products on two and
