@@ -83,7 +83,7 @@ impl RefineFlags {
             params.set(Setting::Refine(lpvsid::refine::Refinement::Pem))?;
         }
         self.apply(&mut params)?;
-        Ok(params.common().refine.clone())
+        Ok(params.common().refine)
     }
 }
 
