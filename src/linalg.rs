@@ -561,3 +561,79 @@ mod tests {
         }
     }
 }
+
+/// Columns a [`times_columns`] pass holds at once, one per vector lane.
+const COLUMN_LANES: usize = 4;
+/// Output rows a [`times_columns`] pass sums at once (their sums stay in
+/// registers: 12 × 4 lanes and one column vector in 16 AVX2 registers).
+const ROW_GROUP: usize = 12;
+
+/// out = W·Z for `cols` columns z_j of length q that `fill(j, z)` writes
+/// one at a time, with W given transposed and row-major (`wt[r·rows + i]`
+/// = W[i, r], so `rows` = wt.len() / q): `out` holds the result column
+/// after column (rows × cols, column-major), overwritten.
+///
+/// Four columns go through at once, one per vector lane, and up to twelve
+/// of W's rows are summed in registers, so each entry of Z is read once
+/// per twelve rows and each of W's once per four columns. Every output is
+/// summed over r = 0, 1, … in order from zero, exactly as
+/// `for r { out[i] += W[i, r]·z[r] }` does (no fused multiply-add), so the
+/// result is bit-identical to the plain loop.
+pub(crate) fn times_columns(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut(usize, &mut [f64]), out: &mut [f64]) {
+    struct Pass<'a> {
+        wt: &'a [f64],
+        rows: usize,
+        cols: usize,
+        fill: &'a mut dyn FnMut(usize, &mut [f64]),
+        out: &'a mut [f64],
+    }
+    impl pulp::WithSimd for Pass<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            times_columns_body(self.wt, self.rows, self.cols, self.fill, self.out)
+        }
+    }
+    pulp::Arch::new().dispatch(Pass { wt, rows, cols, fill, out })
+}
+
+#[inline(always)]
+fn times_columns_body(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut(usize, &mut [f64]), out: &mut [f64]) {
+    assert!(rows > 0 && wt.len() % rows == 0 && out.len() == rows * cols, "times_columns: shapes");
+    let q = wt.len() / rows;
+    // The block's columns, interleaved: zt[r·LANES + c] = z_c[r].
+    let mut column = vec![0.0; q];
+    let mut zt = vec![0.0; q * COLUMN_LANES];
+    for first in (0..cols).step_by(COLUMN_LANES) {
+        let width = COLUMN_LANES.min(cols - first);
+        for c in 0..COLUMN_LANES {
+            if c < width {
+                fill(first + c, &mut column);
+                for (r, v) in column.iter().enumerate() {
+                    zt[r * COLUMN_LANES + c] = *v;
+                }
+            } else {
+                for r in 0..q {
+                    zt[r * COLUMN_LANES + c] = 0.0;
+                }
+            }
+        }
+        for top in (0..rows).step_by(ROW_GROUP) {
+            let group = ROW_GROUP.min(rows - top);
+            let mut acc = [[0.0f64; COLUMN_LANES]; ROW_GROUP];
+            for (z, w) in zt.chunks_exact(COLUMN_LANES).zip(wt.chunks_exact(rows)) {
+                let z: &[f64; COLUMN_LANES] = z.try_into().expect("a lane block");
+                for (a, &wv) in acc.iter_mut().zip(&w[top..top + group]) {
+                    for t in 0..COLUMN_LANES {
+                        a[t] += wv * z[t];
+                    }
+                }
+            }
+            for c in 0..width {
+                for (i, a) in acc.iter().enumerate().take(group) {
+                    out[(first + c) * rows + top + i] = a[c];
+                }
+            }
+        }
+    }
+}

@@ -492,8 +492,10 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     stage("Γ·K·Z0");
     // Γ·K·Z0 = W·Z0 column by column, in parallel over blocks of columns:
     // each column of Z0 is filled into a buffer and multiplied by W there
-    // (f·l·q_s multiply-adds). Z0 is never stored. (faer's GEMM of f·l = 9
-    // rows by blocks of Z0 ran at < 1 Gflop/s on long records, measured.)
+    // (f·l·q_s multiply-adds, four columns at a time in vector lanes, see
+    // `times_columns`). Z0 is never stored. (faer's GEMM of f·l = 9 rows by
+    // blocks of Z0 ran at < 1 Gflop/s on long records, measured; the plain
+    // loop of column after column at about 2 Gflop/s a core.)
     let starts = job.starts;
     let at = |c: usize| starts.map_or(c, |s| s[c]);
     state.check(kd, &(0..at(nt - 1) + 1))?;
@@ -503,15 +505,8 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     let mut values = vec![0.0; fl * nt];
     const STEP: usize = 256;
     values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
-        let mut z = vec![0.0; qs];
-        for (j, col) in out.chunks_mut(fl).enumerate() {
-            state.fill_column(kd, at(b * STEP + j), &mut z);
-            for (zr, wr) in z.iter().zip(wt.chunks(fl)) {
-                for (o, wv) in col.iter_mut().zip(wr) {
-                    *o += wv * zr;
-                }
-            }
-        }
+        let mut fill = |j: usize, z: &mut [f64]| state.fill_column(kd, at(b * STEP + j), z);
+        crate::linalg::times_columns(&wt, fl, out.len() / fl, &mut fill, out);
     });
     let gkz = faer::MatRef::from_column_major_slice(&values, fl, nt).to_owned();
     Ok((gkz, reports))
