@@ -600,7 +600,35 @@ pub(crate) fn times_columns(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn
 #[inline(always)]
 fn times_columns_body(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut(usize, &mut [f64]), out: &mut [f64]) {
     assert!(rows > 0 && wt.len() % rows == 0 && out.len() == rows * cols, "times_columns: shapes");
+    // Groups of g rows, g a compile-time constant (the sums then stay in
+    // registers): as few passes over the columns as twelve rows a pass
+    // allow, the rows shared evenly between them.
+    let passes = rows.div_ceil(ROW_GROUP);
+    let g = rows.div_ceil(passes);
+    macro_rules! with_group {
+        ($($n:literal)*) => {
+            match g {
+                $($n => group_passes::<$n>(wt, rows, cols, fill, out),)*
+                _ => unreachable!("a group of 1 to {ROW_GROUP} rows"),
+            }
+        };
+    }
+    with_group!(1 2 3 4 5 6 7 8 9 10 11 12)
+}
+
+/// [`times_columns_body`] in groups of G rows.
+#[inline(always)]
+fn group_passes<const G: usize>(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut(usize, &mut [f64]), out: &mut [f64]) {
     let q = wt.len() / rows;
+    let groups = rows.div_ceil(G);
+    // W's rows padded with zero rows to whole groups, group after group:
+    // wg[(grp·q + r)·G + i] = W[grp·G + i, r].
+    let mut wg = vec![0.0; groups * q * G];
+    for r in 0..q {
+        for i in 0..rows {
+            wg[((i / G) * q + r) * G + i % G] = wt[r * rows + i];
+        }
+    }
     // The block's columns, interleaved: zt[r·LANES + c] = z_c[r].
     let mut column = vec![0.0; q];
     let mut zt = vec![0.0; q * COLUMN_LANES];
@@ -618,20 +646,21 @@ fn times_columns_body(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut
                 }
             }
         }
-        for top in (0..rows).step_by(ROW_GROUP) {
-            let group = ROW_GROUP.min(rows - top);
-            let mut acc = [[0.0f64; COLUMN_LANES]; ROW_GROUP];
-            for (z, w) in zt.chunks_exact(COLUMN_LANES).zip(wt.chunks_exact(rows)) {
+        for grp in 0..groups {
+            let mut acc = [[0.0f64; COLUMN_LANES]; G];
+            let w = &wg[grp * q * G..(grp + 1) * q * G];
+            for (z, w) in zt.chunks_exact(COLUMN_LANES).zip(w.chunks_exact(G)) {
                 let z: &[f64; COLUMN_LANES] = z.try_into().expect("a lane block");
-                for (a, &wv) in acc.iter_mut().zip(&w[top..top + group]) {
+                let w: &[f64; G] = w.try_into().expect("a row group");
+                for i in 0..G {
                     for t in 0..COLUMN_LANES {
-                        a[t] += wv * z[t];
+                        acc[i][t] += w[i] * z[t];
                     }
                 }
             }
             for c in 0..width {
-                for (i, a) in acc.iter().enumerate().take(group) {
-                    out[(first + c) * rows + top + i] = a[c];
+                for (i, a) in acc.iter().enumerate().take(rows - grp * G) {
+                    out[(first + c) * rows + grp * G + i] = a[c];
                 }
             }
         }
