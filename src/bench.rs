@@ -44,6 +44,10 @@ pub struct BenchRow {
     pub rank: Option<usize>,
     /// Validation VAF per output.
     pub vaf: Vec<f64>,
+    /// Seconds from each stage the identification announced to the next
+    /// (the first from the start: binding, the data checks and the plan),
+    /// in order.
+    pub stages: Vec<(String, f64)>,
 }
 
 /// The route of a bench run.
@@ -160,10 +164,23 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
         (m.start)();
     }
     let t0 = Instant::now();
+    let marks = std::sync::Arc::new(std::sync::Mutex::new(vec![("binding".to_string(), t0)]));
+    let seen = marks.clone();
     // Binding (the data checks, the working data, the plan) is part of
     // what an identification costs.
-    let id = opts.bind(&exp.train)?.with_backend(backend).identify()?;
+    let id = opts
+        .bind(&exp.train)?
+        .with_backend(backend)
+        .with_observer(move |stage| seen.lock().expect("the stage marks' lock").push((stage.to_string(), Instant::now())))
+        .identify()?;
     let seconds = t0.elapsed().as_secs_f64();
+    let end = t0 + std::time::Duration::from_secs_f64(seconds);
+    let marks = marks.lock().expect("the stage marks' lock").clone();
+    let stages = marks
+        .iter()
+        .enumerate()
+        .map(|(i, (name, at))| (name.clone(), marks.get(i + 1).map_or(end, |next| next.1).duration_since(*at).as_secs_f64()))
+        .collect();
     let counted = meter.map(|m| (m.peak)());
     let p = id.projection.plan();
     let peak_bytes = match (counted, reset, before, status_kib("VmHWM:")) {
@@ -185,6 +202,7 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
         estimated_bytes: p.chosen.bytes,
         rank: report.low_rank.or(report.selected_rows),
         vaf: vaf(exp.validation.y(), y_hat.as_ref())?,
+        stages,
     })
 }
 

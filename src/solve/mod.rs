@@ -321,14 +321,39 @@ pub struct Solution {
 }
 
 fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>)> {
-    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| Error::decomposition(format!("eigendecomposition of the {what}"), e))?;
-    // faer sorts ascending; we want descending (largest first).
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
     let n = g.nrows();
-    let s = evd.S().column_vector();
+    let par = decomposition_parallelism(n);
+    let mut s = faer::diag::Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, Default::default()));
+    self_adjoint_evd(g, s.as_mut(), Some(u.as_mut()), par, MemStack::new(&mut buf), Default::default())
+        .map_err(|e| Error::decomposition(format!("eigendecomposition of the {what}"), e))?;
+    let evd = (s, u);
+    // faer sorts ascending; we want descending (largest first).
+    let s = evd.0.column_vector();
     let vals: Vec<f64> = (0..n).rev().map(|i| s[i].max(0.0)).collect();
-    let u = evd.U();
+    let u = evd.1.as_ref();
     let vecs = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
     Ok((vals, vecs))
+}
+
+/// Matrices smaller than this are decomposed (tridiagonalised, or
+/// eigendecomposed) on one thread: there the second thread costs more in
+/// synchronisation than it saves (dev-2c-zen, q = 422: the tridiagonal
+/// reduction 3.2 ms on one thread against 6.9 ms on two, the
+/// eigendecomposition 9.4 against 11.6 ms; from 600 on the two are even).
+pub(crate) const DECOMPOSE_ALONE_BELOW: usize = 512;
+
+/// The parallelism of a decomposition of an n × n matrix: one thread below
+/// [`DECOMPOSE_ALONE_BELOW`], else faer's global setting.
+pub(crate) fn decomposition_parallelism(n: usize) -> faer::Par {
+    if n < DECOMPOSE_ALONE_BELOW {
+        faer::Par::Seq
+    } else {
+        faer::get_global_parallelism()
+    }
 }
 
 pub(crate) fn check_tsvd_rank(k: usize, max: usize) -> Result<()> {

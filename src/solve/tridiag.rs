@@ -125,7 +125,7 @@ struct Reduced {
 impl Reduced {
     fn new(g: MatRef<'_, f64>) -> Self {
         let n = g.nrows();
-        let par = faer::get_global_parallelism();
+        let par = super::decomposition_parallelism(n);
         let mut a = g.to_owned();
         let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
         let mut hh = Mat::<f64>::zeros(bs, n.saturating_sub(1));
@@ -142,7 +142,7 @@ impl Reduced {
         if n <= 1 {
             return;
         }
-        let par = faer::get_global_parallelism();
+        let par = super::decomposition_parallelism(n);
         let req = StackReq::any_of(&[
             householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),
             householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),

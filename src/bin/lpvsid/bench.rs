@@ -22,6 +22,9 @@ pub(crate) struct BenchArgs {
     /// Also time this many runs of the §4.8.1 Monte-Carlo study (0: none).
     #[arg(long, default_value_t = 0)]
     pub(crate) montecarlo: usize,
+    /// Print under each row the seconds of each stage of its identification.
+    #[arg(long)]
+    pub(crate) stages: bool,
     /// Write the rows as JSON lines to this file as well.
     #[arg(long)]
     pub(crate) json: Option<PathBuf>,
@@ -93,6 +96,10 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
                         r.flops / 1e9,
                         r.rank.map_or("-".into(), |m| m.to_string())
                     );
+                    if a.stages {
+                        let parts = r.stages.iter().map(|(name, t)| format!("{name} {:.1} ms", t * 1e3)).collect::<Vec<_>>();
+                        println!("{:>12}stages: {}", "", parts.join("; "));
+                    }
                     if let Some(w) = json.as_mut() {
                         use std::io::Write;
                         let line = serde_json::to_string(&r).map_err(|e| Error::Numerical(format!("bench row to JSON: {e}")))?;
