@@ -518,50 +518,6 @@ pub(crate) fn cholesky_solve_seq(mut a: Mat<f64>, b: MatRef<'_, f64>) -> Option<
     Some(x)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A deterministic pseudo-random matrix (xorshift), entries in (−1, 1).
-    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        Mat::from_fn(rows, cols, |_, _| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        })
-    }
-
-    /// The nested solver agrees with the minimum-norm SVD solve of every
-    /// prefix, with and without exact column dependencies (a noise-free
-    /// channel's): 1e-9 relative is far above f64 rounding of these
-    /// well-conditioned 200 × 24 problems and far below any real disagreement
-    /// (a wrong null-space component is O(1)).
-    #[test]
-    fn nested_lstsq_matches_the_minimum_norm_solve() {
-        for dependent in [false, true] {
-            let mut at = noise(200, 24, 7);
-            if dependent {
-                // Column 5 = col 0 + 2 col 3, column 13 = col 2 − col 7, column 20 = 0.5 col 13 (a dependent on a dependent).
-                for i in 0..200 {
-                    at[(i, 5)] = at[(i, 0)] + 2.0 * at[(i, 3)];
-                    at[(i, 13)] = at[(i, 2)] - at[(i, 7)];
-                    at[(i, 20)] = 0.5 * at[(i, 13)];
-                }
-            }
-            let problems = vec![(4, 4..6), (8, 8..10), (14, 15..17), (21, 21..24), (18, 5..6)];
-            let nested = nested_lstsq(at.as_ref(), &problems, "test").unwrap();
-            for ((p, t), ls) in problems.iter().zip(&nested) {
-                let svd = lstsq_rows(at.subcols(0, *p).transpose(), at.subcols(t.start, t.len()).transpose(), "test").unwrap();
-                assert_eq!(ls.rank, svd.rank, "prefix {p}, dependent {dependent}");
-                let err = (&ls.theta - &svd.theta).norm_max();
-                assert!(err < 1e-9 * (1.0 + svd.theta.norm_max()), "prefix {p}, dependent {dependent}: {err}");
-            }
-        }
-    }
-}
-
 /// Columns a [`times_columns`] pass holds at once, one per vector lane.
 const COLUMN_LANES: usize = 4;
 /// Output rows a [`times_columns`] pass sums at once (their sums stay in
@@ -599,7 +555,7 @@ pub(crate) fn times_columns(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn
 
 #[inline(always)]
 fn times_columns_body(wt: &[f64], rows: usize, cols: usize, fill: &mut dyn FnMut(usize, &mut [f64]), out: &mut [f64]) {
-    assert!(rows > 0 && wt.len() % rows == 0 && out.len() == rows * cols, "times_columns: shapes");
+    assert!(rows > 0 && wt.len().is_multiple_of(rows) && out.len() == rows * cols, "times_columns: shapes");
     // Groups of g rows, g a compile-time constant (the sums then stay in
     // registers): as few passes over the columns as twelve rows a pass
     // allow, the rows shared evenly between them.
@@ -663,6 +619,76 @@ fn group_passes<const G: usize>(wt: &[f64], rows: usize, cols: usize, fill: &mut
                     out[(first + c) * rows + grp * G + i] = a[c];
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random matrix (xorshift), entries in (−1, 1).
+    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        Mat::from_fn(rows, cols, |_, _| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+    }
+
+    /// The nested solver agrees with the minimum-norm SVD solve of every
+    /// prefix, with and without exact column dependencies (a noise-free
+    /// channel's): 1e-9 relative is far above f64 rounding of these
+    /// well-conditioned 200 × 24 problems and far below any real disagreement
+    /// (a wrong null-space component is O(1)).
+    #[test]
+    fn nested_lstsq_matches_the_minimum_norm_solve() {
+        for dependent in [false, true] {
+            let mut at = noise(200, 24, 7);
+            if dependent {
+                // Column 5 = col 0 + 2 col 3, column 13 = col 2 − col 7, column 20 = 0.5 col 13 (a dependent on a dependent).
+                for i in 0..200 {
+                    at[(i, 5)] = at[(i, 0)] + 2.0 * at[(i, 3)];
+                    at[(i, 13)] = at[(i, 2)] - at[(i, 7)];
+                    at[(i, 20)] = 0.5 * at[(i, 13)];
+                }
+            }
+            let problems = vec![(4, 4..6), (8, 8..10), (14, 15..17), (21, 21..24), (18, 5..6)];
+            let nested = nested_lstsq(at.as_ref(), &problems, "test").unwrap();
+            for ((p, t), ls) in problems.iter().zip(&nested) {
+                let svd = lstsq_rows(at.subcols(0, *p).transpose(), at.subcols(t.start, t.len()).transpose(), "test").unwrap();
+                assert_eq!(ls.rank, svd.rank, "prefix {p}, dependent {dependent}");
+                let err = (&ls.theta - &svd.theta).norm_max();
+                assert!(err < 1e-9 * (1.0 + svd.theta.norm_max()), "prefix {p}, dependent {dependent}: {err}");
+            }
+        }
+    }
+
+    /// The blocked W·Z against the plain loop it replaces, for row counts
+    /// that fill one group, several groups and a remainder, and column
+    /// counts with and without a partial lane block: the same sums in the
+    /// same order, so equal to the last bit.
+    #[test]
+    fn times_columns_equals_the_plain_loop_bit_for_bit() {
+        for (rows, q, cols) in [(1, 5, 1), (9, 422, 13), (12, 7, 4), (13, 30, 9), (30, 17, 6)] {
+            let wt: Vec<f64> = (0..q * rows).map(|i| ((i * 37 % 101) as f64 - 50.0) / 7.0).collect();
+            let column =
+                |j: usize, z: &mut [f64]| z.iter_mut().enumerate().for_each(|(r, v)| *v = ((r * 13 + j * 29) % 17) as f64 / 3.0 - 2.5);
+            let mut plain = vec![0.0; rows * cols];
+            let mut z = vec![0.0; q];
+            for j in 0..cols {
+                column(j, &mut z);
+                for (r, zr) in z.iter().enumerate() {
+                    for i in 0..rows {
+                        plain[j * rows + i] += wt[r * rows + i] * zr;
+                    }
+                }
+            }
+            let mut out = vec![f64::NAN; rows * cols];
+            super::times_columns(&wt, rows, cols, &mut |j, z| column(j, z), &mut out);
+            assert!(out.iter().zip(&plain).all(|(a, b)| a.to_bits() == b.to_bits()), "{rows} rows, {q} entries, {cols} columns");
         }
     }
 }
