@@ -148,7 +148,21 @@ fn status_kib(key: &str) -> Option<u64> {
 /// thread pool) are then made before the first measured row, whose time
 /// and peak are its own.
 pub fn warm_up(backend: &dyn KernelBackend) -> Result<()> {
-    run(&data(1000)?, 3, Route::Primal, backend).map(|_| ())
+    run(&data(1000)?, 3, Route::Primal, backend)?;
+    // Which thread runs which piece of a parallel product varies from run
+    // to run (work stealing), and the decompositions of small matrices run
+    // on the calling thread alone: a product on every thread of the pool
+    // and on this one, each on its own thread, makes every thread's
+    // packing buffer now rather than in a measured row.
+    let product = || {
+        let a = faer::Mat::<f64>::from_fn(256, 256, |i, j| ((i + 2 * j) % 7) as f64);
+        let mut c = faer::Mat::<f64>::zeros(256, 256);
+        faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Replace, a.as_ref(), a.as_ref(), 1.0, faer::Par::Seq);
+        std::hint::black_box(&c);
+    };
+    rayon::broadcast(|_| product());
+    product();
+    Ok(())
 }
 
 /// Runs one configuration on data from [`data`].
