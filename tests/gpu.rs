@@ -294,9 +294,15 @@ fn gpu_primal_gram_matches_cpu() {
 }
 
 /// A whole identification along the primal route with the device's Gram
-/// matrices gives the CPU route's model: Γ·K·Z0 to 1e-9 (the Gram agrees to
-/// ~1e-13; the solve and the SVD amplify it by the Gram's condition number,
-/// ~1e3 here), and the same validation VAF to 1e-6 points.
+/// matrices gives the CPU route's model: Γ·K·Z0 to 1e-7, and the same
+/// validation VAF to 1e-6 points. The Gram agrees to ~1e-13. It is rank
+/// deficient (the §4.8.1 scheduling's: rank 242 of 422 at N = 1000) and
+/// goes through the tridiagonal GCV, whose residual
+/// ‖Y‖² − c̃ᵀw − λ‖w‖² is about 1e-4 of ‖Y‖² at 40 dB. That cancellation
+/// turns the Gram's difference into ~1e-9 of the GCV function and moves
+/// GCV's λ by ~4e-7 (measured on lavapipe: 0.41652606 against 0.41652588).
+/// The fixed-λ solve and the SVD then carry this into Γ·K·Z0 at ~1e-8
+/// (measured 9.4e-9).
 #[test]
 fn gpu_primal_route_matches_cpu() {
     use lpvsid::identify::Form;
@@ -308,7 +314,7 @@ fn gpu_primal_route_matches_cpu() {
     let gpu = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&b).project().unwrap();
     assert_eq!(gpu.route(), Some("primal"));
     let d = rel(cpu.gamma_k_z0(), gpu.gamma_k_z0());
-    assert!(d < 1e-9, "Γ·K·Z0 relative difference {d:e}");
+    assert!(d < 1e-7, "Γ·K·Z0 relative difference {d:e}");
     let a = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&CpuBackend).identify().unwrap();
     let g = opts.check().unwrap().bind(&exp.train).unwrap().with_backend(&b).identify().unwrap();
     let va = vaf(exp.validation.y(), a.model.simulate(&exp.validation, None).unwrap().as_ref()).unwrap();

@@ -197,6 +197,16 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
 }
 
+/// How far above the rank tolerance τ GCV's λ must lie for a
+/// rank-deficient Gram to stay on the tridiagonal route: each of its null
+/// directions (δ ≤ τ) then adds 1 − δ/λ ≥ 1 − 10⁻⁶ to the trace instead of
+/// 1. On the §4.8.1 study at 40 dB (the Gram of rank 242 of 422, λ ≈ 0.4)
+/// the chosen λ moved by at most 1e-5 relative, the golden search's own
+/// tolerance, and the validation VAF by at most 3e-8 points, against the
+/// eigendecomposition route; noise-free data (λ near rounding) still take
+/// that route.
+pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
+
 /// Tikhonov + GCV in the primal form from the Gram matrices alone (G = ΦΦᵀ,
 /// q × q; C = YΦᵀ, l × q; ‖Y‖²; Ñ columns), without eigenvectors: G = Q T
 /// Qᵀ, C̃ = Qᵀ Cᵀ, and for every λ, with W = (T + λI)⁻¹ C̃,
@@ -210,21 +220,23 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
 /// add 1 each to the trace). 4/3 q³ flops for the reduction against ≈ 9q³
 /// for an eigendecomposition with vectors; Θᵀ = Q W at the chosen λ.
 ///
-/// Only for a numerically full-rank Gram with q < Ñ: a null direction of G
-/// sits in T at rounding level ε, not at zero, and adds λ/(ε + λ) to a trace
-/// from which Ñ − q < its count is subtracted, so at small λ the
-/// denominator would be a difference of nearly equal numbers. A Gram with
-/// an eigenvalue below max(q, Ñ)·ε·Λ_max (a Sturm count on T, as the
-/// eigendecomposition route's rank tolerance), or q ≥ Ñ, goes through
-/// [`super::solve_gram_eigen`] instead, which drops those directions
-/// exactly.
+/// For q < Ñ. A null direction of G sits in T at rounding level δ, not at
+/// zero, and adds λ/(δ + λ) to the trace where it should add 1: wrong
+/// where λ is near δ, within λ's relative rounding where λ is far above
+/// it. So a Gram with eigenvalues below the rank tolerance τ =
+/// max(q, Ñ)·ε·Λ_max (a Sturm count on T, the eigendecomposition route's
+/// tolerance) keeps this route where GCV's λ is above
+/// [`RANK_DEFICIENT_MARGIN`]·τ, and otherwise (a λ near rounding, as on
+/// noise-free data) goes through [`super::solve_gram_eigen`], which drops
+/// those directions exactly; q ≥ Ñ always does.
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
     let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
-    if q >= samples || red.t.count_below(tol) > 0 {
+    if q >= samples {
         return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
     }
+    let rank_deficient = red.t.count_below(tol) > 0;
     let mut ct = c.transpose().to_owned();
     red.apply(ct.as_mut(), true);
     let null = samples as f64 - q as f64;
@@ -236,6 +248,9 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
         num / (den * den)
     };
     let (lambda, curve) = red.choose_lambda(&gcv)?;
+    if rank_deficient && lambda < RANK_DEFICIENT_MARGIN * tol {
+        return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
+    }
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     let mut theta_t = w;
     red.apply(theta_t.as_mut(), false);
