@@ -199,12 +199,12 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
 
 /// How far above the rank tolerance τ GCV's λ must lie for a
 /// rank-deficient Gram to stay on the tridiagonal route: each of its null
-/// directions (δ ≤ τ) then adds 1 − δ/λ ≥ 1 − 10⁻⁶ to the trace instead of
-/// 1. On the §4.8.1 study at 40 dB (the Gram of rank 242 of 422, λ ≈ 0.4)
-/// the chosen λ moved by at most 1e-5 relative, the golden search's own
-/// tolerance, and the validation VAF by at most 3e-8 points, against the
-/// eigendecomposition route; noise-free data (λ near rounding) still take
-/// that route.
+/// directions (δ ≤ τ) then adds 1 − δ/λ, at least 1 − 10⁻⁶, to the trace
+/// where it should add exactly one. On the §4.8.1 study at 40 dB (the Gram
+/// of rank 242 of 422, λ ≈ 0.4) the chosen λ moved by at most 1e-5
+/// relative, the golden search's own tolerance, and the validation VAF by
+/// at most 3e-8 points, against the eigendecomposition route; noise-free
+/// data (λ near rounding) still take that route.
 pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
 
 /// Tikhonov + GCV in the primal form from the Gram matrices alone (G = ΦΦᵀ,
