@@ -65,6 +65,41 @@ impl Tridiagonal {
         num / (den * den)
     }
 
+    /// The largest magnitude among the eigenvalues below `tol` (a
+    /// rank-deficient Gram's null directions, at rounding level in T, of
+    /// either sign), by bisection on Sturm counts; 0 where there are none.
+    fn null_magnitude(&self, tol: f64) -> f64 {
+        let k = self.count_below(tol);
+        if k == 0 {
+            return 0.0;
+        }
+        let floor = (0..self.diag.len())
+            .map(|i| {
+                self.diag[i]
+                    - if i > 0 { self.off[i - 1].abs() } else { 0.0 }
+                    - if i + 1 < self.diag.len() { self.off[i].abs() } else { 0.0 }
+            })
+            .fold(f64::MAX, f64::min)
+            .min(-tol);
+        // The smallest x with at least `count` eigenvalues below it.
+        let point = |count: usize| {
+            let (mut lo, mut hi) = (floor, tol);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if mid <= lo || mid >= hi {
+                    break;
+                }
+                if self.count_below(mid) >= count {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            hi
+        };
+        point(k).abs().max(point(1).abs())
+    }
+
     /// An upper bound of the largest eigenvalue (Gershgorin).
     fn max_eigenvalue_bound(&self) -> f64 {
         let n = self.diag.len();
@@ -197,15 +232,21 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     Ok(Solution { coefficients: alpha_t.transpose().to_owned(), report })
 }
 
-/// How far above the rank tolerance τ GCV's λ must lie for a
-/// rank-deficient Gram to stay on the tridiagonal route: each of its null
-/// directions (δ ≤ τ) then adds 1 − δ/λ, at least 1 − 10⁻⁶, to the trace
-/// where it should add exactly one. On the §4.8.1 study at 40 dB (the Gram
-/// of rank 242 of 422, λ ≈ 0.4) the chosen λ moved by at most 1e-5
-/// relative, the golden search's own tolerance, and the validation VAF by
-/// at most 3e-8 points, against the eigendecomposition route; noise-free
-/// data (λ near rounding) still take that route.
+/// How far above a rank-deficient Gram's null eigenvalues in T (δ, at
+/// rounding level, of either sign) GCV's λ must lie for the Gram to stay on
+/// the tridiagonal route: each null direction then adds 1 ∓ δ/λ, within
+/// 10⁻⁶ of one, to the trace where it should add exactly one. On the §4.8.1
+/// study at 40 dB (the Gram of rank 242 of 422, λ ≈ 0.4) the chosen λ moved
+/// by at most 1e-5 relative, the golden search's own tolerance, and the
+/// validation VAF by at most 3e-8 points, against the eigendecomposition
+/// route.
 pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
+
+/// The most a rank-deficient Gram's GCV residual ‖Y‖² − c̃ᵀw − λ‖w‖² may
+/// have cancelled (‖Y‖² over the residual) for the tridiagonal route: on
+/// noise-free data the residual is at rounding level and the eigenvalue
+/// route, which computes it without that difference, takes over.
+pub const MOST_CANCELLATION: f64 = 1e5;
 
 /// Tikhonov + GCV in the primal form from the Gram matrices alone (G = ΦΦᵀ,
 /// q × q; C = YΦᵀ, l × q; ‖Y‖²; Ñ columns), without eigenvectors: G = Q T
@@ -226,9 +267,11 @@ pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
 /// it. So a Gram with eigenvalues below the rank tolerance τ =
 /// max(q, Ñ)·ε·Λ_max (a Sturm count on T, the eigendecomposition route's
 /// tolerance) keeps this route where GCV's λ is above
-/// [`RANK_DEFICIENT_MARGIN`]·τ, and otherwise (a λ near rounding, as on
-/// noise-free data) goes through [`super::solve_gram_eigen`], which drops
-/// those directions exactly; q ≥ Ñ always does.
+/// [`RANK_DEFICIENT_MARGIN`] times those eigenvalues' largest magnitude and
+/// the residual has not cancelled by more than [`MOST_CANCELLATION`], and
+/// otherwise (a λ near rounding, as on noise-free data) goes through
+/// [`super::solve_gram_eigen`], which drops those directions exactly; q ≥ Ñ
+/// always does.
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
     let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
     let red = Reduced::new(g);
@@ -236,7 +279,7 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     if q >= samples {
         return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
     }
-    let rank_deficient = red.t.count_below(tol) > 0;
+    let null_magnitude = red.t.null_magnitude(tol);
     let mut ct = c.transpose().to_owned();
     red.apply(ct.as_mut(), true);
     let null = samples as f64 - q as f64;
@@ -248,10 +291,15 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
         num / (den * den)
     };
     let (lambda, curve) = red.choose_lambda(&gcv)?;
-    if rank_deficient && lambda < RANK_DEFICIENT_MARGIN * tol {
-        return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
-    }
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
+    if null_magnitude > 0.0 {
+        // The residual at λ, and how much of ‖Y‖² cancelled to give it.
+        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
+        let residual = y_energy - fit - lambda * w.squared_norm_l2();
+        if lambda < RANK_DEFICIENT_MARGIN * null_magnitude || !(residual > y_energy / MOST_CANCELLATION) {
+            return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
+        }
+    }
     let mut theta_t = w;
     red.apply(theta_t.as_mut(), false);
     let report = SolveReport::tikhonov_gcv(lambda, curve);
