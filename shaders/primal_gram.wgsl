@@ -58,11 +58,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
             a = phi(wid.x * TILE + lid.x, P.col0 + k);
             b = phi(wid.y * TILE + lid.x, P.col0 + k);
         }
-        rows_i[lid.x][lid.y] = a;
-        rows_j[lid.x][lid.y] = b;
+        // Stored column by column ([sample][row]): in the products below
+        // the 16 threads of a half-warp read 16 consecutive words of
+        // rows_i (row-major [row][sample] put them 128 bytes apart, one
+        // memory bank: a 16-way conflict) and one word of rows_j.
+        rows_i[lid.y][lid.x] = a;
+        rows_j[lid.y][lid.x] = b;
         workgroupBarrier();
         for (var kk = 0u; kk < TILE; kk++) {
-            acc += rows_i[lid.x][kk] * rows_j[lid.y][kk];
+            acc += rows_i[kk][lid.x] * rows_j[kk][lid.y];
         }
         workgroupBarrier();
     }
