@@ -27,8 +27,12 @@ pub struct BenchRow {
     pub backend: String,
     /// Wall-clock seconds of the identification (projection + realisation).
     pub seconds: f64,
-    /// The planner's estimate of the seconds.
+    /// The planner's estimate of the seconds, at its built-in rates
+    /// ([`crate::identify::Rates::DEV_2C`]).
     pub estimated_seconds: f64,
+    /// The same estimate at this machine's rates, where they were measured
+    /// and installed ([`measure_rates`], [`set_machine_rates`]).
+    pub estimated_seconds_here: Option<f64>,
     /// The planner's flop count of the route.
     pub flops: f64,
     /// The identification's peak memory (bytes): the most heap bytes it
@@ -131,6 +135,14 @@ pub struct AllocationMeter {
 
 static METER: std::sync::OnceLock<AllocationMeter> = std::sync::OnceLock::new();
 
+static MACHINE_RATES: std::sync::OnceLock<crate::identify::Rates> = std::sync::OnceLock::new();
+
+/// Installs this machine's rates ([`measure_rates`]), at which [`run`]
+/// also prices each row (once per process; false where set already).
+pub fn set_machine_rates(rates: crate::identify::Rates) -> bool {
+    MACHINE_RATES.set(rates).is_ok()
+}
+
 /// Installs the meter [`run`] measures peak memory with (once per process;
 /// false where one is installed already).
 pub fn set_allocation_meter(meter: AllocationMeter) -> bool {
@@ -182,8 +194,9 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
     let seen = marks.clone();
     // Binding (the data checks, the working data, the plan) is part of
     // what an identification costs.
-    let id = opts
-        .bind(&exp.train)?
+    let problem = opts.bind(&exp.train)?;
+    let estimated_seconds_here = MACHINE_RATES.get().and_then(|rates| problem.estimate_at(rates)).map(|e| e.seconds);
+    let id = problem
         .with_backend(backend)
         .with_observer(move |stage| seen.lock().expect("the stage marks' lock").push((stage.to_string(), Instant::now())))
         .identify()?;
@@ -211,6 +224,7 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
         backend: backend.name(),
         seconds,
         estimated_seconds: p.chosen.seconds,
+        estimated_seconds_here,
         flops: p.chosen.flops,
         peak_bytes,
         estimated_bytes: p.chosen.bytes,
@@ -246,4 +260,104 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
     let t = Instant::now();
     run_study(case, 1, &ids, samples, snr, &case.default_params())?;
     Ok(t.elapsed().as_secs_f64())
+}
+
+/// This machine's rates of the kinds of work the planner prices
+/// ([`Rates`]), each measured on a small instance of that work, so that
+/// `lpvsid bench` can set the planner's estimates beside the measured times
+/// of the machine it runs on ([`Rates::DEV_2C`] are one machine's):
+///
+/// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
+/// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
+///   matrix, 4/3·n³ flops;
+/// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
+///   9·n³ flops (the planner's count);
+/// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
+///   counted as the planner counts it (Ñ²/2 entries of
+///   w·(2(r + l + m) + 5) + 2(r + m) flops);
+/// - `axpy`: y += a·x over 2²⁰ entries on one thread, 2 flops an entry;
+/// - `fixed` and `per_sample`: what two primal identifications
+///   (p = f = 2, N = 2000 and 20 000: windows the default rows do not use) take beyond
+///   what the rates above price, split into a part per identification and
+///   a part per sample (each at least zero).
+///
+/// About a second on the 2-core machine.
+pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
+    use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    let best = |reps: usize, f: &mut dyn FnMut()| {
+        let mut b = f64::INFINITY;
+        for _ in 0..reps {
+            let t = Instant::now();
+            f();
+            b = b.min(t.elapsed().as_secs_f64());
+        }
+        b
+    };
+    let spd = |n: usize| {
+        let x = faer::Mat::<f64>::from_fn(n, n, |i, j| (((i * 7919 + j * 104_729) % 1009) as f64 / 1009.0) - 0.5);
+        &x * x.transpose()
+    };
+    let (n, g) = (1000usize, spd(1000));
+    let par = faer::get_global_parallelism();
+    let seconds = best(2, &mut || {
+        let mut a = g.clone();
+        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
+        let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
+        let mut buf = MemBuffer::new(faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
+        faer::linalg::evd::tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
+        std::hint::black_box(&a);
+    });
+    let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
+    let (n, g) = (600usize, spd(600));
+    let seconds = best(2, &mut || {
+        std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
+    });
+    let eig = 9.0 * (n as f64).powi(3) / seconds;
+    let exp = data(1000)?;
+    let kd = KernelData::new(&exp.train);
+    let (w, nt) = (3usize, exp.train.samples() - 4);
+    let spec = KernelSpec {
+        window: w,
+        col_shift: 0,
+        const_u: false,
+        const_y: false,
+        c_factor: false,
+        feedthrough: FeedThrough::Constant,
+        size: nt,
+    };
+    let (r, l, m) = (exp.train.inputs(), exp.train.outputs(), exp.train.scheduling());
+    let mut failed = None;
+    let seconds = best(3, &mut || {
+        if let Err(e) = crate::kernel::CpuBackend.gram(&kd, &spec, 0..nt, 0..nt) {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let entry = (nt * nt) as f64 / 2.0 * (w * (2 * (r + l + m) + 5) + 2 * (r + m)) as f64 / seconds;
+    let (x, mut y) = (vec![1.0f64; 1 << 20], vec![0.5f64; 1 << 20]);
+    let seconds = best(5, &mut || {
+        let a = std::hint::black_box(1.0001);
+        y.iter_mut().zip(&x).for_each(|(y, x)| *y += a * x);
+        std::hint::black_box(&y);
+    });
+    let axpy = 2.0 * (1 << 20) as f64 / seconds;
+    let mut rates = crate::identify::Rates { gemm, entry, eig, tridiag, axpy, per_sample: 0.0, fixed: 0.0 };
+    // The rest, from two identifications the bench rows do not repeat.
+    let mut left = Vec::new();
+    for samples in [2000usize, 20_000] {
+        let exp = data(samples)?;
+        let problem = options(2, Route::Primal).check()?.bind(&exp.train)?;
+        let priced = problem.estimate_at(&rates).map_or(0.0, |e| e.seconds);
+        let t = Instant::now();
+        let problem = options(2, Route::Primal).check()?.bind(&exp.train)?;
+        problem.identify()?;
+        left.push((samples as f64, (t.elapsed().as_secs_f64() - priced).max(0.0)));
+    }
+    let per_sample = ((left[1].1 - left[0].1) / (left[1].0 - left[0].0)).max(0.0);
+    rates.per_sample = per_sample;
+    rates.fixed = (left[0].1 - per_sample * left[0].0).max(0.0);
+    Ok(rates)
 }

@@ -115,6 +115,15 @@ impl<'b> Problem<'b> {
         &self.bound.plan
     }
 
+    /// The chosen route priced at other rates (a machine's own, as
+    /// [`crate::bench::measure_rates`] measures them): the route, its flops
+    /// and bytes as planned, its seconds at `rates`.
+    pub fn estimate_at(&self, rates: &Rates) -> Option<super::plan::RouteEstimate> {
+        let family = self.bound.params.family();
+        let dims = Dims::new(&self.bound.work, family.windows());
+        family.estimates(&dims, &self.bound.work, rates).into_iter().find(|e| e.route == self.bound.plan.chosen.route)
+    }
+
     /// The working data: shaped for the method (no scheduling for the LTI
     /// methods, µ = [1; u] for bilinear identification) and scaled to unit
     /// variance per channel when `scale` is set.

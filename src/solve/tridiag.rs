@@ -30,28 +30,36 @@ impl Tridiagonal {
     fn solve_and_trace(&self, lambda: f64, b: MatRef<'_, f64>) -> (Mat<f64>, f64) {
         let n = self.diag.len();
         let a = |i: usize| self.diag[i] + lambda;
-        // Forward pivots δ⁺ and backward pivots δ⁻.
+        // Forward pivots δ⁺ and backward pivots δ⁻: two independent
+        // recurrences, each bound by its division's latency, run in one
+        // loop so that they overlap (each computed exactly as alone).
         let mut fwd = vec![0.0; n];
         let mut bwd = vec![0.0; n];
         fwd[0] = a(0);
+        bwd[n - 1] = a(n - 1);
         for i in 1..n {
             fwd[i] = a(i) - self.off[i - 1] * self.off[i - 1] / fwd[i - 1];
-        }
-        bwd[n - 1] = a(n - 1);
-        for i in (0..n - 1).rev() {
-            bwd[i] = a(i) - self.off[i] * self.off[i] / bwd[i + 1];
+            let j = n - 1 - i;
+            bwd[j] = a(j) - self.off[j] * self.off[j] / bwd[j + 1];
         }
         // (T⁻¹)_ii = 1 / (δ⁺_i + δ⁻_i − a_i).
         let trace: f64 = (0..n).map(|i| 1.0 / (fwd[i] + bwd[i] - a(i))).sum();
-        // Forward elimination and back substitution with the forward pivots.
+        // Forward elimination and back substitution with the forward pivots,
+        // every column at each step (the columns' recurrences overlap; each
+        // column's arithmetic is that of solving it alone).
         let mut w = b.to_owned();
-        for c in 0..w.ncols() {
-            for i in 1..n {
-                let m = self.off[i - 1] / fwd[i - 1];
+        let cols = w.ncols();
+        for i in 1..n {
+            let m = self.off[i - 1] / fwd[i - 1];
+            for c in 0..cols {
                 w[(i, c)] -= m * w[(i - 1, c)];
             }
+        }
+        for c in 0..cols {
             w[(n - 1, c)] /= fwd[n - 1];
-            for i in (0..n - 1).rev() {
+        }
+        for i in (0..n - 1).rev() {
+            for c in 0..cols {
                 w[(i, c)] = (w[(i, c)] - self.off[i] * w[(i + 1, c)]) / fwd[i];
             }
         }

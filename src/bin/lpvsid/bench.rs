@@ -45,9 +45,20 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
     let routes = a.routes.iter().map(|r| r.parse::<lpvsid::bench::Route>()).collect::<Result<Vec<_>>>()?;
     let gemm = lpvsid::bench::gemm_rate();
     lpvsid::bench::warm_up(&lpvsid::kernel::CpuBackend)?;
+    let rates = lpvsid::bench::measure_rates(gemm)?;
+    lpvsid::bench::set_machine_rates(rates);
     println!(
         "LPV-PBSIDopt + Tikhonov/GCV, Verdult §4.8.1 (m = 4, r = 2, l = 3), SNR 40 dB, order 4; GEMM rate here {:.1} Gflop/s",
         gemm / 1e9
+    );
+    println!(
+        "rates measured here (est. prices at them; the planner's built-in dev-2c estimate is in the JSON rows): tridiagonal {:.1}, eigen {:.1}, kernel entries {:.1}, axpy {:.1} Gflop/s; {:.2} µs a sample, {:.1} ms an identification",
+        rates.tridiag / 1e9,
+        rates.eig / 1e9,
+        rates.entry / 1e9,
+        rates.axpy / 1e9,
+        rates.per_sample * 1e6,
+        rates.fixed * 1e3
     );
     println!(
         "{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]",
@@ -89,7 +100,7 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
                         r.route,
                         name,
                         r.seconds,
-                        r.estimated_seconds,
+                        r.estimated_seconds_here.unwrap_or(r.estimated_seconds),
                         r.flops / gemm,
                         r.peak_bytes.map_or("-".into(), |b| format!("{:.1}", mib(b))),
                         mib(r.estimated_bytes),
