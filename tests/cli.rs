@@ -300,10 +300,17 @@ fn backend_gpu_without_adapter_is_a_clear_error() {
 
 #[test]
 fn bench_command_prints_its_table() {
-    let out = lpvsid(&["bench", "--samples", "400", "--routes", "dense,low-rank,selected"]);
+    let out = lpvsid(&["bench", "--samples", "400", "--routes", "dense,low-rank,selected", "--stages"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let s = text(&out.stdout);
     assert!(s.contains("dense") && s.contains("low-rank") && s.contains("selected") && s.contains("Gflop/s"), "{s}");
+    // The machine's rates are measured and printed, and each row's stages
+    // follow it in the order the identification announces them.
+    assert!(s.contains("rates measured here") && s.contains("µs a sample"), "{s}");
+    let stages = s.lines().filter(|l| l.trim_start().starts_with("stages: binding")).collect::<Vec<_>>();
+    assert_eq!(stages.len(), 3, "{s}");
+    let (kernel, solve) = (stages[0].find("dense kernel").unwrap_or(usize::MAX), stages[0].find("dense solve").unwrap_or(0));
+    assert!(kernel < solve && stages[0].contains("realising the model"), "{}", stages[0]);
     // The peak is the identification's counted heap peak: the dense
     // kernel route holds its two Ñ×Ñ kernels (2 × 395² × 8 bytes = 2.4 MiB)
     // and a few Ñ-long vectors, so the count lies between that and twice

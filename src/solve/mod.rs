@@ -330,13 +330,16 @@ fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>
     let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, Default::default()));
     self_adjoint_evd(g, s.as_mut(), Some(u.as_mut()), par, MemStack::new(&mut buf), Default::default())
         .map_err(|e| Error::decomposition(format!("eigendecomposition of the {what}"), e))?;
-    let evd = (s, u);
-    // faer sorts ascending; we want descending (largest first).
-    let s = evd.0.column_vector();
+    // The scratch (several n × n) goes before the eigenvectors are reordered.
+    drop(buf);
+    // faer sorts ascending; we want descending (largest first), the columns
+    // reversed in place (a copy held a third n × n matrix at the peak).
+    let s = s.column_vector();
     let vals: Vec<f64> = (0..n).rev().map(|i| s[i].max(0.0)).collect();
-    let u = evd.1.as_ref();
-    let vecs = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
-    Ok((vals, vecs))
+    for j in 0..n / 2 {
+        faer::perm::swap_cols_idx(u.as_mut(), j, n - 1 - j);
+    }
+    Ok((vals, u))
 }
 
 /// Matrices smaller than this are decomposed (tridiagonalised, or

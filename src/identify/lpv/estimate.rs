@@ -63,15 +63,18 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
         let (qf, qa) = (q as f64, q as f64 + l);
         let gram = qa * qa * nt;
         let build = qa * nt * (w + 2) as f64;
-        let solve = solve_flops(qf, &opts.regularisation, rates);
+        // Tikhonov + GCV with q ≥ Ñ regressor rows goes through the
+        // eigendecomposition (`solve::solve_gram`), priced as such.
+        let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && q >= d.nt;
+        let solve = if eigen_route { 9.0 * qf * qf * qf * rates.gemm / rates.eig } else { solve_flops(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
         seconds += gram / rates.gemm + build / rates.entry + solve / rates.gemm;
-        // The Gram, the eigenvectors and the eigensolver's workspace, and
-        // one block of the regressor.
-        let block = crate::kernel::block_columns(q + d.l) as u64;
-        let bytes = (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64))
-            .saturating_add(8u64.saturating_mul(3).saturating_mul((q as u64).saturating_mul(q as u64)))
-            .saturating_add(8 * (q + d.l) as u64 * block);
+        // The Gram, and the larger of one block of the regressor (while the
+        // Gram is summed) and the solve's own matrices (after).
+        let block = crate::kernel::block_columns(q + d.l).min(d.nt) as u64;
+        let regressor = 8u64.saturating_mul((q + d.l) as u64).saturating_mul(block);
+        let bytes =
+            (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64)).saturating_add(regressor.max(solve_bytes(q, eigen_route, opts)));
         peak = peak.max(bytes);
     }
     if overflow {
@@ -96,6 +99,33 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
         seconds,
         fits: false,
         detail: format!("q = {widest} regressor rows"),
+    }
+}
+
+/// The bytes the primal solve of q regressor rows holds besides the Gram:
+/// faer's workspaces as faer states them, and the matrices beside them.
+fn solve_bytes(q: usize, eigen_route: bool, opts: &LpvChecked) -> u64 {
+    use crate::solve::{Penalty, Regularisation};
+    let square = 8u64.saturating_mul(q as u64).saturating_mul(q as u64);
+    let par = crate::solve::decomposition_parallelism(q);
+    let eigen = || {
+        let scratch =
+            faer::linalg::evd::self_adjoint_evd_scratch::<f64>(q, faer::linalg::evd::ComputeEigenvectors::Yes, par, Default::default());
+        // The eigenvectors, and the workspace (its tridiagonal copy of the
+        // matrix included).
+        square.saturating_add(scratch.size_bytes() as u64)
+    };
+    match opts.regularisation {
+        _ if eigen_route => eigen(),
+        // The reduced copy of the Gram and the reduction's workspace.
+        Regularisation::TIKHONOV_GCV => {
+            let scratch = faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(q, par, Default::default());
+            square.saturating_add(scratch.size_bytes() as u64)
+        }
+        // The Gram plus λI, factored in place.
+        Regularisation { penalty: Penalty::Tikhonov, level: crate::solve::Level::Fixed(_) } => square,
+        Regularisation { penalty: Penalty::Bpdn, .. } => square.saturating_mul(2),
+        _ => eigen(),
     }
 }
 
