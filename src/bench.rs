@@ -263,9 +263,9 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 }
 
 /// This machine's rates of the kinds of work the planner prices
-/// ([`Rates`]), each measured on a small instance of that work, so that
+/// ([`Rates`](crate::identify::Rates)), each measured on a small instance of that work, so that
 /// `lpvsid bench` can set the planner's estimates beside the measured times
-/// of the machine it runs on ([`Rates::DEV_2C`] are one machine's):
+/// of the machine it runs on ([`Rates::DEV_2C`](crate::identify::Rates::DEV_2C) are one machine's):
 ///
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000

@@ -275,8 +275,8 @@ pub const MOST_CANCELLATION: f64 = 1e5;
 /// it. So a Gram with eigenvalues below the rank tolerance τ =
 /// max(q, Ñ)·ε·Λ_max (a Sturm count on T, the eigendecomposition route's
 /// tolerance) keeps this route where GCV's λ is above
-/// [`RANK_DEFICIENT_MARGIN`] times those eigenvalues' largest magnitude and
-/// the residual has not cancelled by more than [`MOST_CANCELLATION`], and
+/// `RANK_DEFICIENT_MARGIN` times those eigenvalues' largest magnitude and
+/// the residual has not cancelled by more than `MOST_CANCELLATION`, and
 /// otherwise (a λ near rounding, as on noise-free data) goes through
 /// [`super::solve_gram_eigen`], which drops those directions exactly; q ≥ Ñ
 /// always does.
