@@ -200,8 +200,8 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
         .with_backend(backend)
         .with_observer(move |stage| seen.lock().expect("the stage marks' lock").push((stage.to_string(), Instant::now())))
         .identify()?;
-    let seconds = t0.elapsed().as_secs_f64();
-    let end = t0 + std::time::Duration::from_secs_f64(seconds);
+    let end = Instant::now();
+    let seconds = end.duration_since(t0).as_secs_f64();
     let marks = marks.lock().expect("the stage marks' lock").clone();
     let stages = marks
         .iter()
@@ -349,10 +349,9 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let mut left = Vec::new();
     for samples in [2000usize, 20_000] {
         let exp = data(samples)?;
-        let problem = options(2, Route::Primal).check()?.bind(&exp.train)?;
-        let priced = problem.estimate_at(&rates).map_or(0.0, |e| e.seconds);
         let t = Instant::now();
         let problem = options(2, Route::Primal).check()?.bind(&exp.train)?;
+        let priced = problem.estimate_at(&rates).map_or(0.0, |e| e.seconds);
         problem.identify()?;
         left.push((samples as f64, (t.elapsed().as_secs_f64() - priced).max(0.0)));
     }

@@ -9,6 +9,7 @@ pub mod lasso;
 pub mod lm;
 mod tridiag;
 
+pub(crate) use tridiag::reduces as gram_reduces;
 pub use tridiag::{tikhonov_gcv_gram_tridiagonal, tikhonov_gcv_tridiagonal};
 
 pub use gcv::{Spectrum, GCV_GRID_POINTS};

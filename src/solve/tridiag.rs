@@ -81,14 +81,7 @@ impl Tridiagonal {
         if k == 0 {
             return 0.0;
         }
-        let floor = (0..self.diag.len())
-            .map(|i| {
-                self.diag[i]
-                    - if i > 0 { self.off[i - 1].abs() } else { 0.0 }
-                    - if i + 1 < self.diag.len() { self.off[i].abs() } else { 0.0 }
-            })
-            .fold(f64::MAX, f64::min)
-            .min(-tol);
+        let floor = (0..self.diag.len()).map(|i| self.gershgorin(i).0).fold(f64::MAX, f64::min).min(-tol);
         // The smallest x with at least `count` eigenvalues below it.
         let point = |count: usize| {
             let (mut lo, mut hi) = (floor, tol);
@@ -110,10 +103,14 @@ impl Tridiagonal {
 
     /// An upper bound of the largest eigenvalue (Gershgorin).
     fn max_eigenvalue_bound(&self) -> f64 {
-        let n = self.diag.len();
-        (0..n)
-            .map(|i| self.diag[i] + if i > 0 { self.off[i - 1].abs() } else { 0.0 } + if i + 1 < n { self.off[i].abs() } else { 0.0 })
-            .fold(0.0, f64::max)
+        (0..self.diag.len()).map(|i| self.gershgorin(i).1).fold(0.0, f64::max)
+    }
+
+    /// Row i's Gershgorin interval: diag ∓ |off left| ∓ |off right|.
+    fn gershgorin(&self, i: usize) -> (f64, f64) {
+        let left = if i > 0 { self.off[i - 1].abs() } else { 0.0 };
+        let right = if i + 1 < self.diag.len() { self.off[i].abs() } else { 0.0 };
+        (self.diag[i] - left - right, self.diag[i] + left + right)
     }
 
     /// Number of eigenvalues below x (Sturm count: negative pivots of the
@@ -256,6 +253,13 @@ pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
 /// route, which computes it without that difference, takes over.
 pub const MOST_CANCELLATION: f64 = 1e5;
 
+/// Whether [`tikhonov_gcv_gram_tridiagonal`] solves q regressor rows over
+/// Ñ = `samples` columns on the tridiagonal route (q < Ñ); otherwise it
+/// takes the eigendecomposition (the planner prices it by this too).
+pub(crate) fn reduces(q: usize, samples: usize) -> bool {
+    q < samples
+}
+
 /// Tikhonov + GCV in the primal form from the Gram matrices alone (G = ΦΦᵀ,
 /// q × q; C = YΦᵀ, l × q; ‖Y‖²; Ñ columns), without eigenvectors: G = Q T
 /// Qᵀ, C̃ = Qᵀ Cᵀ, and for every λ, with W = (T + λI)⁻¹ C̃,
@@ -284,27 +288,29 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
-    if q >= samples {
+    if !reduces(q, samples) {
         return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
     }
     let null_magnitude = red.t.null_magnitude(tol);
     let mut ct = c.transpose().to_owned();
     red.apply(ct.as_mut(), true);
     let null = samples as f64 - q as f64;
+    // ‖Y − ΘΦ‖² at λ from W = (T + λI)⁻¹ C̃: ‖Y‖² − tr C̃ᵀW − λ‖W‖².
+    let residual = |lambda: f64, w: &Mat<f64>| {
+        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
+        y_energy - fit - lambda * w.squared_norm_l2()
+    };
     let gcv = |lambda: f64| {
         let (w, trace) = red.t.solve_and_trace(lambda, ct.as_ref());
-        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
-        let num = (y_energy - fit - lambda * w.squared_norm_l2()).max(0.0);
+        let num = residual(lambda, &w).max(0.0);
         let den = null + lambda * trace;
         num / (den * den)
     };
     let (lambda, curve) = red.choose_lambda(&gcv)?;
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     if null_magnitude > 0.0 {
-        // The residual at λ, and how much of ‖Y‖² cancelled to give it.
-        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
-        let residual = y_energy - fit - lambda * w.squared_norm_l2();
-        if lambda < RANK_DEFICIENT_MARGIN * null_magnitude || !(residual > y_energy / MOST_CANCELLATION) {
+        // How much of ‖Y‖² cancelled to give the residual at λ.
+        if lambda < RANK_DEFICIENT_MARGIN * null_magnitude || !(residual(lambda, &w) > y_energy / MOST_CANCELLATION) {
             return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
         }
     }

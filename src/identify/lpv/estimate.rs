@@ -65,7 +65,7 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
         let build = qa * nt * (w + 2) as f64;
         // Tikhonov + GCV with q ≥ Ñ regressor rows goes through the
         // eigendecomposition (`solve::solve_gram`), priced as such.
-        let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && q >= d.nt;
+        let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && !crate::solve::gram_reduces(q, d.nt);
         let solve = if eigen_route { 9.0 * qf * qf * qf * rates.gemm / rates.eig } else { solve_flops(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
         seconds += gram / rates.gemm + build / rates.entry + solve / rates.gemm;
