@@ -62,6 +62,10 @@ pub use error::{Error, Result};
 pub use identify::{fit, identify, Problem};
 pub use model::{LpvModel, LtiModel, Structure};
 
+/// The library's version (the crate's, from Cargo.toml): what `lpvsid
+/// --version` prints and the Python package's `__version__`.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 /// The README's code examples, compiled and run as doctests so the README
 /// cannot drift from the API.
 #[doc = include_str!("../README.md")]

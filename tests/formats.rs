@@ -208,3 +208,68 @@ fn export_layout() {
     let py = model.to_python_control();
     assert!(py.contains("def frozen_statespace(mu):") && py.contains("control.ss(a, b, c, d, DT)"));
 }
+
+/// A `.mat` model reads back as the model that was written: the matrices to
+/// the bit (the file holds them as doubles), the sample time, the operating
+/// point and the provenance, for LPV models with constant and varying
+/// matrices, an LTI model and a refined one with offsets.
+#[test]
+fn mat_model_round_trip() {
+    use lpvsid::model::Offsets;
+    use lpvsid::study::Case;
+    let d = Verdult::builtin().generate(600, Some(40.0), 2).unwrap().train;
+    let identified = identify(&d, &params()).unwrap().model;
+    let mut timed = Case::Bilinear.truth().unwrap();
+    timed.sample_time = Some(0.08);
+    let offset = timed.clone().with_offsets(Some(Offsets { u: vec![0.5], y: vec![-1.25] })).unwrap();
+    let lti = identify(&d, &lpvsid::identify::LtiParams::opt(4, 4).order(Order::Fixed(4))).unwrap().model;
+    let airfoil = Case::SmartAirfoil.truth().unwrap();
+    for (name, model) in [("identified", identified), ("timed", timed), ("offsets", offset), ("lti", lti), ("airfoil", airfoil)] {
+        let back = lpvsid::LpvModel::from_mat(&model.to_mat(), "m.mat").unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(back.to_json(), model.to_json(), "{name}");
+    }
+}
+
+/// A toolbox-style file (every matrix varying, no `r`, `u0` or provenance)
+/// reads with the inputs told from B and D's sizes; a file whose sizes fit
+/// two input counts, or that misses a matrix, is refused by name.
+#[test]
+fn mat_model_from_the_toolbox_layout() {
+    let block = |rows: usize, cols: usize, seed: f64| MatValue::Matrix {
+        rows,
+        cols,
+        values: (0..rows * cols).map(|k| 0.01 * ((k as f64 + seed) * 0.7).sin()).collect(),
+    };
+    // n = 2, r = 1, l = 1, m = 2: B is 2×2 (varying), D 1×1 (constant).
+    let vars = vec![
+        ("A", block(2, 4, 1.0)),
+        ("B", block(2, 2, 2.0)),
+        ("C", block(1, 2, 3.0)),
+        ("D", block(1, 1, 4.0)),
+        ("K", block(2, 2, 5.0)),
+        ("m", MatValue::Matrix { rows: 1, cols: 1, values: vec![2.0] }),
+    ];
+    let model = lpvsid::LpvModel::from_mat(&write_mat("toolbox", &vars), "tb.mat").unwrap();
+    assert_eq!((model.order(), model.inputs(), model.outputs(), model.scheduling()), (2, 1, 1, 2));
+    assert_eq!((model.b().len(), model.d().len(), model.k().len()), (2, 1, 2));
+    // B 2×4 and D 1×4 with m = 2: two varying inputs, or four constant ones.
+    let mut two = vars.clone();
+    two[1] = ("B", block(2, 4, 2.0));
+    two[3] = ("D", block(1, 4, 4.0));
+    let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat"));
+    assert!(e.contains("tb.mat") && e.contains("add the variable r") && !e.contains('\n'), "{e}");
+    two.push(("r", MatValue::Matrix { rows: 1, cols: 1, values: vec![2.0] }));
+    assert_eq!(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat").unwrap().inputs(), 2);
+    let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &vars[..4]), "tb.mat"));
+    assert!(e.contains("no variable `K`"), "{e}");
+    let mut wrong = vars.clone();
+    wrong[2] = ("C", block(1, 3, 3.0));
+    let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &wrong), "tb.mat"));
+    assert!(e.contains("`C` is 1×3, expected 1×2 (constant) or 1×4 (varying)"), "{e}");
+}
+
+fn model_message(r: lpvsid::Result<lpvsid::LpvModel>) -> String {
+    let e = r.unwrap_err();
+    assert!(matches!(e, Error::ModelFormat(_)), "{e:?}");
+    e.to_string()
+}

@@ -405,9 +405,10 @@ fn vaf(y: PyReadonlyArray2<'_, f64>, y_hat: PyReadonlyArray2<'_, f64>) -> PyResu
 }
 
 /// The results-file lines of a Monte-Carlo study, as `lpvsid montecarlo`
-/// writes them: runs `0..runs` of `case` with master seed `seed`.
+/// writes them: runs `0..runs` of `case` with master seed `seed`, or of
+/// them shard `(k, n)`'s, ids ≡ k (mod n), as `--shard K/N`.
 #[pyfunction]
-#[pyo3(signature = (case, runs, seed, samples, snr, method, past, future, order, settings, experiments=1))]
+#[pyo3(signature = (case, runs, seed, samples, snr, method, past, future, order, settings, experiments=1, shard=None))]
 #[allow(clippy::too_many_arguments)]
 fn montecarlo_lines(
     py: Python<'_>,
@@ -422,6 +423,7 @@ fn montecarlo_lines(
     order: Option<usize>,
     settings: Vec<(String, String)>,
     experiments: usize,
+    shard: Option<(u64, u64)>,
 ) -> PyResult<Vec<String>> {
     use lpvsid::study::Case;
     let case: Case = case.parse().map_err(py_err)?;
@@ -452,7 +454,10 @@ fn montecarlo_lines(
     if experiments == 0 {
         return Err(PyValueError::new_err("invalid `experiments`: the number of records must be at least 1"));
     }
-    let ids: Vec<u64> = (0..runs).collect();
+    let ids: Vec<u64> = match shard {
+        None => (0..runs).collect(),
+        Some((k, n)) => lpvsid::study::shard_ids(runs, k, n).map_err(py_err)?,
+    };
     let study = lpvsid::study::StudyId { case: case.name(), master_seed: seed };
     // As `lpvsid montecarlo`: the runs are the parallel work, each run's
     // linear algebra sequential, so the results do not depend on the core count.
@@ -551,8 +556,31 @@ fn case_names() -> Vec<&'static str> {
     lpvsid::study::Case::ALL.iter().map(|c| c.name()).collect()
 }
 
+/// A built-in case's defaults, as `lpvsid cases` prints them: (method,
+/// past, future, order or None for the largest gap, period or None,
+/// samples, SNR in dB or None for noise-free, the one-line description).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn case_defaults(name: &str) -> PyResult<(String, usize, usize, Option<usize>, Option<usize>, usize, Option<f64>, &'static str)> {
+    use lpvsid::identify::Order;
+    let case: lpvsid::study::Case = name.parse().map_err(py_err)?;
+    let p = case.default_params();
+    let (samples, snr) = case.default_experiment();
+    let period = match &p {
+        Params::Periodic(q) => q.period,
+        _ => None,
+    };
+    let order = match p.windows().order {
+        Order::Fixed(n) => Some(n),
+        Order::LargestGap => None,
+    };
+    let w = p.windows();
+    Ok((p.method().to_string(), w.past, w.future, order, period, samples, snr, case.description()))
+}
+
 #[pymodule]
 fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", lpvsid::VERSION)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyProjection>()?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
@@ -564,6 +592,7 @@ fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(generate, m)?)?;
     m.add_function(wrap_pyfunction!(case_truth, m)?)?;
     m.add_function(wrap_pyfunction!(case_names, m)?)?;
+    m.add_function(wrap_pyfunction!(case_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(parameters, m)?)?;
     m.add_function(wrap_pyfunction!(read_data, m)?)?;
     Ok(())

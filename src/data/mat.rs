@@ -47,12 +47,16 @@ pub struct MatVar {
     /// `Err(what)` naming what it is instead ("a complex matrix", "an int32
     /// matrix", "a struct", …).
     pub values: std::result::Result<Vec<f64>, String>,
+    /// A char array's characters, column by column (a row vector's text);
+    /// `None` for every other class.
+    pub text: Option<String>,
 }
 
 fn bad(file: &str, why: impl std::fmt::Display) -> Error {
     Error::DataFile { source_name: file.to_string(), message: format!("not a readable MAT-file: {why}") }
 }
 
+#[derive(Clone)]
 struct Cursor<'a> {
     bytes: &'a [u8],
     pos: usize,
@@ -143,6 +147,17 @@ fn variable(data: &[u8], big: bool, file: &str) -> Result<MatVar> {
     let dims: Vec<usize> = numbers(MI_INT32, dims, big).unwrap_or_default().into_iter().map(|d| d as usize).collect();
     let (_, name) = c.element().ok_or_else(|| bad(file, "a variable without a name"))?;
     let name = String::from_utf8_lossy(name).trim_end_matches('\0').to_string();
+    let text = if class == MX_CHAR && !complex {
+        c.clone().element().map(|(ty, data)| match ty {
+            MI_UINT16 => {
+                let units: Vec<u16> = numbers(MI_UINT16, data, big).unwrap_or_default().into_iter().map(|v| v as u16).collect();
+                char::decode_utf16(units).map(|c| c.unwrap_or(char::REPLACEMENT_CHARACTER)).collect()
+            }
+            _ => String::from_utf8_lossy(data).into_owned(),
+        })
+    } else {
+        None
+    };
     let values = if logical {
         Err("a logical array".to_string())
     } else if complex {
@@ -157,7 +172,7 @@ fn variable(data: &[u8], big: bool, file: &str) -> Result<MatVar> {
         }
         Ok(v)
     };
-    Ok(MatVar { name, dims, values })
+    Ok(MatVar { name, dims, values, text })
 }
 
 /// The variables of a level-5 MAT-file's bytes; `file` names it in errors.
@@ -292,8 +307,9 @@ mod tests {
             ],
         );
         let vars = read_mat(&bytes, "t.mat").unwrap();
-        assert_eq!(vars[0], MatVar { name: "A".into(), dims: vec![2, 3], values: Ok(vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.5]) });
+        assert_eq!(vars[0], MatVar { name: "A".into(), dims: vec![2, 3], values: Ok(vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.5]), text: None });
         assert_eq!(vars[1].name, "info");
         assert!(vars[1].values.is_err());
+        assert_eq!(vars[1].text.as_deref(), Some("hi"));
     }
 }

@@ -123,8 +123,15 @@ impl LpvModel {
         crate::output::save_json(path, self.to_json())
     }
 
-    /// Reads a model from a JSON file.
+    /// Reads a model from a file: JSON (lpvsid-model-1), or with the
+    /// `formats` feature a `.mat` file in the toolbox's layout
+    /// ([`LpvModel::from_mat`]).
     pub fn load(path: &Path) -> Result<Self> {
+        #[cfg(feature = "formats")]
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mat")) {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+            return LpvModel::from_mat(&bytes, &path.display().to_string());
+        }
         crate::output::load_json(path, LpvModel::from_json)
     }
 }

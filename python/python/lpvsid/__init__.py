@@ -15,19 +15,47 @@ channel. Every identification runs with the GIL released.
 True
 """
 
+from __future__ import annotations
+
+import html as _html
 import json as _json
+import os as _os
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as _np
+import numpy.typing as _npt
 
 from . import _lpvsid
-from ._lpvsid import Model, Projection
+from ._lpvsid import Model, Projection, __version__
 
-__all__ = ["identify", "choose_past", "fit", "vaf", "montecarlo", "read_data", "parameters", "cases", "Model", "Projection"]
+if TYPE_CHECKING:
+    import pandas
+
+__all__ = [
+    "__version__",
+    "identify",
+    "choose_past",
+    "fit",
+    "vaf",
+    "montecarlo",
+    "read_data",
+    "parameters",
+    "cases",
+    "Model",
+    "Projection",
+]
+
+#: A float64 array, as every function returns them.
+Array = _npt.NDArray[_np.float64]
+#: One record's signal (samples x channels, or one channel as 1-D), or one per experiment.
+Signal = Union[_npt.ArrayLike, Sequence[_npt.ArrayLike]]
+#: A keyword parameter's value: text or a number, as the command line takes it.
+Value = Union[str, int, float, bool, None]
 
 _LAYOUTS = ("samples", "channels")
 
 
-def _array(x, name, layout, n=None):
+def _array(x: Any, name: str, layout: str, n: Optional[int] = None) -> Optional[Array]:
     """x as a C-contiguous float64 samples x channels array (None stays None)."""
     if x is None:
         return None
@@ -50,7 +78,7 @@ def _array(x, name, layout, n=None):
     return _np.ascontiguousarray(a)
 
 
-def _text(value):
+def _text(value: Value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -58,18 +86,21 @@ def _text(value):
     return str(value)
 
 
-def _settings(params):
+def _settings(params: Dict[str, Value]) -> List[Tuple[str, str]]:
     return [(k, _text(v)) for k, v in params.items() if v is not None]
 
 
-def _one(u, y, mu, layout, of=""):
-    y = _array(y, "y" + of, layout)
-    if y is None:
+def _one(u: Any, y: Any, mu: Any, layout: str, of: str = "") -> Tuple[Optional[Array], Array, Optional[Array]]:
+    got = _array(y, "y" + of, layout)
+    if got is None:
         raise ValueError(f"invalid `y{of}`: the outputs are required")
-    return _array(u, "u" + of, layout, y.shape[0]), y, _array(mu, "mu" + of, layout, y.shape[0])
+    return _array(u, "u" + of, layout, got.shape[0]), got, _array(mu, "mu" + of, layout, got.shape[0])
 
 
-def _data(u, y, mu, layout):
+_Prepared = Tuple[Optional[Array], Array, Optional[Array], Optional[List[int]]]
+
+
+def _data(u: Any, y: Any, mu: Any, layout: str) -> _Prepared:
     """(u, y, mu, lengths): one record (lengths None), or several
     experiments, given as lists of arrays, one after the other with each
     one's number of samples."""
@@ -85,37 +116,93 @@ def _data(u, y, mu, layout):
             got = f"{len(x)} arrays" if isinstance(x, (list, tuple)) else "one array"
             raise ValueError(f"invalid `{name}`: {got}, against {count} experiments in `y` (a list of one array per experiment, or None)")
     parts = [_one(u[k] if u is not None else None, y[k], mu[k] if mu is not None else None, layout, f"[{k}]") for k in range(count)]
-    join = lambda i: None if parts[0][i] is None else _np.ascontiguousarray(_np.concatenate([p[i] for p in parts]))
     for i, name in ((0, "u"), (1, "y"), (2, "mu")):
-        widths = {p[i].shape[1] for p in parts if p[i] is not None}
+        widths = {a.shape[1] for a in (p[i] for p in parts) if a is not None}
         if len(widths) > 1:
-            first = parts[0][i].shape[1]
-            k = next(k for k, p in enumerate(parts) if p[i].shape[1] != first)
-            raise ValueError(f"invalid `{name}[{k}]`: {parts[k][i].shape[1]} channels, against {first} in `{name}[0]` (every experiment has the same channels)")
-    return join(0), join(1), join(2), [p[1].shape[0] for p in parts]
+            first = _shape(parts[0][i])[1]
+            k = next(k for k, p in enumerate(parts) if _shape(p[i])[1] != first)
+            raise ValueError(f"invalid `{name}[{k}]`: {_shape(parts[k][i])[1]} channels, against {first} in `{name}[0]` (every experiment has the same channels)")
+
+    def join(i: int, name: str) -> Optional[Array]:
+        arrays = [p[i] for p in parts]
+        given = [a for a in arrays if a is not None]
+        if not given:
+            return None
+        if len(given) < len(arrays):
+            k = next(k for k, a in enumerate(arrays) if (a is None) != (arrays[0] is None))
+            raise ValueError(f"invalid `{name}[{k}]`: {'None' if arrays[k] is None else 'an array'}, while `{name}[0]` is {'None' if arrays[0] is None else 'an array'} (every experiment has the same signals)")
+        return _np.ascontiguousarray(_np.concatenate(given))
+
+    y_all = join(1, "y")
+    assert y_all is not None  # every experiment has outputs (checked by _one)
+    return join(0, "u"), y_all, join(2, "mu"), [p[1].shape[0] for p in parts]
 
 
-def identify(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, order=None, layout="samples", **params):
-    """Identifies a model from inputs u, outputs y and scheduling mu.
+def _shape(a: Optional[Array]) -> Tuple[int, ...]:
+    return (0, 0) if a is None else a.shape
 
-    ``method`` is one of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
-    periodic-pbsid, periodic-pbsid-opt. ``past="auto"`` chooses p in 2..8 by
-    the held-out criterion of ``choose_past`` (``future="auto"``: f = p).
-    ``order=None`` takes the largest gap in the singular values. Several
-    experiments (records with the same channels) are lists of arrays, one
-    per experiment, in u, y and mu: no data window spans two of them.
-    Further parameters by name, as the command line
-    has them, values as text or numbers (regularisation="tikhonov:gcv",
-    structure="B=pv,C=const,D=const,K=pv"); ``parameters()`` lists them. A
-    parameter the method does not have is a ValueError naming it. They are:
+
+def identify(
+    u: Signal,
+    y: Signal,
+    mu: Optional[Signal] = None,
+    method: str = "lpv-pbsid-opt",
+    past: Union[int, str] = 3,
+    future: Union[int, str] = 3,
+    order: Optional[int] = None,
+    layout: str = "samples",
+    **params: Value,
+) -> Model:
+    """Identify a model from inputs u, outputs y and scheduling mu.
+
+    Parameters
+    ----------
+    u : array_like or list of array_like
+        The inputs, samples x r (or r x samples with ``layout="channels"``);
+        a list of arrays for several experiments (records with the same
+        channels, no data window spanning two of them).
+    y : array_like or list of array_like
+        The outputs, samples x l, as u.
+    mu : array_like or list of array_like, optional
+        The scheduling, samples x m, as u; None for an LTI method.
+    method : str, default "lpv-pbsid-opt"
+        One of lti-pbsid, lti-pbsid-opt, lpv-pbsid, lpv-pbsid-opt,
+        periodic-pbsid, periodic-pbsid-opt.
+    past : int or "auto", default 3
+        The past window p; "auto" chooses p in 2..8 by the held-out
+        criterion of `choose_past`.
+    future : int or "auto", default 3
+        The future window f; "auto" takes f = p.
+    order : int, optional
+        The model order n; None takes the largest gap in the singular values.
+    layout : {"samples", "channels"}, default "samples"
+        Whether the arrays are samples x channels or channels x samples.
+    **params : str, int, float or bool
+        Further parameters by name, as the command line has them, values as
+        text or numbers (``regularisation="tikhonov:gcv"``,
+        ``structure="B=pv,C=const,D=const,K=pv"``); `parameters` lists
+        them. They are:
 
 {parameters}
+
+    Returns
+    -------
+    Model
+        The identified model, with its provenance.
+
+    Raises
+    ------
+    ValueError
+        Bad data or parameters, or a parameter the method does not have,
+        named in the message.
+    MemoryError
+        A problem the planner estimates above the memory limit.
     """
-    u, y, mu, lengths = _data(u, y, mu, layout)
-    return _lpvsid.identify(u, y, mu, method, _window(past, "past"), _window(future, "future"), order, _settings(params), lengths)
+    uu, yy, mm, lengths = _data(u, y, mu, layout)
+    return _lpvsid.identify(uu, yy, mm, method, _window(past, "past"), _window(future, "future"), order, _settings(params), lengths)
 
 
-def _window(value, name):
+def _window(value: Union[int, str], name: str) -> Optional[int]:
     if isinstance(value, str) and value == "auto":
         return None
     if isinstance(value, bool) or not isinstance(value, (int, _np.integer)):
@@ -123,66 +210,170 @@ def _window(value, name):
     return int(value)
 
 
-def choose_past(u, y, mu=None, method="lpv-pbsid-opt", future="auto", layout="samples", **params):
-    """The past window p in 2..8 chosen from the data, as ``--past auto``.
+def choose_past(
+    u: Signal,
+    y: Signal,
+    mu: Optional[Signal] = None,
+    method: str = "lpv-pbsid-opt",
+    future: Union[int, str] = "auto",
+    layout: str = "samples",
+    **params: Value,
+) -> Dict[str, Any]:
+    """Choose the past window p in 2..8 from the data, as ``--past auto``.
 
     Each candidate's model is identified on the first three quarters of the
     record (of each experiment, where u, y and mu are lists of them) and
-    scored on the last quarter by the mean VAF of its simulation
-    from the estimated initial state (the one-step prediction's where no
-    candidate simulates). Returns a dict: ``past``, ``future``,
-    ``criterion`` and ``candidates``, a list of dicts ``past``, ``future``,
-    ``vaf`` (per output; empty when skipped) and ``note`` (why skipped).
+    scored on the last quarter by the mean VAF of its simulation from the
+    estimated initial state (the one-step prediction's where no candidate
+    simulates).
+
+    Parameters
+    ----------
+    u, y, mu : array_like or list of array_like
+        The data, as for `identify`.
+    method : str, default "lpv-pbsid-opt"
+        The method, as for `identify`.
+    future : int or "auto", default "auto"
+        The future window; "auto" takes f = p for each candidate.
+    layout : {"samples", "channels"}, default "samples"
+        As for `identify`.
+    **params : str, int, float or bool
+        Further parameters by name, as for `identify`.
+
+    Returns
+    -------
+    dict
+        ``past``, ``future``, ``criterion`` and ``candidates``, a list of
+        dicts ``past``, ``future``, ``vaf`` (per output; empty when
+        skipped) and ``note`` (why skipped).
     """
-    u, y, mu, lengths = _data(u, y, mu, layout)
-    past, fut, criterion, rows = _lpvsid.choose_past(u, y, mu, method, _window(future, "future"), _settings(params), lengths)
+    uu, yy, mm, lengths = _data(u, y, mu, layout)
+    past, fut, criterion, rows = _lpvsid.choose_past(uu, yy, mm, method, _window(future, "future"), _settings(params), lengths)
     candidates = [{"past": p, "future": f, "vaf": list(v), "note": n} for p, f, v, n in rows]
     return {"past": past, "future": fut, "criterion": criterion, "candidates": candidates}
 
 
-def _keyword_lines():
-    return "\n".join(f"    {n} ({', '.join(f)}; default {d}): {doc}" for n, f, d, doc in _lpvsid.parameters())
+def _keyword_lines() -> str:
+    return "\n".join(f"        {n} ({', '.join(f)}; default {d}): {doc}" for n, f, d, doc in _lpvsid.parameters())
 
 
-def parameters():
-    """The keyword parameters of identify, fit and montecarlo: a list of
-    dicts with ``name``, ``families`` (of "lti", "lpv", "periodic"),
-    ``default`` and ``doc``, from the library's one table of them."""
+def parameters() -> List[Dict[str, Any]]:
+    """List the keyword parameters of identify, fit and montecarlo.
+
+    Returns
+    -------
+    list of dict
+        One dict per parameter, with ``name``, ``families`` (of "lti",
+        "lpv", "periodic"), ``default`` (as text) and ``doc``, from the
+        library's one table of them.
+    """
     return [dict(name=n, families=f, default=d, doc=doc) for n, f, d, doc in _lpvsid.parameters()]
 
 
-identify.__doc__ = identify.__doc__.replace("{parameters}", _keyword_lines())
+identify.__doc__ = (identify.__doc__ or "").replace("{parameters}", _keyword_lines())
 
 
-def fit(u, y, mu=None, method="lpv-pbsid-opt", past=3, future=3, layout="samples", **params):
-    """The projection of an identification: ``.singular_values`` and
-    ``.realise(n)`` for any order n, without projecting again. u, y and mu
-    may be lists of experiments, as for ``identify``."""
-    u, y, mu, lengths = _data(u, y, mu, layout)
-    return _lpvsid.fit(u, y, mu, method, past, future, _settings(params), lengths)
+def fit(
+    u: Signal,
+    y: Signal,
+    mu: Optional[Signal] = None,
+    method: str = "lpv-pbsid-opt",
+    past: int = 3,
+    future: int = 3,
+    layout: str = "samples",
+    **params: Value,
+) -> Projection:
+    """Project once, then realise models of any order.
+
+    Parameters
+    ----------
+    u, y, mu : array_like or list of array_like
+        The data, as for `identify` (lists of arrays for several experiments).
+    method : str, default "lpv-pbsid-opt"
+        The method, as for `identify`.
+    past, future : int, default 3
+        The windows p and f.
+    layout : {"samples", "channels"}, default "samples"
+        As for `identify`.
+    **params : str, int, float or bool
+        Further parameters by name, as for `identify`.
+
+    Returns
+    -------
+    Projection
+        Its ``singular_values`` and ``realise(n)`` for any order n, without
+        projecting again.
+    """
+    uu, yy, mm, lengths = _data(u, y, mu, layout)
+    return _lpvsid.fit(uu, yy, mm, method, past, future, _settings(params), lengths)
 
 
-def vaf(y, y_hat, layout="samples"):
-    """Variance accounted for per output, in percent (max(0, ...) is not taken)."""
-    return _lpvsid.vaf(_array(y, "y", layout), _array(y_hat, "y_hat", layout))
+def vaf(y: _npt.ArrayLike, y_hat: _npt.ArrayLike, layout: str = "samples") -> List[float]:
+    """Variance accounted for per output, in percent (thesis eq. 2.5).
+
+    Parameters
+    ----------
+    y : array_like
+        The measured outputs, samples x l.
+    y_hat : array_like
+        The model's outputs, the same shape.
+    layout : {"samples", "channels"}, default "samples"
+        As for `identify`.
+
+    Returns
+    -------
+    list of float
+        One VAF per output; max(0, ...) is not taken, so a model worse than
+        zero output scores below 0.
+    """
+    yy, hh = _array(y, "y", layout), _array(y_hat, "y_hat", layout)
+    assert yy is not None and hh is not None
+    return _lpvsid.vaf(yy, hh)
 
 
-def read_data(path, inputs=None, outputs=None, scheduling=None):
-    """A data file as the command line reads it: CSV (columns u1.., y1..,
-    mu1..), a NumPy .npz archive or a MATLAB .mat (level 5) file with arrays
-    u, y, mu (samples x channels or channels x samples, told from the sizes).
-    Returns a dict of "u", "y", "mu" arrays (samples x channels) and "note",
-    how the arrays were read (None for CSV). ``inputs``, ``outputs`` and
-    ``scheduling`` name the CSV columns or the arrays ([] for none)."""
+def read_data(
+    path: Union[str, "_os.PathLike[str]"],
+    inputs: Optional[List[str]] = None,
+    outputs: Optional[List[str]] = None,
+    scheduling: Optional[List[str]] = None,
+) -> Dict[str, Any]:
+    """Read a data file as the command line reads it.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A CSV file (columns u1.., y1.., mu1..), a NumPy .npz archive or a
+        MATLAB .mat (level 5) file with arrays u, y, mu (samples x channels
+        or channels x samples, told from the sizes).
+    inputs, outputs, scheduling : list of str, optional
+        The CSV columns or the arrays to read as each signal ([] for none).
+
+    Returns
+    -------
+    dict
+        "u", "y", "mu" arrays (samples x channels) and "note", how the
+        arrays were read (None for CSV).
+    """
     arrays, note = _lpvsid.read_data(str(path), inputs, outputs, scheduling)
-    out = dict(arrays)
+    out: Dict[str, Any] = dict(arrays)
     out["note"] = note
     return out
 
 
-def _frozen_statespace(self, mu):
-    """The control.StateSpace of the model frozen at scheduling point mu
-    (needs python-control; the sample time is the model's, or True)."""
+def _frozen_statespace(self: Model, mu: Sequence[float]) -> Any:
+    """Return the python-control StateSpace of the model frozen at mu.
+
+    Parameters
+    ----------
+    mu : sequence of float
+        The scheduling point, m values.
+
+    Returns
+    -------
+    control.StateSpace
+        A(mu), B(mu), C(mu), D(mu) with the model's sample time (True when
+        unknown). Needs python-control.
+    """
     import control
 
     a, b, c, d = self.frozen(list(mu))
@@ -190,37 +381,122 @@ def _frozen_statespace(self, mu):
     return control.ss(a, b, c, d, dt)
 
 
-def _save(self, path):
-    """Writes the model by the file's extension: .mat (MATLAB, the PBSID
-    toolbox's layout A = [A1 ... Am]), .npz (NumPy, the same arrays), .py
-    (a python-control module) or .json (lpvsid-model-1)."""
-    path = str(path)
-    if path.endswith(".mat"):
+def _save(self: Model, path: Union[str, "_os.PathLike[str]"]) -> None:
+    """Write the model in the format its file's extension names.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A .mat file (MATLAB, the PBSID toolbox's layout A = [A1 ... Am]),
+        .npz (NumPy, the same arrays), .py (a python-control module) or
+        .json (lpvsid-model-1).
+    """
+    name = str(path)
+    if name.endswith(".mat"):
         data = self.to_mat()
-    elif path.endswith(".npz"):
+    elif name.endswith(".npz"):
         data = self.to_npz()
-    elif path.endswith(".py"):
+    elif name.endswith(".py"):
         data = self.to_python_control().encode()
-    elif path.endswith(".json"):
+    elif name.endswith(".json"):
         data = self.to_json().encode()
     else:
-        raise ValueError(f"invalid `path`: '{path}': expected a .mat, .npz, .py or .json file")
-    with open(path, "wb") as f:
+        raise ValueError(f"invalid `path`: '{name}': expected a .mat, .npz, .py or .json file")
+    with open(name, "wb") as f:
         f.write(data)
 
 
-def _eigenvalues(self, mu):
-    """The eigenvalues of A(mu), a complex array sorted by real then
-    imaginary part."""
-    return _np.array([complex(re, im) for re, im in self._eigenvalues(list(mu))])
+def _eigenvalues(self: Model, mu: Sequence[float]) -> _npt.NDArray[_np.complex128]:
+    """Return the eigenvalues of A(mu).
+
+    Parameters
+    ----------
+    mu : sequence of float
+        The scheduling point, m values.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        The eigenvalues, sorted by real then imaginary part.
+    """
+    return _np.array([complex(re, im) for re, im in self._eigenvalues(list(mu))], dtype=_np.complex128)
 
 
-Model.eigenvalues = _eigenvalues
-Model.frozen_statespace = _frozen_statespace
-Model.save = _save
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 
 
-def _snr(snr):
+def _eigen_svg(model: Model, size: int = 180) -> str:
+    """The eigenvalues of each local A_i (A frozen at mu = e_i) on the unit
+    circle, as a small SVG."""
+    m = model.scheduling
+    points = [_np.linalg.eigvals(model.A[i]) for i in range(m)]
+    reach = max([1.0] + [float(_np.max(_np.abs(p))) for p in points if p.size])
+    half = size / 2
+    scale = (half - 12) / reach
+
+    def at(z: complex) -> Tuple[float, float]:
+        return half + scale * z.real, half - scale * z.imag
+
+    parts = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size + 16 * ((m + 3) // 4)}" '
+        f'viewBox="0 0 {size} {size + 16 * ((m + 3) // 4)}" role="img" aria-label="eigenvalues of A_1 .. A_{m}">',
+        f'<line x1="0" y1="{half}" x2="{size}" y2="{half}" stroke="#ccc"/>',
+        f'<line x1="{half}" y1="0" x2="{half}" y2="{size}" stroke="#ccc"/>',
+        f'<circle cx="{half}" cy="{half}" r="{scale:.2f}" fill="none" stroke="#888" stroke-dasharray="3,2"/>',
+    ]
+    for i, p in enumerate(points):
+        colour = _COLOURS[i % len(_COLOURS)]
+        for z in p:
+            x, y = at(complex(z))
+            parts.append(f'<circle cx="{x:.2f}" cy="{y:.2f}" r="3" fill="{colour}" fill-opacity="0.8"><title>A{i + 1}: {complex(z):.4g}</title></circle>')
+        lx, ly = 4 + 44 * (i % 4), size + 12 + 16 * (i // 4)
+        parts.append(f'<circle cx="{lx + 4}" cy="{ly - 4}" r="3" fill="{colour}"/><text x="{lx + 10}" y="{ly}" font-size="11" font-family="sans-serif">A{i + 1}</text>')
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _repr_html_(self: Model) -> str:
+    """Return the model as HTML, as Jupyter shows it.
+
+    Returns
+    -------
+    str
+        A table of the dimensions, the method and its structure, and the
+        eigenvalues of each local A_i as an inline SVG.
+    """
+    method = _json.loads(self.to_json()).get("method") or {}
+    rows: List[Tuple[str, str]] = [
+        ("order n", str(self.order)),
+        ("inputs r", str(self.inputs)),
+        ("outputs l", str(self.outputs)),
+        ("scheduling m", str(self.scheduling)),
+    ]
+    if method:
+        rows.append(("method", str(method.get("name"))))
+        rows.append(("windows", f"p = {method.get('past')}, f = {method.get('future')}"))
+        for key in ("structure", "regularisation", "route", "period"):
+            if method.get(key) is not None:
+                rows.append((key, str(method[key])))
+    else:
+        rows.append(("method", "none recorded (a model built by hand or a case's truth)"))
+    cells = "".join(f"<tr><th style='text-align:left'>{_html.escape(k)}</th><td style='text-align:left'>{_html.escape(v)}</td></tr>" for k, v in rows)
+    return (
+        "<div class='lpvsid-model' style='display:flex;gap:1em;align-items:flex-start'>"
+        f"<table><caption style='text-align:left'><b>lpvsid.Model</b></caption>{cells}</table>"
+        f"<figure style='margin:0'>{_eigen_svg(self)}<figcaption style='font-size:11px'>eigenvalues of A<sub>i</sub></figcaption></figure>"
+        "</div>"
+    )
+
+
+# Methods written in Python, on the extension's class (setattr: mypy sees
+# them in the stub).
+setattr(Model, "eigenvalues", _eigenvalues)
+setattr(Model, "frozen_statespace", _frozen_statespace)
+setattr(Model, "save", _save)
+setattr(Model, "_repr_html_", _repr_html_)
+
+
+def _snr(snr: Union[float, str, None]) -> Optional[str]:
     if snr is None:
         return None
     if isinstance(snr, str) or snr == float("inf"):
@@ -228,17 +504,63 @@ def _snr(snr):
     return repr(float(snr))
 
 
-def montecarlo(case, runs, seed=1, samples=None, snr=None, method=None, past=None, future=None, order=None, frame=False, experiments=1, **params):
-    """A seeded Monte-Carlo study of a built-in case, as ``lpvsid
-    montecarlo`` runs it: runs 0 .. runs-1, each run's data a function of
-    (seed, run) only. Returns one record (dict) per run, in run order, with
-    the same fields and values as the command line's results file (a
-    failed run is a record with an ``error``); ``frame=True`` returns a
-    pandas DataFrame instead. ``snr=None`` keeps the case's default, "inf"
-    is noise-free. ``experiments=K`` identifies each run on K records of
-    ``samples`` samples each, as ``--experiments K``."""
-    lines = _lpvsid.montecarlo_lines(case, runs, seed, samples, _snr(snr), method, past, future, order, _settings(params), experiments)
-    records = [_json.loads(line) for line in lines]
+def montecarlo(
+    case: str,
+    runs: int,
+    seed: int = 1,
+    samples: Optional[int] = None,
+    snr: Union[float, str, None] = None,
+    method: Optional[str] = None,
+    past: Optional[int] = None,
+    future: Optional[int] = None,
+    order: Optional[int] = None,
+    frame: bool = False,
+    experiments: int = 1,
+    shard: Optional[Tuple[int, int]] = None,
+    **params: Value,
+) -> Union[List[Dict[str, Any]], "pandas.DataFrame"]:
+    """Run a seeded Monte-Carlo study of a built-in case.
+
+    As ``lpvsid montecarlo`` runs it: runs 0 .. runs-1, each run's data a
+    function of (seed, run) only, so any sharding gives the same records.
+
+    Parameters
+    ----------
+    case : str
+        A built-in case (`cases.names`).
+    runs : int
+        The number of runs of the whole study.
+    seed : int, default 1
+        The master seed.
+    samples : int, optional
+        Samples per record; None keeps the case's default.
+    snr : float or "inf", optional
+        The signal-to-noise ratio in dB; None keeps the case's default,
+        "inf" is noise-free.
+    method : str, optional
+        The method; None keeps the case's default.
+    past, future, order : int, optional
+        The windows and the order; None keeps the case's defaults.
+    frame : bool, default False
+        Return a pandas DataFrame instead of a list of dicts.
+    experiments : int, default 1
+        Identify each run on this many records of ``samples`` samples, as
+        ``--experiments``.
+    shard : tuple of (int, int), optional
+        ``(k, n)``: only the runs with id = k (mod n), as ``--shard k/n``;
+        the shards of a study together are its records.
+    **params : str, int, float or bool
+        Further parameters by name, as for `identify`.
+
+    Returns
+    -------
+    list of dict or pandas.DataFrame
+        One record per run, in run order, with the same fields and values
+        as the command line's results file (a failed run is a record with
+        an ``error``).
+    """
+    lines = _lpvsid.montecarlo_lines(case, runs, seed, samples, _snr(snr), method, past, future, order, _settings(params), experiments, shard)
+    records: List[Dict[str, Any]] = [_json.loads(line) for line in lines]
     if frame:
         import pandas as pd
 
@@ -247,28 +569,85 @@ def montecarlo(case, runs, seed=1, samples=None, snr=None, method=None, past=Non
 
 
 class _Cases:
-    """The thesis's example systems: ``lpvsid.cases.names()``,
-    ``lpvsid.cases.generate(name, samples, snr, seed)``."""
+    """The thesis's example systems.
+
+    ``lpvsid.cases.names()``, ``lpvsid.cases.defaults(name)``,
+    ``lpvsid.cases.generate(name, samples, snr, seed)`` and
+    ``lpvsid.cases.truth(name)``.
+    """
 
     @staticmethod
-    def names():
+    def names() -> List[str]:
+        """List the built-in cases.
+
+        Returns
+        -------
+        list of str
+            The names, in the order ``lpvsid cases`` lists them.
+        """
         return list(_lpvsid.case_names())
 
     @staticmethod
-    def generate(name, samples=None, snr=None, seed=1):
-        """The identification and validation data of a case: a dict with
-        "train" and "validation", each a dict of "u", "y", "mu" arrays
-        (samples x channels); ``snr=None`` keeps the case's default."""
+    def defaults(name: str) -> Dict[str, Any]:
+        """Return a case's defaults, as ``lpvsid cases`` prints them.
+
+        Parameters
+        ----------
+        name : str
+            The case.
+
+        Returns
+        -------
+        dict
+            ``method``, ``past``, ``future``, ``order`` (None: the largest
+            gap), ``period`` (None for a non-periodic method), ``samples``,
+            ``snr`` (dB; None: noise-free) and ``description``.
+        """
+        method, past, future, order, period, samples, snr, description = _lpvsid.case_defaults(name)
+        return dict(method=method, past=past, future=future, order=order, period=period, samples=samples, snr=snr, description=description)
+
+    @staticmethod
+    def generate(name: str, samples: Optional[int] = None, snr: Union[float, str, None] = None, seed: int = 1) -> Dict[str, Dict[str, Array]]:
+        """Generate the identification and validation data of a case.
+
+        Parameters
+        ----------
+        name : str
+            The case.
+        samples : int, optional
+            The record length; None keeps the case's default.
+        snr : float or "inf", optional
+            The signal-to-noise ratio in dB; None keeps the case's default.
+        seed : int, default 1
+            The seed of the draw.
+
+        Returns
+        -------
+        dict
+            "train" and "validation", each a dict of "u", "y", "mu" arrays
+            (samples x channels).
+        """
         arrays = dict(_lpvsid.generate(name, samples, _snr(snr), seed))
-        out = {}
+        out: Dict[str, Dict[str, Array]] = {}
         for key, a in arrays.items():
             part, signal = key.split(".")
             out.setdefault(part, {})[signal] = a
         return out
 
     @staticmethod
-    def truth(name):
-        """The case's true model."""
+    def truth(name: str) -> Model:
+        """Return the case's true model.
+
+        Parameters
+        ----------
+        name : str
+            The case.
+
+        Returns
+        -------
+        Model
+            The true system (for the smart airfoil, its affine fit).
+        """
         return Model.from_json(_lpvsid.case_truth(name))
 
 
