@@ -93,6 +93,11 @@ fn apply(p: &mut Params, settings: Vec<(String, String)>) -> PyResult<()> {
 }
 
 /// An identified LPV (or LTI) model.
+/// An LPV (or, with m = 1, LTI) state-space model in innovation form.
+///
+/// x(k+1) = sum_i mu_i(k) (A_i x(k) + B_i u(k) + K_i e(k)),
+/// y(k) = sum_i mu_i(k) (C_i x(k) + D_i u(k)) + e(k); a constant matrix is
+/// stored once. `lpvsid.identify` returns one, with its provenance.
 #[pyclass(name = "Model", module = "lpvsid")]
 #[derive(Clone)]
 struct PyModel {
@@ -106,66 +111,83 @@ fn parts<'py>(py: Python<'py>, list: &[faer::Mat<f64>]) -> Bound<'py, PyArray3<f
 
 #[pymethods]
 impl PyModel {
-    /// The model from its JSON (schema lpvsid-model-1).
+    /// Read a model from its JSON text.
+    ///
+    /// Parameters
+    /// ----------
+    /// text : str
+    ///     The model file's text (schema lpvsid-model-1), as `to_json` or
+    ///     `lpvsid identify` writes it.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///     The model, its provenance included.
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
         LpvModel::from_json(text).map(|inner| PyModel { inner }).map_err(py_err)
     }
 
-    /// The model as JSON (schema lpvsid-model-1), as `lpvsid identify` writes it.
+    /// Write the model as JSON text.
+    ///
+    /// Returns
+    /// -------
+    /// str
+    ///     The model file's text (schema lpvsid-model-1), as `lpvsid
+    ///     identify` writes it.
     fn to_json(&self) -> String {
         self.inner.to_json()
     }
 
-    /// Order n.
+    /// The model order n.
     #[getter]
     fn order(&self) -> usize {
         self.inner.order()
     }
 
-    /// Inputs r.
+    /// The number of inputs r.
     #[getter]
     fn inputs(&self) -> usize {
         self.inner.inputs()
     }
 
-    /// Outputs l.
+    /// The number of outputs l.
     #[getter]
     fn outputs(&self) -> usize {
         self.inner.outputs()
     }
 
-    /// Scheduling channels m (1 for an LTI model).
+    /// The number of scheduling channels m (1 for an LTI model).
     #[getter]
     fn scheduling(&self) -> usize {
         self.inner.scheduling()
     }
 
-    /// The local matrices A_i, stacked: m × n × n.
+    /// The local matrices A_i, stacked: an m × n × n array.
     #[getter(A)]
     fn a<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         parts(py, self.inner.a())
     }
 
-    /// B_i stacked (1 × n × r when constant).
+    /// The local matrices B_i, stacked: m × n × r (1 × n × r when constant).
     #[getter(B)]
     fn b<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         parts(py, self.inner.b())
     }
 
-    /// C_i stacked (1 × l × n when constant).
+    /// The local matrices C_i, stacked: m × l × n (1 × l × n when constant).
     #[getter(C)]
     fn c<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         parts(py, self.inner.c())
     }
 
-    /// D_i stacked (1 × l × r when constant).
+    /// The local matrices D_i, stacked: m × l × r (1 × l × r when constant).
     #[getter(D)]
     fn d<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         parts(py, self.inner.d())
     }
 
-    /// K_i stacked (1 × n × l when constant).
+    /// The local innovation gains K_i, stacked: m × n × l (1 × n × l when constant).
     #[getter(K)]
     fn k<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         parts(py, self.inner.k())
@@ -177,7 +199,21 @@ impl PyModel {
         PyArray1::from_vec(py, self.inner.singular_values.clone())
     }
 
-    /// Noise-free outputs (samples × l) for inputs u and scheduling µ.
+    /// Simulate the noise-free outputs for inputs u and scheduling mu.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : numpy.ndarray
+    ///     The inputs, samples × r (float64).
+    /// mu : numpy.ndarray, optional
+    ///     The scheduling, samples × m (float64); None for an LTI model.
+    /// x0 : sequence of float, optional
+    ///     The initial state (n values); None starts from zero.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray
+    ///     The simulated outputs, samples × l.
     #[pyo3(signature = (u, mu=None, x0=None))]
     fn simulate<'py>(
         &self,
@@ -195,7 +231,23 @@ impl PyModel {
         Ok(samples(py, out.as_ref()))
     }
 
-    /// One-step-ahead predicted outputs (samples × l) from measured u, y, µ.
+    /// Predict the outputs one step ahead from measured data.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : numpy.ndarray
+    ///     The inputs, samples × r (float64).
+    /// y : numpy.ndarray
+    ///     The measured outputs, samples × l (float64).
+    /// mu : numpy.ndarray, optional
+    ///     The scheduling, samples × m (float64); None for an LTI model.
+    /// x0 : sequence of float, optional
+    ///     The initial state (n values); None starts from zero.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray
+    ///     The one-step-ahead predicted outputs, samples × l.
     #[pyo3(signature = (u, y, mu=None, x0=None))]
     fn predict<'py>(
         &self,
@@ -211,11 +263,26 @@ impl PyModel {
         Ok(samples(py, out.as_ref()))
     }
 
-    /// The initial state x̂₀ (length n) that makes the noise-free simulation
-    /// fit the measured y best: least squares on the model's free response
-    /// over the first samples (until it has decayed to 1e-12 of its start).
-    /// Pass it as `simulate(..., x0=...)` to score a record cut from the
-    /// middle of a run without the start-up transient.
+    /// Estimate the initial state that makes the simulation fit y best.
+    ///
+    /// Least squares on the model's free response over the first samples
+    /// (until it has decayed to 1e-12 of its start). Pass it as
+    /// `simulate(..., x0=...)` to score a record cut from the middle of a
+    /// run without the start-up transient.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : numpy.ndarray
+    ///     The inputs, samples × r (float64).
+    /// y : numpy.ndarray
+    ///     The measured outputs, samples × l (float64).
+    /// mu : numpy.ndarray, optional
+    ///     The scheduling, samples × m (float64); None for an LTI model.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray
+    ///     The initial state x̂₀, n values.
     #[pyo3(signature = (u, y, mu=None))]
     fn estimate_initial_state<'py>(
         &self,
@@ -230,7 +297,17 @@ impl PyModel {
         Ok(PyArray1::from_vec(py, e.x0))
     }
 
-    /// The LTI model frozen at scheduling point µ: (A, B, C, D).
+    /// Freeze the model at a scheduling point.
+    ///
+    /// Parameters
+    /// ----------
+    /// mu : sequence of float
+    ///     The scheduling point, m values.
+    ///
+    /// Returns
+    /// -------
+    /// tuple of numpy.ndarray
+    ///     The LTI model's (A, B, C, D) at mu: A(mu) = sum of mu_i A_i, and so on.
     #[allow(clippy::type_complexity)]
     fn frozen<'py>(
         &self,
@@ -241,29 +318,66 @@ impl PyModel {
         Ok((matrix(py, f.a.as_ref()), matrix(py, f.b.as_ref()), matrix(py, f.c.as_ref()), matrix(py, f.d.as_ref())))
     }
 
-    /// The innovation gain K(µ) at scheduling point µ.
+    /// Return the innovation gain at a scheduling point.
+    ///
+    /// Parameters
+    /// ----------
+    /// mu : sequence of float
+    ///     The scheduling point, m values.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray
+    ///     K(mu), n × l.
     fn frozen_gain<'py>(&self, py: Python<'py>, mu: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         Ok(matrix(py, self.inner.frozen(&mu).map_err(py_err)?.k.as_ref()))
     }
 
-    /// The eigenvalues of A(µ) as (re, im) pairs, sorted by real then
-    /// imaginary part (`Model.eigenvalues` returns them as a complex array).
+    /// Return the eigenvalues of A(mu) as (re, im) pairs.
+    ///
+    /// `Model.eigenvalues` returns them as a complex array.
+    ///
+    /// Parameters
+    /// ----------
+    /// mu : sequence of float
+    ///     The scheduling point, m values.
+    ///
+    /// Returns
+    /// -------
+    /// list of tuple of float
+    ///     The eigenvalues, sorted by real then imaginary part.
     fn _eigenvalues(&self, mu: Vec<f64>) -> PyResult<Vec<(f64, f64)>> {
         let f = self.inner.frozen(&mu).map_err(py_err)?;
         Ok(f.eigenvalues().map_err(py_err)?.into_iter().map(|z| (z.re, z.im)).collect())
     }
 
-    /// The model as a MATLAB level-5 MAT-file's bytes (A = [A1 … Am], as the PBSID toolbox lays it out).
+    /// Write the model as a MATLAB level-5 MAT-file.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     The file's bytes: A = [A1 … Am], B, C, D, K as the PBSID toolbox
+    ///     lays them out, with m, r, Ts, u0, y0, info and the provenance.
     fn to_mat<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
         pyo3::types::PyBytes::new(py, &self.inner.to_mat())
     }
 
-    /// The model as a NumPy .npz archive's bytes (the same arrays).
+    /// Write the model as a NumPy .npz archive.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     The archive's bytes, with the MAT-file's arrays.
     fn to_npz<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
         Ok(pyo3::types::PyBytes::new(py, &self.inner.to_npz().map_err(py_err)?))
     }
 
-    /// A Python module's text with frozen(mu) and frozen_statespace(mu) for python-control.
+    /// Write the model as a Python module for python-control.
+    ///
+    /// Returns
+    /// -------
+    /// str
+    ///     A module's text with frozen(mu), gain(mu) and frozen_statespace(mu).
     fn to_python_control(&self) -> String {
         self.inner.to_python_control()
     }
@@ -294,7 +408,17 @@ impl PyProjection {
         PyArray1::from_vec(py, self.inner.singular_values().to_vec())
     }
 
-    /// The model of order n.
+    /// Realise the model of order n.
+    ///
+    /// Parameters
+    /// ----------
+    /// n : int
+    ///     The order, at most the number of singular values.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///     The model of order n from this projection.
     fn realise(&self, py: Python<'_>, n: usize) -> PyResult<PyModel> {
         let proj = &self.inner;
         py.detach(|| proj.realise(n)).map(|inner| PyModel { inner }).map_err(py_err)

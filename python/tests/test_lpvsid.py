@@ -9,35 +9,42 @@ import pathlib
 import re
 import subprocess
 
+from typing import Any, Callable, Dict, List, Tuple
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 import lpvsid
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+Array = npt.NDArray[np.float64]
 BIN = os.environ.get("LPVSID_BIN", str(ROOT / "target" / "release" / "lpvsid"))
 
 
-def cli(*args):
+def cli(*args: object) -> "subprocess.CompletedProcess[str]":
     out = subprocess.run([BIN, *map(str, args)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     return out
 
 
-def read_csv(path):
+def read_csv(path: pathlib.Path) -> Tuple[Array, Array, Array]:
     """A data CSV as (u, y, mu): samples x channels, columns u*, y*, mu*."""
     with open(path) as f:
         header = f.readline().strip().split(",")
     values = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    pick = lambda p: values[:, [i for i, h in enumerate(header) if re.fullmatch(p + r"\d+", h)]]
+
+    def pick(p: str) -> Array:
+        return values[:, [i for i, h in enumerate(header) if re.fullmatch(p + r"\d+", h)]]
+
     return pick("u"), pick("y"), pick("mu")
 
 
-def without_timings(record):
+def without_timings(record: Dict[str, Any]) -> Dict[str, Any]:
     return {k: v for k, v in record.items() if k != "seconds"}
 
 
-def test_readme_example_runs_as_written():
+def test_readme_example_runs_as_written() -> None:
     text = (ROOT / "README.md").read_text()
     section = text[text.index("## Quick start: Python") :]
     blocks = re.findall(r"```python\n(.*?)```", section, re.S)
@@ -45,7 +52,7 @@ def test_readme_example_runs_as_written():
     exec(compile(blocks[0], "README.md", "exec"), {})
 
 
-def test_identify_equals_the_command_line_bit_for_bit(tmp_path):
+def test_identify_equals_the_command_line_bit_for_bit(tmp_path: pathlib.Path) -> None:
     cli("generate", "--case", "verdult", "--samples", 1000, "--snr", 40, "--seed", 3, "--out", tmp_path)
     u, y, mu = read_csv(tmp_path / "train.csv")
     cli(
@@ -62,7 +69,7 @@ def test_identify_equals_the_command_line_bit_for_bit(tmp_path):
     assert again.to_json() == model.to_json()
 
 
-def test_refined_identify_equals_the_command_line(tmp_path):
+def test_refined_identify_equals_the_command_line(tmp_path: pathlib.Path) -> None:
     cli("generate", "--case", "verdult", "--samples", 600, "--snr", 20, "--seed", 8, "--out", tmp_path)
     u, y, mu = read_csv(tmp_path / "train.csv")
     cli(
@@ -81,7 +88,7 @@ def test_refined_identify_equals_the_command_line(tmp_path):
         lpvsid.identify(u, y, mu, refine="newton")
 
 
-def test_periodic_identify_equals_the_command_line(tmp_path):
+def test_periodic_identify_equals_the_command_line(tmp_path: pathlib.Path) -> None:
     cli("generate", "--case", "flapping-periodic", "--samples", 3000, "--seed", 2, "--out", tmp_path)
     u, y, mu = read_csv(tmp_path / "train.csv")
     cli("identify", "--data", tmp_path / "train.csv", "--method", "periodic-pbsid-opt", "--past", 6, "--future", 6,
@@ -90,7 +97,7 @@ def test_periodic_identify_equals_the_command_line(tmp_path):
     assert json.loads(model.to_json()) == json.loads((tmp_path / "m.json").read_text())
 
 
-def test_a_20_run_study_equals_the_command_line(tmp_path):
+def test_a_20_run_study_equals_the_command_line(tmp_path: pathlib.Path) -> None:
     cli("montecarlo", "--case", "verdult", "--runs", 20, "--seed", 7, "--out", tmp_path / "r.jsonl")
     want = [json.loads(line) for line in (tmp_path / "r.jsonl").read_text().splitlines()]
     got = lpvsid.montecarlo("verdult", runs=20, seed=7)
@@ -98,7 +105,7 @@ def test_a_20_run_study_equals_the_command_line(tmp_path):
     assert [without_timings(r) for r in got] == [without_timings(r) for r in want]
 
 
-def test_fit_then_realise_is_identify():
+def test_fit_then_realise_is_identify() -> None:
     d = lpvsid.cases.generate("verdult", samples=800, snr=40, seed=5)
     t = d["train"]
     proj = lpvsid.fit(t["u"], t["y"], t["mu"], past=3, future=3)
@@ -111,7 +118,7 @@ def test_fit_then_realise_is_identify():
     assert model == direct
 
 
-def test_model_api():
+def test_model_api() -> None:
     d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
     t, v = d["train"], d["validation"]
     m = lpvsid.identify(t["u"], t["y"], t["mu"], order=4)
@@ -135,7 +142,7 @@ def test_model_api():
     assert back.to_json() == m.to_json()
 
 
-def test_initial_state_of_a_record_cut_mid_run():
+def test_initial_state_of_a_record_cut_mid_run() -> None:
     d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
     t, v = d["train"], d["validation"]
     m = lpvsid.identify(t["u"], t["y"], t["mu"], order=4)
@@ -152,7 +159,7 @@ def test_initial_state_of_a_record_cut_mid_run():
         m.estimate_initial_state(u[:1], y[:1], mu[:1])
 
 
-def test_lti_model_without_scheduling():
+def test_lti_model_without_scheduling() -> None:
     d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=1)
     t = d["train"]
     m = lpvsid.identify(t["u"], t["y"], method="lti-pbsid-opt", past=6, future=6, order=4)
@@ -160,7 +167,7 @@ def test_lti_model_without_scheduling():
     assert m.simulate(t["u"]).shape == t["y"].shape
 
 
-def test_errors_are_python_exceptions_with_the_librarys_message():
+def test_errors_are_python_exceptions_with_the_librarys_message() -> None:
     d = lpvsid.cases.generate("verdult", samples=400, snr=40, seed=1)
     t = d["train"]
     with pytest.raises(ValueError, match="unknown method 'moesp'"):
@@ -183,12 +190,12 @@ def test_errors_are_python_exceptions_with_the_librarys_message():
         lpvsid.identify(t["u"], t["y"], t["mu"], memory_limit=1024)
 
 
-def _train(tmp_path):
+def _train(tmp_path: pathlib.Path) -> Tuple[Array, Array, Array]:
     cli("generate", "--case", "verdult", "--samples", 800, "--snr", 40, "--seed", 4, "--out", tmp_path)
     return read_csv(tmp_path / "train.csv")
 
 
-def test_npz_and_mat_identify_to_the_csv_model(tmp_path):
+def test_npz_and_mat_identify_to_the_csv_model(tmp_path: pathlib.Path) -> None:
     import scipy.io
 
     u, y, mu = _train(tmp_path)
@@ -206,7 +213,7 @@ def test_npz_and_mat_identify_to_the_csv_model(tmp_path):
         assert json.loads((tmp_path / (name + ".json")).read_text()) == json.loads(want)
 
 
-def test_npz_table_with_column_names(tmp_path):
+def test_npz_table_with_column_names(tmp_path: pathlib.Path) -> None:
     u, y, mu = _train(tmp_path)
     table = np.column_stack([u, y, mu])
     names = np.array(["u1", "u2", "y1", "y2", "y3", "mu1", "mu2", "mu3", "mu4"])
@@ -216,7 +223,7 @@ def test_npz_table_with_column_names(tmp_path):
     assert np.array_equal(d["u"], u) and np.array_equal(d["y"], y) and np.array_equal(d["mu"], mu)
 
 
-def test_exported_model_loads_in_scipy_with_the_toolbox_layout(tmp_path):
+def test_exported_model_loads_in_scipy_with_the_toolbox_layout(tmp_path: pathlib.Path) -> None:
     import scipy.io
 
     u, y, mu = _train(tmp_path)
@@ -241,13 +248,14 @@ def test_exported_model_loads_in_scipy_with_the_toolbox_layout(tmp_path):
     assert (tmp_path / "cli.mat").read_bytes() == (tmp_path / "m.mat").read_bytes()
 
 
-def test_python_control_export(tmp_path):
+def test_python_control_export(tmp_path: pathlib.Path) -> None:
     u, y, mu = _train(tmp_path)
     m = lpvsid.identify(u, y, mu, order=4)
     m.save(tmp_path / "pc_model.py")
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("pc_model", tmp_path / "pc_model.py")
+    assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     point = [1.0, 0.1, 0.2, -0.3]
@@ -260,11 +268,11 @@ def test_python_control_export(tmp_path):
     assert np.allclose(sorted(np.abs(ss.poles())), sorted(np.abs(np.linalg.eigvals(m.frozen(point)[0]))))
 
 
-def test_the_bad_file_catalogue(tmp_path):
+def test_the_bad_file_catalogue(tmp_path: pathlib.Path) -> None:
     import scipy.io
 
     y = np.arange(8.0).reshape(8, 1)
-    cases = {
+    cases: Dict[str, Tuple[Callable[[pathlib.Path], object], str]] = {
         "missing.npz": (lambda p: np.savez(p, u=y), "no array named 'y' (the outputs); the file holds: u"),
         "shape.npz": (lambda p: np.savez(p, u=np.zeros((3, 2)), y=y), "has no side of 8 samples"),
         "complex.npz": (lambda p: np.savez(p, u=y * 1j, y=y), "is a complex array"),
@@ -289,7 +297,7 @@ def test_the_bad_file_catalogue(tmp_path):
         assert out.returncode == 2 and needle in out.stderr and out.stderr.count("\n") == 1, (name, out.stderr)
 
 
-def test_the_gil_is_released_during_identification():
+def test_the_gil_is_released_during_identification() -> None:
     import threading
 
     d = lpvsid.cases.generate("verdult", samples=3000, snr=40, seed=1)
@@ -297,7 +305,7 @@ def test_the_gil_is_released_during_identification():
     done = threading.Event()
     ticks = 0
 
-    def work():
+    def work() -> None:
         lpvsid.identify(t["u"], t["y"], t["mu"], past=4, future=4, order=4, regularisation="tikhonov:gcv")
         done.set()
 
@@ -311,14 +319,14 @@ def test_the_gil_is_released_during_identification():
     assert ticks > 100_000, ticks
 
 
-def test_parameters_come_from_the_library_table():
+def test_parameters_come_from_the_library_table() -> None:
     params = {p["name"]: p for p in lpvsid.parameters()}
     assert params["nu2"]["default"] == "1e-4" and params["nu2"]["families"] == ["periodic"]
     assert params["regularisation"]["families"] == ["lpv"] and params["regularisation"]["default"] == "none"
-    assert "nu2 (periodic; default 1e-4)" in lpvsid.identify.__doc__
+    assert "nu2 (periodic; default 1e-4)" in (lpvsid.identify.__doc__ or "")
 
 
-def test_past_auto_chooses_by_the_held_out_quarter():
+def test_past_auto_chooses_by_the_held_out_quarter() -> None:
     d = lpvsid.cases.generate("verdult", samples=1000, snr=40, seed=3)
     t, v = d["train"], d["validation"]
     choice = lpvsid.choose_past(t["u"], t["y"], t["mu"], order=4, regularisation="tikhonov:gcv")
@@ -333,7 +341,7 @@ def test_past_auto_chooses_by_the_held_out_quarter():
         lpvsid.identify(t["u"], t["y"], t["mu"], past="sometimes")
 
 
-def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path):
+def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path: pathlib.Path) -> None:
     # One record cut into three with 50 samples dropped at each cut: lists
     # of arrays in Python, three --data files on the command line.
     cli("generate", "--case", "verdult", "--samples", 1000, "--snr", 40, "--seed", 4, "--out", tmp_path)
@@ -348,7 +356,10 @@ def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path):
         files += ["--data", path]
     cli("identify", *files, "--method", "lpv-pbsid-opt", "--past", 3, "--future", 3, "--order", 4,
         "--reg", "tikhonov:gcv", "--out", tmp_path / "m.json")
-    parts = lambda x: [x[a:b] for a, b in cuts]
+
+    def parts(x: Array) -> List[Array]:
+        return [x[a:b] for a, b in cuts]
+
     model = lpvsid.identify(parts(u), parts(y), parts(mu), past=3, future=3, order=4, regularisation="tikhonov:gcv")
     assert json.loads(model.to_json()) == json.loads((tmp_path / "m.json").read_text())
     # The projection and the window choice take experiments too.
@@ -363,7 +374,7 @@ def test_several_experiments_equal_the_command_lines_repeated_data(tmp_path):
         lpvsid.identify([u[:300], u[300:305]], [y[:300], y[300:305]], [mu[:300], mu[300:305]], past=3, future=3)
 
 
-def test_a_study_on_several_records_equals_the_command_line(tmp_path):
+def test_a_study_on_several_records_equals_the_command_line(tmp_path: pathlib.Path) -> None:
     cli("montecarlo", "--case", "verdult", "--runs", 3, "--samples", 300, "--experiments", 2, "--out", tmp_path / "r.jsonl")
     want = [json.loads(line) for line in (tmp_path / "r.jsonl").read_text().splitlines()]
     got = lpvsid.montecarlo("verdult", runs=3, samples=300, experiments=2)
@@ -371,3 +382,126 @@ def test_a_study_on_several_records_equals_the_command_line(tmp_path):
     assert [without_timings(r) for r in got] == [without_timings(r) for r in want]
     with pytest.raises(ValueError, match=r"invalid `experiments`: the number of records must be at least 1"):
         lpvsid.montecarlo("verdult", runs=1, experiments=0)
+
+
+def test_version_is_the_crates() -> None:
+    import importlib.metadata
+
+    manifest = (ROOT / "Cargo.toml").read_text()
+    section = manifest[manifest.index("[workspace.package]") :]
+    version = re.search(r'^version = "([^"]+)"', section, re.M)
+    assert version is not None
+    assert lpvsid.__version__ == version.group(1)
+    assert importlib.metadata.version("lpvsid") == lpvsid.__version__
+
+
+def test_case_defaults_are_what_a_study_of_the_case_runs() -> None:
+    lines = cli("cases").stdout.splitlines()
+    assert [line.split()[0] for line in lines] == lpvsid.cases.names()
+    for name, line in zip(lpvsid.cases.names(), lines):
+        d = lpvsid.cases.defaults(name)
+        # The CLI's line says the same defaults.
+        assert f"default N = {d['samples']}" in line and d["method"] in line, (name, line)
+        assert f"n = {d['order']}" in line, (name, line)
+        assert (d["snr"] is None) == ("dB" not in line.split("default N")[1].split(";")[0]), (name, line)
+    assert lpvsid.cases.defaults("verdult") == {
+        "method": "lpv-pbsid-opt", "past": 3, "future": 3, "order": 4, "period": None, "samples": 1000, "snr": 40.0,
+        "description": lpvsid.cases.defaults("verdult")["description"],
+    }
+    # A one-run study of a case identifies with its defaults.
+    for name in ("verdult", "bilinear", "flapping-periodic"):
+        d = lpvsid.cases.defaults(name)
+        record = lpvsid.montecarlo(name, runs=1, samples=min(d["samples"], 2000))
+        assert isinstance(record, list)
+        fields = record[0]
+        assert fields["method"] == d["method"] and (fields["past"], fields["future"]) == (d["past"], d["future"]), fields
+        # n eigenvalues of each local A_i: the order.
+        assert len(fields["eigenvalues"][0]) == d["order"], fields
+    with pytest.raises(ValueError, match="unknown case 'nope'"):
+        lpvsid.cases.defaults("nope")
+
+
+def test_shards_of_a_study_are_its_records() -> None:
+    whole = lpvsid.montecarlo("verdult", runs=7, seed=3, samples=400)
+    assert isinstance(whole, list)
+    parts = []
+    for k in range(3):
+        part = lpvsid.montecarlo("verdult", runs=7, seed=3, samples=400, shard=(k, 3))
+        assert isinstance(part, list)
+        assert [r["run_id"] for r in part] == list(range(k, 7, 3))
+        parts += part
+    parts.sort(key=lambda r: r["run_id"])
+    assert [without_timings(r) for r in parts] == [without_timings(r) for r in whole]
+    with pytest.raises(ValueError, match=r"invalid `shard`: 3/3"):
+        lpvsid.montecarlo("verdult", runs=7, shard=(3, 3))
+
+
+def test_the_jupyter_view_shows_the_model() -> None:
+    import xml.etree.ElementTree as ET
+
+    d = lpvsid.cases.generate("verdult", samples=600, snr=40, seed=2)
+    t = d["train"]
+    m = lpvsid.identify(t["u"], t["y"], t["mu"], order=4, regularisation="tikhonov:gcv")
+    page = m._repr_html_()
+    # Well-formed markup (XHTML-compatible), no external reference.
+    root = ET.fromstring(page)
+    assert "http" not in page.replace("http://www.w3.org/2000/svg", "")
+    cells = {th.text: td.text for tr in root.iter("tr") for th, td in [tuple(tr)]}
+    assert cells["order n"] == "4" and cells["inputs r"] == "2" and cells["outputs l"] == "3" and cells["scheduling m"] == "4"
+    assert cells["method"] == "lpv-pbsid-opt" and cells["regularisation"] == "tikhonov:gcv"
+    assert cells["windows"] == "p = 3, f = 3"
+    svg = "{http://www.w3.org/2000/svg}"
+    titles = [c.find(svg + "title") for c in root.iter(svg + "circle")]
+    points = [t.text or "" for t in titles if t is not None]
+    # n eigenvalues of each of the m local matrices, each labelled with its A_i and value.
+    assert len(points) == 4 * 4
+    for i in range(4):
+        key = lambda z: (round(z.real, 3), z.imag)
+        shown = sorted((complex(p.split(": ")[1]) for p in points if p.startswith(f"A{i + 1}:")), key=key)
+        want = sorted((complex(z) for z in np.linalg.eigvals(m.A[i])), key=key)
+        assert len(shown) == 4
+        # Printed to 4 significant digits: within 5e-4 relative of the largest.
+        scale = max(1.0, max(abs(z) for z in want))
+        assert max(abs(a - b) for a, b in zip(shown, want)) < 5e-4 * scale, (shown, want)
+    # A case's true system names its source and has no windows.
+    truth = ET.fromstring(lpvsid.cases.truth("bilinear")._repr_html_())
+    cells = {th.text: td.text for tr in truth.iter("tr") for th, td in [tuple(tr)]}
+    assert cells["method"] == "thesis §4.8.3" and "windows" not in cells
+    hand = lpvsid.Model.from_json(json.dumps({k: v for k, v in json.loads(m.to_json()).items() if k != "method"}))
+    assert "none recorded" in hand._repr_html_()
+
+
+PUBLIC = [
+    "identify", "choose_past", "fit", "vaf", "montecarlo", "read_data", "parameters",
+    "cases.names", "cases.defaults", "cases.generate", "cases.truth",
+    "Model", "Model.from_json", "Model.to_json", "Model.simulate", "Model.predict", "Model.estimate_initial_state",
+    "Model.frozen", "Model.frozen_gain", "Model.eigenvalues", "Model.frozen_statespace", "Model.save",
+    "Model.to_mat", "Model.to_npz", "Model.to_python_control", "Model._repr_html_",
+    "Model.order", "Model.inputs", "Model.outputs", "Model.scheduling", "Model.A", "Model.B", "Model.C", "Model.D", "Model.K",
+    "Model.singular_values", "Projection", "Projection.singular_values", "Projection.realise",
+]
+
+
+def test_every_public_function_has_a_numpydoc_docstring() -> None:
+    validate = pytest.importorskip("numpydoc.validate").validate
+    # No docstring, no summary, a parameter undocumented or unknown or
+    # without a description, no Returns section or one without a description.
+    checked = {"GL08", "SS01", "SS03", "PR01", "PR02", "PR07", "RT01", "RT03"}
+    problems = {}
+    for name in PUBLIC:
+        found = [f"{code}: {text}" for code, text in validate("lpvsid." + name)["errors"] if code in checked]
+        if found:
+            problems[name] = found
+    assert not problems, problems
+    # Every name of the package's __all__ is in the list.
+    listed = {n.split(".")[0] for n in PUBLIC}
+    assert {n for n in lpvsid.__all__ if n != "__version__"} <= listed
+
+
+def test_the_package_under_test_is_the_installed_wheel() -> None:
+    # .ci/run installs the wheel into a fresh environment and sets this:
+    # the tests must not import the source tree's package by accident.
+    if os.environ.get("LPVSID_EXPECT_INSTALLED") != "1":
+        pytest.skip("not run against an installed wheel (LPVSID_EXPECT_INSTALLED=1 is .ci/run's)")
+    where = pathlib.Path(lpvsid.__file__).resolve()
+    assert "site-packages" in where.parts and ROOT not in where.parents, where

@@ -81,9 +81,7 @@ impl MatModel<'_> {
 
     fn need(&self, name: &str) -> crate::Result<(usize, usize, &[f64])> {
         self.matrix(name)?.ok_or_else(|| {
-            self.bad(format!(
-                "no variable `{name}`: a model file holds A, B, C, D and K in the toolbox's layout A = [A1 ... Am], and m"
-            ))
+            self.bad(format!("no variable `{name}`: a model file holds A, B, C, D and K in the toolbox's layout A = [A1 ... Am], and m"))
         })
     }
 
@@ -101,7 +99,8 @@ impl MatModel<'_> {
         let (r, c, v) = self.need(name)?;
         let parts = if c == block { 1 } else { m };
         if r != rows || c != block * parts {
-            let expect = if m == 1 { format!("{rows}×{block}") } else { format!("{rows}×{block} (constant) or {rows}×{} (varying)", block * m) };
+            let expect =
+                if m == 1 { format!("{rows}×{block}") } else { format!("{rows}×{block} (constant) or {rows}×{} (varying)", block * m) };
             return Err(self.bad(format!("`{name}` is {r}×{c}, expected {expect}")));
         }
         Ok((0..parts).map(|p| Mat::from_fn(rows, block, |i, j| v[(p * block + j) * rows + i])).collect())

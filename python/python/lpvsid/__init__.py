@@ -20,7 +20,8 @@ from __future__ import annotations
 import html as _html
 import json as _json
 import os as _os
-from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Literal, Optional, Sequence, Tuple, Union, overload
+
 
 import numpy as _np
 import numpy.typing as _npt
@@ -473,7 +474,8 @@ def _repr_html_(self: Model) -> str:
     ]
     if method:
         rows.append(("method", str(method.get("name"))))
-        rows.append(("windows", f"p = {method.get('past')}, f = {method.get('future')}"))
+        if method.get("past"):
+            rows.append(("windows", f"p = {method.get('past')}, f = {method.get('future')}"))
         for key in ("structure", "regularisation", "route", "period"):
             if method.get(key) is not None:
                 rows.append((key, str(method[key])))
@@ -504,6 +506,39 @@ def _snr(snr: Union[float, str, None]) -> Optional[str]:
     return repr(float(snr))
 
 
+@overload
+def montecarlo(
+    case: str,
+    runs: int,
+    seed: int = ...,
+    samples: Optional[int] = ...,
+    snr: Union[float, str, None] = ...,
+    method: Optional[str] = ...,
+    past: Optional[int] = ...,
+    future: Optional[int] = ...,
+    order: Optional[int] = ...,
+    frame: Literal[False] = ...,
+    experiments: int = ...,
+    shard: Optional[Tuple[int, int]] = ...,
+    **params: Value,
+) -> List[Dict[str, Any]]: ...
+@overload
+def montecarlo(
+    case: str,
+    runs: int,
+    seed: int = ...,
+    samples: Optional[int] = ...,
+    snr: Union[float, str, None] = ...,
+    method: Optional[str] = ...,
+    past: Optional[int] = ...,
+    future: Optional[int] = ...,
+    order: Optional[int] = ...,
+    *,
+    frame: Literal[True],
+    experiments: int = ...,
+    shard: Optional[Tuple[int, int]] = ...,
+    **params: Value,
+) -> "pandas.DataFrame": ...
 def montecarlo(
     case: str,
     runs: int,

@@ -15,7 +15,7 @@ pub(crate) enum ExportFormat {
 
 #[derive(Args)]
 pub(crate) struct ExportArgs {
-    /// The model (JSON, schema lpvsid-model-1).
+    /// The model: JSON (lpvsid-model-1), or a .mat file in the PBSID toolbox's layout
     #[arg(long)]
     pub(crate) model: PathBuf,
     /// The format.

@@ -5,7 +5,7 @@ use super::*;
 /// A model and the data it is applied to.
 #[derive(Args)]
 pub(crate) struct ModelOnData {
-    /// The model (JSON).
+    /// The model: JSON (lpvsid-model-1), or a .mat file in the PBSID toolbox's layout (as `export --to mat` writes it)
     #[arg(long)]
     pub(crate) model: PathBuf,
     #[command(flatten)]
