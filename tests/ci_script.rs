@@ -1,5 +1,5 @@
 //! `.ci/run` installs only what is missing: on a machine where the Vulkan
-//! loader and lavapipe are installed it never calls apt-get. The check is
+//! loader, lavapipe and GNU Octave are installed it never calls apt-get. The check is
 //! run many times, since the race it replaced (a pipe under pipefail) failed
 //! about 1 time in 75.
 
@@ -8,9 +8,10 @@ fn ci_script_never_calls_apt_get_when_everything_is_installed() {
     let root = env!("CARGO_MANIFEST_DIR");
     let installed = std::process::Command::new("dpkg").args(["-s", "libvulkan1"]).output().is_ok_and(|o| o.status.success())
         && std::fs::read_dir("/usr/share/vulkan/icd.d")
-            .is_ok_and(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name().to_string_lossy().starts_with("lvp_icd")));
+            .is_ok_and(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name().to_string_lossy().starts_with("lvp_icd")))
+        && std::process::Command::new("sh").args(["-c", "command -v octave"]).output().is_ok_and(|o| o.status.success());
     if !installed {
-        eprintln!("skipped: libvulkan1 or lavapipe is not installed here, so .ci/run would rightly install them");
+        eprintln!("skipped: libvulkan1, lavapipe or octave is not installed here, so .ci/run would rightly install them");
         return;
     }
     // A fake apt-get first on PATH records any call.

@@ -231,8 +231,10 @@ fn mat_model_round_trip() {
 }
 
 /// A toolbox-style file (every matrix varying, no `r`, `u0` or provenance)
-/// reads with the inputs told from B and D's sizes; a file whose sizes fit
-/// two input counts, or that misses a matrix, is refused by name.
+/// reads with the inputs told from B and D's sizes, and where they fit
+/// both a varying and a constant reading, as the toolbox writes them (m
+/// blocks); a file that misses a matrix or has a wrong size is refused by
+/// name.
 #[test]
 fn mat_model_from_the_toolbox_layout() {
     let block = |rows: usize, cols: usize, seed: f64| MatValue::Matrix {
@@ -252,14 +254,20 @@ fn mat_model_from_the_toolbox_layout() {
     let model = lpvsid::LpvModel::from_mat(&write_mat("toolbox", &vars), "tb.mat").unwrap();
     assert_eq!((model.order(), model.inputs(), model.outputs(), model.scheduling()), (2, 1, 1, 2));
     assert_eq!((model.b().len(), model.d().len(), model.k().len()), (2, 1, 2));
-    // B 2×4 and D 1×4 with m = 2: two varying inputs, or four constant ones.
+    // B 2×4 and D 1×4 with m = 2: two varying inputs (the toolbox's m
+    // blocks), or four constant ones, which `r` says.
     let mut two = vars.clone();
     two[1] = ("B", block(2, 4, 2.0));
     two[3] = ("D", block(1, 4, 4.0));
-    let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat"));
-    assert!(e.contains("tb.mat") && e.contains("add the variable r") && !e.contains('\n'), "{e}");
-    two.push(("r", MatValue::Matrix { rows: 1, cols: 1, values: vec![2.0] }));
-    assert_eq!(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat").unwrap().inputs(), 2);
+    let varying = lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat").unwrap();
+    assert_eq!((varying.inputs(), varying.b().len(), varying.d().len()), (2, 2, 2));
+    two.push(("r", MatValue::Matrix { rows: 1, cols: 1, values: vec![4.0] }));
+    let constant = lpvsid::LpvModel::from_mat(&write_mat("toolbox", &two), "tb.mat").unwrap();
+    assert_eq!((constant.inputs(), constant.b().len(), constant.d().len()), (4, 1, 1));
+    let mut none = vars.clone();
+    none[3] = ("D", block(1, 3, 4.0));
+    let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &none), "tb.mat"));
+    assert!(e.contains("tb.mat") && e.contains("fit no number of inputs") && !e.contains('\n'), "{e}");
     let e = model_message(lpvsid::LpvModel::from_mat(&write_mat("toolbox", &vars[..4]), "tb.mat"));
     assert!(e.contains("no variable `K`"), "{e}");
     let mut wrong = vars.clone();

@@ -30,6 +30,8 @@ const MI_UINT64: u32 = 13;
 const MI_MATRIX: u32 = 14;
 const MI_COMPRESSED: u32 = 15;
 const MI_UTF8: u32 = 16;
+const MI_UTF16: u32 = 17;
+const MI_UTF32: u32 = 18;
 
 const MX_CHAR: u8 = 4;
 const MX_DOUBLE: u8 = 6;
@@ -149,10 +151,16 @@ fn variable(data: &[u8], big: bool, file: &str) -> Result<MatVar> {
     let name = String::from_utf8_lossy(name).trim_end_matches('\0').to_string();
     let text = if class == MX_CHAR && !complex {
         c.clone().element().map(|(ty, data)| match ty {
-            MI_UINT16 => {
+            // MATLAB writes chars as miUINT16, Octave as miUTF16: code units of UTF-16.
+            MI_UINT16 | MI_UTF16 => {
                 let units: Vec<u16> = numbers(MI_UINT16, data, big).unwrap_or_default().into_iter().map(|v| v as u16).collect();
                 char::decode_utf16(units).map(|c| c.unwrap_or(char::REPLACEMENT_CHARACTER)).collect()
             }
+            MI_UTF32 => numbers(MI_UINT32, data, big)
+                .unwrap_or_default()
+                .into_iter()
+                .map(|v| char::from_u32(v as u32).unwrap_or(char::REPLACEMENT_CHARACTER))
+                .collect(),
             _ => String::from_utf8_lossy(data).into_owned(),
         })
     } else {

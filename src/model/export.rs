@@ -115,18 +115,14 @@ impl MatModel<'_> {
         if let Some((rows, 1, _)) = self.matrix("u0")? {
             return Ok(rows);
         }
+        // Without either the file is not lpvsid's; the toolbox keeps m blocks
+        // of every matrix, so where both readings fit, B's m blocks win.
         let ((_, bc, _), (_, dc, _)) = (self.need("B")?, self.need("D")?);
         let fits = |r: usize| r > 0 && (bc == r || bc == r * m) && (dc == r || dc == r * m);
-        let mut found: Vec<usize> = [bc, if bc % m == 0 { bc / m } else { 0 }].into_iter().filter(|&r| fits(r)).collect();
-        found.dedup();
-        match found.as_slice() {
-            [r] => Ok(*r),
-            [] => Err(self.bad(format!("B ({n}×{bc}) and D ({l}×{dc}) fit no number of inputs with m = {m}"))),
-            _ => Err(self.bad(format!(
-                "B ({n}×{bc}) and D ({l}×{dc}) fit {} inputs varying or {} constant: add the variable r (the number of inputs)",
-                found[1], found[0]
-            ))),
-        }
+        [if bc % m == 0 { bc / m } else { 0 }, bc]
+            .into_iter()
+            .find(|&r| fits(r))
+            .ok_or_else(|| self.bad(format!("B ({n}×{bc}) and D ({l}×{dc}) fit no number of inputs with m = {m}")))
     }
 
     fn model(&self) -> crate::Result<LpvModel> {
@@ -243,8 +239,9 @@ impl LpvModel {
     /// documentation): what [`LpvModel::to_mat`] writes, the same variables
     /// saved again by MATLAB or Octave (`save(file, '-struct', 'model',
     /// '-v7')`), or a PBSID toolbox model's A, B, C, D, K and m. `r` (or
-    /// `u0`) tells a constant B or D from a varying one; without either
-    /// the sizes must. `file` names the source in errors.
+    /// `u0`) tells a constant B or D from a varying one; without either,
+    /// the toolbox's convention decides where the sizes fit both readings:
+    /// m blocks. `file` names the source in errors.
     #[cfg(feature = "formats")]
     pub fn from_mat(bytes: &[u8], file: &str) -> crate::Result<Self> {
         let vars = crate::data::mat::read_mat(bytes, file)?;
