@@ -78,7 +78,7 @@ fn every_plot_kind_writes_a_well_formed_svg() {
     let cases: [(&str, Vec<&str>, &str, usize); 5] = [
         ("histogram", vec![p3], "validation VAF", 3),
         ("eigenvalues", vec![p3], "eigenvalues", 4 * 4 * 4),
-        ("bode", vec![p3], "|H| from u1 to y1", 5),
+        ("bode", vec![p3], "H from u1 to y1", 5),
         ("vaf-vs-past", vec![p3, p2], "VAF against p", 3),
         ("singular-values", vec![p3], "singular values", 3),
     ];
@@ -243,8 +243,15 @@ fn plots_read_as_a_control_engineer_reads_them() {
     assert!((span(&xs) - span(&ys)).abs() <= 2.0, "circle {} × {} px", span(&xs), span(&ys));
     let labels: Vec<String> = texts(&doc).into_iter().map(|t| t.0).collect();
     for i in 1..=4 {
-        assert!(labels.contains(&format!("A{i} true")) && labels.contains(&format!("A{i} identified")), "{labels:?}");
+        assert!(labels.contains(&format!("A{i} identified")), "{labels:?}");
     }
+    // The truth beneath, in thin black crosses (two strokes each) that the
+    // runs' coloured dots cover at their centres; A2 … A4, within 0.47 of
+    // the origin, get a zoomed panel of their own.
+    assert!(labels.contains(&"true".to_string()) && labels.contains(&"the whole plane".to_string()), "{labels:?}");
+    assert!(labels.iter().any(|l| l.starts_with("zoom on A2 … A4")), "{labels:?}");
+    let crosses = doc.descendants().filter(|n| n.tag_name().name() == "line" && n.attribute("stroke") == Some("#000000")).count();
+    assert!(crosses >= 2 * 16, "{crosses} black cross strokes for 16 true eigenvalues");
 
     // Histogram: fitted to runs at 99.6–100 % (not 0–100), whole counts.
     let text = svg(&["plot", "histogram", p3], "read-hist.svg");
@@ -256,6 +263,16 @@ fn plots_read_as_a_control_engineer_reads_them() {
     assert!(lowest > 99.0, "the study is accurate: {lowest}");
     assert!(x.iter().all(|&t| t >= lowest - 1.0), "fitted range, ticks {x:?} for VAF ≥ {lowest}");
     assert!(y.iter().all(|t| !t.contains('.')), "whole counts: {y:?}");
+    // The right-most tick label ("100.00") lies inside the canvas, with room
+    // for its half-width (6 characters of 12 px type: under 40 px).
+    let width: f64 = doc.root_element().attribute("width").unwrap().parse().unwrap();
+    let right = doc
+        .descendants()
+        .filter(|n| n.tag_name().name() == "text" && n.attribute("text-anchor") == Some("middle"))
+        .filter(|n| n.text().is_some_and(|t| t.trim().parse::<f64>().is_ok()))
+        .filter_map(|n| n.attribute("x").and_then(|x| x.parse::<f64>().ok()))
+        .fold(0.0f64, f64::max);
+    assert!(right + 20.0 < width, "the last tick label is centred at {right} px of {width}");
     // The thesis's layout on request: 2 % bins over 0–100 %.
     let text = svg(&["plot", "histogram", p3, "--bins", "thesis"], "read-hist-thesis.svg");
     let doc = roxmltree::Document::parse(&text).unwrap();
@@ -269,6 +286,8 @@ fn plots_read_as_a_control_engineer_reads_them() {
     let dashes = polylines(&doc).into_iter().filter(|l| l.0 == "#000000" && l.1 == "2").count();
     assert!(dashes > 20, "{dashes} black segments");
     assert!(texts(&doc).iter().any(|t| t.0 == "true (dashed)"));
+    // Magnitude over phase.
+    assert!(texts(&doc).iter().any(|t| t.0 == "magnitude (dB)") && texts(&doc).iter().any(|t| t.0 == "phase (degrees)"));
 
     // Singular values: the chosen order marked, whole index ticks.
     let text = svg(&["plot", "singular-values", p3], "read-sv.svg");
@@ -276,6 +295,17 @@ fn plots_read_as_a_control_engineer_reads_them() {
     assert!(texts(&doc).iter().any(|t| t.0 == "order n = 4"));
     let (x, _) = ticks(&doc);
     assert!(!x.is_empty() && x.iter().all(|t| !t.contains('.')), "{x:?}");
+    // The smallest run dashed and the largest dotted, in the plot and in the
+    // legend alike: short segments of about 7-8 px (dashes) and 2 px (dots).
+    let blue = "#1F77B4";
+    let lengths: Vec<f64> = polylines(&doc)
+        .into_iter()
+        .filter(|l| l.0.eq_ignore_ascii_case(blue) && l.2.len() == 2)
+        .map(|l| ((l.2[1].0 - l.2[0].0).powi(2) + (l.2[1].1 - l.2[0].1).powi(2)).sqrt())
+        .collect();
+    let dots = lengths.iter().filter(|&&d| d <= 2.5).count();
+    let dashes = lengths.iter().filter(|&&d| (6.5..=8.5).contains(&d)).count();
+    assert!(dots > 20 && dashes > 20, "{dots} dots and {dashes} dashes of {} segments", lengths.len());
 
     // plot gcv: a model identified with Tikhonov + GCV records its curve.
     let dir = temp_file("plot-gcv", "");
@@ -303,7 +333,13 @@ fn plots_read_as_a_control_engineer_reads_them() {
     let doc = roxmltree::Document::parse(&text).unwrap();
     let m = lpvsid::LpvModel::load(&model).unwrap();
     let lambda = m.method.as_ref().unwrap().solves[0].lambda.unwrap();
-    assert!(texts(&doc).iter().any(|t| t.0 == format!("regression 1: chosen λ = {lambda:.3e}")), "{:?}", texts(&doc));
+    // Numbered from 0, as `identify --verbose` prints the regressions.
+    assert!(texts(&doc).iter().any(|t| t.0 == format!("regression 0: chosen λ = {lambda:.3e}")), "{:?}", texts(&doc));
+    // One notation on the log axes: e-notation for every tick (1e-7 … 1e5).
+    let (x, y) = ticks(&doc);
+    let exp = |t: &String| t.split_once('e').is_some_and(|(m, e)| m.parse::<f64>().is_ok() && e.parse::<i32>().is_ok());
+    assert!(x.len() >= 4 && y.len() >= 3, "{x:?} {y:?}");
+    assert!(x.iter().chain(&y).all(exp), "plain and e-notation mixed: {x:?} {y:?}");
     let err = failure(lpvsid(&[
         "plot",
         "gcv",

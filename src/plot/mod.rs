@@ -1,6 +1,6 @@
 //! Plots of studies and models, as SVG or PNG files (plotters): VAF
 //! histograms (thesis Fig. 3.4, 3.9), eigenvalue scatter against the true
-//! eigenvalues (Fig. 3.3, 3.8, 4.3), Bode magnitude at frozen scheduling with
+//! eigenvalues (Fig. 3.3, 3.8, 4.3), Bode magnitude and phase at frozen scheduling with
 //! the Monte-Carlo spread (Fig. 3.10, 4.8), lines such as VAF against the
 //! past window (Fig. 4.4) and singular values for the order choice.
 //!
@@ -13,6 +13,7 @@
 
 use crate::error::{Error, Result};
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -66,7 +67,48 @@ trait Draw {
     }
 }
 
-fn render(path: &Path, plot: &impl Draw) -> Result<()> {
+/// Where a plot goes: a file (`.svg` or `.png`, by its extension) or an
+/// SVG document appended to a string (for a page that inlines it).
+pub enum Target<'a> {
+    /// A file; the format follows the extension.
+    File(&'a Path),
+    /// An SVG document, appended to the string.
+    Svg(&'a mut String),
+}
+
+impl<'a, P: AsRef<Path> + ?Sized> From<&'a P> for Target<'a> {
+    fn from(path: &'a P) -> Self {
+        Target::File(path.as_ref())
+    }
+}
+
+impl<'a> From<&'a mut String> for Target<'a> {
+    fn from(svg: &'a mut String) -> Self {
+        Target::Svg(svg)
+    }
+}
+
+fn render<'a>(target: impl Into<Target<'a>>, plot: &impl Draw) -> Result<()> {
+    match target.into() {
+        Target::File(path) => render_file(path, plot),
+        Target::Svg(out) => {
+            register_font();
+            let label = Path::new("the inline plot");
+            let mut text = String::new();
+            finish_svg(label, SVGBackend::with_string(&mut text, plot.size()).into_drawing_area(), plot)?;
+            out.push_str(&text);
+            Ok(())
+        }
+    }
+}
+
+fn finish_svg<DB: DrawingBackend>(path: &Path, root: DrawingArea<DB, Shift>, plot: &impl Draw) -> Result<()> {
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    plot.draw(&root).map_err(|e| plot_error(path, e))?;
+    root.present().map_err(|e| plot_error(path, e))
+}
+
+fn render_file(path: &Path, plot: &impl Draw) -> Result<()> {
     struct Both<'a, P: Draw>(&'a P);
     impl<P: Draw> Both<'_, P> {
         fn run(&self, path: &Path) -> Result<()> {
@@ -83,9 +125,7 @@ fn render(path: &Path, plot: &impl Draw) -> Result<()> {
         }
     }
     fn finish<DB: DrawingBackend>(path: &Path, root: DrawingArea<DB, Shift>, plot: &impl Draw) -> Result<()> {
-        root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
-        plot.draw(&root).map_err(|e| plot_error(path, e))?;
-        root.present().map_err(|e| plot_error(path, e))
+        finish_svg(path, root, plot)
     }
     Both(plot).run(path)
 }
@@ -127,21 +167,30 @@ fn integer_labels(span: f64) -> usize {
     (span.ceil() as usize + 1).clamp(2, 12)
 }
 
-/// Tick labels for a logarithmic axis: powers of ten as "1e-5", other ticks
-/// with two significant digits (plotters' default prints 9.99999e-5).
-fn log_label(v: &f64) -> String {
-    if *v <= 0.0 || !v.is_finite() {
-        return String::new();
-    }
-    let e = v.log10();
-    if (e - e.round()).abs() < 1e-6 {
-        let k = e.round() as i32;
-        return if (-2..=3).contains(&k) { format!("{}", 10f64.powi(k)) } else { format!("1e{k}") };
-    }
-    if (1e-2..1e4).contains(v) {
-        format!("{}", (v * 1e4).round() / 1e4)
-    } else {
-        format!("{v:.1e}")
+/// Tick labels for a logarithmic axis over `lo`–`hi`, in one notation per
+/// axis: plain numbers when the axis lies within 0.01–10⁴ ("0.05", "20",
+/// "1000"), e-notation for every tick otherwise ("1e-7", "2e-5", "1e5"),
+/// never the two mixed on one axis.
+fn log_labeller(lo: f64, hi: f64) -> impl Fn(&f64) -> String {
+    let plain = lo >= 0.999e-2 && hi <= 1.001e4;
+    move |v: &f64| {
+        if *v <= 0.0 || !v.is_finite() {
+            return String::new();
+        }
+        if plain {
+            return format!("{}", (v * 1e4).round() / 1e4);
+        }
+        let mut e = v.log10().floor();
+        let mut mantissa = v / 10f64.powf(e);
+        if mantissa >= 9.9995 {
+            mantissa /= 10.0;
+            e += 1.0;
+        }
+        if (mantissa - mantissa.round()).abs() < 1e-3 {
+            format!("{}e{}", mantissa.round() as i64, e as i64)
+        } else {
+            format!("{mantissa:.1}e{}", e as i64)
+        }
     }
 }
 
@@ -236,6 +285,8 @@ impl Draw for Histogram<'_> {
         let mut chart = ChartBuilder::on(root)
             .caption(self.title, ("sans-serif", 20))
             .margin(12)
+            // Room for the last tick's label ("100.00") at the right edge.
+            .margin_right(36)
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(x0..x1, 0.0..y1)
@@ -270,35 +321,58 @@ impl Draw for Histogram<'_> {
 }
 
 /// Estimated eigenvalues (one marker per run and eigenvalue) against the
-/// true ones (crosses in the colour of their group), with the unit circle,
-/// on axes of equal scale (the circle is round).
+/// true ones, with the unit circle, on axes of equal scale (the circle is
+/// round). The truth is drawn beneath as thin black crosses and the runs
+/// over it as dots in their group's colour, so accurate estimates show at
+/// the crosses' centres. Where the other local models' eigenvalues (A₂ …
+/// A_m) sit within 0.6 of the plot's reach, a second panel zooms on them.
 pub struct EigenScatter<'a> {
     /// Title above the plot.
     pub title: &'a str,
     /// Named groups of estimated eigenvalues as [re, im] (e.g. one per local model A_i).
     pub estimated: &'a [(String, Vec<[f64; 2]>)],
     /// The true eigenvalues per group, in the order of `estimated` (e.g. of
-    /// the true A_i), each marked in its group's colour; empty if unknown.
+    /// the true A_i); empty if unknown.
     pub truth: &'a [(String, Vec<[f64; 2]>)],
 }
 
 /// Pixels of the eigenvalue plot's canvas (square), margin and label areas.
 const EIGEN_SIZE: (u32, u32) = (720, 720);
+/// With the zoom panel: two squares side by side.
+const EIGEN_ZOOM_SIZE: (u32, u32) = (1360, 720);
 const EIGEN_MARGIN: u32 = 12;
 const EIGEN_X_LABELS: u32 = 40;
 const EIGEN_Y_LABELS: u32 = 50;
 
-impl Draw for EigenScatter<'_> {
-    fn size(&self) -> (u32, u32) {
-        EIGEN_SIZE
+impl EigenScatter<'_> {
+    fn points(&self) -> impl Iterator<Item = &[f64; 2]> {
+        self.estimated.iter().flat_map(|(_, v)| v.iter()).chain(self.truth.iter().flat_map(|(_, v)| v.iter()))
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
-        let all = self.estimated.iter().flat_map(|(_, v)| v.iter()).chain(self.truth.iter().flat_map(|(_, v)| v.iter()));
-        let reach = all.flat_map(|z| [z[0].abs(), z[1].abs()]).filter(|v| v.is_finite()).fold(1.0f64, f64::max).min(10.0) * 1.05;
-        // Equal scale: the plotting area's pixel width and height, after
-        // the title, margins and label areas, set the ranges' ratio.
-        let area = root.titled(self.title, ("sans-serif", 20)).map_err(e2s)?;
+    fn reach(&self) -> f64 {
+        self.points().flat_map(|z| [z[0].abs(), z[1].abs()]).filter(|v| v.is_finite()).fold(1.0f64, f64::max).min(10.0) * 1.05
+    }
+
+    /// The zoom panel's half-width: the reach of groups 2 … m, when it is
+    /// below 0.6 of the whole plot's (else no zoom).
+    pub fn zoom(&self) -> Option<f64> {
+        let rest = self.estimated.iter().skip(1).flat_map(|(_, v)| v.iter()).chain(self.truth.iter().skip(1).flat_map(|(_, v)| v.iter()));
+        let inner = rest.flat_map(|z| [z[0].abs(), z[1].abs()]).filter(|v| v.is_finite()).fold(0.0f64, f64::max);
+        (inner > 0.0 && inner * 1.15 < 0.6 * self.reach()).then_some(inner * 1.15)
+    }
+
+    /// One panel: the points within ±reach (equal scale), the unit circle
+    /// where it shows.
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        reach: f64,
+        caption: Option<&str>,
+    ) -> std::result::Result<(), String> {
+        let area = match caption {
+            Some(c) => area.titled(c, ("sans-serif", 16)).map_err(e2s)?,
+            None => area.clone(),
+        };
         let (w, h) = area.dim_in_pixel();
         let pw = w.saturating_sub(2 * EIGEN_MARGIN + EIGEN_Y_LABELS).max(1) as f64;
         let ph = h.saturating_sub(2 * EIGEN_MARGIN + EIGEN_X_LABELS).max(1) as f64;
@@ -309,7 +383,8 @@ impl Draw for EigenScatter<'_> {
             .y_label_area_size(EIGEN_Y_LABELS)
             .build_cartesian_2d(-rx..rx, -ry..ry)
             .map_err(e2s)?;
-        let tick = |v: &f64| format!("{:.1}", if v.abs() < 1e-9 { 0.0 } else { *v });
+        let decimals = if reach >= 0.5 { 1 } else { (-(reach / 5.0).log10()).ceil().max(1.0) as usize };
+        let tick = move |v: &f64| format!("{:.decimals$}", if v.abs() < 1e-12 { 0.0 } else { *v });
         chart
             .configure_mesh()
             .x_desc("real axis")
@@ -318,40 +393,62 @@ impl Draw for EigenScatter<'_> {
             .y_label_formatter(&tick)
             .draw()
             .map_err(e2s)?;
-        let circle: Vec<(f64, f64)> = (0..=360).map(|d| (d as f64).to_radians()).map(|t| (t.cos(), t.sin())).collect();
-        chart
-            .draw_series(LineSeries::new(circle, BLACK.mix(0.4)))
-            .map_err(e2s)?
-            .label("unit circle")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.4)));
-        // The truth first, as large crosses in its group's colour, and the
-        // runs' small dots over it: accurate estimates sit at the crosses'
-        // centres without hiding them.
-        for (s, (name, pts)) in self.truth.iter().enumerate() {
-            if pts.is_empty() {
-                continue;
-            }
-            let col = colour(s);
+        if reach > 0.9 {
+            let circle: Vec<(f64, f64)> = (0..=360).map(|d| (d as f64).to_radians()).map(|t| (t.cos(), t.sin())).collect();
             chart
-                .draw_series(pts.iter().map(|z| Cross::new((z[0], z[1]), 9, col.stroke_width(2))))
+                .draw_series(LineSeries::new(circle, BLACK.mix(0.4)))
                 .map_err(e2s)?
-                .label(name.as_str())
-                .legend(move |(x, y)| Cross::new((x + 5, y), 5, col.stroke_width(2)));
+                .label("unit circle")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.4)));
+        }
+        let inside = |z: &&[f64; 2]| z[0].is_finite() && z[1].is_finite() && z[0].abs() <= rx && z[1].abs() <= ry;
+        // The truth beneath, thin black crosses; one legend entry for all.
+        let mut labelled = false;
+        for (_, pts) in self.truth.iter() {
+            let s =
+                chart.draw_series(pts.iter().filter(inside).map(|z| Cross::new((z[0], z[1]), 7, BLACK.stroke_width(1)))).map_err(e2s)?;
+            if !labelled && !pts.is_empty() {
+                s.label("true").legend(|(x, y)| Cross::new((x + 5, y), 5, BLACK.stroke_width(1)));
+                labelled = true;
+            }
         }
         for (s, (name, pts)) in self.estimated.iter().enumerate() {
             let col = colour(s);
             chart
-                .draw_series(
-                    pts.iter()
-                        .filter(|z| z[0].is_finite() && z[1].is_finite())
-                        .map(|z| Circle::new((z[0], z[1]), 2, col.mix(0.7).filled())),
-                )
+                .draw_series(pts.iter().filter(inside).map(|z| Circle::new((z[0], z[1]), 2, col.mix(0.7).filled())))
                 .map_err(e2s)?
                 .label(name.as_str())
                 .legend(move |(x, y)| Circle::new((x + 5, y), 3, col.filled()));
         }
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
+    }
+}
+
+impl Draw for EigenScatter<'_> {
+    fn size(&self) -> (u32, u32) {
+        if self.zoom().is_some() {
+            EIGEN_ZOOM_SIZE
+        } else {
+            EIGEN_SIZE
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
+        let area = root.titled(self.title, ("sans-serif", 20)).map_err(e2s)?;
+        match self.zoom() {
+            None => self.panel(&area, self.reach(), None),
+            Some(zoom) => {
+                let (w, _) = area.dim_in_pixel();
+                let (left, right) = area.split_horizontally(w / 2);
+                self.panel(&left, self.reach(), Some("the whole plane"))?;
+                self.panel(
+                    &right,
+                    zoom,
+                    Some(&format!("zoom on A2 … A{}: |re|, |im| ≤ {zoom:.2}", self.estimated.len().max(self.truth.len()))),
+                )
+            }
+        }
     }
 }
 
@@ -362,6 +459,8 @@ pub struct Style {
     pub colour: usize,
     /// Dashed instead of solid.
     pub dashed: bool,
+    /// Dotted instead of solid (short dots; wins over `dashed`).
+    pub dotted: bool,
     /// Line width in pixels (0: markers only, no line).
     pub width: u32,
     /// A marker at every point.
@@ -371,13 +470,39 @@ pub struct Style {
 impl Style {
     /// A solid line of colour `i`, 2 px, with markers.
     pub fn solid(i: usize) -> Self {
-        Style { colour: i, dashed: false, width: 2, markers: true }
+        Style { colour: i, dashed: false, dotted: false, width: 2, markers: true }
     }
 
-    /// A thin dashed line of colour `i`, without markers (a spread's edges).
+    /// A dashed line of colour `i`, 1.5 px, without markers (a spread's lower edge).
     pub fn dashed(i: usize) -> Self {
-        Style { colour: i, dashed: true, width: 1, markers: false }
+        Style { colour: i, dashed: true, dotted: false, width: 2, markers: false }
     }
+
+    /// A dotted line of colour `i`, without markers (a spread's upper edge,
+    /// told from the dashed lower one).
+    pub fn dotted(i: usize) -> Self {
+        Style { colour: i, dashed: false, dotted: true, width: 2, markers: false }
+    }
+}
+
+/// A line's pattern, for its legend sample.
+#[derive(Clone, Copy)]
+enum Pattern {
+    Solid,
+    Dashed,
+    Dotted,
+}
+
+/// A legend's 20-pixel sample of a line in its pattern: one stroke, dashes
+/// or dots, as the series is drawn.
+fn legend_line(at: (i32, i32), pattern: Pattern, style: ShapeStyle) -> DashedPathElement<std::vec::IntoIter<(i32, i32)>, i32> {
+    let (x, y) = at;
+    let (dash, gap) = match pattern {
+        Pattern::Solid => (20, 1),
+        Pattern::Dashed => (7, 5),
+        Pattern::Dotted => (2, 4),
+    };
+    DashedPathElement::new(vec![(x, y), (x + 20, y)], dash, gap, style)
 }
 
 /// Named (x, y) line series, with optional logarithmic axes and markers.
@@ -416,19 +541,22 @@ impl Draw for Lines<'_> {
         let (y0, y1) = pad(y0, y1, self.log_y);
         let mut builder = ChartBuilder::on(root);
         builder.caption(self.title, ("sans-serif", 20)).margin(12).x_label_area_size(40).y_label_area_size(60);
-        let style = |s: usize| self.styles.get(s).copied().unwrap_or(Style { colour: s, dashed: false, width: 2, markers: self.markers });
+        let style = |s: usize| {
+            self.styles.get(s).copied().unwrap_or(Style { colour: s, dashed: false, dotted: false, width: 2, markers: self.markers })
+        };
         macro_rules! body {
             ($chart:expr) => {{
                 let mut chart = $chart;
                 let mut mesh = chart.configure_mesh();
                 mesh.x_desc(self.x_label).y_desc(self.y_label);
+                let (x_log, y_log) = (log_labeller(x0, x1), log_labeller(y0, y1));
                 if self.integer_x {
                     mesh.x_labels(integer_labels(x1 - x0)).x_label_formatter(&integer_label);
                 } else if self.log_x {
-                    mesh.x_label_formatter(&log_label);
+                    mesh.x_label_formatter(&x_log);
                 }
                 if self.log_y {
-                    mesh.y_label_formatter(&log_label);
+                    mesh.y_label_formatter(&y_log);
                 }
                 mesh.draw().map_err(e2s)?;
                 if let Some((x, label)) = &self.mark_x {
@@ -444,7 +572,15 @@ impl Draw for Lines<'_> {
                     let col = colour(st.colour);
                     let line: Vec<(f64, f64)> = v.iter().copied().filter(keep).collect();
                     let width = st.width;
-                    let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 16, y)], col.stroke_width(width.max(1)));
+                    // The legend's sample line in the series' own pattern.
+                    let pattern = if st.dotted {
+                        Pattern::Dotted
+                    } else if st.dashed {
+                        Pattern::Dashed
+                    } else {
+                        Pattern::Solid
+                    };
+                    let legend = move |(x, y): (i32, i32)| legend_line((x, y), pattern, col.stroke_width(width.max(1)));
                     if st.width == 0 {
                         chart
                             .draw_series(line.iter().map(|&p| Circle::new(p, 4, col.filled())))
@@ -453,7 +589,13 @@ impl Draw for Lines<'_> {
                             .legend(move |(x, y)| Circle::new((x + 8, y), 4, col.filled()));
                         continue;
                     }
-                    if st.dashed {
+                    if st.dotted {
+                        chart
+                            .draw_series(DashedLineSeries::new(line.clone(), 2, 4, col.stroke_width(st.width)))
+                            .map_err(e2s)?
+                            .label(name.as_str())
+                            .legend(legend);
+                    } else if st.dashed {
                         chart
                             .draw_series(DashedLineSeries::new(line.clone(), 8, 5, col.stroke_width(st.width)))
                             .map_err(e2s)?
@@ -493,8 +635,9 @@ impl Draw for Lines<'_> {
     }
 }
 
-/// Bode magnitude (dB) over frequency: the estimates' spread (thin lines)
-/// against the truth (dashed, drawn over them).
+/// Bode magnitude (dB, above) and phase (degrees, below) over frequency:
+/// the estimates' spread (thin lines) against the truth (dashed, drawn over
+/// them).
 pub struct BodeSpread<'a> {
     /// Title above the plot.
     pub title: &'a str,
@@ -506,75 +649,150 @@ pub struct BodeSpread<'a> {
     pub estimates: &'a [Vec<f64>],
     /// Magnitude in dB of the true system, if known.
     pub truth: Option<&'a [f64]>,
+    /// Phase in degrees (unwrapped along the frequency) of each estimate,
+    /// in the order of `estimates`; empty for a magnitude-only plot.
+    pub estimates_phase: &'a [Vec<f64>],
+    /// Phase in degrees of the true system, if known.
+    pub truth_phase: Option<&'a [f64]>,
+}
+
+/// The Bode plot's canvas: magnitude over phase.
+const BODE_SIZE: (u32, u32) = (800, 820);
+
+impl BodeSpread<'_> {
+    /// One panel: the estimates' curves and the truth's, y from `lo` to `hi`.
+    #[allow(clippy::too_many_arguments)]
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        estimates: &[Vec<f64>],
+        truth: Option<&[f64]>,
+        (lo, hi): (f64, f64),
+        y_label: &str,
+        x_label: &str,
+        legend_at: SeriesLabelPosition,
+    ) -> std::result::Result<(), String> {
+        let nf = self.frequency.len();
+        let (f0, f1) = (self.frequency[0], self.frequency[nf - 1]);
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((f0..f1).log_scale(), lo..hi)
+            .map_err(e2s)?;
+        let x_ticks = log_labeller(f0, f1);
+        chart.configure_mesh().x_desc(x_label).y_desc(y_label).x_label_formatter(&x_ticks).draw().map_err(e2s)?;
+        let est = colour(0);
+        let curve = |m: &[f64]| -> Vec<(f64, f64)> {
+            self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).map(|(f, v)| (f, v.clamp(lo, hi))).collect()
+        };
+        for (k, m) in estimates.iter().enumerate() {
+            let s = chart.draw_series(LineSeries::new(curve(m), est.mix(0.35))).map_err(e2s)?;
+            if k == 0 {
+                s.label(format!("identified ({} models)", estimates.len()))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], est.stroke_width(2)));
+            }
+        }
+        // The truth dashed over the runs: an accurate run shows between
+        // the dashes instead of hiding under a solid line.
+        if let Some(t) = truth {
+            chart
+                .draw_series(DashedLineSeries::new(curve(t), 10, 6, BLACK.stroke_width(2)))
+                .map_err(e2s)?
+                .label("true (dashed)")
+                .legend(|(x, y)| legend_line((x, y), Pattern::Dashed, BLACK.stroke_width(2)));
+        }
+        legend(&mut chart, legend_at)
+    }
 }
 
 impl Draw for BodeSpread<'_> {
+    fn size(&self) -> (u32, u32) {
+        if self.estimates_phase.is_empty() {
+            SIZE
+        } else {
+            BODE_SIZE
+        }
+    }
+
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
         let nf = self.frequency.len();
         if nf < 2 || self.frequency.iter().any(|&w| !(w > 0.0 && w.is_finite())) {
             return Err("a Bode plot needs at least 2 positive, finite frequencies".into());
         }
-        if let Some(bad) = self.estimates.iter().chain(self.truth.map(|t| t.to_vec()).as_ref()).find(|m| m.len() != nf) {
-            return Err(format!("a magnitude curve has {} points, the frequency grid {nf}", bad.len()));
+        let lengths = self.estimates.iter().chain(self.estimates_phase).map(Vec::len);
+        let truths = self.truth.iter().chain(self.truth_phase.iter()).map(|t| t.len());
+        if let Some(bad) = lengths.chain(truths).find(|&len| len != nf) {
+            return Err(format!("a Bode curve has {bad} points, the frequency grid {nf}"));
+        }
+        if !self.estimates_phase.is_empty() && self.estimates_phase.len() != self.estimates.len() {
+            return Err(format!("{} phase curves for {} magnitude curves", self.estimates_phase.len(), self.estimates.len()));
         }
         let (y0, y1) = finite_range(self.estimates.iter().flatten().chain(self.truth.into_iter().flatten()).copied(), "magnitude")?;
         // A transmission zero (e.g. Tustin's at the Nyquist frequency) would
         // stretch the axis to −300 dB: show the top 100 dB.
         let y0 = y0.max(y1 - 100.0);
-        let (f0, f1) = (self.frequency[0], self.frequency[nf - 1]);
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d((f0..f1).log_scale(), (y0 - 3.0)..(y1 + 3.0))
-            .map_err(e2s)?;
-        chart.configure_mesh().x_desc(self.x_label).y_desc("magnitude (dB)").draw().map_err(e2s)?;
-        let est = colour(0);
-        let curve = |m: &[f64]| -> Vec<(f64, f64)> {
-            self.frequency.iter().copied().zip(m.iter().copied()).filter(|p| p.1.is_finite()).map(|(f, v)| (f, v.max(y0 - 3.0))).collect()
-        };
-        let mut first = true;
-        for m in self.estimates {
-            let s = chart.draw_series(LineSeries::new(curve(m), est.mix(0.35))).map_err(e2s)?;
-            if first {
-                s.label(format!("identified ({} models)", self.estimates.len()))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], est.stroke_width(2)));
-                first = false;
-            }
+        let area = root.titled(self.title, ("sans-serif", 20)).map_err(e2s)?;
+        if self.estimates_phase.is_empty() {
+            return self.panel(
+                &area,
+                self.estimates,
+                self.truth,
+                (y0 - 3.0, y1 + 3.0),
+                "magnitude (dB)",
+                self.x_label,
+                SeriesLabelPosition::LowerLeft,
+            );
         }
-        // The truth dashed over the runs: an accurate run shows between
-        // the dashes instead of hiding under a solid line.
-        if let Some(t) = self.truth {
-            chart
-                .draw_series(DashedLineSeries::new(curve(t), 10, 6, BLACK.stroke_width(2)))
-                .map_err(e2s)?
-                .label("true (dashed)")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 6, y)], BLACK.stroke_width(2)));
-        }
-        legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
-        Ok(())
+        let (_, h) = area.dim_in_pixel();
+        let (top, bottom) = area.split_vertically(h * 11 / 20);
+        self.panel(&top, self.estimates, self.truth, (y0 - 3.0, y1 + 3.0), "magnitude (dB)", self.x_label, SeriesLabelPosition::UpperLeft)?;
+        let (p0, p1) = finite_range(self.estimates_phase.iter().flatten().chain(self.truth_phase.into_iter().flatten()).copied(), "phase")?;
+        let pad = 0.05 * (p1 - p0).max(10.0);
+        self.panel(
+            &bottom,
+            self.estimates_phase,
+            self.truth_phase,
+            (p0 - pad, p1 + pad),
+            "phase (degrees)",
+            self.x_label,
+            SeriesLabelPosition::LowerLeft,
+        )
     }
 }
 
-/// Writes a [`Histogram`] to `path` (`.svg` or `.png`).
-pub fn histogram(path: &Path, plot: &Histogram<'_>) -> Result<()> {
-    render(path, plot)
+/// Phases in degrees, unwrapped: each differs from the one before by less
+/// than 180° (the angle of a continuous response sampled finely).
+pub fn unwrap_degrees(radians: impl IntoIterator<Item = f64>) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::new();
+    for r in radians {
+        let mut d = r.to_degrees();
+        if let Some(&last) = out.last() {
+            d -= 360.0 * ((d - last) / 360.0).round();
+        }
+        out.push(d);
+    }
+    out
+}
+
+/// Writes a [`Histogram`] to a file (`.svg` or `.png`) or an SVG string.
+pub fn histogram<'a>(out: impl Into<Target<'a>>, plot: &Histogram<'_>) -> Result<()> {
+    render(out, plot)
 }
 
 /// Writes an [`EigenScatter`] to `path` (`.svg` or `.png`).
-pub fn eigen_scatter(path: &Path, plot: &EigenScatter<'_>) -> Result<()> {
-    render(path, plot)
+pub fn eigen_scatter<'a>(out: impl Into<Target<'a>>, plot: &EigenScatter<'_>) -> Result<()> {
+    render(out, plot)
 }
 
-/// Writes [`Lines`] to `path` (`.svg` or `.png`).
-pub fn lines(path: &Path, plot: &Lines<'_>) -> Result<()> {
-    render(path, plot)
+/// Writes [`Lines`] to a file (`.svg` or `.png`) or an SVG string.
+pub fn lines<'a>(out: impl Into<Target<'a>>, plot: &Lines<'_>) -> Result<()> {
+    render(out, plot)
 }
 
-/// Writes a [`BodeSpread`] to `path` (`.svg` or `.png`).
-pub fn bode_spread(path: &Path, plot: &BodeSpread<'_>) -> Result<()> {
-    render(path, plot)
+/// Writes a [`BodeSpread`] to a file (`.svg` or `.png`) or an SVG string.
+pub fn bode_spread<'a>(out: impl Into<Target<'a>>, plot: &BodeSpread<'_>) -> Result<()> {
+    render(out, plot)
 }
 
 /// `n` frequencies spaced logarithmically from `lo` to `hi`.

@@ -2,11 +2,10 @@
 //! results ([`crate::study::RunResult`]) and, where the plot compares with
 //! the truth, the case's true system.
 
-use super::{BodeSpread, EigenScatter, Histogram, Lines, Style};
+use super::{BodeSpread, EigenScatter, Histogram, Lines, Style, Target};
 use crate::error::{Error, Result};
 use crate::study::RunResult;
 use crate::LpvModel;
-use std::path::Path;
 
 fn need(results: &[RunResult]) -> Result<()> {
     if results.is_empty() {
@@ -34,7 +33,7 @@ pub enum Bins {
 /// Histogram of the validation VAF, one bar series per output (thesis
 /// Fig. 3.4 and 3.9), with the range fitted to the data unless `bins` asks
 /// for the thesis's layout.
-pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str, bins: Bins) -> Result<()> {
+pub fn vaf_histogram<'a>(results: &[RunResult], out: impl Into<Target<'a>>, title: &str, bins: Bins) -> Result<()> {
     need(results)?;
     let series: Vec<(String, Vec<f64>)> =
         (0..outputs(results)).map(|o| (format!("y{}", o + 1), results.iter().filter_map(|r| r.vaf.get(o).copied()).collect())).collect();
@@ -43,12 +42,12 @@ pub fn vaf_histogram(results: &[RunResult], path: &Path, title: &str, bins: Bins
         Bins::Thesis => (Some(2.0), Some((0.0, 100.0))),
         Bins::Width(w) => (Some(w), None),
     };
-    super::histogram(path, &Histogram { title, series: &series, bin, range })
+    super::histogram(out, &Histogram { title, series: &series, bin, range })
 }
 
 /// Eigenvalues of every run's local A_i (one colour per i) against the
 /// true system's (thesis Fig. 3.3, 3.8, 4.3).
-pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path, title: &str) -> Result<()> {
+pub fn eigenvalues<'a>(results: &[RunResult], truth: Option<&LpvModel>, out: impl Into<Target<'a>>, title: &str) -> Result<()> {
     need(results)?;
     let m = results.iter().map(|r| r.eigenvalues.len()).max().unwrap_or(0);
     let estimated: Vec<(String, Vec<[f64; 2]>)> = (0..m)
@@ -63,22 +62,23 @@ pub fn eigenvalues(results: &[RunResult], truth: Option<&LpvModel>, path: &Path,
             .collect(),
         None => Vec::new(),
     };
-    super::eigen_scatter(path, &EigenScatter { title, estimated: &estimated, truth: &truth })
+    super::eigen_scatter(out, &EigenScatter { title, estimated: &estimated, truth: &truth })
 }
 
-/// The frozen-scheduling magnitude response |H(e^{jω})| in dB from input
+/// The frozen-scheduling response H(e^{jω}), magnitude in dB over phase in
+/// degrees, from input
 /// `input` to output `output` (0-based) at scheduling `mu`, for every run
 /// whose model the results hold, against the true model frozen there,
 /// `truth(mu)` (thesis Fig. 3.10, 4.8; asked for only once the results are
 /// known to hold models). Frequencies: 200 points from 1e-3 to 0.98π rad/sample, in Hz when the
 /// models know their sample time.
-pub fn bode(
+pub fn bode<'a>(
     results: &[RunResult],
     truth: &dyn Fn(&[f64]) -> Result<Option<crate::LtiModel>>,
     mu: &[f64],
     input: usize,
     output: usize,
-    path: &Path,
+    out: impl Into<Target<'a>>,
     title: &str,
 ) -> Result<()> {
     need(results)?;
@@ -97,23 +97,41 @@ pub fn bode(
         return Err(Error::param("output", format!("output {} does not exist: the models have {} outputs", output + 1, first.outputs())));
     }
     let omega = super::log_grid(1e-3, 0.98 * std::f64::consts::PI, 200);
-    let magnitude = |m: &crate::LtiModel| -> Result<Vec<f64>> {
+    // Magnitude (dB) and unwrapped phase (degrees) of one frozen model.
+    let response = |m: &crate::LtiModel| -> Result<(Vec<f64>, Vec<f64>)> {
         let h = m.frequency_response(&omega)?;
-        Ok(h.iter().map(|hw| 20.0 * hw[(output, input)].norm().max(1e-300).log10()).collect())
+        let magnitude = h.iter().map(|hw| 20.0 * hw[(output, input)].norm().max(1e-300).log10()).collect();
+        let phase = super::unwrap_degrees(h.iter().map(|hw| hw[(output, input)].arg()));
+        Ok((magnitude, phase))
     };
-    let estimates: Vec<Vec<f64>> = models.iter().map(|m| magnitude(&m.frozen(mu)?)).collect::<Result<_>>()?;
-    let truth_mag = truth(mu)?.as_ref().map(&magnitude).transpose()?;
+    let (estimates, phases): (Vec<Vec<f64>>, Vec<Vec<f64>>) =
+        models.iter().map(|m| response(&m.frozen(mu)?)).collect::<Result<Vec<_>>>()?.into_iter().unzip();
+    let (truth_mag, truth_phase) = match truth(mu)?.as_ref().map(&response).transpose()? {
+        Some((m, p)) => (Some(m), Some(p)),
+        None => (None, None),
+    };
     let (frequency, x_label) = match first.sample_time {
         Some(dt) if dt > 0.0 => (omega.iter().map(|w| w / (2.0 * std::f64::consts::PI * dt)).collect(), "frequency (Hz)"),
         _ => (omega.clone(), "frequency (rad/sample)"),
     };
-    super::bode_spread(path, &BodeSpread { title, frequency: &frequency, x_label, estimates: &estimates, truth: truth_mag.as_deref() })
+    super::bode_spread(
+        out,
+        &BodeSpread {
+            title,
+            frequency: &frequency,
+            x_label,
+            estimates: &estimates,
+            truth: truth_mag.as_deref(),
+            estimates_phase: &phases,
+            truth_phase: truth_phase.as_deref(),
+        },
+    )
 }
 
 /// Validation VAF per output against the past window p — the mean with the
 /// smallest and largest run — over results of studies run with different
 /// `--past` (thesis Fig. 4.4).
-pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Result<()> {
+pub fn vaf_against_past<'a>(results: &[RunResult], out: impl Into<Target<'a>>, title: &str) -> Result<()> {
     need(results)?;
     let mut pasts: Vec<usize> = results.iter().map(|r| r.past).collect();
     pasts.sort_unstable();
@@ -127,8 +145,9 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     let mut styles = Vec::new();
     for o in 0..outputs(results) {
-        // One colour per output; the mean solid with markers, the range dashed.
-        styles.extend([Style::solid(o), Style::dashed(o), Style::dashed(o)]);
+        // One colour per output; the mean solid with markers, the smallest
+        // run dashed and the largest dotted.
+        styles.extend([Style::solid(o), Style::dashed(o), Style::dotted(o)]);
         let at = |p: usize| -> Vec<f64> { results.iter().filter(|r| r.past == p).filter_map(|r| r.vaf.get(o).copied()).collect() };
         let stat = |f: &dyn Fn(&[f64]) -> f64| -> Vec<(f64, f64)> { pasts.iter().map(|&p| (p as f64, f(&at(p)))).collect() };
         series.push((format!("y{} mean", o + 1), stat(&|v| v.iter().sum::<f64>() / v.len().max(1) as f64)));
@@ -136,7 +155,7 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
         series.push((format!("y{} max", o + 1), stat(&|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max))));
     }
     super::lines(
-        path,
+        out,
         &Lines {
             title,
             x_label: "past window p",
@@ -154,7 +173,7 @@ pub fn vaf_against_past(results: &[RunResult], path: &Path, title: &str) -> Resu
 
 /// Singular values (log scale) against their index for the order choice:
 /// the median over the runs with the smallest and largest.
-pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Result<()> {
+pub fn singular_values<'a>(results: &[RunResult], out: impl Into<Target<'a>>, title: &str) -> Result<()> {
     need(results)?;
     let len = results.iter().map(|r| r.singular_values.len()).min().unwrap_or(0);
     if len == 0 {
@@ -181,23 +200,23 @@ pub fn singular_values(results: &[RunResult], path: &Path, title: &str) -> Resul
     let mut orders: Vec<u64> = results.iter().filter_map(|r| r.model.get("n").and_then(|n| n.as_u64())).collect();
     orders.sort_unstable();
     let chosen = orders.chunk_by(|a, b| a == b).max_by_key(|c| c.len()).map(|c| c[0]);
-    let styles = [Style::solid(0), Style::dashed(0), Style::dashed(0)];
-    singular_value_lines(path, title, &series, &styles, chosen.map(|n| n as usize))
+    let styles = [Style::solid(0), Style::dashed(0), Style::dotted(0)];
+    singular_value_lines(out.into(), title, &series, &styles, chosen.map(|n| n as usize))
 }
 
 /// The singular values of one model (its `singular_values`), log scale.
-pub fn model_singular_values(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
+pub fn model_singular_values<'a>(model: &LpvModel, out: impl Into<Target<'a>>, title: &str) -> Result<()> {
     if model.singular_values.is_empty() {
         return Err(Error::param("model", "the model records no singular values (it was not identified by lpvsid)"));
     }
     let pts: Vec<(f64, f64)> = model.singular_values.iter().enumerate().map(|(i, &s)| ((i + 1) as f64, s)).collect();
-    singular_value_lines(path, title, &[("singular values".to_string(), pts)], &[], Some(model.order()))
+    singular_value_lines(out.into(), title, &[("singular values".to_string(), pts)], &[], Some(model.order()))
 }
 
 /// Singular values against their index, log scale, the chosen order
 /// marked between σ_n and σ_{n+1}.
 fn singular_value_lines(
-    path: &Path,
+    out: Target<'_>,
     title: &str,
     series: &[(String, Vec<(f64, f64)>)],
     styles: &[Style],
@@ -205,7 +224,7 @@ fn singular_value_lines(
 ) -> Result<()> {
     let mark_x = order.map(|n| (n as f64 + 0.5, format!("order n = {n}")));
     super::lines(
-        path,
+        out,
         &Lines {
             title,
             x_label: "index",
@@ -226,7 +245,7 @@ fn singular_value_lines(
 /// TSVD), each with its minimum marked: the value the identification chose.
 /// A model identified by the L-curve rule records the curvature instead,
 /// plotted on a linear axis with its maximum (the corner) marked.
-pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
+pub fn gcv<'a>(model: &LpvModel, out: impl Into<Target<'a>>, title: &str) -> Result<()> {
     let solves = model.method.as_ref().map(|m| m.solves.clone()).unwrap_or_default();
     let curves: Vec<(usize, Vec<(f64, f64)>)> = solves
         .iter()
@@ -263,24 +282,25 @@ pub fn gcv(model: &LpvModel, path: &Path, title: &str) -> Result<()> {
                 finite.min_by(|a, b| a.1.total_cmp(&b.1))
             }
         });
-        series.push((format!("regression {}", i + 1), pts.clone()));
-        styles.push(Style { colour: k, dashed: false, width: 2, markers: false });
+        // Numbered from 0, as `identify --verbose` and the model file's solves.
+        series.push((format!("regression {i}"), pts.clone()));
+        styles.push(Style { colour: k, dashed: false, dotted: false, width: 2, markers: false });
         if let Some(b) = best {
             series.push((
                 format!(
                     "regression {}: chosen {} = {}",
-                    i + 1,
+                    i,
                     if by_rank { "rank" } else { "λ" },
                     if by_rank { format!("{}", b.0) } else { format!("{:.3e}", b.0) }
                 ),
                 vec![b],
             ));
-            styles.push(Style { colour: k, dashed: false, width: 0, markers: true });
+            styles.push(Style { colour: k, dashed: false, dotted: false, width: 0, markers: true });
         }
     }
     let x_label = if by_rank { "rank kept" } else { "λ" };
     super::lines(
-        path,
+        out,
         &Lines {
             title,
             x_label,

@@ -9,7 +9,7 @@ pub(crate) enum PlotKind {
     Histogram,
     /// Eigenvalues of the local A_i of every run against the true ones (Fig. 3.3, 4.3).
     Eigenvalues,
-    /// Frozen-scheduling Bode magnitude of every run's model against the truth (Fig. 3.10, 4.8).
+    /// Frozen-scheduling Bode magnitude and phase of every run's model against the truth (Fig. 3.10, 4.8).
     Bode,
     /// Mean VAF against the past window p, over studies with different --past (Fig. 4.4).
     VafVsPast,
@@ -144,7 +144,7 @@ pub(crate) fn plot_cmd(a: &PlotArgs) -> Result<()> {
                     None => truth()?.map(|t| t.frozen(mu)).transpose(),
                 }
             };
-            plots::bode(&results, &frozen, &mu, i, o, &a.out, &title(&format!("|H| from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
+            plots::bode(&results, &frozen, &mu, i, o, &a.out, &title(&format!("H from u{} to y{} at µ = [{label}]", i + 1, o + 1)))?
         }
         PlotKind::VafVsPast => plots::vaf_against_past(&results, &a.out, &title("VAF against p"))?,
         PlotKind::SingularValues => plots::singular_values(&results, &a.out, &title("singular values"))?,
