@@ -50,6 +50,8 @@ pub mod output;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod refine;
+#[cfg(all(feature = "plot", feature = "cases"))]
+pub mod report;
 pub mod score;
 pub mod signal;
 pub mod solve;

@@ -23,6 +23,7 @@ mod export;
 mod flags;
 mod identify;
 mod plot;
+mod report;
 mod study;
 mod validate;
 
@@ -32,6 +33,7 @@ use export::{export_cmd, ExportArgs};
 use flags::{IdentifyFlags, StudyFlags};
 use identify::{identify_cmd, IdentifyArgs};
 use plot::{plot_cmd, PlotArgs};
+use report::{report_cmd, ReportArgs};
 use study::{generate_cmd, montecarlo_cmd, summarize_cmd, GenerateArgs, MonteCarloArgs, SummarizeArgs};
 use validate::{refine_cmd, simulate_cmd, validate_cmd, RefineArgs, SimulateArgs, ValidateArgs};
 
@@ -68,6 +70,8 @@ enum Command {
     Plot(PlotArgs),
     /// Write a model for MATLAB (.mat), NumPy (.npz) or python-control (.py).
     Export(ExportArgs),
+    /// One self-contained HTML page of a study's results files, or of a model (--model) on validation data.
+    Report(ReportArgs),
 }
 
 /// A data file and the columns to read from it, for every command that
@@ -259,6 +263,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Summarize(a) => summarize_cmd(a),
         Command::Plot(a) => plot_cmd(a),
         Command::Export(a) => export_cmd(a),
+        Command::Report(a) => report_cmd(a),
     }
 }
 
