@@ -105,10 +105,22 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     );
     let r = Mat::from_fn(q, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 });
     drop(at);
-    let (u, s, v) = thin_svd(r.as_ref()).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
-    let rank = rank_of(&s, q, n);
+    solve_from_r(r.as_ref(), c.as_ref().subrows(0, q), n, what)
+}
+
+/// The minimum-norm solve of [`lstsq_cols`] from the QR factor of its
+/// regressor: Aᵀ = Q R (R: q × q, `samples` rows of Aᵀ) and `qtb` =
+/// (Qᵀ Bᵀ)[..q] (q × l). Through the SVD of R, with [`lstsq_cols`]'s rank
+/// tolerance.
+pub(crate) fn solve_from_r(r: MatRef<'_, f64>, qtb: MatRef<'_, f64>, samples: usize, what: &str) -> Result<LeastSquares> {
+    let q = r.nrows();
+    if q == 0 {
+        return Ok(LeastSquares { theta: Mat::zeros(qtb.ncols(), 0), rank: 0 });
+    }
+    let (u, s, v) = thin_svd(r).map_err(|e| Error::decomposition(format!("SVD of the {what} regressor"), e))?;
+    let rank = rank_of(&s, q, samples);
     // Aᵀ = Q R, R = U S Vᵀ: Θᵀ = V_r S_r⁻¹ U_rᵀ (Qᵀ Bᵀ)[..q].
-    let mut w = u.as_ref().subcols(0, rank).transpose() * c.as_ref().subrows(0, q); // rank × l
+    let mut w = u.as_ref().subcols(0, rank).transpose() * qtb; // rank × l
     for i in 0..rank {
         let inv = 1.0 / s[i];
         for j in 0..w.ncols() {
@@ -117,6 +129,19 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     }
     let theta = (v.as_ref().subcols(0, rank) * &w).transpose().to_owned();
     Ok(LeastSquares { theta, rank })
+}
+
+/// The upper-triangular factor R of a Householder QR of `at` (rows × q),
+/// as a q × q matrix (rows below min(rows, q) zero): Aᵀ A = Rᵀ R, and the
+/// QR of R stacked on another such factor is the factor of the two
+/// matrices stacked (a tall-skinny QR, summed record by record).
+pub(crate) fn r_factor(mut at: Mat<f64>) -> Mat<f64> {
+    let (n, q) = at.shape();
+    if n == 0 || q == 0 {
+        return Mat::zeros(q, q);
+    }
+    householder_qr(&mut at);
+    Mat::from_fn(q, q, |i, j| if i <= j && i < n { at[(i, j)] } else { 0.0 })
 }
 
 /// A diagonal entry of R, or a dependent column's residual, between the

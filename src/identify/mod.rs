@@ -26,6 +26,7 @@ mod problem;
 mod projection;
 mod realise;
 mod settings;
+pub mod summed;
 mod windows;
 
 pub use identified::{Identified, OFFSET_RATIO, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};

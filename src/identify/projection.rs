@@ -214,17 +214,24 @@ impl Projection {
     /// measured as the ratio σ_n / σ_{n+1} (values below ε·σ_1 count as
     /// ε·σ_1, so exact zeros cannot produce infinite ratios).
     pub fn largest_gap_order(&self) -> usize {
-        let s = &self.s;
-        if s.len() < 2 || s[0] <= 0.0 {
-            return 1;
-        }
-        let floor = s[0] * f64::EPSILON;
-        (0..s.len() - 1)
-            .map(|i| (i + 1, s[i].max(floor) / s[i + 1].max(floor)))
-            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
-            .map_or(1, |(n, _)| n)
+        largest_gap(&self.s)
     }
+}
 
+/// The order at the largest gap of singular values `s` (largest first), as
+/// [`Projection::largest_gap_order`].
+pub(crate) fn largest_gap(s: &[f64]) -> usize {
+    if s.len() < 2 || s[0] <= 0.0 {
+        return 1;
+    }
+    let floor = s[0] * f64::EPSILON;
+    (0..s.len() - 1)
+        .map(|i| (i + 1, s[i].max(floor) / s[i + 1].max(floor)))
+        .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+        .map_or(1, |(n, _)| n)
+}
+
+impl Projection {
     /// The state sequence X = Σ_n V_nᵀ (n × Ñ): x_{p+k} in column k, in the
     /// basis fixed by the SVD. For a periodic projection: the states in the
     /// common basis, one column per grouped window start in time order (all

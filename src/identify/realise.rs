@@ -11,9 +11,9 @@ use faer::{Mat, MatRef};
 
 /// One block of a realisation regressor: signal `s` (rows × samples,
 /// column k ↔ time `times[k]`), times the scheduling when `dep` is varying.
-struct Part<'a> {
-    s: MatRef<'a, f64>,
-    dep: Dependence,
+pub(super) struct Part<'a> {
+    pub(super) s: MatRef<'a, f64>,
+    pub(super) dep: Dependence,
 }
 
 /// The regressor of `parts` in sample-major layout (Ñ × q, one column per
@@ -25,7 +25,7 @@ fn regressor_cols(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize]) -> M
 
 /// [`regressor_cols`] over the signal columns `cols` (column k of the
 /// regressor reads column `cols[k]` of each part; all when `None`).
-fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
+pub(super) fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
     let width = |p: &Part<'_>| p.s.nrows() * if p.dep == Dependence::Varying { mu.nrows() } else { 1 };
     let q: usize = parts.iter().map(width).sum();
     let mut at = Mat::zeros(times.len(), q);
@@ -47,7 +47,7 @@ fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], c
 }
 
 /// Splits the columns of θ into `count` matrices of `cols` columns each.
-fn split(theta: MatRef<'_, f64>, start: usize, count: usize, cols: usize) -> Vec<Mat<f64>> {
+pub(super) fn split(theta: MatRef<'_, f64>, start: usize, count: usize, cols: usize) -> Vec<Mat<f64>> {
     (0..count).map(|i| theta.subcols(start + i * cols, cols).to_owned()).collect()
 }
 

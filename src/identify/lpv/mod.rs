@@ -30,7 +30,7 @@ pub(super) struct Parts {
 }
 
 impl Parts {
-    pub(super) fn new(opts: &LpvChecked) -> Self {
+    pub(crate) fn new(opts: &LpvChecked) -> Self {
         Parts { structure: opts.resolved_structure(), with_d: opts.windows.feedthrough }
     }
 
@@ -431,6 +431,38 @@ fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f6
     Ok((gkz, reports))
 }
 
+/// W of Γ·K·Z0 = W·Z0 from the regressions' coefficients Θ (one per
+/// regression, with its row table), gathering the rows of Θ that act on
+/// the state's features. Block row i = Σ_j Θ[:, rows of lag j − shift] ·
+/// (state block of lag j): the selected rows have scheduling index 1 in
+/// the i latest (and the output equation's) factors, i.e. they lead their
+/// block (latest factor outermost), and µ^(1) = 1. Every entry of W is
+/// written once.
+pub(super) fn gather_w(opts: &LpvChecked, state: &PrimalLayout, solved: &[(PrimalLayout, Mat<f64>)], l: usize) -> Mat<f64> {
+    let (p, f) = (opts.past(), opts.future());
+    let mut w = Mat::<f64>::zeros(f * l, state.regressors);
+    let mut gather = |row: usize, theta: &Mat<f64>, reg: &PrimalLayout, lags: std::ops::Range<usize>, shift: usize| {
+        for j in lags {
+            let (su, sy) = state.blocks[j];
+            let (ru, ry) = reg.blocks[j - shift];
+            for (sb, rb) in [(su, ru), (sy, ry)] {
+                let mut dst = w.as_mut().submatrix_mut(row * l, sb.offset, l, sb.dim);
+                dst += theta.as_ref().subcols(rb.offset, sb.dim);
+            }
+        }
+    };
+    for (i, (reg, theta)) in solved.iter().enumerate() {
+        if opts.method().is_opt() {
+            for row in 0..f {
+                gather(row, theta, reg, row..p, row);
+            }
+        } else {
+            gather(i, theta, reg, 0..p, 0);
+        }
+    }
+    w
+}
+
 /// The primal form, streamed: for each regression, the Gram matrix of the
 /// augmented regressor [Φ; Y] is summed over blocks of samples by the
 /// backend (Φ, q × Ñ, is never stored), the coefficients Θ come from it
@@ -444,19 +476,9 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
     let Job { kd, parts, opts, nt, backend, .. } = job;
     let (p, f, l) = (opts.past(), opts.future(), kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
-    let mut w = Mat::<f64>::zeros(f * l, state.regressors);
     let mut reports = Vec::new();
-    let mut gather = |row: usize, theta: &Mat<f64>, reg: &PrimalLayout, lags: std::ops::Range<usize>, shift: usize| {
-        for j in lags {
-            let (su, sy) = state.blocks[j];
-            let (ru, ry) = reg.blocks[j - shift];
-            for (sb, rb) in [(su, ru), (sy, ry)] {
-                let mut dst = w.as_mut().submatrix_mut(row * l, sb.offset, l, sb.dim);
-                dst += theta.as_ref().subcols(rb.offset, sb.dim);
-            }
-        }
-    };
-    for (i, window) in windows(opts).enumerate() {
+    let mut solved = Vec::new();
+    for window in windows(opts) {
         let reg = PrimalLayout::new(kd, &parts.primal(window, true), usize::MAX)?;
         stage(&format!("primal Gram of {} regressor rows over Ñ = {nt}", reg.regressors));
         let q = reg.regressors;
@@ -480,15 +502,10 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
             stage("primal solve");
             solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?
         };
-        if opts.method().is_opt() {
-            for row in 0..f {
-                gather(row, &sol.coefficients, &reg, row..p, row);
-            }
-        } else {
-            gather(i, &sol.coefficients, &reg, 0..p, 0);
-        }
         reports.push(sol.report);
+        solved.push((reg, sol.coefficients));
     }
+    let w = gather_w(opts, &state, &solved, l);
     stage("Γ·K·Z0");
     // Γ·K·Z0 = W·Z0 column by column, in parallel over blocks of columns:
     // each column of Z0 is filled into a buffer and multiplied by W there
