@@ -702,11 +702,380 @@ fn case_defaults(name: &str) -> PyResult<(String, usize, usize, Option<usize>, O
     Ok((p.method().to_string(), w.past, w.future, order, period, samples, snr, case.description()))
 }
 
+use lpvsid::identify::summed;
+
+/// One record's share of an identification summed over records: its
+/// regressions' Gram matrices and its state regressor's QR factor.
+///
+/// `lpvsid.partial_gram` makes one; shares merge (`merge`) in any number
+/// and `finish` turns the merged share into a `SummedProjection`. They
+/// pickle (through `to_bytes`), so they travel between processes.
+#[pyclass(name = "PartialGram", module = "lpvsid")]
+#[derive(Clone)]
+struct PyPartialGram {
+    inner: summed::PartialGram,
+}
+
+#[pymethods]
+impl PyPartialGram {
+    /// Merge another share into a new one.
+    ///
+    /// Parameters
+    /// ----------
+    /// other : PartialGram
+    ///     A share of the same identification (the same method, windows,
+    ///     order, structure, regularisation and channels).
+    ///
+    /// Returns
+    /// -------
+    /// PartialGram
+    ///     The sum of the two. Merged in record order, the Gram matrices are
+    ///     the one-machine primal route's to the bit.
+    fn merge(&self, py: Python<'_>, other: &PyPartialGram) -> PyResult<PyPartialGram> {
+        let mut inner = self.inner.clone();
+        py.detach(|| inner.merge(&other.inner)).map_err(py_err)?;
+        Ok(PyPartialGram { inner })
+    }
+
+    /// The number of records merged into this share.
+    #[getter]
+    fn records(&self) -> usize {
+        self.inner.records()
+    }
+
+    /// The regression columns summed (every record's whole windows).
+    #[getter]
+    fn columns(&self) -> usize {
+        self.inner.columns()
+    }
+
+    /// Solve the regressions over every merged record and project.
+    ///
+    /// Returns
+    /// -------
+    /// SummedProjection
+    ///     The singular values of Γ·K·Z0 and what the states need.
+    fn finish(&self, py: Python<'_>) -> PyResult<PySummedProjection> {
+        let inner = &self.inner;
+        py.detach(|| inner.finish()).map(|inner| PySummedProjection { inner }).map_err(py_err)
+    }
+
+    /// Write the share as bytes.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     A versioned binary form that `from_bytes` reads back.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// Read a share from bytes.
+    ///
+    /// Parameters
+    /// ----------
+    /// data : bytes
+    ///     What `to_bytes` wrote.
+    ///
+    /// Returns
+    /// -------
+    /// PartialGram
+    ///     The share.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        summed::PartialGram::from_bytes(data).map(|inner| PyPartialGram { inner }).map_err(py_err)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("lpvsid.PartialGram(records={}, columns={})", self.inner.records(), self.inner.columns())
+    }
+}
+
+/// The projection of records summed: the singular values of Γ·K·Z0, and
+/// the states of any record from it.
+///
+/// The realisation takes two more passes over the records: `output_part`
+/// of each record, merged, gives `output_equation`; `state_part` of each
+/// record with it, merged, gives `model`.
+#[pyclass(name = "SummedProjection", module = "lpvsid")]
+#[derive(Clone)]
+struct PySummedProjection {
+    inner: summed::SummedProjection,
+}
+
+#[pymethods]
+impl PySummedProjection {
+    /// The singular values of Γ·K·Z0, largest first.
+    #[getter]
+    fn singular_values<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.singular_values().to_vec())
+    }
+
+    /// The order the parameters ask for: the given one, or the largest gap.
+    #[getter]
+    fn order(&self) -> usize {
+        self.inner.order()
+    }
+
+    /// The number of records summed.
+    #[getter]
+    fn records(&self) -> usize {
+        self.inner.records()
+    }
+
+    /// A record's share of the output equation.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : numpy.ndarray
+    ///     The record's inputs, samples × r (float64).
+    /// y : numpy.ndarray
+    ///     Its outputs, samples × l (float64).
+    /// mu : numpy.ndarray, optional
+    ///     Its scheduling, samples × m (float64).
+    /// n : int
+    ///     The order.
+    ///
+    /// Returns
+    /// -------
+    /// PartialLeastSquares
+    ///     The QR factor of the record's output-equation regressor and targets.
+    #[pyo3(signature = (u, y, mu, n))]
+    fn output_part(
+        &self,
+        py: Python<'_>,
+        u: Option<PyReadonlyArray2<'_, f64>>,
+        y: PyReadonlyArray2<'_, f64>,
+        mu: Option<PyReadonlyArray2<'_, f64>>,
+        n: usize,
+    ) -> PyResult<PyPartialLeastSquares> {
+        let data = dataset(u, &y, mu)?;
+        let inner = &self.inner;
+        py.detach(|| inner.output_part(&data, n)).map(|inner| PyPartialLeastSquares { inner }).map_err(py_err)
+    }
+
+    /// Solve the output equation from the merged shares.
+    ///
+    /// Parameters
+    /// ----------
+    /// n : int
+    ///     The order.
+    /// sums : PartialLeastSquares
+    ///     Every record's `output_part`, merged.
+    ///
+    /// Returns
+    /// -------
+    /// OutputEquation
+    ///     C, D and whether the innovations are zero.
+    fn output_equation(&self, n: usize, sums: &PyPartialLeastSquares) -> PyResult<PyOutputEquation> {
+        self.inner.output_equation(n, &sums.inner).map(|inner| PyOutputEquation { inner }).map_err(py_err)
+    }
+
+    /// A record's share of the state equation.
+    ///
+    /// Parameters
+    /// ----------
+    /// u : numpy.ndarray
+    ///     The record's inputs, samples × r (float64).
+    /// y : numpy.ndarray
+    ///     Its outputs, samples × l (float64).
+    /// mu : numpy.ndarray, optional
+    ///     Its scheduling, samples × m (float64).
+    /// n : int
+    ///     The order.
+    /// output : OutputEquation
+    ///     The solved output equation (for the innovations).
+    ///
+    /// Returns
+    /// -------
+    /// PartialLeastSquares
+    ///     The QR factor of the record's state-equation regressor and targets.
+    #[pyo3(signature = (u, y, mu, n, output))]
+    fn state_part(
+        &self,
+        py: Python<'_>,
+        u: Option<PyReadonlyArray2<'_, f64>>,
+        y: PyReadonlyArray2<'_, f64>,
+        mu: Option<PyReadonlyArray2<'_, f64>>,
+        n: usize,
+        output: &PyOutputEquation,
+    ) -> PyResult<PyPartialLeastSquares> {
+        let data = dataset(u, &y, mu)?;
+        let inner = &self.inner;
+        py.detach(|| inner.state_part(&data, n, &output.inner)).map(|inner| PyPartialLeastSquares { inner }).map_err(py_err)
+    }
+
+    /// The model from the output equation and the merged state-equation shares.
+    ///
+    /// Parameters
+    /// ----------
+    /// n : int
+    ///     The order.
+    /// output : OutputEquation
+    ///     The solved output equation.
+    /// sums : PartialLeastSquares
+    ///     Every record's `state_part`, merged.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///     The identified model, its route "primal, summed over K records".
+    fn model(&self, n: usize, output: &PyOutputEquation, sums: &PyPartialLeastSquares) -> PyResult<PyModel> {
+        self.inner.model(n, &output.inner, &sums.inner).map(|inner| PyModel { inner }).map_err(py_err)
+    }
+
+    /// Write the projection as bytes.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     A versioned binary form that `from_bytes` reads back.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// Read a projection from bytes.
+    ///
+    /// Parameters
+    /// ----------
+    /// data : bytes
+    ///     What `to_bytes` wrote.
+    ///
+    /// Returns
+    /// -------
+    /// SummedProjection
+    ///     The projection.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        summed::SummedProjection::from_bytes(data).map(|inner| PySummedProjection { inner }).map_err(py_err)
+    }
+}
+
+/// One record's (or merged records') share of a realisation least squares.
+#[pyclass(name = "PartialLeastSquares", module = "lpvsid")]
+#[derive(Clone)]
+struct PyPartialLeastSquares {
+    inner: summed::PartialLeastSquares,
+}
+
+#[pymethods]
+impl PyPartialLeastSquares {
+    /// Merge another share of the same least squares into a new one.
+    ///
+    /// Parameters
+    /// ----------
+    /// other : PartialLeastSquares
+    ///     A share of the same equation at the same order.
+    ///
+    /// Returns
+    /// -------
+    /// PartialLeastSquares
+    ///     The factor of the two factors stacked.
+    fn merge(&self, other: &PyPartialLeastSquares) -> PyResult<PyPartialLeastSquares> {
+        let mut inner = self.inner.clone();
+        inner.merge(&other.inner).map_err(py_err)?;
+        Ok(PyPartialLeastSquares { inner })
+    }
+
+    /// The number of records merged into this share.
+    #[getter]
+    fn records(&self) -> usize {
+        self.inner.records()
+    }
+
+    /// Write the share as bytes.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     A versioned binary form that `from_bytes` reads back.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// Read a share from bytes.
+    ///
+    /// Parameters
+    /// ----------
+    /// data : bytes
+    ///     What `to_bytes` wrote.
+    ///
+    /// Returns
+    /// -------
+    /// PartialLeastSquares
+    ///     The share.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        summed::PartialLeastSquares::from_bytes(data).map(|inner| PyPartialLeastSquares { inner }).map_err(py_err)
+    }
+}
+
+/// The output equation of a summed identification, solved.
+#[pyclass(name = "OutputEquation", module = "lpvsid")]
+#[derive(Clone)]
+struct PyOutputEquation {
+    inner: summed::OutputEquation,
+}
+
+#[pymethods]
+impl PyOutputEquation {
+    /// Write the output equation as bytes.
+    ///
+    /// Returns
+    /// -------
+    /// bytes
+    ///     A versioned binary form that `from_bytes` reads back.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.to_bytes())
+    }
+
+    /// Read an output equation from bytes.
+    ///
+    /// Parameters
+    /// ----------
+    /// data : bytes
+    ///     What `to_bytes` wrote.
+    ///
+    /// Returns
+    /// -------
+    /// OutputEquation
+    ///     The output equation.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        summed::OutputEquation::from_bytes(data).map(|inner| PyOutputEquation { inner }).map_err(py_err)
+    }
+}
+
+/// One record's share of a summed identification.
+#[pyfunction]
+#[pyo3(signature = (u, y, mu, method, past, future, order, settings))]
+#[allow(clippy::too_many_arguments)]
+fn partial_gram(
+    py: Python<'_>,
+    u: Option<PyReadonlyArray2<'_, f64>>,
+    y: PyReadonlyArray2<'_, f64>,
+    mu: Option<PyReadonlyArray2<'_, f64>>,
+    method: &str,
+    past: usize,
+    future: usize,
+    order: Option<usize>,
+    settings: Vec<(String, String)>,
+) -> PyResult<PyPartialGram> {
+    let p = params(method, past, future, order, settings)?;
+    let data = dataset(u, &y, mu)?;
+    py.detach(|| summed::PartialGram::of(&data, &p)).map(|inner| PyPartialGram { inner }).map_err(py_err)
+}
+
 #[pymodule]
 fn _lpvsid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", lpvsid::VERSION)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyProjection>()?;
+    m.add_class::<PyPartialGram>()?;
+    m.add_class::<PySummedProjection>()?;
+    m.add_class::<PyPartialLeastSquares>()?;
+    m.add_class::<PyOutputEquation>()?;
+    m.add_function(wrap_pyfunction!(partial_gram, m)?)?;
     m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(choose_past, m)?)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;

@@ -479,6 +479,15 @@ PUBLIC = [
     "Model.to_mat", "Model.to_npz", "Model.to_python_control", "Model._repr_html_",
     "Model.order", "Model.inputs", "Model.outputs", "Model.scheduling", "Model.A", "Model.B", "Model.C", "Model.D", "Model.K",
     "Model.singular_values", "Projection", "Projection.singular_values", "Projection.realise",
+    "partial_gram", "identify_records",
+    "PartialGram", "PartialGram.merge", "PartialGram.finish", "PartialGram.records", "PartialGram.columns",
+    "PartialGram.to_bytes", "PartialGram.from_bytes",
+    "SummedProjection", "SummedProjection.singular_values", "SummedProjection.order", "SummedProjection.records",
+    "SummedProjection.output_part", "SummedProjection.output_equation", "SummedProjection.state_part",
+    "SummedProjection.model", "SummedProjection.to_bytes", "SummedProjection.from_bytes",
+    "PartialLeastSquares", "PartialLeastSquares.merge", "PartialLeastSquares.records",
+    "PartialLeastSquares.to_bytes", "PartialLeastSquares.from_bytes",
+    "OutputEquation", "OutputEquation.to_bytes", "OutputEquation.from_bytes",
 ]
 
 

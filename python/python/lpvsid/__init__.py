@@ -17,17 +17,19 @@ True
 
 from __future__ import annotations
 
+import copyreg as _copyreg
+import functools as _functools
 import html as _html
 import json as _json
 import os as _os
-from typing import TYPE_CHECKING, Any, Dict, List, Literal, Optional, Sequence, Tuple, Union, overload
+from typing import TYPE_CHECKING, Any, Callable, Dict, Iterable, List, Literal, Optional, Sequence, Tuple, TypeVar, Union, overload
 
 
 import numpy as _np
 import numpy.typing as _npt
 
 from . import _lpvsid
-from ._lpvsid import Model, Projection, __version__
+from ._lpvsid import Model, OutputEquation, PartialGram, PartialLeastSquares, Projection, SummedProjection, __version__
 
 if TYPE_CHECKING:
     import pandas
@@ -42,8 +44,14 @@ __all__ = [
     "read_data",
     "parameters",
     "cases",
+    "partial_gram",
+    "identify_records",
     "Model",
     "Projection",
+    "PartialGram",
+    "SummedProjection",
+    "PartialLeastSquares",
+    "OutputEquation",
 ]
 
 #: A float64 array, as every function returns them.
@@ -687,3 +695,145 @@ class _Cases:
 
 
 cases = _Cases()
+
+
+# The summed identification's parts travel between processes (Dask,
+# multiprocessing) as their bytes.
+for _part in (PartialGram, SummedProjection, PartialLeastSquares, OutputEquation):
+    _copyreg.pickle(_part, lambda part: (type(part).from_bytes, (part.to_bytes(),)))  # type: ignore[attr-defined]
+
+
+def partial_gram(
+    u: _npt.ArrayLike,
+    y: _npt.ArrayLike,
+    mu: Optional[_npt.ArrayLike] = None,
+    method: str = "lpv-pbsid-opt",
+    past: int = 3,
+    future: int = 3,
+    order: Optional[int] = None,
+    layout: str = "samples",
+    **params: Value,
+) -> PartialGram:
+    """One record's share of an identification summed over records.
+
+    The primal route's sums over samples: each regression's Gram matrix and
+    the state regressor's QR factor. Shares of records computed anywhere
+    merge (`PartialGram.merge`) and `PartialGram.finish` gives the
+    projection; `identify_records` runs the whole identification this way.
+
+    Parameters
+    ----------
+    u, y, mu : array_like
+        One record (one experiment), samples x channels.
+    method : {"lpv-pbsid-opt", "lpv-pbsid"}, default "lpv-pbsid-opt"
+        The LPV method.
+    past, future : int, default 3
+        The windows p and f.
+    order : int, optional
+        The order n; None takes the largest gap of the summed singular values.
+    layout : {"samples", "channels"}, default "samples"
+        As for `identify`.
+    **params : str, int, float or bool
+        Further parameters by name, as for `identify`; bilinear, scale,
+        offsets, refine, selection, form="kernel" and bpdn:cv are refused.
+
+    Returns
+    -------
+    PartialGram
+        The record's share.
+    """
+    uu, yy, mm = _one(u, y, mu, layout)
+    return _lpvsid.partial_gram(uu, yy, mm, method, past, future, order, _settings(params))
+
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+
+
+def _serial_map(f: Callable[[_T], _R], items: Iterable[_T]) -> List[_R]:
+    return [f(x) for x in items]
+
+
+def _record(item: Any) -> Tuple[Any, Any, Any]:
+    if isinstance(item, dict):
+        return item.get("u"), item["y"], item.get("mu")
+    u, y, mu = item
+    return u, y, mu
+
+
+def identify_records(
+    records: Sequence[Any],
+    method: str = "lpv-pbsid-opt",
+    past: int = 3,
+    future: int = 3,
+    order: Optional[int] = None,
+    map: Optional[Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]] = None,
+    load: Optional[Callable[[Any], Any]] = None,
+    **params: Value,
+) -> Model:
+    """Identify one model from records that need not fit one machine.
+
+    Three passes over the records, each a map of a function over them and
+    a merge of what it returns, in record order: the shares of the primal
+    Gram matrices (`partial_gram`), then of the output equation, then of
+    the state equation. Only those shares (a few q x q matrices) come back
+    to this process; the records are loaded where `map` runs. Merged in
+    record order, the Gram matrices are those of `identify` on the records
+    as experiments with ``form="primal"``, and the model is its model to
+    rounding.
+
+    Parameters
+    ----------
+    records : sequence
+        The records, or what `load` turns into them (file names, keys).
+    method : {"lpv-pbsid-opt", "lpv-pbsid"}, default "lpv-pbsid-opt"
+        The LPV method.
+    past, future : int, default 3
+        The windows p and f.
+    order : int, optional
+        The order n; None takes the largest gap of the summed singular values.
+    map : callable, optional
+        ``map(f, records)`` returning ``f`` of each record in order, e.g.
+        ``lambda f, xs: client.gather(client.map(f, xs))`` for a Dask
+        client; default: one after the other here.
+    load : callable, optional
+        ``load(record)`` returning ``(u, y, mu)`` or a dict with "u", "y"
+        and "mu" (samples x channels), called where `map` runs (e.g.
+        `read_data` of a file name); default: the records are such tuples
+        or dicts already.
+    **params : str, int, float or bool
+        Further parameters by name, as for `partial_gram`.
+
+    Returns
+    -------
+    Model
+        The identified model, its route "primal, summed over K records".
+    """
+    mapper = map or _serial_map
+    loader = load or (lambda item: item)
+    items = list(records)
+    if not items:
+        raise ValueError("invalid `records`: no records to identify from")
+
+    def arrays(item: Any) -> Tuple[Optional[Array], Array, Optional[Array]]:
+        return _one(*_record(loader(item)), "samples")
+
+    def gram(item: Any) -> PartialGram:
+        u, y, mu = arrays(item)
+        return _lpvsid.partial_gram(u, y, mu, method, past, future, order, _settings(params))
+
+    total: PartialGram = _functools.reduce(PartialGram.merge, list(mapper(gram, items)))
+    projection = total.finish()
+    n = projection.order
+
+    def output(item: Any) -> PartialLeastSquares:
+        u, y, mu = arrays(item)
+        return projection.output_part(u, y, mu, n)
+
+    equation = projection.output_equation(n, _functools.reduce(PartialLeastSquares.merge, list(mapper(output, items))))
+
+    def state(item: Any) -> PartialLeastSquares:
+        u, y, mu = arrays(item)
+        return projection.state_part(u, y, mu, n, equation)
+
+    return projection.model(n, equation, _functools.reduce(PartialLeastSquares.merge, list(mapper(state, items))))
