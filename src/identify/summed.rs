@@ -44,11 +44,11 @@
 //! parts travel between processes (the Python package pickles them).
 
 use super::lpv::{gather_w, windows, Parts};
-use super::params::{Checked, Form, LpvChecked, OffsetMode, ParamGuard, Params, Selection};
+use super::params::{Checked, Form, LpvChecked, OffsetMode, Order, ParamGuard, Params, Selection};
 use super::projection::largest_gap;
 use super::realise::{regressor_cols_at, split, Part};
 use super::settings::Setting;
-use super::Order;
+
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{primal_gram_cpu, KernelData, PrimalLayout};
