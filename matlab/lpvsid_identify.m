@@ -67,7 +67,8 @@ function model = lpvsid_identify(u, y, mu, varargin)
 %     'refine-floor'       its weight's eigenvalue floor (default 1e-3)
 %     'refine-weight'      'ml' (default) or 'start'
 %     'initial-state'      'estimate' (default) or 'zero'
-%     'verbose'     true: the binary prints each regression's choice
+%     'verbose'     true: print what `lpvsid identify` prints (the route, the
+%                   singular values, each regression's choice)
 %   Switches take true (given) or false (left out); numbers are passed
 %   exactly; underscores may stand for the dashes ('refine_iterations').
 %
@@ -98,7 +99,13 @@ data = lpvsid_write_data(dir, 'data', u, y, mu);
 json = fullfile(dir, 'model.json');
 mat = fullfile(dir, 'model.mat');
 windows = lpvsid_options({'past', past, 'future', future}, {});
-lpvsid_call([{'identify'}, data, {'--method', method}, windows, args, {'--out', json}]);
+printed = lpvsid_call([{'identify'}, data, {'--method', method}, windows, args, {'--out', json}]);
+if any(strcmp(args, '--verbose'))
+  % What `lpvsid identify` prints: the route, the singular values, each
+  % regression's choice with its GCV curve.
+  % (Not its last line, which names the temporary model file.)
+  fprintf('%s', regexprep(printed, '(^|\n)model written to [^\n]*\n?', '$1'));
+end
 lpvsid_call({'export', '--model', json, '--to', 'mat', '--out', mat});
 model = lpvsid_read_model(mat);
 end
