@@ -216,7 +216,7 @@ pub struct PartialGram {
 impl PartialGram {
     /// The share of one record (a single experiment): its regressions'
     /// Gram matrices and its state regressor's factor. The parameters are
-    /// those of [`crate::identify`]; what a sum cannot do is refused by
+    /// those of [`crate::identify()`]; what a sum cannot do is refused by
     /// name (module documentation). The memory limit bounds the share's
     /// matrices.
     pub fn of(record: &Dataset, params: &Params) -> Result<Self> {
