@@ -4,25 +4,8 @@
 
 mod common;
 
-use common::temp_file;
+use common::{failure, lpvsid, ok, temp_file};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lpvsid(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().expect("the binary runs")
-}
-
-fn ok(out: Output) -> String {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn failure(out: Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    err
-}
 
 /// Two small studies of §4.8.1 (p = 2 and p = 3), once per test binary.
 fn results() -> (PathBuf, PathBuf) {

@@ -6,25 +6,8 @@
 
 mod common;
 
-use common::temp_file;
+use common::{failure, lpvsid, ok, temp_file};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn lpvsid(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().expect("the binary runs")
-}
-
-fn ok(out: Output) -> String {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn failure(out: Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(2), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    err
-}
 
 /// The page parsed, with the checks every page passes: no external
 /// reference of any kind (no src, no href but in-page anchors, no link, no

@@ -51,3 +51,22 @@ pub fn temp_file(name: &str, text: &str) -> TempPath {
     std::fs::write(&path, text).unwrap();
     TempPath { path, _dir: dir }
 }
+
+/// The `lpvsid` binary run with `args`.
+pub fn lpvsid(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_lpvsid")).args(args).output().expect("the binary runs")
+}
+
+/// Its standard output, after checking it succeeded.
+pub fn ok(out: std::process::Output) -> String {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Its one-line error, after checking it failed with exit code 2.
+pub fn failure(out: std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    err
+}
