@@ -4,9 +4,10 @@
 //! the singular values, each regression's λ and the simulated validation
 //! outputs, each to 1e-10 relative. The sums are the same sums in another
 //! order (the Gram matrices are the same to the bit when merged in record
-//! order), the SVD of Γ·K·Z0 is taken through R·Wᵀ and the realisation's
-//! least squares through merged QR factors: rounding-level differences
-//! (observed below 1e-12), far inside 1e-10.
+//! order), the singular values of Γ·K·Z0 come from the eigenvalues of
+//! W·Z0·Z0ᵀ·Wᵀ and the realisation's least squares through merged QR
+//! factors: rounding-level differences (observed below 2e-14), far inside
+//! 1e-10.
 
 use lpvsid::cases::Verdult;
 use lpvsid::identify::summed::{identify_summed, PartialGram, PartialLeastSquares, SummedProjection};
@@ -14,9 +15,10 @@ use lpvsid::identify::{identify, Params, Setting};
 use lpvsid::{Dataset, LpvModel};
 
 fn params(method: &str, settings: &[(&str, &str)]) -> Params {
-    // LPV-PBSID's f regressions of windows p … p + f − 1: p = f = 2 keeps
-    // its widest primal regressor small.
-    let w = if method == "lpv-pbsid" { 2 } else { 3 };
+    // LPV-PBSID's f regressions of windows p … p + f − 1, and a varying C's
+    // factor µ on every row: p = f = 2 keeps their primal regressors small.
+    let varying_c = settings.iter().any(|(k, v)| *k == "structure" && v.contains("C=pv"));
+    let w = if method == "lpv-pbsid" || varying_c { 2 } else { 3 };
     let mut p = Params::new(method.parse().unwrap(), w, w);
     p.set_all(settings.iter().map(|(k, v)| Setting::parse(k, v).unwrap())).unwrap();
     p
@@ -58,7 +60,16 @@ fn compare(summed: &LpvModel, p: &Params, recs: &[Dataset], v: &Dataset, tol: f6
     let lambdas = |m: &LpvModel| m.method.as_ref().unwrap().solves.iter().map(|s| s.lambda.unwrap_or(0.0)).collect::<Vec<_>>();
     let lambda = relative(&lambdas(summed), &lambdas(&one));
     let y = relative(&simulated(summed, v), &simulated(&one, v));
-    println!("singular values {sv:.2e}, λ {lambda:.2e}, simulated outputs {y:.2e} relative");
+    // Each singular value on its own: the summed ones come from the
+    // eigenvalues of W Z0 Z0ᵀ Wᵀ, so a small σ_i carries rounding of the
+    // largest's square, ε·(σ_1/σ_i)²; the model's own n are checked to 1e-10.
+    let each: Vec<f64> = summed.singular_values.iter().zip(&one.singular_values).map(|(a, b)| ((a - b) / b).abs()).collect();
+    let top = each[..one.order()].iter().copied().fold(0.0, f64::max);
+    let all = each.iter().copied().fold(0.0, f64::max);
+    println!(
+        "singular values {sv:.2e} (each of the n: {top:.2e}, worst of all: {all:.2e}), λ {lambda:.2e}, simulated outputs {y:.2e} relative"
+    );
+    assert!(top <= tol, "σ_1..σ_n {top:e}");
     assert!(sv <= tol && lambda <= tol && y <= tol, "sv {sv:e}, λ {lambda:e}, y {y:e} against {tol:e}");
     assert_eq!(summed.order(), one.order());
     let route = summed.method.as_ref().unwrap().route.clone().unwrap();
@@ -73,6 +84,9 @@ fn eight_records_summed_are_the_one_machine_model() {
         ("lpv-pbsid-opt", vec![("order", "4"), ("regularisation", "tikhonov:5")]),
         ("lpv-pbsid", vec![("regularisation", "tikhonov:gcv")]),
         ("lpv-pbsid-opt", vec![("order", "4"), ("feedthrough", "false"), ("structure", "B=pv,C=const,D=const,K=const")]),
+        // C varying: the state regressor's rows do not lead the regression's,
+        // so each share carries Z0 Z0ᵀ of its own.
+        ("lpv-pbsid-opt", vec![("order", "4"), ("structure", "B=pv,C=pv,D=pv,K=pv"), ("regularisation", "tikhonov:gcv")]),
     ] {
         println!("{method} {settings:?}");
         let p = params(method, &settings);

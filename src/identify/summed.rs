@@ -7,14 +7,17 @@
 //!
 //! 1. [`PartialGram::of`] a record: the Gram matrix [Φ; Y][Φ; Y]ᵀ of each
 //!    regression (the sum the one-machine primal route forms), and the
-//!    triangular factor R of the state regressor Z0ᵀ = Q R (Z0 Z0ᵀ = RᵀR,
-//!    kept as R for accuracy). [`PartialGram::merge`] adds the Grams and
-//!    takes the factor of the two factors stacked (a tall-skinny QR).
+//!    state regressor's Z0 Z0ᵀ (the leading block of the first
+//!    regression's Gram wherever its rows lead that regressor, as they do
+//!    with a constant C). [`PartialGram::merge`] adds them.
 //!    [`PartialGram::finish`] solves the regressions (λ by GCV over all the
 //!    records' columns, as one machine would), gathers W with Γ·K·Z0 =
-//!    W·Z0, and takes the SVD of R·Wᵀ: its singular values are those of
-//!    Γ·K·Z0 and its right singular vectors Γ·K·Z0's left ones, U. The
-//!    result, a [`SummedProjection`], is small (f·l × q).
+//!    W·Z0, and takes the eigendecomposition of W (Z0 Z0ᵀ) Wᵀ = Γ·K·Z0
+//!    (Γ·K·Z0)ᵀ: its eigenvalues are the squared singular values of
+//!    Γ·K·Z0 and its eigenvectors the left singular vectors, U. (A small
+//!    σ_i carries the rounding of σ_1², ε·(σ_1/σ_i)² relative: 1.4e-11 at
+//!    most on §4.8.1's noise-level values, 1e-15 on the model's own n.)
+//!    The result, a [`SummedProjection`], is small (f·l × q).
 //! 2. The states of a record are then x_{p+k} = U_nᵀ W z0_k, the one
 //!    machine's Σ_n V_nᵀ up to the signs of U's columns (a change of state
 //!    basis). [`SummedProjection::output_part`] of each record is the QR
@@ -28,7 +31,9 @@
 //!
 //! Three passes over the records, each a map and a sum; what crosses
 //! between machines is a few q × q matrices (q the primal regressor's
-//! rows). A sequential merge in record order gives the very Gram matrices
+//! rows). The work is the one machine's: 8 records of §4.8.1 summed one
+//! after the other take 1.07–1.45× its primal route's time (Python,
+//! 400 to 12 500 samples a record, dev-2c-zen). A sequential merge in record order gives the very Gram matrices
 //! of the one-machine primal route on the records joined as experiments
 //! (the same blocks, added in the same order); the rest agrees to rounding.
 //!
@@ -192,6 +197,14 @@ fn one_record(data: &Dataset) -> Result<()> {
     Ok(())
 }
 
+/// Whether the state regressor's rows are the first rows of the regression
+/// `reg` (the same row table up to q_s): then its Gram is the leading
+/// block of the regression's.
+fn leads(state: &PrimalLayout, reg: &PrimalLayout) -> bool {
+    let n = state.rows() * state.stride;
+    state.stride == reg.stride && reg.desc.len() >= n && state.desc[..] == reg.desc[..n]
+}
+
 /// The factor of two stacked factors (a merge of tall-skinny QRs).
 fn stacked(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     let q = a.ncols();
@@ -207,7 +220,8 @@ pub struct PartialGram {
     setup: Setup,
     /// Per regression, [Φ; Y][Φ; Y]ᵀ ((q + l) × (q + l)).
     grams: Vec<Mat<f64>>,
-    /// R of Z0ᵀ = Q R (q_s × q_s, upper triangular).
+    /// Z0 Z0ᵀ (q_s × q_s), or nothing (0 × 0) where the state regressor's
+    /// rows lead the first regression's, whose Gram then holds it.
     state: Mat<f64>,
     columns: usize,
     records: usize,
@@ -215,7 +229,7 @@ pub struct PartialGram {
 
 impl PartialGram {
     /// The share of one record (a single experiment): its regressions'
-    /// Gram matrices and its state regressor's factor. The parameters are
+    /// Gram matrices and its state regressor's Gram. The parameters are
     /// those of [`crate::identify()`]; what a sum cannot do is refused by
     /// name (module documentation). The memory limit bounds the share's
     /// matrices.
@@ -237,8 +251,8 @@ impl PartialGram {
             windows(&opts).map(|w| PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)).collect::<Result<_>>()?;
         let state = PrimalLayout::new(&kd, &parts.primal(p, false), usize::MAX)?;
         let qs = state.rows();
-        let step = crate::kernel::block_columns(qs);
-        let bytes = 8 * regs.iter().map(|r| (r.rows() as u64).pow(2)).sum::<u64>() + 8 * (qs as u64).pow(2) * 3 + 16 * (qs * step) as u64;
+        let shared = leads(&state, &regs[0]);
+        let bytes = 8 * regs.iter().map(|r| (r.rows() as u64).pow(2)).sum::<u64>() + if shared { 0 } else { 8 * (qs as u64).pow(2) };
         if bytes > opts.common.memory_limit {
             return Err(Error::TooBig {
                 what: format!(
@@ -251,27 +265,23 @@ impl PartialGram {
             });
         }
         let grams = regs.iter().map(|reg| primal_gram_cpu(&kd, reg, 0..nt)).collect::<Result<Vec<_>>>()?;
-        // R of Z0ᵀ, block of columns by block: the factor of [R; Z0_blockᵀ].
-        let mut r = Mat::zeros(qs, qs);
-        let mut start = 0;
-        while start < nt {
-            let end = (start + step).min(nt);
-            let block = state.block(&kd, start..end)?;
-            r = stacked(r.as_ref(), block.transpose());
-            start = end;
-        }
+        let r = if shared { Mat::zeros(0, 0) } else { primal_gram_cpu(&kd, &state, 0..nt)? };
         Ok(PartialGram { setup, grams, state: r, columns: nt, records: 1 })
     }
 
     /// Adds another record's (or merged records') share. Merging in record
     /// order gives the one-machine primal route's Gram matrices of the
-    /// records joined as experiments; any order gives them to rounding.
+    /// records joined as experiments, to the bit; any order gives them to
+    /// rounding.
     pub fn merge(&mut self, other: &PartialGram) -> Result<()> {
         self.setup.same(&other.setup)?;
         for (a, b) in self.grams.iter_mut().zip(&other.grams) {
             *a += b;
         }
-        self.state = stacked(self.state.as_ref(), other.state.as_ref());
+        if self.state.nrows() != other.state.nrows() {
+            return Err(Error::param("partial", "a share with and one without its own state Gram: not of one identification"));
+        }
+        self.state += &other.state;
         self.columns += other.columns;
         self.records += other.records;
         Ok(())
@@ -288,8 +298,8 @@ impl PartialGram {
     }
 
     /// The projection of the merged records: the regressions solved over
-    /// all their columns, W gathered, and the SVD of R·Wᵀ (module
-    /// documentation, step 1).
+    /// all their columns, W gathered, and the eigendecomposition of
+    /// W·Z0·Z0ᵀ·Wᵀ (module documentation, step 1).
     pub fn finish(&self) -> Result<SummedProjection> {
         let opts = self.setup.checked()?;
         let (p, f, l) = (opts.past(), opts.future(), self.setup.outputs);
@@ -325,11 +335,15 @@ impl PartialGram {
             solved.push((reg, sol.coefficients));
         }
         let w = gather_w(&opts, &state, &solved, l);
-        // Γ·K·Z0 = W Z0 and Z0ᵀ = Q R: Γ·K·Z0ᵀ = Q (R Wᵀ), whose SVD
-        // P Σ Uᵀ gives Γ·K·Z0's singular values and left vectors U.
-        let m = &self.state * w.transpose();
-        let (_, s, u) = crate::linalg::thin_svd(m.as_ref()).map_err(|e| Error::decomposition("SVD of R·Wᵀ (Γ·K·Z0's, summed)", e))?;
-        let mut s = s;
+        // Γ·K·Z0 = W Z0: Γ·K·Z0 (Γ·K·Z0)ᵀ = W (Z0 Z0ᵀ) Wᵀ (f·l × f·l), whose
+        // eigenvalues are the squared singular values and whose
+        // eigenvectors are the left singular vectors U.
+        let qs = state.rows();
+        let gz = if self.state.nrows() == 0 { self.grams[0].as_ref().submatrix(0, 0, qs, qs) } else { self.state.as_ref() };
+        let m = &w * gz * w.transpose();
+        let m = Mat::from_fn(m.nrows(), m.ncols(), |i, j| 0.5 * (m[(i, j)] + m[(j, i)]));
+        let (vals, u) = crate::solve::symmetric_eigen(m.as_ref(), "W·Z0·Z0ᵀ·Wᵀ (Γ·K·Z0 squared, summed)")?;
+        let mut s: Vec<f64> = vals.iter().map(|v| v.sqrt()).collect();
         s.resize((f * l).min(self.columns), 0.0);
         Ok(SummedProjection { setup: self.setup.clone(), s, u, w, solves, columns: self.columns, records: self.records })
     }

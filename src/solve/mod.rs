@@ -321,7 +321,9 @@ pub struct Solution {
     pub report: SolveReport,
 }
 
-fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>)> {
+/// The eigendecomposition of a symmetric matrix, largest eigenvalue first
+/// (negative rounding clipped to 0), eigenvectors in the columns.
+pub(crate) fn symmetric_eigen(g: MatRef<'_, f64>, what: &str) -> Result<(Vec<f64>, Mat<f64>)> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
     let n = g.nrows();
