@@ -45,6 +45,16 @@ fn relative(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn simulated(m: &LpvModel, v: &Dataset) -> Vec<f64> {
+    // A bilinear model is scheduled by µ = [1; u].
+    let bilinear;
+    let v = if m.scheduling() == v.inputs() + 1 && v.scheduling() != m.scheduling() {
+        let u = v.u();
+        bilinear =
+            v.with_scheduling(faer::Mat::from_fn(u.nrows() + 1, v.samples(), |i, k| if i == 0 { 1.0 } else { u[(i - 1, k)] })).unwrap();
+        &bilinear
+    } else {
+        v
+    };
     let y = m.simulate(v, None).unwrap();
     (0..y.ncols()).flat_map(|k| (0..y.nrows()).map(move |i| (i, k))).map(|(i, k)| y[(i, k)]).collect()
 }
@@ -87,6 +97,8 @@ fn eight_records_summed_are_the_one_machine_model() {
         // C varying: the state regressor's rows do not lead the regression's,
         // so each share carries Z0 Z0ᵀ of its own.
         ("lpv-pbsid-opt", vec![("order", "4"), ("structure", "B=pv,C=pv,D=pv,K=pv"), ("regularisation", "tikhonov:gcv")]),
+        // Bilinear: µ = [1; u] built from each record's inputs.
+        ("lpv-pbsid-opt", vec![("order", "4"), ("bilinear", "true"), ("regularisation", "tikhonov:gcv")]),
     ] {
         println!("{method} {settings:?}");
         let p = params(method, &settings);
@@ -145,7 +157,6 @@ fn what_a_sum_cannot_do_is_refused_by_name() {
     let (recs, _) = records();
     let message = |p: &Params| PartialGram::of(&recs[0], p).unwrap_err().to_string();
     for (name, settings) in [
-        ("bilinear", vec![("bilinear", "true")]),
         ("scale", vec![("scale", "true")]),
         ("offsets", vec![("offsets", "estimate")]),
         ("refine", vec![("refine", "pem")]),

@@ -117,8 +117,8 @@ def test_one_identification_from_8_records_on_two_workers_is_the_one_machine_mod
     other = lpvsid.partial_gram(records[1]["u"], records[1]["y"], records[1]["mu"], order=3)
     with pytest.raises(ValueError, match="order is 4 here and 3 there"):
         part.merge(other)
-    with pytest.raises(ValueError, match="`bilinear`"):
-        lpvsid.partial_gram(records[0]["u"], records[0]["y"], records[0]["mu"], bilinear=True)
+    with pytest.raises(ValueError, match="`scale`"):
+        lpvsid.partial_gram(records[0]["u"], records[0]["y"], records[0]["mu"], scale=True)
 
 
 def test_the_guides_summed_recipe_runs_as_written() -> None:

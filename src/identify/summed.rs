@@ -39,11 +39,10 @@
 //!
 //! Supported: `lpv-pbsid-opt` and `lpv-pbsid` with every structure and
 //! regularisation but `bpdn:cv` (its held-out columns are a quarter of one
-//! record). Refused by name: bilinear (its scheduling is built from the
-//! inputs one record at a time, which works, but is not yet checked here),
-//! scaling and offsets (they need the whole data's moments first), the
-//! refinement (it needs every record at once), and the kernel form's row
-//! selection.
+//! record), bilinear identification included (µ = [1; u] is built record by
+//! record). Refused by name: scaling and offsets (they need the whole
+//! data's moments first), the refinement (it needs every record at once),
+//! and the kernel form's row selection.
 //!
 //! Each part has `to_bytes` and `from_bytes` (a versioned binary form), so
 //! parts travel between processes (the Python package pickles them).
@@ -74,6 +73,7 @@ struct Setup {
     feedthrough: bool,
     structure: String,
     regularisation: String,
+    bilinear: bool,
     inputs: usize,
     outputs: usize,
     scheduling: usize,
@@ -92,9 +92,6 @@ fn lpv_checked(params: &Params) -> Result<LpvChecked> {
         }
     };
     let refuse = |name: &str, why: &str| Err(Error::param(name, format!("{why}: an identification summed over records cannot")));
-    if opts.bilinear {
-        return refuse("bilinear", "bilinear identification is not yet summed over records");
-    }
     if opts.common.scale {
         return refuse("scale", "scaling needs every record's variance before the first sum");
     }
@@ -129,6 +126,7 @@ impl Setup {
             feedthrough: opts.windows.feedthrough,
             structure: opts.resolved_structure().to_string(),
             regularisation: opts.regularisation.to_string(),
+            bilinear: opts.bilinear,
             inputs: data.inputs(),
             outputs: data.outputs(),
             scheduling: data.scheduling(),
@@ -138,8 +136,10 @@ impl Setup {
     /// The checked parameters again, from the setup alone.
     fn checked(&self) -> Result<LpvChecked> {
         let mut p = Params::new(self.method.parse()?, self.past, self.future);
+        let flag = |b: bool| if b { "true" } else { "false" };
         let mut settings = vec![
-            Setting::parse("feedthrough", if self.feedthrough { "true" } else { "false" })?,
+            Setting::parse("bilinear", flag(self.bilinear))?,
+            Setting::parse("feedthrough", flag(self.feedthrough))?,
             Setting::parse("structure", &self.structure)?,
             Setting::parse("regularisation", &self.regularisation)?,
         ];
@@ -236,6 +236,9 @@ impl PartialGram {
     pub fn of(record: &Dataset, params: &Params) -> Result<Self> {
         let opts = lpv_checked(params)?;
         one_record(record)?;
+        // Bilinear identification schedules on [1; u], record by record.
+        let work = super::family::Family::shape(&opts, record)?;
+        let record = work.as_ref();
         let setup = Setup::new(&opts, record);
         let (p, f) = (opts.past(), opts.future());
         if record.outputs() == 0 {
@@ -448,7 +451,6 @@ impl SummedProjection {
     /// checked against the first one's dimensions.
     fn states(&self, record: &Dataset, n: usize) -> Result<(Mat<f64>, usize)> {
         self.check_order(n)?;
-        one_record(record)?;
         self.setup.check(record, "record")?;
         let opts = self.setup.checked()?;
         let nt = record.check_windows(opts.past(), opts.future(), 1, "a record's share needs at least one whole window")?;
@@ -461,6 +463,13 @@ impl SummedProjection {
         let mut fill = |j: usize, z: &mut [f64]| state.fill_column(&kd, j, z);
         crate::linalg::times_columns(&tt, n, nt, &mut fill, &mut values);
         Ok((MatRef::from_column_major_slice(&values, n, nt).to_owned(), nt))
+    }
+
+    /// One record as the method sees it (bilinear: µ = [1; u]), refusing
+    /// one of several experiments.
+    fn shape<'a>(&self, record: &'a Dataset) -> Result<std::borrow::Cow<'a, Dataset>> {
+        one_record(record)?;
+        super::family::Family::shape(&self.setup.checked()?, record)
     }
 
     /// The structure the realisation regresses with (constant for data
@@ -491,6 +500,8 @@ impl SummedProjection {
 
     /// A record's share of the output equation (step 2).
     pub fn output_part(&self, record: &Dataset, n: usize) -> Result<PartialLeastSquares> {
+        let work = self.shape(record)?;
+        let record = work.as_ref();
         let (x, nt) = self.states(record, n)?;
         let reg = self.output_regressor(record, x.as_ref(), nt)?;
         let y = record.y().subcols(self.setup.past, nt);
@@ -526,6 +537,8 @@ impl SummedProjection {
     /// output equation's innovations.
     pub fn state_part(&self, record: &Dataset, n: usize, output: &OutputEquation) -> Result<PartialLeastSquares> {
         output.expect(&self.setup, n)?;
+        let work = self.shape(record)?;
+        let record = work.as_ref();
         let (x, nt) = self.states(record, n)?;
         if nt < 2 {
             return Err(Error::dims("record: state pairs", "at least 2 whole windows", nt));
@@ -781,8 +794,7 @@ fn field<T: serde::de::DeserializeOwned>(header: &serde_json::Value, name: &str)
 pub fn identify_summed(records: &[Dataset], params: &Params) -> Result<LpvModel> {
     let (first, rest) = records.split_first().ok_or_else(|| Error::param("records", "no records to identify from"))?;
     let mut gram = PartialGram::of(first, params)?;
-    for (i, r) in rest.iter().enumerate() {
-        gram.setup.check(r, &format!("record {}", i + 2))?;
+    for r in rest {
         gram.merge(&PartialGram::of(r, params)?)?;
     }
     let projection = gram.finish()?;

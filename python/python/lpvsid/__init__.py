@@ -734,8 +734,8 @@ def partial_gram(
     layout : {"samples", "channels"}, default "samples"
         As for `identify`.
     **params : str, int, float or bool
-        Further parameters by name, as for `identify`; bilinear, scale,
-        offsets, refine, selection, form="kernel" and bpdn:cv are refused.
+        Further parameters by name, as for `identify`; scale, offsets,
+        refine, selection, form="kernel" and bpdn:cv are refused.
 
     Returns
     -------
