@@ -32,8 +32,9 @@
 //! Three passes over the records, each a map and a sum; what crosses
 //! between machines is a few q × q matrices (q the primal regressor's
 //! rows). The work is the one machine's: 8 records of §4.8.1 summed one
-//! after the other take 1.07–1.45× its primal route's time (Python,
-//! 400 to 12 500 samples a record, dev-2c-zen). A sequential merge in record order gives the very Gram matrices
+//! after the other take 1.06–1.28× its primal route's time (Python,
+//! 400 to 12 500 samples a record, dev-2c-zen; BENCHMARKS.md). A
+//! sequential merge in record order gives the very Gram matrices
 //! of the one-machine primal route on the records joined as experiments
 //! (the same blocks, added in the same order); the rest agrees to rounding.
 //!
