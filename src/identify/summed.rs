@@ -349,7 +349,7 @@ impl PartialGram {
         let (vals, u) = crate::solve::symmetric_eigen(m.as_ref(), "W·Z0·Z0ᵀ·Wᵀ (Γ·K·Z0 squared, summed)")?;
         let mut s: Vec<f64> = vals.iter().map(|v| v.sqrt()).collect();
         s.resize((f * l).min(self.columns), 0.0);
-        Ok(SummedProjection { setup: self.setup.clone(), s, u, w, solves, columns: self.columns, records: self.records })
+        Ok(SummedProjection { setup: self.setup.clone(), opts, s, u, w, solves, columns: self.columns, records: self.records })
     }
 
     /// The share as bytes ([`PartialGram::from_bytes`] reads them back).
@@ -374,6 +374,9 @@ impl PartialGram {
 #[derive(Clone, Debug)]
 pub struct SummedProjection {
     setup: Setup,
+    /// The setup's checked parameters, rebuilt once (from `finish` or the
+    /// bytes) for every record the passes read.
+    opts: LpvChecked,
     s: Vec<f64>,
     /// Γ·K·Z0's left singular vectors (f·l × min(f·l, q_s)).
     u: Mat<f64>,
@@ -453,10 +456,10 @@ impl SummedProjection {
     fn states(&self, record: &Dataset, n: usize) -> Result<(Mat<f64>, usize)> {
         self.check_order(n)?;
         self.setup.check(record, "record")?;
-        let opts = self.setup.checked()?;
+        let opts = &self.opts;
         let nt = record.check_windows(opts.past(), opts.future(), 1, "a record's share needs at least one whole window")?;
         let kd = KernelData::new(record);
-        let state = PrimalLayout::new(&kd, &Parts::new(&opts).primal(opts.past(), false), usize::MAX)?;
+        let state = PrimalLayout::new(&kd, &Parts::new(opts).primal(opts.past(), false), usize::MAX)?;
         let t = self.u.as_ref().subcols(0, n).transpose() * &self.w; // n × q_s
         let qs = state.rows();
         let tt: Vec<f64> = (0..qs).flat_map(|r| (0..n).map(move |i| (r, i))).map(|(r, i)| t[(i, r)]).collect();
@@ -470,33 +473,36 @@ impl SummedProjection {
     /// one of several experiments.
     fn shape<'a>(&self, record: &'a Dataset) -> Result<std::borrow::Cow<'a, Dataset>> {
         one_record(record)?;
-        super::family::Family::shape(&self.setup.checked()?, record)
+        super::family::Family::shape(&self.opts, record)
     }
 
     /// The structure the realisation regresses with (constant for data
     /// without scheduling, as one machine does).
-    fn structure(&self) -> Result<Structure> {
-        let s = self.setup.checked()?.resolved_structure();
-        Ok(if self.setup.scheduling <= 1 { Structure::CONSTANT } else { s })
+    fn structure(&self) -> Structure {
+        if self.setup.scheduling <= 1 {
+            Structure::CONSTANT
+        } else {
+            self.opts.resolved_structure()
+        }
     }
 
+    /// The scheduling the realisation reads: the record's, or µ ≡ 1 for
+    /// data without scheduling (as one machine does).
     fn ones(record: &Dataset) -> Option<Mat<f64>> {
         (record.scheduling() <= 1).then(|| Mat::from_fn(1, record.samples(), |_, _| 1.0))
     }
 
     /// The output-equation regressor of a record's states: rows per
     /// column, [µ ⊗ x (or x) | µ ⊗ u (or u)].
-    fn output_regressor(&self, record: &Dataset, states: MatRef<'_, f64>, nt: usize) -> Result<Mat<f64>> {
+    fn output_regressor(&self, record: &Dataset, mu: MatRef<'_, f64>, states: MatRef<'_, f64>, nt: usize) -> Mat<f64> {
         let p = self.setup.past;
-        let structure = self.structure()?;
-        let ones = Self::ones(record);
-        let mu = ones.as_ref().map_or(record.mu(), |o| o.as_ref());
+        let structure = self.structure();
         let times: Vec<usize> = (p..p + nt).collect();
         let mut parts = vec![Part { s: states, dep: structure.c }];
         if self.setup.feedthrough {
             parts.push(Part { s: record.u().subcols(p, nt), dep: structure.d });
         }
-        Ok(regressor_cols_at(&parts, mu, &times, None))
+        regressor_cols_at(&parts, mu, &times, None)
     }
 
     /// A record's share of the output equation (step 2).
@@ -504,7 +510,9 @@ impl SummedProjection {
         let work = self.shape(record)?;
         let record = work.as_ref();
         let (x, nt) = self.states(record, n)?;
-        let reg = self.output_regressor(record, x.as_ref(), nt)?;
+        let ones = Self::ones(record);
+        let mu = ones.as_ref().map_or(record.mu(), |o| o.as_ref());
+        let reg = self.output_regressor(record, mu, x.as_ref(), nt);
         let y = record.y().subcols(self.setup.past, nt);
         let aug = side_by_side(reg.as_ref(), y.transpose());
         let targets = y.nrows();
@@ -545,8 +553,10 @@ impl SummedProjection {
             return Err(Error::dims("record: state pairs", "at least 2 whole windows", nt));
         }
         let p = self.setup.past;
-        let structure = self.structure()?;
-        let reg = self.output_regressor(record, x.as_ref(), nt)?;
+        let structure = self.structure();
+        let ones = Self::ones(record);
+        let mu = ones.as_ref().map_or(record.mu(), |o| o.as_ref());
+        let reg = self.output_regressor(record, mu, x.as_ref(), nt);
         let y = record.y().subcols(p, nt);
         let mut e = y.to_owned();
         if output.zero_innovation {
@@ -555,8 +565,6 @@ impl SummedProjection {
             let fitted = crate::linalg::mul_seq(reg.as_ref(), output.cd.transpose());
             e -= fitted.transpose();
         }
-        let ones = Self::ones(record);
-        let mu = ones.as_ref().map_or(record.mu(), |o| o.as_ref());
         let cur: Vec<usize> = (0..nt - 1).collect();
         let times: Vec<usize> = cur.iter().map(|&j| p + j).collect();
         let a_dep = if structure.a == Dependence::Constant { Dependence::Constant } else { Dependence::Varying };
@@ -585,7 +593,7 @@ impl SummedProjection {
     pub fn model(&self, n: usize, output: &OutputEquation, sums: &PartialLeastSquares) -> Result<LpvModel> {
         output.expect(&self.setup, n)?;
         sums.expect(&self.setup, Equation::State, n)?;
-        let structure = self.structure()?;
+        let structure = self.structure();
         if structure.a == Dependence::Constant && self.setup.scheduling > 1 {
             return Err(Error::param("structure", "a constant A is the periodic methods' structure"));
         }
@@ -601,8 +609,7 @@ impl SummedProjection {
         let c = split(output.cd.as_ref(), 0, mc, n);
         let d = if self.setup.feedthrough { split(output.cd.as_ref(), mc * n, md, r_in) } else { vec![Mat::zeros(l, r_in)] };
         let mut model = LpvModel::new(a, b, c, d, k)?;
-        let opts = self.setup.checked()?;
-        let mut method = super::family::Family::provenance(&opts, n);
+        let mut method = super::family::Family::provenance(&self.opts, n);
         method.backend = Some("cpu-f64".into());
         method.route = Some(format!("primal, summed over {} records", self.records));
         method.solves = self.solves.clone();
@@ -625,8 +632,10 @@ impl SummedProjection {
         }
         let w = mats.pop().expect("two matrices");
         let u = mats.pop().expect("two matrices");
+        let setup: Setup = field(&h, "setup")?;
         Ok(SummedProjection {
-            setup: field(&h, "setup")?,
+            opts: setup.checked()?,
+            setup,
             s: field(&h, "s")?,
             u,
             w,
