@@ -108,6 +108,83 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     solve_from_r(r.as_ref(), c.as_ref().subrows(0, q), n, what)
 }
 
+/// Rows above which [`lstsq_blocks`] and [`tall_r`] reduce a tall matrix by
+/// blocks. Below it the matrix is factored whole, as before the blocked
+/// route existed, so problems of up to this many samples (every Monte-Carlo
+/// study of the thesis's sizes) keep their results to the last bit.
+pub(crate) const BLOCKED_ABOVE: usize = 1 << 15;
+
+/// Rows per block of the blocked QR: a block of 40 columns is 640 kB, so
+/// its Householder QR runs in a core's cache instead of streaming the whole
+/// matrix from memory once per reflector (a 10⁶ × 36 QR took 250–330 ms
+/// that way, 1.5 % of its flops' time at the GEMM rate).
+const BLOCK_ROWS: usize = 2048;
+
+/// The R factor (q × q, upper triangular) of the tall `rows` × q matrix
+/// whose row blocks `block(range)` builds (range.len() × q), by a
+/// tall-skinny QR: every block reduced to its own R in cache, the blocks in
+/// parallel, and the R's stacked and reduced once more. RᵀR is the matrix's
+/// Gram to rounding, as for one Householder QR of the whole (the same
+/// singular values, and R itself up to the signs of its rows). Nothing of
+/// rows × q size is held.
+pub(crate) fn tall_r(rows: usize, q: usize, block: impl Fn(std::ops::Range<usize>) -> Mat<f64> + Sync) -> Mat<f64> {
+    use rayon::prelude::*;
+    let blocks = rows.div_ceil(BLOCK_ROWS);
+    let parts: Vec<Mat<f64>> = (0..blocks)
+        .into_par_iter()
+        .map(|b| {
+            let range = b * BLOCK_ROWS..((b + 1) * BLOCK_ROWS).min(rows);
+            let mut at = block(range.clone());
+            debug_assert_eq!(at.shape(), (range.len(), q));
+            let kept = range.len().min(q);
+            householder_qr_with(&mut at, faer::Par::Seq);
+            Mat::from_fn(kept, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 })
+        })
+        .collect();
+    let total: usize = parts.iter().map(|p| p.nrows()).sum();
+    let mut stacked = Mat::zeros(total, q);
+    let mut at = 0;
+    for p in &parts {
+        stacked.as_mut().subrows_mut(at, p.nrows()).copy_from(p);
+        at += p.nrows();
+    }
+    r_factor(stacked)
+}
+
+/// [`lstsq_cols`] for a regressor of `rows` samples built block by block:
+/// `block(range)` gives the regressor's rows `range` (Aᵀ's, range.len() ×
+/// q) and the targets' columns (l × range.len()). Up to [`BLOCKED_ABOVE`]
+/// rows the blocks are joined and solved by [`lstsq_cols`] itself; above, by
+/// the blocked QR of [Aᵀ Bᵀ] ([`tall_r`]), whose factor holds R and
+/// (QᵀBᵀ)[..q], and the same solve from R. A non-finite factor (a non-finite
+/// regressor) goes back to [`lstsq_cols`] on the whole.
+pub(crate) fn lstsq_blocks(
+    rows: usize,
+    q: usize,
+    block: impl Fn(std::ops::Range<usize>) -> (Mat<f64>, Mat<f64>) + Sync,
+    what: &str,
+) -> Result<LeastSquares> {
+    let whole = || {
+        let (at, b) = block(0..rows);
+        lstsq_cols(at, b.as_ref(), what)
+    };
+    if rows <= BLOCKED_ABOVE || rows < 2 * q {
+        return whole();
+    }
+    let l = block(0..1).1.nrows();
+    let r = tall_r(rows, q + l, |range| {
+        let (at, b) = block(range);
+        let mut aug = Mat::zeros(at.nrows(), q + l);
+        aug.as_mut().subcols_mut(0, q).copy_from(&at);
+        aug.as_mut().subcols_mut(q, l).copy_from(b.transpose());
+        aug
+    });
+    if !r.as_ref().is_all_finite() {
+        return whole();
+    }
+    solve_from_r(r.as_ref().submatrix(0, 0, q, q), r.as_ref().submatrix(0, q, q, l), rows, what)
+}
+
 /// The minimum-norm solve of [`lstsq_cols`] from the QR factor of its
 /// regressor: Aᵀ = Q R (R: q × q, `samples` rows of Aᵀ) and `qtb` =
 /// (Qᵀ Bᵀ)[..q] (q × l). Through the SVD of R, with [`lstsq_cols`]'s rank
@@ -153,10 +230,15 @@ const NESTED_CLEAR_MARGIN: f64 = 1e6;
 /// A Householder QR in place: `at` holds R above its diagonal and the
 /// reflectors below; the block coefficients are returned.
 fn householder_qr(at: &mut Mat<f64>) -> Mat<f64> {
+    let par = if at.nrows() * at.ncols() < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    householder_qr_with(at, par)
+}
+
+/// [`householder_qr`] with the given parallelism.
+fn householder_qr_with(at: &mut Mat<f64>, par: faer::Par) -> Mat<f64> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::qr::no_pivoting::factor::{qr_in_place, qr_in_place_scratch, recommended_block_size};
     let (n, q) = at.shape();
-    let par = if n * q < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
     let bs = recommended_block_size::<f64>(n, q);
     let mut coeff = Mat::zeros(bs, q.min(n));
     let scratch = qr_in_place_scratch::<f64>(n, q, bs, par, Default::default());
@@ -715,5 +797,59 @@ mod tests {
             super::times_columns(&wt, rows, cols, &mut |j, z| column(j, z), &mut out);
             assert!(out.iter().zip(&plain).all(|(a, b)| a.to_bits() == b.to_bits()), "{rows} rows, {q} entries, {cols} columns");
         }
+    }
+
+    /// The blocked least squares of a long regressor against the whole
+    /// one, full-rank and with an exactly dependent column (a noise-free
+    /// channel's): the same rank, and Θ within 1e-10 relative. Both are
+    /// backward stable QRs of the same 40 000 × 12 matrix (condition about
+    /// 10 for the independent part), so they agree to about cond·ε·√rows ≈
+    /// 1e-13; 1e-10 leaves room and is far below a real difference (a wrong
+    /// null-space component or a dropped block is O(1)). The blocked R's
+    /// Gram is the matrix's, to rounding.
+    #[test]
+    fn blocked_least_squares_matches_the_whole_regressor() {
+        let rows = BLOCKED_ABOVE + 7_232;
+        for dependent in [false, true] {
+            let mut at = noise(rows, 12, 11);
+            if dependent {
+                for i in 0..rows {
+                    at[(i, 4)] = at[(i, 1)] - 0.5 * at[(i, 9)];
+                }
+            }
+            let b = noise(3, rows, 12) + Mat::from_fn(3, rows, |i, k| at[(k, i)] - 2.0 * at[(k, 11 - i)]);
+            let whole = lstsq_cols(at.clone(), b.as_ref(), "test").unwrap();
+            let blocked = lstsq_blocks(
+                rows,
+                12,
+                |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
+                "test",
+            )
+            .unwrap();
+            assert_eq!(blocked.rank, whole.rank, "dependent {dependent}");
+            assert_eq!(whole.rank, if dependent { 11 } else { 12 });
+            let err = (&blocked.theta - &whole.theta).norm_max();
+            assert!(err < 1e-10 * whole.theta.norm_max(), "dependent {dependent}: {err}");
+            let r = tall_r(rows, 12, |range| at.subrows(range.start, range.len()).to_owned());
+            let gram = at.transpose() * &at;
+            let gap = (r.transpose() * &r - &gram).norm_max();
+            assert!(gap < 1e-12 * gram.norm_max(), "dependent {dependent}: RᵀR off the Gram by {gap}");
+        }
+    }
+
+    /// Up to the blocked threshold the blocks are joined and solved whole:
+    /// bit for bit [`lstsq_cols`] (the Monte-Carlo studies' sizes keep
+    /// their results).
+    #[test]
+    fn short_regressors_are_solved_whole() {
+        let rows = 995;
+        let at = noise(rows, 36, 3);
+        let b = noise(4, rows, 4);
+        let whole = lstsq_cols(at.clone(), b.as_ref(), "test").unwrap();
+        let blocked =
+            lstsq_blocks(rows, 36, |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()), "test")
+                .unwrap();
+        let (l, q) = whole.theta.shape();
+        assert!((0..l).all(|i| (0..q).all(|j| whole.theta[(i, j)].to_bits() == blocked.theta[(i, j)].to_bits())));
     }
 }

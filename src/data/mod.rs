@@ -98,6 +98,17 @@ impl Packed {
         Packed { values, rows, cols }
     }
 
+    /// From `values`, column after column (`rows` × `cols`).
+    pub(crate) fn from_values(values: Vec<f64>, rows: usize, cols: usize) -> Self {
+        assert_eq!(values.len(), rows * cols, "a packed matrix holds rows × cols values");
+        Packed { values, rows, cols }
+    }
+
+    /// Column `k`'s values.
+    pub(crate) fn column(&self, k: usize) -> &[f64] {
+        &self.values[k * self.rows..(k + 1) * self.rows]
+    }
+
     /// From one vector per channel (each `cols` long).
     pub(crate) fn from_channels(channels: &[Vec<f64>], cols: usize) -> Self {
         let rows = channels.len();

@@ -74,7 +74,7 @@ fn project_streamed(data: &Dataset, opts: &LtiChecked, backend: &dyn KernelBacke
         starts: joined.starts(),
     };
     let (gkz, reports) = super::lpv::primal_form(job, stage)?;
-    Ok(Projection::new(gkz, p, f, l, reports)?.with_columns(joined.into_starts()))
+    Ok(Projection::from_packed(gkz, p, f, l, reports)?.with_columns(joined.into_starts()))
 }
 
 fn project(data: &Dataset, opts: &LtiChecked) -> Result<Projection> {

@@ -115,10 +115,37 @@ impl Dims {
     /// larger of Γ·K·Z0 with its SVD (3 × f·l·Ñ: the matrix, its packed copy
     /// and V) and the realisation's regressor kron(µ, [x; u; ê]) with its
     /// target and the least squares' right-hand side (1.5 × (n+r+l)·m·Ñ).
+    ///
+    /// Above `linalg::BLOCKED_ABOVE` columns the SVD and both regressions go
+    /// by blocks: no V and no regressor is held, only Γ·K·Z0 packed (with,
+    /// while it is packed, the f·l × Ñ matrix of a kernel route, its columns
+    /// padded to 8 values as faer stores them), then the states and the
+    /// innovations (padded alike). `packed`: the route hands Γ·K·Z0 over
+    /// packed (the primal one).
     pub(crate) fn common_bytes(&self, f: usize) -> u64 {
-        let projection = 3 * f * self.l * self.nt;
-        let realisation = 3 * (self.order + self.r + self.l) * self.m * self.nt / 2;
-        8 * (2 * self.samples * (self.r + self.l + self.m) + projection.max(realisation)) as u64
+        self.common_bytes_of(f, false)
+    }
+
+    /// [`Self::common_bytes`] of a route that hands Γ·K·Z0 over packed or not.
+    pub(crate) fn common_bytes_of(&self, f: usize, packed: bool) -> u64 {
+        let (data, after) = self.common_parts(f, packed);
+        data + after
+    }
+
+    /// [`Self::common_bytes_of`] in two parts: the working data, held
+    /// throughout, and what the projection and the realisation hold after
+    /// the route's own matrices.
+    pub(crate) fn common_parts(&self, f: usize, packed: bool) -> (u64, u64) {
+        let data = 8 * (2 * self.samples * (self.r + self.l + self.m)) as u64;
+        let fl = f * self.l;
+        if self.nt <= crate::linalg::BLOCKED_ABOVE {
+            let projection = 3 * fl * self.nt;
+            let realisation = 3 * (self.order + self.r + self.l) * self.m * self.nt / 2;
+            return (data, 8 * projection.max(realisation) as u64);
+        }
+        let pad = |x: usize| x.div_ceil(8) * 8;
+        let unpacked = if packed { 0 } else { pad(fl) };
+        (data, 8 * ((fl + unpacked.max(pad(self.order) + pad(self.l))) * self.nt) as u64)
     }
 
     /// Flops of one kernel entry of window w: per lag the dots of u, y and

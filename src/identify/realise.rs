@@ -5,9 +5,10 @@
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::linalg::lstsq_cols;
+use crate::linalg::lstsq_blocks;
 use crate::model::{Dependence, LpvModel, Structure};
 use faer::{Mat, MatRef};
+use std::ops::Range;
 
 /// One block of a realisation regressor: signal `s` (rows × samples,
 /// column k ↔ time `times[k]`), times the scheduling when `dep` is varying.
@@ -26,8 +27,7 @@ fn regressor_cols(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize]) -> M
 /// [`regressor_cols`] over the signal columns `cols` (column k of the
 /// regressor reads column `cols[k]` of each part; all when `None`).
 pub(super) fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
-    let width = |p: &Part<'_>| p.s.nrows() * if p.dep == Dependence::Varying { mu.nrows() } else { 1 };
-    let q: usize = parts.iter().map(width).sum();
+    let q = width(parts, mu.nrows());
     let mut at = Mat::zeros(times.len(), q);
     let mut col = 0;
     for p in parts {
@@ -44,6 +44,16 @@ pub(super) fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: 
         }
     }
     at
+}
+
+/// `parts` restricted to the signal columns `range`.
+fn sub<'s>(parts: &[Part<'s>], range: &Range<usize>) -> Vec<Part<'s>> {
+    parts.iter().map(|p| Part { s: p.s.subcols(range.start, range.len()), dep: p.dep }).collect()
+}
+
+/// The regressor rows of `parts` with `m` scheduling signals.
+fn width(parts: &[Part<'_>], m: usize) -> usize {
+    parts.iter().map(|p| p.s.nrows() * if p.dep == Dependence::Varying { m } else { 1 }).sum()
 }
 
 /// Splits the columns of θ into `count` matrices of `cols` columns each.
@@ -115,15 +125,22 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     if feedthrough {
         parts.push(Part { s: u, dep: structure.d });
     }
-    let cd = lstsq_cols(regressor_cols(&parts, mu, times), y, "output equation")?.theta;
+    // Both regressions go by blocks of samples on long records (see
+    // `lstsq_blocks`): neither regressor is ever held whole there.
+    let cd = lstsq_blocks(
+        nt,
+        width(&parts, m),
+        |range| (regressor_cols(&sub(&parts, &range), mu, &times[range.clone()]), y.subcols(range.start, range.len()).to_owned()),
+        "output equation",
+    )?
+    .theta;
     // ê = y − C(µ)x − D(µ)u, block of columns by block (the regressor is
     // built again per block rather than kept: it is (n+r)·m rows × Ñ).
     let mut e_hat = y.to_owned();
     const BLOCK: usize = 8192;
     for start in (0..nt).step_by(BLOCK) {
         let len = BLOCK.min(nt - start);
-        let sub: Vec<Part<'_>> = parts.iter().map(|p| Part { s: p.s.subcols(start, len), dep: p.dep }).collect();
-        let reg = regressor_cols(&sub, mu, &times[start..start + len]);
+        let reg = regressor_cols(&sub(&parts, &(start..start + len)), mu, &times[start..start + len]);
         // (reg · cdᵀ)ᵀ: the product in its column-major shape (len × l).
         // Written as cd · regᵀ (l × len, a row-major right side) this step
         // took ~15 ms of a §3.8.2 realisation's ~28, against ~4 ms now.
@@ -148,12 +165,20 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     if cur.is_empty() {
         return Err(Error::dims("realise: consecutive state pairs", "at least 1", 0));
     }
-    let pick = |x: MatRef<'_, f64>, shift: usize| Mat::from_fn(x.nrows(), cur.len(), |i, j| x[(i, cur[j] + shift)]);
     let t_cur: Vec<usize> = cur.iter().map(|&j| times[j]).collect();
     let a_dep = if constant_a { Dependence::Constant } else { Dependence::Varying };
     let parts = [Part { s: states, dep: a_dep }, Part { s: u, dep: structure.b }, Part { s: e_hat.as_ref(), dep: structure.k }];
-    let reg = regressor_cols_at(&parts, mu, &t_cur, Some(&cur));
-    let abk = lstsq_cols(reg, pick(states, 1).as_ref(), "state equation")?.theta;
+    let abk = lstsq_blocks(
+        cur.len(),
+        width(&parts, m),
+        |range| {
+            let cols = &cur[range.clone()];
+            let next = Mat::from_fn(n, cols.len(), |i, j| states[(i, cols[j] + 1)]);
+            (regressor_cols_at(&parts, mu, &t_cur[range], Some(cols)), next)
+        },
+        "state equation",
+    )?
+    .theta;
     let mb = if structure.b == Dependence::Varying { m } else { 1 };
     let mk = if structure.k == Dependence::Varying { m } else { 1 };
     let ma = if constant_a { 1 } else { m };

@@ -241,19 +241,26 @@ impl PrimalLayout {
     /// column per sample, filled in parallel.
     pub fn block(&self, data: &KernelData, cols: Range<usize>) -> Result<Mat<f64>> {
         self.check(data, &cols)?;
-        let rows = self.rows();
-        let mut out = Mat::zeros(rows, cols.len());
-        if rows > 0 {
-            const CHUNK: usize = 64;
-            out.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
-                for j in 0..part.ncols() {
-                    let col =
-                        part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a new matrix is contiguous").as_slice_mut();
-                    self.fill_column(data, cols.start + chunk * CHUNK + j, col);
-                }
-            });
-        }
+        let mut out = Mat::zeros(self.rows(), cols.len());
+        self.fill_block(data, cols.start, out.as_mut());
         Ok(out)
+    }
+
+    /// [`Self::block`] into `out` (rows × its column count, columns from
+    /// `first` on), every entry written: the Gram's loop reuses one buffer
+    /// for all its blocks instead of faulting in a fresh one per block. The
+    /// caller has checked the columns.
+    fn fill_block(&self, data: &KernelData, first: usize, out: faer::MatMut<'_, f64>) {
+        if self.rows() == 0 {
+            return;
+        }
+        const CHUNK: usize = 64;
+        out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
+            for j in 0..part.ncols() {
+                let col = part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                self.fill_column(data, first + chunk * CHUNK + j, col);
+            }
+        });
     }
 }
 
@@ -274,10 +281,16 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
     let mut g = Mat::<f64>::zeros(rows, rows);
     let step = block_columns(rows);
     let par = faer::get_global_parallelism();
+    // One buffer for every block, written over in full each time (a fresh
+    // 8 MiB block per step was a page fault per 4 KiB, 13 % of an N = 10⁶
+    // identification's time, measured with perf).
+    let mut buffer = Mat::<f64>::zeros(rows, step.min(cols.len()));
     let mut start = cols.start;
     while start < cols.end {
         let end = (start + step).min(cols.end);
-        let blk = layout.block(data, start..end)?;
+        let mut blk = buffer.as_mut().subcols_mut(0, end - start);
+        layout.fill_block(data, start, blk.as_mut());
+        let blk = blk.as_ref();
         tri_matmul(
             g.as_mut(),
             BlockStructure::TriangularLower,

@@ -92,9 +92,14 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
     let state = qs * nt * (opts.past() + 1) as f64;
     flops += state + 2.0 * fl * qs * nt;
     seconds += state / rates.entry + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
+    // On long records the realisation's matrices come after the Gram's are
+    // freed (blocked SVD and regressions); on short ones they are counted
+    // on top, as before.
+    let (data, after) = d.common_parts(opts.future(), true);
+    let bytes = if d.nt > crate::linalg::BLOCKED_ABOVE { data.saturating_add(peak.max(after)) } else { peak.saturating_add(data + after) };
     RouteEstimate {
         route: Route::Primal,
-        bytes: peak.saturating_add(d.common_bytes(opts.future())),
+        bytes,
         flops,
         seconds,
         fits: false,

@@ -145,14 +145,19 @@ pub(super) fn project(
     };
     let job = Job { kd: &kd, parts: &parts, opts, nt, backend: joined.backend(backend), starts: joined.starts() };
     let (gkz, reports) = match route {
-        Route::SelectedRows => selected_form(job, target)?,
-        Route::DenseKernel | Route::LowRankKernel => kernel_form(job, target, route == Route::LowRankKernel, stage)?,
+        Route::SelectedRows => packed(selected_form(job, target)?),
+        Route::DenseKernel | Route::LowRankKernel => packed(kernel_form(job, target, route == Route::LowRankKernel, stage)?),
         Route::Primal => primal_form(job, stage)?,
         other => return Err(Error::Numerical(format!("the LPV methods have no {} route", other.name()))),
     };
     stage("SVD of Γ·K·Z0");
-    let projection = Projection::new(gkz, p, f, l, reports)?.with_columns(joined.into_starts());
+    let projection = Projection::from_packed(gkz, p, f, l, reports)?.with_columns(joined.into_starts());
     Ok(projection.with_backend(backend.name()).with_route(route.name()))
+}
+
+/// A route's Γ·K·Z0 packed, with its reports.
+fn packed((gkz, reports): (Mat<f64>, Vec<SolveReport>)) -> (crate::data::Packed, Vec<SolveReport>) {
+    (crate::data::Packed::from_mat(gkz.as_ref()), reports)
 }
 
 /// The regression columns of several experiments (the union of each
@@ -472,7 +477,7 @@ pub(super) fn gather_w(opts: &LpvChecked, state: &PrimalLayout, solved: &[(Prima
 /// block of lag j): the selected rows have scheduling index 1 in the i
 /// latest (and the output equation's) factors, i.e. they lead their block
 /// (latest factor outermost), and µ^(1) = 1.
-pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, Vec<SolveReport>)> {
+pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data::Packed, Vec<SolveReport>)> {
     let Job { kd, parts, opts, nt, backend, .. } = job;
     let (p, f, l) = (opts.past(), opts.future(), kd.l);
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
@@ -525,6 +530,5 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(Mat<f64>, V
         let mut fill = |j: usize, z: &mut [f64]| state.fill_column(kd, at(b * STEP + j), z);
         crate::linalg::times_columns(&wt, fl, out.len() / fl, &mut fill, out);
     });
-    let gkz = faer::MatRef::from_column_major_slice(&values, fl, nt).to_owned();
-    Ok((gkz, reports))
+    Ok((crate::data::Packed::from_values(values, fl, nt), reports))
 }
