@@ -18,6 +18,9 @@ use faer::linalg::evd::tridiag;
 use faer::linalg::householder;
 use faer::{Conj, Mat, MatRef};
 
+/// λ values whose tridiagonal solves run side by side ([`Tridiagonal::solve_and_trace_lanes`]).
+const LANES: usize = 8;
+
 struct Tridiagonal {
     diag: Vec<f64>,
     off: Vec<f64>,
@@ -66,8 +69,73 @@ impl Tridiagonal {
         (w, trace)
     }
 
-    fn gcv(&self, lambda: f64, yt: MatRef<'_, f64>) -> f64 {
-        let (w, trace) = self.solve_and_trace(lambda, yt);
+    /// [`Self::solve_and_trace`] for several λ at once, in lanes of
+    /// [`LANES`]: the recurrences of different λ are independent, so their
+    /// divisions overlap instead of each waiting on the last. Every lane
+    /// performs exactly the operations of `solve_and_trace` alone, in the
+    /// same order, so its W and trace are bit for bit the same.
+    fn solve_and_trace_lanes(&self, lambdas: &[f64], b: MatRef<'_, f64>) -> Vec<(Mat<f64>, f64)> {
+        let mut out = Vec::with_capacity(lambdas.len());
+        for group in lambdas.chunks(LANES) {
+            out.extend(self.solve_and_trace_group(group, b));
+        }
+        out
+    }
+
+    fn solve_and_trace_group(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Mat<f64>, f64)> {
+        let n = self.diag.len();
+        let cols = b.ncols();
+        // Unused lanes repeat the last λ (their results are dropped).
+        let lam: [f64; LANES] = std::array::from_fn(|j| group[j.min(group.len() - 1)]);
+        let a = |i: usize| -> [f64; LANES] { std::array::from_fn(|j| self.diag[i] + lam[j]) };
+        let mut fwd = vec![[0.0; LANES]; n];
+        let mut bwd = vec![[0.0; LANES]; n];
+        fwd[0] = a(0);
+        bwd[n - 1] = a(n - 1);
+        for i in 1..n {
+            let (ai, o) = (a(i), self.off[i - 1]);
+            let prev = fwd[i - 1];
+            fwd[i] = std::array::from_fn(|j| ai[j] - o * o / prev[j]);
+            let k = n - 1 - i;
+            let (ak, o) = (a(k), self.off[k]);
+            let next = bwd[k + 1];
+            bwd[k] = std::array::from_fn(|j| ak[j] - o * o / next[j]);
+        }
+        let traces: Vec<f64> = (0..group.len()).map(|j| (0..n).map(|i| 1.0 / (fwd[i][j] + bwd[i][j] - (self.diag[i] + lam[j]))).sum()).collect();
+        // W in lanes: w[i·cols + c][j] is W_j's entry (i, c).
+        let mut w: Vec<[f64; LANES]> = (0..n * cols).map(|x| [b[(x / cols, x % cols)]; LANES]).collect();
+        for i in 1..n {
+            let f = fwd[i - 1];
+            let m: [f64; LANES] = std::array::from_fn(|j| self.off[i - 1] / f[j]);
+            for c in 0..cols {
+                let prev = w[(i - 1) * cols + c];
+                let cur = &mut w[i * cols + c];
+                for j in 0..LANES {
+                    cur[j] -= m[j] * prev[j];
+                }
+            }
+        }
+        for c in 0..cols {
+            let cur = &mut w[(n - 1) * cols + c];
+            for j in 0..LANES {
+                cur[j] /= fwd[n - 1][j];
+            }
+        }
+        for i in (0..n - 1).rev() {
+            let o = self.off[i];
+            for c in 0..cols {
+                let next = w[(i + 1) * cols + c];
+                let cur = &mut w[i * cols + c];
+                for j in 0..LANES {
+                    cur[j] = (cur[j] - o * next[j]) / fwd[i][j];
+                }
+            }
+        }
+        traces.into_iter().enumerate().map(|(j, t)| (Mat::from_fn(n, cols, |i, c| w[i * cols + c][j]), t)).collect()
+    }
+
+    /// The dual GCV function at λ from (T + λI)⁻¹Ỹ and tr (T + λI)⁻¹.
+    fn gcv_of(lambda: f64, w: &Mat<f64>, trace: f64) -> f64 {
         let num = lambda * lambda * w.squared_norm_l2();
         let den = lambda * trace;
         num / (den * den)
@@ -202,7 +270,9 @@ impl Reduced {
     /// The λ minimising `gcv` on the spectral route's grid (81 logarithmic
     /// points from 1e-12·Λ_max to 10·Λ_max, Λ_max by Sturm bisection), then
     /// golden-section search in log λ; with the grid's curve.
-    fn choose_lambda(&self, gcv: &dyn Fn(f64) -> f64) -> Result<(f64, Vec<(f64, f64)>)> {
+    /// `gcv_many` gives the same values as `gcv` for several λ at once (the
+    /// grid's, in lanes).
+    fn choose_lambda(&self, gcv: &dyn Fn(f64) -> f64, gcv_many: &dyn Fn(&[f64]) -> Vec<f64>) -> Result<(f64, Vec<(f64, f64)>)> {
         let lmax = self.t.max_eigenvalue();
         if !(lmax > 0.0) {
             return Err(Error::Numerical("GCV: the kernel is zero (no excitation in the data)".into()));
@@ -211,7 +281,8 @@ impl Reduced {
         let pts = GCV_GRID_POINTS;
         let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
         let f = |x: f64| gcv(10f64.powf(x));
-        let curve: Vec<(f64, f64)> = grid.iter().map(|&x| (10f64.powf(x), f(x))).collect();
+        let lambdas: Vec<f64> = grid.iter().map(|&x| 10f64.powf(x)).collect();
+        let curve: Vec<(f64, f64)> = lambdas.iter().copied().zip(gcv_many(&lambdas)).collect();
         let best = (0..pts).min_by(|&i, &j| curve[i].1.total_cmp(&curve[j].1)).expect("a non-empty grid");
         let lambda = super::gcv::golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
         Ok((lambda, curve))
@@ -228,7 +299,15 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     // Ỹ = Qᵀ Yᵀ.
     let mut yt = y.transpose().to_owned();
     red.apply(yt.as_mut(), true);
-    let (lambda, curve) = red.choose_lambda(&|lambda| red.t.gcv(lambda, yt.as_ref()))?;
+    let gcv = |lambda: f64| {
+        let (w, trace) = red.t.solve_and_trace(lambda, yt.as_ref());
+        Tridiagonal::gcv_of(lambda, &w, trace)
+    };
+    let gcv_many = |lambdas: &[f64]| {
+        let solved = red.t.solve_and_trace_lanes(lambdas, yt.as_ref());
+        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| Tridiagonal::gcv_of(lambda, w, *trace)).collect()
+    };
+    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
     let (w, _) = red.t.solve_and_trace(lambda, yt.as_ref());
     // αᵀ = Q W.
     let mut alpha_t = w;
@@ -300,13 +379,20 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
         let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
         y_energy - fit - lambda * w.squared_norm_l2()
     };
-    let gcv = |lambda: f64| {
-        let (w, trace) = red.t.solve_and_trace(lambda, ct.as_ref());
-        let num = residual(lambda, &w).max(0.0);
+    let score = |lambda: f64, w: &Mat<f64>, trace: f64| {
+        let num = residual(lambda, w).max(0.0);
         let den = null + lambda * trace;
         num / (den * den)
     };
-    let (lambda, curve) = red.choose_lambda(&gcv)?;
+    let gcv = |lambda: f64| {
+        let (w, trace) = red.t.solve_and_trace(lambda, ct.as_ref());
+        score(lambda, &w, trace)
+    };
+    let gcv_many = |lambdas: &[f64]| {
+        let solved = red.t.solve_and_trace_lanes(lambdas, ct.as_ref());
+        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
+    };
+    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     if null_magnitude > 0.0 {
         // How much of ‖Y‖² cancelled to give the residual at λ.
@@ -318,4 +404,33 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     red.apply(theta_t.as_mut(), false);
     let report = SolveReport::tikhonov_gcv(lambda, curve);
     Ok(Solution { coefficients: theta_t.transpose().to_owned(), report })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The λ grid's solves in lanes against one λ at a time: every lane
+    /// performs the same operations in the same order, so W and the trace
+    /// are equal to the last bit, for a group that fills the lanes, one that
+    /// does not, and more λ than lanes.
+    #[test]
+    fn lanes_equal_one_lambda_at_a_time_bit_for_bit() {
+        let n = 57;
+        let t = Tridiagonal {
+            diag: (0..n).map(|i| 2.0 + ((i * 7 % 11) as f64) / 3.0).collect(),
+            off: (0..n - 1).map(|i| ((i * 5 % 13) as f64 - 6.0) / 7.0).collect(),
+        };
+        let b = Mat::from_fn(n, 3, |i, c| ((i * 3 + c * 17) % 19) as f64 / 5.0 - 1.7);
+        for count in [1, 5, LANES, 2 * LANES + 3] {
+            let lambdas: Vec<f64> = (0..count).map(|k| 10f64.powf(-6.0 + 0.37 * k as f64)).collect();
+            let many = t.solve_and_trace_lanes(&lambdas, b.as_ref());
+            assert_eq!(many.len(), count);
+            for (&lambda, (w, trace)) in lambdas.iter().zip(&many) {
+                let (w1, trace1) = t.solve_and_trace(lambda, b.as_ref());
+                assert_eq!(trace.to_bits(), trace1.to_bits(), "trace at λ = {lambda}");
+                assert!((0..n).all(|i| (0..3).all(|c| w[(i, c)].to_bits() == w1[(i, c)].to_bits())), "W at λ = {lambda}");
+            }
+        }
+    }
 }
