@@ -88,7 +88,7 @@ pub fn lstsq_cols(mut at: Mat<f64>, b: MatRef<'_, f64>, what: &str) -> Result<Le
     if n < q || !at.as_ref().is_all_finite() {
         return lstsq_rows(at.transpose(), b, what);
     }
-    let par = if n * q < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let par = qr_parallelism(n, q);
     let bs = recommended_block_size::<f64>(n, q);
     let mut coeff = Mat::zeros(bs, q);
     let scratch = qr_in_place_scratch::<f64>(n, q, bs, par, Default::default());
@@ -230,7 +230,7 @@ const NESTED_CLEAR_MARGIN: f64 = 1e6;
 /// A Householder QR in place: `at` holds R above its diagonal and the
 /// reflectors below; the block coefficients are returned.
 fn householder_qr(at: &mut Mat<f64>) -> Mat<f64> {
-    let par = if at.nrows() * at.ncols() < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let par = qr_parallelism(at.nrows(), at.ncols());
     householder_qr_with(at, par)
 }
 
@@ -254,7 +254,7 @@ fn apply_qt(factors: MatRef<'_, f64>, coeff: MatRef<'_, f64>, c: &mut Mat<f64>) 
         apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj,
     };
     let n = factors.nrows();
-    let par = if n * c.ncols() < SEQUENTIAL_BELOW { faer::Par::Seq } else { faer::get_global_parallelism() };
+    let par = qr_parallelism(n, coeff.ncols());
     let scratch = apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n, coeff.nrows(), c.ncols());
     apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
         factors,
@@ -417,6 +417,20 @@ impl Nested<'_> {
             theta -= (&v * along).transpose();
         }
         Ok(LeastSquares { theta, rank: rp })
+    }
+}
+
+/// The parallelism of a Householder QR of an n × q regressor (and of
+/// applying its Qᵀ): the calling thread's below 2²¹ entries. faer's
+/// parallel QR of a narrow matrix waits on its threads at every panel: the
+/// realisation's 995 × 36 state regression took 0.95 ms on two threads
+/// against 0.3 ms on one (measured), and a regressor above
+/// [`BLOCKED_ABOVE`] rows goes by blocks in parallel instead.
+fn qr_parallelism(n: usize, q: usize) -> faer::Par {
+    if n.saturating_mul(q) < 1 << 21 {
+        faer::Par::Seq
+    } else {
+        faer::get_global_parallelism()
     }
 }
 
