@@ -189,32 +189,26 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
     if let Some(m) = meter {
         (m.start)();
     }
-    let t0 = Instant::now();
-    let marks = std::sync::Arc::new(std::sync::Mutex::new(vec![("binding".to_string(), t0)]));
-    let seen = marks.clone();
-    // Binding (the data checks, the working data, the plan) is part of
-    // what an identification costs.
-    let problem = opts.bind(&exp.train)?;
-    let estimated_seconds_here = MACHINE_RATES.get().and_then(|rates| problem.estimate_at(rates)).map(|e| e.seconds);
-    let id = problem
-        .with_backend(backend)
-        .with_observer(move |stage| seen.lock().expect("the stage marks' lock").push((stage.to_string(), Instant::now())))
-        .identify()?;
-    let end = Instant::now();
-    let seconds = end.duration_since(t0).as_secs_f64();
-    let marks = marks.lock().expect("the stage marks' lock").clone();
-    let stages = marks
-        .iter()
-        .enumerate()
-        .map(|(i, (name, at))| (name.clone(), marks.get(i + 1).map_or(end, |next| next.1).duration_since(*at).as_secs_f64()))
-        .collect();
+    let (mut seconds, mut stages, id, estimated_seconds_here) = timed(&opts, exp, backend)?;
     let counted = meter.map(|m| (m.peak)());
-    let p = id.projection.plan();
     let peak_bytes = match (counted, reset, before, status_kib("VmHWM:")) {
         (Some(bytes), ..) => Some(bytes),
         (None, true, Some(b), Some(h)) => Some(h.saturating_sub(b) * 1024),
         _ => None,
     };
+    // A short row is timed twice more and keeps its fastest run (time and
+    // stages; the peak is the first run's): one run of 10 ms varied by up
+    // to 2× between two identical rows, measured, from the other work on
+    // the machine.
+    if seconds < SHORT_ROW_SECONDS {
+        for _ in 0..2 {
+            let (again, again_stages, ..) = timed(&opts, exp, backend)?;
+            if again < seconds {
+                (seconds, stages) = (again, again_stages);
+            }
+        }
+    }
+    let p = id.projection.plan();
     let y_hat = id.model.simulate(&exp.validation, None)?;
     let report = &id.projection.reports()[0];
     Ok(BenchRow {
@@ -232,6 +226,41 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
         vaf: vaf(exp.validation.y(), y_hat.as_ref())?,
         stages,
     })
+}
+
+/// Rows whose identification takes less than this many seconds are timed
+/// three times ([`run`]), the fastest kept.
+pub const SHORT_ROW_SECONDS: f64 = 0.2;
+
+/// One timed identification: its seconds, its stages' seconds (each from
+/// its announcement to the next; the first, "binding", from the start:
+/// the data checks, the working data and the plan), the result, and the
+/// planner's estimate at this machine's rates.
+fn timed(
+    opts: &crate::identify::LpvChecked,
+    exp: &crate::cases::Experiment,
+    backend: &dyn KernelBackend,
+) -> Result<(f64, Vec<(String, f64)>, crate::identify::Identified, Option<f64>)> {
+    let t0 = Instant::now();
+    let marks = std::sync::Arc::new(std::sync::Mutex::new(vec![("binding".to_string(), t0)]));
+    let seen = marks.clone();
+    // Binding (the data checks, the working data, the plan) is part of
+    // what an identification costs.
+    let problem = opts.clone().bind(&exp.train)?;
+    let estimated_seconds_here = MACHINE_RATES.get().and_then(|rates| problem.estimate_at(rates)).map(|e| e.seconds);
+    let id = problem
+        .with_backend(backend)
+        .with_observer(move |stage| seen.lock().expect("the stage marks' lock").push((stage.to_string(), Instant::now())))
+        .identify()?;
+    let end = Instant::now();
+    let seconds = end.duration_since(t0).as_secs_f64();
+    let marks = marks.lock().expect("the stage marks' lock").clone();
+    let stages = marks
+        .iter()
+        .enumerate()
+        .map(|(i, (name, at))| (name.clone(), marks.get(i + 1).map_or(end, |next| next.1).duration_since(*at).as_secs_f64()))
+        .collect();
+    Ok((seconds, stages, id, estimated_seconds_here))
 }
 
 /// This machine's sustained f64 GEMM rate (flop/s): the best of three
@@ -270,16 +299,22 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
 ///   matrix, 4/3·n³ flops;
+/// - `tridiag_small`: the whole primal Tikhonov + GCV solve of a 420 × 420
+///   Gram of rank 250 (reduction and search, one thread), 4/3·n³ flops;
 /// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
 ///   9·n³ flops (the planner's count);
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
 ///   counted as the planner counts it (Ñ²/2 entries of
 ///   w·(2(r + l + m) + 5) + 2(r + m) flops);
 /// - `axpy`: y += a·x over 2²⁰ entries on one thread, 2 flops an entry;
+/// - `fill`: the primal regressor of the default rows (p = 3) over 900
+///   columns, (w + 2) flops an entry as the planner counts them;
 /// - `fixed` and `per_sample`: what two primal identifications
-///   (p = f = 2, N = 2000 and 20 000: windows the default rows do not use) take beyond
-///   what the rates above price, split into a part per identification and
-///   a part per sample (each at least zero).
+///   (p = f = 2, N = 2000 and 100 000, the faster of two runs each:
+///   windows the default rows do not use) take in the stages every route
+///   shares (binding and the data checks before the route's own work, the
+///   SVD of Γ·K·Z0 and the realisation after it), split into a part per
+///   identification and a part per sample (each at least zero).
 ///
 /// About a second on the 2-core machine.
 pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
@@ -309,6 +344,23 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&a);
     });
     let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
+    // The whole primal Tikhonov + GCV solve of a 420-row Gram of rank 250
+    // (§4.8.1's 422 rows have rank 242), reduction and search.
+    let (n, k) = (420usize, 250usize);
+    let x = faer::Mat::<f64>::from_fn(n, k, |i, j| (((i * 7919 + j * 104_729) % 1009) as f64 / 1009.0) - 0.5);
+    let g = &x * x.transpose();
+    let c = faer::Mat::<f64>::from_fn(3, n, |i, j| (0..k).map(|t| x[(j, t)] * (((i + 3 * t) % 11) as f64 - 5.0)).sum::<f64>());
+    let energy = 1e3 * c.squared_norm_l2();
+    let mut failed = None;
+    let seconds = best(3, &mut || {
+        if let Err(e) = crate::solve::tikhonov_gcv_gram_tridiagonal(g.as_ref(), c.as_ref(), energy, 2 * n) {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let tridiag_small = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
     let (n, g) = (600usize, spd(600));
     let seconds = best(2, &mut || {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
@@ -337,6 +389,29 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         return Err(e);
     }
     let entry = (nt * nt) as f64 / 2.0 * (w * (2 * (r + l + m) + 5) + 2 * (r + m)) as f64 / seconds;
+    // The primal regressor of the default rows (p = 3, B and K varying, C
+    // and D constant, targets appended) over 900 columns.
+    let spec = crate::kernel::PrimalSpec {
+        window: w,
+        const_u: false,
+        const_y: false,
+        c_factor: false,
+        feedthrough: FeedThrough::Constant,
+        targets: true,
+    };
+    let layout = crate::kernel::PrimalLayout::new(&kd, &spec, usize::MAX)?;
+    let cols = 900;
+    let mut failed = None;
+    let seconds = best(3, &mut || match layout.block(&kd, 0..cols) {
+        Ok(b) => {
+            std::hint::black_box(&b);
+        }
+        Err(e) => failed = Some(e),
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let fill = (layout.rows() * cols * (w + 2)) as f64 / seconds;
     let (x, mut y) = (vec![1.0f64; 1 << 20], vec![0.5f64; 1 << 20]);
     let seconds = best(5, &mut || {
         let a = std::hint::black_box(1.0001);
@@ -344,16 +419,23 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&y);
     });
     let axpy = 2.0 * (1 << 20) as f64 / seconds;
-    let mut rates = crate::identify::Rates { gemm, entry, eig, tridiag, axpy, per_sample: 0.0, fixed: 0.0 };
+    let mut rates = crate::identify::Rates { gemm, entry, fill, eig, tridiag, tridiag_small, axpy, per_sample: 0.0, fixed: 0.0 };
     // The rest, from two identifications the bench rows do not repeat.
     let mut left = Vec::new();
-    for samples in [2000usize, 20_000] {
+    // What the rates above do not price is what every route shares: the
+    // stages before the route's own (binding, the data checks) and after
+    // it (the SVD of Γ·K·Z0, the realisation), timed as the stages say.
+    let shared = ["binding", "checked the scheduling", "SVD of Γ·K·Z0", "realising the model"];
+    for samples in [2000usize, 100_000] {
         let exp = data(samples)?;
-        let t = Instant::now();
-        let problem = options(2, Route::Primal).check()?.bind(&exp.train)?;
-        let priced = problem.estimate_at(&rates).map_or(0.0, |e| e.seconds);
-        problem.identify()?;
-        left.push((samples as f64, (t.elapsed().as_secs_f64() - priced).max(0.0)));
+        let opts = options(2, Route::Primal).check()?;
+        let mut fastest = f64::INFINITY;
+        for _ in 0..2 {
+            let (_, stages, ..) = timed(&opts, &exp, &crate::kernel::CpuBackend)?;
+            let t: f64 = stages.iter().filter(|(name, _)| shared.contains(&name.as_str())).map(|(_, s)| s).sum();
+            fastest = fastest.min(t);
+        }
+        left.push((samples as f64, fastest));
     }
     let per_sample = ((left[1].1 - left[0].1) / (left[1].0 - left[0].0)).max(0.0);
     rates.per_sample = per_sample;

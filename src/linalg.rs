@@ -527,6 +527,14 @@ pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     // GiB for a 4 × 12 000 scheduling block, measured), a tall one for
     // the short side's.
     let tall = if a.nrows() < a.ncols() { a.transpose() } else { a };
+    let (rows, q) = tall.shape();
+    // A long matrix's values from the R of its blocked QR (the same
+    // values): the unblocked one streamed the matrix from memory at every
+    // reflector (the scheduling rank check at N = 10⁶ took about 50 ms).
+    if rows > BLOCKED_ABOVE && q <= 64 && tall.is_all_finite() {
+        let r = tall_r(rows, q, |range| tall.subrows(range.start, range.len()).to_owned());
+        return r.singular_values().map_err(|e| Error::decomposition("singular value decomposition", e));
+    }
     tall.singular_values().map_err(|e| Error::decomposition("singular value decomposition", e))
 }
 

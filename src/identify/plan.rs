@@ -223,7 +223,10 @@ pub(crate) fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
     // Seconds-equivalent expressed in GEMM flops, so one rate converts.
     match reg {
         Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(_) } => n * n * n / 3.0,
-        Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => 4.0 / 3.0 * n * n * n * rates.gemm / rates.tridiag,
+        Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => {
+            let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 { rates.tridiag_small } else { rates.tridiag };
+            4.0 / 3.0 * n * n * n * rates.gemm / rate
+        }
         // Coordinate descent down the λ path: ~30 sweeps of 2n² per point (measured on §4.8.1: 10 to 60), per output.
         Regularisation { penalty: Penalty::Bpdn, .. } => {
             crate::solve::lasso::PATH_POINTS as f64 * 30.0 * 2.0 * n * n * rates.gemm / rates.axpy

@@ -68,7 +68,7 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
         let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && !crate::solve::gram_reduces(q, d.nt);
         let solve = if eigen_route { 9.0 * qf * qf * qf * rates.gemm / rates.eig } else { solve_flops(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
-        seconds += gram / rates.gemm + build / rates.entry + solve / rates.gemm;
+        seconds += gram / rates.gemm + build / rates.fill + solve / rates.gemm;
         // The Gram, and the larger of one block of the regressor (while the
         // Gram is summed) and the solve's own matrices (after).
         let block = crate::kernel::block_columns(q + d.l).min(d.nt) as u64;
@@ -91,7 +91,7 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
     let fl = (opts.future() * d.l) as f64;
     let state = qs * nt * (opts.past() + 1) as f64;
     flops += state + 2.0 * fl * qs * nt;
-    seconds += state / rates.entry + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
+    seconds += state / rates.fill + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
     // On long records the realisation's matrices come after the Gram's are
     // freed (blocked SVD and regressions); on short ones they are counted
     // on top, as before.
