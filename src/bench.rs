@@ -121,6 +121,17 @@ pub fn estimate(exp: &crate::cases::Experiment, past: usize, route: Route) -> Re
     Ok((p.chosen.seconds, p.chosen.bytes))
 }
 
+/// The flops the planner counts for one run of the §4.8.1 study
+/// ([`montecarlo_seconds`]: N = 1000, p = f = 3, Tikhonov + GCV, the
+/// primal route it takes): the study's floor is the GEMM rate over them.
+pub fn study_run_flops() -> Result<f64> {
+    use crate::study::Case;
+    let case = Case::Verdult;
+    let (samples, _) = case.default_experiment();
+    let exp = data(samples)?;
+    Ok(plan(&exp.train, &case.default_params())?.chosen.flops)
+}
+
 /// A heap-allocation counter a program installs (a counting global
 /// allocator; a library cannot choose the process's allocator): `start`
 /// begins counting from zero, `peak` returns the most bytes held at once
@@ -232,6 +243,9 @@ pub fn run(exp: &crate::cases::Experiment, past: usize, route: Route, backend: &
 /// three times ([`run`]), the fastest kept.
 pub const SHORT_ROW_SECONDS: f64 = 0.2;
 
+/// [`timed`]'s result: seconds, stages, the identification, the estimate here.
+type Timed = (f64, Vec<(String, f64)>, crate::identify::Identified, Option<f64>);
+
 /// One timed identification: its seconds, its stages' seconds (each from
 /// its announcement to the next; the first, "binding", from the start:
 /// the data checks, the working data and the plan), the result, and the
@@ -240,7 +254,7 @@ fn timed(
     opts: &crate::identify::LpvChecked,
     exp: &crate::cases::Experiment,
     backend: &dyn KernelBackend,
-) -> Result<(f64, Vec<(String, f64)>, crate::identify::Identified, Option<f64>)> {
+) -> Result<Timed> {
     let t0 = Instant::now();
     let marks = std::sync::Arc::new(std::sync::Mutex::new(vec![("binding".to_string(), t0)]));
     let seen = marks.clone();
@@ -299,8 +313,8 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
 ///   matrix, 4/3·n³ flops;
-/// - `tridiag_small`: the whole primal Tikhonov + GCV solve of a 420 × 420
-///   Gram of rank 250 (reduction and search, one thread), 4/3·n³ flops;
+/// - `tridiag_small`: the whole primal Tikhonov + GCV solve of a full-rank
+///   420 × 420 Gram (reduction and search, one thread), 4/3·n³ flops;
 /// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
 ///   9·n³ flops (the planner's count);
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
@@ -344,9 +358,11 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&a);
     });
     let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
-    // The whole primal Tikhonov + GCV solve of a 420-row Gram of rank 250
-    // (§4.8.1's 422 rows have rank 242), reduction and search.
-    let (n, k) = (420usize, 250usize);
+    // The whole primal Tikhonov + GCV solve of a full-rank 420-row Gram,
+    // reduction and search: what a Gram of unknown rank costs at most (a
+    // rank-deficient one, as §4.8.1's of rank 242 of 422, goes through its
+    // pivoted Cholesky factor in less).
+    let (n, k) = (420usize, 1000usize);
     let x = faer::Mat::<f64>::from_fn(n, k, |i, j| (((i * 7919 + j * 104_729) % 1009) as f64 / 1009.0) - 0.5);
     let g = &x * x.transpose();
     let c = faer::Mat::<f64>::from_fn(3, n, |i, j| (0..k).map(|t| x[(j, t)] * (((i + 3 * t) % 11) as f64 - 5.0)).sum::<f64>());

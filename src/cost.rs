@@ -42,8 +42,7 @@ impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
     /// and are `tridiag` and `entry`.
-    pub const DEV_2C: Rates =
-        Rates {
+    pub const DEV_2C: Rates = Rates {
         gemm: 5.0e10,
         entry: 3.0e9,
         fill: 3.0e9,

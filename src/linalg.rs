@@ -868,9 +868,13 @@ mod tests {
         let at = noise(rows, 36, 3);
         let b = noise(4, rows, 4);
         let whole = lstsq_cols(at.clone(), b.as_ref(), "test").unwrap();
-        let blocked =
-            lstsq_blocks(rows, 36, |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()), "test")
-                .unwrap();
+        let blocked = lstsq_blocks(
+            rows,
+            36,
+            |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
+            "test",
+        )
+        .unwrap();
         let (l, q) = whole.theta.shape();
         assert!((0..l).all(|i| (0..q).all(|j| whole.theta[(i, j)].to_bits() == blocked.theta[(i, j)].to_bits())));
     }

@@ -317,7 +317,7 @@ fn bench_command_prints_its_table() {
     // the planner's estimate (which counts the same matrices).
     let dense = s.lines().find(|l| l.contains("dense kernel")).expect("a dense row");
     let cols: Vec<&str> = dense.split_whitespace().collect();
-    let (peak, est): (f64, f64) = (cols[8].parse().unwrap(), cols[9].parse().unwrap());
+    let (peak, est): (f64, f64) = (cols[9].parse().unwrap(), cols[10].parse().unwrap());
     assert!(peak >= 2.4 && peak <= 2.0 * est, "peak {peak} MiB against the estimate {est} MiB: {dense}");
     let out = lpvsid(&["bench", "--samples", "400", "--routes", "sparse"]);
     assert_eq!(out.status.code(), Some(2));

@@ -217,20 +217,30 @@ impl Plan {
     }
 }
 
-/// The cost of one regularised solve of size n, in GEMM-flop equivalents
-/// (so that one rate converts it to seconds).
-pub(crate) fn solve_flops(n: f64, reg: &Regularisation, rates: &Rates) -> f64 {
-    // Seconds-equivalent expressed in GEMM flops, so one rate converts.
+/// The cost of one regularised solve of size n: its flops (what the
+/// floor counts at the GEMM rate) and its seconds at `rates`.
+pub(crate) fn solve_cost(n: f64, reg: &Regularisation, rates: &Rates) -> (f64, f64) {
     match reg {
-        Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(_) } => n * n * n / 3.0,
+        Regularisation { penalty: Penalty::Tikhonov, level: Level::Fixed(_) } => {
+            let flops = n * n * n / 3.0;
+            (flops, flops / rates.gemm)
+        }
         Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => {
             let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 { rates.tridiag_small } else { rates.tridiag };
-            4.0 / 3.0 * n * n * n * rates.gemm / rate
+            let flops = 4.0 / 3.0 * n * n * n;
+            (flops, flops / rate)
         }
         // Coordinate descent down the λ path: ~30 sweeps of 2n² per point (measured on §4.8.1: 10 to 60), per output.
         Regularisation { penalty: Penalty::Bpdn, .. } => {
-            crate::solve::lasso::PATH_POINTS as f64 * 30.0 * 2.0 * n * n * rates.gemm / rates.axpy
+            let flops = crate::solve::lasso::PATH_POINTS as f64 * 30.0 * 2.0 * n * n;
+            (flops, flops / rates.axpy)
         }
-        _ => 9.0 * n * n * n * rates.gemm / rates.eig,
+        _ => eigen_cost(n, rates),
     }
+}
+
+/// A symmetric eigendecomposition with vectors of size n, counted as 9n³.
+pub(crate) fn eigen_cost(n: f64, rates: &Rates) -> (f64, f64) {
+    let flops = 9.0 * n * n * n;
+    (flops, flops / rates.eig)
 }

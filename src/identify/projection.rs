@@ -83,13 +83,23 @@ impl Projection {
         // the f·l × Ñ matrix from memory through its own QR and formed V
         // (185 ms at Ñ = 10⁶, against 15 ms this way, measured).
         if nt > crate::linalg::BLOCKED_ABOVE && fl > 0 {
-            let r = crate::linalg::tall_r(nt, fl, |range| {
-                Mat::from_fn(range.len(), fl, |k, i| gamma_k_z0.column(range.start + k)[i])
-            });
+            let r = crate::linalg::tall_r(nt, fl, |range| Mat::from_fn(range.len(), fl, |k, i| gamma_k_z0.column(range.start + k)[i]));
             if r.as_ref().is_all_finite() {
                 let (_, s, u) = crate::linalg::thin_svd(r.as_ref()).map_err(svd_error)?;
                 let parts = Parts::Left { u };
-                return Ok(Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None, starts: None });
+                return Ok(Projection {
+                    gamma_k_z0,
+                    parts,
+                    s,
+                    past,
+                    future,
+                    outputs,
+                    reports,
+                    backend: None,
+                    route: None,
+                    bound: None,
+                    starts: None,
+                });
             }
         }
         // Through linalg::thin_svd with faer's own thin scratch: faer's

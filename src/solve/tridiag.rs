@@ -101,7 +101,8 @@ impl Tridiagonal {
             let next = bwd[k + 1];
             bwd[k] = std::array::from_fn(|j| ak[j] - o * o / next[j]);
         }
-        let traces: Vec<f64> = (0..group.len()).map(|j| (0..n).map(|i| 1.0 / (fwd[i][j] + bwd[i][j] - (self.diag[i] + lam[j]))).sum()).collect();
+        let traces: Vec<f64> =
+            (0..group.len()).map(|j| (0..n).map(|i| 1.0 / (fwd[i][j] + bwd[i][j] - (self.diag[i] + lam[j]))).sum()).collect();
         // W in lanes: w[i·cols + c][j] is W_j's entry (i, c).
         let mut w: Vec<[f64; LANES]> = (0..n * cols).map(|x| [b[(x / cols, x % cols)]; LANES]).collect();
         for i in 1..n {
@@ -365,6 +366,11 @@ pub(crate) fn reduces(q: usize, samples: usize) -> bool {
 /// always does.
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
     let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
+    if reduces(q, samples) {
+        if let Some(solution) = compressed_gcv(g, c, y_energy, samples)? {
+            return Ok(solution);
+        }
+    }
     let red = Reduced::new(g);
     let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
     if !reduces(q, samples) {
@@ -406,6 +412,202 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     Ok(Solution { coefficients: theta_t.transpose().to_owned(), report })
 }
 
+/// A Gram of at most this share of full rank goes through its pivoted
+/// Cholesky factor ([`compressed_gcv`]); above it the factor is thrown
+/// away and the Gram reduced whole, as the reduction of the factor's r × r
+/// Gram would save too little to pay for forming it.
+const COMPRESS_BELOW_RANK_SHARE: f64 = 0.8;
+
+/// Columns per block of [`pivoted_cholesky`]'s trailing updates.
+const PIVOT_BLOCK: usize = 32;
+
+/// G's pivoted Cholesky factor: Pᵀ G P ≈ L Lᵀ with L (q × r) lower
+/// trapezoidal, stopped where every pivot left in the Schur complement is
+/// at most `tol` (the rank r). Right-looking in blocks of [`PIVOT_BLOCK`]
+/// columns: inside a block each column subtracts the block's earlier
+/// columns (a product of at most 32 terms) and the Schur diagonal is kept
+/// current for the pivot choice; after a block the trailing matrix takes
+/// its update as one product of its lower triangle (only the lower
+/// triangle is read, the Schur diagonal is kept in its own vector). Returns
+/// the permutation (row i of L belongs to G's row `perm[i]`), L, and the
+/// largest pivot left (0 for a full-rank factor).
+fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat<f64>, f64) {
+    use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
+    let q = g.nrows();
+    let mut a = g.to_owned();
+    let mut l = Mat::<f64>::zeros(q, q);
+    let mut perm: Vec<usize> = (0..q).collect();
+    let mut d: Vec<f64> = (0..q).map(|i| a[(i, i)]).collect();
+    let mut k = 0;
+    let mut left = 0.0;
+    let mut rank = q;
+    'blocks: while k < q {
+        let end = (k + PIVOT_BLOCK).min(q);
+        for j in k..end {
+            let (mut p, mut dmax) = (j, d[j]);
+            for (i, &v) in d.iter().enumerate().skip(j + 1) {
+                if v > dmax {
+                    (p, dmax) = (i, v);
+                }
+            }
+            if !(dmax > tol) {
+                rank = j;
+                left = dmax.max(0.0);
+                break 'blocks;
+            }
+            if p != j {
+                perm.swap(j, p);
+                d.swap(j, p);
+                // Symmetric swap of j and p in the lower triangle of the
+                // part still read (columns ≥ j; the diagonal lives in d).
+                for i in p + 1..q {
+                    let t = a[(i, j)];
+                    a[(i, j)] = a[(i, p)];
+                    a[(i, p)] = t;
+                }
+                for i in j + 1..p {
+                    let t = a[(i, j)];
+                    a[(i, j)] = a[(p, i)];
+                    a[(p, i)] = t;
+                }
+                for c in 0..j {
+                    let t = l[(j, c)];
+                    l[(j, c)] = l[(p, c)];
+                    l[(p, c)] = t;
+                }
+            }
+            let pivot = d[j].sqrt();
+            // Column j below the pivot: A's, less the block's earlier
+            // columns (one product through faer's vector kernels).
+            let rows = q - j - 1;
+            let mut col = a.as_ref().submatrix(j + 1, j, rows, 1).to_owned();
+            if j > k && rows > 0 {
+                let lhs = l.as_ref().submatrix(j + 1, k, rows, j - k);
+                let rhs = l.as_ref().submatrix(j, k, 1, j - k).transpose();
+                faer::linalg::matmul::matmul(col.as_mut(), faer::Accum::Add, lhs, rhs, -1.0, faer::Par::Seq);
+            }
+            let inv = 1.0 / pivot;
+            let lj = l.col_as_slice_mut(j);
+            lj[j] = pivot;
+            for ((dst, v), di) in lj[j + 1..].iter_mut().zip(col.col_as_slice(0)).zip(&mut d[j + 1..]) {
+                let x = v * inv;
+                *dst = x;
+                *di -= x * x;
+            }
+        }
+        if end < q {
+            let panel = l.as_ref().submatrix(end, k, q - end, end - k);
+            tri_matmul(
+                a.as_mut().submatrix_mut(end, end, q - end, q - end),
+                BlockStructure::TriangularLower,
+                faer::Accum::Add,
+                panel,
+                BlockStructure::Rectangular,
+                panel.transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                faer::Par::Seq,
+            );
+        }
+        k = end;
+    }
+    (perm, l.subcols(0, rank).to_owned(), left)
+}
+
+/// Tikhonov + GCV of [`tikhonov_gcv_gram_tridiagonal`] through G's
+/// pivoted Cholesky factor, for a Gram of low rank (§4.8.1's has rank 242
+/// of 422). With Pᵀ G P = L Lᵀ (L: q × r) there is an orthonormal r × Ñ
+/// basis V of Φ's rows with Φ = P L V, and in it
+///
+/// ```text
+/// D = VYᵀ = L₁₁⁻¹ (Pᵀ Cᵀ)[..r],   H = LᵀL = Q T Qᵀ,   D̃ = QᵀD,   W = (T + λI)⁻¹ D̃,
+/// GCV(λ) = (‖Y‖² − ‖D‖² + λ²‖W‖²) / (Ñ − r + λ·tr (T + λI)⁻¹)²,   Θᵀ = P L Q W
+/// ```
+///
+/// — the dual GCV function on the r × r problem (push-through: (G + λI)⁻¹
+/// P L = P L (H + λI)⁻¹), whose residual is a sum of non-negative terms.
+/// The reduction is of H (4/3·r³ flops), not of G (4/3·q³); the factor
+/// costs about q·r² and H another q·r². The directions the factor drops
+/// (Schur pivots at most `tol`) count as G's null space, exactly as the
+/// eigendecomposition route drops eigenvalues below its tolerance.
+///
+/// `None` where the rank is above [`COMPRESS_BELOW_RANK_SHARE`] of q, or
+/// where the dropped pivots are not far enough below GCV's λ
+/// ([`RANK_DEFICIENT_MARGIN`]) or the residual has cancelled by more than
+/// [`MOST_CANCELLATION`] (noise-free data): the caller then takes the
+/// routes it took before.
+fn compressed_gcv(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Option<Solution>> {
+    let q = g.nrows();
+    let max_diag = (0..q).map(|i| g[(i, i)]).fold(0.0, f64::max);
+    if !(max_diag > 0.0) {
+        return Ok(None);
+    }
+    let tol = (q.max(samples) as f64) * f64::EPSILON * max_diag;
+    let (perm, l, left) = pivoted_cholesky(g, tol);
+    let r = l.ncols();
+    if r == 0 || r as f64 > COMPRESS_BELOW_RANK_SHARE * q as f64 {
+        return Ok(None);
+    }
+    let outputs = c.nrows();
+    // D = L₁₁⁻¹ (Pᵀ Cᵀ)[..r].
+    let mut dmat = Mat::from_fn(r, outputs, |i, j| c[(j, perm[i])]);
+    faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), dmat.as_mut(), faer::Par::Seq);
+    let explained = dmat.squared_norm_l2();
+    // H = LᵀL: its lower triangle, then mirrored.
+    let mut h = Mat::<f64>::zeros(r, r);
+    faer::linalg::matmul::triangular::matmul(
+        h.as_mut(),
+        faer::linalg::matmul::triangular::BlockStructure::TriangularLower,
+        faer::Accum::Replace,
+        l.transpose(),
+        faer::linalg::matmul::triangular::BlockStructure::Rectangular,
+        l.as_ref(),
+        faer::linalg::matmul::triangular::BlockStructure::Rectangular,
+        1.0,
+        faer::Par::Seq,
+    );
+    for j in 0..r {
+        for i in 0..j {
+            h[(i, j)] = h[(j, i)];
+        }
+    }
+    let red = Reduced::new(h.as_ref());
+    let mut dt = dmat;
+    red.apply(dt.as_mut(), true);
+    let outside = (y_energy - explained).max(0.0);
+    let null = samples as f64 - r as f64;
+    let score = |lambda: f64, w: &Mat<f64>, trace: f64| {
+        let num = outside + lambda * lambda * w.squared_norm_l2();
+        let den = null + lambda * trace;
+        num / (den * den)
+    };
+    let gcv = |lambda: f64| {
+        let (w, trace) = red.t.solve_and_trace(lambda, dt.as_ref());
+        score(lambda, &w, trace)
+    };
+    let gcv_many = |lambdas: &[f64]| {
+        let solved = red.t.solve_and_trace_lanes(lambdas, dt.as_ref());
+        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
+    };
+    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
+    let (w, _) = red.t.solve_and_trace(lambda, dt.as_ref());
+    let residual = outside + lambda * lambda * w.squared_norm_l2();
+    if lambda < RANK_DEFICIENT_MARGIN * left || !(residual > y_energy / MOST_CANCELLATION) {
+        return Ok(None);
+    }
+    // Θᵀ = P L Q W.
+    let mut qw = w;
+    red.apply(qw.as_mut(), false);
+    let lqw = &l * &qw;
+    let mut theta = Mat::<f64>::zeros(outputs, q);
+    for (i, &row) in perm.iter().enumerate() {
+        for j in 0..outputs {
+            theta[(j, row)] = lqw[(i, j)];
+        }
+    }
+    Ok(Some(Solution { coefficients: theta, report: SolveReport::tikhonov_gcv(lambda, curve) }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -432,5 +634,55 @@ mod tests {
                 assert!((0..n).all(|i| (0..3).all(|c| w[(i, c)].to_bits() == w1[(i, c)].to_bits())), "W at λ = {lambda}");
             }
         }
+    }
+
+    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        Mat::from_fn(rows, cols, |_, _| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+    }
+
+    /// A regressor of 60 rows and rank 30 over 400 samples (rows that
+    /// are exact combinations of others, as §4.8.1's dependent scheduling
+    /// makes them): the pivoted Cholesky factor finds rank 30 and gives
+    /// the Gram back to rounding (1e-12 of its size: f64 rounding of a
+    /// 60-term Gram, with margin); and the compressed GCV solve agrees with
+    /// the eigendecomposition route, which drops the same null space: λ
+    /// within 1e-4 relative (both golden-section searches stop at 1e-5 in
+    /// log λ on a flat minimum) and the fitted values ΘΦ within 1e-6 of
+    /// their size (the fit moves by about Δλ/λ times the regularised part).
+    /// A full-rank Gram is left to the other routes.
+    #[test]
+    fn compressed_gcv_matches_the_eigendecomposition_route() {
+        let (q, r, nt) = (60, 30, 400);
+        let phi = noise(q, r, 1) * noise(r, nt, 2);
+        let theta0 = noise(2, q, 3);
+        let y = &theta0 * &phi + noise(2, nt, 4) * faer::Scale(0.3);
+        let g = &phi * phi.transpose();
+        let c = &y * phi.transpose();
+        let energy = y.squared_norm_l2();
+        let tol = (q.max(nt) as f64) * f64::EPSILON * (0..q).map(|i| g[(i, i)]).fold(0.0, f64::max);
+        let (perm, l, left) = pivoted_cholesky(g.as_ref(), tol);
+        assert_eq!(l.ncols(), r);
+        assert!(left <= tol);
+        let permuted = Mat::from_fn(q, q, |i, j| g[(perm[i], perm[j])]);
+        let gap = (&l * l.transpose() - &permuted).norm_max();
+        assert!(gap <= 1e-12 * g.norm_max(), "LLᵀ off PᵀGP by {gap}");
+        let fast = compressed_gcv(g.as_ref(), c.as_ref(), energy, nt).unwrap().expect("a rank-deficient Gram is compressed");
+        let eigen =
+            super::super::solve_gram_eigen(g.as_ref(), c.as_ref(), energy, nt, &super::super::Regularisation::TIKHONOV_GCV).unwrap();
+        let (lf, le) = (fast.report.lambda.unwrap(), eigen.report.lambda.unwrap());
+        assert!((lf - le).abs() <= 1e-4 * le, "λ {lf} against {le}");
+        let (ff, fe) = (&fast.coefficients * &phi, &eigen.coefficients * &phi);
+        let err = (&ff - &fe).norm_max();
+        assert!(err <= 1e-6 * fe.norm_max(), "fitted values differ by {err}");
+        let full = noise(q, nt, 5);
+        let g = &full * full.transpose();
+        let c = noise(2, nt, 6) * full.transpose();
+        assert!(compressed_gcv(g.as_ref(), c.as_ref(), 1e3, nt).unwrap().is_none(), "a full-rank Gram is not compressed");
     }
 }

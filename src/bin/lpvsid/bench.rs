@@ -63,8 +63,8 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
         rates.fixed * 1e3
     );
     println!(
-        "{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>10} {:>10} {:>9} {:>5} VAF [%]",
-        "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "peak [MiB]", "est. [MiB]", "Gflop", "rank"
+        "{:>8} {:>2} {:<16} {:<12} {:>9} {:>9} {:>9} {:>6} {:>10} {:>10} {:>9} {:>5} VAF [%]",
+        "N", "p", "route", "backend", "time [s]", "est. [s]", "floor [s]", "×floor", "peak [MiB]", "est. [MiB]", "Gflop", "rank"
     );
     if let Some(path) = &a.json {
         lpvsid::output::check_writable(path)?;
@@ -96,7 +96,7 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
                     let mib = |b: u64| b as f64 / 1048576.0;
                     let name = if r.backend.starts_with("gpu") { "gpu" } else { "cpu" };
                     println!(
-                        "{:>8} {:>2} {:<16} {:<12} {:>9.3} {:>9.3} {:>9.3} {:>10} {:>10.1} {:>9.2} {:>5} {v}",
+                        "{:>8} {:>2} {:<16} {:<12} {:>9.4} {:>9.4} {:>9.4} {:>6.2} {:>10} {:>10.1} {:>9.2} {:>5} {v}",
                         n,
                         p,
                         r.route,
@@ -104,6 +104,7 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
                         r.seconds,
                         r.estimated_seconds_here.unwrap_or(r.estimated_seconds),
                         r.flops / gemm,
+                        r.seconds / (r.flops / gemm),
                         r.peak_bytes.map_or("-".into(), |b| format!("{:.1}", mib(b))),
                         mib(r.estimated_bytes),
                         r.flops / 1e9,
@@ -127,11 +128,13 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
     }
     if a.montecarlo > 0 {
         let secs = lpvsid::bench::montecarlo_seconds(a.montecarlo)?;
+        let floor = gemm / lpvsid::bench::study_run_flops()?;
+        let rate = a.montecarlo as f64 / secs;
         println!(
-            "Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {:.0} runs/s on {} threads",
+            "Monte-Carlo §4.8.1 (N = 1000, p = f = 3, Tikhonov/GCV, with validation): {} runs in {secs:.2} s, {rate:.0} runs/s on {} threads ({:.0} % of the floor's {floor:.0} runs/s: the GEMM rate over one run's flops)",
             a.montecarlo,
-            a.montecarlo as f64 / secs,
-            rayon::current_num_threads()
+            rayon::current_num_threads(),
+            100.0 * rate / floor
         );
     }
     Ok(())

@@ -4,7 +4,7 @@
 //! fit a refused problem.
 
 use super::super::params::{Form, LowRank, LpvChecked, Order, Route, Selection};
-use super::super::plan::{solve_flops, Dims, Rates, RouteEstimate};
+use super::super::plan::{eigen_cost, solve_cost, Dims, Rates, RouteEstimate};
 use super::{dense_bytes, dense_copies, low_rank_bytes, low_rank_cap, selected_bytes, windows, Parts};
 use crate::kernel::primal_rows;
 use crate::solve::Regularisation;
@@ -66,9 +66,9 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
         // Tikhonov + GCV with q ≥ Ñ regressor rows goes through the
         // eigendecomposition (`solve::solve_gram`), priced as such.
         let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && !crate::solve::gram_reduces(q, d.nt);
-        let solve = if eigen_route { 9.0 * qf * qf * qf * rates.gemm / rates.eig } else { solve_flops(qf, &opts.regularisation, rates) };
+        let (solve, solve_seconds) = if eigen_route { eigen_cost(qf, rates) } else { solve_cost(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
-        seconds += gram / rates.gemm + build / rates.fill + solve / rates.gemm;
+        seconds += gram / rates.gemm + build / rates.fill + solve_seconds;
         // The Gram, and the larger of one block of the regressor (while the
         // Gram is summed) and the solve's own matrices (after).
         let block = crate::kernel::block_columns(q + d.l).min(d.nt) as u64;
@@ -97,14 +97,7 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
     // on top, as before.
     let (data, after) = d.common_parts(opts.future(), true);
     let bytes = if d.nt > crate::linalg::BLOCKED_ABOVE { data.saturating_add(peak.max(after)) } else { peak.saturating_add(data + after) };
-    RouteEstimate {
-        route: Route::Primal,
-        bytes,
-        flops,
-        seconds,
-        fits: false,
-        detail: format!("q = {widest} regressor rows"),
-    }
+    RouteEstimate { route: Route::Primal, bytes, flops, seconds, fits: false, detail: format!("q = {widest} regressor rows") }
 }
 
 /// The bytes the primal solve of q regressor rows holds besides the Gram:
@@ -138,17 +131,19 @@ pub(crate) fn dense(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate
     let nt = d.nt as f64;
     let (p, f) = (opts.past(), opts.future());
     let mut entries = 0.0;
-    let mut solve = 0.0;
+    let (mut solve, mut solve_seconds) = (0.0, 0.0);
     for w in windows(opts) {
         entries += nt * nt / 2.0 * d.entry_flops(w);
-        solve += solve_flops(nt, &opts.regularisation, rates);
+        let (f, s) = solve_cost(nt, &opts.regularisation, rates);
+        solve += f;
+        solve_seconds += s;
     }
     let products = if opts.method().is_opt() {
         (0..f).map(|i| nt * nt * (d.entry_flops(p - i) + 2.0 * d.l as f64)).sum::<f64>()
     } else {
         nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64)
     };
-    let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve / rates.gemm;
+    let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve_seconds;
     let bytes = dense_bytes(opts, d.nt).saturating_add(d.common_bytes(f));
     RouteEstimate {
         route: Route::DenseKernel,
@@ -173,13 +168,14 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstim
         let mf = rank as f64;
         let entries = (mf + 1.0) * nt * d.entry_flops(w);
         let updates = nt * mf * mf;
-        let dense = 4.0 * nt * mf * mf + solve_flops(mf, &Regularisation::NONE, rates);
+        let (small, small_seconds) = solve_cost(mf, &Regularisation::NONE, rates);
+        let dense = 4.0 * nt * mf * mf + small;
         // Products through the pivot rows: f kernels (PBSIDopt) or one row block (PBSID).
         let products =
             if opts.method().is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) }
                 + 2.0 * (f * d.l) as f64 * mf * nt;
         flops += entries + updates + dense + products;
-        seconds += (entries + products) / rates.entry + updates / rates.axpy + dense / rates.gemm;
+        seconds += (entries + products) / rates.entry + updates / rates.axpy + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
     }
     let bytes = low_rank_bytes(d.nt, widest).saturating_add(24 * (widest as u64).pow(2)).saturating_add(d.common_bytes(f));
     RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }
