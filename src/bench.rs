@@ -250,11 +250,7 @@ type Timed = (f64, Vec<(String, f64)>, crate::identify::Identified, Option<f64>)
 /// its announcement to the next; the first, "binding", from the start:
 /// the data checks, the working data and the plan), the result, and the
 /// planner's estimate at this machine's rates.
-fn timed(
-    opts: &crate::identify::LpvChecked,
-    exp: &crate::cases::Experiment,
-    backend: &dyn KernelBackend,
-) -> Result<Timed> {
+fn timed(opts: &crate::identify::LpvChecked, exp: &crate::cases::Experiment, backend: &dyn KernelBackend) -> Result<Timed> {
     let t0 = Instant::now();
     let marks = std::sync::Arc::new(std::sync::Mutex::new(vec![("binding".to_string(), t0)]));
     let seen = marks.clone();
@@ -313,8 +309,9 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
 ///   matrix, 4/3·n³ flops;
-/// - `tridiag_small`: the whole primal Tikhonov + GCV solve of a full-rank
-///   420 × 420 Gram (reduction and search, one thread), 4/3·n³ flops;
+/// - `tridiag_small`: the whole primal Tikhonov + GCV solve (reduction and
+///   search, one thread) of the default rows' 422-row regressor over 550
+///   columns of a 600-sample record, counted as 4/3·q³ flops;
 /// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
 ///   9·n³ flops (the planner's count);
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
@@ -358,25 +355,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&a);
     });
     let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
-    // The whole primal Tikhonov + GCV solve of a full-rank 420-row Gram,
-    // reduction and search: what a Gram of unknown rank costs at most (a
-    // rank-deficient one, as §4.8.1's of rank 242 of 422, goes through its
-    // pivoted Cholesky factor in less).
-    let (n, k) = (420usize, 1000usize);
-    let x = faer::Mat::<f64>::from_fn(n, k, |i, j| (((i * 7919 + j * 104_729) % 1009) as f64 / 1009.0) - 0.5);
-    let g = &x * x.transpose();
-    let c = faer::Mat::<f64>::from_fn(3, n, |i, j| (0..k).map(|t| x[(j, t)] * (((i + 3 * t) % 11) as f64 - 5.0)).sum::<f64>());
-    let energy = 1e3 * c.squared_norm_l2();
-    let mut failed = None;
-    let seconds = best(3, &mut || {
-        if let Err(e) = crate::solve::tikhonov_gcv_gram_tridiagonal(g.as_ref(), c.as_ref(), energy, 2 * n) {
-            failed = Some(e);
-        }
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    let tridiag_small = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
+
     let (n, g) = (600usize, spd(600));
     let seconds = best(2, &mut || {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
@@ -435,6 +414,31 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&y);
     });
     let axpy = 2.0 * (1 << 20) as f64 / seconds;
+    // The whole primal Tikhonov + GCV solve (reduction and search) of the
+    // default rows' regressor (p = 3, 422 rows) over 550 columns of a
+    // 600-sample §4.8.1 record, a size no row uses: the solve's speed
+    // depends on the Gram's rank (§4.8.1's is 242 of 422 and goes through
+    // its pivoted Cholesky factor; a full-rank Gram of that size takes the
+    // whole reduction, about twice as long, BENCHMARKS.md), so it is
+    // measured on the work it prices, as the rates above are.
+    let small = data(600)?;
+    let kd_small = KernelData::new(&small.train);
+    let layout_small = crate::kernel::PrimalLayout::new(&kd_small, &spec, usize::MAX)?;
+    let g = crate::kernel::primal_gram_cpu(&kd_small, &layout_small, 0..550)?;
+    let q = layout_small.rows() - l;
+    let energy: f64 = (0..l).map(|i| g[(q + i, q + i)]).sum();
+    let mut failed = None;
+    let seconds = best(3, &mut || {
+        if let Err(e) =
+            crate::solve::tikhonov_gcv_gram_tridiagonal(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), energy, 550)
+        {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    let tridiag_small = 4.0 / 3.0 * (q as f64).powi(3) / seconds;
     let mut rates = crate::identify::Rates { gemm, entry, fill, eig, tridiag, tridiag_small, axpy, per_sample: 0.0, fixed: 0.0 };
     // The rest, from two identifications the bench rows do not repeat.
     let mut left = Vec::new();

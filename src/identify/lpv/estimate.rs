@@ -11,12 +11,29 @@ use crate::solve::Regularisation;
 
 /// The estimate of one LPV route.
 pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
-    match route {
+    let mut e = match route {
         Route::Primal => primal(d, opts, rates),
         Route::DenseKernel => dense(d, opts, rates),
         Route::LowRankKernel => low_rank(d, opts, rates),
         _ => selected(d, opts, rates),
-    }
+    };
+    e.flops += shared_flops(d, opts);
+    e
+}
+
+/// Flops every LPV route shares after its own work, counted in the floor
+/// (their seconds are in the per-sample part): the QR of (Γ·K·Z0)ᵀ (f·l
+/// columns) and the realisation's two least squares, each the QR of its
+/// regressor beside its targets, 2·Ñ·columns² apiece.
+pub(crate) fn shared_flops(d: &Dims, opts: &LpvChecked) -> f64 {
+    use crate::model::Dependence;
+    let s = opts.resolved_structure();
+    let parts = |dep: Dependence| if dep == Dependence::Varying { d.m } else { 1 };
+    let n = d.order;
+    let fl = opts.future() * d.l;
+    let output = n * parts(s.c) + if opts.windows.feedthrough { d.r * parts(s.d) } else { 0 } + d.l;
+    let state = n * parts(s.a) + d.r * parts(s.b) + d.l * parts(s.k) + n;
+    2.0 * d.nt as f64 * ((fl * fl + output * output + state * state) as f64)
 }
 
 /// The routes the options allow for an LPV method.
