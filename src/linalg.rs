@@ -753,11 +753,11 @@ fn group_passes<const G: usize>(wt: &[f64], rows: usize, cols: usize, fill: &mut
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A deterministic pseudo-random matrix (xorshift), entries in (−1, 1).
-    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
+    pub(crate) fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
         let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
         Mat::from_fn(rows, cols, |_, _| {
             s ^= s << 13;

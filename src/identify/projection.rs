@@ -87,19 +87,7 @@ impl Projection {
             if r.as_ref().is_all_finite() {
                 let (_, s, u) = crate::linalg::thin_svd(r.as_ref()).map_err(svd_error)?;
                 let parts = Parts::Left { u };
-                return Ok(Projection {
-                    gamma_k_z0,
-                    parts,
-                    s,
-                    past,
-                    future,
-                    outputs,
-                    reports,
-                    backend: None,
-                    route: None,
-                    bound: None,
-                    starts: None,
-                });
+                return Ok(Self::bare(gamma_k_z0, parts, s, (past, future, outputs), reports));
             }
         }
         // Through linalg::thin_svd with faer's own thin scratch: faer's
@@ -107,8 +95,14 @@ impl Projection {
         // (1.9 GiB of allocation at Ñ = 12 000, measured), which a long
         // record cannot get.
         let (_, s, v) = crate::linalg::thin_svd(gamma_k_z0.as_ref()).map_err(svd_error)?;
-        let parts = Parts::Subspace { v };
-        Ok(Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None, starts: None })
+        Ok(Self::bare(gamma_k_z0, Parts::Subspace { v }, s, (past, future, outputs), reports))
+    }
+
+    /// A projection of these parts with no backend, route, binding or
+    /// column starts yet; `windows` is (p, f, l).
+    fn bare(gamma_k_z0: crate::data::Packed, parts: Parts, s: Vec<f64>, windows: (usize, usize, usize), reports: Vec<SolveReport>) -> Self {
+        let (past, future, outputs) = windows;
+        Projection { gamma_k_z0, parts, s, past, future, outputs, reports, backend: None, route: None, bound: None, starts: None }
     }
 
     /// A periodic projection (chapter 3): `gamma_k_z0` interleaves the phases'
@@ -116,19 +110,13 @@ impl Projection {
     /// of the phases' singular values.
     pub(crate) fn periodic(projected: Projected, past: usize, future: usize, outputs: usize) -> Self {
         let Projected { gamma_k_z0, s, reports, parts } = projected;
-        Projection {
-            gamma_k_z0: crate::data::Packed::from_mat(gamma_k_z0.as_ref()),
-            parts: Parts::Periodic(Box::new(parts)),
+        Self::bare(
+            crate::data::Packed::from_mat(gamma_k_z0.as_ref()),
+            Parts::Periodic(Box::new(parts)),
             s,
-            past,
-            future,
-            outputs,
+            (past, future, outputs),
             reports,
-            backend: None,
-            route: None,
-            bound: None,
-            starts: None,
-        }
+        )
     }
 
     pub(crate) fn periodic_parts(&self) -> Option<&PeriodicParts> {

@@ -268,6 +268,21 @@ impl Reduced {
         apply(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
     }
 
+    /// [`Self::choose_lambda`] for a GCV function given by `score(λ, W,
+    /// tr (T + λI)⁻¹)` with W = (T + λI)⁻¹·`rhs`: the grid's solves in
+    /// lanes, the search's one at a time, the same values either way.
+    fn search(&self, rhs: MatRef<'_, f64>, score: &dyn Fn(f64, &Mat<f64>, f64) -> f64) -> Result<(f64, Vec<(f64, f64)>)> {
+        let gcv = |lambda: f64| {
+            let (w, trace) = self.t.solve_and_trace(lambda, rhs);
+            score(lambda, &w, trace)
+        };
+        let gcv_many = |lambdas: &[f64]| {
+            let solved = self.t.solve_and_trace_lanes(lambdas, rhs);
+            solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
+        };
+        self.choose_lambda(&gcv, &gcv_many)
+    }
+
     /// The λ minimising `gcv` on the spectral route's grid (81 logarithmic
     /// points from 1e-12·Λ_max to 10·Λ_max, Λ_max by Sturm bisection), then
     /// golden-section search in log λ; with the grid's curve.
@@ -300,15 +315,7 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
     // Ỹ = Qᵀ Yᵀ.
     let mut yt = y.transpose().to_owned();
     red.apply(yt.as_mut(), true);
-    let gcv = |lambda: f64| {
-        let (w, trace) = red.t.solve_and_trace(lambda, yt.as_ref());
-        Tridiagonal::gcv_of(lambda, &w, trace)
-    };
-    let gcv_many = |lambdas: &[f64]| {
-        let solved = red.t.solve_and_trace_lanes(lambdas, yt.as_ref());
-        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| Tridiagonal::gcv_of(lambda, w, *trace)).collect()
-    };
-    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
+    let (lambda, curve) = red.search(yt.as_ref(), &Tridiagonal::gcv_of)?;
     let (w, _) = red.t.solve_and_trace(lambda, yt.as_ref());
     // αᵀ = Q W.
     let mut alpha_t = w;
@@ -390,15 +397,7 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
         let den = null + lambda * trace;
         num / (den * den)
     };
-    let gcv = |lambda: f64| {
-        let (w, trace) = red.t.solve_and_trace(lambda, ct.as_ref());
-        score(lambda, &w, trace)
-    };
-    let gcv_many = |lambdas: &[f64]| {
-        let solved = red.t.solve_and_trace_lanes(lambdas, ct.as_ref());
-        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
-    };
-    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
+    let (lambda, curve) = red.search(ct.as_ref(), &score)?;
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     if null_magnitude > 0.0 {
         // How much of ‖Y‖² cancelled to give the residual at λ.
@@ -581,15 +580,7 @@ fn compressed_gcv(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
         let den = null + lambda * trace;
         num / (den * den)
     };
-    let gcv = |lambda: f64| {
-        let (w, trace) = red.t.solve_and_trace(lambda, dt.as_ref());
-        score(lambda, &w, trace)
-    };
-    let gcv_many = |lambdas: &[f64]| {
-        let solved = red.t.solve_and_trace_lanes(lambdas, dt.as_ref());
-        solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
-    };
-    let (lambda, curve) = red.choose_lambda(&gcv, &gcv_many)?;
+    let (lambda, curve) = red.search(dt.as_ref(), &score)?;
     let (w, _) = red.t.solve_and_trace(lambda, dt.as_ref());
     let residual = outside + lambda * lambda * w.squared_norm_l2();
     if lambda < RANK_DEFICIENT_MARGIN * left || !(residual > y_energy / MOST_CANCELLATION) {
@@ -636,16 +627,6 @@ mod tests {
         }
     }
 
-    fn noise(rows: usize, cols: usize, seed: u64) -> Mat<f64> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        Mat::from_fn(rows, cols, |_, _| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        })
-    }
-
     /// A regressor of 60 rows and rank 30 over 400 samples (rows that
     /// are exact combinations of others, as §4.8.1's dependent scheduling
     /// makes them): the pivoted Cholesky factor finds rank 30 and gives
@@ -658,6 +639,7 @@ mod tests {
     /// A full-rank Gram is left to the other routes.
     #[test]
     fn compressed_gcv_matches_the_eigendecomposition_route() {
+        use crate::linalg::tests::noise;
         let (q, r, nt) = (60, 30, 400);
         let phi = noise(q, r, 1) * noise(r, nt, 2);
         let theta0 = noise(2, q, 3);
