@@ -153,14 +153,14 @@ pub(crate) fn tall_r(rows: usize, q: usize, block: impl Fn(std::ops::Range<usize
 
 /// [`lstsq_cols`] for a regressor of `rows` samples built block by block:
 /// `block(range)` gives the regressor's rows `range` (Aᵀ's, range.len() ×
-/// q) and the targets' columns (l × range.len()). Up to [`BLOCKED_ABOVE`]
+/// q) and the targets' columns (l × range.len()); `(q, l)` are given. Up to [`BLOCKED_ABOVE`]
 /// rows the blocks are joined and solved by [`lstsq_cols`] itself; above, by
 /// the blocked QR of [Aᵀ Bᵀ] ([`tall_r`]), whose factor holds R and
 /// (QᵀBᵀ)[..q], and the same solve from R. A non-finite factor (a non-finite
 /// regressor) goes back to [`lstsq_cols`] on the whole.
 pub(crate) fn lstsq_blocks(
     rows: usize,
-    q: usize,
+    (q, l): (usize, usize),
     block: impl Fn(std::ops::Range<usize>) -> (Mat<f64>, Mat<f64>) + Sync,
     what: &str,
 ) -> Result<LeastSquares> {
@@ -171,7 +171,6 @@ pub(crate) fn lstsq_blocks(
     if rows <= BLOCKED_ABOVE || rows < 2 * q {
         return whole();
     }
-    let l = block(0..1).1.nrows();
     let r = tall_r(rows, q + l, |range| {
         let (at, b) = block(range);
         let mut aug = Mat::zeros(at.nrows(), q + l);
@@ -843,7 +842,7 @@ pub(crate) mod tests {
             let whole = lstsq_cols(at.clone(), b.as_ref(), "test").unwrap();
             let blocked = lstsq_blocks(
                 rows,
-                12,
+                (12, 3),
                 |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
                 "test",
             )
@@ -870,7 +869,7 @@ pub(crate) mod tests {
         let whole = lstsq_cols(at.clone(), b.as_ref(), "test").unwrap();
         let blocked = lstsq_blocks(
             rows,
-            36,
+            (36, 4),
             |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
             "test",
         )

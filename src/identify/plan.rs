@@ -123,16 +123,12 @@ impl Dims {
     /// innovations (padded alike). `packed`: the route hands Γ·K·Z0 over
     /// packed (the primal one).
     pub(crate) fn common_bytes(&self, f: usize) -> u64 {
-        self.common_bytes_of(f, false)
-    }
-
-    /// [`Self::common_bytes`] of a route that hands Γ·K·Z0 over packed or not.
-    pub(crate) fn common_bytes_of(&self, f: usize, packed: bool) -> u64 {
-        let (data, after) = self.common_parts(f, packed);
+        let (data, after) = self.common_parts(f, false);
         data + after
     }
 
-    /// [`Self::common_bytes_of`] in two parts: the working data, held
+    /// [`Self::common_bytes`] in two parts, for a route that hands Γ·K·Z0
+    /// over packed or not: the working data, held
     /// throughout, and what the projection and the realisation hold after
     /// the route's own matrices.
     pub(crate) fn common_parts(&self, f: usize, packed: bool) -> (u64, u64) {

@@ -129,7 +129,7 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     // `lstsq_blocks`): neither regressor is ever held whole there.
     let cd = lstsq_blocks(
         nt,
-        width(&parts, m),
+        (width(&parts, m), l),
         |range| (regressor_cols(&sub(&parts, &range), mu, &times[range.clone()]), y.subcols(range.start, range.len()).to_owned()),
         "output equation",
     )?
@@ -170,7 +170,7 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     let parts = [Part { s: states, dep: a_dep }, Part { s: u, dep: structure.b }, Part { s: e_hat.as_ref(), dep: structure.k }];
     let abk = lstsq_blocks(
         cur.len(),
-        width(&parts, m),
+        (width(&parts, m), n),
         |range| {
             let cols = &cur[range.clone()];
             let next = Mat::from_fn(n, cols.len(), |i, j| states[(i, cols[j] + 1)]);
