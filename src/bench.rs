@@ -415,23 +415,22 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     });
     let axpy = 2.0 * (1 << 20) as f64 / seconds;
     // The whole primal Tikhonov + GCV solve (reduction and search) of the
-    // default rows' regressor (p = 3, 422 rows) over 550 columns of a
-    // 600-sample §4.8.1 record, a size no row uses: the solve's speed
-    // depends on the Gram's rank (§4.8.1's is 242 of 422 and goes through
-    // its pivoted Cholesky factor; a full-rank Gram of that size takes the
-    // whole reduction, about twice as long, BENCHMARKS.md), so it is
-    // measured on the work it prices, as the rates above are.
+    // default rows' regressor (p = 3, 422 rows, 242 of them independent)
+    // over 550 columns of a 600-sample §4.8.1 record, a size no row uses,
+    // as the primal route solves it: its exactly dependent rows dropped
+    // first (`kernel::Reduction`), so the Gram has full rank 242.
     let small = data(600)?;
     let kd_small = KernelData::new(&small.train);
     let layout_small = crate::kernel::PrimalLayout::new(&kd_small, &spec, usize::MAX)?;
-    let g = crate::kernel::primal_gram_cpu(&kd_small, &layout_small, 0..550)?;
-    let q = layout_small.rows() - l;
+    let (g, q) = match crate::kernel::Reduction::find(&kd_small, &layout_small)? {
+        Some(red) => (red.gram_cpu(&kd_small, &layout_small, 0..550)?, red.regressors()),
+        None => (crate::kernel::primal_gram_cpu(&kd_small, &layout_small, 0..550)?, layout_small.regressors),
+    };
     let energy: f64 = (0..l).map(|i| g[(q + i, q + i)]).sum();
     let mut failed = None;
     let seconds = best(3, &mut || {
-        if let Err(e) =
-            crate::solve::tikhonov_gcv_gram_tridiagonal(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), energy, 550)
-        {
+        let (gq, c) = (g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q));
+        if let Err(e) = crate::solve::solve_gram_independent(gq, c, energy, 550, &crate::solve::Regularisation::TIKHONOV_GCV) {
             failed = Some(e);
         }
     });

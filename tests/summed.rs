@@ -86,6 +86,14 @@ fn compare(summed: &LpvModel, p: &Params, recs: &[Dataset], v: &Dataset, tol: f6
     assert_eq!(route, format!("primal, summed over {} records", recs.len()));
 }
 
+/// The one machine's primal route drops the regressor rows that are exact
+/// combinations of others before its Gram (an orthonormal change of basis,
+/// `kernel::Reduction`; the sum keeps every row), so its Gram differs from
+/// the summed one at rounding level. With a fixed λ the model follows to
+/// rounding: 1e-10. GCV's flat minimum moves λ by up to 7e-7 relative under
+/// such a change (seen) and the singular values by up to 5e-9: checked to
+/// 1e-5, the search's own tolerance. Without dependent rows (bilinear,
+/// µ = [1; u]) the two agree to rounding whatever the penalty.
 #[test]
 fn eight_records_summed_are_the_one_machine_model() {
     let (recs, v) = records();
@@ -102,7 +110,8 @@ fn eight_records_summed_are_the_one_machine_model() {
     ] {
         println!("{method} {settings:?}");
         let p = params(method, &settings);
-        compare(&identify_summed(&recs, &p).unwrap(), &p, &recs, &v, 1e-10);
+        let gcv = settings.contains(&("regularisation", "tikhonov:gcv")) && !settings.contains(&("bilinear", "true"));
+        compare(&identify_summed(&recs, &p).unwrap(), &p, &recs, &v, if gcv { 1e-5 } else { 1e-10 });
     }
 }
 

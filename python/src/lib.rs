@@ -730,7 +730,7 @@ impl PyPartialGram {
     /// -------
     /// PartialGram
     ///     The sum of the two. Merged in record order, the Gram matrices are
-    ///     the one-machine primal route's to the bit.
+    ///     those of every regressor row of the records joined, to the bit.
     fn merge(&self, py: Python<'_>, other: &PyPartialGram) -> PyResult<PyPartialGram> {
         let mut inner = self.inner.clone();
         py.detach(|| inner.merge(&other.inner)).map_err(py_err)?;

@@ -14,7 +14,7 @@
 
 use super::params::{Checked, Order, Route, Shared, Stage, HUGE_VALUE};
 use super::periodic::PeriodicReport;
-use super::plan::{Dims, Plan, Rates, RouteEstimate};
+use super::plan::{Dims, Plan, Prepared, Rates, RouteEstimate};
 use super::prepare::unscale;
 use super::projection::Projection;
 use super::realise::realise_at;
@@ -47,7 +47,13 @@ pub(crate) trait Family: Shared + Sync {
 
     /// The estimate of every route this family can take on data of these
     /// sizes (the planner picks among them).
-    fn estimates(&self, dims: &Dims, work: &Dataset, rates: &Rates) -> Vec<RouteEstimate>;
+    fn estimates(&self, dims: &Dims, work: &Dataset, prepared: &Prepared, rates: &Rates) -> Vec<RouteEstimate>;
+
+    /// What planning computes from the working data for the route to reuse
+    /// (nothing, by default).
+    fn prepare(&self, _work: &Dataset) -> Result<Prepared> {
+        Ok(Prepared::default())
+    }
 
     /// Rows q of the widest predictor regression over all samples, where
     /// the family has one ([`Plan::parameters`]).
@@ -63,7 +69,14 @@ pub(crate) trait Family: Shared + Sync {
     fn select_backend(&self, plan: &Plan) -> Result<SelectedBackend>;
 
     /// The projection Γ·K·Z0 and its SVD along the planned route.
-    fn project(&self, work: &Dataset, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection>;
+    fn project(
+        &self,
+        work: &Dataset,
+        prepared: &Prepared,
+        backend: &dyn KernelBackend,
+        route: Route,
+        stage: Stage<'_>,
+    ) -> Result<Projection>;
 
     /// The model of order `n` in the working data's units: by default the
     /// shared least squares from the projection's states.

@@ -3,7 +3,7 @@
 
 use super::family::{shared_provenance, Family};
 use super::params::{LpvChecked, LpvParams, LtiChecked, Route, Stage};
-use super::plan::{Dims, Plan, Rates, RouteEstimate};
+use super::plan::{Dims, Plan, Prepared, Rates, RouteEstimate};
 use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
@@ -72,6 +72,8 @@ fn project_streamed(data: &Dataset, opts: &LtiChecked, backend: &dyn KernelBacke
         nt,
         backend: joined.backend(backend),
         starts: joined.starts(),
+        // Not looked for while planning (m = 1: nothing to reduce).
+        reductions: &[],
     };
     let (gkz, reports) = super::lpv::primal_form(job, stage)?;
     Ok(Projection::from_packed(gkz, p, f, l, reports)?.with_columns(joined.into_starts()))
@@ -145,8 +147,8 @@ impl Family for LtiChecked {
 
     /// The stored least squares, or the streamed primal Gram for records
     /// too long to store.
-    fn estimates(&self, dims: &Dims, work: &Dataset, rates: &Rates) -> Vec<RouteEstimate> {
-        vec![least_squares(dims, self, work, rates), super::lpv::estimate::primal(dims, &as_lpv(self), rates)]
+    fn estimates(&self, dims: &Dims, work: &Dataset, _prepared: &Prepared, rates: &Rates) -> Vec<RouteEstimate> {
+        vec![least_squares(dims, self, work, rates), super::lpv::estimate::primal(dims, &as_lpv(self), rates, &Default::default())]
     }
 
     fn regression_rows(&self, _dims: &Dims, work: &Dataset) -> Option<usize> {
@@ -160,7 +162,14 @@ impl Family for LtiChecked {
 
     /// Records the backend that did the work: the given one where it built
     /// the primal Gram, the CPU where the stored least squares ran on faer.
-    fn project(&self, work: &Dataset, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
+    fn project(
+        &self,
+        work: &Dataset,
+        _prepared: &Prepared,
+        backend: &dyn KernelBackend,
+        route: Route,
+        stage: Stage<'_>,
+    ) -> Result<Projection> {
         match route {
             Route::Primal => Ok(project_streamed(work, self, backend, stage)?.with_route(route.name()).with_backend(backend.name())),
             Route::LeastSquares => Ok(project(work, self)?.with_route(route.name()).with_backend(CpuBackend.name())),

@@ -240,3 +240,27 @@ pub(crate) fn eigen_cost(n: f64, rates: &Rates) -> (f64, f64) {
     let flops = 9.0 * n * n * n;
     (flops, flops / rates.eig)
 }
+
+/// What a family computes from the working data while planning, for its
+/// route to reuse: the LPV methods' kernel layout of the data and, per
+/// regression window, the exactly dependent rows of its primal regressor
+/// (empty where not computed; the route then finds them itself).
+#[derive(Clone, Default)]
+pub(crate) struct Prepared {
+    /// The data in kernel layout.
+    pub(crate) kernel_data: Option<std::sync::Arc<crate::kernel::KernelData>>,
+    /// Per regression window (from the first), its regressor's reduction.
+    pub(crate) reductions: Vec<Option<crate::kernel::Reduction>>,
+}
+
+impl std::fmt::Debug for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Prepared")
+            .field("kernel_data", &self.kernel_data.is_some())
+            .field(
+                "reduced_rows",
+                &self.reductions.iter().map(|r| r.as_ref().map(crate::kernel::Reduction::regressors)).collect::<Vec<_>>(),
+            )
+            .finish()
+    }
+}

@@ -93,15 +93,16 @@ impl<'b> Problem<'b> {
         };
         let (work, scales) = scaled(shaped, family.common().scale)?;
         let dims = Dims::new(&work, family.windows());
+        let prepared = family.prepare(&work)?;
         let plan = Plan::choose(
-            family.estimates(&dims, &work, &Rates::DEV_2C),
+            family.estimates(&dims, &work, &prepared, &Rates::DEV_2C),
             family.common().memory_limit,
             family.regression_rows(&dims, &work),
             dims.nt,
             || family.what_would_fit(&dims),
         )?;
         let data_warnings = super::identified::data_warnings(data, offsets.is_none());
-        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params, data_warnings, offsets };
+        let bound = Bound { work, scales, sample_time: data.sample_time(), plan, params, data_warnings, offsets, prepared };
         Ok(Problem { bound, backend: None, observer: None })
     }
 
@@ -121,7 +122,7 @@ impl<'b> Problem<'b> {
     pub fn estimate_at(&self, rates: &Rates) -> Option<super::plan::RouteEstimate> {
         let family = self.bound.params.family();
         let dims = Dims::new(&self.bound.work, family.windows());
-        family.estimates(&dims, &self.bound.work, rates).into_iter().find(|e| e.route == self.bound.plan.chosen.route)
+        family.estimates(&dims, &self.bound.work, &self.bound.prepared, rates).into_iter().find(|e| e.route == self.bound.plan.chosen.route)
     }
 
     /// The working data: shaped for the method (no scheduling for the LTI
@@ -183,7 +184,7 @@ impl<'b> Problem<'b> {
         let problem = self.choose_backend()?;
         let (backend, _) = problem.backend.as_ref().expect("choose_backend sets the backend");
         let bound = problem.bound;
-        let projection = bound.params.family().project(&bound.work, backend.get(), bound.plan.chosen.route, stage)?;
+        let projection = bound.params.family().project(&bound.work, &bound.prepared, backend.get(), bound.plan.chosen.route, stage)?;
         Ok(projection.bind(bound))
     }
 

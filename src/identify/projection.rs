@@ -23,6 +23,8 @@ pub(crate) struct Bound {
     pub(crate) data_warnings: Vec<String>,
     /// The operating point removed from the working data (`offsets = estimate`).
     pub(crate) offsets: Option<crate::model::Offsets>,
+    /// What planning computed from the working data for the route.
+    pub(crate) prepared: super::plan::Prepared,
 }
 
 /// What a projection keeps beyond Γ·K·Z0 and its singular values, by method.

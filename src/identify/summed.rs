@@ -31,12 +31,16 @@
 //!
 //! Three passes over the records, each a map and a sum; what crosses
 //! between machines is a few q × q matrices (q the primal regressor's
-//! rows). The work is the one machine's: 8 records of §4.8.1 summed one
-//! after the other take 1.06–1.28× its primal route's time (Python,
-//! 400 to 12 500 samples a record, dev-2c-zen; BENCHMARKS.md). A
-//! sequential merge in record order gives the very Gram matrices
-//! of the one-machine primal route on the records joined as experiments
-//! (the same blocks, added in the same order); the rest agrees to rounding.
+//! rows). The work is the one machine's on every row: 8 records of §4.8.1
+//! summed one after the other took 1.06–1.28× its primal route's time
+//! before that route dropped exactly dependent rows (Python, 400 to 12 500
+//! samples a record, dev-2c-zen; BENCHMARKS.md). A sequential merge in
+//! record order gives the very Gram matrices of every row of the records
+//! joined as experiments (the same blocks, added in the same order). The
+//! one-machine primal route forms its Gram on the rows that are not exact
+//! combinations of others (`kernel::Reduction`, an orthonormal change of
+//! basis the sums do not make), so the models agree to rounding at a fixed
+//! λ and to GCV's search tolerance (~1e-6 relative in λ) with GCV.
 //!
 //! Supported: `lpv-pbsid-opt` and `lpv-pbsid` with every structure and
 //! regularisation but `bpdn:cv` (its held-out columns are a quarter of one
@@ -274,9 +278,11 @@ impl PartialGram {
     }
 
     /// Adds another record's (or merged records') share. Merging in record
-    /// order gives the one-machine primal route's Gram matrices of the
-    /// records joined as experiments, to the bit; any order gives them to
-    /// rounding.
+    /// order gives the Gram matrices of every regressor row of the records
+    /// joined as experiments, to the bit; any order gives them to rounding.
+    /// (The one-machine primal route drops exactly dependent rows first,
+    /// `kernel::Reduction`: its model agrees to rounding at a fixed λ, and
+    /// to GCV's search tolerance, ~1e-6 relative in λ, with GCV.)
     pub fn merge(&mut self, other: &PartialGram) -> Result<()> {
         self.setup.same(&other.setup)?;
         for (a, b) in self.grams.iter_mut().zip(&other.grams) {

@@ -20,6 +20,16 @@ impl KernelBackend for CpuBackend {
         "cpu-f64".into()
     }
 
+    fn primal_gram_reduced(
+        &self,
+        data: &KernelData,
+        layout: &super::PrimalLayout,
+        reduction: &super::Reduction,
+        cols: Range<usize>,
+    ) -> Result<Mat<f64>> {
+        reduction.gram_cpu(data, layout, cols)
+    }
+
     fn gram(&self, data: &KernelData, spec: &KernelSpec, rows: Range<usize>, cols: Range<usize>) -> Result<Mat<f64>> {
         data.check(spec)?;
         check_range("rows", &rows, spec.size)?;

@@ -26,10 +26,12 @@ mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 mod primal;
+mod reduced;
 mod segmented;
 
 pub use cpu::CpuBackend;
 pub use primal::{block_columns, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
+pub use reduced::Reduction;
 pub use segmented::Segmented;
 
 use crate::choice::named_choices;
@@ -254,6 +256,14 @@ pub trait KernelBackend: Send + Sync {
     /// ([`primal_gram_cpu`]) unless a backend overrides it.
     fn primal_gram(&self, data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
         primal_gram_cpu(data, layout, cols)
+    }
+
+    /// The Gram matrix of the reduced regressor [Φ_r; Y] of `reduction`
+    /// (see [`Reduction`]) over the sample columns `cols`. By default the
+    /// full Gram of [`Self::primal_gram`] projected (Tᵀ G T); the CPU
+    /// backend builds Φ_r's columns directly (q_r²·|cols| flops).
+    fn primal_gram_reduced(&self, data: &KernelData, layout: &PrimalLayout, reduction: &Reduction, cols: Range<usize>) -> Result<Mat<f64>> {
+        Ok(reduction.project(self.primal_gram(data, layout, cols)?.as_ref()))
     }
 }
 

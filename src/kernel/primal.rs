@@ -56,7 +56,7 @@ pub struct PrimalLayout {
     pub blocks: Vec<(Block, Block)>,
     /// The same rows as runs of one Kronecker product each, for the CPU's
     /// column fill (one multiplication per entry instead of one per factor).
-    segments: Vec<Segment>,
+    pub(super) segments: Vec<Segment>,
     /// Samples a column reads past k: w, or w + 1 with a term at time w.
     pub span: usize,
 }
@@ -65,11 +65,53 @@ pub struct PrimalLayout {
 /// channels of signal `part` at time offset `t`, then one factor per entry
 /// of `times` (innermost first).
 #[derive(Clone, Debug)]
-struct Segment {
-    part: u8,
-    dim: usize,
-    t: usize,
-    times: Vec<usize>,
+pub(super) struct Segment {
+    pub(super) part: u8,
+    pub(super) dim: usize,
+    pub(super) t: usize,
+    pub(super) times: Vec<usize>,
+}
+
+impl Segment {
+    /// Rows of the run: its channels times m per factor.
+    pub(super) fn rows(&self, m: usize) -> usize {
+        self.dim * m.pow(self.times.len() as u32)
+    }
+
+    /// The signal's channels at column k.
+    pub(super) fn signal<'d>(&self, data: &'d KernelData, k: usize) -> &'d [f64] {
+        let t = k + self.t;
+        if self.part == 0 {
+            &data.u[t * data.r..t * data.r + self.dim]
+        } else {
+            &data.y[t * data.l..t * data.l + self.dim]
+        }
+    }
+
+    /// The run's entries at column k into the head of `out`: the signal's
+    /// channels, then each Kronecker factor expands the run in place (the
+    /// highest scheduling index first, so nothing is read after it is
+    /// overwritten). Returns the rows written.
+    pub(super) fn fill(&self, data: &KernelData, k: usize, out: &mut [f64]) -> usize {
+        let m = data.m;
+        out[..self.dim].copy_from_slice(self.signal(data, k));
+        let mut len = self.dim;
+        for &tf in &self.times {
+            let mu = &data.mu[(k + tf) * m..(k + tf + 1) * m];
+            let run = &mut out[..len * m];
+            for c in (1..m).rev() {
+                let (head, tail) = run.split_at_mut(c * len);
+                for (d, s) in tail[..len].iter_mut().zip(&head[..len]) {
+                    *d = mu[c] * s;
+                }
+            }
+            for v in &mut run[..len] {
+                *v *= mu[0];
+            }
+            len *= m;
+        }
+        len
+    }
 }
 
 /// What a regressor contains (the kernel-side structure of eq. C.1–C.4).
@@ -211,28 +253,9 @@ impl PrimalLayout {
     /// place (the highest scheduling index first, so nothing is read after
     /// it is overwritten).
     pub fn fill_column(&self, data: &KernelData, k: usize, out: &mut [f64]) {
-        let m = data.m;
         let mut offset = 0;
         for seg in &self.segments {
-            let t = k + seg.t;
-            let src = if seg.part == 0 { &data.u[t * data.r..t * data.r + seg.dim] } else { &data.y[t * data.l..t * data.l + seg.dim] };
-            out[offset..offset + seg.dim].copy_from_slice(src);
-            let mut len = seg.dim;
-            for &tf in &seg.times {
-                let mu = &data.mu[(k + tf) * m..(k + tf + 1) * m];
-                let run = &mut out[offset..offset + len * m];
-                for c in (1..m).rev() {
-                    let (head, tail) = run.split_at_mut(c * len);
-                    for (d, s) in tail[..len].iter_mut().zip(&head[..len]) {
-                        *d = mu[c] * s;
-                    }
-                }
-                for v in &mut run[..len] {
-                    *v *= mu[0];
-                }
-                len *= m;
-            }
-            offset += len;
+            offset += seg.fill(data, k, &mut out[offset..]);
         }
         debug_assert_eq!(offset, self.rows());
     }
@@ -277,8 +300,17 @@ pub fn block_columns(rows: usize) -> usize {
 /// regressor is never stored whole: peak memory is the Gram plus one block.
 pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
     layout.check(data, &cols)?;
-    let rows = layout.rows();
+    Ok(gram_by_blocks(layout.rows(), cols, |first, blk| layout.fill_block(data, first, blk)))
+}
+
+/// Σ over blocks of columns of blk·blkᵀ (rows × rows), each block written
+/// in full by `fill(first column, block)` into one reused buffer, summed
+/// with the lower triangle of a GEMM, then mirrored.
+pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usize, faer::MatMut<'_, f64>)) -> Mat<f64> {
     let mut g = Mat::<f64>::zeros(rows, rows);
+    if rows == 0 {
+        return g;
+    }
     let step = block_columns(rows);
     let par = faer::get_global_parallelism();
     // One buffer for every block, written over in full each time (a fresh
@@ -289,7 +321,7 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
     while start < cols.end {
         let end = (start + step).min(cols.end);
         let mut blk = buffer.as_mut().subcols_mut(0, end - start);
-        layout.fill_block(data, start, blk.as_mut());
+        fill(start, blk.as_mut());
         let blk = blk.as_ref();
         tri_matmul(
             g.as_mut(),
@@ -309,5 +341,5 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
             g[(i, j)] = g[(j, i)];
         }
     }
-    Ok(g)
+    g
 }

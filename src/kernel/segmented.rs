@@ -142,4 +142,21 @@ impl KernelBackend for Segmented<'_> {
         }
         Ok(g)
     }
+
+    /// The sum of each experiment's reduced Gram over its own columns.
+    fn primal_gram_reduced(
+        &self,
+        data: &KernelData,
+        layout: &PrimalLayout,
+        reduction: &super::Reduction,
+        cols: Range<usize>,
+    ) -> Result<Mat<f64>> {
+        check_range("columns", &cols, self.columns())?;
+        let mut pieces = self.pieces(cols).into_iter();
+        let mut g = self.inner.primal_gram_reduced(data, layout, reduction, pieces.next().unwrap_or(0..0))?;
+        for piece in pieces {
+            g += self.inner.primal_gram_reduced(data, layout, reduction, piece)?;
+        }
+        Ok(g)
+    }
 }

@@ -412,9 +412,12 @@ pub(crate) fn combine_into(out: &mut Mat<f64>, list: &[Mat<f64>], mu: &[f64]) {
     if list.len() == 1 {
         return;
     }
+    // Column by column on slices (the simulations' per-sample hot path);
+    // each entry is the same sum, in the same order, as indexing gives.
     for j in 0..out.ncols() {
-        for i in 0..out.nrows() {
-            out[(i, j)] = list.iter().zip(mu).map(|(m, &w)| w * m[(i, j)]).sum();
+        let dst = out.col_as_slice_mut(j);
+        for (i, d) in dst.iter_mut().enumerate() {
+            *d = list.iter().zip(mu).map(|(m, &w)| w * m.col_as_slice(j)[i]).sum();
         }
     }
 }

@@ -10,11 +10,10 @@ use faer::{Mat, MatRef};
 /// y = M x (+ into `out`), plain loops: these are tiny matrices in a hot loop.
 #[inline]
 fn gemv_acc(m: &Mat<f64>, x: &[f64], out: &mut [f64]) {
-    for j in 0..m.ncols() {
-        let xj = x[j];
+    for (j, &xj) in x.iter().enumerate().take(m.ncols()) {
         if xj != 0.0 {
-            for i in 0..m.nrows() {
-                out[i] += m[(i, j)] * xj;
+            for (o, &v) in out.iter_mut().zip(m.col_as_slice(j)) {
+                *o += v * xj;
             }
         }
     }

@@ -75,15 +75,15 @@ impl Spectrum {
     }
 
     /// λ minimising GCV: a logarithmic grid from 1e-12·Λ_max to 10·Λ_max,
-    /// then golden-section refinement in log λ between the best point's
+    /// then multisection refinement in log λ between the best point's
     /// neighbours. Returns (λ, curve over the grid).
     pub fn choose_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
         self.search_grid("GCV", &|l| self.gcv_tikhonov(l), 1.0)
     }
 
     /// The λ minimising `sign · value(λ)` on the logarithmic grid from
-    /// 1e-12·Λ_max to 10·Λ_max, refined by golden-section search between
-    /// the best point's neighbours; with `value` over the grid. `rule`
+    /// 1e-12·Λ_max to 10·Λ_max, refined by multisection between the best
+    /// point's neighbours ([`section_refine`]); with `value` over the grid. `rule`
     /// names the search in the error for a zero kernel.
     fn search_grid(&self, rule: &str, value: &dyn Fn(f64) -> f64, sign: f64) -> Result<(f64, Vec<(f64, f64)>)> {
         let lmax = self.values.first().copied().unwrap_or(0.0);
@@ -96,7 +96,9 @@ impl Spectrum {
         let curve: Vec<(f64, f64)> = grid.iter().map(|&g| (10f64.powf(g), value(10f64.powf(g)))).collect();
         let best = (0..pts).min_by(|&a, &b| (sign * curve[a].1).total_cmp(&(sign * curve[b].1))).unwrap();
         let f = |x: f64| sign * value(10f64.powf(x));
-        let lambda = golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], (curve[best].0, sign * curve[best].1));
+        let f_many = |xs: &[f64]| xs.iter().map(|&x| f(x)).collect();
+        let lambda =
+            section_refine(&f, &f_many, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], (curve[best].0, sign * curve[best].1));
         Ok((lambda, curve))
     }
 
@@ -168,7 +170,7 @@ impl Spectrum {
 
     /// λ at the L-curve's corner: the largest curvature on GCV's grid (81
     /// logarithmic points from 1e-12·Λ_max to 10·Λ_max), refined by
-    /// golden-section search between the best point's neighbours. Returns
+    /// multisection search between the best point's neighbours. Returns
     /// (λ, the curvature over the grid).
     pub fn lcurve_lambda(&self) -> Result<(f64, Vec<(f64, f64)>)> {
         self.search_grid("L-curve", &|l| self.lcurve_curvature(l), -1.0)
@@ -246,38 +248,41 @@ impl Spectrum {
     }
 }
 
-/// Golden-section refinement of a GCV minimum in log10 λ over [a, b]; keeps
-/// the grid's best point (λ, GCV) when the refinement does not improve on it.
-pub(super) fn golden_refine(f: &dyn Fn(f64) -> f64, a: f64, b: f64, best: (f64, f64)) -> f64 {
+/// Interior points per round of [`section_refine`] (the tridiagonal
+/// route's lanes evaluate them side by side).
+pub(super) const SECTION_POINTS: usize = 8;
+
+/// Rounds of [`section_refine`]: each keeps 2 of the 9 intervals between
+/// the bracket's ends and its points, so 9 rounds take the grid's two steps
+/// (0.33 decades) to 0.33·(2/9)⁹ = 4e-7 decades, within the parabola's
+/// reach (its offset is accepted up to 2e-5 decades).
+const SECTION_ROUNDS: usize = 9;
+
+/// Refinement of a GCV minimum in log10 λ over [a, b] by multisection:
+/// each round evaluates [`SECTION_POINTS`] equally spaced interior points
+/// at once (`f_many`) and keeps the neighbours of the best; then a
+/// parabola through the best point ± h puts the vertex to ~1e-10 decades.
+/// Keeps the grid's best point (λ, GCV) when the refinement does not
+/// improve on it. `f` is `f_many` at one point.
+pub(super) fn section_refine(f: &dyn Fn(f64) -> f64, f_many: &dyn Fn(&[f64]) -> Vec<f64>, a: f64, b: f64, best: (f64, f64)) -> f64 {
     let (mut a, mut b) = (a, b);
-    let phi = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..60 {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - phi * (b - a);
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + phi * (b - a);
-            fd = f(d);
-        }
+    let mut refined = 0.5 * (a + b);
+    for _ in 0..SECTION_ROUNDS {
+        let parts = (SECTION_POINTS + 1) as f64;
+        let points: Vec<f64> = (1..=SECTION_POINTS).map(|i| a + (b - a) * i as f64 / parts).collect();
+        let values = f_many(&points);
+        let k = (0..SECTION_POINTS).min_by(|&i, &j| values[i].total_cmp(&values[j])).expect("points in every round");
+        refined = points[k];
+        (a, b) = (if k == 0 { a } else { points[k - 1] }, if k + 1 == SECTION_POINTS { b } else { points[k + 1] });
     }
-    let mut refined = (a + b) / 2.0;
-    // Golden section stops where GCV is flat to rounding (~1e-7 relative in
-    // λ). A parabola through f(x ± h), h = 1e-5 decades, where the
-    // differences are ~1e-10 of f (far above rounding, far below the cubic
-    // term), puts the vertex to ~1e-10 decades.
-    // The step is then rescaled so that the second difference is ~1e-8 of f:
-    // flat minima get a wider stencil.
+    // A parabola through f(x ± h), h = 1e-5 decades, where the differences
+    // are ~1e-10 of f (far above rounding, far below the cubic term), puts
+    // the vertex to ~1e-10 decades. The step is then rescaled so that the
+    // second difference is ~1e-8 of f: flat minima get a wider stencil.
     let mut h = 1e-5;
     for _ in 0..2 {
-        let (fm, f0, fp) = (f(refined - h), f(refined), f(refined + h));
+        let v = f_many(&[refined - h, refined, refined + h]);
+        let (fm, f0, fp) = (v[0], v[1], v[2]);
         let curvature = fm - 2.0 * f0 + fp;
         if !(curvature > 0.0) {
             break;

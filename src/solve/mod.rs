@@ -9,6 +9,7 @@ pub mod lasso;
 pub mod lm;
 mod tridiag;
 
+pub(crate) use tridiag::pivoted_cholesky;
 pub(crate) use tridiag::reduces as gram_reduces;
 pub use tridiag::{tikhonov_gcv_gram_tridiagonal, tikhonov_gcv_tridiagonal};
 
@@ -472,6 +473,23 @@ pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
         return tikhonov_gcv_gram_tridiagonal(g, c, y_energy, samples);
     }
     solve_gram_eigen(g, c, y_energy, samples, reg)
+}
+
+/// [`solve_gram`] for the Gram of a regressor whose exactly dependent rows
+/// were dropped before it was formed (`kernel::Reduction`): the same
+/// solution, without trying Tikhonov + GCV's low-rank factor, which such a
+/// Gram would show to have full rank.
+pub(crate) fn solve_gram_independent(
+    g: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    y_energy: f64,
+    samples: usize,
+    reg: &Regularisation,
+) -> Result<Solution> {
+    if *reg == Regularisation::TIKHONOV_GCV && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
+        return tridiag::gram_tridiagonal(g, c, y_energy, samples, false);
+    }
+    solve_gram(g, c, y_energy, samples, reg)
 }
 
 /// [`solve_gram`] through the eigendecomposition G = V Λ Vᵀ for every

@@ -18,8 +18,30 @@ use faer::linalg::evd::tridiag;
 use faer::linalg::householder;
 use faer::{Conj, Mat, MatRef};
 
-/// λ values whose tridiagonal solves run side by side ([`Tridiagonal::solve_and_trace_lanes`]).
+/// λ values whose tridiagonal solves run side by side ([`Tridiagonal::sums_and_trace_lanes`]).
 const LANES: usize = 8;
+
+/// What the GCV functions read of W = (T + λI)⁻¹ B: ‖W‖² and tr BᵀW.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Sums {
+    ww: f64,
+    rw: f64,
+}
+
+impl Sums {
+    /// W's sums, rows from the last to the first and columns in order
+    /// within each (the order the back substitution produces them in).
+    fn of(b: MatRef<'_, f64>, w: &Mat<f64>) -> Sums {
+        let (mut ww, mut rw) = (0.0, 0.0);
+        for i in (0..w.nrows()).rev() {
+            for c in 0..w.ncols() {
+                ww += w[(i, c)] * w[(i, c)];
+                rw += b[(i, c)] * w[(i, c)];
+            }
+        }
+        Sums { ww, rw }
+    }
+}
 
 struct Tridiagonal {
     diag: Vec<f64>,
@@ -47,42 +69,79 @@ impl Tridiagonal {
         }
         // (T⁻¹)_ii = 1 / (δ⁺_i + δ⁻_i − a_i).
         let trace: f64 = (0..n).map(|i| 1.0 / (fwd[i] + bwd[i] - a(i))).sum();
-        // Forward elimination and back substitution with the forward pivots,
-        // every column at each step (the columns' recurrences overlap; each
-        // column's arithmetic is that of solving it alone).
+        let inv: Vec<f64> = fwd.iter().map(|f| 1.0 / f).collect();
+        // Forward elimination and back substitution with the forward pivots'
+        // reciprocals, every column at each step (the columns' recurrences
+        // overlap; each column's arithmetic is that of solving it alone).
         let mut w = b.to_owned();
         let cols = w.ncols();
         for i in 1..n {
-            let m = self.off[i - 1] / fwd[i - 1];
+            let m = self.off[i - 1] * inv[i - 1];
             for c in 0..cols {
                 w[(i, c)] -= m * w[(i - 1, c)];
             }
         }
         for c in 0..cols {
-            w[(n - 1, c)] /= fwd[n - 1];
+            w[(n - 1, c)] *= inv[n - 1];
         }
         for i in (0..n - 1).rev() {
             for c in 0..cols {
-                w[(i, c)] = (w[(i, c)] - self.off[i] * w[(i + 1, c)]) / fwd[i];
+                w[(i, c)] = (w[(i, c)] - self.off[i] * w[(i + 1, c)]) * inv[i];
             }
         }
         (w, trace)
     }
 
     /// [`Self::solve_and_trace`] for several λ at once, in lanes of
-    /// [`LANES`]: the recurrences of different λ are independent, so their
-    /// divisions overlap instead of each waiting on the last. Every lane
-    /// performs exactly the operations of `solve_and_trace` alone, in the
-    /// same order, so its W and trace are bit for bit the same.
-    fn solve_and_trace_lanes(&self, lambdas: &[f64], b: MatRef<'_, f64>) -> Vec<(Mat<f64>, f64)> {
+    /// [`LANES`], without W itself: the recurrences of different λ are
+    /// independent, so their divisions overlap instead of each waiting on
+    /// the last. Every lane performs exactly the operations of
+    /// `solve_and_trace` alone, in the same order, and sums W's
+    /// [`Sums`] in the order [`Sums::of`] does, so its sums and trace are
+    /// bit for bit those of one λ at a time.
+    fn sums_and_trace_lanes(&self, lambdas: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
         let mut out = Vec::with_capacity(lambdas.len());
         for group in lambdas.chunks(LANES) {
-            out.extend(self.solve_and_trace_group(group, b));
+            out.extend(self.sums_and_trace_group(group, b));
         }
         out
     }
 
-    fn solve_and_trace_group(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Mat<f64>, f64)> {
+    fn sums_and_trace_group(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F (checked just above), the
+                // one requirement of calling a function compiled for it.
+                return unsafe { self.sums_and_trace_group_avx512(group, b) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: as above, for AVX2.
+                return unsafe { self.sums_and_trace_group_avx2(group, b) };
+            }
+        }
+        self.sums_and_trace_group_body(group, b)
+    }
+
+    /// [`Self::sums_and_trace_group_body`] compiled for AVX-512: the lanes'
+    /// arithmetic in one register each (the crate is built for baseline
+    /// x86-64, two f64 a register). The same IEEE operations in the same
+    /// order (no fused multiply-add is formed), so the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sums_and_trace_group_avx512(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
+        self.sums_and_trace_group_body(group, b)
+    }
+
+    /// The same for AVX2 (four f64 a register).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sums_and_trace_group_avx2(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
+        self.sums_and_trace_group_body(group, b)
+    }
+
+    #[inline(always)]
+    fn sums_and_trace_group_body(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
         let n = self.diag.len();
         let cols = b.ncols();
         // Unused lanes repeat the last λ (their results are dropped).
@@ -101,13 +160,22 @@ impl Tridiagonal {
             let next = bwd[k + 1];
             bwd[k] = std::array::from_fn(|j| ak[j] - o * o / next[j]);
         }
-        let traces: Vec<f64> =
-            (0..group.len()).map(|j| (0..n).map(|i| 1.0 / (fwd[i][j] + bwd[i][j] - (self.diag[i] + lam[j]))).sum()).collect();
+        let mut traces = [0.0; LANES];
+        for i in 0..n {
+            for j in 0..LANES {
+                traces[j] += 1.0 / (fwd[i][j] + bwd[i][j] - (self.diag[i] + lam[j]));
+            }
+        }
+        // fwd now holds the pivots' reciprocals.
+        for f in fwd.iter_mut() {
+            *f = std::array::from_fn(|j| 1.0 / f[j]);
+        }
+        let inv = fwd;
         // W in lanes: w[i·cols + c][j] is W_j's entry (i, c).
         let mut w: Vec<[f64; LANES]> = (0..n * cols).map(|x| [b[(x / cols, x % cols)]; LANES]).collect();
         for i in 1..n {
-            let f = fwd[i - 1];
-            let m: [f64; LANES] = std::array::from_fn(|j| self.off[i - 1] / f[j]);
+            let f = inv[i - 1];
+            let m: [f64; LANES] = std::array::from_fn(|j| self.off[i - 1] * f[j]);
             for c in 0..cols {
                 let prev = w[(i - 1) * cols + c];
                 let cur = &mut w[i * cols + c];
@@ -116,28 +184,35 @@ impl Tridiagonal {
                 }
             }
         }
+        let (mut ww, mut rw) = ([0.0; LANES], [0.0; LANES]);
         for c in 0..cols {
             let cur = &mut w[(n - 1) * cols + c];
+            let bc = b[(n - 1, c)];
             for j in 0..LANES {
-                cur[j] /= fwd[n - 1][j];
+                cur[j] *= inv[n - 1][j];
+                ww[j] += cur[j] * cur[j];
+                rw[j] += bc * cur[j];
             }
         }
         for i in (0..n - 1).rev() {
             let o = self.off[i];
             for c in 0..cols {
                 let next = w[(i + 1) * cols + c];
+                let bc = b[(i, c)];
                 let cur = &mut w[i * cols + c];
                 for j in 0..LANES {
-                    cur[j] = (cur[j] - o * next[j]) / fwd[i][j];
+                    cur[j] = (cur[j] - o * next[j]) * inv[i][j];
+                    ww[j] += cur[j] * cur[j];
+                    rw[j] += bc * cur[j];
                 }
             }
         }
-        traces.into_iter().enumerate().map(|(j, t)| (Mat::from_fn(n, cols, |i, c| w[i * cols + c][j]), t)).collect()
+        (0..group.len()).map(|j| (Sums { ww: ww[j], rw: rw[j] }, traces[j])).collect()
     }
 
-    /// The dual GCV function at λ from (T + λI)⁻¹Ỹ and tr (T + λI)⁻¹.
-    fn gcv_of(lambda: f64, w: &Mat<f64>, trace: f64) -> f64 {
-        let num = lambda * lambda * w.squared_norm_l2();
+    /// The dual GCV function at λ from (T + λI)⁻¹Ỹ's sums and tr (T + λI)⁻¹.
+    fn gcv_of(lambda: f64, w: Sums, trace: f64) -> f64 {
+        let num = lambda * lambda * w.ww;
         let den = lambda * trace;
         num / (den * den)
     }
@@ -271,21 +346,21 @@ impl Reduced {
     /// [`Self::choose_lambda`] for a GCV function given by `score(λ, W,
     /// tr (T + λI)⁻¹)` with W = (T + λI)⁻¹·`rhs`: the grid's solves in
     /// lanes, the search's one at a time, the same values either way.
-    fn search(&self, rhs: MatRef<'_, f64>, score: &dyn Fn(f64, &Mat<f64>, f64) -> f64) -> Result<(f64, Vec<(f64, f64)>)> {
+    fn search(&self, rhs: MatRef<'_, f64>, score: &dyn Fn(f64, Sums, f64) -> f64) -> Result<(f64, Vec<(f64, f64)>)> {
         let gcv = |lambda: f64| {
             let (w, trace) = self.t.solve_and_trace(lambda, rhs);
-            score(lambda, &w, trace)
+            score(lambda, Sums::of(rhs, &w), trace)
         };
         let gcv_many = |lambdas: &[f64]| {
-            let solved = self.t.solve_and_trace_lanes(lambdas, rhs);
-            solved.iter().zip(lambdas).map(|((w, trace), &lambda)| score(lambda, w, *trace)).collect()
+            let solved = self.t.sums_and_trace_lanes(lambdas, rhs);
+            solved.iter().zip(lambdas).map(|((sums, trace), &lambda)| score(lambda, *sums, *trace)).collect()
         };
         self.choose_lambda(&gcv, &gcv_many)
     }
 
     /// The λ minimising `gcv` on the spectral route's grid (81 logarithmic
     /// points from 1e-12·Λ_max to 10·Λ_max, Λ_max by Sturm bisection), then
-    /// golden-section search in log λ; with the grid's curve.
+    /// multisection search in log λ; with the grid's curve.
     /// `gcv_many` gives the same values as `gcv` for several λ at once (the
     /// grid's, in lanes).
     fn choose_lambda(&self, gcv: &dyn Fn(f64) -> f64, gcv_many: &dyn Fn(&[f64]) -> Vec<f64>) -> Result<(f64, Vec<(f64, f64)>)> {
@@ -297,10 +372,11 @@ impl Reduced {
         let pts = GCV_GRID_POINTS;
         let grid: Vec<f64> = (0..pts).map(|i| lo + (hi - lo) * i as f64 / (pts - 1) as f64).collect();
         let f = |x: f64| gcv(10f64.powf(x));
+        let f_many = |xs: &[f64]| gcv_many(&xs.iter().map(|&x| 10f64.powf(x)).collect::<Vec<_>>());
         let lambdas: Vec<f64> = grid.iter().map(|&x| 10f64.powf(x)).collect();
         let curve: Vec<(f64, f64)> = lambdas.iter().copied().zip(gcv_many(&lambdas)).collect();
         let best = (0..pts).min_by(|&i, &j| curve[i].1.total_cmp(&curve[j].1)).expect("a non-empty grid");
-        let lambda = super::gcv::golden_refine(&f, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
+        let lambda = super::gcv::section_refine(&f, &f_many, grid[best.saturating_sub(1)], grid[(best + 1).min(pts - 1)], curve[best]);
         Ok((lambda, curve))
     }
 }
@@ -308,7 +384,7 @@ impl Reduced {
 /// Tikhonov regularisation with λ chosen by GCV through a tridiagonalisation
 /// (see the module docs). Same grid and refinement as the spectral route:
 /// 81 logarithmic points from 1e-12·Λ_max to 10·Λ_max (Λ_max by Sturm
-/// bisection on T), then golden-section search in log λ.
+/// bisection on T), then multisection search in log λ.
 pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Result<Solution> {
     super::square_system(g, y, "dual solve", "Y")?;
     let red = Reduced::new(g);
@@ -329,7 +405,7 @@ pub fn tikhonov_gcv_tridiagonal(g: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Resul
 /// the tridiagonal route: each null direction then adds 1 ∓ δ/λ, within
 /// 10⁻⁶ of one, to the trace where it should add exactly one. On the §4.8.1
 /// study at 40 dB (the Gram of rank 242 of 422, λ ≈ 0.4) the chosen λ moved
-/// by at most 1e-5 relative, the golden search's own tolerance, and the
+/// by at most 1e-5 relative, the search's own tolerance, and the
 /// validation VAF by at most 3e-8 points, against the eigendecomposition
 /// route.
 pub const RANK_DEFICIENT_MARGIN: f64 = 1e6;
@@ -372,27 +448,38 @@ pub(crate) fn reduces(q: usize, samples: usize) -> bool {
 /// [`super::solve_gram_eigen`], which drops those directions exactly; q ≥ Ñ
 /// always does.
 pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize) -> Result<Solution> {
+    gram_tridiagonal(g, c, y_energy, samples, true)
+}
+
+/// [`tikhonov_gcv_gram_tridiagonal`], trying the low-rank factor first
+/// where `try_factor` is set (a Gram whose exactly dependent rows were
+/// dropped before it was formed does not: its factor would have full rank
+/// and be thrown away, after q³/3 flops).
+pub(crate) fn gram_tridiagonal(
+    g: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    y_energy: f64,
+    samples: usize,
+    try_factor: bool,
+) -> Result<Solution> {
     let q = super::square_system(g, c, "primal Gram solve", "YΦᵀ")?;
-    if reduces(q, samples) {
+    if try_factor && reduces(q, samples) {
         if let Some(solution) = compressed_gcv(g, c, y_energy, samples)? {
             return Ok(solution);
         }
     }
-    let red = Reduced::new(g);
-    let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
     if !reduces(q, samples) {
         return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
     }
+    let red = Reduced::new(g);
+    let tol = (q.max(samples) as f64) * f64::EPSILON * red.t.max_eigenvalue();
     let null_magnitude = red.t.null_magnitude(tol);
     let mut ct = c.transpose().to_owned();
     red.apply(ct.as_mut(), true);
     let null = samples as f64 - q as f64;
     // ‖Y − ΘΦ‖² at λ from W = (T + λI)⁻¹ C̃: ‖Y‖² − tr C̃ᵀW − λ‖W‖².
-    let residual = |lambda: f64, w: &Mat<f64>| {
-        let fit: f64 = (0..w.ncols()).map(|j| (0..q).map(|i| ct[(i, j)] * w[(i, j)]).sum::<f64>()).sum();
-        y_energy - fit - lambda * w.squared_norm_l2()
-    };
-    let score = |lambda: f64, w: &Mat<f64>, trace: f64| {
+    let residual = |lambda: f64, w: Sums| y_energy - w.rw - lambda * w.ww;
+    let score = |lambda: f64, w: Sums, trace: f64| {
         let num = residual(lambda, w).max(0.0);
         let den = null + lambda * trace;
         num / (den * den)
@@ -401,7 +488,8 @@ pub fn tikhonov_gcv_gram_tridiagonal(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_e
     let (w, _) = red.t.solve_and_trace(lambda, ct.as_ref());
     if null_magnitude > 0.0 {
         // How much of ‖Y‖² cancelled to give the residual at λ.
-        if lambda < RANK_DEFICIENT_MARGIN * null_magnitude || !(residual(lambda, &w) > y_energy / MOST_CANCELLATION) {
+        if lambda < RANK_DEFICIENT_MARGIN * null_magnitude || !(residual(lambda, Sums::of(ct.as_ref(), &w)) > y_energy / MOST_CANCELLATION)
+        {
             return super::solve_gram_eigen(g, c, y_energy, samples, &super::Regularisation::TIKHONOV_GCV);
         }
     }
@@ -430,7 +518,7 @@ const PIVOT_BLOCK: usize = 32;
 /// triangle is read, the Schur diagonal is kept in its own vector). Returns
 /// the permutation (row i of L belongs to G's row `perm[i]`), L, and the
 /// largest pivot left (0 for a full-rank factor).
-fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat<f64>, f64) {
+pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat<f64>, f64) {
     use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
     let q = g.nrows();
     let mut a = g.to_owned();
@@ -575,8 +663,8 @@ fn compressed_gcv(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
     red.apply(dt.as_mut(), true);
     let outside = (y_energy - explained).max(0.0);
     let null = samples as f64 - r as f64;
-    let score = |lambda: f64, w: &Mat<f64>, trace: f64| {
-        let num = outside + lambda * lambda * w.squared_norm_l2();
+    let score = |lambda: f64, w: Sums, trace: f64| {
+        let num = outside + lambda * lambda * w.ww;
         let den = null + lambda * trace;
         num / (den * den)
     };
@@ -604,9 +692,10 @@ mod tests {
     use super::*;
 
     /// The λ grid's solves in lanes against one λ at a time: every lane
-    /// performs the same operations in the same order, so W and the trace
-    /// are equal to the last bit, for a group that fills the lanes, one that
-    /// does not, and more λ than lanes.
+    /// performs the same operations in the same order, so W's sums and the
+    /// trace are equal to the last bit, for a group that fills the lanes,
+    /// one that does not, and more λ than lanes (whichever instruction set
+    /// the lanes were compiled for). W itself solves the system.
     #[test]
     fn lanes_equal_one_lambda_at_a_time_bit_for_bit() {
         let n = 57;
@@ -617,12 +706,24 @@ mod tests {
         let b = Mat::from_fn(n, 3, |i, c| ((i * 3 + c * 17) % 19) as f64 / 5.0 - 1.7);
         for count in [1, 5, LANES, 2 * LANES + 3] {
             let lambdas: Vec<f64> = (0..count).map(|k| 10f64.powf(-6.0 + 0.37 * k as f64)).collect();
-            let many = t.solve_and_trace_lanes(&lambdas, b.as_ref());
+            let many = t.sums_and_trace_lanes(&lambdas, b.as_ref());
             assert_eq!(many.len(), count);
-            for (&lambda, (w, trace)) in lambdas.iter().zip(&many) {
+            for (&lambda, (sums, trace)) in lambdas.iter().zip(&many) {
                 let (w1, trace1) = t.solve_and_trace(lambda, b.as_ref());
+                let sums1 = Sums::of(b.as_ref(), &w1);
                 assert_eq!(trace.to_bits(), trace1.to_bits(), "trace at λ = {lambda}");
-                assert!((0..n).all(|i| (0..3).all(|c| w[(i, c)].to_bits() == w1[(i, c)].to_bits())), "W at λ = {lambda}");
+                assert_eq!((sums.ww.to_bits(), sums.rw.to_bits()), (sums1.ww.to_bits(), sums1.rw.to_bits()), "sums at λ = {lambda}");
+                // W itself solves the system (f64 rounding of a well-conditioned tridiagonal solve).
+                let residual = (0..n)
+                    .flat_map(|i| (0..3).map(move |c| (i, c)))
+                    .map(|(i, c)| {
+                        let tw = (t.diag[i] + lambda) * w1[(i, c)]
+                            + if i > 0 { t.off[i - 1] * w1[(i - 1, c)] } else { 0.0 }
+                            + if i + 1 < n { t.off[i] * w1[(i + 1, c)] } else { 0.0 };
+                        (tw - b[(i, c)]).abs()
+                    })
+                    .fold(0.0, f64::max);
+                assert!(residual < 1e-12, "residual {residual:e} at λ = {lambda}");
             }
         }
     }
@@ -633,7 +734,7 @@ mod tests {
     /// the Gram back to rounding (1e-12 of its size: f64 rounding of a
     /// 60-term Gram, with margin); and the compressed GCV solve agrees with
     /// the eigendecomposition route, which drops the same null space: λ
-    /// within 1e-4 relative (both golden-section searches stop at 1e-5 in
+    /// within 1e-4 relative (both searches stop near 1e-5 in
     /// log λ on a flat minimum) and the fitted values ΘΦ within 1e-6 of
     /// their size (the fit moves by about Δλ/λ times the regularised part).
     /// A full-rank Gram is left to the other routes.

@@ -4,17 +4,40 @@
 //! fit a refused problem.
 
 use super::super::params::{Form, LowRank, LpvChecked, Order, Route, Selection};
-use super::super::plan::{eigen_cost, solve_cost, Dims, Rates, RouteEstimate};
+use super::super::plan::{eigen_cost, solve_cost, Dims, Prepared, Rates, RouteEstimate};
 use super::{dense_bytes, dense_copies, low_rank_bytes, low_rank_cap, selected_bytes, windows, Parts};
 use crate::kernel::primal_rows;
 use crate::solve::Regularisation;
 
+/// Rows of each regression's primal regressor that are not exact
+/// combinations of others (`kernel::Reduction`), where planning found
+/// them: the primal route's Gram and solve are that size, and they bound
+/// the kernel's rank.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Independent(Vec<Option<usize>>);
+
+impl Independent {
+    pub(crate) fn of(prepared: &Prepared) -> Self {
+        Independent(prepared.reductions.iter().map(|r| r.as_ref().map(|r| r.regressors())).collect())
+    }
+
+    /// Rows of window `w`'s regressor after the reduction (the full count
+    /// where none was found or looked for); `None` on overflow.
+    fn rows(&self, d: &Dims, opts: &LpvChecked, w: usize) -> Option<usize> {
+        let first = windows(opts).start;
+        match self.0.get(w - first) {
+            Some(Some(q)) => Some(*q),
+            _ => primal_rows(d.r, d.l, d.m, &Parts::new(opts).primal(w, true)),
+        }
+    }
+}
+
 /// The estimate of one LPV route.
-pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independent) -> RouteEstimate {
     let mut e = match route {
-        Route::Primal => primal(d, opts, rates),
+        Route::Primal => primal(d, opts, rates, rows),
         Route::DenseKernel => dense(d, opts, rates),
-        Route::LowRankKernel => low_rank(d, opts, rates),
+        Route::LowRankKernel => low_rank(d, opts, rates, rows),
         _ => selected(d, opts, rates),
     };
     e.flops += shared_flops(d, opts);
@@ -63,20 +86,21 @@ pub(crate) fn regression_rows(d: &Dims, opts: &LpvChecked) -> Option<usize> {
     windows(opts).map(|w| primal_rows(d.r, d.l, d.m, &parts.primal(w, true))).try_fold(0, |acc, q| q.map(|q| acc.max(q)))
 }
 
-pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
+pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independent) -> RouteEstimate {
     let parts = Parts::new(opts);
     let (nt, l) = (d.nt as f64, d.l as f64);
     let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
     let mut flops = 0.0;
     let mut peak: u64 = 0;
-    let mut widest = 0;
+    let (mut widest, mut widest_full) = (0, 0);
     let mut overflow = false;
     for w in windows(opts) {
-        let Some(q) = primal_rows(d.r, d.l, d.m, &parts.primal(w, true)) else {
+        let Some(q) = rows.rows(d, opts, w) else {
             overflow = true;
             break;
         };
         widest = widest.max(q);
+        widest_full = widest_full.max(primal_rows(d.r, d.l, d.m, &parts.primal(w, true)).unwrap_or(q));
         let (qf, qa) = (q as f64, q as f64 + l);
         let gram = qa * qa * nt;
         let build = qa * nt * (w + 2) as f64;
@@ -114,7 +138,12 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimat
     // on top, as before.
     let (data, after) = d.common_parts(opts.future(), true);
     let bytes = if d.nt > crate::linalg::BLOCKED_ABOVE { data.saturating_add(peak.max(after)) } else { peak.saturating_add(data + after) };
-    RouteEstimate { route: Route::Primal, bytes, flops, seconds, fits: false, detail: format!("q = {widest} regressor rows") }
+    let detail = if widest < widest_full {
+        format!("q = {widest_full} regressor rows, {widest} independent")
+    } else {
+        format!("q = {widest} regressor rows")
+    };
+    RouteEstimate { route: Route::Primal, bytes, flops, seconds, fits: false, detail }
 }
 
 /// The bytes the primal solve of q regressor rows holds besides the Gram:
@@ -172,15 +201,14 @@ pub(crate) fn dense(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate
     }
 }
 
-pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate {
-    let parts = Parts::new(opts);
+pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independent) -> RouteEstimate {
     let nt = d.nt as f64;
     let (p, f) = (opts.past(), opts.future());
     let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
     let mut flops = 0.0;
     let mut widest = 0;
     for w in windows(opts) {
-        let rank = low_rank_cap(primal_rows(d.r, d.l, d.m, &parts.primal(w, true)), d.nt);
+        let rank = low_rank_cap(rows.rows(d, opts, w), d.nt);
         widest = widest.max(rank);
         let mf = rank as f64;
         let entries = (mf + 1.0) * nt * d.entry_flops(w);
@@ -230,7 +258,7 @@ pub(crate) fn selected(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstim
 pub(crate) fn what_would_fit(d: &Dims, opts: &LpvChecked) -> Vec<String> {
     let mut ways = Vec::new();
     if opts.form == Form::Primal {
-        let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C)]
+        let kernel = [dense(d, opts, &Rates::DEV_2C), low_rank(d, opts, &Rates::DEV_2C, &Independent::default())]
             .into_iter()
             .filter(|c| c.bytes <= opts.common.memory_limit)
             .min_by(|a, b| a.seconds.total_cmp(&b.seconds));
@@ -255,7 +283,9 @@ pub(crate) fn what_would_fit(d: &Dims, opts: &LpvChecked) -> Vec<String> {
                 }
             }
             let dd = Dims { nt: (d.samples + 1).saturating_sub(p + o.future()).max(1), ..*d };
-            routes(&o).into_iter().any(|route| estimate(route, &dd, &o, &Rates::DEV_2C).bytes <= opts.common.memory_limit)
+            routes(&o)
+                .into_iter()
+                .any(|route| estimate(route, &dd, &o, &Rates::DEV_2C, &Independent::default()).bytes <= opts.common.memory_limit)
         };
         if let Some(p) = (1..opts.past()).rev().find(|&p| fits(p)) {
             ways.push(format!("a past window of p = {p} (`past = {p}`)"));

@@ -4,7 +4,7 @@
 
 use super::super::family::{shared_provenance, Family};
 use super::super::params::{LpvChecked, Route, Selection, Stage};
-use super::super::plan::{Dims, Plan, Rates, RouteEstimate};
+use super::super::plan::{Dims, Plan, Prepared, Rates, RouteEstimate};
 use super::super::projection::Projection;
 use super::estimate;
 use super::project;
@@ -40,8 +40,17 @@ impl Family for LpvChecked {
         Ok(Cow::Owned(data.with_scheduling(mu)?))
     }
 
-    fn estimates(&self, dims: &Dims, _work: &Dataset, rates: &Rates) -> Vec<RouteEstimate> {
-        estimate::routes(self).into_iter().map(|route| estimate::estimate(route, dims, self, rates)).collect()
+    fn estimates(&self, dims: &Dims, _work: &Dataset, prepared: &Prepared, rates: &Rates) -> Vec<RouteEstimate> {
+        let rows = estimate::Independent::of(prepared);
+        estimate::routes(self).into_iter().map(|route| estimate::estimate(route, dims, self, rates, &rows)).collect()
+    }
+
+    /// The kernel layout of the data and each regression's exactly
+    /// dependent rows, where the primal route may be taken with a penalty
+    /// that allows dropping them (and its regressor table is of a size the
+    /// route could hold).
+    fn prepare(&self, work: &Dataset) -> Result<Prepared> {
+        super::prepare(self, work)
     }
 
     fn regression_rows(&self, dims: &Dims, _work: &Dataset) -> Option<usize> {
@@ -57,8 +66,15 @@ impl Family for LpvChecked {
         crate::kernel::select_backend_for(self.backend, plan.chosen.seconds)
     }
 
-    fn project(&self, work: &Dataset, backend: &dyn KernelBackend, route: Route, stage: Stage<'_>) -> Result<Projection> {
-        project(work, self, backend, route, stage)
+    fn project(
+        &self,
+        work: &Dataset,
+        prepared: &Prepared,
+        backend: &dyn KernelBackend,
+        route: Route,
+        stage: Stage<'_>,
+    ) -> Result<Projection> {
+        project(work, self, prepared, backend, route, stage)
     }
 
     fn provenance(&self, order: usize) -> Provenance {

@@ -10,10 +10,11 @@ mod family;
 mod select;
 
 use super::params::{LpvChecked, Route, Selection, Stage};
+use super::plan::Prepared;
 use super::projection::Projection;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec, Segmented};
+use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec, Reduction, Segmented};
 use crate::model::{Dependence, Structure};
 use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
 use faer::Mat;
@@ -121,9 +122,36 @@ pub(super) fn windows(opts: &LpvChecked) -> std::ops::Range<usize> {
     opts.windows.regressions(opts.variant)
 }
 
+/// The most primal regressor rows whose dependencies planning looks for:
+/// above it the row table alone is large, and the q × q Gram would not fit
+/// any machine this runs on (2^16 rows: 32 GiB).
+const MOST_PREPARED_ROWS: usize = 1 << 16;
+
+/// The LPV methods' [`Prepared`]: the data in kernel layout and each
+/// regression's [`Reduction`], where the primal route is allowed, with a
+/// penalty that allows it ([`reduces_rows`]), on scheduled data whose
+/// regressors have at most [`MOST_PREPARED_ROWS`] rows.
+pub(super) fn prepare(opts: &LpvChecked, data: &Dataset) -> Result<Prepared> {
+    let primal = estimate::routes(opts).contains(&Route::Primal);
+    if data.scheduling() == 0 || !primal || !reduces_rows(opts) {
+        return Ok(Prepared::default());
+    }
+    let parts = Parts::new(opts);
+    let (r, l, m) = (data.inputs(), data.outputs(), data.scheduling());
+    if windows(opts).any(|w| primal_rows(r, l, m, &parts.primal(w, true)).is_none_or(|q| q > MOST_PREPARED_ROWS)) {
+        return Ok(Prepared::default());
+    }
+    let kd = KernelData::new(data);
+    let reductions = windows(opts)
+        .map(|w| Reduction::find(&kd, &PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)?))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Prepared { kernel_data: Some(std::sync::Arc::new(kd)), reductions })
+}
+
 pub(super) fn project(
     data: &Dataset,
     opts: &LpvChecked,
+    prepared: &Prepared,
     backend: &dyn KernelBackend,
     route: Route,
     stage: Stage<'_>,
@@ -136,14 +164,22 @@ pub(super) fn project(
     let nt = data.check_windows(p, f, f * l + 1, "Γ·K·Z0 has f·l rows and needs more regression columns than that")?;
     stage("checked the scheduling");
     let parts = Parts::new(opts);
-    let kd = KernelData::new(data);
+    let owned;
+    let kd = match &prepared.kernel_data {
+        Some(kd) => kd.as_ref(),
+        None => {
+            owned = KernelData::new(data);
+            &owned
+        }
+    };
     let joined = Joined::of(data, p, f, backend);
     let gathered = joined.targets(data, p, f);
     let target = |i: usize| match &gathered {
         Some(t) => t[i].as_ref(),
         None => data.y().subcols(p + i, nt),
     };
-    let job = Job { kd: &kd, parts: &parts, opts, nt, backend: joined.backend(backend), starts: joined.starts() };
+    let job =
+        Job { kd, parts: &parts, opts, nt, backend: joined.backend(backend), starts: joined.starts(), reductions: &prepared.reductions };
     let (gkz, reports) = match route {
         Route::SelectedRows => packed(selected_form(job, target)?),
         Route::DenseKernel | Route::LowRankKernel => packed(kernel_form(job, target, route == Route::LowRankKernel, stage)?),
@@ -253,6 +289,9 @@ pub(super) struct Job<'a> {
     /// Each column's window start where the data hold several
     /// experiments (`None`: column k starts at sample k).
     pub(super) starts: Option<&'a [usize]>,
+    /// Per regression window, its primal regressor's reduction as planning
+    /// found it (empty: not looked for).
+    pub(super) reductions: &'a [Option<Reduction>],
 }
 
 /// A low-rank solve's pivot rows and its coefficients β in their basis.
@@ -468,6 +507,13 @@ pub(super) fn gather_w(opts: &LpvChecked, state: &PrimalLayout, solved: &[(Prima
     w
 }
 
+/// Whether the primal route drops a regressor's exactly dependent rows
+/// before its Gram ([`Reduction`]): for every penalty but ℓ1, whose
+/// coefficients are the regressor's own.
+pub(crate) fn reduces_rows(opts: &LpvChecked) -> bool {
+    opts.regularisation.penalty != crate::solve::Penalty::Bpdn
+}
+
 /// The primal form, streamed: for each regression, the Gram matrix of the
 /// augmented regressor [Φ; Y] is summed over blocks of samples by the
 /// backend (Φ, q × Ñ, is never stored), the coefficients Θ come from it
@@ -483,11 +529,11 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut reports = Vec::new();
     let mut solved = Vec::new();
-    for window in windows(opts) {
+    for (i, window) in windows(opts).enumerate() {
         let reg = PrimalLayout::new(kd, &parts.primal(window, true), usize::MAX)?;
-        stage(&format!("primal Gram of {} regressor rows over Ñ = {nt}", reg.regressors));
         let q = reg.regressors;
         let sol = if opts.regularisation == crate::solve::Regularisation::BPDN_CV {
+            stage(&format!("primal Gram of {q} regressor rows over Ñ = {nt}"));
             // λ by the last quarter of the columns, from its own Gram.
             let split = nt - nt / 4;
             let (fit, held) = (backend.primal_gram(kd, &reg, 0..split)?, backend.primal_gram(kd, &reg, split..nt)?);
@@ -502,10 +548,38 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
             )?;
             Solution { coefficients, report }
         } else {
-            let g = backend.primal_gram(kd, &reg, 0..nt)?;
+            // Exactly dependent rows dropped first (every penalty but ℓ1 is
+            // blind to an orthonormal change of basis, see `Reduction`).
+            let found;
+            let reduction = match job.reductions.get(i) {
+                Some(planned) => planned.as_ref(),
+                None if reduces_rows(opts) => {
+                    found = Reduction::find(kd, &reg)?;
+                    found.as_ref()
+                }
+                None => None,
+            };
+            let (g, q) = match reduction {
+                Some(red) => {
+                    stage(&format!("primal Gram of {} independent of {q} regressor rows over Ñ = {nt}", red.regressors()));
+                    (backend.primal_gram_reduced(kd, &reg, red, 0..nt)?, red.regressors())
+                }
+                None => {
+                    stage(&format!("primal Gram of {q} regressor rows over Ñ = {nt}"));
+                    (backend.primal_gram(kd, &reg, 0..nt)?, q)
+                }
+            };
             let y_energy: f64 = (0..l).map(|c| g[(q + c, q + c)]).sum();
             stage("primal solve");
-            solve_gram(g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q), y_energy, nt, &opts.regularisation)?
+            let (g, c) = (g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q));
+            let sol = match reduction {
+                Some(_) => crate::solve::solve_gram_independent(g, c, y_energy, nt, &opts.regularisation)?,
+                None => solve_gram(g, c, y_energy, nt, &opts.regularisation)?,
+            };
+            match reduction {
+                Some(red) => Solution { coefficients: red.expand(sol.coefficients.as_ref()), report: sol.report },
+                None => sol,
+            }
         };
         reports.push(sol.report);
         solved.push((reg, sol.coefficients));

@@ -5,7 +5,7 @@
 
 use super::super::family::{shared_provenance, Family, Realised};
 use super::super::params::{CcaForm, PeriodicChecked, Route, Stage};
-use super::super::plan::{Dims, Plan, Rates, RouteEstimate};
+use super::super::plan::{Dims, Plan, Prepared, Rates, RouteEstimate};
 use super::super::projection::Projection;
 use super::super::realise::realise_at;
 use super::{candidate_rank, project, PeriodicCandidates, PeriodicStates};
@@ -111,7 +111,7 @@ impl Family for PeriodicChecked {
         Ok(Cow::Borrowed(data))
     }
 
-    fn estimates(&self, dims: &Dims, _work: &Dataset, rates: &Rates) -> Vec<RouteEstimate> {
+    fn estimates(&self, dims: &Dims, _work: &Dataset, _prepared: &Prepared, rates: &Rates) -> Vec<RouteEstimate> {
         vec![per_phase(dims, self, rates)]
     }
 
@@ -128,7 +128,14 @@ impl Family for PeriodicChecked {
 
     /// Records the backend that did the work: the given one where it built
     /// Θ, the CPU where the explicit M ran on faer alone.
-    fn project(&self, work: &Dataset, backend: &dyn KernelBackend, route: Route, _stage: Stage<'_>) -> Result<Projection> {
+    fn project(
+        &self,
+        work: &Dataset,
+        _prepared: &Prepared,
+        backend: &dyn KernelBackend,
+        route: Route,
+        _stage: Stage<'_>,
+    ) -> Result<Projection> {
         let used = if self.cca == CcaForm::Kernel { backend.name() } else { CpuBackend.name() };
         Ok(Projection::periodic(project(work, self, backend)?, self.past(), self.future(), work.outputs())
             .with_route(route.name())

@@ -1,0 +1,352 @@
+//! A primal regressor without its exactly dependent rows.
+//!
+//! Each run of rows of a [`PrimalLayout`] is kron(P(k), s_{k+t}): a signal's
+//! channels s times the products P(k) = kron(µ_{k+t_n}, …, µ_{k+t_1}) of
+//! scheduling entries at several times. When those products are linearly
+//! dependent over the data (§4.8.1's scheduling [1, ρ, ½ sin(2πk/100) ρ,
+//! ½ cos(2πk/100) ρ]: sines and cosines at neighbouring times span fewer
+//! functions than their products count, and its 422 rows have rank 242),
+//! P(k) = M R(k) with M (m^n × d) orthonormal and d < m^n, and the run's
+//! rows are (M ⊗ I) kron(R(k), s_{k+t}). The whole regressor is then
+//! Φ = T Φ_r with T orthonormal (block diagonal over runs), and
+//!
+//! ```text
+//! Θ = Θ_r Tᵀ,   Θ_r = Y Φ_rᵀ (Φ_r Φ_rᵀ + λI)⁻¹
+//! ```
+//!
+//! exactly: ‖Θ‖² = ‖Θ T‖² + ‖Θ (I − T Tᵀ)‖², the second term only adds to
+//! the penalty, and Φ's null directions carry no fit. The hat matrix, so
+//! GCV, is that of Φ_r (Ñ − q_r + λ tr (G_r + λI)⁻¹ for the primal
+//! function). This holds for every penalty invariant under an orthonormal
+//! change of basis (Tikhonov, TSVD, minimum norm), not for ℓ1.
+//!
+//! The Gram of Φ_r costs q_r²·Ñ instead of q²·Ñ (3× fewer flops on §4.8.1)
+//! and its solve is q_r-sized. M is found step by step, one time at a
+//! time: R_i = V_iᵀ kron(µ_{k+t_i}, R_{i−1}(k)), V_i the eigenvectors of
+//! that candidate set's Gram above the rank tolerance (found by a pivoted
+//! Cholesky first; a full-rank step keeps V_i = I without an
+//! eigendecomposition). Only dependencies at rounding level are dropped
+//! (the tolerance of the primal solve's own rank test), so a regressor
+//! whose scheduling products are independent is left as it is.
+
+use super::primal::{gram_by_blocks, PrimalLayout, Segment};
+use super::KernelData;
+use crate::error::Result;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// The largest candidate set (m·d products) a step tests for dependence;
+/// a larger one is kept whole (its Gram would cost more than it saves).
+const MOST_CANDIDATES: usize = 1024;
+
+/// Columns per block while a step's candidate Gram is summed.
+const FIND_BLOCK: usize = 4096;
+
+/// One list of scheduling times and the orthonormal basis of its products.
+#[derive(Clone, Debug)]
+struct Family {
+    times: Vec<usize>,
+    /// V_i per time (m·d_{i−1} × d_i), `None` for a step kept whole.
+    steps: Vec<Option<Mat<f64>>>,
+    /// M = Π (I_m ⊗ ·) V_i: products (m^n) × reduced products (d).
+    basis: Mat<f64>,
+}
+
+impl Family {
+    /// The candidate products of step `i` at columns first..first + cols:
+    /// kron(µ_{k+t_i}, R_{i−1}(k)) with R after the steps before it (row
+    /// index = scheduling index · d + reduced index).
+    fn candidates(&self, data: &KernelData, first: usize, cols: usize, i: usize) -> Mat<f64> {
+        let mut r = Mat::<f64>::zeros(1, cols);
+        r.fill(1.0);
+        for step in 0..=i {
+            let c = kron_column(data, first, self.times[step], r.as_ref());
+            if step == i {
+                return c;
+            }
+            r = match &self.steps[step] {
+                Some(v) => v.transpose() * &c,
+                None => c,
+            };
+        }
+        r
+    }
+
+    /// R(k) = Mᵀ P(k) at columns first..first + cols (d × cols).
+    fn products(&self, data: &KernelData, first: usize, cols: usize) -> Mat<f64> {
+        let last = self.times.len() - 1;
+        let c = self.candidates(data, first, cols, last);
+        match &self.steps[last] {
+            Some(v) => v.transpose() * &c,
+            None => c,
+        }
+    }
+
+    fn reduced(&self) -> usize {
+        self.basis.ncols()
+    }
+
+    /// The products' basis for `times` over the columns `cols`.
+    fn find(data: &KernelData, times: &[usize], cols: Range<usize>) -> Result<Family> {
+        let m = data.m;
+        let mut fam = Family { times: times.to_vec(), steps: Vec::with_capacity(times.len()), basis: Mat::from_fn(1, 1, |_, _| 1.0) };
+        let mut d = 1;
+        for i in 0..times.len() {
+            let cand = m * d;
+            let v = if cand > MOST_CANDIDATES {
+                None
+            } else {
+                let mut s = Mat::<f64>::zeros(cand, cand);
+                let mut first = cols.start;
+                while first < cols.end {
+                    let len = FIND_BLOCK.min(cols.end - first);
+                    let c = fam.candidates(data, first, len, i);
+                    faer::linalg::matmul::matmul(s.as_mut(), Accum::Add, c.as_ref(), c.transpose(), 1.0, Par::Seq);
+                    first += len;
+                }
+                independent_basis(s.as_ref(), cols.len())?
+            };
+            let prev = &fam.basis;
+            let width = v.as_ref().map_or(cand, |v| v.ncols());
+            // M_i = (I_m ⊗ M_{i−1}) V_i: block row c of M_i is M_{i−1} times block row c of V_i.
+            let mut next = Mat::<f64>::zeros(m * prev.nrows(), width);
+            for c in 0..m {
+                let dst = next.as_mut().subrows_mut(c * prev.nrows(), prev.nrows());
+                match &v {
+                    Some(v) => {
+                        faer::linalg::matmul::matmul(dst, Accum::Replace, prev.as_ref(), v.as_ref().subrows(c * d, d), 1.0, Par::Seq)
+                    }
+                    None => dst.submatrix_mut(0, c * d, prev.nrows(), d).copy_from(prev),
+                }
+            }
+            fam.basis = next;
+            fam.steps.push(v);
+            d = width;
+        }
+        Ok(fam)
+    }
+}
+
+/// kron(µ_{k+t}, R(k)) for the columns k = first.. of `r` (row index =
+/// scheduling index · d + row of R), column by column.
+fn kron_column(data: &KernelData, first: usize, t: usize, r: MatRef<'_, f64>) -> Mat<f64> {
+    let (m, d) = (data.m, r.nrows());
+    let mut c = Mat::<f64>::zeros(m * d, r.ncols());
+    for j in 0..r.ncols() {
+        let mu = &data.mu[(first + j + t) * m..(first + j + t + 1) * m];
+        let src = r.col(j);
+        let dst = c.col_as_slice_mut(j);
+        for (a, &mc) in mu.iter().enumerate() {
+            for (b, x) in dst[a * d..(a + 1) * d].iter_mut().enumerate() {
+                *x = mc * src[b];
+            }
+        }
+    }
+    c
+}
+
+/// An orthonormal basis of the range of a PSD candidate Gram `s` over
+/// `samples` columns, or `None` where it has full rank: the eigenvectors
+/// above max(size, samples)·ε·Λ_max (the primal solve's rank tolerance).
+fn independent_basis(s: MatRef<'_, f64>, samples: usize) -> Result<Option<Mat<f64>>> {
+    let n = s.nrows();
+    let max_diag = (0..n).map(|i| s[(i, i)]).fold(0.0, f64::max);
+    if !(max_diag > 0.0) {
+        return Ok(None);
+    }
+    let tol = (n.max(samples) as f64) * f64::EPSILON * max_diag;
+    let (_, l, _) = crate::solve::pivoted_cholesky(s, tol);
+    if l.ncols() == n {
+        return Ok(None);
+    }
+    let (vals, vecs) = crate::solve::symmetric_eigen(s, "scheduling products' Gram")?;
+    let tol = (n.max(samples) as f64) * f64::EPSILON * vals[0];
+    let keep = vals.iter().take_while(|&&v| v > tol).count();
+    if keep == n || keep == 0 {
+        return Ok(None);
+    }
+    Ok(Some(vecs.subcols(0, keep).to_owned()))
+}
+
+/// Where one run sits in the full and in the reduced regressor.
+#[derive(Clone, Copy, Debug)]
+struct Span {
+    full: usize,
+    reduced: usize,
+    dim: usize,
+    /// Index into `families` of a reduced run.
+    family: Option<usize>,
+}
+
+/// The reduction Φ = T Φ_r of one primal regressor (see the module
+/// documentation), targets kept as they are.
+#[derive(Clone, Debug)]
+pub struct Reduction {
+    families: Vec<Family>,
+    spans: Vec<Span>,
+    /// Rows of Φ_r (targets excluded).
+    regressors: usize,
+    /// Rows of the full regressor (targets excluded).
+    full_regressors: usize,
+    targets: usize,
+}
+
+impl Reduction {
+    /// The exact dependencies among `layout`'s scheduling products over
+    /// every column the layout can read (a superset of any columns a Gram
+    /// sums: a dependence there holds on each subset); `None` where there
+    /// are none (or no scheduling).
+    pub fn find(data: &KernelData, layout: &PrimalLayout) -> Result<Option<Reduction>> {
+        let Some(last) = (data.n + 1).checked_sub(layout.span) else { return Ok(None) };
+        if data.m < 2 || last < 2 {
+            return Ok(None);
+        }
+        let mut families: Vec<Family> = Vec::new();
+        let mut spans = Vec::with_capacity(layout.segments.len());
+        let (mut full, mut reduced) = (0, 0);
+        for seg in &layout.segments {
+            let rows = seg.rows(data.m);
+            let family = if seg.times.len() < 2 {
+                None
+            } else {
+                let at = match families.iter().position(|f| f.times == seg.times) {
+                    Some(at) => at,
+                    None => {
+                        families.push(Family::find(data, &seg.times, 0..last)?);
+                        families.len() - 1
+                    }
+                };
+                (families[at].reduced() < families[at].basis.nrows()).then_some(at)
+            };
+            spans.push(Span { full, reduced, dim: seg.dim, family });
+            full += rows;
+            reduced += family.map_or(rows, |f| seg.dim * families[f].reduced());
+        }
+        if spans.iter().all(|s| s.family.is_none()) {
+            return Ok(None);
+        }
+        let targets = layout.targets;
+        Ok(Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets }))
+    }
+
+    /// Rows of the reduced regressor Φ_r, targets excluded.
+    pub fn regressors(&self) -> usize {
+        self.regressors
+    }
+
+    /// Rows of the reduced regressor with its targets.
+    pub fn rows(&self) -> usize {
+        self.regressors + self.targets
+    }
+
+    /// The reduced regressor's columns from `first` on into `out` (all its
+    /// rows, targets included), in parallel over chunks of columns.
+    fn fill_block(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
+        const CHUNK: usize = 64;
+        out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
+            let start = first + chunk * CHUNK;
+            let cols = part.ncols();
+            let products: Vec<Option<Mat<f64>>> = (0..self.families.len())
+                .map(|f| self.spans.iter().any(|s| s.family == Some(f)).then(|| self.families[f].products(data, start, cols)))
+                .collect();
+            for (seg, span) in layout.segments.iter().zip(&self.spans) {
+                match span.family {
+                    None => {
+                        for j in 0..cols {
+                            let col =
+                                part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                            seg.fill(data, start + j, &mut col[span.reduced..]);
+                        }
+                    }
+                    Some(f) => {
+                        let r = products[f].as_ref().expect("products of every family in use");
+                        fill_reduced(seg, data, r.as_ref(), start, span.reduced, part.as_mut());
+                    }
+                }
+            }
+        });
+    }
+
+    /// The Gram matrix of [Φ_r; Y] over the columns `cols` (the CPU f64
+    /// reference of [`super::KernelBackend::primal_gram_reduced`]).
+    pub fn gram_cpu(&self, data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
+        layout.check(data, &cols)?;
+        Ok(gram_by_blocks(self.rows(), cols, |first, blk| self.fill_block(data, layout, first, blk)))
+    }
+
+    /// The reduced Gram Tᵀ G T of the full one (q + l square, targets
+    /// included), for a backend that builds only full Grams.
+    pub fn project(&self, g: MatRef<'_, f64>) -> Mat<f64> {
+        let half = self.right(g);
+        self.right(half.transpose()).transpose().to_owned()
+    }
+
+    /// A T (`a`: rows × full columns, targets included).
+    fn right(&self, a: MatRef<'_, f64>) -> Mat<f64> {
+        let total = self.full_regressors + self.targets;
+        let mut out = Mat::<f64>::zeros(a.nrows(), self.rows());
+        for (i, span) in self.spans.iter().enumerate() {
+            let full_end = self.spans.get(i + 1).map_or(total, |s| s.full);
+            match span.family {
+                None => out.as_mut().subcols_mut(span.reduced, full_end - span.full).copy_from(a.subcols(span.full, full_end - span.full)),
+                Some(f) => {
+                    let basis = &self.families[f].basis;
+                    for ch in 0..span.dim {
+                        let x = Mat::from_fn(a.nrows(), basis.nrows(), |r, p| a[(r, span.full + ch + span.dim * p)]);
+                        let y = &x * basis;
+                        for b in 0..basis.ncols() {
+                            out.col_mut(span.reduced + ch + span.dim * b).copy_from(y.col(b));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Θ = Θ_r Tᵀ: the reduced regression's coefficients (outputs × q_r) on
+    /// the full regressor's rows (outputs × q).
+    pub fn expand(&self, theta: MatRef<'_, f64>) -> Mat<f64> {
+        let mut out = Mat::<f64>::zeros(theta.nrows(), self.full_regressors);
+        for (i, span) in self.spans.iter().enumerate() {
+            if span.full >= self.full_regressors {
+                break;
+            }
+            let full_end = self.spans.get(i + 1).map_or(self.full_regressors, |s| s.full).min(self.full_regressors);
+            match span.family {
+                None => {
+                    out.as_mut().subcols_mut(span.full, full_end - span.full).copy_from(theta.subcols(span.reduced, full_end - span.full))
+                }
+                Some(f) => {
+                    let basis = &self.families[f].basis;
+                    for ch in 0..span.dim {
+                        let x = Mat::from_fn(theta.nrows(), basis.ncols(), |r, b| theta[(r, span.reduced + ch + span.dim * b)]);
+                        let y = &x * basis.transpose();
+                        for p in 0..basis.nrows() {
+                            out.col_mut(span.full + ch + span.dim * p).copy_from(y.col(p));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A reduced run's rows kron(R(k), s_{k+t}) (row = channel + dim · reduced
+/// product) at the chunk's columns, from row `offset` of `out`.
+fn fill_reduced(seg: &Segment, data: &KernelData, r: MatRef<'_, f64>, start: usize, offset: usize, mut out: MatMut<'_, f64>) {
+    let dim = seg.dim;
+    for j in 0..out.ncols() {
+        let s = seg.signal(data, start + j);
+        let rj = r.col(j);
+        let col = out.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+        for (b, dst) in col[offset..offset + dim * r.nrows()].chunks_exact_mut(dim).enumerate() {
+            let rb = rj[b];
+            for (x, &sc) in dst.iter_mut().zip(s) {
+                *x = rb * sc;
+            }
+        }
+    }
+}
