@@ -25,7 +25,7 @@ pub struct Rates {
     /// Householder tridiagonalisation (GCV without eigenvectors).
     pub tridiag: f64,
     /// Tikhonov + GCV by the tridiagonal route below 512 rows, where the
-    /// reduction runs on one thread and the search's ~150 evaluations of
+    /// reduction runs on one thread and the search's ~160 evaluations of
     /// O(n) each are a visible share: the whole solve, counted as 4/3·n³.
     pub tridiag_small: f64,
     /// Vector updates that stream through memory (pivoted Cholesky).

@@ -32,6 +32,8 @@
 use super::primal::{gram_by_blocks, PrimalLayout, Segment};
 use super::KernelData;
 use crate::error::Result;
+use crate::linalg::mul_seq;
+use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
 use std::ops::Range;
@@ -66,7 +68,7 @@ impl Family {
                 return c;
             }
             r = match &self.steps[step] {
-                Some(v) => v.transpose() * &c,
+                Some(v) => mul_seq(v.transpose(), c.as_ref()),
                 None => c,
             };
         }
@@ -78,7 +80,7 @@ impl Family {
         let last = self.times.len() - 1;
         let c = self.candidates(data, first, cols, last);
         match &self.steps[last] {
-            Some(v) => v.transpose() * &c,
+            Some(v) => mul_seq(v.transpose(), c.as_ref()),
             None => c,
         }
     }
@@ -97,15 +99,39 @@ impl Family {
             let v = if cand > MOST_CANDIDATES {
                 None
             } else {
-                let mut s = Mat::<f64>::zeros(cand, cand);
-                let mut first = cols.start;
-                while first < cols.end {
+                // The candidates' Gram, block by block: in parallel over
+                // blocks on long records, summed in block order (the same
+                // bits whatever the threads).
+                let starts: Vec<usize> = cols.clone().step_by(FIND_BLOCK).collect();
+                let lower = |first: &usize| {
                     let len = FIND_BLOCK.min(cols.end - first);
-                    let c = fam.candidates(data, first, len, i);
-                    faer::linalg::matmul::matmul(s.as_mut(), Accum::Add, c.as_ref(), c.transpose(), 1.0, Par::Seq);
-                    first += len;
+                    let c = fam.candidates(data, *first, len, i);
+                    let mut s = Mat::<f64>::zeros(cand, cand);
+                    tri_matmul(
+                        s.as_mut(),
+                        BlockStructure::TriangularLower,
+                        Accum::Replace,
+                        c.as_ref(),
+                        BlockStructure::Rectangular,
+                        c.transpose(),
+                        BlockStructure::Rectangular,
+                        1.0,
+                        Par::Seq,
+                    );
+                    s
+                };
+                let parts: Vec<Mat<f64>> =
+                    if starts.len() > 1 { starts.par_iter().map(lower).collect() } else { starts.iter().map(lower).collect() };
+                let mut s = Mat::<f64>::zeros(cand, cand);
+                for part in &parts {
+                    s += part;
                 }
-                independent_basis(s.as_ref(), cols.len())?
+                for j in 0..cand {
+                    for r in 0..j {
+                        s[(r, j)] = s[(j, r)];
+                    }
+                }
+                independent_basis(s.as_ref(), cols.len())
             };
             let prev = &fam.basis;
             let width = v.as_ref().map_or(cand, |v| v.ncols());
@@ -147,26 +173,50 @@ fn kron_column(data: &KernelData, first: usize, t: usize, r: MatRef<'_, f64>) ->
 }
 
 /// An orthonormal basis of the range of a PSD candidate Gram `s` over
-/// `samples` columns, or `None` where it has full rank: the eigenvectors
-/// above max(size, samples)·ε·Λ_max (the primal solve's rank tolerance).
-fn independent_basis(s: MatRef<'_, f64>, samples: usize) -> Result<Option<Mat<f64>>> {
+/// `samples` columns, or `None` where it has full rank: its pivoted
+/// Cholesky factor, stopped where every pivot left is at most
+/// max(size, samples)·ε·max sᵢᵢ (the primal solve's rank tolerance), spans
+/// the range; the Q of its QR is the basis.
+fn independent_basis(s: MatRef<'_, f64>, samples: usize) -> Option<Mat<f64>> {
     let n = s.nrows();
     let max_diag = (0..n).map(|i| s[(i, i)]).fold(0.0, f64::max);
     if !(max_diag > 0.0) {
-        return Ok(None);
+        return None;
     }
     let tol = (n.max(samples) as f64) * f64::EPSILON * max_diag;
-    let (_, l, _) = crate::solve::pivoted_cholesky(s, tol);
-    if l.ncols() == n {
-        return Ok(None);
+    let (perm, l, _) = crate::solve::pivoted_cholesky(s, tol);
+    let rank = l.ncols();
+    if rank == n || rank == 0 {
+        return None;
     }
-    let (vals, vecs) = crate::solve::symmetric_eigen(s, "scheduling products' Gram")?;
-    let tol = (n.max(samples) as f64) * f64::EPSILON * vals[0];
-    let keep = vals.iter().take_while(|&&v| v > tol).count();
-    if keep == n || keep == 0 {
-        return Ok(None);
+    // Rows back in s's order: s ≈ F Fᵀ with F = P L.
+    let mut f = Mat::<f64>::zeros(n, rank);
+    for (i, &row) in perm.iter().enumerate() {
+        for c in 0..rank {
+            f[(row, c)] = l[(i, c)];
+        }
     }
-    Ok(Some(vecs.subcols(0, keep).to_owned()))
+    Some(orthonormal_columns(f))
+}
+
+/// An orthonormal basis of the columns of `f` (full column rank) by
+/// classical Gram–Schmidt run twice per column ("twice is enough":
+/// orthogonal to rounding while cond(f)·ε < 1), on the calling thread.
+fn orthonormal_columns(mut f: Mat<f64>) -> Mat<f64> {
+    for c in 0..f.ncols() {
+        for _ in 0..2 {
+            let (done, mut rest) = f.as_mut().split_at_col_mut(c);
+            let mut v = rest.as_mut().col_mut(0);
+            let coeffs: Vec<f64> = (0..c).map(|p| done.as_ref().col(p).transpose() * v.as_ref()).collect();
+            for (p, k) in coeffs.into_iter().enumerate() {
+                v += faer::Scale(-k) * done.as_ref().col(p);
+            }
+        }
+        let norm = f.col(c).norm_l2();
+        let mut v = f.col_mut(c);
+        v *= faer::Scale(1.0 / norm);
+    }
+    f
 }
 
 /// Where one run sits in the full and in the reduced regressor.
@@ -243,7 +293,8 @@ impl Reduction {
     /// The reduced regressor's columns from `first` on into `out` (all its
     /// rows, targets included), in parallel over chunks of columns.
     fn fill_block(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
-        const CHUNK: usize = 64;
+        // Wide enough that the products' small GEMMs are not call overhead.
+        const CHUNK: usize = 256;
         out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
             let start = first + chunk * CHUNK;
             let cols = part.ncols();
@@ -294,7 +345,7 @@ impl Reduction {
                     let basis = &self.families[f].basis;
                     for ch in 0..span.dim {
                         let x = Mat::from_fn(a.nrows(), basis.nrows(), |r, p| a[(r, span.full + ch + span.dim * p)]);
-                        let y = &x * basis;
+                        let y = mul_seq(x.as_ref(), basis.as_ref());
                         for b in 0..basis.ncols() {
                             out.col_mut(span.reduced + ch + span.dim * b).copy_from(y.col(b));
                         }
@@ -322,7 +373,7 @@ impl Reduction {
                     let basis = &self.families[f].basis;
                     for ch in 0..span.dim {
                         let x = Mat::from_fn(theta.nrows(), basis.ncols(), |r, b| theta[(r, span.reduced + ch + span.dim * b)]);
-                        let y = &x * basis.transpose();
+                        let y = mul_seq(x.as_ref(), basis.transpose());
                         for p in 0..basis.nrows() {
                             out.col_mut(span.full + ch + span.dim * p).copy_from(y.col(p));
                         }
