@@ -134,3 +134,29 @@ fn independent_scheduling_is_left_whole() {
         assert!(Reduction::find(&kd, &layout).unwrap().is_none(), "{spec:?} reduced");
     }
 }
+
+/// The whole primal route with its dependent rows dropped (the regression's
+/// Gram and Z0 both) against the dense kernel route, which never forms a
+/// regressor, on §4.8.1 data at a fixed λ: the same Γ·K·Z0 to 1e-9
+/// relative (both solve the same regularised regression; the kernel's
+/// conditioning squares Φ's, ~κ²ε), for PBSIDopt and PBSID, with a
+/// constant and a varying C.
+#[test]
+fn the_reduced_primal_route_gives_the_kernel_routes_projection() {
+    use lpvsid::identify::{fit, Form, LowRank, LpvParams, Method, Order};
+    let exp = Verdult::builtin().generate(1200, Some(40.0), 7).unwrap();
+    for (method, p) in [(Method::LpvPbsidOpt, 3), (Method::LpvPbsid, 2)] {
+        for structure in ["default", "B=pv,C=pv,D=pv,K=pv"] {
+            let mut base = LpvParams::opt(p, p).order(Order::Fixed(4)).regularisation(Regularisation::tikhonov(5.0));
+            base.variant = method.variant();
+            if structure != "default" {
+                base = base.structure(lpvsid::Structure::parse(structure, lpvsid::Structure::CHAPTER4).unwrap());
+            }
+            let primal = fit(&exp.train, &base.clone().form(Form::Primal)).unwrap();
+            assert_eq!(primal.route(), Some("primal"));
+            let dense = fit(&exp.train, &base.form(Form::Kernel).low_rank(LowRank::Off)).unwrap();
+            let d = (dense.gamma_k_z0() - primal.gamma_k_z0()).norm_l2() / dense.gamma_k_z0().norm_l2();
+            assert!(d < 1e-9, "{method} {structure}: Γ·K·Z0 differs by {d:e}");
+        }
+    }
+}

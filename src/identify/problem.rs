@@ -183,8 +183,13 @@ impl<'b> Problem<'b> {
     fn project_observed(self, stage: Stage<'_>) -> Result<Projection> {
         let problem = self.choose_backend()?;
         let (backend, _) = problem.backend.as_ref().expect("choose_backend sets the backend");
-        let bound = problem.bound;
-        let projection = bound.params.family().project(&bound.work, &bound.prepared, backend.get(), bound.plan.chosen.route, stage)?;
+        let mut bound = problem.bound;
+        // What planning prepared goes with the projection: its kernel
+        // layout is a copy of the data (72 MB at §4.8.1's N = 10⁶), not to
+        // be held through the realisation.
+        let prepared = std::mem::take(&mut bound.prepared);
+        let projection = bound.params.family().project(&bound.work, &prepared, backend.get(), bound.plan.chosen.route, stage)?;
+        drop(prepared);
         Ok(projection.bind(bound))
     }
 

@@ -157,19 +157,33 @@ impl Family {
 /// kron(µ_{k+t}, R(k)) for the columns k = first.. of `r` (row index =
 /// scheduling index · d + row of R), column by column.
 fn kron_column(data: &KernelData, first: usize, t: usize, r: MatRef<'_, f64>) -> Mat<f64> {
-    let (m, d) = (data.m, r.nrows());
-    let mut c = Mat::<f64>::zeros(m * d, r.ncols());
-    for j in 0..r.ncols() {
-        let mu = &data.mu[(first + j + t) * m..(first + j + t + 1) * m];
-        let src = r.col(j);
-        let dst = c.col_as_slice_mut(j);
-        for (a, &mc) in mu.iter().enumerate() {
-            for (b, x) in dst[a * d..(a + 1) * d].iter_mut().enumerate() {
-                *x = mc * src[b];
+    struct Pass<'a> {
+        data: &'a KernelData,
+        first: usize,
+        t: usize,
+        r: MatRef<'a, f64>,
+    }
+    impl pulp::WithSimd for Pass<'_> {
+        type Output = Mat<f64>;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> Mat<f64> {
+            let Pass { data, first, t, r } = self;
+            let (m, d) = (data.m, r.nrows());
+            let mut c = Mat::<f64>::zeros(m * d, r.ncols());
+            for j in 0..r.ncols() {
+                let mu = &data.mu[(first + j + t) * m..(first + j + t + 1) * m];
+                let src = r.col(j).try_as_col_major().expect("a column of a matrix is contiguous").as_slice();
+                let dst = c.col_as_slice_mut(j);
+                for (block, &mc) in dst.chunks_exact_mut(d).zip(mu) {
+                    for (x, &v) in block.iter_mut().zip(src) {
+                        *x = mc * v;
+                    }
+                }
             }
+            c
         }
     }
-    c
+    pulp::Arch::new().dispatch(Pass { data, first, t, r })
 }
 
 /// An orthonormal basis of the range of a PSD candidate Gram `s` over
@@ -280,6 +294,47 @@ impl Reduction {
         Ok(Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets }))
     }
 
+    /// The reduction of another regressor of the same data (the state
+    /// regressor Z0 of a regression's window) from this one's families: its
+    /// runs whose scheduling times have a reduced family here are reduced
+    /// by it, the others kept whole. Valid on the columns this reduction
+    /// was found over (the bases are exact there); `None` where no run of
+    /// `layout` is reduced, or one has times with no family here.
+    pub fn reuse(&self, data: &KernelData, layout: &PrimalLayout) -> Option<Reduction> {
+        let mut spans = Vec::with_capacity(layout.segments.len());
+        let (mut full, mut reduced) = (0, 0);
+        for seg in &layout.segments {
+            let rows = seg.rows(data.m);
+            let family = if seg.times.len() < 2 {
+                None
+            } else {
+                let at = self.families.iter().position(|f| f.times == seg.times)?;
+                (self.families[at].reduced() < self.families[at].basis.nrows()).then_some(at)
+            };
+            spans.push(Span { full, reduced, dim: seg.dim, family });
+            full += rows;
+            reduced += family.map_or(rows, |f| seg.dim * self.families[f].reduced());
+        }
+        if spans.iter().all(|s| s.family.is_none()) {
+            return None;
+        }
+        let targets = layout.targets;
+        Some(Reduction { families: self.families.clone(), spans, regressors: reduced - targets, full_regressors: full - targets, targets })
+    }
+
+    /// W·T (`w`: rows × the full regressor's rows, targets included): the
+    /// coefficients of a product W·Φ on the reduced regressor's rows, W·Φ
+    /// = (W·T)·Φ_r.
+    pub fn on_reduced(&self, w: MatRef<'_, f64>) -> Mat<f64> {
+        self.right(w)
+    }
+
+    /// The reduced regressor's columns `first..first + out.ncols()` into
+    /// `out` (all its rows, targets included).
+    pub fn block_into(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
+        self.fill_block(data, layout, first, out);
+    }
+
     /// Rows of the reduced regressor Φ_r, targets excluded.
     pub fn regressors(&self) -> usize {
         self.regressors
@@ -386,15 +441,58 @@ impl Reduction {
 }
 
 /// A reduced run's rows kron(R(k), s_{k+t}) (row = channel + dim · reduced
-/// product) at the chunk's columns, from row `offset` of `out`.
-fn fill_reduced(seg: &Segment, data: &KernelData, r: MatRef<'_, f64>, start: usize, offset: usize, mut out: MatMut<'_, f64>) {
+/// product) at the chunk's columns, from row `offset` of `out`: compiled
+/// for the machine's vector instructions (pulp's dispatch), the channels a
+/// compile-time count for the usual one to four.
+fn fill_reduced(seg: &Segment, data: &KernelData, r: MatRef<'_, f64>, start: usize, offset: usize, out: MatMut<'_, f64>) {
+    struct Pass<'a> {
+        seg: &'a Segment,
+        data: &'a KernelData,
+        r: MatRef<'a, f64>,
+        start: usize,
+        offset: usize,
+        out: MatMut<'a, f64>,
+    }
+    impl pulp::WithSimd for Pass<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Pass { seg, data, r, start, offset, out } = self;
+            match seg.dim {
+                1 => kron_into::<1>(seg, data, r, start, offset, out),
+                2 => kron_into::<2>(seg, data, r, start, offset, out),
+                3 => kron_into::<3>(seg, data, r, start, offset, out),
+                4 => kron_into::<4>(seg, data, r, start, offset, out),
+                _ => kron_into_any(seg, data, r, start, offset, out),
+            }
+        }
+    }
+    pulp::Arch::new().dispatch(Pass { seg, data, r, start, offset, out })
+}
+
+#[inline(always)]
+fn kron_into<const D: usize>(seg: &Segment, data: &KernelData, r: MatRef<'_, f64>, start: usize, offset: usize, mut out: MatMut<'_, f64>) {
+    let d = r.nrows();
+    for j in 0..out.ncols() {
+        let s: [f64; D] = seg.signal(data, start + j).try_into().expect("a run's channels");
+        let rj = r.col(j).try_as_col_major().expect("a column of a matrix is contiguous").as_slice();
+        let col = out.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+        for (dst, &rb) in col[offset..offset + D * d].chunks_exact_mut(D).zip(rj) {
+            for c in 0..D {
+                dst[c] = rb * s[c];
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn kron_into_any(seg: &Segment, data: &KernelData, r: MatRef<'_, f64>, start: usize, offset: usize, mut out: MatMut<'_, f64>) {
     let dim = seg.dim;
     for j in 0..out.ncols() {
         let s = seg.signal(data, start + j);
-        let rj = r.col(j);
+        let rj = r.col(j).try_as_col_major().expect("a column of a matrix is contiguous").as_slice();
         let col = out.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
-        for (b, dst) in col[offset..offset + dim * r.nrows()].chunks_exact_mut(dim).enumerate() {
-            let rb = rj[b];
+        for (dst, &rb) in col[offset..offset + dim * r.nrows()].chunks_exact_mut(dim).zip(rj) {
             for (x, &sc) in dst.iter_mut().zip(s) {
                 *x = rb * sc;
             }

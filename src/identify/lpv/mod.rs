@@ -529,6 +529,9 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
     let state = PrimalLayout::new(kd, &parts.primal(p, false), usize::MAX)?;
     let mut reports = Vec::new();
     let mut solved = Vec::new();
+    // The first regression's reduction (window p, whose runs have the
+    // state regressor's scheduling times), for Z0.
+    let mut first_reduction: Option<Reduction> = None;
     for (i, window) in windows(opts).enumerate() {
         let reg = PrimalLayout::new(kd, &parts.primal(window, true), usize::MAX)?;
         let q = reg.regressors;
@@ -576,6 +579,9 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
                 Some(_) => crate::solve::solve_gram_independent(g, c, y_energy, nt, &opts.regularisation)?,
                 None => solve_gram(g, c, y_energy, nt, &opts.regularisation)?,
             };
+            if i == 0 {
+                first_reduction = reduction.cloned();
+            }
             match reduction {
                 Some(red) => Solution { coefficients: red.expand(sol.coefficients.as_ref()), report: sol.report },
                 None => sol,
@@ -596,13 +602,33 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
     let at = |c: usize| starts.map_or(c, |s| s[c]);
     state.check(kd, &(0..at(nt - 1) + 1))?;
     let fl = f * l;
-    let qs = state.rows();
-    let wt: Vec<f64> = (0..qs).flat_map(|r| (0..fl).map(move |i| (r, i))).map(|(r, i)| w[(i, r)]).collect();
     let mut values = vec![0.0; fl * nt];
     const STEP: usize = 256;
-    values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
-        let mut fill = |j: usize, z: &mut [f64]| state.fill_column(kd, at(b * STEP + j), z);
-        crate::linalg::times_columns(&wt, fl, out.len() / fl, &mut fill, out);
-    });
+    // On one record whose regression dropped dependent rows, Z0's runs
+    // with the same scheduling times drop them too: W·Z0 = (W·T)·Z0_r,
+    // Z0_r's columns filled a block at a time (its bases are exact on every
+    // column the regression's were found over, which holds Z0's).
+    let reduced_state = if starts.is_none() { first_reduction.as_ref().and_then(|r| r.reuse(kd, &state)) } else { None };
+    let transposed = |w: &Mat<f64>| -> Vec<f64> { (0..w.ncols()).flat_map(|r| (0..fl).map(move |i| w[(i, r)])).collect() };
+    match &reduced_state {
+        Some(sr) => {
+            let wt = transposed(&sr.on_reduced(w.as_ref()));
+            let qs = sr.rows();
+            values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
+                let cols = out.len() / fl;
+                let mut z0 = Mat::<f64>::zeros(qs, cols);
+                sr.block_into(kd, &state, b * STEP, z0.as_mut());
+                let mut fill = |j: usize, z: &mut [f64]| z.copy_from_slice(z0.col_as_slice(j));
+                crate::linalg::times_columns(&wt, fl, cols, &mut fill, out);
+            });
+        }
+        None => {
+            let wt = transposed(&w);
+            values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
+                let mut fill = |j: usize, z: &mut [f64]| state.fill_column(kd, at(b * STEP + j), z);
+                crate::linalg::times_columns(&wt, fl, out.len() / fl, &mut fill, out);
+            });
+        }
+    }
     Ok((crate::data::Packed::from_values(values, fl, nt), reports))
 }
