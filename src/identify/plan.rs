@@ -251,6 +251,9 @@ pub(crate) struct Prepared {
     pub(crate) kernel_data: Option<std::sync::Arc<crate::kernel::KernelData>>,
     /// Per regression window (from the first), its regressor's reduction.
     pub(crate) reductions: Vec<Option<crate::kernel::Reduction>>,
+    /// The flops the search for those reductions took while binding (every
+    /// route pays them).
+    pub(crate) search_flops: f64,
 }
 
 impl std::fmt::Debug for Prepared {

@@ -90,15 +90,19 @@ impl Family {
     }
 
     /// The products' basis for `times` over the columns `cols`.
-    fn find(data: &KernelData, times: &[usize], cols: Range<usize>) -> Result<Family> {
+    /// The family of `times` and the flops its search took (each tested
+    /// step's candidate Gram, its lower triangle: cand²·columns).
+    fn find(data: &KernelData, times: &[usize], cols: Range<usize>) -> Result<(Family, f64)> {
         let m = data.m;
         let mut fam = Family { times: times.to_vec(), steps: Vec::with_capacity(times.len()), basis: Mat::from_fn(1, 1, |_, _| 1.0) };
         let mut d = 1;
+        let mut flops = 0.0;
         for i in 0..times.len() {
             let cand = m * d;
             let v = if cand > MOST_CANDIDATES {
                 None
             } else {
+                flops += (cand * cand * cols.len()) as f64;
                 // The candidates' Gram, block by block: in parallel over
                 // blocks on long records, summed in block order (the same
                 // bits whatever the threads).
@@ -150,7 +154,7 @@ impl Family {
             fam.steps.push(v);
             d = width;
         }
-        Ok(fam)
+        Ok((fam, flops))
     }
 }
 
@@ -262,10 +266,17 @@ impl Reduction {
     /// sums: a dependence there holds on each subset); `None` where there
     /// are none (or no scheduling).
     pub fn find(data: &KernelData, layout: &PrimalLayout) -> Result<Option<Reduction>> {
-        let Some(last) = (data.n + 1).checked_sub(layout.span) else { return Ok(None) };
+        Ok(Self::find_counted(data, layout)?.0)
+    }
+
+    /// [`Self::find`] and the flops the search took (what the planner
+    /// prices it at: every tested step's candidate Gram, cand² per column).
+    pub fn find_counted(data: &KernelData, layout: &PrimalLayout) -> Result<(Option<Reduction>, f64)> {
+        let Some(last) = (data.n + 1).checked_sub(layout.span) else { return Ok((None, 0.0)) };
         if data.m < 2 || last < 2 {
-            return Ok(None);
+            return Ok((None, 0.0));
         }
+        let mut flops = 0.0;
         let mut families: Vec<Family> = Vec::new();
         let mut spans = Vec::with_capacity(layout.segments.len());
         let (mut full, mut reduced) = (0, 0);
@@ -277,7 +288,9 @@ impl Reduction {
                 let at = match families.iter().position(|f| f.times == seg.times) {
                     Some(at) => at,
                     None => {
-                        families.push(Family::find(data, &seg.times, 0..last)?);
+                        let (family, cost) = Family::find(data, &seg.times, 0..last)?;
+                        flops += cost;
+                        families.push(family);
                         families.len() - 1
                     }
                 };
@@ -288,10 +301,10 @@ impl Reduction {
             reduced += family.map_or(rows, |f| seg.dim * families[f].reduced());
         }
         if spans.iter().all(|s| s.family.is_none()) {
-            return Ok(None);
+            return Ok((None, flops));
         }
         let targets = layout.targets;
-        Ok(Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets }))
+        Ok((Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets }), flops))
     }
 
     /// The reduction of another regressor of the same data (the state

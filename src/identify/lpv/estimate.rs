@@ -14,18 +14,25 @@ use crate::solve::Regularisation;
 /// them: the primal route's Gram and solve are that size, and they bound
 /// the kernel's rank.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Independent(Vec<Option<usize>>);
+pub(crate) struct Independent {
+    rows: Vec<Option<usize>>,
+    /// The flops the search took while binding.
+    search_flops: f64,
+}
 
 impl Independent {
     pub(crate) fn of(prepared: &Prepared) -> Self {
-        Independent(prepared.reductions.iter().map(|r| r.as_ref().map(|r| r.regressors())).collect())
+        Independent {
+            rows: prepared.reductions.iter().map(|r| r.as_ref().map(|r| r.regressors())).collect(),
+            search_flops: prepared.search_flops,
+        }
     }
 
     /// Rows of window `w`'s regressor after the reduction (the full count
     /// where none was found or looked for); `None` on overflow.
     fn rows(&self, d: &Dims, opts: &LpvChecked, w: usize) -> Option<usize> {
         let first = windows(opts).start;
-        match self.0.get(w - first) {
+        match self.rows.get(w - first) {
             Some(Some(q)) => Some(*q),
             _ => primal_rows(d.r, d.l, d.m, &Parts::new(opts).primal(w, true)),
         }
@@ -40,7 +47,11 @@ pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates,
         Route::LowRankKernel => low_rank(d, opts, rates, rows),
         _ => selected(d, opts, rates),
     };
-    e.flops += shared_flops(d, opts);
+    e.flops += shared_flops(d, opts) + rows.search_flops;
+    // The search for dependent rows, small Grams of the scheduling
+    // products streamed over the data: at about the vector-update rate
+    // (2.8 Mflop in 0.3 ms on §4.8.1 at N = 1000, p = 3, measured).
+    e.seconds += rows.search_flops / rates.axpy;
     e
 }
 

@@ -142,10 +142,12 @@ pub(super) fn prepare(opts: &LpvChecked, data: &Dataset) -> Result<Prepared> {
         return Ok(Prepared::default());
     }
     let kd = KernelData::new(data);
-    let reductions = windows(opts)
-        .map(|w| Reduction::find(&kd, &PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)?))
+    let found = windows(opts)
+        .map(|w| Reduction::find_counted(&kd, &PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)?))
         .collect::<Result<Vec<_>>>()?;
-    Ok(Prepared { kernel_data: Some(std::sync::Arc::new(kd)), reductions })
+    let search_flops = found.iter().map(|(_, f)| f).sum();
+    let reductions = found.into_iter().map(|(r, _)| r).collect();
+    Ok(Prepared { kernel_data: Some(std::sync::Arc::new(kd)), reductions, search_flops })
 }
 
 pub(super) fn project(
