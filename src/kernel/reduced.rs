@@ -269,6 +269,32 @@ impl Reduction {
         Ok(Self::find_counted(data, layout)?.0)
     }
 
+    /// The most flops [`Self::find_counted`] can take on `layout` over
+    /// `columns` samples with m scheduling signals: every step tested with
+    /// no dependency found before it (m^i candidates at step i, up to the
+    /// largest set a step tests).
+    pub fn search_bound(m: usize, layout: &PrimalLayout, columns: usize) -> f64 {
+        if m < 2 {
+            return 0.0;
+        }
+        let mut seen: Vec<&[usize]> = Vec::new();
+        let mut flops = 0.0;
+        for seg in &layout.segments {
+            if seg.times.len() < 2 || seen.contains(&seg.times.as_slice()) {
+                continue;
+            }
+            seen.push(&seg.times);
+            let mut cand = 1usize;
+            for _ in &seg.times {
+                cand = cand.saturating_mul(m);
+                if cand <= MOST_CANDIDATES {
+                    flops += (cand * cand) as f64 * columns as f64;
+                }
+            }
+        }
+        flops
+    }
+
     /// [`Self::find`] and the flops the search took (what the planner
     /// prices it at: every tested step's candidate Gram, cand² per column).
     pub fn find_counted(data: &KernelData, layout: &PrimalLayout) -> Result<(Option<Reduction>, f64)> {

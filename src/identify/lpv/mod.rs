@@ -142,9 +142,23 @@ pub(super) fn prepare(opts: &LpvChecked, data: &Dataset) -> Result<Prepared> {
         return Ok(Prepared::default());
     }
     let kd = KernelData::new(data);
-    let found = windows(opts)
-        .map(|w| Reduction::find_counted(&kd, &PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)?))
-        .collect::<Result<Vec<_>>>()?;
+    let layouts = windows(opts).map(|w| PrimalLayout::new(&kd, &parts.primal(w, true), usize::MAX)).collect::<Result<Vec<_>>>()?;
+    // The search is skipped where even its bound (no dependency found at
+    // any step) would cost more than half the cheapest route as planned
+    // without it: long windows of independent scheduling (bilinear p = 14:
+    // 10 Gflop against a 0.15 s dense kernel) gain nothing from it.
+    let columns = data.samples();
+    let bound: f64 = layouts.iter().map(|layout| Reduction::search_bound(m, layout, columns)).sum();
+    let dims = super::plan::Dims::new(data, &opts.windows);
+    let rates = super::plan::Rates::DEV_2C;
+    let cheapest = estimate::routes(opts)
+        .into_iter()
+        .map(|route| estimate::estimate(route, &dims, opts, &rates, &estimate::Independent::default()).seconds)
+        .fold(f64::INFINITY, f64::min);
+    if bound / rates.axpy > 0.5 * cheapest {
+        return Ok(Prepared::default());
+    }
+    let found = layouts.iter().map(|layout| Reduction::find_counted(&kd, layout)).collect::<Result<Vec<_>>>()?;
     let search_flops = found.iter().map(|(_, f)| f).sum();
     let reductions = found.into_iter().map(|(r, _)| r).collect();
     Ok(Prepared { kernel_data: Some(std::sync::Arc::new(kd)), reductions, search_flops })
