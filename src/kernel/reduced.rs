@@ -304,14 +304,12 @@ impl Reduction {
         }
         let mut flops = 0.0;
         let mut families: Vec<Family> = Vec::new();
-        let mut spans = Vec::with_capacity(layout.segments.len());
-        let (mut full, mut reduced) = (0, 0);
+        let mut picks = Vec::with_capacity(layout.segments.len());
         for seg in &layout.segments {
-            let rows = seg.rows(data.m);
-            let family = if seg.times.len() < 2 {
+            picks.push(if seg.times.len() < 2 {
                 None
             } else {
-                let at = match families.iter().position(|f| f.times == seg.times) {
+                Some(match families.iter().position(|f| f.times == seg.times) {
                     Some(at) => at,
                     None => {
                         let (family, cost) = Family::find(data, &seg.times, 0..last)?;
@@ -319,18 +317,30 @@ impl Reduction {
                         families.push(family);
                         families.len() - 1
                     }
-                };
-                (families[at].reduced() < families[at].basis.nrows()).then_some(at)
-            };
+                })
+            });
+        }
+        Ok((Self::assemble(data.m, layout, families, &picks), flops))
+    }
+
+    /// The reduction of `layout` with each run's family as `picks` gives it
+    /// (`None`: no family), a run reduced where its family has fewer
+    /// reduced products than products; `None` where no run is.
+    fn assemble(m: usize, layout: &PrimalLayout, families: Vec<Family>, picks: &[Option<usize>]) -> Option<Reduction> {
+        let mut spans = Vec::with_capacity(layout.segments.len());
+        let (mut full, mut reduced) = (0, 0);
+        for (seg, pick) in layout.segments.iter().zip(picks) {
+            let rows = seg.rows(m);
+            let family = pick.filter(|&at| families[at].reduced() < families[at].basis.nrows());
             spans.push(Span { full, reduced, dim: seg.dim, family });
             full += rows;
             reduced += family.map_or(rows, |f| seg.dim * families[f].reduced());
         }
         if spans.iter().all(|s| s.family.is_none()) {
-            return Ok((None, flops));
+            return None;
         }
         let targets = layout.targets;
-        Ok((Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets }), flops))
+        Some(Reduction { families, spans, regressors: reduced - targets, full_regressors: full - targets, targets })
     }
 
     /// The reduction of another regressor of the same data (the state
@@ -340,25 +350,12 @@ impl Reduction {
     /// was found over (the bases are exact there); `None` where no run of
     /// `layout` is reduced, or one has times with no family here.
     pub fn reuse(&self, data: &KernelData, layout: &PrimalLayout) -> Option<Reduction> {
-        let mut spans = Vec::with_capacity(layout.segments.len());
-        let (mut full, mut reduced) = (0, 0);
-        for seg in &layout.segments {
-            let rows = seg.rows(data.m);
-            let family = if seg.times.len() < 2 {
-                None
-            } else {
-                let at = self.families.iter().position(|f| f.times == seg.times)?;
-                (self.families[at].reduced() < self.families[at].basis.nrows()).then_some(at)
-            };
-            spans.push(Span { full, reduced, dim: seg.dim, family });
-            full += rows;
-            reduced += family.map_or(rows, |f| seg.dim * self.families[f].reduced());
-        }
-        if spans.iter().all(|s| s.family.is_none()) {
-            return None;
-        }
-        let targets = layout.targets;
-        Some(Reduction { families: self.families.clone(), spans, regressors: reduced - targets, full_regressors: full - targets, targets })
+        let picks = layout
+            .segments
+            .iter()
+            .map(|seg| if seg.times.len() < 2 { Some(None) } else { self.families.iter().position(|f| f.times == seg.times).map(Some) })
+            .collect::<Option<Vec<_>>>()?;
+        Self::assemble(data.m, layout, self.families.clone(), &picks)
     }
 
     /// W·T (`w`: rows × the full regressor's rows, targets included): the
@@ -429,47 +426,42 @@ impl Reduction {
 
     /// A T (`a`: rows × full columns, targets included).
     fn right(&self, a: MatRef<'_, f64>) -> Mat<f64> {
-        let total = self.full_regressors + self.targets;
-        let mut out = Mat::<f64>::zeros(a.nrows(), self.rows());
-        for (i, span) in self.spans.iter().enumerate() {
-            let full_end = self.spans.get(i + 1).map_or(total, |s| s.full);
-            match span.family {
-                None => out.as_mut().subcols_mut(span.reduced, full_end - span.full).copy_from(a.subcols(span.full, full_end - span.full)),
-                Some(f) => {
-                    let basis = &self.families[f].basis;
-                    for ch in 0..span.dim {
-                        let x = Mat::from_fn(a.nrows(), basis.nrows(), |r, p| a[(r, span.full + ch + span.dim * p)]);
-                        let y = mul_seq(x.as_ref(), basis.as_ref());
-                        for b in 0..basis.ncols() {
-                            out.col_mut(span.reduced + ch + span.dim * b).copy_from(y.col(b));
-                        }
-                    }
-                }
-            }
-        }
-        out
+        self.map_columns(a, true, true)
     }
 
     /// Θ = Θ_r Tᵀ: the reduced regression's coefficients (outputs × q_r) on
     /// the full regressor's rows (outputs × q).
     pub fn expand(&self, theta: MatRef<'_, f64>) -> Mat<f64> {
-        let mut out = Mat::<f64>::zeros(theta.nrows(), self.full_regressors);
+        self.map_columns(theta, false, false)
+    }
+
+    /// A·T (`to_reduced`: `a` has the full regressor's columns) or A·Tᵀ
+    /// (`a` has the reduced one's), run by run: a kept run's columns are
+    /// copied, a reduced run's, channel by channel, multiplied by its basis
+    /// M (products × reduced products) or Mᵀ. The targets' columns are in
+    /// both or in neither (`with_targets`).
+    fn map_columns(&self, a: MatRef<'_, f64>, to_reduced: bool, with_targets: bool) -> Mat<f64> {
+        let targets = if with_targets { self.targets } else { 0 };
+        let (full_total, reduced_total) = (self.full_regressors + targets, self.regressors + targets);
+        let mut out = Mat::<f64>::zeros(a.nrows(), if to_reduced { reduced_total } else { full_total });
         for (i, span) in self.spans.iter().enumerate() {
-            if span.full >= self.full_regressors {
+            if span.full >= full_total {
                 break;
             }
-            let full_end = self.spans.get(i + 1).map_or(self.full_regressors, |s| s.full).min(self.full_regressors);
+            let (src, dst) = if to_reduced { (span.full, span.reduced) } else { (span.reduced, span.full) };
             match span.family {
                 None => {
-                    out.as_mut().subcols_mut(span.full, full_end - span.full).copy_from(theta.subcols(span.reduced, full_end - span.full))
+                    let width = self.spans.get(i + 1).map_or(full_total, |s| s.full).min(full_total) - span.full;
+                    out.as_mut().subcols_mut(dst, width).copy_from(a.subcols(src, width));
                 }
                 Some(f) => {
                     let basis = &self.families[f].basis;
+                    let (m, width) = if to_reduced { (basis.as_ref(), basis.nrows()) } else { (basis.transpose(), basis.ncols()) };
                     for ch in 0..span.dim {
-                        let x = Mat::from_fn(theta.nrows(), basis.ncols(), |r, b| theta[(r, span.reduced + ch + span.dim * b)]);
-                        let y = mul_seq(x.as_ref(), basis.transpose());
-                        for p in 0..basis.nrows() {
-                            out.col_mut(span.full + ch + span.dim * p).copy_from(y.col(p));
+                        let x = Mat::from_fn(a.nrows(), width, |r, p| a[(r, src + ch + span.dim * p)]);
+                        let y = mul_seq(x.as_ref(), m);
+                        for b in 0..y.ncols() {
+                            out.col_mut(dst + ch + span.dim * b).copy_from(y.col(b));
                         }
                     }
                 }
