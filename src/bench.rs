@@ -430,7 +430,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let mut failed = None;
     let seconds = best(3, &mut || {
         let (gq, c) = (g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q));
-        if let Err(e) = crate::solve::solve_gram_independent(gq, c, energy, 550, &crate::solve::Regularisation::TIKHONOV_GCV) {
+        if let Err(e) = crate::solve::solve_gram_with(gq, c, energy, 550, &crate::solve::Regularisation::TIKHONOV_GCV, true) {
             failed = Some(e);
         }
     });

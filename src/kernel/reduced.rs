@@ -358,19 +358,6 @@ impl Reduction {
         Self::assemble(data.m, layout, self.families.clone(), &picks)
     }
 
-    /// W·T (`w`: rows × the full regressor's rows, targets included): the
-    /// coefficients of a product W·Φ on the reduced regressor's rows, W·Φ
-    /// = (W·T)·Φ_r.
-    pub fn on_reduced(&self, w: MatRef<'_, f64>) -> Mat<f64> {
-        self.right(w)
-    }
-
-    /// The reduced regressor's columns `first..first + out.ncols()` into
-    /// `out` (all its rows, targets included).
-    pub fn block_into(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
-        self.fill_block(data, layout, first, out);
-    }
-
     /// Rows of the reduced regressor Φ_r, targets excluded.
     pub fn regressors(&self) -> usize {
         self.regressors
@@ -383,7 +370,7 @@ impl Reduction {
 
     /// The reduced regressor's columns from `first` on into `out` (all its
     /// rows, targets included), in parallel over chunks of columns.
-    fn fill_block(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
+    pub fn block_into(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
         // Wide enough that the products' small GEMMs are not call overhead.
         const CHUNK: usize = 256;
         out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
@@ -414,19 +401,21 @@ impl Reduction {
     /// reference of [`super::KernelBackend::primal_gram_reduced`]).
     pub fn gram_cpu(&self, data: &KernelData, layout: &PrimalLayout, cols: Range<usize>) -> Result<Mat<f64>> {
         layout.check(data, &cols)?;
-        Ok(gram_by_blocks(self.rows(), cols, |first, blk| self.fill_block(data, layout, first, blk)))
+        Ok(gram_by_blocks(self.rows(), cols, |first, blk| self.block_into(data, layout, first, blk)))
     }
 
     /// The reduced Gram Tᵀ G T of the full one (q + l square, targets
     /// included), for a backend that builds only full Grams.
     pub fn project(&self, g: MatRef<'_, f64>) -> Mat<f64> {
-        let half = self.right(g);
-        self.right(half.transpose()).transpose().to_owned()
+        let half = self.on_reduced(g);
+        self.on_reduced(half.transpose()).transpose().to_owned()
     }
 
-    /// A T (`a`: rows × full columns, targets included).
-    fn right(&self, a: MatRef<'_, f64>) -> Mat<f64> {
-        self.map_columns(a, true, true)
+    /// W·T (`w`: rows × the full regressor's rows, targets included): the
+    /// coefficients of a product W·Φ on the reduced regressor's rows, W·Φ
+    /// = (W·T)·Φ_r.
+    pub fn on_reduced(&self, w: MatRef<'_, f64>) -> Mat<f64> {
+        self.map_columns(w, true, true)
     }
 
     /// Θ = Θ_r Tᵀ: the reduced regression's coefficients (outputs × q_r) on

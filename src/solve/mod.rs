@@ -460,6 +460,21 @@ pub fn solve_primal(phi: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &Regularisati
 /// [`solve_gram_eigen`] is the eigendecomposition route for every
 /// regularisation, the reference the tests compare it with.
 pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples: usize, reg: &Regularisation) -> Result<Solution> {
+    solve_gram_with(g, c, y_energy, samples, reg, false)
+}
+
+/// [`solve_gram`]; `independent`: the Gram of a regressor whose exactly
+/// dependent rows were dropped before it was formed (`kernel::Reduction`),
+/// the same solution without trying Tikhonov + GCV's low-rank factor,
+/// which such a Gram would show to have full rank.
+pub(crate) fn solve_gram_with(
+    g: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    y_energy: f64,
+    samples: usize,
+    reg: &Regularisation,
+    independent: bool,
+) -> Result<Solution> {
     if reg.penalty == Penalty::Bpdn {
         return match reg.level {
             Level::Fixed(lambda) => bpdn_gram(g, c, lambda).map(|(coefficients, report)| Solution { coefficients, report }),
@@ -470,26 +485,9 @@ pub fn solve_gram(g: MatRef<'_, f64>, c: MatRef<'_, f64>, y_energy: f64, samples
         };
     }
     if *reg == Regularisation::TIKHONOV_GCV && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
-        return tikhonov_gcv_gram_tridiagonal(g, c, y_energy, samples);
+        return tridiag::gram_tridiagonal(g, c, y_energy, samples, !independent);
     }
     solve_gram_eigen(g, c, y_energy, samples, reg)
-}
-
-/// [`solve_gram`] for the Gram of a regressor whose exactly dependent rows
-/// were dropped before it was formed (`kernel::Reduction`): the same
-/// solution, without trying Tikhonov + GCV's low-rank factor, which such a
-/// Gram would show to have full rank.
-pub(crate) fn solve_gram_independent(
-    g: MatRef<'_, f64>,
-    c: MatRef<'_, f64>,
-    y_energy: f64,
-    samples: usize,
-    reg: &Regularisation,
-) -> Result<Solution> {
-    if *reg == Regularisation::TIKHONOV_GCV && g.nrows() > 0 && g.nrows() == g.ncols() && c.ncols() == g.nrows() {
-        return tridiag::gram_tridiagonal(g, c, y_energy, samples, false);
-    }
-    solve_gram(g, c, y_energy, samples, reg)
 }
 
 /// [`solve_gram`] through the eigendecomposition G = V Λ Vᵀ for every

@@ -16,7 +16,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::kernel::{primal_rows, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec, Reduction, Segmented};
 use crate::model::{Dependence, Structure};
-use crate::solve::{solve_dual, solve_dual_low_rank, solve_gram, solve_primal, Solution, SolveReport};
+use crate::solve::{solve_dual, solve_dual_low_rank, solve_primal, Solution, SolveReport};
 use faer::Mat;
 use rayon::prelude::*;
 use select::select_rows;
@@ -533,7 +533,7 @@ pub(crate) fn reduces_rows(opts: &LpvChecked) -> bool {
 /// The primal form, streamed: for each regression, the Gram matrix of the
 /// augmented regressor [Φ; Y] is summed over blocks of samples by the
 /// backend (Φ, q × Ñ, is never stored), the coefficients Θ come from it
-/// ([`solve_gram`]), and Γ·K·Z0 = W·Z0 is formed block by block from the
+/// ([`crate::solve::solve_gram`]), and Γ·K·Z0 = W·Z0 is formed block by block from the
 /// state regressor Z0, with W gathering the rows of Θ that act on the
 /// state's features. Block row i = Σ_j Θ[:, rows of lag j − shift] · (state
 /// block of lag j): the selected rows have scheduling index 1 in the i
@@ -591,10 +591,7 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
             let y_energy: f64 = (0..l).map(|c| g[(q + c, q + c)]).sum();
             stage("primal solve");
             let (g, c) = (g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q));
-            let sol = match reduction {
-                Some(_) => crate::solve::solve_gram_independent(g, c, y_energy, nt, &opts.regularisation)?,
-                None => solve_gram(g, c, y_energy, nt, &opts.regularisation)?,
-            };
+            let sol = crate::solve::solve_gram_with(g, c, y_energy, nt, &opts.regularisation, reduction.is_some())?;
             if i == 0 {
                 first_reduction = reduction.cloned();
             }
