@@ -4,7 +4,7 @@
 //! eigenvalues. Owns no algorithm of the thesis.
 
 use crate::error::{Error, Result};
-use faer::{c64, Mat, MatRef};
+use faer::{c64, Mat, MatMut, MatRef};
 
 /// Builds a matrix from an array of rows. `what` names the matrix in the
 /// error when rows are ragged or a value is not finite.
@@ -121,25 +121,40 @@ pub(crate) const BLOCKED_ABOVE: usize = 1 << 15;
 const BLOCK_ROWS: usize = 2048;
 
 /// The R factor (q × q, upper triangular) of the tall `rows` × q matrix
-/// whose row blocks `block(range)` builds (range.len() × q), by a
-/// tall-skinny QR: every block reduced to its own R in cache, the blocks in
-/// parallel, and the R's stacked and reduced once more. RᵀR is the matrix's
-/// Gram to rounding, as for one Householder QR of the whole (the same
-/// singular values, and R itself up to the signs of its rows). Nothing of
-/// rows × q size is held.
-pub(crate) fn tall_r(rows: usize, q: usize, block: impl Fn(std::ops::Range<usize>) -> Mat<f64> + Sync) -> Mat<f64> {
+/// whose row blocks `fill(range, block)` writes (every entry of a
+/// range.len() × q block), by a tall-skinny QR: every block reduced to its
+/// own R in cache, the blocks in parallel, and the R's stacked and reduced
+/// once more. RᵀR is the matrix's Gram to rounding, as for one Householder
+/// QR of the whole (the same singular values, and R itself up to the signs
+/// of its rows). Nothing of rows × q size is held.
+///
+/// A worker fills its full-size blocks into one buffer of its own (a fresh
+/// 2048 × 40 block per call was a fresh mapping, zeroed and page-faulted:
+/// 60 % of the realisation at N = 10⁶, measured); the last, shorter block
+/// gets a matrix of its own shape. Each block is factored as a matrix of
+/// exactly its shape either way, so the factor is the same to the bit.
+pub(crate) fn tall_r(rows: usize, q: usize, fill: impl Fn(std::ops::Range<usize>, MatMut<'_, f64>) + Sync) -> Mat<f64> {
     use rayon::prelude::*;
     let blocks = rows.div_ceil(BLOCK_ROWS);
     let parts: Vec<Mat<f64>> = (0..blocks)
         .into_par_iter()
-        .map(|b| {
-            let range = b * BLOCK_ROWS..((b + 1) * BLOCK_ROWS).min(rows);
-            let mut at = block(range.clone());
-            debug_assert_eq!(at.shape(), (range.len(), q));
-            let kept = range.len().min(q);
-            householder_qr_with(&mut at, faer::Par::Seq);
-            Mat::from_fn(kept, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 })
-        })
+        .map_init(
+            || None::<Mat<f64>>,
+            |full, b| {
+                let range = b * BLOCK_ROWS..((b + 1) * BLOCK_ROWS).min(rows);
+                let mut short;
+                let at = if range.len() == BLOCK_ROWS {
+                    full.get_or_insert_with(|| Mat::zeros(BLOCK_ROWS, q))
+                } else {
+                    short = Mat::zeros(range.len(), q);
+                    &mut short
+                };
+                fill(range.clone(), at.as_mut());
+                let kept = range.len().min(q);
+                householder_qr_with(at, faer::Par::Seq);
+                Mat::from_fn(kept, q, |i, j| if i <= j { at[(i, j)] } else { 0.0 })
+            },
+        )
         .collect();
     let total: usize = parts.iter().map(|p| p.nrows()).sum();
     let mut stacked = Mat::zeros(total, q);
@@ -152,32 +167,29 @@ pub(crate) fn tall_r(rows: usize, q: usize, block: impl Fn(std::ops::Range<usize
 }
 
 /// [`lstsq_cols`] for a regressor of `rows` samples built block by block:
-/// `block(range)` gives the regressor's rows `range` (Aᵀ's, range.len() ×
-/// q) and the targets' columns (l × range.len()); `(q, l)` are given. Up to [`BLOCKED_ABOVE`]
-/// rows the blocks are joined and solved by [`lstsq_cols`] itself; above, by
-/// the blocked QR of [Aᵀ Bᵀ] ([`tall_r`]), whose factor holds R and
-/// (QᵀBᵀ)[..q], and the same solve from R. A non-finite factor (a non-finite
-/// regressor) goes back to [`lstsq_cols`] on the whole.
+/// `fill(range, block)` writes the regressor's rows `range` (Aᵀ's) into the
+/// block's first q columns and the targets' (Bᵀ's) into its last l, every
+/// entry of a range.len() × (q + l) block; `(q, l)` are given. Up to
+/// [`BLOCKED_ABOVE`] rows the whole is filled and solved by [`lstsq_cols`]
+/// itself; above, by the blocked QR of [Aᵀ Bᵀ] ([`tall_r`]), whose factor
+/// holds R and (QᵀBᵀ)[..q], and the same solve from R. A non-finite factor
+/// (a non-finite regressor) goes back to [`lstsq_cols`] on the whole.
 pub(crate) fn lstsq_blocks(
     rows: usize,
     (q, l): (usize, usize),
-    block: impl Fn(std::ops::Range<usize>) -> (Mat<f64>, Mat<f64>) + Sync,
+    fill: impl Fn(std::ops::Range<usize>, MatMut<'_, f64>) + Sync,
     what: &str,
 ) -> Result<LeastSquares> {
     let whole = || {
-        let (at, b) = block(0..rows);
-        lstsq_cols(at, b.as_ref(), what)
+        let mut aug = Mat::zeros(rows, q + l);
+        fill(0..rows, aug.as_mut());
+        let at = aug.as_ref().subcols(0, q).to_owned();
+        lstsq_cols(at, aug.as_ref().subcols(q, l).transpose(), what)
     };
     if rows <= BLOCKED_ABOVE || rows < 2 * q {
         return whole();
     }
-    let r = tall_r(rows, q + l, |range| {
-        let (at, b) = block(range);
-        let mut aug = Mat::zeros(at.nrows(), q + l);
-        aug.as_mut().subcols_mut(0, q).copy_from(&at);
-        aug.as_mut().subcols_mut(q, l).copy_from(b.transpose());
-        aug
-    });
+    let r = tall_r(rows, q + l, &fill);
     if !r.as_ref().is_all_finite() {
         return whole();
     }
@@ -531,7 +543,7 @@ pub fn singular_values(a: MatRef<'_, f64>) -> Result<Vec<f64>> {
     // values): the unblocked one streamed the matrix from memory at every
     // reflector (the scheduling rank check at N = 10⁶ took about 50 ms).
     if rows > BLOCKED_ABOVE && q <= 64 && tall.is_all_finite() {
-        let r = tall_r(rows, q, |range| tall.subrows(range.start, range.len()).to_owned());
+        let r = tall_r(rows, q, |range, mut out| out.copy_from(tall.subrows(range.start, range.len())));
         return r.singular_values().map_err(|e| Error::decomposition("singular value decomposition", e));
     }
     tall.singular_values().map_err(|e| Error::decomposition("singular value decomposition", e))
@@ -843,7 +855,10 @@ pub(crate) mod tests {
             let blocked = lstsq_blocks(
                 rows,
                 (12, 3),
-                |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
+                |range, mut out| {
+                    out.as_mut().subcols_mut(0, at.ncols()).copy_from(at.subrows(range.start, range.len()));
+                    out.as_mut().subcols_mut(at.ncols(), b.nrows()).copy_from(b.subcols(range.start, range.len()).transpose());
+                },
                 "test",
             )
             .unwrap();
@@ -851,7 +866,7 @@ pub(crate) mod tests {
             assert_eq!(whole.rank, if dependent { 11 } else { 12 });
             let err = (&blocked.theta - &whole.theta).norm_max();
             assert!(err < 1e-10 * whole.theta.norm_max(), "dependent {dependent}: {err}");
-            let r = tall_r(rows, 12, |range| at.subrows(range.start, range.len()).to_owned());
+            let r = tall_r(rows, 12, |range, mut out| out.copy_from(at.subrows(range.start, range.len())));
             let gram = at.transpose() * &at;
             let gap = (r.transpose() * &r - &gram).norm_max();
             assert!(gap < 1e-12 * gram.norm_max(), "dependent {dependent}: RᵀR off the Gram by {gap}");
@@ -870,7 +885,10 @@ pub(crate) mod tests {
         let blocked = lstsq_blocks(
             rows,
             (36, 4),
-            |range| (at.subrows(range.start, range.len()).to_owned(), b.subcols(range.start, range.len()).to_owned()),
+            |range, mut out| {
+                out.as_mut().subcols_mut(0, at.ncols()).copy_from(at.subrows(range.start, range.len()));
+                out.as_mut().subcols_mut(at.ncols(), b.nrows()).copy_from(b.subcols(range.start, range.len()).transpose());
+            },
             "test",
         )
         .unwrap();

@@ -85,7 +85,13 @@ impl Projection {
         // the f·l × Ñ matrix from memory through its own QR and formed V
         // (185 ms at Ñ = 10⁶, against 15 ms this way, measured).
         if nt > crate::linalg::BLOCKED_ABOVE && fl > 0 {
-            let r = crate::linalg::tall_r(nt, fl, |range| Mat::from_fn(range.len(), fl, |k, i| gamma_k_z0.column(range.start + k)[i]));
+            let r = crate::linalg::tall_r(nt, fl, |range, mut out| {
+                for (k, c) in range.enumerate() {
+                    for (i, v) in gamma_k_z0.column(c).iter().enumerate() {
+                        out[(k, i)] = *v;
+                    }
+                }
+            });
             if r.as_ref().is_all_finite() {
                 let (_, s, u) = crate::linalg::thin_svd(r.as_ref()).map_err(svd_error)?;
                 let parts = Parts::Left { u };
@@ -277,11 +283,18 @@ impl Projection {
                 let g = &self.gamma_k_z0;
                 let mut x = Mat::zeros(n, g.as_ref().ncols());
                 const CHUNK: usize = 4096;
+                // U's first n columns side by side (ut[i·fl + r] = U[r, i]),
+                // each entry summed r = 0, 1, … as the dot product of U's
+                // column with G's.
+                let fl = u.nrows();
+                let ut: Vec<f64> = (0..n).flat_map(|i| u.col(i).iter().copied().collect::<Vec<_>>()).collect();
                 x.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(c, mut part)| {
                     for j in 0..part.ncols() {
                         let col = g.column(c * CHUNK + j);
-                        for i in 0..n {
-                            part[(i, j)] = u.col(i).iter().zip(col).map(|(a, b)| a * b).sum();
+                        let dst =
+                            part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                        for (d, w) in dst.iter_mut().zip(ut.chunks_exact(fl)) {
+                            *d = w.iter().zip(col).map(|(a, b)| a * b).sum();
                         }
                     }
                 });

@@ -7,7 +7,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::linalg::lstsq_blocks;
 use crate::model::{Dependence, LpvModel, Structure};
-use faer::{Mat, MatRef};
+use faer::{Mat, MatMut, MatRef};
 use std::ops::Range;
 
 /// One block of a realisation regressor: signal `s` (rows × samples,
@@ -19,31 +19,42 @@ pub(super) struct Part<'a> {
 
 /// The regressor of `parts` in sample-major layout (Ñ × q, one column per
 /// regressor row): mu_t ⊗ s_t for a varying part (row i·dim + a holds
-/// mu^(i)_t s^(a)_t), s_t itself otherwise, parts one after the other.
-fn regressor_cols(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize]) -> Mat<f64> {
-    regressor_cols_at(parts, mu, times, None)
+/// mu^(i)_t s^(a)_t), s_t itself otherwise, parts one after the other, at
+/// the signal columns `cols` (column k of the regressor reads column
+/// `cols[k]` of each part; all when `None`).
+pub(super) fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
+    let mut at = Mat::zeros(times.len(), width(parts, mu.nrows()));
+    regressor_into(parts, mu, times, cols, at.as_mut());
+    at
 }
 
-/// [`regressor_cols`] over the signal columns `cols` (column k of the
-/// regressor reads column `cols[k]` of each part; all when `None`).
-pub(super) fn regressor_cols_at(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>) -> Mat<f64> {
-    let q = width(parts, mu.nrows());
-    let mut at = Mat::zeros(times.len(), q);
+/// [`regressor_cols_at`] written into the first columns of `out` (rows =
+/// `times.len()`). The scheduling rows and each part's signal rows at the
+/// block's times are gathered once into contiguous rows, so every column
+/// is one vector product (the same products as entry by entry).
+fn regressor_into(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols: Option<&[usize]>, mut out: MatMut<'_, f64>) {
+    let len = times.len();
+    let m = mu.nrows();
+    let varying = parts.iter().any(|p| p.dep == Dependence::Varying);
+    let mus: Vec<Vec<f64>> = if varying { (0..m).map(|i| times.iter().map(|&t| mu[(i, t)]).collect()).collect() } else { Vec::new() };
     let mut col = 0;
     for p in parts {
-        let m = if p.dep == Dependence::Varying { mu.nrows() } else { 1 };
-        for i in 0..m {
-            for a in 0..p.s.nrows() {
-                let mut dst = at.col_mut(col);
-                for (k, &t) in times.iter().enumerate() {
-                    let j = cols.map_or(k, |c| c[k]);
-                    dst[k] = if p.dep == Dependence::Varying { mu[(i, t)] * p.s[(a, j)] } else { p.s[(a, j)] };
+        let signal: Vec<Vec<f64>> = (0..p.s.nrows()).map(|a| (0..len).map(|k| p.s[(a, cols.map_or(k, |c| c[k]))]).collect()).collect();
+        let reps = if p.dep == Dependence::Varying { m } else { 1 };
+        for i in 0..reps {
+            for s in &signal {
+                let dst = out.as_mut().col_mut(col).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                if p.dep == Dependence::Varying {
+                    for ((d, &w), &v) in dst.iter_mut().zip(&mus[i]).zip(s) {
+                        *d = w * v;
+                    }
+                } else {
+                    dst.copy_from_slice(s);
                 }
                 col += 1;
             }
         }
     }
-    at
 }
 
 /// `parts` restricted to the signal columns `range`.
@@ -130,7 +141,11 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     let cd = lstsq_blocks(
         nt,
         (width(&parts, m), l),
-        |range| (regressor_cols(&sub(&parts, &range), mu, &times[range.clone()]), y.subcols(range.start, range.len()).to_owned()),
+        |range, mut out| {
+            let q = out.ncols() - l;
+            regressor_into(&sub(&parts, &range), mu, &times[range.clone()], None, out.as_mut().subcols_mut(0, q));
+            out.subcols_mut(q, l).copy_from(y.subcols(range.start, range.len()).transpose());
+        },
         "output equation",
     )?
     .theta;
@@ -138,15 +153,32 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     // built again per block rather than kept: it is (n+r)·m rows × Ñ).
     let mut e_hat = y.to_owned();
     const BLOCK: usize = 8192;
-    for start in (0..nt).step_by(BLOCK) {
-        let len = BLOCK.min(nt - start);
-        let reg = regressor_cols(&sub(&parts, &(start..start + len)), mu, &times[start..start + len]);
-        // (reg · cdᵀ)ᵀ: the product in its column-major shape (len × l).
-        // Written as cd · regᵀ (l × len, a row-major right side) this step
-        // took ~15 ms of a §3.8.2 realisation's ~28, against ~4 ms now.
-        let fitted = crate::linalg::mul_seq(reg.as_ref(), cd.transpose());
-        let mut dst = e_hat.as_mut().subcols_mut(start, len);
-        dst -= fitted.transpose();
+    let q_cd = width(&parts, m);
+    // Blocks in parallel. A worker builds its full-size blocks in one
+    // buffer of its own (a fresh 8192 × q regressor per block was zeroed
+    // and page-faulted), the last, shorter block in a matrix of its own
+    // shape: each product is the same as one block at a time.
+    {
+        use rayon::prelude::*;
+        e_hat.as_mut().par_col_chunks_mut(BLOCK).enumerate().for_each_init(
+            || None::<Mat<f64>>,
+            |full, (b, mut dst)| {
+                let (start, len) = (b * BLOCK, dst.ncols());
+                let mut short;
+                let reg = if len == BLOCK {
+                    full.get_or_insert_with(|| Mat::zeros(BLOCK, q_cd))
+                } else {
+                    short = Mat::zeros(len, q_cd);
+                    &mut short
+                };
+                regressor_into(&sub(&parts, &(start..start + len)), mu, &times[start..start + len], None, reg.as_mut());
+                // (reg · cdᵀ)ᵀ: the product in its column-major shape (len × l).
+                // Written as cd · regᵀ (l × len, a row-major right side) this step
+                // took ~15 ms of a §3.8.2 realisation's ~28, against ~4 ms now.
+                let fitted = crate::linalg::mul_seq(reg.as_ref(), cd.transpose());
+                dst -= fitted.transpose();
+            },
+        );
     }
     // Noise-free data leave a residual at rounding level; regressing on it
     // would turn rounding noise into an arbitrary K. Below 1e-10 of the
@@ -171,10 +203,15 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
     let abk = lstsq_blocks(
         cur.len(),
         (width(&parts, m), n),
-        |range| {
+        |range, mut out| {
             let cols = &cur[range.clone()];
-            let next = Mat::from_fn(n, cols.len(), |i, j| states[(i, cols[j] + 1)]);
-            (regressor_cols_at(&parts, mu, &t_cur[range], Some(cols)), next)
+            let q = out.ncols() - n;
+            regressor_into(&parts, mu, &t_cur[range], Some(cols), out.as_mut().subcols_mut(0, q));
+            for (k, &c) in cols.iter().enumerate() {
+                for i in 0..n {
+                    out[(k, q + i)] = states[(i, c + 1)];
+                }
+            }
         },
         "state equation",
     )?

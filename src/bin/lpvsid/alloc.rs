@@ -77,3 +77,31 @@ fn peak() -> u64 {
 
 /// The meter `lpvsid::bench` measures with.
 pub(crate) const METER: lpvsid::bench::AllocationMeter = lpvsid::bench::AllocationMeter { start, peak };
+
+/// Keeps freed memory in the process for the next allocation instead of
+/// handing it back to the kernel (glibc on Linux; a no-op elsewhere).
+///
+/// By default glibc maps every block above 128 kB–32 MB afresh and unmaps
+/// it when freed, and trims the heap's free top: the next buffer of that
+/// size comes back zeroed, one page fault per 4 kB. On the 2-core
+/// benchmark machine a fresh megabyte costs 0.5–0.6 ms to touch and a
+/// reused one 0.1 ms (measured), and an identification at N = 10⁶
+/// allocates and frees hundreds of megabytes. With blocks up to 1 GiB
+/// taken from the heap and up to 2 GiB of its free top kept, the process
+/// holds its peak until it exits: the price of a command-line run.
+pub(crate) fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // glibc's <malloc.h>: M_TRIM_THRESHOLD = -1, M_MMAP_THRESHOLD = -3.
+        unsafe extern "C" {
+            fn mallopt(param: std::ffi::c_int, value: std::ffi::c_int) -> std::ffi::c_int;
+        }
+        // SAFETY: mallopt only changes the allocator's thresholds; it is
+        // called before any other thread exists. A refused setting
+        // (return 0) leaves glibc's default, which is only slower.
+        unsafe {
+            mallopt(-3, 1 << 30);
+            mallopt(-1, i32::MAX);
+        }
+    }
+}

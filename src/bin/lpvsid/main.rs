@@ -268,6 +268,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    alloc::keep_freed_memory();
     std::panic::set_hook(Box::new(|info| {
         let msg = info
             .payload()
