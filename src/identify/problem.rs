@@ -267,4 +267,35 @@ mod tests {
         assert!(periodic.method().is_periodic());
         assert_eq!(counted(|| drop(crate::identify::identify(&exp.train, &periodic).unwrap())), (1, 1));
     }
+
+    /// A long record (N above the blocked threshold) on the primal route:
+    /// its Γ·K·Z0 with the dependent rows dropped (the reduced Gram, and
+    /// W_r·Z0_r by faer's GEMM) against the same route keeping every row
+    /// (the full Gram, W·Z0 column by column), at a fixed λ. Both solve one
+    /// regularised regression whose Gram has condition ~1e8 in its kept
+    /// directions: agreement to 1e-9 relative is ~κε with room, and far
+    /// below a dropped or wrong row (O(1e-3) and up).
+    #[test]
+    fn a_long_record_projects_the_same_with_and_without_its_dependent_rows() {
+        use crate::identify::{Form, Order};
+        let exp = crate::cases::Verdult::builtin().generate(crate::linalg::BLOCKED_ABOVE + 7_000, Some(40.0), 5).unwrap();
+        let params =
+            LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(crate::solve::Regularisation::tikhonov(5.0)).form(Form::Primal);
+        let problem = crate::identify::bind(&exp.train, &params).unwrap();
+        let bound = &problem.bound;
+        let prepared = &bound.prepared;
+        assert!(prepared.reductions.iter().any(Option::is_some), "§4.8.1's regressor has dependent rows");
+        let whole = super::super::plan::Prepared {
+            kernel_data: prepared.kernel_data.clone(),
+            reductions: prepared.reductions.iter().map(|_| None).collect(),
+            search_flops: 0.0,
+        };
+        let family = bound.params.family();
+        let backend = crate::kernel::CpuBackend;
+        let route = bound.plan.chosen.route;
+        let reduced = family.project(&bound.work, prepared, &backend, route, &super::quiet).unwrap();
+        let full = family.project(&bound.work, &whole, &backend, route, &super::quiet).unwrap();
+        let d = (reduced.gamma_k_z0() - full.gamma_k_z0()).norm_l2() / full.gamma_k_z0().norm_l2();
+        assert!(d < 1e-9, "Γ·K·Z0 differs by {d:e}");
+    }
 }

@@ -42,6 +42,10 @@ use std::ops::Range;
 /// a larger one is kept whole (its Gram would cost more than it saves).
 const MOST_CANDIDATES: usize = 1024;
 
+/// Columns per chunk of [`Reduction::block_into`]: wide enough that the
+/// products' small GEMMs are not call overhead.
+const CHUNK: usize = 256;
+
 /// Columns per block while a step's candidate Gram is summed.
 const FIND_BLOCK: usize = 4096;
 
@@ -371,10 +375,21 @@ impl Reduction {
     /// The reduced regressor's columns from `first` on into `out` (all its
     /// rows, targets included), in parallel over chunks of columns.
     pub fn block_into(&self, data: &KernelData, layout: &PrimalLayout, first: usize, out: MatMut<'_, f64>) {
-        // Wide enough that the products' small GEMMs are not call overhead.
-        const CHUNK: usize = 256;
-        out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, mut part)| {
-            let start = first + chunk * CHUNK;
+        out.par_col_chunks_mut(CHUNK).enumerate().for_each(|(chunk, part)| self.chunk_into(data, layout, first + chunk * CHUNK, part));
+    }
+
+    /// [`Reduction::block_into`] on the calling thread (for a caller that
+    /// is itself one of several workers).
+    pub fn block_into_seq(&self, data: &KernelData, layout: &PrimalLayout, first: usize, mut out: MatMut<'_, f64>) {
+        let cols = out.ncols();
+        for c in (0..cols).step_by(CHUNK) {
+            self.chunk_into(data, layout, first + c, out.as_mut().subcols_mut(c, CHUNK.min(cols - c)));
+        }
+    }
+
+    /// [`Reduction::block_into`]'s work on one chunk of columns, from `start`.
+    fn chunk_into(&self, data: &KernelData, layout: &PrimalLayout, start: usize, mut part: MatMut<'_, f64>) {
+        {
             let cols = part.ncols();
             let products: Vec<Option<Mat<f64>>> = (0..self.families.len())
                 .map(|f| self.spans.iter().any(|s| s.family == Some(f)).then(|| self.families[f].products(data, start, cols)))
@@ -394,7 +409,7 @@ impl Reduction {
                     }
                 }
             }
-        });
+        }
     }
 
     /// The Gram matrix of [Φ_r; Y] over the columns `cols` (the CPU f64
