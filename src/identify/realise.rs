@@ -40,16 +40,19 @@ fn regressor_into(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols
     let mut col = 0;
     for p in parts {
         let signal: Vec<Vec<f64>> = (0..p.s.nrows()).map(|a| (0..len).map(|k| p.s[(a, cols.map_or(k, |c| c[k]))]).collect()).collect();
-        let reps = if p.dep == Dependence::Varying { m } else { 1 };
-        for i in 0..reps {
+        // One pass over the signal rows for a constant part, one per
+        // scheduling row for a varying one.
+        let weights: Vec<Option<&Vec<f64>>> = if p.dep == Dependence::Varying { mus.iter().map(Some).collect() } else { vec![None] };
+        for w in weights {
             for s in &signal {
                 let dst = out.as_mut().col_mut(col).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
-                if p.dep == Dependence::Varying {
-                    for ((d, &w), &v) in dst.iter_mut().zip(&mus[i]).zip(s) {
-                        *d = w * v;
+                match w {
+                    Some(w) => {
+                        for ((d, &w), &v) in dst.iter_mut().zip(w).zip(s) {
+                            *d = w * v;
+                        }
                     }
-                } else {
-                    dst.copy_from_slice(s);
+                    None => dst.copy_from_slice(s),
                 }
                 col += 1;
             }
