@@ -160,3 +160,35 @@ fn the_reduced_primal_route_gives_the_kernel_routes_projection() {
         }
     }
 }
+
+/// A long record's Grams are summed in groups of blocks, each on one
+/// worker, the partials added in order (`gram_groups` > 1): the full and
+/// the reduced Gram against Φ Φᵀ of the whole regressor, filled at once and
+/// multiplied by one GEMM. Both sum the same 20 000 products per entry in
+/// another order: their difference is a few ε·√N of the entries' size
+/// (~1e-14 relative), checked to 1e-12 of the Gram's largest entry, far
+/// below a block summed twice or left out (≥ 1/20 of it).
+#[test]
+fn a_long_records_grams_summed_in_groups_are_the_whole_product() {
+    use lpvsid::kernel::gram_groups;
+    let n = 20_000;
+    let exp = Verdult::builtin().generate(n, Some(40.0), 6).unwrap();
+    let kd = KernelData::new(&exp.train);
+    let spec = PrimalSpec { window: 3, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, targets: true };
+    let layout = PrimalLayout::new(&kd, &spec, usize::MAX).unwrap();
+    let cols = 0..n - layout.span;
+    let red = Reduction::find(&kd, &layout).unwrap().expect("§4.8.1's products are dependent");
+    assert!(gram_groups(red.rows(), cols.len()) > 1, "the reduced Gram is summed in groups");
+    assert!(gram_groups(layout.rows(), cols.len()) > 1, "the full Gram is summed in groups");
+    let mut phi_r = Mat::<f64>::zeros(red.rows(), cols.len());
+    red.block_into(&kd, &layout, cols.start, phi_r.as_mut());
+    let whole_r = &phi_r * phi_r.transpose();
+    let grouped_r = red.gram_cpu(&kd, &layout, cols.clone()).unwrap();
+    let d = max_abs(&(&grouped_r - &whole_r));
+    assert!(d < 1e-12 * max_abs(&whole_r), "reduced Gram: {d:e} of {:e}", max_abs(&whole_r));
+    // The full regressor from the reduced one: Φ = T Φ_r (targets kept).
+    let grouped = primal_gram_cpu(&kd, &layout, cols.clone()).unwrap();
+    let projected = red.project(grouped.as_ref());
+    let d = max_abs(&(&projected - &whole_r));
+    assert!(d < 1e-11 * max_abs(&whole_r), "full Gram projected: {d:e} of {:e}", max_abs(&whole_r));
+}

@@ -30,7 +30,7 @@ mod reduced;
 mod segmented;
 
 pub use cpu::CpuBackend;
-pub use primal::{block_columns, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
+pub use primal::{block_columns, gram_groups, gram_scratch_bytes, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
 pub use reduced::Reduction;
 pub use segmented::Segmented;
 

@@ -294,6 +294,47 @@ pub fn block_columns(rows: usize) -> usize {
     ((1usize << 20) / rows.max(1)).clamp(256, 16384)
 }
 
+/// Partial Grams [`gram_by_blocks`] may hold at once beside the sum.
+const MOST_GRAM_GROUPS: usize = 16;
+
+/// Bytes the partial Grams of [`gram_by_blocks`] may take together; a
+/// Gram larger than half of it is summed whole, by faer's parallel GEMM.
+const GRAM_GROUPS_BYTES: usize = 64 << 20;
+
+/// A grouped block is this share of [`block_columns`]'s (0.5 MiB), so the
+/// GEMM reads it back from the cache its fill wrote it to.
+const GROUPED_BLOCK_SHARE: usize = 16;
+
+/// How many groups [`gram_by_blocks`] sums `columns` samples of a Gram of
+/// `rows` rows in: 1 (one sum, faer's GEMM in parallel) where they fit one
+/// block of [`block_columns`] or the Gram is large, else up to
+/// [`MOST_GRAM_GROUPS`] within [`GRAM_GROUPS_BYTES`]. It depends on the
+/// problem alone, not on the threads, so neither do the Gram's bits.
+pub fn gram_groups(rows: usize, columns: usize) -> usize {
+    let gram = rows * rows * std::mem::size_of::<f64>();
+    if columns <= block_columns(rows) || 2 * gram > GRAM_GROUPS_BYTES {
+        return 1;
+    }
+    let blocks = columns.div_ceil((block_columns(rows) / GROUPED_BLOCK_SHARE).max(256));
+    (GRAM_GROUPS_BYTES / gram).clamp(2, MOST_GRAM_GROUPS).min(blocks)
+}
+
+/// The bytes [`gram_by_blocks`] holds beside the Gram while it sums
+/// `columns` samples of a Gram of `rows` rows: one block of the regressor,
+/// or, summed in groups, the partial Grams and one (smaller) block per
+/// worker thread.
+pub fn gram_scratch_bytes(rows: usize, columns: usize) -> u64 {
+    let f64s = |n: usize| 8u64.saturating_mul(n as u64);
+    let step = block_columns(rows);
+    let groups = gram_groups(rows, columns);
+    if groups == 1 {
+        return f64s(rows).saturating_mul(step.min(columns) as u64);
+    }
+    let block = f64s(rows).saturating_mul((step / GROUPED_BLOCK_SHARE).max(256) as u64);
+    let workers = rayon::current_num_threads().min(groups) as u64;
+    f64s(rows * rows).saturating_mul(groups as u64).saturating_add(block.saturating_mul(workers))
+}
+
 /// The f64 reference of [`super::KernelBackend::primal_gram`]: Φ Φᵀ over
 /// the columns `cols` of the regressor `layout` (targets included), summed
 /// block by block with the lower triangle of a GEMM, then mirrored. The
@@ -306,35 +347,78 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
 /// Σ over blocks of columns of blk·blkᵀ (rows × rows), each block written
 /// in full by `fill(first column, block)` into one reused buffer, summed
 /// with the lower triangle of a GEMM, then mirrored.
-pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usize, faer::MatMut<'_, f64>)) -> Mat<f64> {
+pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usize, faer::MatMut<'_, f64>) + Sync) -> Mat<f64> {
     let mut g = Mat::<f64>::zeros(rows, rows);
     if rows == 0 {
         return g;
     }
     let step = block_columns(rows);
-    let par = faer::get_global_parallelism();
-    // One buffer for every block, written over in full each time (a fresh
-    // 8 MiB block per step was a page fault per 4 KiB, 13 % of an N = 10⁶
-    // identification's time, measured with perf).
-    let mut buffer = Mat::<f64>::zeros(rows, step.min(cols.len()));
-    let mut start = cols.start;
-    while start < cols.end {
-        let end = (start + step).min(cols.end);
-        let mut blk = buffer.as_mut().subcols_mut(0, end - start);
-        fill(start, blk.as_mut());
-        let blk = blk.as_ref();
-        tri_matmul(
-            g.as_mut(),
-            BlockStructure::TriangularLower,
-            Accum::Add,
-            blk.as_ref(),
-            BlockStructure::Rectangular,
-            blk.transpose(),
-            BlockStructure::Rectangular,
-            1.0,
-            par,
-        );
-        start = end;
+    let groups = gram_groups(rows, cols.len());
+    if groups > 1 {
+        // Long records: the blocks in a fixed number of contiguous groups,
+        // each summed in order on one worker (its own fill buffer, a
+        // one-thread GEMM into its own partial Gram), the partials then
+        // added in group order: the same bits whatever the threads, and no
+        // fork and join inside every block's GEMM.
+        let step = (step / GROUPED_BLOCK_SHARE).max(256);
+        let blocks = cols.len().div_ceil(step);
+        let per = blocks.div_ceil(groups);
+        let partials: Vec<Mat<f64>> = (0..groups)
+            .into_par_iter()
+            .map_init(
+                || Mat::<f64>::zeros(rows, step),
+                |buffer, grp| {
+                    let mut part = Mat::<f64>::zeros(rows, rows);
+                    for b in grp * per..((grp + 1) * per).min(blocks) {
+                        let start = cols.start + b * step;
+                        let end = (start + step).min(cols.end);
+                        let mut blk = buffer.as_mut().subcols_mut(0, end - start);
+                        fill(start, blk.as_mut());
+                        let blk = blk.as_ref();
+                        tri_matmul(
+                            part.as_mut(),
+                            BlockStructure::TriangularLower,
+                            Accum::Add,
+                            blk,
+                            BlockStructure::Rectangular,
+                            blk.transpose(),
+                            BlockStructure::Rectangular,
+                            1.0,
+                            faer::Par::Seq,
+                        );
+                    }
+                    part
+                },
+            )
+            .collect();
+        for part in &partials {
+            g += part;
+        }
+    } else {
+        let par = faer::get_global_parallelism();
+        // One buffer for every block, written over in full each time (a fresh
+        // 8 MiB block per step was a page fault per 4 KiB, 13 % of an N = 10⁶
+        // identification's time, measured with perf).
+        let mut buffer = Mat::<f64>::zeros(rows, step.min(cols.len()));
+        let mut start = cols.start;
+        while start < cols.end {
+            let end = (start + step).min(cols.end);
+            let mut blk = buffer.as_mut().subcols_mut(0, end - start);
+            fill(start, blk.as_mut());
+            let blk = blk.as_ref();
+            tri_matmul(
+                g.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                blk.as_ref(),
+                BlockStructure::Rectangular,
+                blk.transpose(),
+                BlockStructure::Rectangular,
+                1.0,
+                par,
+            );
+            start = end;
+        }
     }
     for j in 0..rows {
         for i in 0..j {

@@ -121,10 +121,10 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
         let (solve, solve_seconds) = if eigen_route { eigen_cost(qf, rates) } else { solve_cost(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
         seconds += gram / rates.gemm + build / rates.fill + solve_seconds;
-        // The Gram, and the larger of one block of the regressor (while the
-        // Gram is summed) and the solve's own matrices (after).
-        let block = crate::kernel::block_columns(q + d.l).min(d.nt) as u64;
-        let regressor = 8u64.saturating_mul((q + d.l) as u64).saturating_mul(block);
+        // The Gram, and the larger of what summing it holds beside it (a
+        // block of the regressor, or partial Grams and blocks) and the
+        // solve's own matrices (after).
+        let regressor = crate::kernel::gram_scratch_bytes(q + d.l, d.nt);
         let bytes =
             (8u64.saturating_mul(qa as u64).saturating_mul(qa as u64)).saturating_add(regressor.max(solve_bytes(q, eigen_route, opts)));
         peak = peak.max(bytes);
