@@ -127,7 +127,12 @@ pub(crate) fn check_data(family: &dyn Family, data: &Dataset) -> Result<()> {
     // up to w + 2 of them) fail deep inside a decomposition: say so
     // first, with the remedy.
     if !family.common().scale {
-        let big = [data.u(), data.y(), data.mu()].iter().map(|m| m.norm_max()).fold(0.0, f64::max);
+        // Column by column over the slices (faer's norm_max of a 3 × 10⁶
+        // matrix reduced each 3-entry column on its own: 30 ms of a 10⁶-sample
+        // binding, measured); NaN-free data are checked before this.
+        let largest =
+            |m: faer::MatRef<'_, f64>| (0..m.ncols()).map(|j| m.col(j).iter().fold(0.0f64, |a, v| a.max(v.abs()))).fold(0.0, f64::max);
+        let big = [data.u(), data.y(), data.mu()].into_iter().map(largest).fold(0.0, f64::max);
         if big > HUGE_VALUE {
             return Err(Error::DataTooLarge { max: big });
         }
