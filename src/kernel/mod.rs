@@ -31,7 +31,7 @@ mod segmented;
 
 pub use cpu::CpuBackend;
 pub use primal::{block_columns, gram_groups, gram_scratch_bytes, primal_gram_cpu, primal_rows, Block, PrimalLayout, PrimalSpec};
-pub use reduced::Reduction;
+pub use reduced::{Reduction, FIND_BLOCK};
 pub use segmented::Segmented;
 
 use crate::choice::named_choices;

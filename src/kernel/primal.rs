@@ -305,11 +305,11 @@ const GRAM_GROUPS_BYTES: usize = 64 << 20;
 /// GEMM reads it back from the cache its fill wrote it to.
 const GROUPED_BLOCK_SHARE: usize = 16;
 
-/// How many groups [`gram_by_blocks`] sums `columns` samples of a Gram of
-/// `rows` rows in: 1 (one sum, faer's GEMM in parallel) where they fit one
-/// block of [`block_columns`] or the Gram is large, else up to
-/// [`MOST_GRAM_GROUPS`] within [`GRAM_GROUPS_BYTES`]. It depends on the
-/// problem alone, not on the threads, so neither do the Gram's bits.
+/// How many groups the CPU Gram sums `columns` samples of a Gram of `rows`
+/// rows in: 1 (one sum, faer's GEMM in parallel) where they fit one block
+/// of [`block_columns`] or the Gram is over 32 MiB; else up to 16, with at
+/// most 64 MiB of partial Grams. It depends on the problem alone, not on
+/// the threads, so neither do the Gram's bits.
 pub fn gram_groups(rows: usize, columns: usize) -> usize {
     let gram = rows * rows * std::mem::size_of::<f64>();
     if columns <= block_columns(rows) || 2 * gram > GRAM_GROUPS_BYTES {
@@ -319,10 +319,10 @@ pub fn gram_groups(rows: usize, columns: usize) -> usize {
     (GRAM_GROUPS_BYTES / gram).clamp(2, MOST_GRAM_GROUPS).min(blocks)
 }
 
-/// The bytes [`gram_by_blocks`] holds beside the Gram while it sums
-/// `columns` samples of a Gram of `rows` rows: one block of the regressor,
-/// or, summed in groups, the partial Grams and one (smaller) block per
-/// worker thread.
+/// The bytes the CPU Gram holds beside the Gram while it sums `columns`
+/// samples of a Gram of `rows` rows: one block of the regressor, or, summed
+/// in groups ([`gram_groups`]), the partial Grams and one (smaller) block
+/// per worker thread.
 pub fn gram_scratch_bytes(rows: usize, columns: usize) -> u64 {
     let f64s = |n: usize| 8u64.saturating_mul(n as u64);
     let step = block_columns(rows);

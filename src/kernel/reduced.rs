@@ -47,7 +47,7 @@ const MOST_CANDIDATES: usize = 1024;
 const CHUNK: usize = 256;
 
 /// Columns per block while a step's candidate Gram is summed.
-const FIND_BLOCK: usize = 4096;
+pub const FIND_BLOCK: usize = 4096;
 
 /// One list of scheduling times and the orthonormal basis of its products.
 #[derive(Clone, Debug)]

@@ -51,7 +51,9 @@ pub(crate) fn estimate(route: Route, d: &Dims, opts: &LpvChecked, rates: &Rates,
     // The search for dependent rows, small Grams of the scheduling
     // products streamed over the data: at about the vector-update rate
     // (2.8 Mflop in 0.3 ms on §4.8.1 at N = 1000, p = 3, measured).
-    e.seconds += rows.search_flops / rates.axpy;
+    // On long records its blocks run in parallel (`Reduction::find`).
+    let workers = if d.samples > crate::kernel::FIND_BLOCK { rayon::current_num_threads().max(1) as f64 } else { 1.0 };
+    e.seconds += rows.search_flops / (rates.axpy * workers);
     e
 }
 
@@ -140,10 +142,16 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
         };
     }
     let qs = primal_rows(d.r, d.l, d.m, &parts.primal(opts.past(), false)).unwrap_or(usize::MAX) as f64;
+    // Z0 drops the rows its regression dropped (the same scheduling runs):
+    // its reduced size taken in the regressions' proportion.
+    let qs = if widest < widest_full { qs * widest as f64 / widest_full as f64 } else { qs };
     let fl = (opts.future() * d.l) as f64;
     let state = qs * nt * (opts.past() + 1) as f64;
     flops += state + 2.0 * fl * qs * nt;
-    seconds += state / rates.fill + 2.0 * fl * qs * nt / (rates.gemm / 4.0);
+    // W·Z0: a reduced long record's through faer's GEMM, at its rate;
+    // otherwise column by column, at a quarter of it.
+    let product_rate = if widest < widest_full && d.nt > crate::linalg::BLOCKED_ABOVE { rates.gemm } else { rates.gemm / 4.0 };
+    seconds += state / rates.fill + 2.0 * fl * qs * nt / product_rate;
     // On long records the realisation's matrices come after the Gram's are
     // freed (blocked SVD and regressions); on short ones they are counted
     // on top, as before.
