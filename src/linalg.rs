@@ -120,6 +120,23 @@ pub(crate) const BLOCKED_ABOVE: usize = 1 << 15;
 /// that way, 1.5 % of its flops' time at the GEMM rate).
 const BLOCK_ROWS: usize = 2048;
 
+/// A worker's block buffer: the full-size one it keeps (`kept`, made on
+/// first use) where `shape` is `full`, else a matrix of exactly `shape`
+/// in `spare`. A block is then always a matrix of its own shape, so what is
+/// computed from it does not depend on which buffer held it.
+pub(crate) fn block_buffer<'a>(
+    kept: &'a mut Option<Mat<f64>>,
+    spare: &'a mut Option<Mat<f64>>,
+    shape: (usize, usize),
+    full: (usize, usize),
+) -> &'a mut Mat<f64> {
+    if shape == full {
+        kept.get_or_insert_with(|| Mat::zeros(full.0, full.1))
+    } else {
+        spare.insert(Mat::zeros(shape.0, shape.1))
+    }
+}
+
 /// The R factor (q × q, upper triangular) of the tall `rows` × q matrix
 /// whose row blocks `fill(range, block)` writes (every entry of a
 /// range.len() × q block), by a tall-skinny QR: every block reduced to its
@@ -142,13 +159,8 @@ pub(crate) fn tall_r(rows: usize, q: usize, fill: impl Fn(std::ops::Range<usize>
             || None::<Mat<f64>>,
             |full, b| {
                 let range = b * BLOCK_ROWS..((b + 1) * BLOCK_ROWS).min(rows);
-                let mut short;
-                let at = if range.len() == BLOCK_ROWS {
-                    full.get_or_insert_with(|| Mat::zeros(BLOCK_ROWS, q))
-                } else {
-                    short = Mat::zeros(range.len(), q);
-                    &mut short
-                };
+                let mut spare = None;
+                let at = block_buffer(full, &mut spare, (range.len(), q), (BLOCK_ROWS, q));
                 fill(range.clone(), at.as_mut());
                 let kept = range.len().min(q);
                 householder_qr_with(at, faer::Par::Seq);

@@ -167,13 +167,8 @@ pub fn realise_at(data: &Dataset, states: MatRef<'_, f64>, times: &[usize], stru
             || None::<Mat<f64>>,
             |full, (b, mut dst)| {
                 let (start, len) = (b * BLOCK, dst.ncols());
-                let mut short;
-                let reg = if len == BLOCK {
-                    full.get_or_insert_with(|| Mat::zeros(BLOCK, q_cd))
-                } else {
-                    short = Mat::zeros(len, q_cd);
-                    &mut short
-                };
+                let mut spare = None;
+                let reg = crate::linalg::block_buffer(full, &mut spare, (len, q_cd), (BLOCK, q_cd));
                 regressor_into(&sub(&parts, &(start..start + len)), mu, &times[start..start + len], None, reg.as_mut());
                 // (reg · cdᵀ)ᵀ: the product in its column-major shape (len × l).
                 // Written as cd · regᵀ (l × len, a row-major right side) this step

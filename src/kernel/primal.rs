@@ -335,6 +335,25 @@ pub fn gram_scratch_bytes(rows: usize, columns: usize) -> u64 {
     f64s(rows * rows).saturating_mul(groups as u64).saturating_add(block.saturating_mul(workers))
 }
 
+/// Adds the lower triangle of B Bᵀ to `g` for the block B of columns
+/// `range` that `fill` writes into the front of `buffer`.
+fn add_block(g: &mut Mat<f64>, buffer: &mut Mat<f64>, range: Range<usize>, fill: &impl Fn(usize, faer::MatMut<'_, f64>), par: faer::Par) {
+    let mut blk = buffer.as_mut().subcols_mut(0, range.len());
+    fill(range.start, blk.as_mut());
+    let blk = blk.as_ref();
+    tri_matmul(
+        g.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        blk,
+        BlockStructure::Rectangular,
+        blk.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        par,
+    );
+}
+
 /// The f64 reference of [`super::KernelBackend::primal_gram`]: Φ Φᵀ over
 /// the columns `cols` of the regressor `layout` (targets included), summed
 /// block by block with the lower triangle of a GEMM, then mirrored. The
@@ -371,21 +390,7 @@ pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usiz
                     let mut part = Mat::<f64>::zeros(rows, rows);
                     for b in grp * per..((grp + 1) * per).min(blocks) {
                         let start = cols.start + b * step;
-                        let end = (start + step).min(cols.end);
-                        let mut blk = buffer.as_mut().subcols_mut(0, end - start);
-                        fill(start, blk.as_mut());
-                        let blk = blk.as_ref();
-                        tri_matmul(
-                            part.as_mut(),
-                            BlockStructure::TriangularLower,
-                            Accum::Add,
-                            blk,
-                            BlockStructure::Rectangular,
-                            blk.transpose(),
-                            BlockStructure::Rectangular,
-                            1.0,
-                            faer::Par::Seq,
-                        );
+                        add_block(&mut part, buffer, start..(start + step).min(cols.end), &fill, faer::Par::Seq);
                     }
                     part
                 },
@@ -403,20 +408,7 @@ pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usiz
         let mut start = cols.start;
         while start < cols.end {
             let end = (start + step).min(cols.end);
-            let mut blk = buffer.as_mut().subcols_mut(0, end - start);
-            fill(start, blk.as_mut());
-            let blk = blk.as_ref();
-            tri_matmul(
-                g.as_mut(),
-                BlockStructure::TriangularLower,
-                Accum::Add,
-                blk.as_ref(),
-                BlockStructure::Rectangular,
-                blk.transpose(),
-                BlockStructure::Rectangular,
-                1.0,
-                par,
-            );
+            add_block(&mut g, &mut buffer, start..end, &fill, par);
             start = end;
         }
     }

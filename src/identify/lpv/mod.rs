@@ -635,13 +635,8 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
                 || None::<Mat<f64>>,
                 |full, (b, out)| {
                     let cols = out.len() / fl;
-                    let mut short;
-                    let z0 = if cols == STEP {
-                        full.get_or_insert_with(|| Mat::zeros(qs, STEP))
-                    } else {
-                        short = Mat::zeros(qs, cols);
-                        &mut short
-                    };
+                    let mut spare = None;
+                    let z0 = crate::linalg::block_buffer(full, &mut spare, (qs, cols), (qs, STEP));
                     sr.block_into_seq(kd, &state, b * STEP, z0.as_mut());
                     let dst = faer::MatMut::from_column_major_slice_mut(out, fl, cols);
                     faer::linalg::matmul::matmul(dst, faer::Accum::Replace, wr.as_ref(), z0.as_ref(), 1.0, faer::Par::Seq);
