@@ -2,18 +2,60 @@
 //! simulation with a given innovation sequence (how data are generated), and
 //! one-step-ahead prediction through the innovation form.
 
-use super::{combine_into, LpvModel};
+use super::LpvModel;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 
-/// y = M x (+ into `out`), plain loops: these are tiny matrices in a hot loop.
-#[inline]
-fn gemv_acc(m: &Mat<f64>, x: &[f64], out: &mut [f64]) {
-    for (j, &xj) in x.iter().enumerate().take(m.ncols()) {
-        if xj != 0.0 {
-            for (o, &v) in out.iter_mut().zip(m.col_as_slice(j)) {
-                *o += v * xj;
+/// One of a model's matrix lists laid out for the per-sample combination:
+/// entry e of part i at `parts[e·m + i]` (column-major entries), so
+/// Σ_i µ_i M_i[e] reads m neighbours; `now` holds the combination, column
+/// after column (a constant list's one matrix, never recombined).
+struct Flat {
+    parts: Vec<f64>,
+    m: usize,
+    rows: usize,
+    now: Vec<f64>,
+}
+
+impl Flat {
+    fn new(list: &[Mat<f64>]) -> Self {
+        let (rows, cols, m) = (list[0].nrows(), list[0].ncols(), list.len());
+        let mut parts = vec![0.0; rows * cols * m];
+        for (i, part) in list.iter().enumerate() {
+            for j in 0..cols {
+                for (r, &v) in part.col_as_slice(j).iter().enumerate() {
+                    parts[(j * rows + r) * m + i] = v;
+                }
+            }
+        }
+        let now = if m == 1 { parts.clone() } else { vec![0.0; rows * cols] };
+        Flat { parts, m, rows, now }
+    }
+
+    /// `now` = Σ_i µ_i M_i, each entry the same sum in the same order as
+    /// [`super::combine_into`] (so the same bits).
+    #[inline]
+    fn combine(&mut self, mu: &[f64]) {
+        if self.m == 1 {
+            return;
+        }
+        for (d, parts) in self.now.iter_mut().zip(self.parts.chunks_exact(self.m)) {
+            *d = parts.iter().zip(mu).map(|(&v, &w)| w * v).sum();
+        }
+    }
+
+    /// out += M x, column by column, skipping a zero entry of x.
+    #[inline]
+    fn gemv_acc(&self, x: &[f64], out: &mut [f64]) {
+        if self.rows == 0 {
+            return;
+        }
+        for (col, &xj) in self.now.chunks_exact(self.rows).zip(x) {
+            if xj != 0.0 {
+                for (o, &v) in out.iter_mut().zip(col) {
+                    *o += v * xj;
+                }
             }
         }
     }
@@ -58,8 +100,11 @@ impl LpvModel {
             None => vec![0.0; n],
         };
         let lti = self.scheduling() == 1;
-        // The matrices at the current scheduling point; LTI models fill it once.
-        let mut cur = self.frozen(&vec![1.0; self.scheduling()])?;
+        // The matrices at the current scheduling point; LTI models fill them once.
+        self.scheduling_point(&vec![1.0; self.scheduling()])?;
+        let [mut fa, mut fb, mut fc, mut fd, mut fk] = [&self.a, &self.b, &self.c, &self.d, &self.k].map(|list| Flat::new(list));
+        // (An LTI model's lists have one matrix each: `now` is it.)
+
         let mut y = Mat::zeros(l, nsamp);
         let mut states = Mat::zeros(n, nsamp);
         let (mut xn, mut yk, mut ek) = (vec![0.0; n], vec![0.0; l], vec![0.0; l]);
@@ -85,16 +130,13 @@ impl LpvModel {
                 }
             }
             if !lti {
-                combine_into(&mut cur.a, &self.a, &muk);
-                combine_into(&mut cur.b, &self.b, &muk);
-                combine_into(&mut cur.c, &self.c, &muk);
-                combine_into(&mut cur.d, &self.d, &muk);
-                combine_into(&mut cur.k, &self.k, &muk);
+                for f in [&mut fa, &mut fb, &mut fc, &mut fd, &mut fk] {
+                    f.combine(&muk);
+                }
             }
-            let (a, b, c, d, kk) = (&cur.a, &cur.b, &cur.c, &cur.d, &cur.k);
             yk.iter_mut().for_each(|v| *v = 0.0);
-            gemv_acc(c, &x, &mut yk);
-            gemv_acc(d, &uk, &mut yk);
+            fc.gemv_acc(&x, &mut yk);
+            fd.gemv_acc(&uk, &mut yk);
             match (e, y_meas) {
                 (_, Some(ym)) => {
                     for i in 0..l {
@@ -116,9 +158,9 @@ impl LpvModel {
                 states[(i, k)] = x[i];
             }
             xn.iter_mut().for_each(|v| *v = 0.0);
-            gemv_acc(a, &x, &mut xn);
-            gemv_acc(b, &uk, &mut xn);
-            gemv_acc(kk, &ek, &mut xn);
+            fa.gemv_acc(&x, &mut xn);
+            fb.gemv_acc(&uk, &mut xn);
+            fk.gemv_acc(&ek, &mut xn);
             std::mem::swap(&mut x, &mut xn);
             if x.iter().any(|v| !v.is_finite()) {
                 return Err(Error::SimulationDiverged { sample: k });
