@@ -8,9 +8,9 @@ use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 
 /// One of a model's matrix lists laid out for the per-sample combination:
-/// entry e of part i at `parts[e·m + i]` (column-major entries), so
-/// Σ_i µ_i M_i[e] reads m neighbours; `now` holds the combination, column
-/// after column (a constant list's one matrix, never recombined).
+/// part i's entries (column-major) at `parts[i·size..(i + 1)·size]`;
+/// `now` holds the combination Σ_i µ_i M_i, column after column (a constant
+/// list's one matrix, never recombined).
 struct Flat {
     parts: Vec<f64>,
     m: usize,
@@ -21,27 +21,38 @@ struct Flat {
 impl Flat {
     fn new(list: &[Mat<f64>]) -> Self {
         let (rows, cols, m) = (list[0].nrows(), list[0].ncols(), list.len());
-        let mut parts = vec![0.0; rows * cols * m];
-        for (i, part) in list.iter().enumerate() {
+        let mut parts = Vec::with_capacity(rows * cols * m);
+        for part in list {
             for j in 0..cols {
-                for (r, &v) in part.col_as_slice(j).iter().enumerate() {
-                    parts[(j * rows + r) * m + i] = v;
-                }
+                parts.extend_from_slice(part.col_as_slice(j));
             }
         }
         let now = if m == 1 { parts.clone() } else { vec![0.0; rows * cols] };
         Flat { parts, m, rows, now }
     }
 
-    /// `now` = Σ_i µ_i M_i, each entry the same sum in the same order as
-    /// [`super::combine_into`] (so the same bits).
+    /// `now` = Σ_i µ_i M_i, entry by entry ((µ_0 M_0 + µ_1 M_1) + …) + …,
+    /// the sum [`super::combine_into`] takes in the same order (its
+    /// iterator sum starts from −0.0, which leaves the first term exact),
+    /// so the same bits; one part at a time, in vector lanes.
     #[inline]
     fn combine(&mut self, mu: &[f64]) {
         if self.m == 1 {
             return;
         }
-        for (d, parts) in self.now.iter_mut().zip(self.parts.chunks_exact(self.m)) {
-            *d = parts.iter().zip(mu).map(|(&v, &w)| w * v).sum();
+        let size = self.now.len();
+        if size == 0 {
+            return;
+        }
+        let mut parts = self.parts.chunks_exact(size).zip(mu);
+        let (first, &w0) = parts.next().expect("a varying list has parts");
+        for (d, &v) in self.now.iter_mut().zip(first) {
+            *d = w0 * v;
+        }
+        for (part, &w) in parts {
+            for (d, &v) in self.now.iter_mut().zip(part) {
+                *d += w * v;
+            }
         }
     }
 
