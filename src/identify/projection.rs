@@ -287,7 +287,7 @@ impl Projection {
                 // each entry summed r = 0, 1, … as the dot product of U's
                 // column with G's.
                 let fl = u.nrows();
-                let ut: Vec<f64> = (0..n).flat_map(|i| u.col(i).iter().copied().collect::<Vec<_>>()).collect();
+                let ut: Vec<f64> = (0..n).flat_map(|i| u.col(i).iter().copied()).collect();
                 x.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(c, mut part)| {
                     for j in 0..part.ncols() {
                         let col = g.column(c * CHUNK + j);

@@ -305,6 +305,11 @@ const GRAM_GROUPS_BYTES: usize = 64 << 20;
 /// GEMM reads it back from the cache its fill wrote it to.
 const GROUPED_BLOCK_SHARE: usize = 16;
 
+/// Sample columns per block where the CPU Gram sums in groups.
+fn grouped_step(rows: usize) -> usize {
+    (block_columns(rows) / GROUPED_BLOCK_SHARE).max(256)
+}
+
 /// How many groups the CPU Gram sums `columns` samples of a Gram of `rows`
 /// rows in: 1 (one sum, faer's GEMM in parallel) where they fit one block
 /// of [`block_columns`] or the Gram is over 32 MiB; else up to 16, with at
@@ -315,7 +320,7 @@ pub fn gram_groups(rows: usize, columns: usize) -> usize {
     if columns <= block_columns(rows) || 2 * gram > GRAM_GROUPS_BYTES {
         return 1;
     }
-    let blocks = columns.div_ceil((block_columns(rows) / GROUPED_BLOCK_SHARE).max(256));
+    let blocks = columns.div_ceil(grouped_step(rows));
     (GRAM_GROUPS_BYTES / gram).clamp(2, MOST_GRAM_GROUPS).min(blocks)
 }
 
@@ -330,7 +335,7 @@ pub fn gram_scratch_bytes(rows: usize, columns: usize) -> u64 {
     if groups == 1 {
         return f64s(rows).saturating_mul(step.min(columns) as u64);
     }
-    let block = f64s(rows).saturating_mul((step / GROUPED_BLOCK_SHARE).max(256) as u64);
+    let block = f64s(rows).saturating_mul(grouped_step(rows) as u64);
     let workers = rayon::current_num_threads().min(groups) as u64;
     f64s(rows * rows).saturating_mul(groups as u64).saturating_add(block.saturating_mul(workers))
 }
@@ -379,7 +384,7 @@ pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usiz
         // one-thread GEMM into its own partial Gram), the partials then
         // added in group order: the same bits whatever the threads, and no
         // fork and join inside every block's GEMM.
-        let step = (step / GROUPED_BLOCK_SHARE).max(256);
+        let step = grouped_step(rows);
         let blocks = cols.len().div_ceil(step);
         let per = blocks.div_ceil(groups);
         let partials: Vec<Mat<f64>> = (0..groups)

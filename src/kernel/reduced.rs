@@ -389,24 +389,22 @@ impl Reduction {
 
     /// [`Reduction::block_into`]'s work on one chunk of columns, from `start`.
     fn chunk_into(&self, data: &KernelData, layout: &PrimalLayout, start: usize, mut part: MatMut<'_, f64>) {
-        {
-            let cols = part.ncols();
-            let products: Vec<Option<Mat<f64>>> = (0..self.families.len())
-                .map(|f| self.spans.iter().any(|s| s.family == Some(f)).then(|| self.families[f].products(data, start, cols)))
-                .collect();
-            for (seg, span) in layout.segments.iter().zip(&self.spans) {
-                match span.family {
-                    None => {
-                        for j in 0..cols {
-                            let col =
-                                part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
-                            seg.fill(data, start + j, &mut col[span.reduced..]);
-                        }
+        let cols = part.ncols();
+        let products: Vec<Option<Mat<f64>>> = (0..self.families.len())
+            .map(|f| self.spans.iter().any(|s| s.family == Some(f)).then(|| self.families[f].products(data, start, cols)))
+            .collect();
+        for (seg, span) in layout.segments.iter().zip(&self.spans) {
+            match span.family {
+                None => {
+                    for j in 0..cols {
+                        let col =
+                            part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                        seg.fill(data, start + j, &mut col[span.reduced..]);
                     }
-                    Some(f) => {
-                        let r = products[f].as_ref().expect("products of every family in use");
-                        fill_reduced(seg, data, r.as_ref(), start, span.reduced, part.as_mut());
-                    }
+                }
+                Some(f) => {
+                    let r = products[f].as_ref().expect("products of every family in use");
+                    fill_reduced(seg, data, r.as_ref(), start, span.reduced, part.as_mut());
                 }
             }
         }

@@ -399,25 +399,5 @@ pub(crate) fn combine(list: &[Mat<f64>], mu: &[f64]) -> Mat<f64> {
     if list.len() == 1 {
         return list[0].clone();
     }
-    let mut out = Mat::zeros(list[0].nrows(), list[0].ncols());
-    combine_into(&mut out, list, mu);
-    out
-}
-
-/// [`combine`] into `out` (of the matrices' shape), in place: the
-/// simulation's per-sample matrices, without an allocation per sample.
-/// A constant matrix (one in the list) leaves `out` as it was filled.
-#[inline]
-pub(crate) fn combine_into(out: &mut Mat<f64>, list: &[Mat<f64>], mu: &[f64]) {
-    if list.len() == 1 {
-        return;
-    }
-    // Column by column on slices (the simulations' per-sample hot path);
-    // each entry is the same sum, in the same order, as indexing gives.
-    for j in 0..out.ncols() {
-        let dst = out.col_as_slice_mut(j);
-        for (i, d) in dst.iter_mut().enumerate() {
-            *d = list.iter().zip(mu).map(|(m, &w)| w * m.col_as_slice(j)[i]).sum();
-        }
-    }
+    Mat::from_fn(list[0].nrows(), list[0].ncols(), |i, j| list.iter().zip(mu).map(|(m, &w)| w * m[(i, j)]).sum())
 }

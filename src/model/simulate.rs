@@ -32,7 +32,7 @@ impl Flat {
     }
 
     /// `now` = Σ_i µ_i M_i, entry by entry ((µ_0 M_0 + µ_1 M_1) + …) + …,
-    /// the sum [`super::combine_into`] takes in the same order (its
+    /// the sum [`super::combine`] takes in the same order (its
     /// iterator sum starts from −0.0, which leaves the first term exact),
     /// so the same bits; one part at a time, in vector lanes.
     #[inline]
@@ -112,7 +112,6 @@ impl LpvModel {
         };
         let lti = self.scheduling() == 1;
         // The matrices at the current scheduling point; LTI models fill them once.
-        self.scheduling_point(&vec![1.0; self.scheduling()])?;
         let [mut fa, mut fb, mut fc, mut fd, mut fk] = [&self.a, &self.b, &self.c, &self.d, &self.k].map(|list| Flat::new(list));
         // (An LTI model's lists have one matrix each: `now` is it.)
 
