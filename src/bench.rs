@@ -314,10 +314,15 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   columns of a 600-sample record, counted as 4/3·q³ flops;
 /// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
 ///   9·n³ flops (the planner's count);
+/// - `eig_small`: the same of a 242 × 242 matrix, as the solves run it
+///   (one thread below 512 rows);
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
 ///   counted as the planner counts it (Ñ²/2 entries of
 ///   w·(2(r + l + m) + 5) + 2(r + m) flops);
 /// - `axpy`: y += a·x over 2²⁰ entries on one thread, 2 flops an entry;
+/// - `stream`: the low-rank factor's column update with 8 earlier columns
+///   of 2²¹ entries (128 MiB), 2 flops an entry read, on every thread as
+///   the factor runs it;
 /// - `fill`: the primal regressor of the default rows (p = 3) over 900
 ///   columns, (w + 2) flops an entry as the planner counts them;
 /// - `fixed` and `per_sample`: what two primal identifications
@@ -361,6 +366,11 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
     });
     let eig = 9.0 * (n as f64).powi(3) / seconds;
+    let (n, g) = (242usize, spd(242));
+    let seconds = best(3, &mut || {
+        std::hint::black_box(crate::solve::symmetric_eigen(g.as_ref(), "calibration").ok());
+    });
+    let eig_small = 9.0 * (n as f64).powi(3) / seconds;
     let exp = data(1000)?;
     let kd = KernelData::new(&exp.train);
     let (w, nt) = (3usize, exp.train.samples() - 4);
@@ -414,6 +424,18 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&y);
     });
     let axpy = 2.0 * (1 << 20) as f64 / seconds;
+    // The low-rank factor's column update (`identify::update_column`) with 8
+    // earlier columns of 2²¹ entries, 128 MiB: more than a cache holds.
+    let (rows, cols) = (1usize << 21, 8usize);
+    let earlier = vec![0.5f64; rows * cols];
+    let weights = vec![1e-3f64; cols];
+    let (mut column, mut diagonal) = (vec![1.0f64; rows], vec![2.0f64; rows]);
+    let seconds = best(3, &mut || {
+        crate::identify::update_column(&earlier, rows, &weights, 1.0, &mut column, &mut diagonal);
+        std::hint::black_box((&column, &diagonal));
+    });
+    let stream = 2.0 * (rows * cols) as f64 / seconds;
+    drop(earlier);
     // The whole primal Tikhonov + GCV solve (reduction and search) of the
     // default rows' regressor (p = 3, 422 rows, 242 of them independent)
     // over 550 columns of a 600-sample §4.8.1 record, a size no row uses,
@@ -438,7 +460,8 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         return Err(e);
     }
     let tridiag_small = 4.0 / 3.0 * (q as f64).powi(3) / seconds;
-    let mut rates = crate::identify::Rates { gemm, entry, fill, eig, tridiag, tridiag_small, axpy, per_sample: 0.0, fixed: 0.0 };
+    let mut rates =
+        crate::identify::Rates { gemm, entry, fill, eig, eig_small, tridiag, tridiag_small, axpy, stream, per_sample: 0.0, fixed: 0.0 };
     // The rest, from two identifications the bench rows do not repeat.
     let mut left = Vec::new();
     // What the rates above do not price is what every route shares: the

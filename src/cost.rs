@@ -22,14 +22,22 @@ pub struct Rates {
     pub fill: f64,
     /// Dense symmetric eigendecomposition with eigenvectors, and SVD.
     pub eig: f64,
+    /// The same below 512 rows, where it runs on one thread and its
+    /// rate is lower (the low-rank route's M × M solve).
+    pub eig_small: f64,
     /// Householder tridiagonalisation (GCV without eigenvectors).
     pub tridiag: f64,
     /// Tikhonov + GCV by the tridiagonal route below 512 rows, where the
     /// reduction runs on one thread and the search's ~160 evaluations of
     /// O(n) each are a visible share: the whole solve, counted as 4/3·n³.
     pub tridiag_small: f64,
-    /// Vector updates that stream through memory (pivoted Cholesky).
+    /// Vector updates whose operands sit in the cache (y += a·x over
+    /// 2²⁰ entries).
     pub axpy: f64,
+    /// The low-rank kernel factor's column updates where the factor
+    /// outgrows the cache ([`factor_streams`]): every update streams the
+    /// earlier columns from main memory, 2 flops per entry read.
+    pub stream: f64,
     /// Seconds per sample of the work every route shares: loading the data
     /// into kernel layout, the SVD of Γ·K·Z0 and the realisation.
     pub per_sample: f64,
@@ -41,16 +49,47 @@ pub struct Rates {
 impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
-    /// and are `tridiag` and `entry`.
+    /// and are `tridiag` and `entry`, nor was `eig_small`, which is `eig`;
+    /// `stream` is its successor's (dev-2c-zen, 2.7–3.6 Gflop/s), which
+    /// came later.
     pub const DEV_2C: Rates = Rates {
         gemm: 5.0e10,
         entry: 3.0e9,
         fill: 3.0e9,
         eig: 2.0e10,
+        eig_small: 2.0e10,
         tridiag: 1.0e10,
         tridiag_small: 1.0e10,
         axpy: 6.0e9,
+        stream: 2.5e9,
         per_sample: 2.0e-6,
         fixed: 0.025,
     };
+}
+
+/// Whether a matrix of `bytes` streams from main memory when it is read
+/// whole once per step: when it is larger than the last-level cache. The
+/// cache's size is the system's (Linux:
+/// `/sys/devices/system/cpu/cpu0/cache/index3/size`), else 32 MiB.
+pub fn factor_streams(bytes: u64) -> bool {
+    bytes > last_level_cache()
+}
+
+fn last_level_cache() -> u64 {
+    static SIZE: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *SIZE.get_or_init(|| {
+        let read = || -> Option<u64> {
+            let text = std::fs::read_to_string("/sys/devices/system/cpu/cpu0/cache/index3/size").ok()?;
+            let t = text.trim();
+            let (digits, unit) = t.split_at(t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len()));
+            let n: u64 = digits.parse().ok()?;
+            Some(match unit {
+                "K" => n << 10,
+                "M" => n << 20,
+                "G" => n << 30,
+                _ => n,
+            })
+        };
+        read().filter(|&b| b > 0).unwrap_or(32 << 20)
+    })
 }

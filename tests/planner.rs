@@ -77,11 +77,14 @@ fn every_route_matches_the_dense_kernel() {
 }
 
 /// The low-rank route with a small limit: refused by the plan (no work
-/// done), naming the route, its estimate and what would fit.
+/// done), naming the route, its estimate and what would fit. Its rank bound
+/// is the regressor's independent rows: 242 of §4.8.1's 422 (its scheduling
+/// products span fewer functions than they count), one 8-byte factor of
+/// 242 × 11 995 entries (22 MiB) and the data, 30 MiB, over a 24 MiB limit.
 #[test]
 fn over_the_limit_is_refused_before_work_naming_what_fits() {
     let exp = Verdult::builtin().generate(12_000, Some(40.0), 1).unwrap();
-    let o = opts(3).form(Form::Kernel).low_rank(LowRank::Always).memory_limit(40 << 20);
+    let o = opts(3).form(Form::Kernel).low_rank(LowRank::Always).memory_limit(24 << 20);
     let t = std::time::Instant::now();
     let err = identify(&exp.train, &o).unwrap_err();
     let elapsed = t.elapsed();
@@ -89,7 +92,7 @@ fn over_the_limit_is_refused_before_work_naming_what_fits() {
     assert!(bytes > limit);
     let msg = err.to_string();
     eprintln!("{msg} ({elapsed:?})");
-    assert!(msg.contains("low-rank kernel") && msg.contains("rank ≤ 422") && msg.contains("MiB"), "{msg}");
+    assert!(msg.contains("low-rank kernel") && msg.contains("rank ≤ 242") && msg.contains("MiB"), "{msg}");
     assert!(msg.contains("`selection = ") && msg.contains("`past = "), "{msg}");
     assert!(!msg.contains("--"), "the library names no flag: {msg}");
     // The same problem with what the message offers fits.

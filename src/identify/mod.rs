@@ -30,6 +30,7 @@ pub mod summed;
 mod windows;
 
 pub use identified::{Identified, OFFSET_RATIO, SUMMARY_REGRESSIONS, UNDERDETERMINED_RATIO};
+pub(crate) use lpv::update_column;
 pub use params::{
     Basis, CcaForm, Checked, Common, Form, LowRank, LpvChecked, LpvParams, LtiChecked, LtiParams, Method, OffsetMode, Order, ParamGuard,
     Params, PeriodicChecked, PeriodicParams, Route, Selection, Variant, Windows, DEFAULT_MEMORY_LIMIT, DEFAULT_NU1, DEFAULT_NU2,

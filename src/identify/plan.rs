@@ -10,10 +10,12 @@
 //! |---|---|---|
 //! | primal (streamed) | (q+l)²·Ñ GEMM flops for the Gram, 9q³ for its eigendecomposition | O(q² + Ñ·(r+l+m)) |
 //! | dense kernel | Ñ²/2 kernel entries, 4/3·Ñ³ (GCV) or 9Ñ³ (eigenvectors) | 2–4 Ñ² |
-//! | low-rank kernel | M·Ñ kernel entries, Ñ·M² for the factor, M ≤ min(q, Ñ) | 2·Ñ·M |
+//! | low-rank kernel | M·Ñ kernel entries, Ñ·M² for the factor, M ≤ min(q, Ñ) | Ñ·M + 3M² |
 //!
 //! with q the regressor rows of the widest regression (Table 4.2's curse of
-//! dimensionality: (r+l)·Σ_j m^j). The primal route wins while q ≪ Ñ; the
+//! dimensionality: (r+l)·Σ_j m^j), or its independent rows where the
+//! search for exactly dependent rows found fewer (they bound the kernel's
+//! rank M as well). The primal route wins while q ≪ Ñ; the
 //! kernel routes win when q exceeds Ñ (long windows, many scheduling
 //! signals). Row selection (§4.7) is approximate and only taken when asked
 //! for. The time of each route is its flop count over a rate per kind of
@@ -235,10 +237,13 @@ pub(crate) fn solve_cost(n: f64, reg: &Regularisation, rates: &Rates) -> (f64, f
     }
 }
 
-/// A symmetric eigendecomposition with vectors of size n, counted as 9n³.
+/// A symmetric eigendecomposition with vectors of size n, counted as 9n³
+/// (at the one-thread rate below [`crate::solve::DECOMPOSE_ALONE_BELOW`]
+/// rows, where it runs on one thread).
 pub(crate) fn eigen_cost(n: f64, rates: &Rates) -> (f64, f64) {
     let flops = 9.0 * n * n * n;
-    (flops, flops / rates.eig)
+    let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 { rates.eig_small } else { rates.eig };
+    (flops, flops / rate)
 }
 
 /// What a family computes from the working data while planning, for its

@@ -15,6 +15,13 @@ pub struct CpuBackend;
 /// Columns per parallel task of [`CpuBackend::apply`].
 const TILE: usize = 64;
 
+/// Most columns per parallel task of [`CpuBackend::gram_rows`].
+const ROWS_CHUNK: usize = 1024;
+
+/// Entries per parallel task of [`CpuBackend::gram_rows`] (fewer columns
+/// per task for more rows).
+const ROWS_TASK_ENTRIES: usize = 8192;
+
 impl KernelBackend for CpuBackend {
     fn name(&self) -> String {
         "cpu-f64".into()
@@ -61,8 +68,19 @@ impl KernelBackend for CpuBackend {
         data.check(spec)?;
         check_range("columns", &cols, spec.size)?;
         check_rows(rows, spec.size)?;
-        let columns: Vec<Vec<f64>> = cols.clone().into_par_iter().map(|b| rows.iter().map(|&a| data.entry(spec, a, b)).collect()).collect();
-        Ok(Mat::from_fn(rows.len(), cols.len(), |i, j| columns[j][i]))
+        // Filled in place, a chunk of columns per task (a Vec per column
+        // cost an allocation per entry for a single row).
+        let mut out = Mat::zeros(rows.len(), cols.len());
+        let chunk = (ROWS_TASK_ENTRIES / rows.len().max(1)).clamp(1, ROWS_CHUNK);
+        out.par_col_chunks_mut(chunk).enumerate().for_each(|(c, mut block)| {
+            let first = cols.start + c * chunk;
+            for jb in 0..block.ncols() {
+                for (i, &a) in rows.iter().enumerate() {
+                    block[(i, jb)] = data.entry(spec, a, first + jb);
+                }
+            }
+        });
+        Ok(out)
     }
 
     fn apply(&self, data: &KernelData, spec: &KernelSpec, alpha: MatRef<'_, f64>) -> Result<Mat<f64>> {

@@ -543,28 +543,32 @@ pub fn solve_dual_low_rank(l_factor: MatRef<'_, f64>, y: MatRef<'_, f64>, reg: &
     let (vals, v) = symmetric_eigen(ltl.as_ref(), "low-rank kernel factor")?;
     let tol = (n as f64) * f64::EPSILON * vals.first().copied().unwrap_or(0.0);
     let positive = vals.iter().take_while(|&&x| x > tol).count();
-    // Orthonormal eigenvectors of G on its range: q_j = L v_j / √Λ_j.
-    let lv = l_factor * v.subcols(0, positive);
-    let q = Mat::from_fn(n, positive, |i, j| lv[(i, j)] / vals[j].sqrt());
-    let r = y * &q; // l × positive
+    // Orthonormal eigenvectors of G on its range: Q = L W with
+    // W = V₊ Λ₊^(-1/2) (column j: v_j / √Λ_j). Q (Ñ × M) is never formed:
+    // every product with it goes through L and the small W, one pass over
+    // L each (forming Q cost an Ñ × M matrix and most of the solve's time
+    // at a million samples).
+    let w = Mat::from_fn(m, positive, |i, j| v[(i, j)] / vals[j].sqrt());
+    let r = (y * l_factor) * &w; // Y Q, l × positive
     let explained = r.squared_norm_l2();
     let spec = Spectrum::from_projection(&vals[..positive], &r, (y.squared_norm_l2() - explained).max(0.0), n - positive, n);
     let weights = spec.weights(reg, &mut report)?;
-    let mut rw = r.clone();
-    for j in 0..positive {
-        for i in 0..rw.nrows() {
-            rw[(i, j)] *= weights[j];
-        }
-    }
-    let mut alpha = &rw * q.transpose();
     // The null space of G: weight 1/λ under Tikhonov, 0 otherwise.
     let null_weight = match reg.penalty {
         Penalty::Tikhonov => 1.0 / report.lambda.expect("Tikhonov reports its λ"),
         _ => 0.0,
     };
+    // α = Y Q diag(weights) Qᵀ + (1/λ)·Y (I − Q Qᵀ)
+    //   = (Y Q (diag(weights) − I/λ)) Wᵀ Lᵀ + Y/λ.
+    let mut rw = r;
+    for j in 0..positive {
+        for i in 0..rw.nrows() {
+            rw[(i, j)] *= weights[j] - null_weight;
+        }
+    }
+    let mut alpha = (&rw * w.transpose()) * l_factor.transpose();
     if null_weight != 0.0 {
-        let perp = y - &r * q.transpose(); // Y P⊥
-        alpha += faer::Scale(null_weight) * &perp;
+        alpha += faer::Scale(null_weight) * y;
     }
     report.low_rank = Some(m);
     Ok(Solution { coefficients: alpha, report })

@@ -239,9 +239,24 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Indepe
             if opts.method().is_opt() { (0..f).map(|k| mf * nt * d.entry_flops(p - k)).sum::<f64>() } else { mf * nt * d.entry_flops(p) }
                 + 2.0 * (f * d.l) as f64 * mf * nt;
         flops += entries + updates + dense + products;
-        seconds += (entries + products) / rates.entry + updates / rates.axpy + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
+        // The updates read the factor's earlier columns once per pivot: from
+        // the cache while it fits, else from main memory.
+        let update_rate = if crate::cost::factor_streams(8 * (d.nt * rank) as u64) { rates.stream } else { rates.axpy };
+        seconds += (entries + products) / rates.entry + updates / update_rate + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
     }
-    let bytes = low_rank_bytes(d.nt, widest).saturating_add(24 * (widest as u64).pow(2)).saturating_add(d.common_bytes(f));
+    // Beside the factor, the solve holds LᵀL and its eigenvectors (M × M
+    // each), and at once either the eigendecomposition's workspace (as faer
+    // states it) or W = V Λ^(-1/2).
+    let square = 8 * (widest as u64).pow(2);
+    let evd = faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
+        widest,
+        faer::linalg::evd::ComputeEigenvectors::Yes,
+        crate::solve::decomposition_parallelism(widest),
+        Default::default(),
+    )
+    .size_bytes() as u64;
+    let solve = square.saturating_mul(2).saturating_add(evd.max(square));
+    let bytes = low_rank_bytes(d.nt, widest).saturating_add(solve).saturating_add(d.common_bytes(f));
     RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }
 }
 

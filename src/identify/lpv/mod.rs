@@ -8,6 +8,7 @@
 pub(super) mod estimate;
 mod family;
 mod select;
+pub(crate) use select::update_column;
 
 use super::params::{LpvChecked, Route, Selection, Stage};
 use super::plan::Prepared;
@@ -132,8 +133,12 @@ const MOST_PREPARED_ROWS: usize = 1 << 16;
 /// penalty that allows it ([`reduces_rows`]), on scheduled data whose
 /// regressors have at most [`MOST_PREPARED_ROWS`] rows.
 pub(super) fn prepare(opts: &LpvChecked, data: &Dataset) -> Result<Prepared> {
-    let primal = estimate::routes(opts).contains(&Route::Primal);
-    if data.scheduling() == 0 || !primal || !reduces_rows(opts) {
+    // The primal route drops the rows the search finds; the low-rank
+    // kernel's rank is bounded by their count, which its plan and its
+    // factor's reservation use.
+    let routes = estimate::routes(opts);
+    let uses = routes.contains(&Route::Primal) || routes.contains(&Route::LowRankKernel);
+    if data.scheduling() == 0 || !uses || !reduces_rows(opts) {
         return Ok(Prepared::default());
     }
     let parts = Parts::new(opts);
@@ -277,10 +282,10 @@ pub(super) fn selected_bytes(nt: usize, rows: usize) -> u64 {
     8 * SELECTED_COPIES * nt as u64 * rows as u64
 }
 
-/// Ñ × M matrices alive at the low-rank route's peak: the Cholesky columns
-/// and the factor built from them, then the factor and M kernel rows of a
-/// product.
-pub(super) const LOW_RANK_COPIES: u64 = 2;
+/// Ñ × M matrices alive at the low-rank route's peak: the factor, built in
+/// place ([`select_rows`]); the solve and the products through the pivots
+/// hold only M × M matrices and blocks of kernel rows beside it.
+pub(super) const LOW_RANK_COPIES: u64 = 1;
 
 /// Bytes of the low-rank route's peak with a factor of rank `rank`.
 pub(super) fn low_rank_bytes(nt: usize, rank: usize) -> u64 {
@@ -319,7 +324,8 @@ fn kernel_form<'a>(
     low_rank: bool,
     stage: Stage<'_>,
 ) -> Result<(Mat<f64>, Vec<SolveReport>)> {
-    let Job { kd, parts, opts, nt, backend, .. } = job;
+    let Job { kd, parts, opts, nt, backend, reductions, .. } = job;
+    let first = windows(opts).start;
     let (p, f) = (opts.past(), opts.future());
     let l = target(0).nrows();
     let mut gkz = Mat::zeros(f * l, nt);
@@ -333,11 +339,15 @@ fn kernel_form<'a>(
         if low_rank {
             let q = primal_rows(kd.r, kd.l, kd.m, &parts.primal(spec.window, true));
             let cap = low_rank_cap(q, nt);
-            stage(&format!("low-rank kernel factor (rank ≤ {cap})"));
-            let sel = select_rows(kd, spec, backend, Selection::Tolerance(LOW_RANK_TOL), cap, false)?;
+            // The rank the factor is expected to reach: the regressor's
+            // independent rows where the search found them.
+            let independent = reductions.get(spec.window - first).and_then(|r| r.as_ref().map(Reduction::regressors));
+            let expected = independent.map_or(cap, |q| q.min(cap));
+            stage(&format!("low-rank kernel factor (rank ≤ {expected})"));
+            let sel = select_rows(kd, spec, backend, Selection::Tolerance(LOW_RANK_TOL), cap, expected, false)?;
             if !sel.capped {
                 stage("low-rank solve");
-                let sol = solve_dual_low_rank(sel.factor.as_ref(), y, &opts.regularisation)?;
+                let sol = solve_dual_low_rank(sel.factor(), y, &opts.regularisation)?;
                 let beta = pivot_coefficients(sol.coefficients.as_ref(), &sel)?;
                 return Ok((sol, Some((sel.pivots, beta))));
             }
@@ -352,7 +362,7 @@ fn kernel_form<'a>(
     // α·K for the kernel `spec`: O(Ñ·M) through the pivots, else on the fly (O(Ñ²)).
     let product = |spec: &KernelSpec, alpha: faer::MatRef<'_, f64>, pivots: &Option<Pivoted>| -> Result<Mat<f64>> {
         match pivots {
-            Some((rows, beta)) => Ok(beta * backend.gram_rows(kd, spec, rows, 0..nt)?),
+            Some((rows, beta)) => times_kernel_rows(backend, kd, spec, rows, beta.as_ref(), nt),
             None => backend.apply(kd, spec, alpha),
         }
     };
@@ -393,16 +403,53 @@ fn kernel_form<'a>(
     Ok((gkz, reports))
 }
 
+/// Bytes of kernel rows [`times_kernel_rows`] holds at a time.
+const KERNEL_ROWS_BLOCK_BYTES: usize = 32 << 20;
+
+/// coef · G[rows, 0..Ñ] for the kernel `spec` (coef: l × rows), a block of
+/// columns at a time, so that the rows × Ñ kernel block is never held
+/// whole (1.9 GB for 242 rows of a million samples).
+fn times_kernel_rows(
+    backend: &dyn KernelBackend,
+    kd: &KernelData,
+    spec: &KernelSpec,
+    rows: &[usize],
+    coef: faer::MatRef<'_, f64>,
+    nt: usize,
+) -> Result<Mat<f64>> {
+    let step = (KERNEL_ROWS_BLOCK_BYTES / (8 * rows.len().max(1))).max(1024);
+    times_kernel_rows_by(backend, kd, spec, rows, coef, nt, step)
+}
+
+/// [`times_kernel_rows`] with `step` columns per block.
+fn times_kernel_rows_by(
+    backend: &dyn KernelBackend,
+    kd: &KernelData,
+    spec: &KernelSpec,
+    rows: &[usize],
+    coef: faer::MatRef<'_, f64>,
+    nt: usize,
+    step: usize,
+) -> Result<Mat<f64>> {
+    let mut out = Mat::zeros(coef.nrows(), nt);
+    for start in (0..nt).step_by(step) {
+        let end = (start + step).min(nt);
+        let g = backend.gram_rows(kd, spec, rows, start..end)?;
+        out.as_mut().subcols_mut(start, end - start).copy_from(coef * &g);
+    }
+    Ok(out)
+}
+
 /// β = α L L11⁻¹ (l × M), with L the pivoted Cholesky factor (Ñ × M) and
 /// L11 = L[pivots, :], lower triangular in pivot order. When the pivot
 /// columns of the regressor Φ span its columns (the factorisation reached
 /// rounding level), Φ = Φ_P C with Cᵀ = G[:, P] G_PP⁻¹ = L L11⁻¹, so
 /// α Φᵀ = β Φ_Pᵀ and α·K = β·K[P, :] for K = Φᵀ S Ψ.
 fn pivot_coefficients(alpha: faer::MatRef<'_, f64>, sel: &select::Selected) -> Result<Mat<f64>> {
-    let m = sel.pivots.len();
-    let l11 = Mat::from_fn(m, m, |i, k| if k <= i { sel.factor[(sel.pivots[i], k)] } else { 0.0 });
+    let (m, factor) = (sel.pivots.len(), sel.factor());
+    let l11 = Mat::from_fn(m, m, |i, k| if k <= i { factor[(sel.pivots[i], k)] } else { 0.0 });
     // β L11 = α L  ⇔  L11ᵀ βᵀ = (α L)ᵀ.
-    let mut bt = (alpha * &sel.factor).transpose().to_owned();
+    let mut bt = (alpha * factor).transpose().to_owned();
     faer::linalg::triangular_solve::solve_upper_triangular_in_place(l11.transpose(), bt.as_mut(), faer::get_global_parallelism());
     if !bt.as_ref().is_all_finite() {
         return Err(Error::Numerical("low-rank kernel: the pivot block of the factor is singular".into()));
@@ -465,7 +512,13 @@ fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f6
     let mut gkz = Mat::zeros(f * l, nt);
     let mut reports = Vec::new();
     let mut solve = |spec: &KernelSpec, y: faer::MatRef<'_, f64>| -> Result<(Vec<usize>, Mat<f64>)> {
-        let sel = select_rows(kd, spec, backend, opts.selection, max_rows, true)?;
+        // A count is the factor's size; a tolerance's is found as it goes
+        // (the factor grows), not reserved at the memory limit.
+        let expected = match opts.selection {
+            Selection::Count(m) => m,
+            _ => 0,
+        };
+        let sel = select_rows(kd, spec, backend, opts.selection, max_rows, expected, true)?;
         let sol = solve_primal(sel.rows.as_ref(), y, &opts.regularisation)?;
         let mut report = sol.report;
         report.selected_rows = Some(sel.pivots.len());
@@ -478,14 +531,14 @@ fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f6
     if opts.method().is_opt() {
         let (pivots, alpha) = solve(&parts.regression(p, nt), target(0))?;
         for i in 0..f {
-            let h = backend.gram_rows(kd, &parts.shifted(p, i, nt), &pivots, 0..nt)?;
-            gkz.as_mut().subrows_mut(i * l, l).copy_from(&alpha * &h);
+            let block = times_kernel_rows(backend, kd, &parts.shifted(p, i, nt), &pivots, alpha.as_ref(), nt)?;
+            gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
         }
     } else {
         for i in 0..f {
             let (pivots, alpha) = solve(&parts.regression(p + i, nt), target(i))?;
-            let g = backend.gram_rows(kd, &parts.state(p, nt), &pivots, 0..nt)?;
-            gkz.as_mut().subrows_mut(i * l, l).copy_from(&alpha * &g);
+            let block = times_kernel_rows(backend, kd, &parts.state(p, nt), &pivots, alpha.as_ref(), nt)?;
+            gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
         }
     }
     Ok((gkz, reports))
@@ -663,4 +716,40 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
         }
     }
     Ok((crate::data::Packed::from_values(values, fl, nt), reports))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::CpuBackend;
+
+    /// The product through kernel rows, a block of columns at a time, is
+    /// the product with the whole block of rows: each column is the same
+    /// four-term sum, so they agree to f64 rounding of such sums (1e-13 of
+    /// the largest entry leaves room for a different order of the terms).
+    #[test]
+    fn kernel_rows_product_by_blocks_is_the_whole_product() {
+        let exp = crate::cases::Verdult::builtin().generate(300, Some(40.0), 2).unwrap();
+        let kd = KernelData::new(&exp.train);
+        let nt = exp.train.samples() - 4;
+        let spec = KernelSpec {
+            window: 3,
+            col_shift: 0,
+            const_u: false,
+            const_y: false,
+            c_factor: false,
+            feedthrough: FeedThrough::Constant,
+            size: nt,
+        };
+        let rows = [0, 17, 100, 250];
+        let coef = Mat::from_fn(3, rows.len(), |i, k| (i + 2 * k) as f64 - 2.5);
+        let whole = &coef * CpuBackend.gram_rows(&kd, &spec, &rows, 0..nt).unwrap();
+        let scale = whole.norm_max();
+        for step in [1, 7, 64, nt - 1, nt, 10 * nt] {
+            let blocks = times_kernel_rows_by(&CpuBackend, &kd, &spec, &rows, coef.as_ref(), nt, step).unwrap();
+            assert_eq!((blocks.nrows(), blocks.ncols()), (3, nt));
+            let diff = (&blocks - &whole).norm_max();
+            assert!(diff <= 1e-13 * scale, "step {step}: {diff:e} of {scale:e}");
+        }
+    }
 }
