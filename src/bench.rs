@@ -319,6 +319,7 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
 ///   counted as the planner counts it (Ñ²/2 entries of
 ///   w·(2(r + l + m) + 5) + 2(r + m) flops);
+/// - `row_entry`: 64 single rows of the same kernel, one at a time;
 /// - `axpy`: y += a·x over 2²⁰ entries on one thread, 2 flops an entry;
 /// - `stream`: the low-rank factor's column update with 8 earlier columns
 ///   of 2²¹ entries (128 MiB), 2 flops an entry read, on every thread as
@@ -394,6 +395,19 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         return Err(e);
     }
     let entry = (nt * nt) as f64 / 2.0 * (w * (2 * (r + l + m) + 5) + 2 * (r + m)) as f64 / seconds;
+    // The same kernel one row at a time, as the low-rank factor asks for
+    // its pivots: 64 rows.
+    let seconds = best(3, &mut || {
+        for j in 0..64 {
+            if let Err(e) = crate::kernel::CpuBackend.gram_rows(&kd, &spec, &[j * 15], 0..nt) {
+                failed = Some(e);
+            }
+        }
+    });
+    if let Some(e) = failed.take() {
+        return Err(e);
+    }
+    let row_entry = (64 * nt) as f64 * (w * (2 * (r + l + m) + 5) + 2 * (r + m)) as f64 / seconds;
     // The primal regressor of the default rows (p = 3, B and K varying, C
     // and D constant, targets appended) over 900 columns.
     let spec = crate::kernel::PrimalSpec {
@@ -460,8 +474,20 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         return Err(e);
     }
     let tridiag_small = 4.0 / 3.0 * (q as f64).powi(3) / seconds;
-    let mut rates =
-        crate::identify::Rates { gemm, entry, fill, eig, eig_small, tridiag, tridiag_small, axpy, stream, per_sample: 0.0, fixed: 0.0 };
+    let mut rates = crate::identify::Rates {
+        gemm,
+        entry,
+        row_entry,
+        fill,
+        eig,
+        eig_small,
+        tridiag,
+        tridiag_small,
+        axpy,
+        stream,
+        per_sample: 0.0,
+        fixed: 0.0,
+    };
     // The rest, from two identifications the bench rows do not repeat.
     let mut left = Vec::new();
     // What the rates above do not price is what every route shares: the

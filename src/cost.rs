@@ -16,6 +16,9 @@ pub struct Rates {
     /// Kernel entries and regressor entries: short scalar dot products and
     /// running products.
     pub entry: f64,
+    /// Kernel entries one kernel row at a time (the low-rank factor's
+    /// pivots), counted as `entry` counts them.
+    pub row_entry: f64,
     /// Entries of the primal regressor, filled column by column (the
     /// signals and their Kronecker products with the scheduling), counted
     /// as the planner counts them: (w + 2) per entry.
@@ -50,11 +53,12 @@ impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
     /// and are `tridiag` and `entry`, nor was `eig_small`, which is `eig`;
-    /// `stream` is its successor's (dev-2c-zen, 2.7–3.6 Gflop/s), which
-    /// came later.
+    /// `stream` is its successor's (dev-2c-zen, 2.7–3.6 Gflop/s) and
+    /// `row_entry` half its `entry`, as on dev-2c-zen: both came later.
     pub const DEV_2C: Rates = Rates {
         gemm: 5.0e10,
         entry: 3.0e9,
+        row_entry: 1.5e9,
         fill: 3.0e9,
         eig: 2.0e10,
         eig_small: 2.0e10,

@@ -242,7 +242,8 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Indepe
         // The updates read the factor's earlier columns once per pivot: from
         // the cache while it fits, else from main memory.
         let update_rate = if crate::cost::factor_streams(8 * (d.nt * rank) as u64) { rates.stream } else { rates.axpy };
-        seconds += (entries + products) / rates.entry + updates / update_rate + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
+        seconds +=
+            entries / rates.row_entry + products / rates.entry + updates / update_rate + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
     }
     // Beside the factor, the solve holds LᵀL and its eigenvectors (M × M
     // each), and at once either the eigendecomposition's workspace (as faer
