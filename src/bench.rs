@@ -309,6 +309,9 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
 ///   matrix, 4/3·n³ flops;
+/// - `tridiag_stream`: the same of a 2560 × 2560 matrix (52 MB), once:
+///   its streamed flops ([`tridiag_streamed_flops`](crate::cost)) over
+///   what the in-cache rate leaves of its time;
 /// - `tridiag_small`: the whole primal Tikhonov + GCV solve (reduction and
 ///   search, one thread) of the default rows' 422-row regressor over 550
 ///   columns of a 600-sample record, counted as 4/3·q³ flops;
@@ -333,7 +336,7 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   SVD of Γ·K·Z0 and the realisation after it), split into a part per
 ///   identification and a part per sample (each at least zero).
 ///
-/// About a second on the 2-core machine.
+/// About two seconds on the 2-core machine.
 pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
     use faer::dyn_stack::{MemBuffer, MemStack};
@@ -352,7 +355,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     };
     let (n, g) = (1000usize, spd(1000));
     let par = faer::get_global_parallelism();
-    let seconds = best(2, &mut || {
+    let seconds = best(3, &mut || {
         let mut a = g.clone();
         let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
         let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
@@ -361,6 +364,23 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         std::hint::black_box(&a);
     });
     let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
+    // Once, at 2560 rows (52 MB, more than a cache holds): 0.7 s here.
+    let (n, g) = (2560usize, spd(2560));
+    let seconds = best(1, &mut || {
+        let mut a = g.clone();
+        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
+        let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
+        let mut buf = MemBuffer::new(faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
+        faer::linalg::evd::tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
+        std::hint::black_box(&a);
+    });
+    // Its streamed flops take what the in-cache rate leaves of the time (the
+    // in-cache rate where the cache holds the whole matrix, or where noise
+    // would make streaming the faster).
+    let (all, streamed) = (4.0 / 3.0 * (n as f64).powi(3), crate::cost::tridiag_streamed_flops(n as f64));
+    let left = seconds - (all - streamed) / tridiag;
+    let tridiag_stream = if streamed > 0.0 && left > 0.0 { (streamed / left).min(tridiag) } else { tridiag };
+    drop(g);
 
     let (n, g) = (600usize, spd(600));
     let seconds = best(2, &mut || {
@@ -482,6 +502,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         eig,
         eig_small,
         tridiag,
+        tridiag_stream,
         tridiag_small,
         axpy,
         stream,

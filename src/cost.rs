@@ -30,6 +30,10 @@ pub struct Rates {
     pub eig_small: f64,
     /// Householder tridiagonalisation (GCV without eigenvectors).
     pub tridiag: f64,
+    /// The tridiagonalisation's matrix-vector products while the trailing
+    /// matrix is larger than the last-level cache, which they then stream
+    /// from main memory for every column ([`tridiag_streamed_flops`]).
+    pub tridiag_stream: f64,
     /// Tikhonov + GCV by the tridiagonal route below 512 rows, where the
     /// reduction runs on one thread and the search's ~160 evaluations of
     /// O(n) each are a visible share: the whole solve, counted as 4/3·n³.
@@ -52,7 +56,8 @@ pub struct Rates {
 impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
-    /// and are `tridiag` and `entry`, nor was `eig_small`, which is `eig`;
+    /// and are `tridiag` and `entry`, nor were `eig_small` (`eig`) and
+    /// `tridiag_stream` (`tridiag`);
     /// `stream` is its successor's (dev-2c-zen, 2.7–3.6 Gflop/s) and
     /// `row_entry` half its `entry`, as on dev-2c-zen: both came later.
     pub const DEV_2C: Rates = Rates {
@@ -63,6 +68,7 @@ impl Rates {
         eig: 2.0e10,
         eig_small: 2.0e10,
         tridiag: 1.0e10,
+        tridiag_stream: 1.0e10,
         tridiag_small: 1.0e10,
         axpy: 6.0e9,
         stream: 2.5e9,
@@ -77,6 +83,19 @@ impl Rates {
 /// `/sys/devices/system/cpu/cpu0/cache/index3/size`), else 32 MiB.
 pub fn factor_streams(bytes: u64) -> bool {
     bytes > last_level_cache()
+}
+
+/// The flops of an n-row Householder tridiagonalisation that stream the
+/// trailing matrix from main memory: its matrix-vector products (2j² for a
+/// trailing matrix of j rows, half the 4/3·n³) while 8j² bytes exceed the
+/// last-level cache, 2/3·(n³ − c³) with c = √(cache / 8).
+pub fn tridiag_streamed_flops(n: f64) -> f64 {
+    let c = (last_level_cache() as f64 / 8.0).sqrt();
+    if n > c {
+        2.0 / 3.0 * (n * n * n - c * c * c)
+    } else {
+        0.0
+    }
 }
 
 fn last_level_cache() -> u64 {

@@ -224,9 +224,14 @@ pub(crate) fn solve_cost(n: f64, reg: &Regularisation, rates: &Rates) -> (f64, f
             (flops, flops / rates.gemm)
         }
         Regularisation { penalty: Penalty::Tikhonov, level: Level::Gcv } => {
-            let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 { rates.tridiag_small } else { rates.tridiag };
             let flops = 4.0 / 3.0 * n * n * n;
-            (flops, flops / rate)
+            if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 {
+                return (flops, flops / rates.tridiag_small);
+            }
+            // The matrix-vector half streams the trailing matrix once it
+            // outgrows the cache.
+            let streamed = crate::cost::tridiag_streamed_flops(n);
+            (flops, (flops - streamed) / rates.tridiag + streamed / rates.tridiag_stream)
         }
         // Coordinate descent down the λ path: ~30 sweeps of 2n² per point (measured on §4.8.1: 10 to 60), per output.
         Regularisation { penalty: Penalty::Bpdn, .. } => {
