@@ -336,7 +336,7 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   SVD of Γ·K·Z0 and the realisation after it), split into a part per
 ///   identification and a part per sample (each at least zero).
 ///
-/// About two seconds on the 2-core machine.
+/// About 1.4 s on the 2-core machine (the 2560-row reduction is half of it).
 pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
     use faer::dyn_stack::{MemBuffer, MemStack};
