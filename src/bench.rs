@@ -382,6 +382,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let tridiag_stream = if streamed > 0.0 && left > 0.0 { (streamed / left).min(tridiag) } else { tridiag };
     drop(g);
 
+    // At `identify::plan::EIG_RATE_ROWS` rows.
     let (n, g) = (600usize, spd(600));
     let seconds = best(2, &mut || {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());

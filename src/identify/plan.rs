@@ -242,14 +242,25 @@ pub(crate) fn solve_cost(n: f64, reg: &Regularisation, rates: &Rates) -> (f64, f
     }
 }
 
-/// A symmetric eigendecomposition with vectors of size n, counted as 9n³
-/// (at the one-thread rate below [`crate::solve::DECOMPOSE_ALONE_BELOW`]
-/// rows, where it runs on one thread).
+/// A symmetric eigendecomposition with vectors of size n, counted as 9n³:
+/// at the one-thread rate below [`crate::solve::DECOMPOSE_ALONE_BELOW`]
+/// rows, where it runs on one thread; above, at the rate of 600 rows
+/// (`Rates::eig`) times √(n/600), at most twice it. faer's blocked
+/// reductions do more of their work in matrix products as n grows:
+/// 82, 122, 150 and 164 Gflop/s at 600, 1000, 1602 and 2000 rows on the
+/// 2-core machine, against 82, 106, 134 and 150 by this rule.
 pub(crate) fn eigen_cost(n: f64, rates: &Rates) -> (f64, f64) {
     let flops = 9.0 * n * n * n;
-    let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 { rates.eig_small } else { rates.eig };
+    let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 {
+        rates.eig_small
+    } else {
+        rates.eig * (n / EIG_RATE_ROWS).sqrt().clamp(1.0, 2.0)
+    };
     (flops, flops / rate)
 }
+
+/// The rows `Rates::eig` is measured at (`bench::measure_rates`).
+pub(crate) const EIG_RATE_ROWS: f64 = 600.0;
 
 /// What a family computes from the working data while planning, for its
 /// route to reuse: the LPV methods' kernel layout of the data and, per
