@@ -310,7 +310,8 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
 ///   matrix, 4/3·n³ flops;
 /// - `tridiag_stream`: the same of a 2560 × 2560 matrix (52 MB), once:
-///   its streamed flops ([`tridiag_streamed_flops`](crate::cost)) over
+///   its streamed flops (the matrix-vector products while the trailing
+///   matrix exceeds the last-level cache) over
 ///   what the in-cache rate leaves of its time;
 /// - `tridiag_small`: the whole primal Tikhonov + GCV solve (reduction and
 ///   search, one thread) of the default rows' 422-row regressor over 550

@@ -32,7 +32,8 @@ pub struct Rates {
     pub tridiag: f64,
     /// The tridiagonalisation's matrix-vector products while the trailing
     /// matrix is larger than the last-level cache, which they then stream
-    /// from main memory for every column ([`tridiag_streamed_flops`]).
+    /// from main memory for every column: 2j² flops for a trailing matrix of
+    /// j rows while 8j² bytes exceed the cache.
     pub tridiag_stream: f64,
     /// Tikhonov + GCV by the tridiagonal route below 512 rows, where the
     /// reduction runs on one thread and the search's ~160 evaluations of
@@ -42,7 +43,7 @@ pub struct Rates {
     /// 2²⁰ entries).
     pub axpy: f64,
     /// The low-rank kernel factor's column updates where the factor
-    /// outgrows the cache ([`factor_streams`]): every update streams the
+    /// outgrows the last-level cache: every update streams the
     /// earlier columns from main memory, 2 flops per entry read.
     pub stream: f64,
     /// Seconds per sample of the work every route shares: loading the data
