@@ -6,7 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
 use lpvsid::identify::LpvParams;
 use lpvsid::identify::{identify, Order};
-use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
+use lpvsid::kernel::{CpuBackend, KernelBackend, KernelData, KernelSpec};
 use lpvsid::solve::Regularisation;
 use std::hint::black_box;
 
@@ -15,15 +15,7 @@ fn bench(c: &mut Criterion) {
     for n in [1000, 2000, 4000] {
         let exp = case.generate(n, Some(40.0), 1).unwrap();
         let data = KernelData::new(&exp.train);
-        let spec = KernelSpec {
-            window: 3,
-            col_shift: 0,
-            const_u: false,
-            const_y: false,
-            c_factor: false,
-            feedthrough: FeedThrough::Constant,
-            size: n - 5,
-        };
+        let spec = KernelSpec::varying(3, n - 5);
         c.bench_function(&format!("kernel G0 build cpu-f64 N={n} p=3"), |b| b.iter(|| CpuBackend.full(black_box(&data), &spec).unwrap()));
         if n <= 2000 {
             let opts = LpvParams::opt(3, 3).order(Order::Fixed(4)).regularisation(Regularisation::TIKHONOV_GCV);

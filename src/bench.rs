@@ -354,34 +354,30 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         let x = faer::Mat::<f64>::from_fn(n, n, |i, j| (((i * 7919 + j * 104_729) % 1009) as f64 / 1009.0) - 0.5);
         &x * x.transpose()
     };
-    let (n, g) = (1000usize, spd(1000));
     let par = faer::get_global_parallelism();
-    let seconds = best(3, &mut || {
-        let mut a = g.clone();
-        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
-        let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
-        let mut buf = MemBuffer::new(faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
-        faer::linalg::evd::tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
-        std::hint::black_box(&a);
-    });
-    let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / seconds;
+    // faer's Householder tridiagonalisation of n rows, the best of `reps`.
+    let reduction = |n: usize, reps: usize| {
+        let g = spd(n);
+        best(reps, &mut || {
+            let mut a = g.clone();
+            let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
+            let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
+            let mut buf = MemBuffer::new(faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
+            faer::linalg::evd::tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
+            std::hint::black_box(&a);
+        })
+    };
+    let n = 1000usize;
+    let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / reduction(n, 3);
     // Once, at 2560 rows (52 MB, more than a cache holds): 0.7 s here.
-    let (n, g) = (2560usize, spd(2560));
-    let seconds = best(1, &mut || {
-        let mut a = g.clone();
-        let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
-        let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
-        let mut buf = MemBuffer::new(faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
-        faer::linalg::evd::tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
-        std::hint::black_box(&a);
-    });
+    let n = 2560usize;
+    let seconds = reduction(n, 1);
     // Its streamed flops take what the in-cache rate leaves of the time (the
     // in-cache rate where the cache holds the whole matrix, or where noise
     // would make streaming the faster).
     let (all, streamed) = (4.0 / 3.0 * (n as f64).powi(3), crate::cost::tridiag_streamed_flops(n as f64));
     let left = seconds - (all - streamed) / tridiag;
     let tridiag_stream = if streamed > 0.0 && left > 0.0 { (streamed / left).min(tridiag) } else { tridiag };
-    drop(g);
 
     // At `identify::plan::EIG_RATE_ROWS` rows.
     let (n, g) = (600usize, spd(600));
@@ -397,15 +393,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let exp = data(1000)?;
     let kd = KernelData::new(&exp.train);
     let (w, nt) = (3usize, exp.train.samples() - 4);
-    let spec = KernelSpec {
-        window: w,
-        col_shift: 0,
-        const_u: false,
-        const_y: false,
-        c_factor: false,
-        feedthrough: FeedThrough::Constant,
-        size: nt,
-    };
+    let spec = KernelSpec::varying(w, nt);
     let (r, l, m) = (exp.train.inputs(), exp.train.outputs(), exp.train.scheduling());
     let mut failed = None;
     let seconds = best(3, &mut || {

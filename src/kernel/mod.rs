@@ -122,6 +122,15 @@ impl KernelSpec {
     pub fn is_symmetric(&self) -> bool {
         self.col_shift == 0
     }
+
+    /// The symmetric kernel of a window-`window` regression whose
+    /// scheduling multiplies every input and output term, with a constant
+    /// feed-through and no factor M_w: the predictor regression of the
+    /// default LPV structure (B̃ and K parameter-varying, C and D constant)
+    /// over `size` columns.
+    pub fn varying(window: usize, size: usize) -> Self {
+        KernelSpec { window, col_shift: 0, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, size }
+    }
 }
 
 /// Signals laid out for kernel evaluation: each sample's channels

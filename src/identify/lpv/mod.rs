@@ -362,7 +362,7 @@ fn kernel_form<'a>(
     // α·K for the kernel `spec`: O(Ñ·M) through the pivots, else on the fly (O(Ñ²)).
     let product = |spec: &KernelSpec, alpha: faer::MatRef<'_, f64>, pivots: &Option<Pivoted>| -> Result<Mat<f64>> {
         match pivots {
-            Some((rows, beta)) => times_kernel_rows(backend, kd, spec, rows, beta.as_ref(), nt),
+            Some((rows, beta)) => times_kernel_rows(backend, kd, spec, rows, beta.as_ref(), nt, kernel_rows_step(rows.len())),
             None => backend.apply(kd, spec, alpha),
         }
     };
@@ -406,23 +406,15 @@ fn kernel_form<'a>(
 /// Bytes of kernel rows [`times_kernel_rows`] holds at a time.
 const KERNEL_ROWS_BLOCK_BYTES: usize = 32 << 20;
 
-/// coef · G[rows, 0..Ñ] for the kernel `spec` (coef: l × rows), a block of
-/// columns at a time, so that the rows × Ñ kernel block is never held
-/// whole (1.9 GB for 242 rows of a million samples).
-fn times_kernel_rows(
-    backend: &dyn KernelBackend,
-    kd: &KernelData,
-    spec: &KernelSpec,
-    rows: &[usize],
-    coef: faer::MatRef<'_, f64>,
-    nt: usize,
-) -> Result<Mat<f64>> {
-    let step = (KERNEL_ROWS_BLOCK_BYTES / (8 * rows.len().max(1))).max(1024);
-    times_kernel_rows_by(backend, kd, spec, rows, coef, nt, step)
+/// Columns per block of [`times_kernel_rows`] for `rows` kernel rows.
+fn kernel_rows_step(rows: usize) -> usize {
+    (KERNEL_ROWS_BLOCK_BYTES / (8 * rows.max(1))).max(1024)
 }
 
-/// [`times_kernel_rows`] with `step` columns per block.
-fn times_kernel_rows_by(
+/// coef · G[rows, 0..Ñ] for the kernel `spec` (coef: l × rows), `step`
+/// columns at a time ([`kernel_rows_step`]), so that the rows × Ñ kernel
+/// block is never held whole (1.9 GB for 242 rows of a million samples).
+fn times_kernel_rows(
     backend: &dyn KernelBackend,
     kd: &KernelData,
     spec: &KernelSpec,
@@ -531,13 +523,14 @@ fn selected_form<'a>(job: Job<'_>, target: impl Fn(usize) -> faer::MatRef<'a, f6
     if opts.method().is_opt() {
         let (pivots, alpha) = solve(&parts.regression(p, nt), target(0))?;
         for i in 0..f {
-            let block = times_kernel_rows(backend, kd, &parts.shifted(p, i, nt), &pivots, alpha.as_ref(), nt)?;
+            let block =
+                times_kernel_rows(backend, kd, &parts.shifted(p, i, nt), &pivots, alpha.as_ref(), nt, kernel_rows_step(pivots.len()))?;
             gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
         }
     } else {
         for i in 0..f {
             let (pivots, alpha) = solve(&parts.regression(p + i, nt), target(i))?;
-            let block = times_kernel_rows(backend, kd, &parts.state(p, nt), &pivots, alpha.as_ref(), nt)?;
+            let block = times_kernel_rows(backend, kd, &parts.state(p, nt), &pivots, alpha.as_ref(), nt, kernel_rows_step(pivots.len()))?;
             gkz.as_mut().subrows_mut(i * l, l).copy_from(&block);
         }
     }
@@ -732,21 +725,13 @@ mod tests {
         let exp = crate::cases::Verdult::builtin().generate(300, Some(40.0), 2).unwrap();
         let kd = KernelData::new(&exp.train);
         let nt = exp.train.samples() - 4;
-        let spec = KernelSpec {
-            window: 3,
-            col_shift: 0,
-            const_u: false,
-            const_y: false,
-            c_factor: false,
-            feedthrough: FeedThrough::Constant,
-            size: nt,
-        };
+        let spec = KernelSpec::varying(3, nt);
         let rows = [0, 17, 100, 250];
         let coef = Mat::from_fn(3, rows.len(), |i, k| (i + 2 * k) as f64 - 2.5);
         let whole = &coef * CpuBackend.gram_rows(&kd, &spec, &rows, 0..nt).unwrap();
         let scale = whole.norm_max();
         for step in [1, 7, 64, nt - 1, nt, 10 * nt] {
-            let blocks = times_kernel_rows_by(&CpuBackend, &kd, &spec, &rows, coef.as_ref(), nt, step).unwrap();
+            let blocks = times_kernel_rows(&CpuBackend, &kd, &spec, &rows, coef.as_ref(), nt, step).unwrap();
             assert_eq!((blocks.nrows(), blocks.ncols()), (3, nt));
             let diff = (&blocks - &whole).norm_max();
             assert!(diff <= 1e-13 * scale, "step {step}: {diff:e} of {scale:e}");
