@@ -59,7 +59,7 @@ impl Rates {
     /// planner"); `tridiag_small` and `fill` were not measured apart there
     /// and are `tridiag` and `entry`, nor were `eig_small` (`eig`) and
     /// `tridiag_stream` (`tridiag`);
-    /// `stream` is its successor's (dev-2c-zen, 2.7–3.6 Gflop/s) and
+    /// `stream` is its successor's (dev-2c-zen, 2.7–3.7 Gflop/s) and
     /// `row_entry` half its `entry`, as on dev-2c-zen: both came later.
     pub const DEV_2C: Rates = Rates {
         gemm: 5.0e10,

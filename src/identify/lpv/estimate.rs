@@ -241,21 +241,31 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Indepe
         flops += entries + updates + dense + products;
         // The updates read the factor's earlier columns once per pivot: from
         // the cache while it fits, else from main memory.
-        let update_rate = if crate::cost::factor_streams(8 * (d.nt * rank) as u64) { rates.stream } else { rates.axpy };
+        let update_rate = if crate::cost::factor_streams((d.nt as u64).saturating_mul(rank as u64).saturating_mul(8)) {
+            rates.stream
+        } else {
+            rates.axpy
+        };
         seconds +=
             entries / rates.row_entry + products / rates.entry + updates / update_rate + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
     }
     // Beside the factor, the solve holds LᵀL and its eigenvectors (M × M
     // each), and at once either the eigendecomposition's workspace (as faer
     // states it) or W = V Λ^(-1/2).
-    let square = 8 * (widest as u64).pow(2);
-    let evd = faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
-        widest,
-        faer::linalg::evd::ComputeEigenvectors::Yes,
-        crate::solve::decomposition_parallelism(widest),
-        Default::default(),
-    )
-    .size_bytes() as u64;
+    // (Above 2²⁰ rows, which no machine holds, two squares stand for the
+    // workspace, so that its size is not computed where it would overflow.)
+    let square = 8u64.saturating_mul((widest as u64).saturating_mul(widest as u64));
+    let evd = if widest <= 1 << 20 {
+        faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
+            widest,
+            faer::linalg::evd::ComputeEigenvectors::Yes,
+            crate::solve::decomposition_parallelism(widest),
+            Default::default(),
+        )
+        .size_bytes() as u64
+    } else {
+        square.saturating_mul(2)
+    };
     let solve = square.saturating_mul(2).saturating_add(evd.max(square));
     let bytes = low_rank_bytes(d.nt, widest).saturating_add(solve).saturating_add(d.common_bytes(f));
     RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }

@@ -289,7 +289,7 @@ pub(super) const LOW_RANK_COPIES: u64 = 1;
 
 /// Bytes of the low-rank route's peak with a factor of rank `rank`.
 pub(super) fn low_rank_bytes(nt: usize, rank: usize) -> u64 {
-    8 * LOW_RANK_COPIES * nt as u64 * rank as u64
+    (8 * LOW_RANK_COPIES).saturating_mul(nt as u64).saturating_mul(rank as u64)
 }
 
 /// The largest rank the low-rank route may reach: the kernel G = ΦᵀΦ has
