@@ -379,8 +379,8 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let left = seconds - (all - streamed) / tridiag;
     let tridiag_stream = if streamed > 0.0 && left > 0.0 { (streamed / left).min(tridiag) } else { tridiag };
 
-    // At `identify::plan::EIG_RATE_ROWS` rows.
-    let (n, g) = (600usize, spd(600));
+    let n = crate::identify::EIG_RATE_ROWS as usize;
+    let g = spd(n);
     let seconds = best(2, &mut || {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
     });

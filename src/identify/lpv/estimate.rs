@@ -165,19 +165,27 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
     RouteEstimate { route: Route::Primal, bytes, flops, seconds, fits: false, detail }
 }
 
+/// The workspace of an n × n eigendecomposition with eigenvectors, as faer
+/// states it; above 2²⁰ rows, which no machine holds, two n × n matrices
+/// stand for it, so that its size is not computed where it would overflow.
+fn eigen_workspace_bytes(n: usize) -> u64 {
+    if n > 1 << 20 {
+        return 16u64.saturating_mul((n as u64).saturating_mul(n as u64));
+    }
+    let par = crate::solve::decomposition_parallelism(n);
+    faer::linalg::evd::self_adjoint_evd_scratch::<f64>(n, faer::linalg::evd::ComputeEigenvectors::Yes, par, Default::default()).size_bytes()
+        as u64
+}
+
 /// The bytes the primal solve of q regressor rows holds besides the Gram:
 /// faer's workspaces as faer states them, and the matrices beside them.
 fn solve_bytes(q: usize, eigen_route: bool, opts: &LpvChecked) -> u64 {
     use crate::solve::{Penalty, Regularisation};
     let square = 8u64.saturating_mul(q as u64).saturating_mul(q as u64);
     let par = crate::solve::decomposition_parallelism(q);
-    let eigen = || {
-        let scratch =
-            faer::linalg::evd::self_adjoint_evd_scratch::<f64>(q, faer::linalg::evd::ComputeEigenvectors::Yes, par, Default::default());
-        // The eigenvectors, and the workspace (its tridiagonal copy of the
-        // matrix included).
-        square.saturating_add(scratch.size_bytes() as u64)
-    };
+    // The eigenvectors, and the workspace (its tridiagonal copy of the
+    // matrix included).
+    let eigen = || square.saturating_add(eigen_workspace_bytes(q));
     match opts.regularisation {
         _ if eigen_route => eigen(),
         // The reduced copy of the Gram and the reduction's workspace.
@@ -250,23 +258,10 @@ pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Indepe
             entries / rates.row_entry + products / rates.entry + updates / update_rate + 4.0 * nt * mf * mf / rates.gemm + small_seconds;
     }
     // Beside the factor, the solve holds LᵀL and its eigenvectors (M × M
-    // each), and at once either the eigendecomposition's workspace (as faer
-    // states it) or W = V Λ^(-1/2).
-    // (Above 2²⁰ rows, which no machine holds, two squares stand for the
-    // workspace, so that its size is not computed where it would overflow.)
+    // each), and at once either the eigendecomposition's workspace or
+    // W = V Λ^(-1/2).
     let square = 8u64.saturating_mul((widest as u64).saturating_mul(widest as u64));
-    let evd = if widest <= 1 << 20 {
-        faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
-            widest,
-            faer::linalg::evd::ComputeEigenvectors::Yes,
-            crate::solve::decomposition_parallelism(widest),
-            Default::default(),
-        )
-        .size_bytes() as u64
-    } else {
-        square.saturating_mul(2)
-    };
-    let solve = square.saturating_mul(2).saturating_add(evd.max(square));
+    let solve = square.saturating_mul(2).saturating_add(eigen_workspace_bytes(widest).max(square));
     let bytes = low_rank_bytes(d.nt, widest).saturating_add(solve).saturating_add(d.common_bytes(f));
     RouteEstimate { route: Route::LowRankKernel, bytes, flops, seconds, fits: false, detail: format!("Ñ = {}, rank ≤ {widest}", d.nt) }
 }
