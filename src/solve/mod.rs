@@ -7,6 +7,7 @@
 mod gcv;
 pub mod lasso;
 pub mod lm;
+mod reduce;
 mod tridiag;
 
 pub(crate) use tridiag::pivoted_cholesky;

@@ -123,14 +123,68 @@ impl Tridiagonal {
         self.sums_and_trace_group_body(group, b)
     }
 
-    /// [`Self::sums_and_trace_group_body`] compiled for AVX-512: the lanes'
-    /// arithmetic in one register each (the crate is built for baseline
-    /// x86-64, two f64 a register). The same IEEE operations in the same
-    /// order (no fused multiply-add is formed), so the same bits.
+    /// [`Self::sums_and_trace_group_body`] in AVX-512 registers, one per
+    /// set of lanes (written out: the compiler kept the body's sums in
+    /// scalar registers). The same IEEE operations in the same order (no
+    /// fused multiply-add), so the same bits.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn sums_and_trace_group_avx512(&self, group: &[f64], b: MatRef<'_, f64>) -> Vec<(Sums, f64)> {
-        self.sums_and_trace_group_body(group, b)
+        use std::arch::x86_64::*;
+        const _: () = assert!(LANES == 8, "one AVX-512 register of f64 per lane set");
+        let n = self.diag.len();
+        let cols = b.ncols();
+        let lam_a: [f64; LANES] = std::array::from_fn(|j| group[j.min(group.len() - 1)]);
+        let lam = _mm512_loadu_pd(lam_a.as_ptr());
+        let a = |i: usize| _mm512_add_pd(_mm512_set1_pd(self.diag[i]), lam);
+        let mut fwd = vec![_mm512_setzero_pd(); n];
+        let mut bwd = vec![_mm512_setzero_pd(); n];
+        fwd[0] = a(0);
+        bwd[n - 1] = a(n - 1);
+        for i in 1..n {
+            let o = self.off[i - 1];
+            fwd[i] = _mm512_sub_pd(a(i), _mm512_div_pd(_mm512_set1_pd(o * o), fwd[i - 1]));
+            let k = n - 1 - i;
+            let o = self.off[k];
+            bwd[k] = _mm512_sub_pd(a(k), _mm512_div_pd(_mm512_set1_pd(o * o), bwd[k + 1]));
+        }
+        let one = _mm512_set1_pd(1.0);
+        let mut traces = _mm512_setzero_pd();
+        for i in 0..n {
+            traces = _mm512_add_pd(traces, _mm512_div_pd(one, _mm512_sub_pd(_mm512_add_pd(fwd[i], bwd[i]), a(i))));
+        }
+        for f in fwd.iter_mut() {
+            *f = _mm512_div_pd(one, *f);
+        }
+        let inv = fwd;
+        let mut w: Vec<__m512d> = (0..n * cols).map(|x| _mm512_set1_pd(b[(x / cols, x % cols)])).collect();
+        for i in 1..n {
+            let m = _mm512_mul_pd(_mm512_set1_pd(self.off[i - 1]), inv[i - 1]);
+            for c in 0..cols {
+                w[i * cols + c] = _mm512_sub_pd(w[i * cols + c], _mm512_mul_pd(m, w[(i - 1) * cols + c]));
+            }
+        }
+        let (mut ww, mut rw) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+        for c in 0..cols {
+            let cur = _mm512_mul_pd(w[(n - 1) * cols + c], inv[n - 1]);
+            w[(n - 1) * cols + c] = cur;
+            ww = _mm512_add_pd(ww, _mm512_mul_pd(cur, cur));
+            rw = _mm512_add_pd(rw, _mm512_mul_pd(_mm512_set1_pd(b[(n - 1, c)]), cur));
+        }
+        for i in (0..n - 1).rev() {
+            let o = _mm512_set1_pd(self.off[i]);
+            for c in 0..cols {
+                let cur = _mm512_mul_pd(_mm512_sub_pd(w[i * cols + c], _mm512_mul_pd(o, w[(i + 1) * cols + c])), inv[i]);
+                w[i * cols + c] = cur;
+                ww = _mm512_add_pd(ww, _mm512_mul_pd(cur, cur));
+                rw = _mm512_add_pd(rw, _mm512_mul_pd(_mm512_set1_pd(b[(i, c)]), cur));
+            }
+        }
+        let (mut wwa, mut rwa, mut ta) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        _mm512_storeu_pd(wwa.as_mut_ptr(), ww);
+        _mm512_storeu_pd(rwa.as_mut_ptr(), rw);
+        _mm512_storeu_pd(ta.as_mut_ptr(), traces);
+        (0..group.len()).map(|j| (Sums { ww: wwa[j], rw: rwa[j] }, ta[j])).collect()
     }
 
     /// The same for AVX2 (four f64 a register).
@@ -297,18 +351,33 @@ impl Tridiagonal {
     }
 }
 
-/// G = Q T Qᵀ by Householder reflectors (faer's `tridiag_in_place`), kept
-/// to apply Q and Qᵀ to right-hand sides.
+/// G = Q T Qᵀ by Householder reflectors, kept to apply Q and Qᵀ to
+/// right-hand sides: below [`super::DECOMPOSE_ALONE_BELOW`] rows by
+/// [`super::reduce`]'s fused one-thread reduction (where this CPU runs its
+/// vector kernel), above it by faer's `tridiag_in_place` on the global
+/// parallelism.
 struct Reduced {
     t: Tridiagonal,
-    a: Mat<f64>,
-    hh: Mat<f64>,
-    bs: usize,
+    q: Basis,
+}
+
+/// Q of a [`Reduced`].
+enum Basis {
+    /// Reflectors one by one ([`super::reduce::Reflected`]).
+    Reflected(super::reduce::Reflected),
+    /// faer's blocked Householder sequence: the reduced matrix (reflectors
+    /// below its subdiagonal) and the blocks' triangular factors.
+    Blocked { a: Mat<f64>, hh: Mat<f64>, bs: usize },
 }
 
 impl Reduced {
     fn new(g: MatRef<'_, f64>) -> Self {
         let n = g.nrows();
+        if let Some(kernel) = super::reduce::kernel().filter(|_| n < super::DECOMPOSE_ALONE_BELOW) {
+            let r = super::reduce::Reflected::new(g, kernel);
+            let t = Tridiagonal { diag: r.diag.clone(), off: r.off.clone() };
+            return Reduced { t, q: Basis::Reflected(r) };
+        }
         let par = super::decomposition_parallelism(n);
         let mut a = g.to_owned();
         let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n).max(1);
@@ -316,23 +385,27 @@ impl Reduced {
         let mut buf = MemBuffer::new(tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
         tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
         let t = Tridiagonal { diag: (0..n).map(|i| a[(i, i)]).collect(), off: (0..n.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect() };
-        Reduced { t, a, hh, bs }
+        Reduced { t, q: Basis::Blocked { a, hh, bs } }
     }
 
     /// m ← Qᵀ m (transpose) or Q m: the reflectors act on rows 1..n (row 0
     /// is untouched).
     fn apply(&self, mut m: faer::MatMut<'_, f64>, transpose: bool) {
-        let n = self.a.nrows();
+        let (a, hh, bs) = match &self.q {
+            Basis::Reflected(r) => return r.apply(m, transpose),
+            Basis::Blocked { a, hh, bs } => (a, hh, *bs),
+        };
+        let n = a.nrows();
         if n <= 1 {
             return;
         }
         let par = super::decomposition_parallelism(n);
         let req = StackReq::any_of(&[
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),
-            householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n - 1, self.bs, m.ncols()),
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(n - 1, bs, m.ncols()),
+            householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n - 1, bs, m.ncols()),
         ]);
         let mut buf = MemBuffer::new(req);
-        let basis = self.a.as_ref().submatrix(1, 0, n - 1, n - 1);
+        let basis = a.as_ref().submatrix(1, 0, n - 1, n - 1);
         let rows = m.as_mut().subrows_mut(1, n - 1);
         type Apply = fn(MatRef<'_, f64>, MatRef<'_, f64>, Conj, faer::MatMut<'_, f64>, faer::Par, &mut MemStack);
         let apply: Apply = if transpose {
@@ -340,7 +413,7 @@ impl Reduced {
         } else {
             householder::apply_block_householder_sequence_on_the_left_in_place_with_conj::<f64>
         };
-        apply(basis, self.hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
+        apply(basis, hh.as_ref(), Conj::No, rows, par, MemStack::new(&mut buf));
     }
 
     /// [`Self::choose_lambda`] for a GCV function given by `score(λ, W,
