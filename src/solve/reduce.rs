@@ -48,7 +48,7 @@ pub(super) struct Reflected {
     tau: Vec<f64>,
 }
 
-/// The vector kernel of a pass ([`fused_pass_avx512`], [`fused_pass_avx2`]).
+/// The vector width of a pass ([`fused_pass`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Kernel {
     /// Eight rows a vector (AVX-512F).
@@ -277,104 +277,189 @@ fn entry(col: &mut [f64], j: usize, i: usize, v: &[f64], vl: &[f64], wl: &[f64],
     }
 }
 
-/// One step's pass over the trailing lower triangle (columns and rows
-/// `first` …): each entry a takes the last step's update, a ← a − v_l·w_lᵀ
-/// − w_l·v_lᵀ, and then adds to p = B v. Columns four at a time; in each
-/// block of four, rows in vectors of four ending at row n − 1, the first
-/// vector or two masked to the rows on and below each column's diagonal.
+/// The vector operations a pass needs, for one register width.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn fused_pass_avx2(buf: &mut [f64], n: usize, first: usize, v: &[f64], vl: &[f64], wl: &[f64], p: &mut [f64]) {
-    use std::arch::x86_64::*;
-    let ld = n + PAD;
-    assert!(buf.len() == ld * n && v.len() == ld && vl.len() == ld && wl.len() == ld && p.len() == ld);
-    let lane = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
-    let mut j = first;
-    while j + 4 <= n {
-        // The block's first vector starts at row h ≥ j − 3 ≥ −PAD.
-        let chunks = (n - j).div_ceil(4);
-        let h = n as isize - 4 * chunks as isize;
-        let vj: [__m256d; 4] = std::array::from_fn(|c| _mm256_set1_pd(v[PAD + j + c]));
-        let vlj: [__m256d; 4] = std::array::from_fn(|c| _mm256_set1_pd(vl[PAD + j + c]));
-        let wlj: [__m256d; 4] = std::array::from_fn(|c| _mm256_set1_pd(wl[PAD + j + c]));
-        let cols: [__m256d; 4] = std::array::from_fn(|c| _mm256_set1_pd((j + c) as f64));
-        let mut acc = [_mm256_setzero_pd(); 4];
-        let base = buf.as_mut_ptr().add(j * ld + PAD);
-        let ptrs: [*mut f64; 4] = std::array::from_fn(|c| base.add(c * ld));
-        let (vp, vlp, wlp, pp) = (v.as_ptr().add(PAD), vl.as_ptr().add(PAD), wl.as_ptr().add(PAD), p.as_mut_ptr().add(PAD));
-        // SAFETY (every access below): rows h … n − 1 with h ≥ −PAD, of
-        // columns j … j + 3 < n and of vectors of PAD + n entries (asserted).
-        macro_rules! rows {
-            ($b:expr, $masked:expr) => {{
-                let i = h + 4 * $b as isize;
-                let (vi, vli, wli) = (_mm256_loadu_pd(vp.offset(i)), _mm256_loadu_pd(vlp.offset(i)), _mm256_loadu_pd(wlp.offset(i)));
-                let mut pi = _mm256_loadu_pd(pp.offset(i));
-                let rows = _mm256_add_pd(lane, _mm256_set1_pd(i as f64));
-                for c in 0..4 {
-                    let dst = ptrs[c].offset(i);
-                    let a = _mm256_fnmadd_pd(wli, vlj[c], _mm256_fnmadd_pd(vli, wlj[c], _mm256_loadu_pd(dst)));
-                    _mm256_storeu_pd(dst, a);
-                    let (on, below) = if $masked {
-                        (
-                            _mm256_and_pd(a, _mm256_cmp_pd::<_CMP_GE_OQ>(rows, cols[c])),
-                            _mm256_and_pd(a, _mm256_cmp_pd::<_CMP_GT_OQ>(rows, cols[c])),
-                        )
-                    } else {
-                        (a, a)
-                    };
-                    pi = _mm256_fmadd_pd(on, vj[c], pi);
-                    acc[c] = _mm256_fmadd_pd(below, vi, acc[c]);
-                }
-                _mm256_storeu_pd(pp.offset(i), pi);
-            }};
-        }
-        // The vectors with a row at or above j + 3 are masked; from the
-        // first whose rows all exceed it, none is.
-        let masked = ((j as isize + 4 - h) as usize).div_ceil(4).min(chunks);
-        for b in 0..masked {
-            rows!(b, true);
-        }
-        for b in masked..chunks {
-            rows!(b, false);
-        }
-        for c in 0..4 {
-            let mut lanes = [0.0; 4];
-            _mm256_storeu_pd(lanes.as_mut_ptr(), acc[c]);
-            p[PAD + j + c] += (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-        }
-        j += 4;
+trait Lanes {
+    type V: Copy;
+    /// Rows a vector.
+    const WIDTH: usize;
+    /// SAFETY (every method): the CPU runs the width's instructions; the
+    /// pointers address `WIDTH` readable (writable) entries.
+    unsafe fn splat(x: f64) -> Self::V;
+    /// 0, 1, …, WIDTH − 1.
+    unsafe fn lanes() -> Self::V;
+    unsafe fn load(p: *const f64) -> Self::V;
+    unsafe fn store(p: *mut f64, v: Self::V);
+    unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
+    /// c − a·b, one rounding.
+    unsafe fn fnmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    /// a·b + c, one rounding.
+    unsafe fn fmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    /// a's lanes where rows ≥ col (`on`) or rows > col (not `on`), zero
+    /// elsewhere.
+    unsafe fn keep(a: Self::V, rows: Self::V, col: Self::V, on: bool) -> Self::V;
+    /// The lanes' sum, in a fixed order.
+    unsafe fn sum(v: Self::V) -> f64;
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes for Avx2 {
+    type V = std::arch::x86_64::__m256d;
+    const WIDTH: usize = 4;
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn splat(x: f64) -> Self::V {
+        std::arch::x86_64::_mm256_set1_pd(x)
     }
-    // The last columns (fewer than four, as many rows).
-    while j < n {
-        let col = &mut buf[j * ld..(j + 1) * ld];
-        let mut s = 0.0;
-        for i in j..n {
-            s += entry(col, j, i, v, vl, wl, p);
-        }
-        p[PAD + j] += s;
-        j += 1;
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn lanes() -> Self::V {
+        std::arch::x86_64::_mm256_setr_pd(0.0, 1.0, 2.0, 3.0)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn load(p: *const f64) -> Self::V {
+        std::arch::x86_64::_mm256_loadu_pd(p)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn store(p: *mut f64, v: Self::V) {
+        std::arch::x86_64::_mm256_storeu_pd(p, v)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn add(a: Self::V, b: Self::V) -> Self::V {
+        std::arch::x86_64::_mm256_add_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fnmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        std::arch::x86_64::_mm256_fnmadd_pd(a, b, c)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        std::arch::x86_64::_mm256_fmadd_pd(a, b, c)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn keep(a: Self::V, rows: Self::V, col: Self::V, on: bool) -> Self::V {
+        use std::arch::x86_64::*;
+        let mask = if on { _mm256_cmp_pd::<_CMP_GE_OQ>(rows, col) } else { _mm256_cmp_pd::<_CMP_GT_OQ>(rows, col) };
+        _mm256_and_pd(a, mask)
+    }
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn sum(v: Self::V) -> f64 {
+        let mut l = [0.0; 4];
+        Self::store(l.as_mut_ptr(), v);
+        (l[0] + l[1]) + (l[2] + l[3])
     }
 }
 
-/// [`fused_pass_avx2`] with rows in vectors of eight (AVX-512F), masked by
-/// mask registers.
+#[cfg(target_arch = "x86_64")]
+struct Avx512;
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes for Avx512 {
+    type V = std::arch::x86_64::__m512d;
+    const WIDTH: usize = 8;
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn splat(x: f64) -> Self::V {
+        std::arch::x86_64::_mm512_set1_pd(x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn lanes() -> Self::V {
+        std::arch::x86_64::_mm512_setr_pd(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn load(p: *const f64) -> Self::V {
+        std::arch::x86_64::_mm512_loadu_pd(p)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn store(p: *mut f64, v: Self::V) {
+        std::arch::x86_64::_mm512_storeu_pd(p, v)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn add(a: Self::V, b: Self::V) -> Self::V {
+        std::arch::x86_64::_mm512_add_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn fnmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        std::arch::x86_64::_mm512_fnmadd_pd(a, b, c)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn fmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        std::arch::x86_64::_mm512_fmadd_pd(a, b, c)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn keep(a: Self::V, rows: Self::V, col: Self::V, on: bool) -> Self::V {
+        use std::arch::x86_64::*;
+        let mask = if on { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(rows, col) } else { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(rows, col) };
+        _mm512_maskz_mov_pd(mask, a)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn sum(v: Self::V) -> f64 {
+        let mut l = [0.0; 8];
+        Self::store(l.as_mut_ptr(), v);
+        ((l[0] + l[4]) + (l[1] + l[5])) + ((l[2] + l[6]) + (l[3] + l[7]))
+    }
+}
+
+/// One step's pass over the trailing lower triangle (columns and rows
+/// `first` …) with AVX2 and FMA: see [`fused_pass`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fused_pass_avx2(buf: &mut [f64], n: usize, first: usize, v: &[f64], vl: &[f64], wl: &[f64], p: &mut [f64]) {
+    fused_pass::<Avx2>(buf, n, first, v, vl, wl, p)
+}
+
+/// [`fused_pass`] with AVX-512F.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn fused_pass_avx512(buf: &mut [f64], n: usize, first: usize, v: &[f64], vl: &[f64], wl: &[f64], p: &mut [f64]) {
-    use std::arch::x86_64::*;
+    fused_pass::<Avx512>(buf, n, first, v, vl, wl, p)
+}
+
+/// One step's pass over the trailing lower triangle (columns and rows
+/// `first` …): each entry a takes the last step's update, a ← a − v_l·w_lᵀ
+/// − w_l·v_lᵀ, and then adds to p = B v. Columns four at a time; in each
+/// block of four, rows in vectors of `L::WIDTH` ending at row n − 1, the
+/// first vector or two masked to the rows on and below each column's
+/// diagonal.
+///
+/// SAFETY: the CPU runs `L`'s instructions (the callers are compiled for
+/// them, and this body is inlined into them).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn fused_pass<L: Lanes>(buf: &mut [f64], n: usize, first: usize, v: &[f64], vl: &[f64], wl: &[f64], p: &mut [f64]) {
+    const _: () = assert!(PAD + 1 >= 8, "a vector may start PAD rows above row 0");
     let ld = n + PAD;
     assert!(buf.len() == ld * n && v.len() == ld && vl.len() == ld && wl.len() == ld && p.len() == ld);
-    let lane = _mm512_setr_pd(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let width = L::WIDTH;
+    let lane = L::lanes();
     let mut j = first;
     while j + 4 <= n {
-        // The block's first vector starts at row h ≥ j − 7 ≥ −PAD.
-        let chunks = (n - j).div_ceil(8);
-        let h = n as isize - 8 * chunks as isize;
-        let vj: [__m512d; 4] = std::array::from_fn(|c| _mm512_set1_pd(v[PAD + j + c]));
-        let vlj: [__m512d; 4] = std::array::from_fn(|c| _mm512_set1_pd(vl[PAD + j + c]));
-        let wlj: [__m512d; 4] = std::array::from_fn(|c| _mm512_set1_pd(wl[PAD + j + c]));
-        let cols: [__m512d; 4] = std::array::from_fn(|c| _mm512_set1_pd((j + c) as f64));
-        let mut acc = [_mm512_setzero_pd(); 4];
+        // The block's first vector starts at row h ≥ j + 1 − WIDTH ≥ −PAD.
+        let chunks = (n - j).div_ceil(width);
+        let h = n as isize - (width * chunks) as isize;
+        let vj: [L::V; 4] = std::array::from_fn(|c| L::splat(v[PAD + j + c]));
+        let vlj: [L::V; 4] = std::array::from_fn(|c| L::splat(vl[PAD + j + c]));
+        let wlj: [L::V; 4] = std::array::from_fn(|c| L::splat(wl[PAD + j + c]));
+        let cols: [L::V; 4] = std::array::from_fn(|c| L::splat((j + c) as f64));
+        let mut acc = [L::splat(0.0); 4];
         let base = buf.as_mut_ptr().add(j * ld + PAD);
         let ptrs: [*mut f64; 4] = std::array::from_fn(|c| base.add(c * ld));
         let (vp, vlp, wlp, pp) = (v.as_ptr().add(PAD), vl.as_ptr().add(PAD), wl.as_ptr().add(PAD), p.as_mut_ptr().add(PAD));
@@ -382,41 +467,32 @@ unsafe fn fused_pass_avx512(buf: &mut [f64], n: usize, first: usize, v: &[f64], 
         // columns j … j + 3 < n and of vectors of PAD + n entries (asserted).
         macro_rules! rows {
             ($b:expr, $masked:expr) => {{
-                let i = h + 8 * $b as isize;
-                let (vi, vli, wli) = (_mm512_loadu_pd(vp.offset(i)), _mm512_loadu_pd(vlp.offset(i)), _mm512_loadu_pd(wlp.offset(i)));
-                let mut pi = _mm512_loadu_pd(pp.offset(i));
-                let rows = _mm512_add_pd(lane, _mm512_set1_pd(i as f64));
+                let i = h + (width * $b) as isize;
+                let (vi, vli, wli) = (L::load(vp.offset(i)), L::load(vlp.offset(i)), L::load(wlp.offset(i)));
+                let mut pi = L::load(pp.offset(i));
+                let index = L::add(lane, L::splat(i as f64));
                 for c in 0..4 {
                     let dst = ptrs[c].offset(i);
-                    let a = _mm512_fnmadd_pd(wli, vlj[c], _mm512_fnmadd_pd(vli, wlj[c], _mm512_loadu_pd(dst)));
-                    _mm512_storeu_pd(dst, a);
-                    let (on, below) = if $masked {
-                        (
-                            _mm512_maskz_mov_pd(_mm512_cmp_pd_mask::<_CMP_GE_OQ>(rows, cols[c]), a),
-                            _mm512_maskz_mov_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(rows, cols[c]), a),
-                        )
-                    } else {
-                        (a, a)
-                    };
-                    pi = _mm512_fmadd_pd(on, vj[c], pi);
-                    acc[c] = _mm512_fmadd_pd(below, vi, acc[c]);
+                    let a = L::fnmadd(wli, vlj[c], L::fnmadd(vli, wlj[c], L::load(dst)));
+                    L::store(dst, a);
+                    let (on, below) = if $masked { (L::keep(a, index, cols[c], true), L::keep(a, index, cols[c], false)) } else { (a, a) };
+                    pi = L::fmadd(on, vj[c], pi);
+                    acc[c] = L::fmadd(below, vi, acc[c]);
                 }
-                _mm512_storeu_pd(pp.offset(i), pi);
+                L::store(pp.offset(i), pi);
             }};
         }
         // The vectors with a row at or above j + 3 are masked; from the
         // first whose rows all exceed it, none is.
-        let masked = ((j as isize + 4 - h) as usize).div_ceil(8).min(chunks);
+        let masked = ((j as isize + 4 - h) as usize).div_ceil(width).min(chunks);
         for b in 0..masked {
             rows!(b, true);
         }
         for b in masked..chunks {
             rows!(b, false);
         }
-        for c in 0..4 {
-            let mut lanes = [0.0; 8];
-            _mm512_storeu_pd(lanes.as_mut_ptr(), acc[c]);
-            p[PAD + j + c] += ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
+        for (c, &sum) in acc.iter().enumerate() {
+            p[PAD + j + c] += L::sum(sum);
         }
         j += 4;
     }
