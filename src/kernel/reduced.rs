@@ -228,10 +228,16 @@ fn orthonormal_columns(mut f: Mat<f64>) -> Mat<f64> {
     for c in 0..f.ncols() {
         for _ in 0..2 {
             let (done, mut rest) = f.as_mut().split_at_col_mut(c);
-            let mut v = rest.as_mut().col_mut(0);
+            let v = rest.as_mut().col_mut(0);
             let coeffs: Vec<f64> = (0..c).map(|p| done.as_ref().col(p).transpose() * v.as_ref()).collect();
+            let v = v.try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
             for (p, k) in coeffs.into_iter().enumerate() {
-                v += faer::Scale(-k) * done.as_ref().col(p);
+                // v − k·f_p entry by entry, in place (the product rounded,
+                // then the sum: no fused multiply-add).
+                let fp = done.as_ref().col(p).try_as_col_major().expect("a column of a matrix is contiguous").as_slice();
+                for (x, &y) in v.iter_mut().zip(fp) {
+                    *x += -k * y;
+                }
             }
         }
         let norm = f.col(c).norm_l2();

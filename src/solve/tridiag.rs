@@ -46,6 +46,9 @@ impl Sums {
 struct Tridiagonal {
     diag: Vec<f64>,
     off: Vec<f64>,
+    /// [`Self::max_eigenvalue`], once found (the rank tolerance and the
+    /// GCV grid both read it).
+    lmax: std::cell::OnceCell<f64>,
 }
 
 impl Tridiagonal {
@@ -330,8 +333,13 @@ impl Tridiagonal {
     }
 
     /// The largest eigenvalue by bisection on the Sturm count, to rounding
-    /// level: the λ grid then matches the eigendecomposition route's.
+    /// level: the λ grid then matches the eigendecomposition route's. Found
+    /// once per matrix.
     fn max_eigenvalue(&self) -> f64 {
+        *self.lmax.get_or_init(|| self.bisect_max_eigenvalue())
+    }
+
+    fn bisect_max_eigenvalue(&self) -> f64 {
         let n = self.diag.len();
         let (mut lo, mut hi) =
             (self.diag.iter().copied().fold(f64::MIN, f64::max).min(self.max_eigenvalue_bound()), self.max_eigenvalue_bound());
@@ -375,7 +383,7 @@ impl Reduced {
         let n = g.nrows();
         if let Some(kernel) = super::reduce::kernel().filter(|_| n < super::DECOMPOSE_ALONE_BELOW) {
             let r = super::reduce::Reflected::new(g, kernel);
-            let t = Tridiagonal { diag: r.diag.clone(), off: r.off.clone() };
+            let t = Tridiagonal { diag: r.diag.clone(), off: r.off.clone(), lmax: Default::default() };
             return Reduced { t, q: Basis::Reflected(r) };
         }
         let par = super::decomposition_parallelism(n);
@@ -384,7 +392,11 @@ impl Reduced {
         let mut hh = Mat::<f64>::zeros(bs, n.saturating_sub(1));
         let mut buf = MemBuffer::new(tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default()));
         tridiag::tridiag_in_place(a.as_mut(), hh.as_mut(), par, MemStack::new(&mut buf), Default::default());
-        let t = Tridiagonal { diag: (0..n).map(|i| a[(i, i)]).collect(), off: (0..n.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect() };
+        let t = Tridiagonal {
+            diag: (0..n).map(|i| a[(i, i)]).collect(),
+            off: (0..n.saturating_sub(1)).map(|i| a[(i + 1, i)]).collect(),
+            lmax: Default::default(),
+        };
         Reduced { t, q: Basis::Blocked { a, hh, bs } }
     }
 
@@ -598,6 +610,8 @@ pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat
     let mut l = Mat::<f64>::zeros(q, q);
     let mut perm: Vec<usize> = (0..q).collect();
     let mut d: Vec<f64> = (0..q).map(|i| a[(i, i)]).collect();
+    // Each pivot's column below it, in one buffer for all of them.
+    let mut column = Mat::<f64>::zeros(q, 1);
     let mut k = 0;
     let mut left = 0.0;
     let mut rank = q;
@@ -640,7 +654,8 @@ pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat
             // Column j below the pivot: A's, less the block's earlier
             // columns (one product through faer's vector kernels).
             let rows = q - j - 1;
-            let mut col = a.as_ref().submatrix(j + 1, j, rows, 1).to_owned();
+            let mut col = column.as_mut().subrows_mut(0, rows);
+            col.copy_from(a.as_ref().submatrix(j + 1, j, rows, 1));
             if j > k && rows > 0 {
                 let lhs = l.as_ref().submatrix(j + 1, k, rows, j - k);
                 let rhs = l.as_ref().submatrix(j, k, 1, j - k).transpose();
@@ -649,7 +664,7 @@ pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat
             let inv = 1.0 / pivot;
             let lj = l.col_as_slice_mut(j);
             lj[j] = pivot;
-            for ((dst, v), di) in lj[j + 1..].iter_mut().zip(col.col_as_slice(0)).zip(&mut d[j + 1..]) {
+            for ((dst, v), di) in lj[j + 1..].iter_mut().zip(&column.col_as_slice(0)[..rows]).zip(&mut d[j + 1..]) {
                 let x = v * inv;
                 *dst = x;
                 *di -= x * x;
@@ -775,6 +790,7 @@ mod tests {
         let t = Tridiagonal {
             diag: (0..n).map(|i| 2.0 + ((i * 7 % 11) as f64) / 3.0).collect(),
             off: (0..n - 1).map(|i| ((i * 5 % 13) as f64 - 6.0) / 7.0).collect(),
+            lmax: Default::default(),
         };
         let b = Mat::from_fn(n, 3, |i, c| ((i * 3 + c * 17) % 19) as f64 / 5.0 - 1.7);
         for count in [1, 5, LANES, 2 * LANES + 3] {
