@@ -520,9 +520,10 @@ mod tests {
     /// QᵀAQ is the tridiagonal T and Q is orthogonal, to f64 rounding of
     /// an n-step reduction (1e-12 of ‖A‖, with margin), for every n from 0
     /// to 70 (empty, one entry, every remainder of the four-column blocks
-    /// and of the four-row vectors), an indefinite matrix and one with a
-    /// zero column (a step with τ = 0); T's eigenvalues are A's (faer's
-    /// eigenvalues of A, same tolerance).
+    /// and of the four- and eight-row vectors), 242 (§4.8.1's reduced Gram)
+    /// and 301, an indefinite matrix and one with a zero column (a step
+    /// with τ = 0); T's eigenvalues are A's (faer's eigenvalues of A, same
+    /// tolerance). Each kernel this CPU runs.
     #[test]
     fn reduction_is_an_orthogonal_similarity() {
         let kernels: Vec<Kernel> = match kernel() {
@@ -533,7 +534,7 @@ mod tests {
                 return;
             }
         };
-        let mut cases: Vec<Mat<f64>> = (0..=70).map(|n| symmetric(n, n as u64 + 1)).collect();
+        let mut cases: Vec<Mat<f64>> = (0..=70).chain([242, 301]).map(|n| symmetric(n, n as u64 + 1)).collect();
         let indefinite = crate::linalg::tests::noise(23, 23, 99);
         cases.push(&indefinite + indefinite.transpose());
         let mut holed = symmetric(13, 7);
