@@ -330,12 +330,14 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   the factor runs it;
 /// - `fill`: the primal regressor of the default rows (p = 3) over 900
 ///   columns, (w + 2) flops an entry as the planner counts them;
-/// - `fixed` and `per_sample`: what two primal identifications
-///   (p = f = 2, N = 2000 and 100 000, the faster of two runs each:
-///   windows the default rows do not use) take in the stages every route
-///   shares (binding and the data checks before the route's own work, the
-///   SVD of Γ·K·Z0 and the realisation after it), split into a part per
-///   identification and a part per sample (each at least zero).
+/// - `fixed`, `per_sample`, `per_sample_long` and `knee`: what three
+///   primal identifications (p = f = 2, N = 2000, 16 000 and 100 000, the
+///   faster of two runs each: windows the default rows do not use) take in
+///   the stages every route shares (binding and the data checks before the
+///   route's own work, the SVD of Γ·K·Z0 and the realisation after it),
+///   split into a part per identification and a part per sample below and
+///   above the knee at 16 000 (each at least zero): a record held whole
+///   costs more per sample than one run by blocks.
 ///
 /// About 1.4 s on the 2-core machine (the 2560-row reduction is half of it).
 pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
@@ -497,6 +499,8 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         axpy,
         stream,
         per_sample: 0.0,
+        per_sample_long: 0.0,
+        knee: 0.0,
         fixed: 0.0,
     };
     // The rest, from two identifications the bench rows do not repeat.
@@ -505,7 +509,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     // stages before the route's own (binding, the data checks) and after
     // it (the SVD of Γ·K·Z0, the realisation), timed as the stages say.
     let shared = ["binding", "checked the scheduling", "SVD of Γ·K·Z0", "realising the model"];
-    for samples in [2000usize, 100_000] {
+    for samples in [2000usize, 16_000, 100_000] {
         let exp = data(samples)?;
         let opts = options(2, Route::Primal).check()?;
         let mut fastest = f64::INFINITY;
@@ -516,8 +520,11 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         }
         left.push((samples as f64, fastest));
     }
-    let per_sample = ((left[1].1 - left[0].1) / (left[1].0 - left[0].0)).max(0.0);
+    let slope = |a: (f64, f64), b: (f64, f64)| ((b.1 - a.1) / (b.0 - a.0)).max(0.0);
+    let per_sample = slope(left[0], left[1]);
     rates.per_sample = per_sample;
+    rates.per_sample_long = slope(left[1], left[2]);
+    rates.knee = left[1].0;
     rates.fixed = (left[0].1 - per_sample * left[0].0).max(0.0);
     Ok(rates)
 }

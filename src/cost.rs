@@ -46,12 +46,28 @@ pub struct Rates {
     /// outgrows the last-level cache: every update streams the
     /// earlier columns from main memory, 2 flops per entry read.
     pub stream: f64,
-    /// Seconds per sample of the work every route shares: loading the data
-    /// into kernel layout, the SVD of Γ·K·Z0 and the realisation.
+    /// Seconds per sample of the work every route shares (loading the data
+    /// into kernel layout, the SVD of Γ·K·Z0 and the realisation), up to
+    /// `knee` samples: records held whole.
     pub per_sample: f64,
+    /// The same per sample past `knee` (on dev-2c-zen lower: long records
+    /// run these stages by blocks).
+    pub per_sample_long: f64,
+    /// Samples where `per_sample_long` takes over.
+    pub knee: f64,
     /// Seconds every identification costs whatever its size (thread-pool
     /// wake-ups, the small decompositions of the realisation).
     pub fixed: f64,
+}
+
+impl Rates {
+    /// Seconds of the work every route shares at `samples` samples:
+    /// `fixed`, then `per_sample` a sample up to `knee` and
+    /// `per_sample_long` a sample past it.
+    pub fn shared_seconds(&self, samples: usize) -> f64 {
+        let n = samples as f64;
+        self.fixed + self.per_sample * n.min(self.knee) + self.per_sample_long * (n - self.knee).max(0.0)
+    }
 }
 
 impl Rates {
@@ -60,7 +76,9 @@ impl Rates {
     /// and are `tridiag` and `entry`, nor were `eig_small` (`eig`) and
     /// `tridiag_stream` (`tridiag`);
     /// `stream` is its successor's (dev-2c-zen, 2.7–3.7 Gflop/s) and
-    /// `row_entry` half its `entry`, as on dev-2c-zen: both came later.
+    /// `row_entry` half its `entry`, as on dev-2c-zen: both came later; nor
+    /// was the shared work per sample of long records apart from short
+    /// ones (`per_sample_long` is `per_sample`).
     pub const DEV_2C: Rates = Rates {
         gemm: 5.0e10,
         entry: 3.0e9,
@@ -74,6 +92,8 @@ impl Rates {
         axpy: 6.0e9,
         stream: 2.5e9,
         per_sample: 2.0e-6,
+        per_sample_long: 2.0e-6,
+        knee: 16_000.0,
         fixed: 0.025,
     };
 }

@@ -50,7 +50,7 @@ impl RouteEstimate {
     /// methods: `flops` at the eigendecomposition rate over the work every
     /// route pays (not yet held to the memory limit).
     pub(crate) fn least_squares(route: Route, d: &Dims, rates: &Rates, bytes: u64, flops: f64, detail: String) -> Self {
-        let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + flops / rates.eig;
+        let seconds = rates.shared_seconds(d.samples) + flops / rates.eig;
         RouteEstimate { route, bytes, flops, seconds, fits: false, detail }
     }
 

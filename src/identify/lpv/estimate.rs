@@ -102,7 +102,7 @@ pub(crate) fn regression_rows(d: &Dims, opts: &LpvChecked) -> Option<usize> {
 pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independent) -> RouteEstimate {
     let parts = Parts::new(opts);
     let (nt, l) = (d.nt as f64, d.l as f64);
-    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
+    let mut seconds = rates.shared_seconds(d.samples);
     let mut flops = 0.0;
     let mut peak: u64 = 0;
     let (mut widest, mut widest_full) = (0, 0);
@@ -216,7 +216,7 @@ pub(crate) fn dense(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate
     } else {
         nt * nt * (d.entry_flops(p) + 2.0 * (f * d.l) as f64)
     };
-    let seconds = (rates.fixed + d.samples as f64 * rates.per_sample) + (entries + products) / rates.entry + solve_seconds;
+    let seconds = rates.shared_seconds(d.samples) + (entries + products) / rates.entry + solve_seconds;
     let bytes = dense_bytes(opts, d.nt).saturating_add(d.common_bytes(f));
     RouteEstimate {
         route: Route::DenseKernel,
@@ -231,7 +231,7 @@ pub(crate) fn dense(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstimate
 pub(crate) fn low_rank(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independent) -> RouteEstimate {
     let nt = d.nt as f64;
     let (p, f) = (opts.past(), opts.future());
-    let mut seconds = rates.fixed + d.samples as f64 * rates.per_sample;
+    let mut seconds = rates.shared_seconds(d.samples);
     let mut flops = 0.0;
     let mut widest = 0;
     for w in windows(opts) {
@@ -287,7 +287,7 @@ pub(crate) fn selected(d: &Dims, opts: &LpvChecked, rates: &Rates) -> RouteEstim
         route: Route::SelectedRows,
         bytes,
         flops: entries + ls,
-        seconds: (rates.fixed + d.samples as f64 * rates.per_sample) + entries / rates.entry + ls / rates.eig,
+        seconds: rates.shared_seconds(d.samples) + entries / rates.entry + ls / rates.eig,
         fits: false,
         detail: format!("Ñ = {}, {rows} rows{upper}", d.nt),
     }
