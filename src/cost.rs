@@ -68,9 +68,7 @@ impl Rates {
         let n = samples as f64;
         self.fixed + self.per_sample * n.min(self.knee) + self.per_sample_long * (n - self.knee).max(0.0)
     }
-}
 
-impl Rates {
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
     /// and are `tridiag` and `entry`, nor were `eig_small` (`eig`) and

@@ -37,10 +37,12 @@ const PAD: usize = 7;
 /// A symmetric matrix reduced to T = Qᵀ A Q, with Q kept as its
 /// reflectors.
 pub(super) struct Reflected {
-    /// T's diagonal.
+    /// T's diagonal (the caller may take it: Q needs only `n`).
     pub diag: Vec<f64>,
-    /// T's subdiagonal.
+    /// T's subdiagonal (the same).
     pub off: Vec<f64>,
+    /// Rows of the matrix.
+    n: usize,
     /// Column-major, n columns of [`PAD`] + n rows: reflector k's entries
     /// k + 2 … n − 1 below the diagonal of column k (its entry k + 1 is one).
     vectors: Vec<f64>,
@@ -121,7 +123,7 @@ impl Reflected {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn apply_avx2(&self, mut m: MatMut<'_, f64>, transpose: bool) {
-        let n = self.diag.len();
+        let n = self.n;
         if n < 2 {
             return;
         }
@@ -146,7 +148,7 @@ impl Reflected {
     /// Q itself (tests).
     #[cfg(test)]
     pub fn q(&self) -> Mat<f64> {
-        let n = self.diag.len();
+        let n = self.n;
         let mut q = Mat::<f64>::identity(n, n);
         self.apply(q.as_mut(), false);
         q
@@ -202,7 +204,7 @@ unsafe fn reduce_avx2(mut buf: Vec<f64>, n: usize, wide: bool) -> Reflected {
         std::mem::swap(&mut v, &mut vl);
         std::mem::swap(&mut w, &mut wl);
     }
-    Reflected { diag, off, vectors: buf, tau }
+    Reflected { diag, off, n, vectors: buf, tau }
 }
 
 /// Σ a_i b_i in eight interleaved partial sums (their chains overlap).

@@ -382,8 +382,8 @@ impl Reduced {
     fn new(g: MatRef<'_, f64>) -> Self {
         let n = g.nrows();
         if let Some(kernel) = super::reduce::kernel().filter(|_| n < super::DECOMPOSE_ALONE_BELOW) {
-            let r = super::reduce::Reflected::new(g, kernel);
-            let t = Tridiagonal { diag: r.diag.clone(), off: r.off.clone(), lmax: Default::default() };
+            let mut r = super::reduce::Reflected::new(g, kernel);
+            let t = Tridiagonal { diag: std::mem::take(&mut r.diag), off: std::mem::take(&mut r.off), lmax: Default::default() };
             return Reduced { t, q: Basis::Reflected(r) };
         }
         let par = super::decomposition_parallelism(n);
