@@ -60,33 +60,52 @@ struct Family {
 }
 
 impl Family {
-    /// The candidate products of step `i` at columns first..first + cols:
+    /// The candidate products of step `upto` at columns first..first + cols:
     /// kron(µ_{k+t_i}, R_{i−1}(k)) with R after the steps before it (row
-    /// index = scheduling index · d + reduced index).
-    fn candidates(&self, data: &KernelData, first: usize, cols: usize, i: usize) -> Mat<f64> {
-        let mut r = Mat::<f64>::zeros(1, cols);
-        r.fill(1.0);
-        for step in 0..=i {
-            let c = kron_column(data, first, self.times[step], r.as_ref());
-            if step == i {
-                return c;
+    /// index = scheduling index · d + reduced index); with `reduce_last`,
+    /// R(k) = Vᵀ of them (the products the regressor is filled from). Built
+    /// in `bufs`, which keep their storage from call to call: a chunk's
+    /// chain had allocated and zeroed two matrices a step.
+    fn chain<'b>(
+        &self,
+        data: &KernelData,
+        first: usize,
+        cols: usize,
+        upto: usize,
+        reduce_last: bool,
+        bufs: &'b mut Chain,
+    ) -> MatRef<'b, f64> {
+        let m = data.m;
+        let Chain { a, b } = bufs;
+        let (mut cur, mut spare) = (a, b);
+        // R_{−1} = 1: step 0's candidates are µ_{k+t_0} itself (1·µ exactly).
+        let mut d = 0;
+        for step in 0..=upto {
+            let rows = m * d.max(1);
+            spare.resize(rows * cols, 0.0);
+            kron_into_buffer(data, first, self.times[step], (d > 0).then_some((&cur[..d * cols], d)), &mut spare[..rows * cols]);
+            std::mem::swap(&mut cur, &mut spare);
+            d = rows;
+            if step == upto && !reduce_last {
+                break;
             }
-            r = match &self.steps[step] {
-                Some(v) => mul_seq(v.transpose(), c.as_ref()),
-                None => c,
-            };
+            if let Some(v) = &self.steps[step] {
+                let width = v.ncols();
+                spare.resize(width * cols, 0.0);
+                faer::linalg::matmul::matmul(
+                    MatMut::from_column_major_slice_mut(&mut spare[..width * cols], width, cols),
+                    Accum::Replace,
+                    v.transpose(),
+                    MatRef::from_column_major_slice(&cur[..d * cols], d, cols),
+                    1.0,
+                    Par::Seq,
+                );
+                std::mem::swap(&mut cur, &mut spare);
+                d = width;
+            }
         }
-        r
-    }
-
-    /// R(k) = Mᵀ P(k) at columns first..first + cols (d × cols).
-    fn products(&self, data: &KernelData, first: usize, cols: usize) -> Mat<f64> {
-        let last = self.times.len() - 1;
-        let c = self.candidates(data, first, cols, last);
-        match &self.steps[last] {
-            Some(v) => mul_seq(v.transpose(), c.as_ref()),
-            None => c,
-        }
+        let cur: &'b Vec<f64> = cur;
+        MatRef::from_column_major_slice(&cur[..d * cols], d, cols)
     }
 
     fn reduced(&self) -> usize {
@@ -113,19 +132,21 @@ impl Family {
                 let starts: Vec<usize> = cols.clone().step_by(FIND_BLOCK).collect();
                 let lower = |first: &usize| {
                     let len = FIND_BLOCK.min(cols.end - first);
-                    let c = fam.candidates(data, *first, len, i);
                     let mut s = Mat::<f64>::zeros(cand, cand);
-                    tri_matmul(
-                        s.as_mut(),
-                        BlockStructure::TriangularLower,
-                        Accum::Replace,
-                        c.as_ref(),
-                        BlockStructure::Rectangular,
-                        c.transpose(),
-                        BlockStructure::Rectangular,
-                        1.0,
-                        Par::Seq,
-                    );
+                    with_chains(1, |chains| {
+                        let c = fam.chain(data, *first, len, i, false, &mut chains[0]);
+                        tri_matmul(
+                            s.as_mut(),
+                            BlockStructure::TriangularLower,
+                            Accum::Replace,
+                            c,
+                            BlockStructure::Rectangular,
+                            c.transpose(),
+                            BlockStructure::Rectangular,
+                            1.0,
+                            Par::Seq,
+                        );
+                    });
                     s
                 };
                 let parts: Vec<Mat<f64>> =
@@ -162,36 +183,66 @@ impl Family {
     }
 }
 
-/// kron(µ_{k+t}, R(k)) for the columns k = first.. of `r` (row index =
+/// Storage for [`Family::chain`]: the step's input and output, swapped
+/// from step to step.
+#[derive(Default)]
+struct Chain {
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+thread_local! {
+    /// Each worker's chains, one per family, kept from chunk to chunk.
+    static CHAINS: std::cell::RefCell<Vec<Chain>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `f` with `n` chains: the calling thread's own, or fresh ones where they
+/// are in use further up its stack.
+fn with_chains<T>(n: usize, f: impl FnOnce(&mut [Chain]) -> T) -> T {
+    CHAINS.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut chains) => {
+            if chains.len() < n {
+                chains.resize_with(n, Chain::default);
+            }
+            f(&mut chains[..n])
+        }
+        Err(_) => f(&mut (0..n).map(|_| Chain::default()).collect::<Vec<_>>()),
+    })
+}
+
+/// kron(µ_{k+t}, R(k)) for the columns k = first.. of `r` (d × cols,
+/// column-major, and d; `None`: R = 1) into `out` (m·d × cols, row index =
 /// scheduling index · d + row of R), column by column.
-fn kron_column(data: &KernelData, first: usize, t: usize, r: MatRef<'_, f64>) -> Mat<f64> {
+fn kron_into_buffer(data: &KernelData, first: usize, t: usize, r: Option<(&[f64], usize)>, out: &mut [f64]) {
     struct Pass<'a> {
         data: &'a KernelData,
         first: usize,
         t: usize,
-        r: MatRef<'a, f64>,
+        r: Option<(&'a [f64], usize)>,
+        out: &'a mut [f64],
     }
     impl pulp::WithSimd for Pass<'_> {
-        type Output = Mat<f64>;
+        type Output = ();
         #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _simd: S) -> Mat<f64> {
-            let Pass { data, first, t, r } = self;
-            let (m, d) = (data.m, r.nrows());
-            let mut c = Mat::<f64>::zeros(m * d, r.ncols());
-            for j in 0..r.ncols() {
-                let mu = &data.mu[(first + j + t) * m..(first + j + t + 1) * m];
-                let src = r.col(j).try_as_col_major().expect("a column of a matrix is contiguous").as_slice();
-                let dst = c.col_as_slice_mut(j);
-                for (block, &mc) in dst.chunks_exact_mut(d).zip(mu) {
-                    for (x, &v) in block.iter_mut().zip(src) {
-                        *x = mc * v;
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            let Pass { data, first, t, r, out } = self;
+            let m = data.m;
+            let mu = &data.mu[(first + t) * m..];
+            match r {
+                None => out.copy_from_slice(&mu[..out.len()]),
+                Some((r, d)) => {
+                    for ((dst, src), mu) in out.chunks_exact_mut(m * d).zip(r.chunks_exact(d)).zip(mu.chunks_exact(m)) {
+                        for (block, &mc) in dst.chunks_exact_mut(d).zip(mu) {
+                            for (x, &v) in block.iter_mut().zip(src) {
+                                *x = mc * v;
+                            }
+                        }
                     }
                 }
             }
-            c
         }
     }
-    pulp::Arch::new().dispatch(Pass { data, first, t, r })
+    pulp::Arch::new().dispatch(Pass { data, first, t, r, out })
 }
 
 /// An orthonormal basis of the range of a PSD candidate Gram `s` over
@@ -396,24 +447,32 @@ impl Reduction {
     /// [`Reduction::block_into`]'s work on one chunk of columns, from `start`.
     fn chunk_into(&self, data: &KernelData, layout: &PrimalLayout, start: usize, mut part: MatMut<'_, f64>) {
         let cols = part.ncols();
-        let products: Vec<Option<Mat<f64>>> = (0..self.families.len())
-            .map(|f| self.spans.iter().any(|s| s.family == Some(f)).then(|| self.families[f].products(data, start, cols)))
-            .collect();
-        for (seg, span) in layout.segments.iter().zip(&self.spans) {
-            match span.family {
-                None => {
-                    for j in 0..cols {
-                        let col =
-                            part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
-                        seg.fill(data, start + j, &mut col[span.reduced..]);
+        with_chains(self.families.len(), |chains| {
+            let products: Vec<Option<MatRef<'_, f64>>> = self
+                .families
+                .iter()
+                .zip(chains.iter_mut())
+                .enumerate()
+                .map(|(f, (fam, chain))| {
+                    self.spans.iter().any(|s| s.family == Some(f)).then(|| fam.chain(data, start, cols, fam.times.len() - 1, true, chain))
+                })
+                .collect();
+            for (seg, span) in layout.segments.iter().zip(&self.spans) {
+                match span.family {
+                    None => {
+                        for j in 0..cols {
+                            let col =
+                                part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
+                            seg.fill(data, start + j, &mut col[span.reduced..]);
+                        }
+                    }
+                    Some(f) => {
+                        let r = products[f].expect("products of every family in use");
+                        fill_reduced(seg, data, r, start, span.reduced, part.as_mut());
                     }
                 }
-                Some(f) => {
-                    let r = products[f].as_ref().expect("products of every family in use");
-                    fill_reduced(seg, data, r.as_ref(), start, span.reduced, part.as_mut());
-                }
             }
-        }
+        });
     }
 
     /// The Gram matrix of [Φ_r; Y] over the columns `cols` (the CPU f64
