@@ -283,18 +283,24 @@ impl Projection {
                 let g = &self.gamma_k_z0;
                 let mut x = Mat::zeros(n, g.as_ref().ncols());
                 const CHUNK: usize = 4096;
-                // U's first n columns side by side (ut[i·fl + r] = U[r, i]),
-                // each entry summed r = 0, 1, … as the dot product of U's
-                // column with G's.
+                // U's first n columns row by row (ur[r·n + i] = U[r, i]). Each
+                // entry is the dot product of U's column with G's, summed
+                // r = 0, 1, … from −0.0 without fused multiply-adds (as an
+                // iterator's sum takes it), the n sums of a column side by
+                // side: independent chains, where one sum at a time waited
+                // on each addition.
                 let fl = u.nrows();
-                let ut: Vec<f64> = (0..n).flat_map(|i| u.col(i).iter().copied()).collect();
+                let ur: Vec<f64> = (0..fl).flat_map(|r| (0..n).map(move |i| u[(r, i)])).collect();
                 x.as_mut().par_col_chunks_mut(CHUNK).enumerate().for_each(|(c, mut part)| {
                     for j in 0..part.ncols() {
                         let col = g.column(c * CHUNK + j);
                         let dst =
                             part.as_mut().col_mut(j).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
-                        for (d, w) in dst.iter_mut().zip(ut.chunks_exact(fl)) {
-                            *d = w.iter().zip(col).map(|(a, b)| a * b).sum();
+                        dst.fill(-0.0);
+                        for (w, &b) in ur.chunks_exact(n).zip(col) {
+                            for (d, &a) in dst.iter_mut().zip(w) {
+                                *d += a * b;
+                            }
                         }
                     }
                 });

@@ -36,15 +36,18 @@ fn regressor_into(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols
     let len = times.len();
     let m = mu.nrows();
     let varying = parts.iter().any(|p| p.dep == Dependence::Varying);
-    let mus: Vec<Vec<f64>> = if varying { (0..m).map(|i| times.iter().map(|&t| mu[(i, t)]).collect()).collect() } else { Vec::new() };
+    let mus = if varying { rows_at(mu, times) } else { Mat::zeros(0, 0) };
     let mut col = 0;
     for p in parts {
-        let signal: Vec<Vec<f64>> = (0..p.s.nrows()).map(|a| (0..len).map(|k| p.s[(a, cols.map_or(k, |c| c[k]))]).collect()).collect();
+        let signal = match cols {
+            Some(c) => rows_at(p.s, c),
+            None => p.s.subcols(0, len).transpose().to_owned(),
+        };
         // One pass over the signal rows for a constant part, one per
         // scheduling row for a varying one.
-        let weights: Vec<Option<&Vec<f64>>> = if p.dep == Dependence::Varying { mus.iter().map(Some).collect() } else { vec![None] };
+        let weights: Vec<Option<&[f64]>> = if p.dep == Dependence::Varying { (0..m).map(|i| Some(mus.col_as_slice(i))).collect() } else { vec![None] };
         for w in weights {
-            for s in &signal {
+            for s in (0..signal.ncols()).map(|a| signal.col_as_slice(a)) {
                 let dst = out.as_mut().col_mut(col).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();
                 match w {
                     Some(w) => {
@@ -58,6 +61,23 @@ fn regressor_into(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols
             }
         }
     }
+}
+
+/// The rows of `s` at the columns `at`, one column of the result per row
+/// (len × rows): a run of consecutive columns as one transposed copy, others
+/// column by column.
+fn rows_at(s: MatRef<'_, f64>, at: &[usize]) -> Mat<f64> {
+    let len = at.len();
+    if len > 0 && at[len - 1] - at[0] == len - 1 {
+        return s.subcols(at[0], len).transpose().to_owned();
+    }
+    let mut out = Mat::zeros(len, s.nrows());
+    for (k, &c) in at.iter().enumerate() {
+        for a in 0..s.nrows() {
+            out[(k, a)] = s[(a, c)];
+        }
+    }
+    out
 }
 
 /// `parts` restricted to the signal columns `range`.
