@@ -7,62 +7,90 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use faer::{Mat, MatRef};
 
-/// One of a model's matrix lists laid out for the per-sample combination:
-/// part i's entries (column-major) at `parts[i·size..(i + 1)·size]`;
-/// `now` holds the combination Σ_i µ_i M_i, column after column (a constant
-/// list's one matrix, never recombined).
+/// A model's five matrix lists (A, B, C, D, K) laid out for the per-sample
+/// combination. The varying lists (one part per scheduling signal) are
+/// combined as one: part i of each, column-major, side by side at
+/// `parts[i·size..(i + 1)·size]`. `now` holds every list's matrix at the
+/// current scheduling point at its offset, the varying ones first (Σ_i µ_i
+/// M_i), then the constant ones (their one matrix, never recombined).
 struct Flat {
     parts: Vec<f64>,
     m: usize,
-    rows: usize,
+    /// Entries of the varying lists together.
+    size: usize,
     now: Vec<f64>,
+    /// Per list: its offset in `now`, rows and entries.
+    at: [(usize, usize, usize); 5],
 }
 
 impl Flat {
-    fn new(list: &[Mat<f64>]) -> Self {
-        let (rows, cols, m) = (list[0].nrows(), list[0].ncols(), list.len());
-        let mut parts = Vec::with_capacity(rows * cols * m);
-        for part in list {
-            for j in 0..cols {
-                parts.extend_from_slice(part.col_as_slice(j));
+    fn new(lists: [&[Mat<f64>]; 5]) -> Self {
+        let m = lists.iter().map(|l| l.len()).max().unwrap_or(1);
+        let varying = |l: &[Mat<f64>]| m > 1 && l.len() == m;
+        let entries = |l: &[Mat<f64>]| l[0].nrows() * l[0].ncols();
+        let size: usize = lists.iter().filter(|l| varying(l)).map(|l| entries(l)).sum();
+        let total: usize = lists.iter().map(|l| entries(l)).sum();
+        let mut parts = Vec::with_capacity(if m > 1 { size * m } else { 0 });
+        for i in 0..if m > 1 { m } else { 0 } {
+            for list in lists.iter().filter(|l| varying(l)) {
+                for j in 0..list[i].ncols() {
+                    parts.extend_from_slice(list[i].col_as_slice(j));
+                }
             }
         }
-        let now = if m == 1 { parts.clone() } else { vec![0.0; rows * cols] };
-        Flat { parts, m, rows, now }
+        let mut now = vec![0.0; total];
+        let mut at = [(0, 0, 0); 5];
+        let (mut var_at, mut const_at) = (0, size);
+        for (slot, list) in at.iter_mut().zip(lists) {
+            let len = entries(list);
+            let offset = if varying(list) {
+                var_at += len;
+                var_at - len
+            } else {
+                for j in 0..list[0].ncols() {
+                    let rows = list[0].nrows();
+                    now[const_at + j * rows..const_at + (j + 1) * rows].copy_from_slice(list[0].col_as_slice(j));
+                }
+                const_at += len;
+                const_at - len
+            };
+            *slot = (offset, list[0].nrows(), len);
+        }
+        Flat { parts, m, size, now, at }
     }
 
-    /// `now` = Σ_i µ_i M_i, entry by entry ((µ_0 M_0 + µ_1 M_1) + …) + …,
-    /// the sum [`super::combine`] takes in the same order (its
-    /// iterator sum starts from −0.0, which leaves the first term exact),
-    /// so the same bits; one part at a time, in vector lanes.
+    /// The varying lists' `now` = Σ_i µ_i M_i, entry by entry ((µ_0 M_0 +
+    /// µ_1 M_1) + …) + …, the sum [`super::combine`] takes in the same order
+    /// (its iterator sum starts from −0.0, which leaves the first term
+    /// exact), so the same bits; one part at a time, in vector lanes, over
+    /// all the varying lists at once.
     #[inline]
     fn combine(&mut self, mu: &[f64]) {
-        if self.m == 1 {
+        if self.m == 1 || self.size == 0 {
             return;
         }
-        let size = self.now.len();
-        if size == 0 {
-            return;
-        }
-        let mut parts = self.parts.chunks_exact(size).zip(mu);
+        let now = &mut self.now[..self.size];
+        let mut parts = self.parts.chunks_exact(self.size).zip(mu);
         let (first, &w0) = parts.next().expect("a varying list has parts");
-        for (d, &v) in self.now.iter_mut().zip(first) {
+        for (d, &v) in now.iter_mut().zip(first) {
             *d = w0 * v;
         }
         for (part, &w) in parts {
-            for (d, &v) in self.now.iter_mut().zip(part) {
+            for (d, &v) in now.iter_mut().zip(part) {
                 *d += w * v;
             }
         }
     }
 
-    /// out += M x, column by column, skipping a zero entry of x.
+    /// out += M x for list `list` (0 A, 1 B, 2 C, 3 D, 4 K), column by
+    /// column, skipping a zero entry of x.
     #[inline]
-    fn gemv_acc(&self, x: &[f64], out: &mut [f64]) {
-        if self.rows == 0 {
+    fn gemv_acc(&self, list: usize, x: &[f64], out: &mut [f64]) {
+        let (offset, rows, len) = self.at[list];
+        if rows == 0 {
             return;
         }
-        for (col, &xj) in self.now.chunks_exact(self.rows).zip(x) {
+        for (col, &xj) in self.now[offset..offset + len].chunks_exact(rows).zip(x) {
             if xj != 0.0 {
                 for (o, &v) in out.iter_mut().zip(col) {
                     *o += v * xj;
@@ -112,7 +140,12 @@ impl LpvModel {
         };
         let lti = self.scheduling() == 1;
         // The matrices at the current scheduling point; LTI models fill them once.
-        let [mut fa, mut fb, mut fc, mut fd, mut fk] = [&self.a, &self.b, &self.c, &self.d, &self.k].map(|list| Flat::new(list));
+        let mut flat = Flat::new([&self.a, &self.b, &self.c, &self.d, &self.k]);
+        const A: usize = 0;
+        const B: usize = 1;
+        const C: usize = 2;
+        const D: usize = 3;
+        const K: usize = 4;
         // (An LTI model's lists have one matrix each: `now` is it.)
 
         let mut y = Mat::zeros(l, nsamp);
@@ -140,13 +173,11 @@ impl LpvModel {
                 }
             }
             if !lti {
-                for f in [&mut fa, &mut fb, &mut fc, &mut fd, &mut fk] {
-                    f.combine(&muk);
-                }
+                flat.combine(&muk);
             }
             yk.iter_mut().for_each(|v| *v = 0.0);
-            fc.gemv_acc(&x, &mut yk);
-            fd.gemv_acc(&uk, &mut yk);
+            flat.gemv_acc(C, &x, &mut yk);
+            flat.gemv_acc(D, &uk, &mut yk);
             match (e, y_meas) {
                 (_, Some(ym)) => {
                     for i in 0..l {
@@ -168,9 +199,9 @@ impl LpvModel {
                 states[(i, k)] = x[i];
             }
             xn.iter_mut().for_each(|v| *v = 0.0);
-            fa.gemv_acc(&x, &mut xn);
-            fb.gemv_acc(&uk, &mut xn);
-            fk.gemv_acc(&ek, &mut xn);
+            flat.gemv_acc(A, &x, &mut xn);
+            flat.gemv_acc(B, &uk, &mut xn);
+            flat.gemv_acc(K, &ek, &mut xn);
             std::mem::swap(&mut x, &mut xn);
             if x.iter().any(|v| !v.is_finite()) {
                 return Err(Error::SimulationDiverged { sample: k });
