@@ -2,14 +2,17 @@
 //! N = 1000 … 8000, m = 4, r + l = 5 (Verdult's signals), p = 3 and 5; and
 //! end-to-end identification on both backends. GPU rows run on whatever
 //! adapter is present (lavapipe here; its name is printed) and are skipped
-//! without one. Flop counts are in BENCHMARKS.md.
+//! without one. Also the primal route's reduced regressor of §4.8.1 (p = 3,
+//! 245 of 425 rows) over 10⁵ columns on one thread: its fill, block by
+//! block as the Gram and Γ·K·Z0 take it, and the search for its dependent
+//! rows. Flop counts are in BENCHMARKS.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpvsid::cases::Verdult;
 use lpvsid::identify::LpvParams;
 use lpvsid::identify::{Order, ParamGuard};
 use lpvsid::kernel::gpu::{GpuBackend, GpuContext, Precision};
-use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec};
+use lpvsid::kernel::{CpuBackend, FeedThrough, KernelBackend, KernelData, KernelSpec, PrimalLayout, PrimalSpec, Reduction};
 use lpvsid::solve::Regularisation;
 use std::hint::black_box;
 use std::sync::Arc;
@@ -54,6 +57,30 @@ fn bench(c: &mut Criterion) {
             }
             g.finish();
         }
+    }
+    // The reduced primal regressor: fill and search, one thread.
+    {
+        let n = 100_000;
+        let data = KernelData::new(&case.generate(n, Some(40.0), 1).unwrap().train);
+        let spec =
+            PrimalSpec { window: 3, const_u: false, const_y: false, c_factor: false, feedthrough: FeedThrough::Constant, targets: true };
+        let layout = PrimalLayout::new(&data, &spec, usize::MAX).unwrap();
+        let reduction = Reduction::find(&data, &layout).unwrap().expect("§4.8.1's products are dependent");
+        let block = 4096;
+        let mut out = faer::Mat::<f64>::zeros(reduction.rows(), block);
+        let mut g = c.benchmark_group(format!("reduced regressor N={n} p=3"));
+        g.sample_size(10);
+        g.bench_function("fill, 1 thread", |b| {
+            b.iter(|| {
+                for first in (0..n - layout.span - block).step_by(block) {
+                    reduction.block_into_seq(black_box(&data), &layout, first, out.as_mut());
+                }
+            })
+        });
+        g.bench_function("dependent-row search, 1 thread", |b| {
+            b.iter(|| one.install(|| Reduction::find(black_box(&data), &layout).unwrap()))
+        });
+        g.finish();
     }
     // End to end: kernel LPV-PBSIDopt, Tikhonov + GCV, Verdult N = 2000, p = f = 3.
     let exp = case.generate(2000, Some(40.0), 1).unwrap();

@@ -45,7 +45,8 @@ fn regressor_into(parts: &[Part<'_>], mu: MatRef<'_, f64>, times: &[usize], cols
         };
         // One pass over the signal rows for a constant part, one per
         // scheduling row for a varying one.
-        let weights: Vec<Option<&[f64]>> = if p.dep == Dependence::Varying { (0..m).map(|i| Some(mus.col_as_slice(i))).collect() } else { vec![None] };
+        let weights: Vec<Option<&[f64]>> =
+            if p.dep == Dependence::Varying { (0..m).map(|i| Some(mus.col_as_slice(i))).collect() } else { vec![None] };
         for w in weights {
             for s in (0..signal.ncols()).map(|a| signal.col_as_slice(a)) {
                 let dst = out.as_mut().col_mut(col).try_as_col_major_mut().expect("a column of a matrix is contiguous").as_slice_mut();

@@ -192,7 +192,10 @@ struct Chain {
 }
 
 thread_local! {
-    /// Each worker's chains, one per family, kept from chunk to chunk.
+    /// Each worker's chains, one per family, kept from chunk to chunk and
+    /// for the thread's life: at most two candidate sets of one search
+    /// block ([`FIND_BLOCK`] columns) per family, about 2 MiB a thread on
+    /// §4.8.1 at p = 3 (48 and 12 products).
     static CHAINS: std::cell::RefCell<Vec<Chain>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
