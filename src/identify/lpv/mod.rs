@@ -692,13 +692,19 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
         Some(sr) => {
             let wt = transposed(&sr.on_reduced(w.as_ref()));
             let qs = sr.rows();
-            values.par_chunks_mut(fl * STEP).enumerate().for_each(|(b, out)| {
-                let cols = out.len() / fl;
-                let mut z0 = Mat::<f64>::zeros(qs, cols);
-                sr.block_into(kd, &state, b * STEP, z0.as_mut());
-                let mut fill = |j: usize, z: &mut [f64]| z.copy_from_slice(z0.col_as_slice(j));
-                crate::linalg::times_columns(&wt, fl, cols, &mut fill, out);
-            });
+            // Each worker fills its full-size blocks into a buffer it keeps
+            // (a fresh zeroed one per block had cost as much as its fill).
+            values.par_chunks_mut(fl * STEP).enumerate().for_each_init(
+                || None::<Mat<f64>>,
+                |full, (b, out)| {
+                    let cols = out.len() / fl;
+                    let mut spare = None;
+                    let z0 = crate::linalg::block_buffer(full, &mut spare, (qs, cols), (qs, STEP));
+                    sr.block_into_seq(kd, &state, b * STEP, z0.as_mut());
+                    let mut fill = |j: usize, z: &mut [f64]| z.copy_from_slice(z0.col_as_slice(j));
+                    crate::linalg::times_columns(&wt, fl, cols, &mut fill, out);
+                },
+            );
         }
         None => {
             let wt = transposed(&w);
