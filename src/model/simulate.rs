@@ -30,8 +30,9 @@ impl Flat {
         let entries = |l: &[Mat<f64>]| l[0].nrows() * l[0].ncols();
         let size: usize = lists.iter().filter(|l| varying(l)).map(|l| entries(l)).sum();
         let total: usize = lists.iter().map(|l| entries(l)).sum();
-        let mut parts = Vec::with_capacity(if m > 1 { size * m } else { 0 });
-        for i in 0..if m > 1 { m } else { 0 } {
+        // (With m = 1 no list is varying: `parts` stays empty.)
+        let mut parts = Vec::with_capacity(size * m);
+        for i in 0..m {
             for list in lists.iter().filter(|l| varying(l)) {
                 for j in 0..list[i].ncols() {
                     parts.extend_from_slice(list[i].col_as_slice(j));

@@ -670,30 +670,16 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
     let reduced_state = if starts.is_none() { first_reduction.as_ref().and_then(|r| r.reuse(kd, &state)) } else { None };
     let transposed = |w: &Mat<f64>| -> Vec<f64> { (0..w.ncols()).flat_map(|r| (0..fl).map(move |i| w[(i, r)])).collect() };
     match &reduced_state {
-        Some(sr) if nt > crate::linalg::BLOCKED_ABOVE => {
-            // Long records: W_r·Z0_r block by block through faer's GEMM on
-            // the calling worker, into a Z0_r block the worker keeps (the
-            // column loop below, summed in a fixed order, keeps short
-            // records' results to the bit; here the GEMM's order is taken).
-            let wr = sr.on_reduced(w.as_ref());
-            let qs = sr.rows();
-            values.par_chunks_mut(fl * STEP).enumerate().for_each_init(
-                || None::<Mat<f64>>,
-                |full, (b, out)| {
-                    let cols = out.len() / fl;
-                    let mut spare = None;
-                    let z0 = crate::linalg::block_buffer(full, &mut spare, (qs, cols), (qs, STEP));
-                    sr.block_into_seq(kd, &state, b * STEP, z0.as_mut());
-                    let dst = faer::MatMut::from_column_major_slice_mut(out, fl, cols);
-                    faer::linalg::matmul::matmul(dst, faer::Accum::Replace, wr.as_ref(), z0.as_ref(), 1.0, faer::Par::Seq);
-                },
-            );
-        }
         Some(sr) => {
-            let wt = transposed(&sr.on_reduced(w.as_ref()));
+            // W_r·Z0_r block by block, each worker filling its full-size Z0_r
+            // blocks into a buffer it keeps (a fresh zeroed one per block
+            // had cost as much as its fill). Long records multiply through
+            // faer's GEMM; short ones through the column loop, summed in a
+            // fixed order, which keeps their results to the bit.
+            let wr = sr.on_reduced(w.as_ref());
+            let long = nt > crate::linalg::BLOCKED_ABOVE;
+            let wt = if long { Vec::new() } else { transposed(&wr) };
             let qs = sr.rows();
-            // Each worker fills its full-size blocks into a buffer it keeps
-            // (a fresh zeroed one per block had cost as much as its fill).
             values.par_chunks_mut(fl * STEP).enumerate().for_each_init(
                 || None::<Mat<f64>>,
                 |full, (b, out)| {
@@ -701,8 +687,13 @@ pub(super) fn primal_form(job: Job<'_>, stage: Stage<'_>) -> Result<(crate::data
                     let mut spare = None;
                     let z0 = crate::linalg::block_buffer(full, &mut spare, (qs, cols), (qs, STEP));
                     sr.block_into_seq(kd, &state, b * STEP, z0.as_mut());
-                    let mut fill = |j: usize, z: &mut [f64]| z.copy_from_slice(z0.col_as_slice(j));
-                    crate::linalg::times_columns(&wt, fl, cols, &mut fill, out);
+                    if long {
+                        let dst = faer::MatMut::from_column_major_slice_mut(out, fl, cols);
+                        faer::linalg::matmul::matmul(dst, faer::Accum::Replace, wr.as_ref(), z0.as_ref(), 1.0, faer::Par::Seq);
+                    } else {
+                        let mut fill = |j: usize, z: &mut [f64]| z.copy_from_slice(z0.col_as_slice(j));
+                        crate::linalg::times_columns(&wt, fl, cols, &mut fill, out);
+                    }
                 },
             );
         }
