@@ -308,16 +308,19 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///
 /// - `gemm`: given (the bench measures it first, [`gemm_rate`]);
 /// - `tridiag`: faer's Householder tridiagonalisation of a 1000 × 1000
-///   matrix, 4/3·n³ flops;
-/// - `tridiag_stream`: the same of a 2560 × 2560 matrix (52 MB), once:
+///   matrix, 4/3·n³ flops (the best of five);
+/// - `tridiag_stream`: the same of a 2560 × 2560 matrix (52 MB), the
+///   faster of two:
 ///   its streamed flops (the matrix-vector products while the trailing
 ///   matrix exceeds the last-level cache) over
 ///   what the in-cache rate leaves of its time;
 /// - `tridiag_small`: the whole primal Tikhonov + GCV solve (reduction and
 ///   search, one thread) of the default rows' 422-row regressor over 550
-///   columns of a 600-sample record, counted as 4/3·q³ flops;
+///   columns of a 600-sample record, counted as 4/3·q³ flops (the best of
+///   five);
 /// - `eig`: the eigendecomposition with vectors of a 600 × 600 matrix,
-///   9·n³ flops (the planner's count);
+///   9·n³ flops (the planner's count), the best of three;
+/// - `eig_large`: the same of a 1000 × 1000 matrix (0.1–0.15 s each);
 /// - `eig_small`: the same of a 242 × 242 matrix, as the solves run it
 ///   (one thread below 512 rows);
 /// - `entry`: the CPU's dense kernel of §4.8.1 data (N = 1000, p = 3),
@@ -330,6 +333,8 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   the factor runs it;
 /// - `fill`: the primal regressor of the default rows (p = 3) over 900
 ///   columns, (w + 2) flops an entry as the planner counts them;
+/// - `fill_reduced`: the same columns of its reduced regressor (245 of
+///   425 rows), the best of five;
 /// - `fixed`, `per_sample`, `per_sample_long` and `knee`: what three
 ///   primal identifications (p = f = 2, N = 2000, 16 000 and 100 000, the
 ///   faster of two runs each: windows the default rows do not use) take in
@@ -339,7 +344,8 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   above the knee at 16 000 (each at least zero): a record held whole
 ///   costs more per sample than one run by blocks.
 ///
-/// About 1.4 s on the 2-core machine (the 2560-row reduction is half of it).
+/// About 2.5 s on the 2-core machine (the two 2560-row reductions, 0.7 s
+/// each, are most of it).
 pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     use crate::kernel::{FeedThrough, KernelBackend, KernelData, KernelSpec};
     use faer::dyn_stack::{MemBuffer, MemStack};
@@ -369,11 +375,14 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
             std::hint::black_box(&a);
         })
     };
+    // Each rate is the best of several runs: one slow moment of the host in
+    // a single calibration put a whole route's estimates 1.5× off (the
+    // in-cache rate once measured at half its usual 40 Gflop/s).
     let n = 1000usize;
-    let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / reduction(n, 3);
-    // Once, at 2560 rows (52 MB, more than a cache holds): 0.7 s here.
+    let tridiag = 4.0 / 3.0 * (n as f64).powi(3) / reduction(n, 5);
+    // Twice, at 2560 rows (52 MB, more than a cache holds): 0.7 s each here.
     let n = 2560usize;
-    let seconds = reduction(n, 1);
+    let seconds = reduction(n, 2);
     // Its streamed flops take what the in-cache rate leaves of the time (the
     // in-cache rate where the cache holds the whole matrix, or where noise
     // would make streaming the faster).
@@ -383,10 +392,16 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
 
     let n = crate::identify::EIG_RATE_ROWS as usize;
     let g = spd(n);
-    let seconds = best(2, &mut || {
+    let seconds = best(3, &mut || {
         std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
     });
     let eig = 9.0 * (n as f64).powi(3) / seconds;
+    let n = crate::identify::EIG_LARGE_RATE_ROWS as usize;
+    let g = spd(n);
+    let seconds = best(3, &mut || {
+        std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
+    });
+    let eig_large = 9.0 * (n as f64).powi(3) / seconds;
     let (n, g) = (242usize, spd(242));
     let seconds = best(3, &mut || {
         std::hint::black_box(crate::solve::symmetric_eigen(g.as_ref(), "calibration").ok());
@@ -443,6 +458,19 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         return Err(e);
     }
     let fill = (layout.rows() * cols * (w + 2)) as f64 / seconds;
+    // The same columns of its reduction (the exactly dependent rows dropped,
+    // as the primal route fills §4.8.1's), into one buffer.
+    let fill_reduced = match crate::kernel::Reduction::find(&kd, &layout)? {
+        Some(red) => {
+            let mut out = faer::Mat::<f64>::zeros(red.rows(), cols);
+            let seconds = best(5, &mut || {
+                red.block_into(&kd, &layout, 0, out.as_mut());
+                std::hint::black_box(&out);
+            });
+            (red.rows() * cols * (w + 2)) as f64 / seconds
+        }
+        None => fill,
+    };
     let (x, mut y) = (vec![1.0f64; 1 << 20], vec![0.5f64; 1 << 20]);
     let seconds = best(5, &mut || {
         let a = std::hint::black_box(1.0001);
@@ -476,7 +504,7 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     };
     let energy: f64 = (0..l).map(|i| g[(q + i, q + i)]).sum();
     let mut failed = None;
-    let seconds = best(3, &mut || {
+    let seconds = best(5, &mut || {
         let (gq, c) = (g.as_ref().submatrix(0, 0, q, q), g.as_ref().submatrix(q, 0, l, q));
         if let Err(e) = crate::solve::solve_gram_with(gq, c, energy, 550, &crate::solve::Regularisation::TIKHONOV_GCV, true) {
             failed = Some(e);
@@ -491,7 +519,9 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         entry,
         row_entry,
         fill,
+        fill_reduced,
         eig,
+        eig_large,
         eig_small,
         tridiag,
         tridiag_stream,

@@ -23,8 +23,17 @@ pub struct Rates {
     /// signals and their Kronecker products with the scheduling), counted
     /// as the planner counts them: (w + 2) per entry.
     pub fill: f64,
-    /// Dense symmetric eigendecomposition with eigenvectors, and SVD.
+    /// The same of a reduced regressor ([`crate::kernel::Reduction`]: its
+    /// exactly dependent rows dropped), which runs its scheduling products
+    /// once for all its rows, counted the same way.
+    pub fill_reduced: f64,
+    /// Dense symmetric eigendecomposition with eigenvectors, and SVD, at
+    /// 600 rows.
     pub eig: f64,
+    /// The same at 1000 rows, the rate larger eigendecompositions are
+    /// priced from (faer's reductions run more of their work in matrix
+    /// products as they grow).
+    pub eig_large: f64,
     /// The same below 512 rows, where it runs on one thread and its
     /// rate is lower (the low-rank route's M × M solve).
     pub eig_small: f64,
@@ -71,8 +80,10 @@ impl Rates {
 
     /// Measured on the 2-core development machine (BENCHMARKS.md, "Route
     /// planner"); `tridiag_small` and `fill` were not measured apart there
-    /// and are `tridiag` and `entry`, nor were `eig_small` (`eig`) and
-    /// `tridiag_stream` (`tridiag`);
+    /// and are `tridiag` and `entry`, nor were `fill_reduced` (`fill`),
+    /// `eig_small` (`eig`),
+    /// `eig_large` (`eig` by the √(n/600) growth the planner assumed then:
+    /// 2.6·10¹⁰) and `tridiag_stream` (`tridiag`);
     /// `stream` is its successor's (dev-2c-zen, 2.7–3.7 Gflop/s) and
     /// `row_entry` half its `entry`, as on dev-2c-zen: both came later; nor
     /// was the shared work per sample of long records apart from short
@@ -82,7 +93,9 @@ impl Rates {
         entry: 3.0e9,
         row_entry: 1.5e9,
         fill: 3.0e9,
+        fill_reduced: 3.0e9,
         eig: 2.0e10,
+        eig_large: 2.6e10,
         eig_small: 2.0e10,
         tridiag: 1.0e10,
         tridiag_stream: 1.0e10,

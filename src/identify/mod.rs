@@ -37,8 +37,8 @@ pub use params::{
     HUGE_VALUE, PERIODIC_STRUCTURE,
 };
 pub use periodic::{PeriodicReport, EXPLICIT_M_MAX_COLUMNS};
-pub(crate) use plan::EIG_RATE_ROWS;
 pub use plan::{Plan, Rates, RouteEstimate};
+pub(crate) use plan::{EIG_LARGE_RATE_ROWS, EIG_RATE_ROWS};
 pub use problem::Problem;
 pub use projection::Projection;
 pub use realise::realise;

@@ -244,23 +244,35 @@ pub(crate) fn solve_cost(n: f64, reg: &Regularisation, rates: &Rates) -> (f64, f
 
 /// A symmetric eigendecomposition with vectors of size n, counted as 9n³:
 /// at the one-thread rate below [`crate::solve::DECOMPOSE_ALONE_BELOW`]
-/// rows, where it runs on one thread; above, at the rate of 600 rows
-/// (`Rates::eig`) times √(n/600), at most twice it. faer's blocked
-/// reductions do more of their work in matrix products as n grows:
-/// 82, 122, 150 and 164 Gflop/s at 600, 1000, 1602 and 2000 rows on the
-/// 2-core machine, against 82, 106, 134 and 150 by this rule.
+/// rows, where it runs on one thread; from there to 600 rows at the rate
+/// of 600 (`Rates::eig`); between 600 and 1000 rows log-linearly between
+/// that and the rate of 1000 (`Rates::eig_large`); above, at the rate of
+/// 1000 rows times √(n/1000), at most 1.6 times it. faer's blocked
+/// reductions do more of their work in matrix products as n grows: 82,
+/// 122, 150 and 164 Gflop/s at 600, 1000, 1602 and 2000 rows on the 2-core
+/// machine one day, 52–74, 60–78, 79–94 and 79–110 another (three rounds);
+/// the growth from 600 to 1000 rows varied most between the days (×1.5
+/// and ×1.05–1.17), so both ends are measured.
 pub(crate) fn eigen_cost(n: f64, rates: &Rates) -> (f64, f64) {
     let flops = 9.0 * n * n * n;
     let rate = if n < crate::solve::DECOMPOSE_ALONE_BELOW as f64 {
         rates.eig_small
+    } else if n <= EIG_RATE_ROWS {
+        rates.eig
+    } else if n < EIG_LARGE_RATE_ROWS {
+        let t = (n / EIG_RATE_ROWS).ln() / (EIG_LARGE_RATE_ROWS / EIG_RATE_ROWS).ln();
+        rates.eig * (rates.eig_large / rates.eig).powf(t)
     } else {
-        rates.eig * (n / EIG_RATE_ROWS).sqrt().clamp(1.0, 2.0)
+        rates.eig_large * (n / EIG_LARGE_RATE_ROWS).sqrt().min(1.6)
     };
     (flops, flops / rate)
 }
 
 /// The rows `Rates::eig` is measured at (`bench::measure_rates`).
 pub(crate) const EIG_RATE_ROWS: f64 = 600.0;
+
+/// The rows `Rates::eig_large` is measured at (`bench::measure_rates`).
+pub(crate) const EIG_LARGE_RATE_ROWS: f64 = 1000.0;
 
 /// What a family computes from the working data while planning, for its
 /// route to reuse: the LPV methods' kernel layout of the data and, per

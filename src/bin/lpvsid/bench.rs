@@ -52,15 +52,17 @@ pub(crate) fn bench_cmd(a: &BenchArgs) -> Result<()> {
         gemm / 1e9
     );
     println!(
-        "rates measured here (est. prices at them; the planner's built-in dev-2c estimate is in the JSON rows): tridiagonal {:.1} (its streamed part {:.1}, GCV solve below 512 rows {:.1}), eigen {:.1} (below 512 rows {:.1}), kernel entries {:.1} (a row at a time {:.1}), primal fill {:.1}, axpy {:.1}, streamed update {:.1} Gflop/s; {:.2} µs a sample ({:.2} past {:.0} samples), {:.1} ms an identification",
+        "rates measured here (est. prices at them; the planner's built-in dev-2c estimate is in the JSON rows): tridiagonal {:.1} (its streamed part {:.1}, GCV solve below 512 rows {:.1}), eigen {:.1} at 600 rows ({:.1} at 1000, below 512 rows {:.1}), kernel entries {:.1} (a row at a time {:.1}), primal fill {:.1} ({:.1} reduced), axpy {:.1}, streamed update {:.1} Gflop/s; {:.2} µs a sample ({:.2} past {:.0} samples), {:.1} ms an identification",
         rates.tridiag / 1e9,
         rates.tridiag_stream / 1e9,
         rates.tridiag_small / 1e9,
         rates.eig / 1e9,
+        rates.eig_large / 1e9,
         rates.eig_small / 1e9,
         rates.entry / 1e9,
         rates.row_entry / 1e9,
         rates.fill / 1e9,
+        rates.fill_reduced / 1e9,
         rates.axpy / 1e9,
         rates.stream / 1e9,
         rates.per_sample * 1e6,

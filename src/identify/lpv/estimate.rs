@@ -113,7 +113,8 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
             break;
         };
         widest = widest.max(q);
-        widest_full = widest_full.max(primal_rows(d.r, d.l, d.m, &parts.primal(w, true)).unwrap_or(q));
+        let full = primal_rows(d.r, d.l, d.m, &parts.primal(w, true)).unwrap_or(q);
+        widest_full = widest_full.max(full);
         let (qf, qa) = (q as f64, q as f64 + l);
         let gram = qa * qa * nt;
         let build = qa * nt * (w + 2) as f64;
@@ -122,7 +123,8 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
         let eigen_route = opts.regularisation == crate::solve::Regularisation::TIKHONOV_GCV && !crate::solve::gram_reduces(q, d.nt);
         let (solve, solve_seconds) = if eigen_route { eigen_cost(qf, rates) } else { solve_cost(qf, &opts.regularisation, rates) };
         flops += gram + build + solve;
-        seconds += gram / rates.gemm + build / rates.fill + solve_seconds;
+        let fill_rate = if q < full { rates.fill_reduced } else { rates.fill };
+        seconds += gram / rates.gemm + build / fill_rate + solve_seconds;
         // The Gram, and the larger of what summing it holds beside it (a
         // block of the regressor, or partial Grams and blocks) and the
         // solve's own matrices (after).
@@ -151,7 +153,8 @@ pub(crate) fn primal(d: &Dims, opts: &LpvChecked, rates: &Rates, rows: &Independ
     // W·Z0: a reduced long record's through faer's GEMM, at its rate;
     // otherwise column by column, at a quarter of it.
     let product_rate = if widest < widest_full && d.nt > crate::linalg::BLOCKED_ABOVE { rates.gemm } else { rates.gemm / 4.0 };
-    seconds += state / rates.fill + 2.0 * fl * qs * nt / product_rate;
+    let fill_rate = if widest < widest_full { rates.fill_reduced } else { rates.fill };
+    seconds += state / fill_rate + 2.0 * fl * qs * nt / product_rate;
     // On long records the realisation's matrices come after the Gram's are
     // freed (blocked SVD and regressions); on short ones they are counted
     // on top, as before.
