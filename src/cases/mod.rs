@@ -216,7 +216,10 @@ macro_rules! reference_case {
         impl $name {
             #[doc = concat!("The system of `reference/", $file, "`.")]
             pub fn builtin() -> Self {
-                $name { system: builtin_system(include_str!(concat!("../../reference/", $file)), $file) }
+                // Parsed once a process: a study asks for it every run.
+                static SYSTEM: std::sync::OnceLock<LpvModel> = std::sync::OnceLock::new();
+                let system = SYSTEM.get_or_init(|| builtin_system(include_str!(concat!("../../reference/", $file)), $file));
+                $name { system: system.clone() }
             }
         }
     };
