@@ -80,6 +80,17 @@ fn bench(c: &mut Criterion) {
         g.bench_function("dependent-row search, 1 thread", |b| {
             b.iter(|| one.install(|| Reduction::find(black_box(&data), &layout).unwrap()))
         });
+        // The Gram of a study's run (995 columns, on the calling thread, as
+        // a study runs it) and of the whole record (both threads, by groups).
+        let par = faer::get_global_parallelism();
+        faer::set_global_parallelism(faer::Par::Seq);
+        g.bench_function("Gram of 995 columns, 1 thread", |b| {
+            b.iter(|| one.install(|| reduction.gram_cpu(black_box(&data), &layout, 0..995).unwrap()))
+        });
+        faer::set_global_parallelism(par);
+        g.bench_function("Gram of all columns, 2 threads", |b| {
+            b.iter(|| two.install(|| reduction.gram_cpu(black_box(&data), &layout, 0..n - layout.span).unwrap()))
+        });
         g.finish();
     }
     // End to end: kernel LPV-PBSIDopt, Tikhonov + GCV, Verdult N = 2000, p = f = 3.

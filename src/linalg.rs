@@ -631,24 +631,73 @@ pub(crate) fn mul_seq(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     out
 }
 
+/// Rows per panel of [`lower_gram`].
+const GRAM_PANEL_ROWS: usize = 24;
+
+/// The lower triangle (with the diagonal) of `g` set to (`Accum::Replace`)
+/// or added (`Accum::Add`) α·B·Bᵀ; the strict upper triangle is not
+/// touched. The same bits as faer's triangular product
+/// (`matmul::triangular::matmul` with a lower-triangular destination),
+/// which it calls on large problems. On Grams of at most 512 rows whose
+/// B fits 8 MiB it computes each band of 24 rows of the lower triangle
+/// left of the band's diagonal block as one rectangular product (B's band
+/// times the transpose of B's rows before it), and the block's lower
+/// triangle by faer's triangular product, instead: every entry is the same sum over B's
+/// columns, in the same order, while faer's triangular recursion ran its
+/// small blocks at 70–85 % of the rectangular product's rate (dev-2c-zen,
+/// one thread: 245 rows over 995 columns 51 against 66 Gflop/s, over 256
+/// columns 73 against 84). With `par` parallel, the bands run in
+/// parallel, each on one thread.
+pub(crate) fn lower_gram(g: MatMut<'_, f64>, accum: faer::Accum, b: MatRef<'_, f64>, alpha: f64, par: faer::Par) {
+    use faer::linalg::matmul::{matmul, triangular};
+    let q = b.nrows();
+    debug_assert!(g.nrows() == q && g.ncols() == q);
+    if q <= GRAM_PANEL_ROWS || q > 512 || q * b.ncols() > 1 << 20 {
+        let s = triangular::BlockStructure::Rectangular;
+        triangular::matmul(g, triangular::BlockStructure::TriangularLower, accum, b, s, b.transpose(), s, alpha, par);
+        return;
+    }
+    // Rows i.. of the band: the rectangle left of its diagonal block by one
+    // product, the block's own lower triangle by faer's triangular one.
+    let band = |i: usize, rows: MatMut<'_, f64>| {
+        let end = (i + GRAM_PANEL_ROWS).min(q);
+        let (left, diagonal) = rows.split_at_col_mut(i);
+        let here = b.subrows(i, end - i);
+        matmul(left, accum, here, b.subrows(0, i).transpose(), alpha, faer::Par::Seq);
+        let s = triangular::BlockStructure::Rectangular;
+        triangular::matmul(
+            diagonal.subcols_mut(0, end - i),
+            triangular::BlockStructure::TriangularLower,
+            accum,
+            here,
+            s,
+            here.transpose(),
+            s,
+            alpha,
+            faer::Par::Seq,
+        );
+    };
+    if par.degree() > 1 {
+        use rayon::prelude::*;
+        g.par_row_chunks_mut(GRAM_PANEL_ROWS).enumerate().for_each(|(k, rows)| band(k * GRAM_PANEL_ROWS, rows));
+    } else {
+        let mut g = g;
+        let mut i = 0;
+        while i < q {
+            let end = (i + GRAM_PANEL_ROWS).min(q);
+            band(i, g.as_mut().subrows_mut(i, end - i));
+            i = end;
+        }
+    }
+}
+
 /// The lower triangle (with the diagonal) of AᵀA on the calling thread;
 /// the strict upper triangle is left zero. Half the flops of [`mul_seq`]
 /// for the normal equations of a Cholesky that reads only the lower
 /// triangle ([`cholesky_solve_seq`], faer's `llt(Side::Lower)`).
 pub(crate) fn gram_lower_seq(a: MatRef<'_, f64>) -> Mat<f64> {
-    use faer::linalg::matmul::triangular::{matmul, BlockStructure};
     let mut out = Mat::zeros(a.ncols(), a.ncols());
-    matmul(
-        out.as_mut(),
-        BlockStructure::TriangularLower,
-        faer::Accum::Replace,
-        a.transpose(),
-        BlockStructure::Rectangular,
-        a,
-        BlockStructure::Rectangular,
-        1.0,
-        faer::Par::Seq,
-    );
+    lower_gram(out.as_mut(), faer::Accum::Replace, a.transpose(), 1.0, faer::Par::Seq);
     out
 }
 
@@ -814,6 +863,38 @@ pub(crate) mod tests {
                 assert_eq!(ls.rank, svd.rank, "prefix {p}, dependent {dependent}");
                 let err = (&ls.theta - &svd.theta).norm_max();
                 assert!(err < 1e-9 * (1.0 + svd.theta.norm_max()), "prefix {p}, dependent {dependent}: {err}");
+            }
+        }
+    }
+
+    /// The banded lower Gram against faer's triangular product it stands
+    /// in for: the same sum over B's columns for every entry, so equal to
+    /// the last bit, on one thread and on two, setting and adding (onto a
+    /// nonzero matrix, with α = −1 as the pivoted Cholesky's update), for
+    /// row counts that fill whole bands, leave a partial one, or take
+    /// faer's route (≤ 24 or > 512 rows, or B over 8 MiB); the strict
+    /// upper triangle is left as it was.
+    #[test]
+    fn lower_gram_equals_the_triangular_product_bit_for_bit() {
+        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+        let pars = [faer::Par::Seq, faer::Par::rayon(2)];
+        for (q, k) in [(20, 50), (48, 300), (245, 995), (245, 267), (101, 3000), (422, 600), (600, 40), (300, 4000)] {
+            let b = noise(q, k, q as u64 * 31 + k as u64);
+            let start = noise(q, q, 5);
+            for (accum, alpha) in [(faer::Accum::Replace, 1.0), (faer::Accum::Add, -1.0)] {
+                let mut want = start.clone();
+                let s = BlockStructure::Rectangular;
+                matmul(want.as_mut(), BlockStructure::TriangularLower, accum, b.as_ref(), s, b.transpose(), s, alpha, faer::Par::Seq);
+                for par in pars {
+                    let mut got = start.clone();
+                    lower_gram(got.as_mut(), accum, b.as_ref(), alpha, par);
+                    for j in 0..q {
+                        for i in 0..q {
+                            let expect = if i >= j { want[(i, j)] } else { start[(i, j)] };
+                            assert_eq!(got[(i, j)].to_bits(), expect.to_bits(), "{q} x {k}, {accum:?}, {par:?}: entry ({i}, {j})");
+                        }
+                    }
+                }
             }
         }
     }

@@ -24,7 +24,6 @@
 
 use super::{FeedThrough, KernelData};
 use crate::error::{Error, Result};
-use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
 use faer::{Accum, Mat};
 use rayon::prelude::*;
 use std::ops::Range;
@@ -345,18 +344,7 @@ pub fn gram_scratch_bytes(rows: usize, columns: usize) -> u64 {
 fn add_block(g: &mut Mat<f64>, buffer: &mut Mat<f64>, range: Range<usize>, fill: &impl Fn(usize, faer::MatMut<'_, f64>), par: faer::Par) {
     let mut blk = buffer.as_mut().subcols_mut(0, range.len());
     fill(range.start, blk.as_mut());
-    let blk = blk.as_ref();
-    tri_matmul(
-        g.as_mut(),
-        BlockStructure::TriangularLower,
-        Accum::Add,
-        blk,
-        BlockStructure::Rectangular,
-        blk.transpose(),
-        BlockStructure::Rectangular,
-        1.0,
-        par,
-    );
+    crate::linalg::lower_gram(g.as_mut(), Accum::Add, blk.as_ref(), 1.0, par);
 }
 
 /// The f64 reference of [`super::KernelBackend::primal_gram`]: Φ Φᵀ over

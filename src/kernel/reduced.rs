@@ -33,7 +33,6 @@ use super::primal::{gram_by_blocks, PrimalLayout, Segment};
 use super::KernelData;
 use crate::error::Result;
 use crate::linalg::mul_seq;
-use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
 use std::ops::Range;
@@ -135,17 +134,7 @@ impl Family {
                     let mut s = Mat::<f64>::zeros(cand, cand);
                     with_chains(1, |chains| {
                         let c = fam.chain(data, *first, len, i, false, &mut chains[0]);
-                        tri_matmul(
-                            s.as_mut(),
-                            BlockStructure::TriangularLower,
-                            Accum::Replace,
-                            c,
-                            BlockStructure::Rectangular,
-                            c.transpose(),
-                            BlockStructure::Rectangular,
-                            1.0,
-                            Par::Seq,
-                        );
+                        crate::linalg::lower_gram(s.as_mut(), Accum::Replace, c, 1.0, Par::Seq);
                     });
                     s
                 };

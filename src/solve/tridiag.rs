@@ -604,7 +604,6 @@ const PIVOT_BLOCK: usize = 32;
 /// the permutation (row i of L belongs to G's row `perm[i]`), L, and the
 /// largest pivot left (0 for a full-rank factor).
 pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat<f64>, f64) {
-    use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
     let q = g.nrows();
     let mut a = g.to_owned();
     let mut l = Mat::<f64>::zeros(q, q);
@@ -672,17 +671,7 @@ pub(crate) fn pivoted_cholesky(g: MatRef<'_, f64>, tol: f64) -> (Vec<usize>, Mat
         }
         if end < q {
             let panel = l.as_ref().submatrix(end, k, q - end, end - k);
-            tri_matmul(
-                a.as_mut().submatrix_mut(end, end, q - end, q - end),
-                BlockStructure::TriangularLower,
-                faer::Accum::Add,
-                panel,
-                BlockStructure::Rectangular,
-                panel.transpose(),
-                BlockStructure::Rectangular,
-                -1.0,
-                faer::Par::Seq,
-            );
+            crate::linalg::lower_gram(a.as_mut().submatrix_mut(end, end, q - end, q - end), faer::Accum::Add, panel, -1.0, faer::Par::Seq);
         }
         k = end;
     }
