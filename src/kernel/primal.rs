@@ -356,28 +356,6 @@ pub fn primal_gram_cpu(data: &KernelData, layout: &PrimalLayout, cols: Range<usi
     Ok(gram_by_blocks(layout.rows(), cols, |first, blk| layout.fill_block(data, first, blk)))
 }
 
-thread_local! {
-    /// The last single-sum Gram's block buffer of this thread, kept for the
-    /// thread's life: at most [`block_columns`] columns, 8 MiB.
-    static BLOCK: std::cell::RefCell<Option<Mat<f64>>> = const { std::cell::RefCell::new(None) };
-}
-
-/// `f` with a rows × cols buffer: the calling thread's kept one where it has
-/// that shape, else a fresh one (zeroed), kept in its place; a fresh one not
-/// kept where the kept one is in use further up the thread's stack.
-fn with_block<T>(rows: usize, cols: usize, f: impl FnOnce(&mut Mat<f64>) -> T) -> T {
-    BLOCK.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut kept) => {
-            let buffer = match &mut *kept {
-                Some(b) if b.nrows() == rows && b.ncols() == cols => b,
-                other => other.insert(Mat::zeros(rows, cols)),
-            };
-            f(buffer)
-        }
-        Err(_) => f(&mut Mat::zeros(rows, cols)),
-    })
-}
-
 /// Σ over blocks of columns of blk·blkᵀ (rows × rows), each block written
 /// in full by `fill(first column, block)` into one reused buffer, summed
 /// with the lower triangle of a GEMM, then mirrored.
@@ -418,17 +396,14 @@ pub(super) fn gram_by_blocks(rows: usize, cols: Range<usize>, fill: impl Fn(usiz
         let par = faer::get_global_parallelism();
         // One buffer for every block, written over in full each time (a fresh
         // 8 MiB block per step was a page fault per 4 KiB, 13 % of an N = 10⁶
-        // identification's time, measured with perf), and kept by the thread
-        // for its next Gram of the same shape (a study's runs: zeroing a
-        // fresh one was 1.3 % of the 1000-run study's time).
-        with_block(rows, step.min(cols.len()), |buffer| {
-            let mut start = cols.start;
-            while start < cols.end {
-                let end = (start + step).min(cols.end);
-                add_block(&mut g, buffer, start..end, &fill, par);
-                start = end;
-            }
-        });
+        // identification's time, measured with perf).
+        let mut buffer = Mat::<f64>::zeros(rows, step.min(cols.len()));
+        let mut start = cols.start;
+        while start < cols.end {
+            let end = (start + step).min(cols.end);
+            add_block(&mut g, &mut buffer, start..end, &fill, par);
+            start = end;
+        }
     }
     for j in 0..rows {
         for i in 0..j {
