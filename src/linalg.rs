@@ -872,26 +872,44 @@ pub(crate) mod tests {
     /// the last bit, on one thread and on two, setting and adding (onto a
     /// nonzero matrix, with α = −1 as the pivoted Cholesky's update), for
     /// row counts that fill whole bands, leave a partial one, or take
-    /// faer's route (≤ 24 or > 512 rows, or B over 8 MiB); the strict
-    /// upper triangle is left as it was.
+    /// faer's route (≤ 24 or > 512 rows, or B over 8 MiB), with B stored
+    /// by columns or by rows; the strict upper triangle is left as it was.
     #[test]
     fn lower_gram_equals_the_triangular_product_bit_for_bit() {
         use faer::linalg::matmul::triangular::{matmul, BlockStructure};
         let pars = [faer::Par::Seq, faer::Par::rayon(2)];
-        for (q, k) in [(20, 50), (48, 300), (245, 995), (245, 267), (101, 3000), (422, 600), (600, 40), (300, 4000)] {
-            let b = noise(q, k, q as u64 * 31 + k as u64);
+        // The last flag: B as the transpose of a stored k × q matrix (rows
+        // contiguous), as the periodic basis passes Jᵀ.
+        for (q, k, transposed) in [
+            (20, 50, false),
+            (48, 300, false),
+            (245, 995, false),
+            (245, 267, false),
+            (101, 3000, false),
+            (422, 600, false),
+            (600, 40, false),
+            (300, 4000, false),
+            (162, 432, true),
+            (245, 995, true),
+        ] {
+            let stored = if transposed { noise(k, q, q as u64 * 31 + k as u64) } else { noise(q, k, q as u64 * 31 + k as u64) };
+            let b = if transposed { stored.transpose() } else { stored.as_ref() };
             let start = noise(q, q, 5);
             for (accum, alpha) in [(faer::Accum::Replace, 1.0), (faer::Accum::Add, -1.0)] {
                 let mut want = start.clone();
                 let s = BlockStructure::Rectangular;
-                matmul(want.as_mut(), BlockStructure::TriangularLower, accum, b.as_ref(), s, b.transpose(), s, alpha, faer::Par::Seq);
+                matmul(want.as_mut(), BlockStructure::TriangularLower, accum, b, s, b.transpose(), s, alpha, faer::Par::Seq);
                 for par in pars {
                     let mut got = start.clone();
-                    lower_gram(got.as_mut(), accum, b.as_ref(), alpha, par);
+                    lower_gram(got.as_mut(), accum, b, alpha, par);
                     for j in 0..q {
                         for i in 0..q {
                             let expect = if i >= j { want[(i, j)] } else { start[(i, j)] };
-                            assert_eq!(got[(i, j)].to_bits(), expect.to_bits(), "{q} x {k}, {accum:?}, {par:?}: entry ({i}, {j})");
+                            assert_eq!(
+                                got[(i, j)].to_bits(),
+                                expect.to_bits(),
+                                "{q} x {k} ({transposed}), {accum:?}, {par:?}: entry ({i}, {j})"
+                            );
                         }
                     }
                 }
