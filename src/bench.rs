@@ -337,7 +337,7 @@ pub fn montecarlo_seconds(runs: usize) -> Result<f64> {
 ///   425 rows), the best of five;
 /// - `fixed`, `per_sample`, `per_sample_long` and `knee`: what three
 ///   primal identifications (p = f = 2, N = 2000, 16 000 and 100 000, the
-///   faster of two runs each: windows the default rows do not use) take in
+///   fastest of five, five and two runs: windows the default rows do not use) take in
 ///   the stages every route shares (binding and the data checks before the
 ///   route's own work, the SVD of Γ·K·Z0 and the realisation after it),
 ///   split into a part per identification and a part per sample below and
@@ -543,7 +543,10 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
         let exp = data(samples)?;
         let opts = options(2, Route::Primal).check()?;
         let mut fastest = f64::INFINITY;
-        for _ in 0..2 {
+        // The per-identification part is the small difference of the two
+        // short ones: each their fastest of five (a few ms each), which a
+        // slow moment set to 0 as the faster of two.
+        for _ in 0..if samples < 100_000 { 5 } else { 2 } {
             let (_, stages, ..) = timed(&opts, &exp, &crate::kernel::CpuBackend)?;
             let t: f64 = stages.iter().filter(|(name, _)| shared.contains(&name.as_str())).map(|(_, s)| s).sum();
             fastest = fastest.min(t);
