@@ -643,11 +643,11 @@ const GRAM_PANEL_ROWS: usize = 24;
 /// left of the band's diagonal block as one rectangular product (B's band
 /// times the transpose of B's rows before it), and the block's lower
 /// triangle by faer's triangular product, instead: every entry is the same sum over B's
-/// columns, in the same order, while faer's triangular recursion ran its
-/// small blocks at 70–85 % of the rectangular product's rate (dev-2c-zen,
-/// one thread: 245 rows over 995 columns 51 against 66 Gflop/s, over 256
-/// columns 73 against 84). With `par` parallel, the bands run in
-/// parallel, each on one thread.
+/// columns, in the same order, while faer's triangular recursion ran
+/// these at 81–86 % of the bands' rate on one thread (dev-2c-zen: 245 rows
+/// over 995 columns 66.7 against 81.3 Gflop/s, over 256 columns 70.2
+/// against 82.2) and 44–84 % on two (245 × 995: 105.4 against 139.7).
+/// With `par` parallel, the bands run in parallel, each on one thread.
 pub(crate) fn lower_gram(g: MatMut<'_, f64>, accum: faer::Accum, b: MatRef<'_, f64>, alpha: f64, par: faer::Par) {
     use faer::linalg::matmul::{matmul, triangular};
     let q = b.nrows();
