@@ -390,18 +390,16 @@ pub fn measure_rates(gemm: f64) -> Result<crate::identify::Rates> {
     let left = seconds - (all - streamed) / tridiag;
     let tridiag_stream = if streamed > 0.0 && left > 0.0 { (streamed / left).min(tridiag) } else { tridiag };
 
-    let n = crate::identify::EIG_RATE_ROWS as usize;
-    let g = spd(n);
-    let seconds = best(3, &mut || {
-        std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
-    });
-    let eig = 9.0 * (n as f64).powi(3) / seconds;
-    let n = crate::identify::EIG_LARGE_RATE_ROWS as usize;
-    let g = spd(n);
-    let seconds = best(3, &mut || {
-        std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
-    });
-    let eig_large = 9.0 * (n as f64).powi(3) / seconds;
+    // faer's eigendecomposition with vectors of n rows, the best of three.
+    let eigen_rate = |n: f64| {
+        let g = spd(n as usize);
+        let seconds = best(3, &mut || {
+            std::hint::black_box(g.self_adjoint_eigen(faer::Side::Lower).ok());
+        });
+        9.0 * n.powi(3) / seconds
+    };
+    let eig = eigen_rate(crate::identify::EIG_RATE_ROWS);
+    let eig_large = eigen_rate(crate::identify::EIG_LARGE_RATE_ROWS);
     let (n, g) = (242usize, spd(242));
     let seconds = best(3, &mut || {
         std::hint::black_box(crate::solve::symmetric_eigen(g.as_ref(), "calibration").ok());

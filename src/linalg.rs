@@ -631,8 +631,13 @@ pub(crate) fn mul_seq(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
     out
 }
 
-/// Rows per panel of [`lower_gram`].
+/// Rows per band of [`lower_gram`].
 const GRAM_PANEL_ROWS: usize = 24;
+
+/// The largest Gram (rows) and block of B (entries: 8 MiB) [`lower_gram`]
+/// forms by bands.
+const GRAM_BANDS_MOST_ROWS: usize = 512;
+const GRAM_BANDS_MOST_ENTRIES: usize = 1 << 20;
 
 /// The lower triangle (with the diagonal) of `g` set to (`Accum::Replace`)
 /// or added (`Accum::Add`) α·B·Bᵀ; the strict upper triangle is not
@@ -652,41 +657,29 @@ pub(crate) fn lower_gram(g: MatMut<'_, f64>, accum: faer::Accum, b: MatRef<'_, f
     use faer::linalg::matmul::{matmul, triangular};
     let q = b.nrows();
     debug_assert!(g.nrows() == q && g.ncols() == q);
-    if q <= GRAM_PANEL_ROWS || q > 512 || q * b.ncols() > 1 << 20 {
+    // faer's triangular product of `dst` with the rows `b`.
+    let lower = |dst: MatMut<'_, f64>, b: MatRef<'_, f64>, par: faer::Par| {
         let s = triangular::BlockStructure::Rectangular;
-        triangular::matmul(g, triangular::BlockStructure::TriangularLower, accum, b, s, b.transpose(), s, alpha, par);
-        return;
+        triangular::matmul(dst, triangular::BlockStructure::TriangularLower, accum, b, s, b.transpose(), s, alpha, par);
+    };
+    if q <= GRAM_PANEL_ROWS || q > GRAM_BANDS_MOST_ROWS || q * b.ncols() > GRAM_BANDS_MOST_ENTRIES {
+        return lower(g, b, par);
     }
     // Rows i.. of the band: the rectangle left of its diagonal block by one
     // product, the block's own lower triangle by faer's triangular one.
     let band = |i: usize, rows: MatMut<'_, f64>| {
-        let end = (i + GRAM_PANEL_ROWS).min(q);
+        let here = b.subrows(i, rows.nrows());
         let (left, diagonal) = rows.split_at_col_mut(i);
-        let here = b.subrows(i, end - i);
         matmul(left, accum, here, b.subrows(0, i).transpose(), alpha, faer::Par::Seq);
-        let s = triangular::BlockStructure::Rectangular;
-        triangular::matmul(
-            diagonal.subcols_mut(0, end - i),
-            triangular::BlockStructure::TriangularLower,
-            accum,
-            here,
-            s,
-            here.transpose(),
-            s,
-            alpha,
-            faer::Par::Seq,
-        );
+        lower(diagonal.subcols_mut(0, here.nrows()), here, faer::Par::Seq);
     };
     if par.degree() > 1 {
         use rayon::prelude::*;
         g.par_row_chunks_mut(GRAM_PANEL_ROWS).enumerate().for_each(|(k, rows)| band(k * GRAM_PANEL_ROWS, rows));
     } else {
         let mut g = g;
-        let mut i = 0;
-        while i < q {
-            let end = (i + GRAM_PANEL_ROWS).min(q);
-            band(i, g.as_mut().subrows_mut(i, end - i));
-            i = end;
+        for i in (0..q).step_by(GRAM_PANEL_ROWS) {
+            band(i, g.as_mut().subrows_mut(i, GRAM_PANEL_ROWS.min(q - i)));
         }
     }
 }
